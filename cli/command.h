@@ -1,0 +1,30 @@
+// The subcommands of the `desac` binary. Each Add*Command registers its flags
+// on the parent app and returns what runs it once the command line is parsed.
+// Flags are parsed here only; libraries take options structs.
+#pragma once
+
+#include <functional>
+#include <string_view>
+
+#include "absl/status/status.h"
+#include "CLI/CLI.hpp"
+
+namespace desac::cli {
+
+// Exit codes shared by every subcommand.
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitFailure = 1;  // the work itself failed
+inline constexpr int kExitUsage = 2;    // a wrong flag or value
+
+struct Subcommand {
+  CLI::App* app = nullptr;
+  std::function<int()> run;
+};
+
+Subcommand AddEnvCommand(CLI::App& parent);
+
+// Prints "desac COMMAND: error: MESSAGE" as one line on stderr and returns the
+// exit code for it: kExitUsage for InvalidArgument, kExitFailure otherwise.
+int ReportError(std::string_view command, const absl::Status& status);
+
+}  // namespace desac::cli

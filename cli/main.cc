@@ -1,0 +1,47 @@
+// desac: the one binary of the project; see `desac --help`.
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "CLI/CLI.hpp"
+#include "cli/command.h"
+
+namespace desac::cli {
+
+int ReportError(std::string_view command, const absl::Status& status) {
+  std::cerr << "desac " << command << ": error: " << status.message() << "\n";
+  return status.code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+}
+
+namespace {
+
+int Main(int argc, char** argv) {
+  CLI::App app{"DESAC: distributional ensemble soft actor-critic for the radar-avoidance task",
+               "desac"};
+  app.set_version_flag("--version", "desac 0.1.0");
+  app.require_subcommand(1);
+  const std::vector<Subcommand> commands = {AddEnvCommand(app)};
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::string where = "desac";
+    for (const CLI::App* sub : app.get_subcommands()) where += " " + sub->get_name();
+    std::cerr << where << ": error: " << e.what() << " (see " << where << " --help)\n";
+    return kExitUsage;
+  }
+  for (const Subcommand& command : commands) {
+    if (command.app->parsed()) return command.run();
+  }
+  return kExitUsage;  // unreachable: require_subcommand(1)
+}
+
+}  // namespace
+}  // namespace desac::cli
+
+int main(int argc, char** argv) { return desac::cli::Main(argc, argv); }

@@ -1,0 +1,29 @@
+# Every external dependency, found once, each failing with the Debian package
+# that provides it. scripts/install-deps.sh installs them all.
+
+macro(desac_require package debian_package)
+  find_package(${package} ${ARGN} QUIET)
+  if(NOT ${package}_FOUND)
+    message(FATAL_ERROR
+      "${package} not found: install the Debian package '${debian_package}' "
+      "(scripts/install-deps.sh installs every dependency of this project)")
+  endif()
+endmacro()
+
+find_package(Threads REQUIRED)
+desac_require(absl libabsl-dev CONFIG)
+desac_require(Protobuf "libprotobuf-dev protobuf-compiler")
+desac_require(gRPC "libgrpc++-dev protobuf-compiler-grpc" CONFIG)
+desac_require(Eigen3 libeigen3-dev CONFIG)
+desac_require(fmt libfmt-dev CONFIG)
+desac_require(spdlog libspdlog-dev CONFIG)
+desac_require(CLI11 libcli11-dev CONFIG)
+desac_require(nlohmann_json nlohmann-json3-dev CONFIG)
+desac_require(Torch libtorch-dev CONFIG)
+if(DESAC_BUILD_TESTS)
+  desac_require(GTest "libgtest-dev libgmock-dev" CONFIG)
+  include(GoogleTest)
+endif()
+if(DESAC_BUILD_BENCHMARKS)
+  desac_require(benchmark libbenchmark-dev CONFIG)
+endif()

@@ -1,0 +1,34 @@
+#include "common/stats.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace desac::common {
+
+SampleSummary Summarize(const std::vector<double>& values) {
+  SampleSummary s;
+  if (values.empty()) return s;
+  s.count = static_cast<int64_t>(values.size());
+  const auto [lo, hi] = std::minmax_element(values.begin(), values.end());
+  s.min = *lo;
+  s.max = *hi;
+  double sum = 0.0;
+  for (double v : values) sum += v;
+  s.mean = sum / static_cast<double>(s.count);
+  double squares = 0.0;
+  for (double v : values) squares += (v - s.mean) * (v - s.mean);
+  s.variance = squares / static_cast<double>(s.count);
+  return s;
+}
+
+std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, double z) {
+  if (trials <= 0) return {0.0, 1.0};
+  const double n = static_cast<double>(trials);
+  const double p = static_cast<double>(successes) / n;
+  const double z2 = z * z;
+  const double centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+  const double half = z * std::sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n)) / (1.0 + z2 / n);
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+}  // namespace desac::common

@@ -1,0 +1,122 @@
+#include "env/radar_env.h"
+
+#include <cmath>
+
+#include "common/random.h"
+#include "env/fast_math.h"
+#include "env/radar_kernel.h"
+#include "fmt/format.h"
+
+namespace desac::env {
+namespace {
+
+absl::Status RequirePositive(std::string_view name, double value) {
+  if (std::isfinite(value) && value > 0.0) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      fmt::format("RadarEnvOptions.{} must be a finite number > 0, got {}", name, value));
+}
+
+absl::Status RequireFinite(std::string_view name, double value) {
+  if (std::isfinite(value)) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      fmt::format("RadarEnvOptions.{} must be finite, got {}", name, value));
+}
+
+}  // namespace
+
+absl::Status RadarEnvOptions::Validate() const {
+  for (const auto& [name, value] : {std::pair<std::string_view, double>{"start_x", start_x},
+                                    {"start_y", start_y},
+                                    {"radar_x", radar_x},
+                                    {"radar_y", radar_y},
+                                    {"target_reward", target_reward}}) {
+    if (auto s = RequireFinite(name, value); !s.ok()) return s;
+  }
+  if (start_heading) {
+    if (auto s = RequireFinite("start_heading", *start_heading); !s.ok()) return s;
+  }
+  for (const auto& [name, value] :
+       {std::pair<std::string_view, double>{"speed", speed},
+        {"max_turn", max_turn},
+        {"detection_scale", detection_scale},
+        {"distance_reward_width", distance_reward_width},
+        {"observation_scale", observation_scale}}) {
+    if (auto s = RequirePositive(name, value); !s.ok()) return s;
+  }
+  if (!std::isfinite(distance_reward_scale) || distance_reward_scale < 0.0f) {
+    return absl::InvalidArgumentError(fmt::format(
+        "RadarEnvOptions.distance_reward_scale must be finite and >= 0, got {}", distance_reward_scale));
+  }
+  if (max_turn >= internal::kPi) {
+    return absl::InvalidArgumentError(
+        fmt::format("RadarEnvOptions.max_turn must be below pi, got {}", max_turn));
+  }
+  if (time_limit < 1) {
+    return absl::InvalidArgumentError(
+        fmt::format("RadarEnvOptions.time_limit must be >= 1, got {}", time_limit));
+  }
+  if (start_x <= 0.0f) {
+    return absl::InvalidArgumentError(
+        fmt::format("RadarEnvOptions.start_x must be east of the target (> 0), got {}", start_x));
+  }
+  return absl::OkStatus();
+}
+
+std::string_view OutcomeName(Outcome outcome) {
+  switch (outcome) {
+    case Outcome::kRunning: return "running";
+    case Outcome::kTarget: return "target";
+    case Outcome::kDetected: return "detected";
+    case Outcome::kTimeout: return "timeout";
+  }
+  return "unknown";
+}
+
+uint64_t EnvSeed(uint64_t run_seed, uint64_t actor_id, uint64_t env_index) {
+  return common::DeriveSeed({run_seed, actor_id, env_index});
+}
+
+float WrapAngle(double angle) {
+  constexpr double kPiD = 3.14159265358979323846;
+  double w = std::fmod(angle + kPiD, 2.0 * kPiD);
+  if (w < 0.0) w += 2.0 * kPiD;
+  // The float nearest pi is above pi, so a value just under pi can round onto it.
+  const float wrapped = static_cast<float>(w - kPiD);
+  return wrapped >= internal::kPi ? wrapped - internal::kTwoPi : wrapped;
+}
+
+absl::StatusOr<RadarEnv> RadarEnv::Create(const RadarEnvOptions& options, uint64_t seed) {
+  if (auto s = options.Validate(); !s.ok()) return s;
+  return RadarEnv(options, seed);
+}
+
+RadarEnv::RadarEnv(const RadarEnvOptions& options, uint64_t seed)
+    : options_(options), params_(options) {
+  const common::Xoshiro128State s = common::SeedXoshiro128(seed);
+  s0_ = s.s0;
+  s1_ = s.s1;
+  s2_ = s.s2;
+  s3_ = s.s3;
+}
+
+Observation RadarEnv::Reset() {
+  const internal::Lanes lanes{&x_, &y_, &heading_, &t_, &s0_, &s1_, &s2_, &s3_};
+  Observation obs;
+  internal::ResetLane(options_, params_, lanes, 0, obs.data());
+  return obs;
+}
+
+StepResult RadarEnv::Step(float action) {
+  const internal::Lanes lanes{&x_, &y_, &heading_, &t_, &s0_, &s1_, &s2_, &s3_};
+  StepResult result;
+  internal::StepLanes(params_, lanes, &action, result.observation.data(), &result.reward,
+                      &result.outcome, 1);
+  return result;
+}
+
+void RadarEnv::set_detection_scale(float scale) {
+  options_.detection_scale = scale;
+  params_.set_detection_scale(scale);
+}
+
+}  // namespace desac::env

@@ -1,0 +1,83 @@
+#include "env/rollout.h"
+
+#include <algorithm>
+#include <cmath>
+#include <thread>
+
+#include "common/random.h"
+#include "fmt/format.h"
+
+namespace desac::env {
+namespace {
+
+// Coordinate that keeps the random policy's stream apart from the environments'.
+constexpr uint64_t kPolicyStream = 0x706f6c696379ULL;
+
+void RunBlock(const ScriptedRolloutOptions& options, int64_t begin, int64_t end,
+              std::vector<EpisodeRecord>& records) {
+  for (int64_t e = begin; e < end; ++e) {
+    // Options were validated by the caller, so Create cannot fail.
+    RadarEnv env = *RadarEnv::Create(options.env, EnvSeed(options.seed, 0, e));
+    common::Random policy_random(common::DeriveSeed({options.seed, kPolicyStream, static_cast<uint64_t>(e)}));
+    env.Reset();
+    EpisodeRecord record;
+    StepResult step;
+    do {
+      const float action = options.policy == ScriptedPolicy::kConstant
+                               ? options.action
+                               : policy_random.Uniform(-1.0f, 1.0f);
+      step = env.Step(action);
+      record.episode_return += step.reward;
+    } while (!step.done());
+    record.length = env.steps();
+    record.outcome = step.outcome;
+    records[e] = record;
+  }
+}
+
+}  // namespace
+
+absl::Status ScriptedRolloutOptions::Validate() const {
+  if (auto s = env.Validate(); !s.ok()) return s;
+  if (!std::isfinite(action) || action < -1.0f || action > 1.0f) {
+    return absl::InvalidArgumentError(fmt::format("action must be in [-1, 1], got {}", action));
+  }
+  if (episodes < 1) return absl::InvalidArgumentError(fmt::format("episodes must be >= 1, got {}", episodes));
+  if (threads < 1) return absl::InvalidArgumentError(fmt::format("threads must be >= 1, got {}", threads));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<EpisodeRecord>> RunScriptedEpisodes(
+    const ScriptedRolloutOptions& options) {
+  if (auto s = options.Validate(); !s.ok()) return s;
+  std::vector<EpisodeRecord> records(options.episodes);
+  const int64_t threads = std::min<int64_t>(options.threads, options.episodes);
+  std::vector<std::thread> workers;
+  for (int64_t w = 0; w < threads; ++w) {
+    const int64_t begin = options.episodes * w / threads;
+    const int64_t end = options.episodes * (w + 1) / threads;
+    workers.emplace_back(RunBlock, std::cref(options), begin, end, std::ref(records));
+  }
+  for (std::thread& t : workers) t.join();
+  return records;
+}
+
+EpisodeStats SummarizeEpisodes(const std::vector<EpisodeRecord>& episodes) {
+  EpisodeStats stats;
+  stats.episodes = static_cast<int64_t>(episodes.size());
+  std::vector<double> returns;
+  returns.reserve(episodes.size());
+  double length_sum = 0.0;
+  for (const EpisodeRecord& e : episodes) {
+    returns.push_back(e.episode_return);
+    length_sum += e.length;
+    stats.detected += e.outcome == Outcome::kDetected;
+    stats.target += e.outcome == Outcome::kTarget;
+    stats.timeout += e.outcome == Outcome::kTimeout;
+  }
+  stats.returns = common::Summarize(returns);
+  if (!episodes.empty()) stats.length_mean = length_sum / static_cast<double>(episodes.size());
+  return stats;
+}
+
+}  // namespace desac::env
