@@ -1,0 +1,76 @@
+#include <cmath>
+
+#include "common/random.h"
+#include "common/stats.h"
+#include "gtest/gtest.h"
+
+namespace desac::common {
+namespace {
+
+TEST(Mix64, MatchesSplitMix64ReferenceOutputs) {
+  // The first outputs of the reference splitmix64 seeded with 0 and with 1.
+  EXPECT_EQ(Mix64(0), 0xe220a8397b1dcdafULL);
+  EXPECT_EQ(Mix64(1), 0x910a2dec89025cc1ULL);
+}
+
+TEST(DeriveSeed, DependsOnEveryCoordinateAndItsOrder) {
+  const uint64_t base = DeriveSeed({1, 2, 3});
+  EXPECT_EQ(base, DeriveSeed({1, 2, 3}));
+  EXPECT_NE(base, DeriveSeed({1, 2, 4}));
+  EXPECT_NE(base, DeriveSeed({2, 1, 3}));
+  EXPECT_NE(base, DeriveSeed({1, 2, 3, 0}));
+}
+
+TEST(Xoshiro128, MatchesReferenceSequence) {
+  // Outputs of the reference xoshiro128+ from state {1, 2, 3, 4}.
+  uint32_t s0 = 1, s1 = 2, s2 = 3, s3 = 4;
+  for (uint32_t expected : {5u, 12295u, 25178119u, 27286542u, 39879690u, 1140358681u}) {
+    EXPECT_EQ(Xoshiro128Next(s0, s1, s2, s3), expected);
+  }
+}
+
+TEST(Random, UniformStaysInItsIntervalAndHasTheRightMean) {
+  Random random(42);
+  constexpr int kDraws = 200'000;
+  double sum = 0.0;
+  for (int i = 0; i < kDraws; ++i) {
+    const float u = random.Uniform();
+    ASSERT_GE(u, 0.0f);
+    ASSERT_LT(u, 1.0f);
+    sum += u;
+  }
+  // Mean of U[0,1) is 1/2 with standard error sqrt(1/12 / n); allow 5 sigma.
+  EXPECT_NEAR(sum / kDraws, 0.5, 5.0 * std::sqrt(1.0 / 12.0 / kDraws));
+  EXPECT_EQ(UniformFromBits(0xffffffffu), 1.0f - 0x1p-24f);
+  EXPECT_EQ(UniformFromBits(0u), 0.0f);
+}
+
+TEST(Summarize, HandComputedSample) {
+  const SampleSummary s = Summarize({1.0, 2.0, 3.0, 4.0});
+  EXPECT_EQ(s.count, 4);
+  EXPECT_DOUBLE_EQ(s.min, 1.0);
+  EXPECT_DOUBLE_EQ(s.max, 4.0);
+  EXPECT_DOUBLE_EQ(s.mean, 2.5);
+  EXPECT_DOUBLE_EQ(s.variance, 1.25);  // population variance
+  EXPECT_EQ(Summarize({}).count, 0);
+}
+
+TEST(Summarize, KeepsPrecisionForLargeCloseValues) {
+  const SampleSummary s = Summarize({1e9 + 1.0, 1e9 + 2.0, 1e9 + 3.0});
+  EXPECT_NEAR(s.variance, 2.0 / 3.0, 1e-6);
+}
+
+TEST(WilsonInterval, PublishedValues) {
+  auto [lo, hi] = WilsonInterval(5, 10);
+  EXPECT_NEAR(lo, 0.236593, 1e-6);
+  EXPECT_NEAR(hi, 0.763407, 1e-6);
+  std::tie(lo, hi) = WilsonInterval(0, 10);
+  EXPECT_DOUBLE_EQ(lo, 0.0);
+  EXPECT_NEAR(hi, 0.277533, 1e-6);
+  std::tie(lo, hi) = WilsonInterval(0, 0);
+  EXPECT_EQ(lo, 0.0);
+  EXPECT_EQ(hi, 1.0);
+}
+
+}  // namespace
+}  // namespace desac::common

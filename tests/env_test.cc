@@ -1,0 +1,359 @@
+#include <cmath>
+#include <vector>
+
+#include "common/random.h"
+#include "env/radar_env.h"
+#include "env/rollout.h"
+#include "env/vec_env.h"
+#include "gtest/gtest.h"
+#include "tests/exact_detection.h"
+
+namespace desac::env {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+constexpr double kV = 1.0 / 3.0;
+constexpr double kTurn = 6.0 * kDeg;
+
+RadarEnv MakeEnv(RadarEnvOptions options, uint64_t seed = 7) {
+  absl::StatusOr<RadarEnv> env = RadarEnv::Create(options, seed);
+  EXPECT_TRUE(env.ok()) << env.status();
+  return *env;
+}
+
+RadarEnvOptions WithHeading(double radians) {
+  RadarEnvOptions o;
+  o.start_heading = static_cast<float>(radians);
+  return o;
+}
+
+TEST(RadarEnvOptions, DefaultsAreEnvMd) {
+  const RadarEnvOptions o;
+  EXPECT_TRUE(o.Validate().ok());
+  EXPECT_EQ(o.start_x, 45.0f);
+  EXPECT_EQ(o.start_y, 0.0f);
+  EXPECT_FALSE(o.start_heading.has_value());
+  EXPECT_FLOAT_EQ(o.speed, 1.0f / 3.0f);
+  EXPECT_FLOAT_EQ(o.max_turn, 6.0 * kDeg);
+  EXPECT_EQ(o.radar_x, 20.0f);
+  EXPECT_EQ(o.radar_y, 0.0f);
+  EXPECT_EQ(o.detection_scale, 9.0f);
+  EXPECT_EQ(o.distance_reward_scale, 0.05f);
+  EXPECT_EQ(o.distance_reward_width, 100.0f);
+  EXPECT_EQ(o.target_reward, 100.0f);
+  EXPECT_EQ(o.time_limit, 500);
+}
+
+TEST(RadarEnvOptions, ValidateNamesTheBadField) {
+  RadarEnvOptions o;
+  o.detection_scale = 0.0f;
+  absl::Status s = o.Validate();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("detection_scale"), std::string::npos) << s;
+  o = RadarEnvOptions{};
+  o.time_limit = 0;
+  EXPECT_NE(o.Validate().message().find("time_limit"), std::string::npos);
+  o = RadarEnvOptions{};
+  o.start_heading = NAN;
+  EXPECT_NE(o.Validate().message().find("start_heading"), std::string::npos);
+  EXPECT_FALSE(RadarEnv::Create(o, 1).ok());
+  EXPECT_FALSE(VecEnv::Create(RadarEnvOptions{}, 0, 1).ok());
+}
+
+TEST(RadarEnv, FirstObservationIsHandComputed) {
+  RadarEnv env = MakeEnv(WithHeading(-kPi / 2));
+  const Observation obs = env.Reset();
+  EXPECT_FLOAT_EQ(obs[0], 1.0f);
+  EXPECT_FLOAT_EQ(obs[1], 0.0f);
+  EXPECT_NEAR(obs[2], -1.0f, 1e-7);
+  EXPECT_NEAR(obs[3], 0.0f, 1e-7);
+  EXPECT_FLOAT_EQ(obs[4], 25.0f / 45.0f);
+}
+
+TEST(RadarEnv, TurnRightThenMove) {
+  RadarEnv env = MakeEnv(WithHeading(0.0));  // due north
+  env.Reset();
+  const StepResult r = env.Step(1.0f);
+  EXPECT_NEAR(env.heading(), kTurn, 1e-7);
+  EXPECT_NEAR(env.x(), 45.0 + kV * std::sin(kTurn), 1e-5);
+  EXPECT_NEAR(env.y(), kV * std::cos(kTurn), 1e-6);
+  EXPECT_EQ(env.steps(), 1);
+  EXPECT_EQ(r.outcome, Outcome::kRunning);
+  EXPECT_NEAR(r.observation[0], (45.0 + kV * std::sin(kTurn)) / 45.0, 1e-6);
+  EXPECT_NEAR(r.observation[1], kV * std::cos(kTurn) / 45.0, 1e-7);
+  EXPECT_NEAR(r.observation[2], std::sin(kTurn), 1e-7);
+  EXPECT_NEAR(r.observation[3], std::cos(kTurn), 1e-7);
+  const double d = std::hypot(45.0 + kV * std::sin(kTurn) - 20.0, kV * std::cos(kTurn));
+  EXPECT_NEAR(r.observation[4], d / 45.0, 1e-6);
+}
+
+TEST(RadarEnv, ActionsAreClippedToPlusMinusOne) {
+  RadarEnv a = MakeEnv(WithHeading(0.3)), b = MakeEnv(WithHeading(0.3));
+  a.Reset();
+  b.Reset();
+  a.Step(7.5f);
+  b.Step(1.0f);
+  EXPECT_EQ(a.heading(), b.heading());
+  a.Step(-3.0f);
+  b.Step(-1.0f);
+  EXPECT_EQ(a.heading(), b.heading());
+  EXPECT_NEAR(a.heading(), 0.3, 1e-6);
+}
+
+TEST(RadarEnv, HeadingWrapsAtPlusAndMinusPi) {
+  RadarEnv east = MakeEnv(WithHeading(179.0 * kDeg));
+  east.Reset();
+  east.Step(1.0f);  // 185 degrees is -175
+  EXPECT_NEAR(east.heading(), -175.0 * kDeg, 1e-6);
+  RadarEnv west = MakeEnv(WithHeading(-179.0 * kDeg));
+  west.Reset();
+  west.Step(-1.0f);  // -185 degrees is 175
+  EXPECT_NEAR(west.heading(), 175.0 * kDeg, 1e-6);
+  EXPECT_FLOAT_EQ(WrapAngle(kPi), static_cast<float>(-kPi));
+  EXPECT_FLOAT_EQ(WrapAngle(-kPi), static_cast<float>(-kPi));
+  EXPECT_NEAR(WrapAngle(190.0 * kDeg), -170.0 * kDeg, 1e-6);
+  EXPECT_NEAR(WrapAngle(-76.1 * kDeg + 4.0 * kPi), -76.1 * kDeg, 1e-6);
+}
+
+TEST(RadarEnv, DistanceRewardAtAGivenX) {
+  for (double x0 : {3.0, 10.0, 45.0}) {
+    RadarEnvOptions o = WithHeading(0.0);  // north: x stays put
+    o.start_x = static_cast<float>(x0);
+    o.detection_scale = 1e-30f;
+    RadarEnv env = MakeEnv(o);
+    env.Reset();
+    const StepResult r = env.Step(0.0f);
+    EXPECT_NEAR(r.reward, 0.05 * std::exp(-x0 * x0 / 100.0), 1e-7) << x0;
+  }
+}
+
+TEST(RadarEnv, ReachingTheTargetPaysTheBonusAndIsTerminal) {
+  RadarEnvOptions o = WithHeading(-kPi / 2);
+  o.start_x = 0.2f;
+  RadarEnv env = MakeEnv(o);
+  env.Reset();
+  const StepResult r = env.Step(0.0f);
+  const double x = 0.2 - kV;
+  EXPECT_EQ(r.outcome, Outcome::kTarget);
+  EXPECT_TRUE(r.terminated());
+  EXPECT_FALSE(r.truncated());
+  EXPECT_NEAR(r.reward, 100.0 + 0.05 * std::exp(-x * x / 100.0), 1e-5);
+}
+
+TEST(RadarEnv, TimeLimitIsATruncationNotATerminal) {
+  RadarEnvOptions o = WithHeading(0.0);
+  o.time_limit = 3;
+  o.detection_scale = 1e-30f;
+  RadarEnv env = MakeEnv(o);
+  env.Reset();
+  EXPECT_EQ(env.Step(0.0f).outcome, Outcome::kRunning);
+  EXPECT_EQ(env.Step(0.0f).outcome, Outcome::kRunning);
+  const StepResult last = env.Step(0.0f);
+  EXPECT_EQ(last.outcome, Outcome::kTimeout);
+  EXPECT_TRUE(last.truncated());
+  EXPECT_FALSE(last.terminated());
+}
+
+TEST(RadarEnv, DetectionIsCertainAtAHugeScaleAndKeepsTheStepsReward) {
+  RadarEnvOptions o = WithHeading(0.0);
+  o.detection_scale = 1e30f;  // p_d rounds to 1 everywhere
+  RadarEnv env = MakeEnv(o);
+  env.Reset();
+  const StepResult r = env.Step(0.0f);
+  EXPECT_EQ(r.outcome, Outcome::kDetected);
+  EXPECT_TRUE(r.terminated());
+  EXPECT_NEAR(r.reward, 0.05 * std::exp(-45.0 * 45.0 / 100.0), 1e-12);
+}
+
+TEST(RadarEnv, DetectionIsImpossibleAtATinyScaleEvenThroughTheCentre) {
+  // One degree off due west (due west ties x = 0 at step 135 exactly), 0.44 nmi
+  // from the radar centre.
+  ScriptedRolloutOptions o;
+  o.env.start_heading = static_cast<float>(-89.0 * kDeg);
+  o.episodes = 200;
+  o.env.detection_scale = 9.0f;
+  EpisodeStats at_nine = SummarizeEpisodes(*RunScriptedEpisodes(o));
+  EXPECT_EQ(at_nine.detected, 200);  // ENV.md: detected in essentially every episode
+  o.env.detection_scale = 1e-30f;
+  EpisodeStats tiny = SummarizeEpisodes(*RunScriptedEpisodes(o));
+  EXPECT_EQ(tiny.detected, 0);
+  EXPECT_EQ(tiny.target, 200);
+  // A clean westward run returns about 101.3 (Table 1's max is 101.31).
+  const testing::ExactFlight exact = testing::ExactConstantFlight(-89.0 * kDeg, 0.0, 1e-30);
+  EXPECT_NEAR(tiny.returns.mean, exact.clean_return, 1e-4);
+  EXPECT_EQ(tiny.length_mean, exact.length);
+}
+
+TEST(RadarEnv, StraightFlightLengthMatchesTheGeometry) {
+  const testing::ExactFlight exact = testing::ExactConstantFlight(-60.0 * kDeg, 0.0, 1e-30);
+  ASSERT_EQ(exact.length, 156);  // 45 / (sin 60 / 3) = 155.9 steps
+  RadarEnv env = MakeEnv(WithHeading(-60.0 * kDeg));
+  env.Reset();
+  StepResult r;
+  do r = env.Step(0.0f);
+  while (!r.done());
+  EXPECT_EQ(r.outcome, Outcome::kTarget);
+  EXPECT_EQ(env.steps(), exact.length);
+}
+
+TEST(RadarEnv, DetectionScaleChangeTakesEffectNextStep) {
+  RadarEnv env = MakeEnv(WithHeading(0.0));
+  env.Reset();
+  env.set_detection_scale(1e-30f);
+  EXPECT_EQ(env.Step(0.0f).outcome, Outcome::kRunning);
+  env.set_detection_scale(1e30f);
+  EXPECT_EQ(env.Step(0.0f).outcome, Outcome::kDetected);
+}
+
+TEST(RadarEnv, RandomStartHeadingIsUniform) {
+  RadarEnv env = MakeEnv(RadarEnvOptions{}, 3);
+  constexpr int kResets = 40'000;
+  int bins[8] = {};
+  for (int i = 0; i < kResets; ++i) {
+    env.Reset();
+    const float h = env.heading();
+    ASSERT_GE(h, static_cast<float>(-kPi));
+    ASSERT_LT(h, static_cast<float>(kPi));
+    ++bins[std::min(7, static_cast<int>((h + kPi) / (2 * kPi) * 8))];
+  }
+  for (int count : bins) EXPECT_NEAR(count, kResets / 8.0, testing::FourSigma(1.0 / 8, kResets) * kResets);
+}
+
+// ENV.md's product formula, against 20,000 simulated episodes, within 4 sigma.
+struct DetectionCase {
+  double heading_degrees;
+  double action;
+  double sigma2;
+};
+
+class DetectionProbability : public ::testing::TestWithParam<DetectionCase> {};
+
+TEST_P(DetectionProbability, MatchesTheExactProductFormula) {
+  const DetectionCase c = GetParam();
+  const double exact = testing::ExactConstantFlight(c.heading_degrees * kDeg, c.action, c.sigma2)
+                           .detection_probability;
+  ScriptedRolloutOptions o;
+  o.env.start_heading = static_cast<float>(c.heading_degrees * kDeg);
+  o.env.detection_scale = static_cast<float>(c.sigma2);
+  o.action = static_cast<float>(c.action);
+  o.episodes = 20'000;
+  o.seed = 11;
+  o.threads = 2;
+  const EpisodeStats stats = SummarizeEpisodes(*RunScriptedEpisodes(o));
+  ASSERT_GT(exact, 0.02);
+  ASSERT_LT(exact, 0.98);
+  EXPECT_NEAR(stats.detection_rate(), exact, testing::FourSigma(exact, o.episodes));
+}
+
+INSTANTIATE_TEST_SUITE_P(Flights, DetectionProbability,
+                         ::testing::Values(DetectionCase{-76.1, 0.0, 9.0},
+                                           DetectionCase{-80.0, 0.0, 4.0},
+                                           DetectionCase{-105.0, 0.0, 9.0},
+                                           DetectionCase{-60.0, -0.08, 9.0},
+                                           DetectionCase{-50.0, -0.1, 9.0},
+                                           DetectionCase{-100.0, 0.03, 1.0}),
+                         [](const ::testing::TestParamInfo<DetectionCase>& info) {
+                           return "case" + std::to_string(info.index);
+                         });
+
+TEST(RandomHeadingDetection, MatchesTheFormulaAveragedOverHeadings) {
+  const double exact = testing::ExactRandomHeadingDetection(0.0, 9.0);
+  ScriptedRolloutOptions o;
+  o.episodes = 20'000;
+  o.seed = 5;
+  const EpisodeStats stats = SummarizeEpisodes(*RunScriptedEpisodes(o));
+  EXPECT_NEAR(stats.detection_rate(), exact, testing::FourSigma(exact, o.episodes));
+}
+
+TEST(ScriptedRollouts, SameSeedSameRecordsWhateverTheThreadCount) {
+  ScriptedRolloutOptions o;
+  o.policy = ScriptedPolicy::kRandom;
+  o.episodes = 301;
+  o.seed = 99;
+  o.threads = 1;
+  const std::vector<EpisodeRecord> one = *RunScriptedEpisodes(o);
+  for (int threads : {2, 3, 8}) {
+    o.threads = threads;
+    const std::vector<EpisodeRecord> many = *RunScriptedEpisodes(o);
+    ASSERT_EQ(many.size(), one.size());
+    for (size_t e = 0; e < one.size(); ++e) {
+      ASSERT_EQ(many[e].episode_return, one[e].episode_return) << threads << " threads, episode " << e;
+      ASSERT_EQ(many[e].length, one[e].length);
+      ASSERT_EQ(many[e].outcome, one[e].outcome);
+    }
+  }
+  o.seed = 100;
+  EXPECT_NE(RunScriptedEpisodes(o)->front().episode_return, one.front().episode_return);
+}
+
+TEST(ScriptedRollouts, RefusesBadOptions) {
+  ScriptedRolloutOptions o;
+  o.action = 1.5f;
+  EXPECT_EQ(RunScriptedEpisodes(o).status().code(), absl::StatusCode::kInvalidArgument);
+  o = ScriptedRolloutOptions{};
+  o.episodes = 0;
+  EXPECT_FALSE(RunScriptedEpisodes(o).ok());
+}
+
+TEST(VecEnv, EqualsIndependentRadarEnvsStepForStep) {
+  constexpr int64_t kEnvs = 37;  // not a multiple of any vector width
+  constexpr uint64_t kRunSeed = 2024, kActor = 3, kFirst = 10;
+  RadarEnvOptions options;
+  options.detection_scale = 4.0f;
+  VecEnv vec = *VecEnv::Create(options, kEnvs, kRunSeed, kActor, kFirst);
+  std::vector<RadarEnv> envs;
+  std::vector<double> returns(kEnvs, 0.0);
+  for (int64_t i = 0; i < kEnvs; ++i) {
+    envs.push_back(MakeEnv(options, EnvSeed(kRunSeed, kActor, kFirst + i)));
+    const Observation first = envs.back().Reset();
+    for (int k = 0; k < kObservationSize; ++k) {
+      ASSERT_EQ(vec.observations()[i * kObservationSize + k], first[k]);
+    }
+  }
+  common::Random policy(1);
+  std::vector<float> actions(kEnvs);
+  int64_t episodes = 0;
+  for (int step = 0; step < 1200; ++step) {  // beyond the time limit: every kind of ending
+    for (float& a : actions) a = policy.Uniform(-1.2f, 1.2f);
+    vec.Step(actions.data());
+    int64_t ended = 0;
+    for (int64_t i = 0; i < kEnvs; ++i) {
+      const StepResult r = envs[i].Step(actions[i]);
+      returns[i] += r.reward;
+      ASSERT_EQ(vec.rewards()[i], r.reward) << "step " << step << " env " << i;
+      ASSERT_EQ(vec.outcomes()[i], r.outcome);
+      ASSERT_EQ(vec.terminated()[i], r.terminated());
+      ASSERT_EQ(vec.truncated()[i], r.truncated());
+      const float* obs = r.done() ? vec.final_observations() : vec.observations();
+      for (int k = 0; k < kObservationSize; ++k) ASSERT_EQ(obs[i * kObservationSize + k], r.observation[k]);
+      if (r.done()) {
+        ++ended;
+        ASSERT_EQ(vec.final_returns()[i], returns[i]);
+        ASSERT_EQ(vec.final_lengths()[i], envs[i].steps());
+        returns[i] = 0.0;
+        const Observation next = envs[i].Reset();
+        for (int k = 0; k < kObservationSize; ++k) {
+          ASSERT_EQ(vec.observations()[i * kObservationSize + k], next[k]);
+        }
+      }
+    }
+    ASSERT_EQ(vec.episodes_ended(), ended);
+    episodes += ended;
+  }
+  EXPECT_GT(episodes, kEnvs);
+}
+
+TEST(VecEnv, DetectionScaleReachesEveryEnvironment) {
+  RadarEnvOptions options;
+  options.start_heading = 0.0f;
+  VecEnv vec = *VecEnv::Create(options, 16, 1);
+  vec.set_detection_scale(1e30f);
+  const std::vector<float> actions(16, 0.0f);
+  vec.Step(actions.data());
+  EXPECT_EQ(vec.episodes_ended(), 16);
+  for (int i = 0; i < 16; ++i) EXPECT_EQ(vec.outcomes()[i], Outcome::kDetected);
+}
+
+}  // namespace
+}  // namespace desac::env
