@@ -1,6 +1,8 @@
 desac_library(desac_env
   SOURCES radar_env.cc radar_kernel.cc vec_env.cc curriculum.cc rollout.cc
   DEPS desac_common absl::status absl::statusor fmt::fmt Threads::Threads)
-# The step kernel is built once per instruction set (target_clones); without
-# FMA contraction every clone and the scalar path compute the same bits.
-target_compile_options(desac_env PRIVATE -O3 -ffp-contract=off)
+# The step kernel is built once per instruction set (target_clones) and must
+# vectorise. None of these flags changes a result: no FMA contraction, so every
+# clone and the scalar path compute the same bits; no errno from sqrt and no
+# floating-point traps, so GCC may turn selects into branch-free code.
+target_compile_options(desac_env PRIVATE -O3 -ffp-contract=off -fno-math-errno -fno-trapping-math)

@@ -6,6 +6,8 @@
 // desac_env.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 
@@ -16,9 +18,7 @@ inline constexpr float kTwoPi = 6.28318530717959f;
 
 // Nearest integer, halves away from zero, for |v| < 2^31. A plain conversion,
 // so it vectorises without SSE4.1's round instructions.
-inline int32_t RoundToInt(float v) {
-  return static_cast<int32_t>(v + (v >= 0.0f ? 0.5f : -0.5f));
-}
+inline int32_t RoundToInt(float v) { return static_cast<int32_t>(v + std::copysign(0.5f, v)); }
 
 struct SinCosResult {
   float sin;
@@ -48,7 +48,7 @@ inline SinCosResult SinCos(float angle) {
 // e^z for z <= 0 (up to about +88 also works); exactly 0 below -87, where
 // libm's result is under 1.7e-38.
 inline float ExpNonPositive(float z) {
-  const float zc = z < -87.0f ? -87.0f : z;
+  const float zc = std::max(z, -87.0f);
   const int32_t n = RoundToInt(zc * 1.44269504088896341f);  // z / ln 2
   const float nf = static_cast<float>(n);
   float r = zc - nf * 0.693359375f;
@@ -63,7 +63,8 @@ inline float ExpNonPositive(float z) {
   const int32_t bits = (n + 127) << 23;
   float scale;
   std::memcpy(&scale, &bits, sizeof scale);
-  return z < -87.0f ? 0.0f : p * scale;
+  // A multiply, not a select: GCC turns selects that share a condition into branches.
+  return p * scale * static_cast<float>(z >= -87.0f);
 }
 
 }  // namespace desac::env::internal
