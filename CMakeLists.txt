@@ -23,6 +23,9 @@ include(DesacTargets)
 
 add_subdirectory(common)
 add_subdirectory(env)
+add_subdirectory(replay)
+add_subdirectory(model)
+add_subdirectory(learner)
 add_subdirectory(cli)
 
 if(DESAC_BUILD_TESTS)

@@ -1,2 +1,5 @@
 add_executable(desac_bench_env env_bench.cc)
 target_link_libraries(desac_bench_env PRIVATE desac_env benchmark::benchmark desac_warnings)
+
+add_executable(desac_bench_learner learner_bench.cc)
+target_link_libraries(desac_bench_learner PRIVATE desac_learner benchmark::benchmark desac_warnings)

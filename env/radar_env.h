@@ -14,12 +14,13 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/spaces.h"
 #include "env/kernel_params.h"
 
 namespace desac::env {
 
-inline constexpr int kObservationSize = 5;
-inline constexpr int kActionSize = 1;
+using desac::kActionSize;
+using desac::kObservationSize;
 
 using Observation = std::array<float, kObservationSize>;
 

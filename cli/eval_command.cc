@@ -1,0 +1,87 @@
+// `desac eval`: the deterministic policy of one or more checkpoints, with the
+// paper's Table 1 statistics.
+#include <iostream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cli/command.h"
+#include "fmt/format.h"
+#include "learner/evaluation.h"
+#include "nlohmann/json.hpp"
+
+namespace desac::cli {
+namespace {
+
+struct EvalFlags {
+  std::vector<std::string> checkpoints;
+  int64_t episodes = 1000;
+  uint64_t seed = 1;
+  float detection_scale = 9.0f;
+  int threads = 1;
+  double throttle = -1.0;
+  bool json = false;
+};
+
+int Run(const EvalFlags& f, const CLI::App& app) {
+  learner::EvalOptions options;
+  options.env.detection_scale = f.detection_scale;
+  options.episodes = f.episodes;
+  options.seed = f.seed;
+  options.threads = f.threads;
+  const bool throttled = app.count("--throttle") > 0;
+  if (throttled) options.throttle_u_max = f.throttle;
+  std::vector<std::pair<std::string, learner::EvalResult>> results;
+  for (const std::string& path : f.checkpoints) {
+    absl::StatusOr<learner::EvalResult> r = learner::EvaluateCheckpoint(path, options);
+    if (!r.ok()) return ReportError("eval", r.status());
+    results.emplace_back(path, std::move(*r));
+  }
+  if (f.json) {
+    if (results.size() == 1) {
+      std::cout << learner::EvalResultToJson(results[0].second, throttled).dump() << "\n";
+    } else {
+      nlohmann::json all = nlohmann::json::array();
+      for (const auto& [path, r] : results) {
+        nlohmann::json j = learner::EvalResultToJson(r, throttled);
+        j["checkpoint"] = path;
+        all.push_back(j);
+      }
+      std::cout << all.dump() << "\n";
+    }
+  } else {
+    std::cout << fmt::format("{} episodes per checkpoint, detection scale {}, seed {}{}\n\n",
+                             f.episodes, f.detection_scale, f.seed,
+                             throttled ? fmt::format(", throttle u_e > {}", f.throttle) : "")
+              << learner::EvalResultToMarkdown(results, throttled);
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand AddEvalCommand(CLI::App& parent) {
+  auto f = std::make_shared<EvalFlags>();
+  CLI::App* app = parent.add_subcommand(
+      "eval", "Evaluate checkpoints' deterministic policies: Table 1 statistics");
+  app->add_option("--checkpoint", f->checkpoints, "Checkpoint file (repeat to compare side by side)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app->add_option("--episodes", f->episodes, "Episodes per checkpoint")
+      ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
+      ->capture_default_str();
+  app->add_option("--seed", f->seed, "Seed of the evaluation episodes")->capture_default_str();
+  app->add_option("--detection-scale", f->detection_scale, "sigma2 of the radar")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app->add_option("--threads", f->threads, "Evaluation threads (results do not depend on it)")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  app->add_option("--throttle", f->throttle,
+                  "Take the fallback action (hold heading) where u_e(s, pi(s)) exceeds this")
+      ->check(CLI::NonNegativeNumber);
+  app->add_flag("--json", f->json, "Print JSON instead of a Markdown table");
+  return {app, [f, app] { return Run(*f, *app); }};
+}
+
+}  // namespace desac::cli

@@ -1,0 +1,208 @@
+#include "learner/evaluation.h"
+
+#include <algorithm>
+#include <mutex>
+#include <thread>
+
+#include "common/stats.h"
+#include "fmt/format.h"
+#include "model/agent.h"
+#include "nlohmann/json.hpp"
+
+namespace desac::learner {
+namespace {
+
+// Episodes run in lockstep groups so the policy sees one batch per step.
+constexpr int64_t kGroup = 64;
+
+struct BlockResult {
+  double epistemic_sum = 0, aleatoric_sum = 0;
+  int64_t steps = 0, throttled = 0;
+};
+
+absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, int64_t end,
+                      std::vector<env::EpisodeRecord>& records,
+                      std::vector<std::vector<std::pair<float, float>>>& tracks, BlockResult* out) {
+  const bool uncertainty = agent.has_uncertainty();
+  for (int64_t g = begin; g < end; g += kGroup) {
+    const int64_t n = std::min(kGroup, end - g);
+    std::vector<env::RadarEnv> envs;
+    std::vector<float> obs(n * kObservationSize), actions(n), ue(n), ua(n);
+    std::vector<int64_t> live(n);
+    for (int64_t i = 0; i < n; ++i) {
+      envs.push_back(*env::RadarEnv::Create(o.env, env::EnvSeed(o.seed, 0, g + i)));
+      const env::Observation first = envs.back().Reset();
+      std::copy(first.begin(), first.end(), &obs[i * kObservationSize]);
+      live[i] = i;
+      records[g + i] = {};
+      if (g + i < o.trajectories) tracks[g + i].push_back({o.env.start_x, o.env.start_y});
+    }
+    while (!live.empty()) {
+      const int64_t m = static_cast<int64_t>(live.size());
+      agent.Act(obs.data(), m, /*deterministic=*/true, actions.data());
+      if (uncertainty) {
+        if (auto s = agent.Uncertainty(obs.data(), actions.data(), m, ue.data(), ua.data());
+            !s.ok()) {
+          return s;
+        }
+        for (int64_t j = 0; j < m; ++j) {
+          out->epistemic_sum += ue[j];
+          out->aleatoric_sum += ua[j];
+        }
+      }
+      std::vector<int64_t> still;
+      std::vector<float> next_obs;
+      for (int64_t j = 0; j < m; ++j) {
+        const int64_t i = live[j];
+        float a = actions[j];
+        if (o.throttle_u_max && ue[j] > *o.throttle_u_max) {
+          a = o.fallback_action;
+          ++out->throttled;
+        }
+        const env::StepResult r = envs[i].Step(a);
+        ++out->steps;
+        env::EpisodeRecord& rec = records[g + i];
+        rec.episode_return += r.reward;
+        if (g + i < o.trajectories) tracks[g + i].push_back({envs[i].x(), envs[i].y()});
+        if (r.done()) {
+          rec.length = envs[i].steps();
+          rec.outcome = r.outcome;
+        } else {
+          still.push_back(i);
+          next_obs.insert(next_obs.end(), r.observation.begin(), r.observation.end());
+        }
+      }
+      live = std::move(still);
+      obs = std::move(next_obs);
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status EvalOptions::Validate() const {
+  if (auto s = env.Validate(); !s.ok()) return s;
+  if (episodes < 1) return absl::InvalidArgumentError(fmt::format("episodes must be >= 1, got {}", episodes));
+  if (threads < 1) return absl::InvalidArgumentError(fmt::format("threads must be >= 1, got {}", threads));
+  if (throttle_u_max && !(*throttle_u_max >= 0.0)) {
+    return absl::InvalidArgumentError(fmt::format("throttle threshold must be >= 0, got {}", *throttle_u_max));
+  }
+  if (!(fallback_action >= -1.0f && fallback_action <= 1.0f)) {
+    return absl::InvalidArgumentError(fmt::format("fallback action must be in [-1, 1], got {}", fallback_action));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const EvalOptions& o) {
+  if (auto s = o.Validate(); !s.ok()) return s;
+  absl::StatusOr<std::unique_ptr<model::Agent>> probe = model::Agent::Load(path, o.seed);
+  if (!probe.ok()) return probe.status();
+  if (o.throttle_u_max && !(*probe)->has_uncertainty()) {
+    return absl::FailedPreconditionError(
+        fmt::format("throttling needs u_e, and '{}' has no quantile critics (a SAC checkpoint?)", path));
+  }
+  const bool uncertainty = (*probe)->has_uncertainty();
+  std::vector<env::EpisodeRecord> records(o.episodes);
+  std::vector<std::vector<std::pair<float, float>>> tracks(std::min(o.trajectories, o.episodes));
+  const int threads = static_cast<int>(std::min<int64_t>(o.threads, (o.episodes + kGroup - 1) / kGroup));
+  std::vector<BlockResult> blocks(threads);
+  std::vector<absl::Status> statuses(threads);
+  std::vector<std::thread> workers;
+  // Blocks are whole groups, so every episode meets the same batch neighbours
+  // whatever the thread count.
+  const int64_t groups = (o.episodes + kGroup - 1) / kGroup;
+  for (int t = 0; t < threads; ++t) {
+    workers.emplace_back([&, t] {
+      model::SetTorchThreads(1);
+      absl::StatusOr<std::unique_ptr<model::Agent>> agent =
+          t == 0 ? std::move(probe) : model::Agent::Load(path, o.seed);
+      if (!agent.ok()) {
+        statuses[t] = agent.status();
+        return;
+      }
+      const int64_t begin = std::min(o.episodes, groups * t / threads * kGroup);
+      const int64_t end = std::min(o.episodes, groups * (t + 1) / threads * kGroup);
+      statuses[t] = RunBlock(**agent, o, begin, end, records, tracks, &blocks[t]);
+    });
+  }
+  for (std::thread& w : workers) w.join();
+  for (const absl::Status& s : statuses) {
+    if (!s.ok()) return s;
+  }
+  EvalResult result;
+  result.stats = env::SummarizeEpisodes(records);
+  result.detection_ci95 = common::WilsonInterval(result.stats.detected, result.stats.episodes);
+  BlockResult total;
+  for (const BlockResult& b : blocks) {
+    total.epistemic_sum += b.epistemic_sum;
+    total.aleatoric_sum += b.aleatoric_sum;
+    total.steps += b.steps;
+    total.throttled += b.throttled;
+  }
+  if (uncertainty && total.steps > 0) {
+    result.epistemic_mean = total.epistemic_sum / total.steps;
+    result.aleatoric_mean = total.aleatoric_sum / total.steps;
+  }
+  result.throttled_share = total.steps > 0 ? static_cast<double>(total.throttled) / total.steps : 0.0;
+  result.trajectories = std::move(tracks);
+  return result;
+}
+
+nlohmann::json EvalResultToJson(const EvalResult& r, bool throttled) {
+  const env::EpisodeStats& s = r.stats;
+  auto optional = [](const std::optional<double>& v) {
+    return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
+  };
+  nlohmann::json j = {{"episodes", s.episodes},
+                      {"return_min", s.returns.min},
+                      {"return_mean", s.returns.mean},
+                      {"return_max", s.returns.max},
+                      {"return_variance", s.returns.variance},
+                      {"detection_probability", s.detection_rate()},
+                      {"detection_ci95", {r.detection_ci95.first, r.detection_ci95.second}},
+                      {"target_rate", s.target_rate()},
+                      {"timeout_rate", s.timeout_rate()},
+                      {"length_mean", s.length_mean},
+                      {"epistemic_mean", optional(r.epistemic_mean)},
+                      {"aleatoric_mean", optional(r.aleatoric_mean)}};
+  if (throttled) j["throttled_share"] = r.throttled_share;
+  return j;
+}
+
+std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalResult>>& results,
+                                 bool throttled) {
+  std::string out = "| |";
+  std::string rule = "| --- |";
+  for (const auto& [label, r] : results) {
+    out += fmt::format(" {} |", label);
+    rule += " --- |";
+  }
+  out += "\n" + rule + "\n";
+  auto row = [&](const char* name, auto cell) {
+    out += fmt::format("| {} |", name);
+    for (const auto& [label, r] : results) out += fmt::format(" {} |", cell(r));
+    out += "\n";
+  };
+  auto opt = [](const std::optional<double>& v) { return v ? fmt::format("{:.4g}", *v) : std::string("-"); };
+  row("Episodes", [](const EvalResult& r) { return fmt::format("{}", r.stats.episodes); });
+  row("Min return", [](const EvalResult& r) { return fmt::format("{:.4g}", r.stats.returns.min); });
+  row("Mean return", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.returns.mean); });
+  row("Max return", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.returns.max); });
+  row("Variance", [](const EvalResult& r) { return fmt::format("{:.1f}", r.stats.returns.variance); });
+  row("Detection probability", [](const EvalResult& r) {
+    return fmt::format("{:.3f} [{:.3f}, {:.3f}]", r.stats.detection_rate(), r.detection_ci95.first,
+                       r.detection_ci95.second);
+  });
+  row("Target rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.target_rate()); });
+  row("Timeout rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.timeout_rate()); });
+  row("Mean length", [](const EvalResult& r) { return fmt::format("{:.1f}", r.stats.length_mean); });
+  row("Mean u_e", [&](const EvalResult& r) { return opt(r.epistemic_mean); });
+  row("Mean u_a", [&](const EvalResult& r) { return opt(r.aleatoric_mean); });
+  if (throttled) {
+    row("Steps throttled", [](const EvalResult& r) { return fmt::format("{:.3f}", r.throttled_share); });
+  }
+  return out;
+}
+
+}  // namespace desac::learner

@@ -1,0 +1,57 @@
+// Evaluation of a trained agent on the radar task: the deterministic policy
+// tanh(mu), ENV.md's outcome statistics, the critics' uncertainty at the
+// visited states and, optionally, uncertainty throttling (ALGORITHM.md).
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "env/radar_env.h"
+#include "env/rollout.h"
+#include "nlohmann/json_fwd.hpp"
+
+namespace desac::learner {
+
+struct EvalOptions {
+  env::RadarEnvOptions env;  // its detection_scale is the evaluation's
+  int64_t episodes = 1000;
+  uint64_t seed = 1;
+  int threads = 1;  // episodes split in fixed blocks: results do not depend on it
+  // Throttling: where u_e(s, pi(s)) > u_max the fallback action is taken.
+  std::optional<double> throttle_u_max;
+  float fallback_action = 0.0f;  // hold heading
+  // Optional: record the (x, y) track of the first `trajectories` episodes.
+  int64_t trajectories = 0;
+
+  absl::Status Validate() const;
+};
+
+struct EvalResult {
+  env::EpisodeStats stats;
+  std::pair<double, double> detection_ci95;  // Wilson
+  // Means over every visited step of u_e and u_a at (s, pi(s)); absent for SAC.
+  std::optional<double> epistemic_mean, aleatoric_mean;
+  double throttled_share = 0.0;  // of steps, when throttling
+  std::vector<std::vector<std::pair<float, float>>> trajectories;
+};
+
+// Episode e starts in the environment seeded EnvSeed(seed, 0, e). NotFound /
+// InvalidArgument for a bad checkpoint; FailedPrecondition when throttling a
+// checkpoint without quantile critics.
+absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& checkpoint_path,
+                                              const EvalOptions& options);
+
+// The JSON object of `desac eval --json`: episodes, return_min, return_mean,
+// return_max, return_variance, detection_probability, detection_ci95,
+// target_rate, timeout_rate, length_mean, epistemic_mean, aleatoric_mean
+// (null without quantile critics) and, when throttling, throttled_share.
+nlohmann::json EvalResultToJson(const EvalResult& result, bool throttled = false);
+// A Markdown table with one column per labelled result.
+std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalResult>>& results,
+                                 bool throttled = false);
+
+}  // namespace desac::learner

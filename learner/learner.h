@@ -1,0 +1,68 @@
+// The learner: one SAC or DESAC update of ALGORITHM.md per batch, with the
+// critics sharded over worker threads, checkpoints, and the policy's weights
+// for actors. Torch stays inside (learner.cc).
+//
+// Not thread-safe: one thread drives a Learner; it uses its own worker threads.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "learner/learner_options.h"
+#include "model/weights.h"
+#include "replay/transitions.h"
+
+namespace desac::learner {
+
+// What one update reports (ALGORITHM.md "What an update reports").
+struct UpdateReport {
+  int64_t update = 0;  // updates done, this one included
+  double critic_loss = 0, actor_loss = 0, alpha = 0;
+  double epistemic_mean = 0, aleatoric_mean = 0;  // 0 for SAC
+  double q_mean = 0, log_pi_mean = 0;
+  double seconds = 0;
+};
+
+class Learner {
+ public:
+  ~Learner();
+
+  // Builds the networks from options.seed. InvalidArgument if options fail Validate().
+  static absl::StatusOr<std::unique_ptr<Learner>> Create(const LearnerOptions& options);
+  // Restores everything a checkpoint holds (weights, targets, optimisers,
+  // alpha, update count). The file's options win, except the thread counts,
+  // which come from `threads` (its workers and intra_op_threads fields).
+  static absl::StatusOr<std::unique_ptr<Learner>> Load(const std::string& path,
+                                                       const LearnerOptions& threads);
+
+  // One update from batch_size transitions. InvalidArgument for a batch of the
+  // wrong size; Internal if torch fails.
+  absl::StatusOr<UpdateReport> Update(const replay::Transitions& batch);
+
+  // Writes a checkpoint atomically (to path + ".tmp", then renamed), with
+  // `extra_json` (the caller's counters and options) stored beside it.
+  absl::Status Save(const std::string& path, const std::string& extra_json) const;
+  // The extra JSON of a checkpoint file, without loading the networks.
+  static absl::StatusOr<std::string> ReadExtra(const std::string& path);
+
+  // The actor's weights, versioned by the update count.
+  model::WeightsSnapshot PolicyWeights() const;
+  int64_t updates() const;
+  double alpha() const;
+  const LearnerOptions& options() const;
+  int workers() const;
+
+  // For tests: every parameter of the actor, or of critic i (online or target), flattened.
+  std::vector<float> ActorParameters() const;
+  std::vector<float> CriticParameters(int i, bool target) const;
+
+ private:
+  struct Impl;
+  explicit Learner(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace desac::learner

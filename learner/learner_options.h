@@ -1,0 +1,55 @@
+// Every field of ALGORITHM.md's table, with its defaults (the paper's Table 2,
+// then the gaps it leaves). No torch.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "model/model_options.h"
+#include "nlohmann/json_fwd.hpp"
+
+namespace desac::learner {
+
+struct LearnerOptions {
+  model::NetworkOptions network;
+  // Predicted quantiles K and target quantiles K' of each quantile critic.
+  int quantiles = 32;
+  int target_quantiles = 32;
+  double gamma = 0.995;
+  // Soft-update rate of the target critics.
+  double tau = 0.005;
+  double actor_lr = 2e-5;
+  double critic_lr = 1e-4;
+  double alpha_lr = 1e-5;
+  double adam_eps = 1e-8;
+  // Entropy temperature at the start; 0.1, not 1: at 1 the entropy bonus over
+  // the discount horizon outweighs the target reward and the agent loiters.
+  double initial_alpha = 0.1;
+  double target_entropy = -1.0;  // -(action size)
+  // CVaR level: the actor maximises the mean of the lowest beta of the return
+  // distribution (1 = the mean).
+  double beta = 0.7;
+  // Intrinsic reward weights on u_e and u_a in the target (DESAC).
+  double epistemic_weight = 1e-3;
+  double aleatoric_weight = -1e-3;
+  // Quantile loss: 0 = pinball, > 0 = Huber with this kappa, divided by kappa.
+  double huber_kappa = 0.0;
+  int batch_size = 256;
+  uint64_t seed = 1;
+  // Worker threads W; critic i is owned by worker i mod W. 0 = min(N, cores).
+  int workers = 0;
+  // Torch intra-op threads per worker; 0 = max(1, cores / W).
+  int intra_op_threads = 0;
+
+  absl::Status Validate() const;
+  // W and the intra-op thread count after resolving the 0 defaults.
+  int ResolvedWorkers() const;
+  int ResolvedIntraOpThreads() const;
+};
+
+void to_json(nlohmann::json& j, const LearnerOptions& o);
+// Unknown keys are an error, so a typo in a config file is not silently ignored.
+absl::Status FromJson(const nlohmann::json& j, LearnerOptions* o);
+
+}  // namespace desac::learner

@@ -1,0 +1,96 @@
+// The embedded training job (`desac train`): actor threads stepping VecEnvs
+// with batched inference, the in-process replay buffer, the learner loop and
+// the curriculum, in one process. Writes metrics, checkpoints and a final
+// evaluation under its output directory.
+//
+// Thread-safe: Stop() may be called from any thread while Run() runs.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "absl/status/statusor.h"
+#include "env/radar_env.h"
+#include "learner/learner.h"
+#include "nlohmann/json_fwd.hpp"
+
+namespace desac::learner {
+
+struct TrainOptions {
+  std::string preset = "fast";
+  LearnerOptions learner;
+  env::RadarEnvOptions env;  // its detection_scale is set by the curriculum
+  // Detection scale by update count, "SCALE@FIRST_UPDATE,...".
+  std::string curriculum = "1@0,4@200000,9@400000";
+  int64_t updates = 1'000'000;
+  int64_t replay_capacity = 150'000;
+  // Env steps of uniformly random actions before the policy acts.
+  int64_t warmup_steps = 5'000;
+  // Rate limiter: transitions sampled per transition inserted (batch size x
+  // updates per env step), the minimum size before the first update, and the
+  // allowed drift (0 = 16 x max(batch, samples_per_insert)).
+  double samples_per_insert = 256.0;
+  int64_t min_replay_size = 5'000;
+  double error_buffer = 0.0;
+  int actor_threads = 1;
+  int envs_per_actor = 16;
+  // Weights go to the actors every push_every updates.
+  int64_t push_every = 100;
+  int64_t log_every = 1'000;
+  int64_t checkpoint_every = 10'000;
+  // Final evaluation at the last curriculum stage's detection scale.
+  int64_t eval_episodes = 1'000;
+  int eval_threads = 0;  // 0 = cores
+
+  absl::Status Validate() const;
+  double ResolvedErrorBuffer() const;
+};
+
+// "paper" (Table 2 and the paper's curriculum, ~1M updates) or "fast" (see
+// docs/RESULTS.md for why). InvalidArgument for another name.
+absl::StatusOr<TrainOptions> PresetOptions(std::string_view name);
+
+void to_json(nlohmann::json& j, const TrainOptions& o);
+// Overrides the fields present in `j` (a --config file or a checkpoint); unknown
+// keys are an error.
+absl::Status FromJson(const nlohmann::json& j, TrainOptions* o);
+
+// What the job shows while it runs, once per log interval.
+struct TrainProgress {
+  int64_t updates = 0, total_updates = 0, env_steps = 0, episodes = 0;
+  double seconds = 0, updates_per_second = 0, env_steps_per_second = 0, eta_seconds = 0;
+  double recent_return = 0, recent_detection_rate = 0;  // over the last 100 episodes
+  float detection_scale = 0;
+  int curriculum_stage = 0;
+  UpdateReport last;  // means over the interval
+};
+
+class Trainer {
+ public:
+  ~Trainer();
+
+  // A new run writing into out_dir (created), or, with resume, the run whose
+  // checkpoint is out_dir/checkpoint.pt, continued with its options and counters
+  // (the replay buffer is refilled, not restored).
+  static absl::StatusOr<std::unique_ptr<Trainer>> Create(const TrainOptions& options,
+                                                         const std::string& out_dir, bool resume);
+
+  // Trains until the update budget is spent or Stop() is called, then writes
+  // the final checkpoint and (unless stopped) the evaluation.
+  absl::Status Run(const std::function<void(const TrainProgress&)>& on_progress);
+  // Asks Run() to finish after the current update.
+  void Stop();
+
+  const TrainOptions& options() const;
+
+ private:
+  struct Impl;
+  explicit Trainer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace desac::learner

@@ -1,0 +1,134 @@
+#include "model/agent.h"
+
+#include <torch/torch.h>
+
+#include <filesystem>
+
+#include "common/spaces.h"
+#include "fmt/format.h"
+#include "model/networks.h"
+#include "nlohmann/json.hpp"
+
+namespace desac::model {
+
+using internal::Actor;
+using internal::QuantileCritic;
+
+void SetTorchThreads(int threads) { at::set_num_threads(threads); }
+
+struct Agent::Impl {
+  NetworkOptions options;
+  Actor actor{nullptr};
+  std::vector<QuantileCritic> critics;  // DESAC checkpoints only
+  at::Generator generator;
+  int64_t version = 0;
+  int quantiles = 32;  // K of the checkpoint's learner
+};
+
+Agent::Agent(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Agent::~Agent() = default;
+
+absl::StatusOr<std::unique_ptr<Agent>> Agent::Create(const NetworkOptions& options, uint64_t seed) {
+  if (auto s = options.Validate(); !s.ok()) return s;
+  auto impl = std::make_unique<Impl>();
+  impl->options = options;
+  impl->actor = Actor(options);
+  impl->actor->eval();
+  impl->generator = at::detail::createCPUGenerator(seed);
+  return std::unique_ptr<Agent>(new Agent(std::move(impl)));
+}
+
+absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint64_t seed) {
+  if (!std::filesystem::is_regular_file(path)) {
+    return absl::NotFoundError(fmt::format("checkpoint '{}' not found", path));
+  }
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(path);
+    c10::IValue network_json;
+    if (!archive.try_read(internal::kNetworkKey, network_json)) {
+      return absl::InvalidArgumentError(fmt::format("'{}' is not a desac checkpoint", path));
+    }
+    absl::StatusOr<NetworkOptions> options =
+        internal::NetworkOptionsFromJson(network_json.toStringRef());
+    if (!options.ok()) return options.status();
+    absl::StatusOr<std::unique_ptr<Agent>> agent = Create(*options, seed);
+    if (!agent.ok()) return agent.status();
+    Impl& impl = *(*agent)->impl_;
+    torch::serialize::InputArchive actor_archive;
+    archive.read("actor", actor_archive);
+    impl.actor->load(actor_archive);
+    c10::IValue learner_json;
+    if (archive.try_read("learner", learner_json)) {
+      impl.quantiles = nlohmann::json::parse(learner_json.toStringRef()).value("quantiles", 32);
+    }
+    c10::IValue version;
+    if (archive.try_read("policy_version", version)) impl.version = version.toInt();
+    if (options->algo == Algo::kDesac) {
+      for (int i = 0; i < options->critics; ++i) {
+        QuantileCritic critic(*options);
+        torch::serialize::InputArchive critic_archive;
+        archive.read(internal::CriticKey(i), critic_archive);
+        critic->load(critic_archive);
+        critic->eval();
+        impl.critics.push_back(critic);
+      }
+    }
+    return agent;
+  } catch (const c10::Error& e) {
+    return absl::InvalidArgumentError(
+        fmt::format("cannot read checkpoint '{}': {}", path, e.what_without_backtrace()));
+  }
+}
+
+absl::Status Agent::SetPolicyWeights(const WeightsSnapshot& weights) {
+  if (auto s = internal::LoadNamedTensors(weights.tensors, *impl_->actor); !s.ok()) return s;
+  impl_->version = weights.version;
+  return absl::OkStatus();
+}
+
+int64_t Agent::policy_version() const { return impl_->version; }
+
+void Agent::Act(const float* observations, int64_t n, bool deterministic, float* actions) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor obs =
+      torch::from_blob(const_cast<float*>(observations), {n, kObservationSize}, torch::kFloat32);
+  torch::Tensor a;
+  if (deterministic) {
+    a = torch::tanh(impl_->actor->forward(obs).first);
+  } else {
+    a = internal::SamplePolicy(impl_->actor, obs, impl_->generator).action;
+  }
+  a = a.contiguous();
+  std::copy_n(a.data_ptr<float>(), n, actions);
+}
+
+bool Agent::has_uncertainty() const { return !impl_->critics.empty(); }
+
+absl::Status Agent::Uncertainty(const float* observations, const float* actions, int64_t n,
+                                float* epistemic, float* aleatoric) {
+  const int quantiles = impl_->quantiles;
+  if (impl_->critics.empty()) {
+    return absl::FailedPreconditionError("uncertainty needs the quantile critics of a DESAC checkpoint");
+  }
+  torch::NoGradGuard no_grad;
+  const torch::Tensor obs =
+      torch::from_blob(const_cast<float*>(observations), {n, kObservationSize}, torch::kFloat32);
+  const torch::Tensor act =
+      torch::from_blob(const_cast<float*>(actions), {n, kActionSize}, torch::kFloat32);
+  const torch::Tensor taus =
+      ((torch::arange(quantiles, torch::kFloat32) + 0.5) / quantiles).expand({n, quantiles});
+  const torch::Tensor features = internal::CosineFeatures(taus, impl_->options.embedding);
+  std::vector<torch::Tensor> z;
+  for (QuantileCritic& critic : impl_->critics) z.push_back(critic->forward(obs, act, features));
+  const torch::Tensor stacked = torch::stack(z);
+  const torch::Tensor ue = internal::EpistemicUncertainty(stacked).contiguous();
+  const torch::Tensor ua = internal::AleatoricUncertainty(stacked).contiguous();
+  std::copy_n(ue.data_ptr<float>(), n, epistemic);
+  std::copy_n(ua.data_ptr<float>(), n, aleatoric);
+  return absl::OkStatus();
+}
+
+const NetworkOptions& Agent::options() const { return impl_->options; }
+
+}  // namespace desac::model

@@ -1,0 +1,32 @@
+// The shape of the networks (ALGORITHM.md "Networks"): what a checkpoint needs
+// to rebuild them. Defaults are ALGORITHM.md's.
+#pragma once
+
+#include <cstdint>
+#include <string_view>
+
+#include "absl/status/statusor.h"
+
+namespace desac::model {
+
+enum class Algo { kSac, kDesac };
+
+std::string_view AlgoName(Algo algo);
+// "sac" or "desac"; InvalidArgument otherwise.
+absl::StatusOr<Algo> ParseAlgo(std::string_view name);
+
+struct NetworkOptions {
+  Algo algo = Algo::kDesac;
+  // Critics in the ensemble, N.
+  int critics = 2;
+  // Hidden width H and hidden layers of every MLP. A critic costs B*K rows
+  // through H x H layers, so its cost grows with H^2.
+  int hidden = 64;
+  int layers = 2;
+  // Cosine embedding size E of the quantile critic (DESAC only).
+  int embedding = 64;
+
+  absl::Status Validate() const;
+};
+
+}  // namespace desac::model

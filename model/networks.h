@@ -1,0 +1,96 @@
+// The networks of ALGORITHM.md in LibTorch: the tanh-Gaussian actor, the IQN
+// quantile critic and the SAC critic, plus the math shared by training and
+// inference. Internal: included only by the few translation units that use
+// torch (model/*.cc, learner/learner.cc, tests), never by public headers.
+#pragma once
+
+#include <ATen/core/Generator.h>
+#include <torch/nn/module.h>
+#include <torch/nn/modules/container/sequential.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/serialize/archive.h>
+
+#include <string>
+#include <vector>
+
+#include "model/model_options.h"
+#include "model/weights.h"
+
+namespace desac::model::internal {
+
+// in -> H (ReLU) -> ... (`layers` hidden layers) and, when out > 0, -> out.
+torch::nn::Sequential MakeMlp(int in, int hidden, int layers, int out);
+
+// s -> H -> H -> (mu, log_std); log_std clamped to [-20, 2].
+struct ActorImpl : torch::nn::Module {
+  explicit ActorImpl(const NetworkOptions& options);
+  // mu and clamped log_std, [B, 1] each.
+  std::pair<torch::Tensor, torch::Tensor> forward(const torch::Tensor& observations);
+
+  torch::nn::Sequential trunk{nullptr};
+  torch::nn::Linear head{nullptr};
+};
+TORCH_MODULE(Actor);
+
+// log pi(tanh(u) | s) for u = mu + std * eps: the Gaussian log density minus
+// log(1 - tanh(u)^2), the latter computed stably as 2 (log 2 - u - softplus(-2u)).
+torch::Tensor TanhGaussianLogProb(const torch::Tensor& u, const torch::Tensor& mu,
+                                  const torch::Tensor& log_std);
+
+struct PolicySample {
+  torch::Tensor action;    // tanh(u), [B, 1]
+  torch::Tensor log_prob;  // [B, 1]
+};
+// A reparameterised sample (gradients flow to the actor) with noise from `generator`.
+PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations,
+                          at::Generator& generator);
+
+// cos(pi * j * tau) for j = 0..E-1: [B, K] -> [B, K, E].
+torch::Tensor CosineFeatures(const torch::Tensor& taus, int embedding);
+
+// IQN critic: Z = Linear(ReLU(Linear(phi(s, a) * ReLU(W cos + b)))).
+struct QuantileCriticImpl : torch::nn::Module {
+  explicit QuantileCriticImpl(const NetworkOptions& options);
+  // observations [B, 5], actions [B, 1], cosine features [B, K, E] -> [B, K].
+  torch::Tensor forward(const torch::Tensor& observations, const torch::Tensor& actions,
+                        const torch::Tensor& cosine_features);
+
+  torch::nn::Sequential phi{nullptr};
+  torch::nn::Linear embed{nullptr}, merge{nullptr}, out{nullptr};
+};
+TORCH_MODULE(QuantileCritic);
+
+// SAC critic: MLP(concat(s, a)) -> H -> H -> 1.
+struct SacCriticImpl : torch::nn::Module {
+  explicit SacCriticImpl(const NetworkOptions& options);
+  // observations [B, 5], actions [B, 1] -> [B, 1].
+  torch::Tensor forward(const torch::Tensor& observations, const torch::Tensor& actions);
+
+  torch::nn::Sequential net{nullptr};
+};
+TORCH_MODULE(SacCritic);
+
+// Population variances of target quantiles Zt [N, B, K'] (ALGORITHM.md step 4):
+// epistemic mean_k Var_i, aleatoric mean_i Var_k, both [B].
+torch::Tensor EpistemicUncertainty(const torch::Tensor& quantiles);
+torch::Tensor AleatoricUncertainty(const torch::Tensor& quantiles);
+
+// Copies every parameter of `from` into `to` (same architecture).
+void CopyParameters(const torch::nn::Module& from, torch::nn::Module& to);
+// to <- (1 - tau) to + tau from, parameter by parameter.
+void SoftUpdate(const torch::nn::Module& from, torch::nn::Module& to, double tau);
+
+// The module's parameters as named arrays, and back (names and shapes must match).
+std::vector<NamedTensor> ToNamedTensors(const torch::nn::Module& module);
+absl::Status LoadNamedTensors(const std::vector<NamedTensor>& tensors, torch::nn::Module& module);
+
+// Checkpoint layout: one torch archive holding sub-archives "actor",
+// "critic.<i>" and (learner only) "target.<i>", optimiser states, and the
+// JSON strings "network" (NetworkOptions) and "learner" (everything else).
+inline constexpr const char* kNetworkKey = "network";
+std::string NetworkOptionsToJson(const NetworkOptions& options);
+absl::StatusOr<NetworkOptions> NetworkOptionsFromJson(const std::string& json);
+std::string CriticKey(int i);
+std::string TargetKey(int i);
+
+}  // namespace desac::model::internal

@@ -1,0 +1,3 @@
+desac_library(desac_replay
+  SOURCES transitions.cc rate_limiter.cc replay_buffer.cc
+  DEPS desac_common absl::status absl::statusor fmt::fmt Threads::Threads)

@@ -1,0 +1,41 @@
+// Transitions as contiguous arrays: what actors produce, the replay buffer
+// stores and the learner trains on. No torch, no protobuf.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "common/spaces.h"
+
+namespace desac::replay {
+
+// n transitions, field by field: observations [n, 5], actions [n, 1], rewards [n],
+// next observations [n, 5], terminated [n] (0 or 1; a timeout is not terminated)
+// and the weights version that chose each action [n].
+struct Transitions {
+  std::vector<float> observations;
+  std::vector<float> actions;
+  std::vector<float> rewards;
+  std::vector<float> next_observations;
+  std::vector<uint8_t> terminated;
+  std::vector<int64_t> versions;
+
+  int64_t size() const { return static_cast<int64_t>(rewards.size()); }
+  void Resize(int64_t n);
+  void Clear() { Resize(0); }
+  // Transitions [begin, size()), copied.
+  Transitions Tail(int64_t begin) const;
+  // Appends transition i of `other`.
+  void Append(const Transitions& other, int64_t i);
+  // Appends one transition.
+  void Append(const float* observation, float action, float reward, const float* next_observation,
+              bool terminated, int64_t version);
+};
+
+// OK, or InvalidArgument saying which transition is wrong and how: field sizes
+// that disagree, a NaN or Inf, an action outside [-1, 1], a terminated flag
+// other than 0/1, or a negative version.
+absl::Status ValidateTransitions(const Transitions& t);
+
+}  // namespace desac::replay
