@@ -86,6 +86,28 @@ Tensor QuantileLoss(const Tensor& z, const Tensor& taus, const Tensor& y, double
   return QuantileLossFunction::apply(z, taus.detach(), y.detach(), kappa);
 }
 
+Tensor DistributionalTarget(const Tensor& reward, const Tensor& not_done, const Tensor& zt,
+                            const Tensor& next_log_pi, double alpha, double gamma,
+                            double epistemic_weight, double aleatoric_weight) {
+  const Tensor ue = model::internal::EpistemicUncertainty(zt).unsqueeze(1);
+  const Tensor ua = model::internal::AleatoricUncertainty(zt).unsqueeze(1);
+  return reward + epistemic_weight * ue + aleatoric_weight * ua +
+         gamma * not_done * (zt.mean(0) - alpha * next_log_pi);
+}
+
+Tensor SacTarget(const Tensor& reward, const Tensor& not_done, const Tensor& qt,
+                 const Tensor& next_log_pi, double alpha, double gamma) {
+  return reward + gamma * not_done * (std::get<0>(qt.min(0)) - alpha * next_log_pi);
+}
+
+Tensor AlphaLoss(const Tensor& log_alpha, const Tensor& log_pi, double target_entropy) {
+  return -(log_alpha * (log_pi.detach() + target_entropy)).mean();
+}
+
+Tensor CvarTaus(int64_t batch, int64_t quantiles, double beta, at::Generator& generator) {
+  return beta * at::rand({batch, quantiles}, generator);
+}
+
 }  // namespace internal
 
 namespace {
@@ -172,15 +194,15 @@ struct Learner::Impl {
     });
   }
 
-  UpdateReport UpdateDesac(const BatchTensors& b);
-  UpdateReport UpdateSac(const BatchTensors& b);
+  UpdateReport UpdateDesac(const BatchTensors& b, bool update_critics);
+  UpdateReport UpdateSac(const BatchTensors& b, bool update_critics);
   // Steps 6-8 given each critic's Q(s, a^) for a^ = `leaf` and its gradient
   // there; returns the actor loss.
   double UpdateActorAndAlpha(const model::internal::PolicySample& sample, const Tensor& q,
                              const Tensor& dq_da, double alpha, UpdateReport* report);
 };
 
-UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b) {
+UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_critics) {
   const LearnerOptions& o = options;
   const int n = o.network.critics, batch = o.batch_size, e = o.network.embedding;
   const int64_t u = updates;
@@ -188,46 +210,46 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b) {
   const double alpha = log_alpha.exp().item<double>();
   UpdateReport report;
 
-  // Steps 1-4: targets, with the same target taus for every critic.
-  Tensor y;
-  {
-    torch::NoGradGuard no_grad;
-    const model::internal::PolicySample next = SamplePolicy(actor, b.next_obs, generator);
-    const Tensor features =
-        model::internal::CosineFeatures(at::rand({batch, o.target_quantiles}, generator), e);
-    std::vector<Tensor> zt(n);
-    ForEachCritic([&](int i) {
-      torch::NoGradGuard worker_no_grad;
-      zt[i] = quantile_target[i]->forward(b.next_obs, next.action, features);
-    });
-    const Tensor stacked = torch::stack(zt);  // [N, B, K']
-    const Tensor ue = model::internal::EpistemicUncertainty(stacked);
-    const Tensor ua = model::internal::AleatoricUncertainty(stacked);
-    y = b.reward + o.epistemic_weight * ue.unsqueeze(1) + o.aleatoric_weight * ua.unsqueeze(1) +
-        o.gamma * b.not_done * (stacked.mean(0) - alpha * next.log_prob);
-    report.epistemic_mean = ue.mean().item<double>();
-    report.aleatoric_mean = ua.mean().item<double>();
-  }
+  if (update_critics) {
+    // Steps 1-4: targets, with the same target taus for every critic.
+    Tensor y;
+    {
+      torch::NoGradGuard no_grad;
+      const model::internal::PolicySample next = SamplePolicy(actor, b.next_obs, generator);
+      const Tensor features =
+          model::internal::CosineFeatures(at::rand({batch, o.target_quantiles}, generator), e);
+      std::vector<Tensor> zt(n);
+      ForEachCritic([&](int i) {
+        torch::NoGradGuard worker_no_grad;
+        zt[i] = quantile_target[i]->forward(b.next_obs, next.action, features);
+      });
+      const Tensor stacked = torch::stack(zt);  // [N, B, K']
+      y = internal::DistributionalTarget(b.reward, b.not_done, stacked, next.log_prob, alpha,
+                                         o.gamma, o.epistemic_weight, o.aleatoric_weight);
+      report.epistemic_mean = model::internal::EpistemicUncertainty(stacked).mean().item<double>();
+      report.aleatoric_mean = model::internal::AleatoricUncertainty(stacked).mean().item<double>();
+    }
 
-  // Step 5: each critic on its own worker, with its own taus.
-  std::vector<double> losses(n);
-  ForEachCritic([&](int i) {
-    at::Generator g = StreamGenerator({o.seed, kCriticStream, static_cast<uint64_t>(i),
-                                       static_cast<uint64_t>(u)});
-    const Tensor taus = at::rand({batch, o.quantiles}, g);
-    const Tensor z = quantile[i]->forward(b.obs, b.act, model::internal::CosineFeatures(taus, e));
-    const Tensor loss = internal::QuantileLoss(z, taus, y, o.huber_kappa);
-    critic_optimizers[i]->zero_grad();
-    loss.backward();
-    critic_optimizers[i]->step();
-    losses[i] = loss.item<double>();
-  });
-  for (double l : losses) report.critic_loss += l / n;
+    // Step 5: each critic on its own worker, with its own taus.
+    std::vector<double> losses(n);
+    ForEachCritic([&](int i) {
+      at::Generator g = StreamGenerator({o.seed, kCriticStream, static_cast<uint64_t>(i),
+                                         static_cast<uint64_t>(u)});
+      const Tensor taus = at::rand({batch, o.quantiles}, g);
+      const Tensor z = quantile[i]->forward(b.obs, b.act, model::internal::CosineFeatures(taus, e));
+      const Tensor loss = internal::QuantileLoss(z, taus, y, o.huber_kappa);
+      critic_optimizers[i]->zero_grad();
+      loss.backward();
+      critic_optimizers[i]->step();
+      losses[i] = loss.item<double>();
+    });
+    for (double l : losses) report.critic_loss += l / n;
+  }
 
   // Step 6: CVaR_beta of the updated, frozen critics at a^ ~ pi(s).
   const model::internal::PolicySample sample = SamplePolicy(actor, b.obs, generator);
-  const Tensor features =
-      model::internal::CosineFeatures(o.beta * at::rand({batch, o.quantiles}, generator), e);
+  const Tensor features = model::internal::CosineFeatures(
+      internal::CvarTaus(batch, o.quantiles, o.beta, generator), e);
   const Tensor leaf = sample.action.detach().requires_grad_(true);
   std::vector<Tensor> q(n), dq(n);
   ForEachCritic([&](int i) {
@@ -241,13 +263,15 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b) {
       UpdateActorAndAlpha(sample, torch::stack(q).mean(0), dq_sum / n, alpha, &report);
 
   // Step 8.
-  ForEachCritic([&](int i) {
-    model::internal::SoftUpdate(*quantile[i], *quantile_target[i], o.tau);
-  });
+  if (update_critics) {
+    ForEachCritic([&](int i) {
+      model::internal::SoftUpdate(*quantile[i], *quantile_target[i], o.tau);
+    });
+  }
   return report;
 }
 
-UpdateReport Learner::Impl::UpdateSac(const BatchTensors& b) {
+UpdateReport Learner::Impl::UpdateSac(const BatchTensors& b, bool update_critics) {
   const LearnerOptions& o = options;
   const int n = o.network.critics;
   const int64_t u = updates;
@@ -255,28 +279,28 @@ UpdateReport Learner::Impl::UpdateSac(const BatchTensors& b) {
   const double alpha = log_alpha.exp().item<double>();
   UpdateReport report;
 
-  Tensor y;
-  {
-    torch::NoGradGuard no_grad;
-    const model::internal::PolicySample next = SamplePolicy(actor, b.next_obs, generator);
-    std::vector<Tensor> qt(n);
+  if (update_critics) {
+    Tensor y;
+    {
+      torch::NoGradGuard no_grad;
+      const model::internal::PolicySample next = SamplePolicy(actor, b.next_obs, generator);
+      std::vector<Tensor> qt(n);
+      ForEachCritic([&](int i) {
+        torch::NoGradGuard worker_no_grad;
+        qt[i] = sac_target[i]->forward(b.next_obs, next.action);
+      });
+      y = internal::SacTarget(b.reward, b.not_done, torch::stack(qt), next.log_prob, alpha, o.gamma);
+    }
+    std::vector<double> losses(n);
     ForEachCritic([&](int i) {
-      torch::NoGradGuard worker_no_grad;
-      qt[i] = sac_target[i]->forward(b.next_obs, next.action);
+      const Tensor loss = torch::mse_loss(sac[i]->forward(b.obs, b.act), y);
+      critic_optimizers[i]->zero_grad();
+      loss.backward();
+      critic_optimizers[i]->step();
+      losses[i] = loss.item<double>();
     });
-    const Tensor min_q = std::get<0>(torch::stack(qt).min(0));  // [B, 1]
-    y = b.reward + o.gamma * b.not_done * (min_q - alpha * next.log_prob);
+    for (double l : losses) report.critic_loss += l / n;
   }
-
-  std::vector<double> losses(n);
-  ForEachCritic([&](int i) {
-    const Tensor loss = torch::mse_loss(sac[i]->forward(b.obs, b.act), y);
-    critic_optimizers[i]->zero_grad();
-    loss.backward();
-    critic_optimizers[i]->step();
-    losses[i] = loss.item<double>();
-  });
-  for (double l : losses) report.critic_loss += l / n;
 
   const model::internal::PolicySample sample = SamplePolicy(actor, b.obs, generator);
   const Tensor leaf = sample.action.detach().requires_grad_(true);
@@ -292,7 +316,9 @@ UpdateReport Learner::Impl::UpdateSac(const BatchTensors& b) {
   const Tensor dq_min = torch::stack(dq).squeeze(2).gather(0, argmin.unsqueeze(0)).squeeze(0);
   report.actor_loss = UpdateActorAndAlpha(sample, min_q, dq_min.unsqueeze(1), alpha, &report);
 
-  ForEachCritic([&](int i) { model::internal::SoftUpdate(*sac[i], *sac_target[i], o.tau); });
+  if (update_critics) {
+    ForEachCritic([&](int i) { model::internal::SoftUpdate(*sac[i], *sac_target[i], o.tau); });
+  }
   return report;
 }
 
@@ -309,7 +335,7 @@ double Learner::Impl::UpdateActorAndAlpha(const model::internal::PolicySample& s
   actor_optimizer->step();
 
   const Tensor log_pi = sample.log_prob.detach();
-  const Tensor alpha_loss = -(log_alpha * (log_pi + options.target_entropy)).mean();
+  const Tensor alpha_loss = internal::AlphaLoss(log_alpha, log_pi, options.target_entropy);
   alpha_optimizer->zero_grad();
   alpha_loss.backward();
   alpha_optimizer->step();
@@ -360,7 +386,7 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const LearnerOptions& o
   }
 }
 
-absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch) {
+absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, UpdateScope scope) {
   if (batch.size() != impl_->options.batch_size) {
     return absl::InvalidArgumentError(fmt::format("learner update: batch of {} transitions, need {}",
                                                   batch.size(), impl_->options.batch_size));
@@ -368,8 +394,10 @@ absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch) {
   const auto start = std::chrono::steady_clock::now();
   try {
     const BatchTensors b = ToTensors(batch);
-    UpdateReport report = impl_->options.network.algo == Algo::kDesac ? impl_->UpdateDesac(b)
-                                                                      : impl_->UpdateSac(b);
+    const bool critics = scope == UpdateScope::kFull;
+    UpdateReport report = impl_->options.network.algo == Algo::kDesac
+                              ? impl_->UpdateDesac(b, critics)
+                              : impl_->UpdateSac(b, critics);
     report.update = ++impl_->updates;
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return report;

@@ -26,6 +26,12 @@ struct UpdateReport {
   double seconds = 0;
 };
 
+// Which steps of ALGORITHM.md an update runs.
+enum class UpdateScope {
+  kFull,       // steps 1-8
+  kActorOnly,  // steps 6-7 against the current critics, which stay as they are
+};
+
 class Learner {
  public:
   ~Learner();
@@ -40,7 +46,8 @@ class Learner {
 
   // One update from batch_size transitions. InvalidArgument for a batch of the
   // wrong size; Internal if torch fails.
-  absl::StatusOr<UpdateReport> Update(const replay::Transitions& batch);
+  absl::StatusOr<UpdateReport> Update(const replay::Transitions& batch,
+                                      UpdateScope scope = UpdateScope::kFull);
 
   // Writes a checkpoint atomically (to path + ".tmp", then renamed), with
   // `extra_json` (the caller's counters and options) stored beside it.

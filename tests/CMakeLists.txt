@@ -11,3 +11,19 @@ desac_test(desac_cli_test unit
   DEPS desac_env nlohmann_json::nlohmann_json)
 target_compile_definitions(desac_cli_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>")
 add_dependencies(desac_cli_test desac)
+
+desac_test(desac_replay_test unit
+  SOURCES replay_test.cc
+  DEPS desac_replay)
+
+desac_test(desac_learner_math_test unit
+  SOURCES learner_math_test.cc
+  DEPS desac_learner ${TORCH_LIBRARIES})
+
+desac_test(desac_learner_test unit
+  SOURCES learner_test.cc
+  DEPS desac_learner)
+
+desac_test(desac_trainer_test unit
+  SOURCES trainer_test.cc
+  DEPS desac_learner)

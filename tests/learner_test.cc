@@ -1,0 +1,228 @@
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "common/random.h"
+#include "gtest/gtest.h"
+#include "learner/learner.h"
+#include "learner/shard_pool.h"
+#include "model/agent.h"
+#include "nlohmann/json.hpp"
+
+namespace desac::learner {
+namespace {
+
+replay::Transitions RandomBatch(int64_t n, uint64_t seed) {
+  common::Random r(seed);
+  replay::Transitions t;
+  for (int64_t i = 0; i < n; ++i) {
+    float obs[kObservationSize], next[kObservationSize];
+    for (int k = 0; k < kObservationSize; ++k) {
+      obs[k] = r.Uniform(-1, 1);
+      next[k] = r.Uniform(-1, 1);
+    }
+    t.Append(obs, r.Uniform(-1, 1), r.Uniform() < 0.05f ? 100.0f : r.Uniform(0, 0.05f), next,
+             r.Uniform() < 0.1f, 0);
+  }
+  return t;
+}
+
+LearnerOptions Small(model::Algo algo, int critics) {
+  LearnerOptions o;
+  o.network.algo = algo;
+  o.network.critics = critics;
+  o.batch_size = 32;
+  o.quantiles = 8;
+  o.target_quantiles = 8;
+  o.actor_lr = o.critic_lr = o.alpha_lr = 1e-3;
+  o.seed = 9;
+  return o;
+}
+
+std::unique_ptr<Learner> Make(const LearnerOptions& o) {
+  absl::StatusOr<std::unique_ptr<Learner>> l = Learner::Create(o);
+  EXPECT_TRUE(l.ok()) << l.status();
+  return std::move(*l);
+}
+
+// Every parameter the learner holds, in a fixed order.
+std::vector<float> AllParameters(const Learner& l) {
+  std::vector<float> all = l.ActorParameters();
+  for (int i = 0; i < l.options().network.critics; ++i) {
+    for (bool target : {false, true}) {
+      const std::vector<float> p = l.CriticParameters(i, target);
+      all.insert(all.end(), p.begin(), p.end());
+    }
+  }
+  all.push_back(static_cast<float>(l.alpha()));
+  return all;
+}
+
+std::string TempPath(const std::string& name) { return ::testing::TempDir() + name; }
+
+class Sharding : public ::testing::TestWithParam<model::Algo> {};
+
+TEST_P(Sharding, UpdatesAreBitIdenticalForOneTwoAndThreeWorkers) {
+  std::vector<std::vector<float>> results;
+  std::vector<double> losses;
+  for (int workers : {1, 2, 3}) {
+    LearnerOptions o = Small(GetParam(), 3);
+    o.workers = workers;  // intra-op threads follow the default, max(1, cores / W)
+    std::unique_ptr<Learner> l = Make(o);
+    ASSERT_EQ(l->workers(), workers);
+    double loss = 0;
+    for (int u = 0; u < 4; ++u) loss += l->Update(RandomBatch(32, 100 + u))->critic_loss;
+    results.push_back(AllParameters(*l));
+    losses.push_back(loss);
+  }
+  for (size_t w = 1; w < results.size(); ++w) {
+    ASSERT_EQ(results[w].size(), results[0].size());
+    for (size_t k = 0; k < results[0].size(); ++k) {
+      ASSERT_EQ(results[w][k], results[0][k]) << "W=" << w + 1 << ", parameter " << k;
+    }
+    EXPECT_EQ(losses[w], losses[0]);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Algos, Sharding, ::testing::Values(model::Algo::kDesac, model::Algo::kSac),
+                         [](const auto& info) { return std::string(model::AlgoName(info.param)); });
+
+TEST(Learner, UpdateChangesEveryNetworkAndReportsSaneNumbers) {
+  std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
+  const std::vector<float> actor = l->ActorParameters(), critic = l->CriticParameters(0, false),
+                           target = l->CriticParameters(0, true);
+  EXPECT_EQ(critic, target);  // targets start equal
+  absl::StatusOr<UpdateReport> r = l->Update(RandomBatch(32, 1));
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->update, 1);
+  EXPECT_EQ(l->updates(), 1);
+  EXPECT_NE(l->ActorParameters(), actor);
+  EXPECT_NE(l->CriticParameters(0, false), critic);
+  EXPECT_NE(l->CriticParameters(0, true), target);
+  EXPECT_GT(r->critic_loss, 0.0);
+  EXPECT_GE(r->epistemic_mean, 0.0);
+  EXPECT_GE(r->aleatoric_mean, 0.0);
+  EXPECT_GT(r->alpha, 0.0);
+  EXPECT_TRUE(std::isfinite(r->actor_loss));
+  EXPECT_EQ(l->Update(RandomBatch(31, 1)).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(Learner, ActorStepLeavesEveryCriticUnchanged) {
+  for (model::Algo algo : {model::Algo::kDesac, model::Algo::kSac}) {
+    std::unique_ptr<Learner> l = Make(Small(algo, 2));
+    ASSERT_TRUE(l->Update(RandomBatch(32, 1)).ok());  // non-trivial Adam state first
+    std::vector<std::vector<float>> before;
+    for (int i = 0; i < 2; ++i) {
+      before.push_back(l->CriticParameters(i, false));
+      before.push_back(l->CriticParameters(i, true));
+    }
+    const std::vector<float> actor = l->ActorParameters();
+    ASSERT_TRUE(l->Update(RandomBatch(32, 2), UpdateScope::kActorOnly).ok());
+    for (int i = 0; i < 2; ++i) {
+      EXPECT_EQ(l->CriticParameters(i, false), before[2 * i]) << model::AlgoName(algo);
+      EXPECT_EQ(l->CriticParameters(i, true), before[2 * i + 1]) << model::AlgoName(algo);
+    }
+    EXPECT_NE(l->ActorParameters(), actor);
+  }
+}
+
+TEST(Learner, CheckpointRoundTripRestoresAndContinuesIdentically) {
+  for (model::Algo algo : {model::Algo::kDesac, model::Algo::kSac}) {
+    std::unique_ptr<Learner> a = Make(Small(algo, 2));
+    for (int u = 0; u < 3; ++u) ASSERT_TRUE(a->Update(RandomBatch(32, u)).ok());
+    const std::string path = TempPath("learner_roundtrip.pt");
+    ASSERT_TRUE(a->Save(path, R"({"note": 1})").ok());
+    EXPECT_EQ(*Learner::ReadExtra(path), R"({"note": 1})");
+    absl::StatusOr<std::unique_ptr<Learner>> b = Learner::Load(path, LearnerOptions{});
+    ASSERT_TRUE(b.ok()) << b.status();
+    EXPECT_EQ((*b)->updates(), 3);
+    EXPECT_EQ(AllParameters(**b), AllParameters(*a));
+    // The same next update (optimiser moments and random streams included).
+    const replay::Transitions next = RandomBatch(32, 50);
+    const UpdateReport ra = *a->Update(next), rb = *(*b)->Update(next);
+    EXPECT_EQ(ra.critic_loss, rb.critic_loss);
+    EXPECT_EQ(ra.actor_loss, rb.actor_loss);
+    EXPECT_EQ(AllParameters(**b), AllParameters(*a)) << model::AlgoName(algo);
+  }
+}
+
+TEST(Learner, LoadSaysWhatIsWrong) {
+  EXPECT_EQ(Learner::Load(TempPath("no_such.pt"), {}).status().code(), absl::StatusCode::kNotFound);
+  const std::string junk = TempPath("junk.pt");
+  std::ofstream(junk) << "not a checkpoint";
+  const absl::Status s = Learner::Load(junk, {}).status();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find(junk), std::string::npos) << s;
+}
+
+TEST(Agent, ActsLikeTheLearnersPolicyAndMeasuresUncertainty) {
+  std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
+  ASSERT_TRUE(l->Update(RandomBatch(32, 1)).ok());
+  const std::string path = TempPath("agent.pt");
+  ASSERT_TRUE(l->Save(path, "{}").ok());
+  std::unique_ptr<model::Agent> loaded = *model::Agent::Load(path, 1);
+  std::unique_ptr<model::Agent> pushed = *model::Agent::Create(l->options().network, 1);
+  ASSERT_TRUE(pushed->SetPolicyWeights(l->PolicyWeights()).ok());
+  EXPECT_EQ(pushed->policy_version(), 1);
+  const replay::Transitions batch = RandomBatch(16, 3);
+  std::vector<float> a(16), b(16), ue(16), ua(16);
+  loaded->Act(batch.observations.data(), 16, true, a.data());
+  pushed->Act(batch.observations.data(), 16, true, b.data());
+  EXPECT_EQ(a, b);
+  for (float v : a) EXPECT_LE(std::fabs(v), 1.0f);
+  ASSERT_TRUE(loaded->has_uncertainty());
+  ASSERT_TRUE(loaded->Uncertainty(batch.observations.data(), a.data(), 16, ue.data(), ua.data()).ok());
+  for (int i = 0; i < 16; ++i) {
+    EXPECT_GT(ue[i], 0.0f);  // two differently initialised critics disagree
+    EXPECT_GE(ua[i], 0.0f);
+  }
+  EXPECT_EQ(pushed->Uncertainty(batch.observations.data(), a.data(), 16, ue.data(), ua.data()).code(),
+            absl::StatusCode::kFailedPrecondition);
+  model::WeightsSnapshot wrong = l->PolicyWeights();
+  wrong.tensors[0].shape = {1, 1};
+  EXPECT_EQ(pushed->SetPolicyWeights(wrong).code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(LearnerOptions, DefaultsAreAlgorithmMdAndJsonRoundTrips) {
+  const LearnerOptions d;
+  EXPECT_EQ(d.network.critics, 2);
+  EXPECT_EQ(d.quantiles, 32);
+  EXPECT_EQ(d.network.embedding, 64);
+  EXPECT_EQ(d.network.hidden, 64);
+  EXPECT_EQ(d.gamma, 0.995);
+  EXPECT_EQ(d.tau, 0.005);
+  EXPECT_EQ(d.actor_lr, 2e-5);
+  EXPECT_EQ(d.critic_lr, 1e-4);
+  EXPECT_EQ(d.alpha_lr, 1e-5);
+  EXPECT_EQ(d.beta, 0.7);
+  EXPECT_EQ(d.initial_alpha, 0.1);
+  EXPECT_EQ(d.target_entropy, -1.0);
+  EXPECT_EQ(d.batch_size, 256);
+  LearnerOptions o = Small(model::Algo::kSac, 5);
+  o.beta = 0.4;
+  LearnerOptions back;
+  ASSERT_TRUE(FromJson(nlohmann::json(o), &back).ok());
+  EXPECT_EQ(nlohmann::json(back), nlohmann::json(o));
+  EXPECT_EQ(back.network.algo, model::Algo::kSac);
+  absl::Status s = FromJson(nlohmann::json{{"critcs", 3}}, &back);
+  EXPECT_NE(s.message().find("unknown learner option 'critcs'"), std::string::npos) << s;
+  EXPECT_FALSE(FromJson(nlohmann::json{{"beta", 1.5}}, &back).ok());
+  EXPECT_FALSE(FromJson(nlohmann::json{{"algo", "ppo"}}, &back).ok());
+}
+
+TEST(ShardPool, RunsTheJobOnEveryWorkerAndPropagatesErrors) {
+  ShardPool pool(3, nullptr);
+  std::vector<int> ran(3, 0);
+  pool.Run([&](int w) { ran[w]++; });
+  pool.Run([&](int w) { ran[w]++; });
+  EXPECT_EQ(ran, (std::vector<int>{2, 2, 2}));
+  EXPECT_THROW(pool.Run([](int w) {
+                 if (w == 1) throw std::runtime_error("boom");
+               }),
+               std::runtime_error);
+  EXPECT_TRUE(ShardPool::Owns(1, 3, 4));
+  EXPECT_FALSE(ShardPool::Owns(0, 3, 4));
+}
+
+}  // namespace
+}  // namespace desac::learner

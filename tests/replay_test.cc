@@ -1,0 +1,176 @@
+#include <atomic>
+#include <cmath>
+#include <thread>
+
+#include "gtest/gtest.h"
+#include "replay/rate_limiter.h"
+#include "replay/replay_buffer.h"
+
+namespace desac::replay {
+namespace {
+
+// A transition whose every field encodes `id`, so a sampled row can be traced back.
+void AppendNumbered(Transitions* t, int id) {
+  float obs[kObservationSize], next[kObservationSize];
+  for (int k = 0; k < kObservationSize; ++k) {
+    obs[k] = static_cast<float>(id);
+    next[k] = static_cast<float>(id) + 0.5f;
+  }
+  t->Append(obs, 0.0f, static_cast<float>(id), next, id % 2 == 0, id);
+}
+
+Transitions Numbered(int first, int n) {
+  Transitions t;
+  for (int i = 0; i < n; ++i) AppendNumbered(&t, first + i);
+  return t;
+}
+
+Clock::time_point Soon() { return Clock::now() + std::chrono::seconds(5); }
+
+std::unique_ptr<ReplayBuffer> Make(int64_t capacity, double spi, int64_t min_size, double error_buffer) {
+  ReplayBufferOptions o;
+  o.capacity = capacity;
+  o.limiter.samples_per_insert = spi;
+  o.limiter.min_size_to_sample = min_size;
+  o.limiter.error_buffer = error_buffer;
+  absl::StatusOr<std::unique_ptr<ReplayBuffer>> b = ReplayBuffer::Create(o);
+  EXPECT_TRUE(b.ok()) << b.status();
+  return std::move(*b);
+}
+
+TEST(RateLimiter, HandComputedBand) {
+  // spi 2, min size 3, error buffer 4: diff = 2 * inserted - sampled must stay
+  // in [2*3 - 4, 2*3 + 4] = [2, 10] once 3 items are in.
+  RateLimiter r({2.0, 3, 4.0});
+  EXPECT_FALSE(r.CanSample(1));  // below the minimum size
+  EXPECT_TRUE(r.CanInsert(3));   // filling up to the minimum is always allowed
+  r.Inserted(3);                 // diff 6
+  EXPECT_TRUE(r.CanInsert(2));   // diff would be 10
+  EXPECT_FALSE(r.CanInsert(3));  // 12 > 10
+  EXPECT_TRUE(r.CanSample(4));   // diff would be 2
+  EXPECT_FALSE(r.CanSample(5));  // 1 < 2
+  r.Sampled(4);                  // diff 2
+  EXPECT_EQ(r.diff(), 2.0);
+  EXPECT_FALSE(r.CanSample(1));
+  EXPECT_TRUE(r.CanInsert(4));   // 10
+}
+
+TEST(RateLimiter, ValidateRefusesABandTooNarrowToProgress) {
+  EXPECT_FALSE((RateLimiterOptions{8.0, 10, 4.0}).Validate().ok());
+  EXPECT_FALSE((RateLimiterOptions{-1.0, 10, 4.0}).Validate().ok());
+  EXPECT_FALSE((RateLimiterOptions{1.0, 0, 4.0}).Validate().ok());
+  EXPECT_TRUE((RateLimiterOptions{0.0, 10, 0.0}).Validate().ok());  // ratio off
+}
+
+TEST(ReplayBuffer, RingKeepsTheNewestCapacityItems) {
+  auto b = Make(4, 0.0, 1, 0.0);
+  ASSERT_TRUE(b->Insert(Numbered(0, 6), Soon()).ok());
+  EXPECT_EQ(b->Info().size, 4);
+  EXPECT_EQ(b->Info().inserted, 6);
+  Transitions out;
+  ASSERT_TRUE(b->Sample(2000, &out, Soon()).ok());
+  int seen[6] = {};
+  for (int64_t i = 0; i < out.size(); ++i) {
+    const int id = static_cast<int>(out.rewards[i]);
+    ASSERT_GE(id, 2);  // 0 and 1 were overwritten
+    ++seen[id];
+    EXPECT_EQ(out.observations[i * kObservationSize + 4], static_cast<float>(id));
+    EXPECT_EQ(out.next_observations[i * kObservationSize], id + 0.5f);
+    EXPECT_EQ(out.terminated[i], id % 2 == 0);
+    EXPECT_EQ(out.versions[i], id);
+  }
+  // Uniform over 4 rows: each count is Binomial(2000, 1/4); 4 sigma.
+  for (int id = 2; id < 6; ++id) EXPECT_NEAR(seen[id], 500, 4 * std::sqrt(2000 * 0.25 * 0.75));
+}
+
+TEST(ReplayBuffer, RefusesABadChunkWholeAndKeepsEarlierOnes) {
+  auto b = Make(100, 0.0, 1, 0.0);
+  ASSERT_TRUE(b->Insert(Numbered(0, 3), Soon()).ok());
+  Transitions bad = Numbered(10, 3);
+  bad.actions[1] = 3.0f;
+  absl::Status s = b->Insert(bad, Soon());
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("transition 1"), std::string::npos) << s;
+  EXPECT_NE(s.message().find("outside [-1, 1]"), std::string::npos) << s;
+  bad = Numbered(10, 3);
+  bad.next_observations[2 * kObservationSize + 1] = NAN;
+  s = b->Insert(bad, Soon());
+  EXPECT_NE(s.message().find("transition 2: next observation is not finite"), std::string::npos) << s;
+  bad = Numbered(10, 3);
+  bad.observations.pop_back();
+  EXPECT_NE(b->Insert(bad, Soon()).message().find("sizes disagree"), std::string::npos);
+  EXPECT_EQ(b->Info().size, 3);
+  EXPECT_EQ(b->Info().rejected_chunks, 3);
+}
+
+TEST(ReplayBuffer, SamplingWaitsForTheMinimumSizeUntilItsDeadline) {
+  auto b = Make(100, 0.0, 10, 0.0);
+  ASSERT_TRUE(b->Insert(Numbered(0, 9), Soon()).ok());
+  Transitions out;
+  EXPECT_EQ(b->Sample(1, &out, Clock::now() + std::chrono::milliseconds(20)).code(),
+            absl::StatusCode::kDeadlineExceeded);
+  EXPECT_EQ(out.size(), 0);
+  ASSERT_TRUE(b->Insert(Numbered(9, 1), Soon()).ok());
+  EXPECT_TRUE(b->Sample(1, &out, Soon()).ok());
+}
+
+TEST(ReplayBuffer, InsertBlocksUntilSamplingMakesRoomAndNeverDrops) {
+  // spi 1, min size 2, buffer 2: at most 4 inserted before anything is sampled.
+  auto b = Make(100, 1.0, 2, 2.0);
+  int64_t inserted = 0;
+  const absl::Status s = b->Insert(Numbered(0, 6), Clock::now() + std::chrono::milliseconds(20), &inserted);
+  EXPECT_EQ(s.code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_EQ(inserted, 4);
+  EXPECT_EQ(b->Info().size, 4);
+  std::thread sampler([&] {
+    Transitions out;
+    EXPECT_TRUE(b->Sample(2, &out, Soon()).ok());
+  });
+  EXPECT_TRUE(b->Insert(Numbered(4, 2), Soon()).ok());  // waits for the sampler
+  sampler.join();
+  EXPECT_EQ(b->Info().inserted, 6);
+}
+
+TEST(ReplayBuffer, CloseWakesBlockedCallersWithCancelled) {
+  auto b = Make(100, 0.0, 50, 0.0);
+  std::atomic<int> cancelled{0};
+  std::thread waiter([&] {
+    Transitions out;
+    if (absl::IsCancelled(b->Sample(1, &out, Clock::now() + std::chrono::seconds(60)))) ++cancelled;
+  });
+  while (b->Info().blocked_samples == 0) std::this_thread::yield();
+  b->Close();
+  b->Close();  // idempotent
+  waiter.join();
+  EXPECT_EQ(cancelled.load(), 1);
+  EXPECT_TRUE(absl::IsCancelled(b->Insert(Numbered(0, 1), Soon())));
+}
+
+TEST(ReplayBuffer, ConcurrentInsertersAndSamplersKeepTheRatio) {
+  // 4 inserters x 500 items, spi 2: exactly 2000 * 2 = 4000 items can be sampled.
+  auto b = Make(10'000, 2.0, 100, 64.0);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      for (int c = 0; c < 50; ++c) ASSERT_TRUE(b->Insert(Numbered(t * 1000 + c * 10, 10), Soon()).ok());
+    });
+  }
+  std::atomic<int64_t> sampled{0};
+  for (int t = 0; t < 2; ++t) {
+    threads.emplace_back([&] {
+      Transitions out;
+      while (b->Sample(8, &out, Clock::now() + std::chrono::milliseconds(300)).ok()) sampled += 8;
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  const ReplayInfo info = b->Info();
+  EXPECT_EQ(info.inserted, 2000);
+  EXPECT_EQ(info.sampled, sampled.load());
+  // diff = 2 * 2000 - sampled ends inside the band [200 - 64, 200 + 64] and
+  // below min_diff + 8 (else another sample would have been allowed).
+  EXPECT_GE(info.limiter_diff, info.limiter_min_diff);
+  EXPECT_LT(info.limiter_diff, info.limiter_min_diff + 8);
+}
+
+}  // namespace
+}  // namespace desac::replay
