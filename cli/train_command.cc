@@ -1,4 +1,5 @@
 // `desac train`: the embedded training job, everything in one process.
+#include <atomic>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -80,6 +81,11 @@ absl::StatusOr<learner::TrainOptions> BuildOptions(const TrainFlags& f, const CL
 }
 
 int Run(const TrainFlags& f, const CLI::App& app) {
+  // First, before any thread exists, so that every thread blocks the signals.
+  std::atomic<learner::Trainer*> running{nullptr};
+  StopOnSignal stop_on_signal([&] {
+    if (learner::Trainer* t = running.load()) t->Stop();
+  });
   const bool resume = !f.resume.empty();
   learner::TrainOptions options;
   if (!resume) {
@@ -103,8 +109,10 @@ int Run(const TrainFlags& f, const CLI::App& app) {
                            o.learner.network.critics, o.curriculum, o.learner.seed, o.actor_threads,
                            o.envs_per_actor, out, resume ? " (resumed)" : "")
             << std::endl;
-  StopOnSignal stop_on_signal([&] { (*trainer)->Stop(); });
+  running.store(trainer->get());
+  if (stop_on_signal.signal() != 0) (*trainer)->Stop();  // arrived while setting up
   const absl::Status status = (*trainer)->Run(PrintProgress);
+  running.store(nullptr);
   if (!status.ok()) return ReportError("train", status);
   if (stop_on_signal.signal() != 0) {
     std::cout << fmt::format("desac train: stopped by signal {}; checkpoint in {}/checkpoint.pt, "

@@ -95,8 +95,9 @@ absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
     // Chosen by measurement for a run of about half an hour on 2 cores; see
     // docs/RESULTS.md.
     o.learner.actor_lr = 3e-4;
-    o.learner.critic_lr = 3e-4;
+    o.learner.critic_lr = 1e-3;
     o.learner.alpha_lr = 3e-4;
+    o.learner.tau = 0.02;
     o.learner.quantiles = 16;
     o.learner.target_quantiles = 16;
     o.updates = 60'000;

@@ -27,3 +27,8 @@ desac_test(desac_learner_test unit
 desac_test(desac_trainer_test unit
   SOURCES trainer_test.cc
   DEPS desac_learner)
+
+desac_test(desac_learning_test learning
+  SOURCES learning_test.cc
+  DEPS desac_learner desac_env
+  TIMEOUT 600)

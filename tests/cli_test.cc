@@ -1,11 +1,20 @@
 // The `desac` binary as a user runs it: exit codes, one-line errors, JSON keys.
+#include <signal.h>
+#include <spawn.h>
 #include <sys/wait.h>
 
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <set>
 #include <string>
+#include <thread>
+#include <vector>
+
+#include <fcntl.h>
 
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
@@ -90,6 +99,122 @@ TEST(DesacCli, WrongFlagsAndValuesGiveOneLineAndExitTwo) {
     EXPECT_NE(r.err.find("error"), std::string::npos) << r.err;
     EXPECT_TRUE(r.out.empty()) << r.out;
   }
+}
+
+TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
+  const std::string junk = ::testing::TempDir() + "cli_junk_checkpoint.pt";
+  std::ofstream(junk) << "junk";
+  const std::string bad_config = ::testing::TempDir() + "cli_bad_config.json";
+  std::ofstream(bad_config) << R"({"updatez": 5})";
+  for (const std::string args :
+       {std::string("train --preset nope"), std::string("train --config /no/such/file.json"),
+        std::string("train --algo ppo"), "train --config " + bad_config,
+        std::string("eval --checkpoint /no/such/checkpoint.pt"), "eval --checkpoint " + junk,
+        std::string("eval")}) {
+    const Result r = RunDesac(args);
+    EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
+    EXPECT_EQ(CountLines(r.err), 1) << args << ": " << r.err;
+  }
+  const Result r = RunDesac("train --config " + bad_config);
+  EXPECT_NE(r.err.find("unknown train option 'updatez'"), std::string::npos) << r.err;
+}
+
+// A child `desac` process with its output in files.
+class Child {
+ public:
+  explicit Child(const std::vector<std::string>& args, const std::string& log) {
+    std::vector<char*> argv;
+    std::vector<std::string> all = {DESAC_BINARY};
+    all.insert(all.end(), args.begin(), args.end());
+    for (std::string& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&actions, 1, 2);
+    EXPECT_EQ(posix_spawn(&pid_, DESAC_BINARY, &actions, nullptr, argv.data(), environ), 0);
+    posix_spawn_file_actions_destroy(&actions);
+  }
+  ~Child() {
+    if (pid_ > 0) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  void Signal(int sig) { kill(pid_, sig); }
+  // The exit code, or -1 if it has not exited by the deadline.
+  int Wait(std::chrono::seconds limit) {
+    const auto deadline = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < deadline) {
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return -1;
+  }
+
+ private:
+  pid_t pid_ = -1;
+};
+
+int MetricsRows(const std::string& path) {
+  std::ifstream in(path);
+  int rows = 0;
+  for (std::string line; std::getline(in, line);) ++rows;
+  return rows;
+}
+
+// Polls (bounded by a deadline) until the run has written `rows` metrics rows.
+bool WaitForRows(const std::string& path, int rows, std::chrono::seconds limit) {
+  const auto deadline = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (MetricsRows(path) >= rows) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
+  const std::string dir = ::testing::TempDir() + "cli_train_signal";
+  std::filesystem::remove_all(dir);
+  const std::string config = ::testing::TempDir() + "cli_train_config.json";
+  std::ofstream(config) << R"({"updates": 100000000, "warmup_steps": 300, "min_replay_size": 300,
+      "log_every": 20, "learner": {"batch_size": 32, "quantiles": 8, "target_quantiles": 8, "hidden": 16}})";
+  {
+    Child train({"train", "--config", config, "--out", dir, "--envs", "8"}, dir + ".log");
+    ASSERT_TRUE(WaitForRows(dir + "/metrics.jsonl", 1, std::chrono::seconds(120)));
+    train.Signal(SIGINT);
+    EXPECT_EQ(train.Wait(std::chrono::seconds(60)), 0);
+  }
+  ASSERT_TRUE(std::filesystem::exists(dir + "/checkpoint.pt"));
+  const int rows = MetricsRows(dir + "/metrics.jsonl");
+  {
+    Child resumed({"train", "--resume", dir}, dir + ".resume.log");
+    ASSERT_TRUE(WaitForRows(dir + "/metrics.jsonl", rows + 1, std::chrono::seconds(120)));
+    resumed.Signal(SIGTERM);
+    EXPECT_EQ(resumed.Wait(std::chrono::seconds(60)), 0);
+  }
+  std::ifstream in(dir + "/metrics.jsonl");
+  std::vector<nlohmann::json> all;
+  for (std::string line; std::getline(in, line);) all.push_back(nlohmann::json::parse(line));
+  ASSERT_GT(all.size(), static_cast<size_t>(rows));
+  EXPECT_GT(all[rows]["update"].get<int64_t>(), all[rows - 1]["update"].get<int64_t>());
+  EXPECT_GE(all[rows]["env_steps"].get<int64_t>(), all[rows - 1]["env_steps"].get<int64_t>());
+
+  const Result r = RunDesac("eval --checkpoint " + dir + "/checkpoint.pt --episodes 20 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  std::set<std::string> keys;
+  for (const auto& [key, value] : j.items()) keys.insert(key);
+  EXPECT_EQ(keys, (std::set<std::string>{"episodes", "return_min", "return_mean", "return_max",
+                                         "return_variance", "detection_probability",
+                                         "detection_ci95", "target_rate", "timeout_rate",
+                                         "length_mean", "epistemic_mean", "aleatoric_mean"}));
+  EXPECT_EQ(j["detection_ci95"].size(), 2u);
+  EXPECT_TRUE(j["epistemic_mean"].is_number());
 }
 
 }  // namespace

@@ -1,0 +1,62 @@
+// Does training work? With the radar off, a short run must teach the
+// deterministic policy to reach the target far more often than chance.
+#include <filesystem>
+#include <iostream>
+
+#include "env/rollout.h"
+#include "gtest/gtest.h"
+#include "learner/evaluation.h"
+#include "learner/trainer.h"
+#include "tests/exact_detection.h"
+
+namespace desac::learner {
+namespace {
+
+constexpr float kRadarOff = 1e-6f;  // p_d = exp(-d^2 / 1e-6): nil beyond 0.01 nmi
+constexpr int kEpisodes = 200;
+
+EvalResult TrainAndEvaluate(model::Algo algo, int64_t updates, const std::string& name) {
+  TrainOptions o = *PresetOptions("fast");
+  o.learner.network.algo = algo;
+  o.updates = updates;
+  o.curriculum = "1e-06";
+  o.eval_episodes = 0;
+  o.log_every = updates;
+  const std::string dir = ::testing::TempDir() + name;
+  std::filesystem::remove_all(dir);
+  std::unique_ptr<Trainer> trainer = *Trainer::Create(o, dir, false);
+  EXPECT_TRUE(trainer->Run(nullptr).ok());
+  EvalOptions eval;
+  eval.env.detection_scale = kRadarOff;
+  eval.episodes = kEpisodes;
+  eval.seed = 4242;  // not the training seeds
+  eval.threads = 2;
+  return *EvaluateCheckpoint(dir + "/checkpoint.pt", eval);
+}
+
+double RandomPolicyTargetRate() {
+  env::ScriptedRolloutOptions random;
+  random.policy = env::ScriptedPolicy::kRandom;
+  random.env.detection_scale = kRadarOff;
+  random.episodes = kEpisodes;
+  random.seed = 4242;
+  return env::SummarizeEpisodes(*env::RunScriptedEpisodes(random)).target_rate();
+}
+
+void ExpectLearned(const EvalResult& learned) {
+  const double chance = RandomPolicyTargetRate();
+  std::cout << "target rate: learned " << learned.stats.target_rate() << ", random policy " << chance
+            << "\n";
+  EXPECT_GE(learned.stats.target_rate(), 0.8);
+  // Far above a uniformly random policy (about 0.4 here: a random walk of the
+  // heading often drifts west within 500 steps), by 4 binomial sigmas.
+  EXPECT_GT(learned.stats.target_rate(), chance + testing::FourSigma(chance, kEpisodes));
+  EXPECT_EQ(learned.stats.detected, 0);
+}
+
+TEST(Learning, SacReachesTheTargetWithTheRadarOff) {
+  ExpectLearned(TrainAndEvaluate(model::Algo::kSac, 10'000, "learning_sac"));
+}
+
+}  // namespace
+}  // namespace desac::learner
