@@ -194,6 +194,13 @@ struct Learner::Impl {
     });
   }
 
+  // Step 5 for every critic on its owner: one Adam step on loss_of(i); returns
+  // the mean loss.
+  double StepCritics(const std::function<Tensor(int)>& loss_of);
+  // Each critic's Q(s, a) at a = `leaf` ([B]) and its gradient there ([B, 1]),
+  // from q_of(i, leaf), each on its owner.
+  std::pair<std::vector<Tensor>, std::vector<Tensor>> CriticGradients(
+      const Tensor& leaf, const std::function<Tensor(int, const Tensor&)>& q_of);
   UpdateReport UpdateDesac(const BatchTensors& b, bool update_critics);
   UpdateReport UpdateSac(const BatchTensors& b, bool update_critics);
   // Steps 6-8 given each critic's Q(s, a^) for a^ = `leaf` and its gradient
@@ -201,6 +208,35 @@ struct Learner::Impl {
   double UpdateActorAndAlpha(const model::internal::PolicySample& sample, const Tensor& q,
                              const Tensor& dq_da, double alpha, UpdateReport* report);
 };
+
+double Learner::Impl::StepCritics(const std::function<Tensor(int)>& loss_of) {
+  const int n = options.network.critics;
+  std::vector<double> losses(n);
+  ForEachCritic([&](int i) {
+    const Tensor loss = loss_of(i);
+    critic_optimizers[i]->zero_grad();
+    loss.backward();
+    critic_optimizers[i]->step();
+    losses[i] = loss.item<double>();
+  });
+  double mean = 0.0;
+  for (double l : losses) mean += l / n;  // fixed order: same bits for every W
+  return mean;
+}
+
+std::pair<std::vector<Tensor>, std::vector<Tensor>> Learner::Impl::CriticGradients(
+    const Tensor& action, const std::function<Tensor(int, const Tensor&)>& q_of) {
+  const int n = options.network.critics;
+  // A detached leaf: the critics' weights get no gradient from the actor's loss.
+  const Tensor leaf = action.detach().requires_grad_(true);
+  std::vector<Tensor> q(n), dq(n);
+  ForEachCritic([&](int i) {
+    const Tensor qi = q_of(i, leaf);
+    dq[i] = torch::autograd::grad({qi.sum()}, {leaf})[0];
+    q[i] = qi.detach();
+  });
+  return {std::move(q), std::move(dq)};
+}
 
 UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_critics) {
   const LearnerOptions& o = options;
@@ -231,31 +267,21 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_criti
     }
 
     // Step 5: each critic on its own worker, with its own taus.
-    std::vector<double> losses(n);
-    ForEachCritic([&](int i) {
+    report.critic_loss = StepCritics([&](int i) {
       at::Generator g = StreamGenerator({o.seed, kCriticStream, static_cast<uint64_t>(i),
                                          static_cast<uint64_t>(u)});
       const Tensor taus = at::rand({batch, o.quantiles}, g);
       const Tensor z = quantile[i]->forward(b.obs, b.act, model::internal::CosineFeatures(taus, e));
-      const Tensor loss = internal::QuantileLoss(z, taus, y, o.huber_kappa);
-      critic_optimizers[i]->zero_grad();
-      loss.backward();
-      critic_optimizers[i]->step();
-      losses[i] = loss.item<double>();
+      return internal::QuantileLoss(z, taus, y, o.huber_kappa);
     });
-    for (double l : losses) report.critic_loss += l / n;
   }
 
   // Step 6: CVaR_beta of the updated, frozen critics at a^ ~ pi(s).
   const model::internal::PolicySample sample = SamplePolicy(actor, b.obs, generator);
   const Tensor features = model::internal::CosineFeatures(
       internal::CvarTaus(batch, o.quantiles, o.beta, generator), e);
-  const Tensor leaf = sample.action.detach().requires_grad_(true);
-  std::vector<Tensor> q(n), dq(n);
-  ForEachCritic([&](int i) {
-    const Tensor qi = quantile[i]->forward(b.obs, leaf, features).mean(1);  // [B]
-    dq[i] = torch::autograd::grad({qi.sum()}, {leaf})[0];
-    q[i] = qi.detach();
+  auto [q, dq] = CriticGradients(sample.action, [&](int i, const Tensor& leaf) {
+    return quantile[i]->forward(b.obs, leaf, features).mean(1);
   });
   Tensor dq_sum = dq[0];
   for (int i = 1; i < n; ++i) dq_sum = dq_sum + dq[i];  // fixed order: same bits for every W
@@ -291,24 +317,13 @@ UpdateReport Learner::Impl::UpdateSac(const BatchTensors& b, bool update_critics
       });
       y = internal::SacTarget(b.reward, b.not_done, torch::stack(qt), next.log_prob, alpha, o.gamma);
     }
-    std::vector<double> losses(n);
-    ForEachCritic([&](int i) {
-      const Tensor loss = torch::mse_loss(sac[i]->forward(b.obs, b.act), y);
-      critic_optimizers[i]->zero_grad();
-      loss.backward();
-      critic_optimizers[i]->step();
-      losses[i] = loss.item<double>();
-    });
-    for (double l : losses) report.critic_loss += l / n;
+    report.critic_loss =
+        StepCritics([&](int i) { return torch::mse_loss(sac[i]->forward(b.obs, b.act), y); });
   }
 
   const model::internal::PolicySample sample = SamplePolicy(actor, b.obs, generator);
-  const Tensor leaf = sample.action.detach().requires_grad_(true);
-  std::vector<Tensor> q(n), dq(n);
-  ForEachCritic([&](int i) {
-    const Tensor qi = sac[i]->forward(b.obs, leaf).squeeze(1);  // [B]
-    dq[i] = torch::autograd::grad({qi.sum()}, {leaf})[0];
-    q[i] = qi.detach();
+  const auto [q, dq] = CriticGradients(sample.action, [&](int i, const Tensor& leaf) {
+    return sac[i]->forward(b.obs, leaf).squeeze(1);
   });
   // The gradient of min_i Q_i is the gradient of the critic that is lowest
   // (the first on ties) for each sample.

@@ -92,16 +92,20 @@ absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
   o.preset = std::string(name);
   if (name == "paper") return o;  // every default is the paper's
   if (name == "fast") {
-    // Chosen by measurement for a run of about half an hour on 2 cores; see
-    // docs/RESULTS.md.
+    // Chosen by measurement for a DESAC run of about 15 minutes on 2 cores;
+    // docs/RESULTS.md has the runs behind each choice.
     o.learner.actor_lr = 3e-4;
-    o.learner.critic_lr = 1e-3;
+    o.learner.critic_lr = 1e-3;  // values of ~100 need a faster critic than 1e-4
     o.learner.alpha_lr = 3e-4;
-    o.learner.tau = 0.02;
-    o.learner.quantiles = 16;
+    o.learner.tau = 0.02;        // the terminal reward propagates 4x faster
+    o.learner.quantiles = 16;    // half the cost of K = 32
     o.learner.target_quantiles = 16;
-    o.updates = 60'000;
-    o.curriculum = "1@0,4@15000,9@30000";
+    // u_a reaches ~1,000 here: at -1e-3 the penalty (-1 a step) outweighs the
+    // distance reward 20x and the agent learns to loiter.
+    o.learner.epistemic_weight = 1e-4;
+    o.learner.aleatoric_weight = -1e-5;
+    o.updates = 50'000;
+    o.curriculum = "1@0,4@12500,9@25000";
     o.samples_per_insert = 64.0;  // 4 env steps per update
     o.log_every = 500;
     o.checkpoint_every = 5'000;

@@ -2,9 +2,9 @@
 #include <filesystem>
 #include <fstream>
 
-#include "common/random.h"
 #include "gtest/gtest.h"
 #include "learner/learner.h"
+#include "tests/support/random_transitions.h"
 #include "learner/shard_pool.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
@@ -12,20 +12,6 @@
 namespace desac::learner {
 namespace {
 
-replay::Transitions RandomBatch(int64_t n, uint64_t seed) {
-  common::Random r(seed);
-  replay::Transitions t;
-  for (int64_t i = 0; i < n; ++i) {
-    float obs[kObservationSize], next[kObservationSize];
-    for (int k = 0; k < kObservationSize; ++k) {
-      obs[k] = r.Uniform(-1, 1);
-      next[k] = r.Uniform(-1, 1);
-    }
-    t.Append(obs, r.Uniform(-1, 1), r.Uniform() < 0.05f ? 100.0f : r.Uniform(0, 0.05f), next,
-             r.Uniform() < 0.1f, 0);
-  }
-  return t;
-}
 
 LearnerOptions Small(model::Algo algo, int critics) {
   LearnerOptions o;
@@ -71,7 +57,7 @@ TEST_P(Sharding, UpdatesAreBitIdenticalForOneTwoAndThreeWorkers) {
     std::unique_ptr<Learner> l = Make(o);
     ASSERT_EQ(l->workers(), workers);
     double loss = 0;
-    for (int u = 0; u < 4; ++u) loss += l->Update(RandomBatch(32, 100 + u))->critic_loss;
+    for (int u = 0; u < 4; ++u) loss += l->Update(testing::RandomTransitions(32, 100 + u))->critic_loss;
     results.push_back(AllParameters(*l));
     losses.push_back(loss);
   }
@@ -92,7 +78,7 @@ TEST(Learner, UpdateChangesEveryNetworkAndReportsSaneNumbers) {
   const std::vector<float> actor = l->ActorParameters(), critic = l->CriticParameters(0, false),
                            target = l->CriticParameters(0, true);
   EXPECT_EQ(critic, target);  // targets start equal
-  absl::StatusOr<UpdateReport> r = l->Update(RandomBatch(32, 1));
+  absl::StatusOr<UpdateReport> r = l->Update(testing::RandomTransitions(32, 1));
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_EQ(r->update, 1);
   EXPECT_EQ(l->updates(), 1);
@@ -104,20 +90,20 @@ TEST(Learner, UpdateChangesEveryNetworkAndReportsSaneNumbers) {
   EXPECT_GE(r->aleatoric_mean, 0.0);
   EXPECT_GT(r->alpha, 0.0);
   EXPECT_TRUE(std::isfinite(r->actor_loss));
-  EXPECT_EQ(l->Update(RandomBatch(31, 1)).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(l->Update(testing::RandomTransitions(31, 1)).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 TEST(Learner, ActorStepLeavesEveryCriticUnchanged) {
   for (model::Algo algo : {model::Algo::kDesac, model::Algo::kSac}) {
     std::unique_ptr<Learner> l = Make(Small(algo, 2));
-    ASSERT_TRUE(l->Update(RandomBatch(32, 1)).ok());  // non-trivial Adam state first
+    ASSERT_TRUE(l->Update(testing::RandomTransitions(32, 1)).ok());  // non-trivial Adam state first
     std::vector<std::vector<float>> before;
     for (int i = 0; i < 2; ++i) {
       before.push_back(l->CriticParameters(i, false));
       before.push_back(l->CriticParameters(i, true));
     }
     const std::vector<float> actor = l->ActorParameters();
-    ASSERT_TRUE(l->Update(RandomBatch(32, 2), UpdateScope::kActorOnly).ok());
+    ASSERT_TRUE(l->Update(testing::RandomTransitions(32, 2), UpdateScope::kActorOnly).ok());
     for (int i = 0; i < 2; ++i) {
       EXPECT_EQ(l->CriticParameters(i, false), before[2 * i]) << model::AlgoName(algo);
       EXPECT_EQ(l->CriticParameters(i, true), before[2 * i + 1]) << model::AlgoName(algo);
@@ -129,7 +115,7 @@ TEST(Learner, ActorStepLeavesEveryCriticUnchanged) {
 TEST(Learner, CheckpointRoundTripRestoresAndContinuesIdentically) {
   for (model::Algo algo : {model::Algo::kDesac, model::Algo::kSac}) {
     std::unique_ptr<Learner> a = Make(Small(algo, 2));
-    for (int u = 0; u < 3; ++u) ASSERT_TRUE(a->Update(RandomBatch(32, u)).ok());
+    for (int u = 0; u < 3; ++u) ASSERT_TRUE(a->Update(testing::RandomTransitions(32, u)).ok());
     const std::string path = TempPath("learner_roundtrip.pt");
     ASSERT_TRUE(a->Save(path, R"({"note": 1})").ok());
     EXPECT_EQ(*Learner::ReadExtra(path), R"({"note": 1})");
@@ -138,7 +124,7 @@ TEST(Learner, CheckpointRoundTripRestoresAndContinuesIdentically) {
     EXPECT_EQ((*b)->updates(), 3);
     EXPECT_EQ(AllParameters(**b), AllParameters(*a));
     // The same next update (optimiser moments and random streams included).
-    const replay::Transitions next = RandomBatch(32, 50);
+    const replay::Transitions next = testing::RandomTransitions(32, 50);
     const UpdateReport ra = *a->Update(next), rb = *(*b)->Update(next);
     EXPECT_EQ(ra.critic_loss, rb.critic_loss);
     EXPECT_EQ(ra.actor_loss, rb.actor_loss);
@@ -157,14 +143,14 @@ TEST(Learner, LoadSaysWhatIsWrong) {
 
 TEST(Agent, ActsLikeTheLearnersPolicyAndMeasuresUncertainty) {
   std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
-  ASSERT_TRUE(l->Update(RandomBatch(32, 1)).ok());
+  ASSERT_TRUE(l->Update(testing::RandomTransitions(32, 1)).ok());
   const std::string path = TempPath("agent.pt");
   ASSERT_TRUE(l->Save(path, "{}").ok());
   std::unique_ptr<model::Agent> loaded = *model::Agent::Load(path, 1);
   std::unique_ptr<model::Agent> pushed = *model::Agent::Create(l->options().network, 1);
   ASSERT_TRUE(pushed->SetPolicyWeights(l->PolicyWeights()).ok());
   EXPECT_EQ(pushed->policy_version(), 1);
-  const replay::Transitions batch = RandomBatch(16, 3);
+  const replay::Transitions batch = testing::RandomTransitions(16, 3);
   std::vector<float> a(16), b(16), ue(16), ua(16);
   loaded->Act(batch.observations.data(), 16, true, a.data());
   pushed->Act(batch.observations.data(), 16, true, b.data());
