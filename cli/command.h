@@ -24,6 +24,8 @@ struct Subcommand {
 Subcommand AddEnvCommand(CLI::App& parent);
 Subcommand AddTrainCommand(CLI::App& parent);
 Subcommand AddEvalCommand(CLI::App& parent);
+Subcommand AddPlotCommand(CLI::App& parent);
+Subcommand AddExportCommand(CLI::App& parent);
 
 // Prints "desac COMMAND: error: MESSAGE" as one line on stderr and returns the
 // exit code for it: kExitUsage for InvalidArgument, kExitFailure otherwise.

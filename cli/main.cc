@@ -21,7 +21,8 @@ int Main(int argc, char** argv) {
   app.set_version_flag("--version", "desac 0.1.0");
   app.require_subcommand(1);
   const std::vector<Subcommand> commands = {AddTrainCommand(app), AddEvalCommand(app),
-                                            AddEnvCommand(app)};
+                                            AddEnvCommand(app), AddPlotCommand(app),
+                                            AddExportCommand(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

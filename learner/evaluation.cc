@@ -21,8 +21,7 @@ struct BlockResult {
 };
 
 absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, int64_t end,
-                      std::vector<env::EpisodeRecord>& records,
-                      std::vector<std::vector<std::pair<float, float>>>& tracks, BlockResult* out) {
+                      std::vector<env::EpisodeRecord>& records, BlockResult* out) {
   const bool uncertainty = agent.has_uncertainty();
   for (int64_t g = begin; g < end; g += kGroup) {
     const int64_t n = std::min(kGroup, end - g);
@@ -35,7 +34,6 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
       std::copy(first.begin(), first.end(), &obs[i * kObservationSize]);
       live[i] = i;
       records[g + i] = {};
-      if (g + i < o.trajectories) tracks[g + i].push_back({o.env.start_x, o.env.start_y});
     }
     while (!live.empty()) {
       const int64_t m = static_cast<int64_t>(live.size());
@@ -63,7 +61,6 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
         ++out->steps;
         env::EpisodeRecord& rec = records[g + i];
         rec.episode_return += r.reward;
-        if (g + i < o.trajectories) tracks[g + i].push_back({envs[i].x(), envs[i].y()});
         if (r.done()) {
           rec.length = envs[i].steps();
           rec.outcome = r.outcome;
@@ -104,7 +101,6 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
   }
   const bool uncertainty = (*probe)->has_uncertainty();
   std::vector<env::EpisodeRecord> records(o.episodes);
-  std::vector<std::vector<std::pair<float, float>>> tracks(std::min(o.trajectories, o.episodes));
   const int threads = static_cast<int>(std::min<int64_t>(o.threads, (o.episodes + kGroup - 1) / kGroup));
   std::vector<BlockResult> blocks(threads);
   std::vector<absl::Status> statuses(threads);
@@ -123,7 +119,7 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
       }
       const int64_t begin = std::min(o.episodes, groups * t / threads * kGroup);
       const int64_t end = std::min(o.episodes, groups * (t + 1) / threads * kGroup);
-      statuses[t] = RunBlock(**agent, o, begin, end, records, tracks, &blocks[t]);
+      statuses[t] = RunBlock(**agent, o, begin, end, records, &blocks[t]);
     });
   }
   for (std::thread& w : workers) w.join();
@@ -145,7 +141,6 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
     result.aleatoric_mean = total.aleatoric_sum / total.steps;
   }
   result.throttled_share = total.steps > 0 ? static_cast<double>(total.throttled) / total.steps : 0.0;
-  result.trajectories = std::move(tracks);
   return result;
 }
 

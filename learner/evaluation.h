@@ -24,8 +24,6 @@ struct EvalOptions {
   // Throttling: where u_e(s, pi(s)) > u_max the fallback action is taken.
   std::optional<double> throttle_u_max;
   float fallback_action = 0.0f;  // hold heading
-  // Optional: record the (x, y) track of the first `trajectories` episodes.
-  int64_t trajectories = 0;
 
   absl::Status Validate() const;
 };
@@ -36,7 +34,6 @@ struct EvalResult {
   // Means over every visited step of u_e and u_a at (s, pi(s)); absent for SAC.
   std::optional<double> epistemic_mean, aleatoric_mean;
   double throttled_share = 0.0;  // of steps, when throttling
-  std::vector<std::vector<std::pair<float, float>>> trajectories;
 };
 
 // Episode e starts in the environment seeded EnvSeed(seed, 0, e). NotFound /

@@ -1,5 +1,6 @@
 #include "model/agent.h"
 
+#include <torch/script.h>
 #include <torch/torch.h>
 
 #include <filesystem>
@@ -130,5 +131,31 @@ absl::Status Agent::Uncertainty(const float* observations, const float* actions,
 }
 
 const NetworkOptions& Agent::options() const { return impl_->options; }
+
+absl::Status Agent::ExportTorchScript(const std::string& path) const {
+  try {
+    torch::jit::Module module("DesacPolicy");
+    std::string body = "def forward(self, obs):\n    h = obs\n";
+    for (const auto& item : impl_->actor->named_parameters()) {
+      std::string name = item.key();
+      std::replace(name.begin(), name.end(), '.', '_');
+      module.register_parameter(name, item.value().detach().clone(), /*is_buffer=*/false);
+    }
+    // trunk.0, trunk.2, ...: Linear layers with ReLU between (MakeMlp's layout).
+    for (int l = 0; l < impl_->options.layers; ++l) {
+      body += fmt::format("    h = torch.relu(torch.addmm(self.trunk_{0}_bias, h, self.trunk_{0}_weight.t()))\n", 2 * l);
+    }
+    body += fmt::format(
+        "    out = torch.addmm(self.head_bias, h, self.head_weight.t())\n"
+        "    return torch.tanh(out[:, 0:{}])\n",
+        kActionSize);
+    module.define(body);
+    module.save(path);
+    return absl::OkStatus();
+  } catch (const c10::Error& e) {
+    return absl::UnavailableError(
+        fmt::format("cannot export a TorchScript policy to '{}': {}", path, e.what_without_backtrace()));
+  }
+}
 
 }  // namespace desac::model

@@ -49,6 +49,11 @@ class Agent {
 
   const NetworkOptions& options() const;
 
+  // Writes the deterministic policy, obs [B, 5] -> tanh(mu) [B, 1], as a
+  // TorchScript module that Python's torch.jit.load (and torch::jit::load)
+  // run without this project. Unavailable if the file cannot be written.
+  absl::Status ExportTorchScript(const std::string& path) const;
+
  private:
   struct Impl;
   explicit Agent(std::unique_ptr<Impl> impl);

@@ -1,10 +1,13 @@
 // The update's math against hand-computed values (ALGORITHM.md).
+#include <torch/script.h>
 #include <torch/torch.h>
 
 #include <cmath>
 
 #include "gtest/gtest.h"
+#include "learner/learner.h"
 #include "learner/losses.h"
+#include "model/agent.h"
 #include "model/networks.h"
 
 namespace desac::learner::internal {
@@ -141,6 +144,26 @@ TEST(CosineFeatures, AreCosinesOfPiJTau) {
   const Tensor f = model::internal::CosineFeatures(torch::tensor({0.25f}).reshape({1, 1}), 4);
   const double pi = 3.14159265358979323846;
   for (int j = 0; j < 4; ++j) EXPECT_NEAR(f[0][0][j].item<double>(), std::cos(pi * j * 0.25), 1e-6);
+}
+
+TEST(Export, TorchScriptPolicyLoadsBackAndActsLikeTheAgent) {
+  LearnerOptions o;
+  o.batch_size = 16;
+  o.quantiles = o.target_quantiles = 4;
+  std::unique_ptr<Learner> learner = *Learner::Create(o);
+  const std::string checkpoint = ::testing::TempDir() + "export_test.pt";
+  ASSERT_TRUE(learner->Save(checkpoint, "{}").ok());
+  std::unique_ptr<model::Agent> agent = *model::Agent::Load(checkpoint, 1);
+  const std::string exported = ::testing::TempDir() + "export_test_policy.pt";
+  ASSERT_TRUE(agent->ExportTorchScript(exported).ok());
+  torch::jit::Module module = torch::jit::load(exported);
+  const Tensor obs = torch::rand({7, 5}) * 2 - 1;
+  const Tensor scripted = module.forward({obs}).toTensor();
+  ASSERT_EQ(scripted.sizes(), (std::vector<int64_t>{7, 1}));
+  std::vector<float> actions(7);
+  agent->Act(obs.contiguous().data_ptr<float>(), 7, /*deterministic=*/true, actions.data());
+  for (int i = 0; i < 7; ++i) EXPECT_FLOAT_EQ(scripted[i][0].item<float>(), actions[i]);
+  EXPECT_EQ(agent->ExportTorchScript("/no/such/dir/policy.pt").code(), absl::StatusCode::kUnavailable);
 }
 
 }  // namespace

@@ -1,0 +1,203 @@
+// `desac plot`: the paper's figures and training curves as PNG files, drawn by
+// gnuplot from data files written beside them (so a figure can be redrawn).
+#include <spawn.h>
+#include <sys/wait.h>
+
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cli/command.h"
+#include "fmt/format.h"
+#include "learner/figures.h"
+#include "model/agent.h"
+#include "nlohmann/json.hpp"
+
+extern char** environ;
+
+namespace desac::cli {
+namespace {
+
+struct PlotFlags {
+  std::vector<std::string> checkpoints;
+  std::vector<std::string> metrics;
+  std::vector<std::string> labels;
+  std::vector<double> headings = {-170, -140, -110, -80, -50, -20, 10, 40, 70, 100, 130, 160};
+  std::string out;
+  int nx = 91, ny = 81;
+  float detection_scale = 1e-6f;
+};
+
+// Runs gnuplot on `script`; Unavailable if it cannot.
+absl::Status RunGnuplot(const std::string& script) {
+  std::string gnuplot = "gnuplot", path = script;
+  char* argv[] = {gnuplot.data(), path.data(), nullptr};
+  pid_t pid;
+  if (posix_spawnp(&pid, "gnuplot", nullptr, nullptr, argv, environ) != 0) {
+    return absl::UnavailableError("gnuplot not found: install the Debian package gnuplot-nox");
+  }
+  int status = 0;
+  waitpid(pid, &status, 0);
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    return absl::InternalError(fmt::format("gnuplot failed on '{}'", script));
+  }
+  return absl::OkStatus();
+}
+
+// Writes the script beside the figure and draws it.
+absl::Status Draw(const std::string& out, const std::string& body, int width = 1200, int height = 900) {
+  const std::string script = out + ".gp";
+  std::ofstream(script) << fmt::format("set terminal pngcairo size {},{} font 'Sans,11'\nset output '{}'\n",
+                                       width, height, out)
+                        << body;
+  if (auto s = RunGnuplot(script); !s.ok()) return s;
+  std::cout << "wrote " << out << " (data and script beside it)\n";
+  return absl::OkStatus();
+}
+
+int Trajectories(const PlotFlags& f) {
+  env::RadarEnvOptions env;
+  env.detection_scale = f.detection_scale;
+  const std::string data = f.out + ".dat";
+  std::ofstream dat(data);
+  std::string plots;
+  for (size_t c = 0; c < f.checkpoints.size(); ++c) {
+    absl::StatusOr<std::unique_ptr<model::Agent>> agent = model::Agent::Load(f.checkpoints[c], 1);
+    if (!agent.ok()) return ReportError("plot", agent.status());
+    const bool sac = (*agent)->options().algo == model::Algo::kSac;
+    const std::string label = c < f.labels.size() ? f.labels[c] : (sac ? "SAC" : "DESAC");
+    absl::StatusOr<std::vector<std::vector<std::pair<float, float>>>> paths =
+        learner::PolicyPaths(f.checkpoints[c], f.headings, env);
+    if (!paths.ok()) return ReportError("plot", paths.status());
+    for (const auto& path : *paths) {
+      for (const auto& [x, y] : path) dat << x << " " << y << "\n";
+      dat << "\n\n";
+    }
+    const size_t first = c * f.headings.size();
+    plots += fmt::format("{}for [i={}:{}] '{}' index i using 1:2 with lines lw 1.5 lc rgb '{}' notitle, "
+                         "NaN with lines lw 2 lc rgb '{}' title '{}'",
+                         plots.empty() ? "" : ", ", first, first + f.headings.size() - 1, data,
+                         sac ? "#ff7f0e" : "#1f77b4", sac ? "#ff7f0e" : "#1f77b4", label);
+  }
+  dat.close();
+  const std::string body = fmt::format(
+      "set title 'Flight paths of the deterministic policies from (45, 0), {} start headings'\n"
+      "set xlabel 'x (nmi east)'\nset ylabel 'y (nmi north)'\nset size ratio -1\n"
+      "set xrange [-5:*]\nset yrange [*:*]\nset grid\nset key outside right top\n"
+      "set object 1 circle at 20,0 size 6 fc rgb 'red' lw 2 front\n"
+      "set object 2 circle at 20,0 size 0.5 fillstyle solid fc rgb 'red' front\n"
+      "set arrow from first 0,graph 0 to first 0,graph 1 nohead dt 2 lc rgb 'gray40'\n"
+      "plot {}\n",
+      f.headings.size(), plots);
+  if (auto s = Draw(f.out, body); !s.ok()) return ReportError("plot", s);
+  return kExitOk;
+}
+
+int Uncertainty(const PlotFlags& f) {
+  env::RadarEnvOptions env;
+  absl::StatusOr<learner::UncertaintyGrid> grid = learner::UncertaintyMap(
+      f.checkpoints.front(), 0.0f, 45.0f, f.nx, -20.0f, 20.0f, f.ny, static_cast<float>(-M_PI / 2), env);
+  if (!grid.ok()) return ReportError("plot", grid.status());
+  const std::string data = f.out + ".dat";
+  std::ofstream dat(data);
+  for (size_t j = 0; j < grid->ys.size(); ++j) {
+    for (size_t i = 0; i < grid->xs.size(); ++i) {
+      const size_t k = j * grid->xs.size() + i;
+      dat << grid->xs[i] << " " << grid->ys[j] << " " << grid->epistemic[k] << " " << grid->aleatoric[k] << "\n";
+    }
+    dat << "\n";
+  }
+  dat.close();
+  const std::string panel =
+      "set xlabel 'x (nmi)'\nset ylabel 'y (nmi)'\nset size ratio -1\nset xrange [0:45]\nset yrange [-20:20]\n"
+      "set palette defined (0 '#2c7bb6', 0.5 '#ffffbf', 1 '#d7191c')\nset colorbox\n"
+      "set object 1 circle at 20,0 size 6 front fs empty border lc rgb 'black' lw 1.5\n";
+  const std::string body = fmt::format(
+      "set multiplot layout 1,2 title 'DESAC uncertainty at heading due west, a = pi(s): {}'\n"
+      "{}set title 'epistemic u_e'\nplot '{}' using 1:2:3 with image notitle\n"
+      "set title 'aleatoric u_a'\nplot '{}' using 1:2:4 with image notitle\nunset multiplot\n",
+      f.checkpoints.front(), panel, data, data);
+  if (auto s = Draw(f.out, body, 1200, 560); !s.ok()) return ReportError("plot", s);
+  return kExitOk;
+}
+
+int Curves(const PlotFlags& f) {
+  static const char* kColumns[] = {"recent_return_mean", "recent_detection_rate", "alpha",
+                                   "critic_loss",        "actor_loss",            "epistemic_mean",
+                                   "aleatoric_mean",     "detection_scale"};
+  std::string arrows;
+  std::vector<std::string> data;
+  for (size_t m = 0; m < f.metrics.size(); ++m) {
+    std::ifstream in(f.metrics[m]);
+    if (!in) return ReportError("plot", absl::NotFoundError(fmt::format("cannot read '{}'", f.metrics[m])));
+    data.push_back(fmt::format("{}.{}.dat", f.out, m));
+    std::ofstream dat(data.back());
+    double last_scale = -1;
+    for (std::string line; std::getline(in, line);) {
+      const nlohmann::json row = nlohmann::json::parse(line, nullptr, false);
+      if (row.is_discarded()) continue;
+      dat << row.value("update", 0);
+      for (const char* c : kColumns) dat << " " << row.value(c, 0.0);
+      dat << "\n";
+      const double scale = row.value("detection_scale", 0.0);
+      if (m == 0 && last_scale >= 0 && scale != last_scale) {
+        arrows += fmt::format("set arrow from {},graph 0 to {},graph 1 nohead dt 2 lc rgb 'gray50'\n",
+                              row.value("update", 0), row.value("update", 0));
+      }
+      last_scale = scale;
+    }
+  }
+  static const char* kTitles[] = {"return (last 100 episodes)", "detection rate (last 100)", "alpha",
+                                  "critic loss", "actor loss", "epistemic u_e", "aleatoric u_a"};
+  std::string body = "set multiplot layout 3,3 title 'Training curves (dashed: curriculum switches)'\n"
+                     "set grid\nset key top left font ',8'\nset xlabel 'updates'\n" + arrows;
+  for (int c = 0; c < 7; ++c) {
+    body += fmt::format("set title '{}'\n{}plot ", kTitles[c], c == 2 || c >= 5 ? "set logscale y\n" : "unset logscale y\n");
+    for (size_t m = 0; m < data.size(); ++m) {
+      const std::string label = m < f.labels.size() ? f.labels[m] : f.metrics[m];
+      body += fmt::format("{}'{}' using 1:{} with lines lw 1.5 title '{}'", m ? ", " : "", data[m], c + 2,
+                          label);
+    }
+    body += "\n";
+  }
+  body += "unset multiplot\n";
+  if (auto s = Draw(f.out, body); !s.ok()) return ReportError("plot", s);
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand AddPlotCommand(CLI::App& parent) {
+  auto f = std::make_shared<PlotFlags>();
+  CLI::App* app = parent.add_subcommand("plot", "Figures as PNG files (gnuplot)");
+  app->require_subcommand(1);
+  CLI::App* paths = app->add_subcommand(
+      "trajectories", "Figure 1: flight paths of SAC (orange) and DESAC (blue) from fixed start headings");
+  paths->add_option("--checkpoint", f->checkpoints, "Checkpoint (repeat)")->required()->check(CLI::ExistingFile);
+  paths->add_option("--label", f->labels, "Legend label per checkpoint (default SAC / DESAC)");
+  paths->add_option("--headings", f->headings, "Start headings in degrees")->delimiter(',');
+  paths->add_option("--detection-scale", f->detection_scale,
+                    "Radar scale while flying (default tiny: whole paths, no detection)")
+      ->check(CLI::PositiveNumber);
+  CLI::App* maps = app->add_subcommand(
+      "uncertainty", "Figure 2: epistemic and aleatoric uncertainty over x in [0, 45], y in [-20, 20]");
+  maps->add_option("--checkpoint", f->checkpoints, "DESAC checkpoint")->required()->check(CLI::ExistingFile)->expected(1);
+  maps->add_option("--nx", f->nx, "Grid points in x")->check(CLI::Range(2, 2000));
+  maps->add_option("--ny", f->ny, "Grid points in y")->check(CLI::Range(2, 2000));
+  CLI::App* curves = app->add_subcommand("curves", "Training curves from metrics.jsonl files");
+  curves->add_option("--metrics", f->metrics, "metrics.jsonl of a run (repeat)")->required()->check(CLI::ExistingFile);
+  curves->add_option("--label", f->labels, "Legend label per run");
+  for (CLI::App* sub : {paths, maps, curves}) {
+    sub->add_option("--out", f->out, "PNG file to write")->required();
+  }
+  return {app, [f, paths, maps] {
+            if (paths->parsed()) return Trajectories(*f);
+            if (maps->parsed()) return Uncertainty(*f);
+            return Curves(*f);
+          }};
+}
+
+}  // namespace desac::cli
