@@ -21,6 +21,7 @@ struct EvalFlags {
   int threads = 1;
   double throttle = -1.0;
   bool json = false;
+  bool pool = false;
 };
 
 int Run(const EvalFlags& f, const CLI::App& app) {
@@ -36,6 +37,11 @@ int Run(const EvalFlags& f, const CLI::App& app) {
     absl::StatusOr<learner::EvalResult> r = learner::EvaluateCheckpoint(path, options);
     if (!r.ok()) return ReportError("eval", r.status());
     results.emplace_back(path, std::move(*r));
+  }
+  if (f.pool && results.size() > 1) {
+    std::vector<learner::EvalResult> all;
+    for (const auto& [path, r] : results) all.push_back(r);
+    results.emplace_back("pooled", learner::PoolResults(all));
   }
   if (f.json) {
     if (results.size() == 1) {
@@ -80,6 +86,7 @@ Subcommand AddEvalCommand(CLI::App& parent) {
   app->add_option("--throttle", f->throttle,
                   "Take the fallback action (hold heading) where u_e(s, pi(s)) exceeds this")
       ->check(CLI::NonNegativeNumber);
+  app->add_flag("--pool", f->pool, "Add a column over the episodes of all checkpoints (e.g. seeds)");
   app->add_flag("--json", f->json, "Print JSON instead of a Markdown table");
   return {app, [f, app] { return Run(*f, *app); }};
 }

@@ -141,7 +141,35 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
     result.aleatoric_mean = total.aleatoric_sum / total.steps;
   }
   result.throttled_share = total.steps > 0 ? static_cast<double>(total.throttled) / total.steps : 0.0;
+  result.steps = total.steps;
+  result.episodes = std::move(records);
   return result;
+}
+
+EvalResult PoolResults(const std::vector<EvalResult>& results) {
+  EvalResult pooled;
+  double epistemic = 0, aleatoric = 0, throttled = 0;
+  bool uncertainty = !results.empty();
+  for (const EvalResult& r : results) {
+    pooled.episodes.insert(pooled.episodes.end(), r.episodes.begin(), r.episodes.end());
+    pooled.steps += r.steps;
+    throttled += r.throttled_share * r.steps;
+    uncertainty = uncertainty && r.epistemic_mean.has_value();
+    if (uncertainty) {
+      epistemic += *r.epistemic_mean * r.steps;
+      aleatoric += *r.aleatoric_mean * r.steps;
+    }
+  }
+  pooled.stats = env::SummarizeEpisodes(pooled.episodes);
+  pooled.detection_ci95 = common::WilsonInterval(pooled.stats.detected, pooled.stats.episodes);
+  if (pooled.steps > 0) {
+    pooled.throttled_share = throttled / pooled.steps;
+    if (uncertainty) {
+      pooled.epistemic_mean = epistemic / pooled.steps;
+      pooled.aleatoric_mean = aleatoric / pooled.steps;
+    }
+  }
+  return pooled;
 }
 
 nlohmann::json EvalResultToJson(const EvalResult& r, bool throttled) {

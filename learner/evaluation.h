@@ -34,7 +34,14 @@ struct EvalResult {
   // Means over every visited step of u_e and u_a at (s, pi(s)); absent for SAC.
   std::optional<double> epistemic_mean, aleatoric_mean;
   double throttled_share = 0.0;  // of steps, when throttling
+  int64_t steps = 0;
+  std::vector<env::EpisodeRecord> episodes;  // in episode order
 };
+
+// One result over the episodes of all `results` (e.g. the seeds of a method):
+// statistics and interval of the union; uncertainty and throttling weighted by
+// steps (uncertainty absent unless every result has it).
+EvalResult PoolResults(const std::vector<EvalResult>& results);
 
 // Episode e starts in the environment seeded EnvSeed(seed, 0, e). NotFound /
 // InvalidArgument for a bad checkpoint; FailedPrecondition when throttling a

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include <fcntl.h>
+#include <unistd.h>
 
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
@@ -31,7 +32,9 @@ struct Result {
 
 // Runs the binary with `args` (a shell-quoted string), capturing both streams.
 Result RunDesac(const std::string& args) {
-  const std::string err_path = ::testing::TempDir() + "desac_cli_test_stderr.txt";
+  // One file per call: ctest runs these tests in parallel processes.
+  std::string err_path = ::testing::TempDir() + "desac_cli_stderr_XXXXXX";
+  close(mkstemp(err_path.data()));
   const std::string command = std::string(DESAC_BINARY) + " " + args + " 2>" + err_path;
   FILE* pipe = popen(command.c_str(), "r");
   EXPECT_NE(pipe, nullptr);
@@ -45,6 +48,7 @@ Result RunDesac(const std::string& args) {
     while ((n = fread(buffer.data(), 1, buffer.size(), f)) > 0) r.err.append(buffer.data(), n);
     fclose(f);
   }
+  std::remove(err_path.c_str());
   return r;
 }
 
@@ -106,7 +110,7 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
   std::ofstream(junk) << "junk";
   const std::string bad_config = ::testing::TempDir() + "cli_bad_config.json";
   std::ofstream(bad_config) << R"({"updatez": 5})";
-  for (const std::string args :
+  for (const std::string& args :
        {std::string("train --preset nope"), std::string("train --config /no/such/file.json"),
         std::string("train --algo ppo"), "train --config " + bad_config,
         std::string("eval --checkpoint /no/such/checkpoint.pt"), "eval --checkpoint " + junk,

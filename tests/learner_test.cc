@@ -3,6 +3,8 @@
 #include <fstream>
 
 #include "gtest/gtest.h"
+#include "common/stats.h"
+#include "learner/evaluation.h"
 #include "learner/learner.h"
 #include "tests/support/random_transitions.h"
 #include "learner/shard_pool.h"
@@ -194,6 +196,30 @@ TEST(LearnerOptions, DefaultsAreAlgorithmMdAndJsonRoundTrips) {
   EXPECT_NE(s.message().find("unknown learner option 'critcs'"), std::string::npos) << s;
   EXPECT_FALSE(FromJson(nlohmann::json{{"beta", 1.5}}, &back).ok());
   EXPECT_FALSE(FromJson(nlohmann::json{{"algo", "ppo"}}, &back).ok());
+}
+
+TEST(PoolResults, PoolsEpisodesAndWeightsUncertaintyBySteps) {
+  EvalResult a, b;
+  a.episodes = {{1.0, 10, env::Outcome::kDetected}, {3.0, 10, env::Outcome::kTarget}};
+  a.steps = 20;
+  a.epistemic_mean = 1.0;
+  a.aleatoric_mean = 4.0;
+  b.episodes = {{5.0, 60, env::Outcome::kTarget}};
+  b.steps = 60;
+  b.epistemic_mean = 3.0;
+  b.aleatoric_mean = 8.0;
+  const EvalResult p = PoolResults({a, b});
+  EXPECT_EQ(p.stats.episodes, 3);
+  EXPECT_DOUBLE_EQ(p.stats.returns.mean, 3.0);
+  EXPECT_DOUBLE_EQ(p.stats.returns.variance, 8.0 / 3.0);
+  EXPECT_EQ(p.stats.detected, 1);
+  EXPECT_DOUBLE_EQ(*p.epistemic_mean, (1.0 * 20 + 3.0 * 60) / 80);  // 2.5
+  EXPECT_DOUBLE_EQ(*p.aleatoric_mean, (4.0 * 20 + 8.0 * 60) / 80);  // 7
+  const auto [lo, hi] = common::WilsonInterval(1, 3);
+  EXPECT_EQ(p.detection_ci95.first, lo);
+  EXPECT_EQ(p.detection_ci95.second, hi);
+  b.epistemic_mean.reset();  // a SAC result: no pooled uncertainty
+  EXPECT_FALSE(PoolResults({a, b}).epistemic_mean.has_value());
 }
 
 TEST(ShardPool, RunsTheJobOnEveryWorkerAndPropagatesErrors) {
