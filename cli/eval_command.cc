@@ -18,6 +18,7 @@ struct EvalFlags {
   int64_t episodes = 1000;
   uint64_t seed = 1;
   float detection_scale = 9.0f;
+  float start_x = 45.0f, start_y = 0.0f;
   int threads = 1;
   double throttle = -1.0;
   bool json = false;
@@ -27,6 +28,8 @@ struct EvalFlags {
 int Run(const EvalFlags& f, const CLI::App& app) {
   learner::EvalOptions options;
   options.env.detection_scale = f.detection_scale;
+  options.env.start_x = f.start_x;
+  options.env.start_y = f.start_y;
   options.episodes = f.episodes;
   options.seed = f.seed;
   options.threads = f.threads;
@@ -56,8 +59,8 @@ int Run(const EvalFlags& f, const CLI::App& app) {
       std::cout << all.dump() << "\n";
     }
   } else {
-    std::cout << fmt::format("{} episodes per checkpoint, detection scale {}, seed {}{}\n\n",
-                             f.episodes, f.detection_scale, f.seed,
+    std::cout << fmt::format("{} episodes per checkpoint, detection scale {}, start ({}, {}), seed {}{}\n\n",
+                             f.episodes, f.detection_scale, f.start_x, f.start_y, f.seed,
                              throttled ? fmt::format(", throttle u_e > {}", f.throttle) : "")
               << learner::EvalResultToMarkdown(results, throttled);
   }
@@ -80,6 +83,8 @@ Subcommand AddEvalCommand(CLI::App& parent) {
   app->add_option("--detection-scale", f->detection_scale, "sigma2 of the radar")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  app->add_option("--start-x", f->start_x, "Start x in nmi (training uses 45)")->capture_default_str();
+  app->add_option("--start-y", f->start_y, "Start y in nmi (training uses 0)")->capture_default_str();
   app->add_option("--threads", f->threads, "Evaluation threads (results do not depend on it)")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
