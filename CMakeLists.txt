@@ -21,11 +21,13 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(DesacDependencies)
 include(DesacTargets)
 
+add_subdirectory(proto)
 add_subdirectory(common)
 add_subdirectory(env)
 add_subdirectory(replay)
 add_subdirectory(model)
 add_subdirectory(learner)
+add_subdirectory(rpc)
 add_subdirectory(cli)
 
 if(DESAC_BUILD_TESTS)

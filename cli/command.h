@@ -26,6 +26,7 @@ Subcommand AddTrainCommand(CLI::App& parent);
 Subcommand AddEvalCommand(CLI::App& parent);
 Subcommand AddPlotCommand(CLI::App& parent);
 Subcommand AddExportCommand(CLI::App& parent);
+Subcommand AddReplayCommand(CLI::App& parent);
 
 // Prints "desac COMMAND: error: MESSAGE" as one line on stderr and returns the
 // exit code for it: kExitUsage for InvalidArgument, kExitFailure otherwise.

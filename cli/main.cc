@@ -22,7 +22,7 @@ int Main(int argc, char** argv) {
   app.require_subcommand(1);
   const std::vector<Subcommand> commands = {AddTrainCommand(app), AddEvalCommand(app),
                                             AddEnvCommand(app), AddPlotCommand(app),
-                                            AddExportCommand(app)};
+                                            AddExportCommand(app), AddReplayCommand(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

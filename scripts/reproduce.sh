@@ -44,18 +44,23 @@ train() {  # name flags seed
   local dir="runs/$1-$preset-seed$3"
   if [ -f "$dir/eval.json" ]; then echo "reproduce: reusing $dir"; return; fi
   echo "reproduce: training $dir"
+  rm -f "$dir.failed"
   # shellcheck disable=SC2086
   /usr/bin/time -f "%e" -o "$dir.seconds" "$desac" train $2 --preset "$preset" --seed "$3" \
-    --threads 1 --out "$dir" > "$dir.log" 2>&1
+    --threads 1 --out "$dir" > "$dir.log" 2>&1 || { touch "$dir.failed"; echo "reproduce: $dir failed, see $dir.log" >&2; }
 }
 
 while IFS='|' read -r name flags; do
   for seed in $seeds; do
     train "$name" "$flags" "$seed" &
-    while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
+    while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n || true; done
   done
 done <<< "$variants"
 wait
+if compgen -G "runs/*-$preset-seed*.failed" > /dev/null; then
+  echo "reproduce: some runs failed (runs/*.failed); rerun to retry them" >&2
+  exit 1
+fi
 
 out=docs/results/reproduction.md
 {

@@ -32,3 +32,7 @@ desac_test(desac_learning_test learning
   SOURCES learning_test.cc
   DEPS desac_learner desac_env
   TIMEOUT 600)
+
+desac_test(desac_rpc_test unit
+  SOURCES rpc_test.cc
+  DEPS desac_rpc)

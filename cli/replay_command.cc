@@ -1,0 +1,67 @@
+// `desac replay`: the replay server of the distributed service.
+#include <atomic>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include "cli/command.h"
+#include "cli/signals.h"
+#include "fmt/format.h"
+#include "rpc/replay_service.h"
+
+namespace desac::cli {
+namespace {
+
+int Run(const rpc::ReplayServerOptions& options) {
+  std::atomic<rpc::ReplayServer*> running{nullptr};
+  StopOnSignal stop_on_signal([&] {
+    if (rpc::ReplayServer* s = running.load()) s->Stop();
+  });
+  rpc::ReplayServer server;
+  absl::StatusOr<int> port = server.Start(options);
+  if (!port.ok()) return ReportError("replay", port.status());
+  const std::string host = options.listen.substr(0, options.listen.rfind(':'));
+  std::cout << fmt::format("desac replay: listening on {}:{} (capacity {}, samples per insert {}, "
+                           "min size {})",
+                           host, *port, options.buffer.capacity,
+                           options.buffer.limiter.samples_per_insert,
+                           options.buffer.limiter.min_size_to_sample)
+            << std::endl;
+  running.store(&server);
+  if (stop_on_signal.signal() != 0) server.Stop();
+  server.Wait();
+  const replay::ReplayInfo info = server.Info();
+  std::cout << fmt::format("desac replay: stopped; {} inserted, {} sampled, {} chunks refused",
+                           info.inserted, info.sampled, info.rejected_chunks)
+            << std::endl;
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand AddReplayCommand(CLI::App& parent) {
+  auto o = std::make_shared<rpc::ReplayServerOptions>();
+  CLI::App* app = parent.add_subcommand("replay", "Serve the replay buffer over gRPC (ReplayService)");
+  app->add_option("--listen", o->listen, "host:port to bind (port 0 picks a free one)")->capture_default_str();
+  app->add_option("--capacity", o->buffer.capacity, "Transitions kept")
+      ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
+      ->capture_default_str();
+  app->add_option("--samples-per-insert", o->buffer.limiter.samples_per_insert,
+                  "Rate limiter: transitions sampled per transition inserted (0 = off)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app->add_option("--min-size", o->buffer.limiter.min_size_to_sample, "Transitions before the first sample")
+      ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
+      ->capture_default_str();
+  app->add_option("--error-buffer", o->buffer.limiter.error_buffer,
+                  "Rate limiter: allowed drift, in sampled transitions")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app->add_option("--seed", o->buffer.seed, "Seed of the sampling stream")->capture_default_str();
+  app->add_option("--max-message-bytes", o->max_message_bytes, "Largest gRPC message")
+      ->check(CLI::Range(1024, 1 << 30))
+      ->capture_default_str();
+  return {app, [o] { return Run(*o); }};
+}
+
+}  // namespace desac::cli

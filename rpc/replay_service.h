@@ -1,0 +1,64 @@
+// The replay server: the replay library behind gRPC (ReplayService of
+// proto/desac.proto), with the standard health service and server reflection.
+//
+// ReplayServer is thread-safe; Stop() is idempotent and called by the destructor.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "replay/replay_buffer.h"
+
+namespace grpc {
+class Server;
+}
+
+namespace desac::rpc {
+
+struct ReplayServerOptions {
+  // host:port; port 0 picks a free one. Loopback unless told otherwise.
+  std::string listen = "127.0.0.1:0";
+  replay::ReplayBufferOptions buffer;
+  // Largest message accepted or sent (a 1,024-transition chunk is ~50 KiB).
+  int max_message_bytes = 16 << 20;
+  // How long one Insert or Sample waits on the rate limiter before it answers
+  // DEADLINE_EXCEEDED (the caller's own deadline applies if shorter).
+  int max_wait_ms = 10'000;
+  // Largest batch a Sample may ask for.
+  int max_batch_size = 65'536;
+
+  absl::Status Validate() const;
+};
+
+class ReplayServiceImpl;
+
+class ReplayServer {
+ public:
+  ReplayServer();
+  ~ReplayServer();
+  ReplayServer(const ReplayServer&) = delete;
+  ReplayServer& operator=(const ReplayServer&) = delete;
+
+  // Binds and starts serving; returns the bound port. InvalidArgument for bad
+  // options, Unavailable if the address cannot be bound.
+  absl::StatusOr<int> Start(const ReplayServerOptions& options);
+  // Closes the buffer (waking blocked calls), then shuts gRPC down with a short
+  // deadline. Idempotent.
+  void Stop();
+  // Blocks until the server has shut down (after Stop() from another thread).
+  void Wait();
+
+  replay::ReplayInfo Info() const;
+
+ private:
+  std::mutex mu_;
+  std::unique_ptr<replay::ReplayBuffer> buffer_;
+  std::unique_ptr<ReplayServiceImpl> service_;
+  std::unique_ptr<grpc::Server> server_;
+  bool stopped_ = false;  // guarded by mu_
+};
+
+}  // namespace desac::rpc

@@ -1,0 +1,153 @@
+// The replay server over real gRPC on 127.0.0.1, port 0.
+#include <grpcpp/generic/generic_stub.h>
+#include <grpcpp/grpcpp.h>
+
+#include <cmath>
+#include <future>
+#include <thread>
+
+#include "desac.grpc.pb.h"
+#include "fmt/format.h"
+#include "gtest/gtest.h"
+#include "rpc/convert.h"
+#include "rpc/replay_service.h"
+#include "tests/support/random_transitions.h"
+
+namespace desac::rpc {
+namespace {
+
+class ReplayServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ReplayServerOptions o;
+    o.buffer.capacity = 1000;
+    o.buffer.limiter.samples_per_insert = 0;  // only the minimum size gates
+    o.buffer.limiter.min_size_to_sample = 8;
+    absl::StatusOr<int> port = server_.Start(o);
+    ASSERT_TRUE(port.ok()) << port.status();
+    channel_ = grpc::CreateChannel(fmt::format("127.0.0.1:{}", *port), grpc::InsecureChannelCredentials());
+    stub_ = v1::ReplayService::NewStub(channel_);
+  }
+
+  static v1::TransitionChunk Chunk(int n, uint64_t seed) {
+    v1::TransitionChunk c;
+    ToProto(testing::RandomTransitions(n, seed), &c);
+    return c;
+  }
+
+  // Streams the chunks on one Insert call and returns its final status.
+  grpc::Status InsertAll(const std::vector<v1::TransitionChunk>& chunks, v1::InsertSummary* summary) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    auto writer = stub_->Insert(&context, summary);
+    for (const auto& c : chunks) {
+      if (!writer->Write(c)) break;
+    }
+    writer->WritesDone();
+    return writer->Finish();
+  }
+
+  v1::ReplayInfo Info() {
+    grpc::ClientContext context;
+    v1::ReplayInfo info;
+    EXPECT_TRUE(stub_->Info(&context, v1::InfoRequest{}, &info).ok());
+    return info;
+  }
+
+  ReplayServer server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::ReplayService::Stub> stub_;
+};
+
+TEST_F(ReplayServerTest, InsertsChunksOnOneStreamAndSamplesThem) {
+  v1::InsertSummary summary;
+  ASSERT_TRUE(InsertAll({Chunk(64, 1), Chunk(64, 2)}, &summary).ok());
+  EXPECT_EQ(summary.chunks(), 2);
+  EXPECT_EQ(summary.transitions(), 128);
+  grpc::ClientContext context;
+  v1::SampleRequest request;
+  request.set_batch_size(32);
+  v1::TransitionChunk batch;
+  ASSERT_TRUE(stub_->Sample(&context, request, &batch).ok());
+  EXPECT_EQ(batch.rewards_size(), 32);
+  EXPECT_EQ(batch.observations_size(), 32 * 5);
+  const v1::ReplayInfo info = Info();
+  EXPECT_EQ(info.size(), 128);
+  EXPECT_EQ(info.capacity(), 1000);
+  EXPECT_EQ(info.sampled(), 32);
+}
+
+TEST_F(ReplayServerTest, MalformedChunksAreRefusedWholeWithInvalidArgument) {
+  v1::InsertSummary summary;
+  ASSERT_TRUE(InsertAll({Chunk(10, 1)}, &summary).ok());
+  v1::TransitionChunk action = Chunk(10, 2), nan = Chunk(10, 3), size = Chunk(10, 4);
+  action.set_actions(3, 3.0f);
+  nan.set_observations(7, NAN);
+  size.add_rewards(1.0f);
+  const struct {
+    v1::TransitionChunk chunk;
+    const char* reason;
+  } cases[] = {{action, "transition 3: action is outside [-1, 1]"},
+               {nan, "transition 1: observation is not finite"},
+               {size, "field sizes disagree"}};
+  for (const auto& c : cases) {
+    const grpc::Status s = InsertAll({Chunk(5, 9), c.chunk, Chunk(5, 10)}, &summary);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << c.reason;
+    EXPECT_NE(s.error_message().find("chunk 1 refused"), std::string::npos) << s.error_message();
+    EXPECT_NE(s.error_message().find(c.reason), std::string::npos) << s.error_message();
+  }
+  const v1::ReplayInfo info = Info();
+  EXPECT_EQ(info.size(), 10 + 3 * 5);  // the good chunk before each bad one stays
+  EXPECT_EQ(info.rejected_chunks(), 3);
+}
+
+TEST_F(ReplayServerTest, SampleChecksItsBatchSizeAndHonoursDeadlines) {
+  grpc::ClientContext bad;
+  v1::SampleRequest request;
+  request.set_batch_size(0);
+  v1::TransitionChunk batch;
+  EXPECT_EQ(stub_->Sample(&bad, request, &batch).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  grpc::ClientContext early;  // below the minimum size: waits until the deadline
+  early.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
+  request.set_batch_size(4);
+  EXPECT_EQ(stub_->Sample(&early, request, &batch).error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+}
+
+TEST_F(ReplayServerTest, ServesTheStandardHealthService) {
+  grpc::GenericStub generic(channel_);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  grpc::Slice empty;  // HealthCheckRequest{service: ""} serialises to no bytes
+  grpc::ByteBuffer request(&empty, 1), response;
+  std::promise<grpc::Status> done;
+  generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request, &response,
+                    [&](grpc::Status s) { done.set_value(s); });
+  ASSERT_TRUE(done.get_future().get().ok());
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(response.Dump(&slices).ok());
+  std::string bytes;
+  for (const grpc::Slice& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // status: SERVING
+}
+
+TEST_F(ReplayServerTest, StopWakesABlockedSamplerAndIsIdempotent) {
+  auto blocked = std::async(std::launch::async, [&] {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    v1::SampleRequest request;
+    request.set_batch_size(4);
+    v1::TransitionChunk batch;
+    return stub_->Sample(&context, request, &batch).error_code();
+  });
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (server_.Info().blocked_samples == 0 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::yield();
+  }
+  server_.Stop();
+  server_.Stop();
+  ASSERT_EQ(blocked.wait_for(std::chrono::seconds(10)), std::future_status::ready);
+  EXPECT_NE(blocked.get(), grpc::StatusCode::OK);
+}
+
+}  // namespace
+}  // namespace desac::rpc
