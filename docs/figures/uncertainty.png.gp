@@ -1,6 +1,6 @@
 set terminal pngcairo size 1200,560 font 'Sans,11'
 set output 'docs/figures/uncertainty.png'
-set multiplot layout 1,2 title 'DESAC uncertainty at heading due west, a = pi(s): models/desac-fast-seed1.pt'
+set multiplot layout 1,2 title 'DESAC uncertainty at heading due west, a = pi(s): runs/desac-fast-seed1/checkpoint.pt'
 set xlabel 'x (nmi)'
 set ylabel 'y (nmi)'
 set size ratio -1
