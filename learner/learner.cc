@@ -201,8 +201,11 @@ struct Learner::Impl {
   // from q_of(i, leaf), each on its owner.
   std::pair<std::vector<Tensor>, std::vector<Tensor>> CriticGradients(
       const Tensor& leaf, const std::function<Tensor(int, const Tensor&)>& q_of);
-  UpdateReport UpdateDesac(const BatchTensors& b, bool update_critics);
-  UpdateReport UpdateSac(const BatchTensors& b, bool update_critics);
+  // One update from this update's learner stream and the current alpha.
+  UpdateReport UpdateDesac(const BatchTensors& b, bool update_critics, at::Generator& generator,
+                           double alpha);
+  UpdateReport UpdateSac(const BatchTensors& b, bool update_critics, at::Generator& generator,
+                         double alpha);
   // Steps 6-8 given each critic's Q(s, a^) for a^ = `leaf` and its gradient
   // there; returns the actor loss.
   double UpdateActorAndAlpha(const model::internal::PolicySample& sample, const Tensor& q,
@@ -238,12 +241,11 @@ std::pair<std::vector<Tensor>, std::vector<Tensor>> Learner::Impl::CriticGradien
   return {std::move(q), std::move(dq)};
 }
 
-UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_critics) {
+UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_critics,
+                                        at::Generator& generator, double alpha) {
   const LearnerOptions& o = options;
   const int n = o.network.critics, batch = o.batch_size, e = o.network.embedding;
   const int64_t u = updates;
-  at::Generator generator = StreamGenerator({o.seed, kLearnerStream, static_cast<uint64_t>(u)});
-  const double alpha = log_alpha.exp().item<double>();
   UpdateReport report;
 
   if (update_critics) {
@@ -297,12 +299,10 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_criti
   return report;
 }
 
-UpdateReport Learner::Impl::UpdateSac(const BatchTensors& b, bool update_critics) {
+UpdateReport Learner::Impl::UpdateSac(const BatchTensors& b, bool update_critics,
+                                      at::Generator& generator, double alpha) {
   const LearnerOptions& o = options;
   const int n = o.network.critics;
-  const int64_t u = updates;
-  at::Generator generator = StreamGenerator({o.seed, kLearnerStream, static_cast<uint64_t>(u)});
-  const double alpha = log_alpha.exp().item<double>();
   UpdateReport report;
 
   if (update_critics) {
@@ -410,9 +410,12 @@ absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, U
   try {
     const BatchTensors b = ToTensors(batch);
     const bool critics = scope == UpdateScope::kFull;
+    at::Generator generator = StreamGenerator(
+        {impl_->options.seed, kLearnerStream, static_cast<uint64_t>(impl_->updates)});
+    const double alpha = impl_->log_alpha.exp().item<double>();
     UpdateReport report = impl_->options.network.algo == Algo::kDesac
-                              ? impl_->UpdateDesac(b, critics)
-                              : impl_->UpdateSac(b, critics);
+                              ? impl_->UpdateDesac(b, critics, generator, alpha)
+                              : impl_->UpdateSac(b, critics, generator, alpha);
     report.update = ++impl_->updates;
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return report;

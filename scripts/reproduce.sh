@@ -5,6 +5,10 @@
 # Writes docs/results/reproduction.md and docs/figures/*.png.
 #
 #   scripts/reproduce.sh [--seeds "1 2 3"] [--preset fast] [--episodes 1000] [--ablations]
+#                        [--out docs/results/reproduction.md]
+#
+# DESAC=path/to/desac runs another copy of the binary (so a rebuild cannot
+# replace it under running jobs).
 #
 # Runs go to runs/NAME (a run whose eval.json exists is reused, so an
 # interrupted reproduction continues). Two single-threaded runs at a time, one
@@ -13,20 +17,21 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-seeds="1 2 3" preset=fast episodes=1000 ablations=0
+seeds="1 2 3" preset=fast episodes=1000 ablations=0 out=docs/results/reproduction.md
 while [ $# -gt 0 ]; do
   case "$1" in
     --seeds) seeds=$2; shift 2 ;;
     --preset) preset=$2; shift 2 ;;
     --episodes) episodes=$2; shift 2 ;;
     --ablations) ablations=1; shift ;;
+    --out) out=$2; shift 2 ;;
     *) echo "reproduce.sh: unknown argument '$1' (see the comment at the top)" >&2; exit 2 ;;
   esac
 done
 
 scripts/install-deps.sh
 scripts/build.sh
-desac=build/bin/desac
+desac=${DESAC:-build/bin/desac}
 mkdir -p runs docs/results docs/figures
 
 # name|flags, one variant per line.
@@ -62,11 +67,10 @@ if compgen -G "runs/*-$preset-seed*.failed" > /dev/null; then
   exit 1
 fi
 
-out=docs/results/reproduction.md
 {
   echo "# Reproduction: preset $preset, seeds $seeds, $episodes evaluation episodes at detection scale 9"
   echo
-  echo "Made by \`scripts/reproduce.sh --seeds \"$seeds\" --preset $preset --episodes $episodes\`"
+  echo "Made by \`scripts/reproduce.sh --seeds \"$seeds\" --preset $preset --episodes $episodes$( [ "$ablations" = 1 ] && echo ' --ablations') --out $out\`"
   echo "on $(nproc) cores ($(lscpu | sed -n 's/^Model name: *//p')), $(date -u +%F)."
   echo
   echo "The paper's Table 1:"
