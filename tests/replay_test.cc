@@ -156,13 +156,24 @@ TEST(ReplayBuffer, ConcurrentInsertersAndSamplersKeepTheRatio) {
     });
   }
   std::atomic<int64_t> sampled{0};
+  std::atomic<bool> inserts_done{false};
+  std::vector<std::thread> samplers;
   for (int t = 0; t < 2; ++t) {
-    threads.emplace_back([&] {
+    samplers.emplace_back([&] {
       Transitions out;
-      while (b->Sample(8, &out, Clock::now() + std::chrono::milliseconds(300)).ok()) sampled += 8;
+      // Until the inserters are done and no batch is left to take.
+      while (true) {
+        if (b->Sample(8, &out, Clock::now() + std::chrono::milliseconds(100)).ok()) {
+          sampled += 8;
+        } else if (inserts_done.load()) {
+          break;
+        }
+      }
     });
   }
   for (std::thread& t : threads) t.join();
+  inserts_done.store(true);
+  for (std::thread& t : samplers) t.join();
   const ReplayInfo info = b->Info();
   EXPECT_EQ(info.inserted, 2000);
   EXPECT_EQ(info.sampled, sampled.load());
