@@ -3,3 +3,6 @@ target_link_libraries(desac_bench_env PRIVATE desac_env benchmark::benchmark des
 
 add_executable(desac_bench_learner learner_bench.cc)
 target_link_libraries(desac_bench_learner PRIVATE desac_learner benchmark::benchmark desac_warnings)
+
+add_executable(desac_bench_replay replay_bench.cc)
+target_link_libraries(desac_bench_replay PRIVATE desac_rpc benchmark::benchmark desac_warnings)

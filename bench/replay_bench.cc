@@ -1,0 +1,111 @@
+// Replay throughput: in-process inserts and samples, and the same over
+// loopback gRPC (client-streaming Insert from T threads, unary Sample).
+// Run: build/bin/desac_bench_replay (docs/BENCHMARKS.md has the numbers).
+#include <grpcpp/grpcpp.h>
+
+#include "benchmark/benchmark.h"
+#include "desac.grpc.pb.h"
+#include "fmt/format.h"
+#include "replay/replay_buffer.h"
+#include "rpc/convert.h"
+#include "rpc/replay_service.h"
+#include "tests/support/random_transitions.h"
+
+namespace desac::rpc {
+namespace {
+
+replay::ReplayBufferOptions Unlimited() {
+  replay::ReplayBufferOptions o;
+  o.capacity = 1'000'000;
+  o.limiter.samples_per_insert = 0;  // measure the buffer, not the limiter
+  o.limiter.min_size_to_sample = 256;
+  return o;
+}
+
+auto Far() { return replay::Clock::now() + std::chrono::seconds(60); }
+
+void BM_BufferInsert(benchmark::State& state) {
+  std::unique_ptr<replay::ReplayBuffer> buffer = *replay::ReplayBuffer::Create(Unlimited());
+  const replay::Transitions chunk = testing::RandomTransitions(state.range(0), 1);
+  for (auto _ : state) benchmark::DoNotOptimize(buffer->Insert(chunk, Far()));
+  state.SetItemsProcessed(state.iterations() * state.range(0));
+}
+BENCHMARK(BM_BufferInsert)->Arg(64)->Arg(512);
+
+void BM_BufferSample(benchmark::State& state) {
+  std::unique_ptr<replay::ReplayBuffer> buffer = *replay::ReplayBuffer::Create(Unlimited());
+  (void)buffer->Insert(testing::RandomTransitions(100'000, 1), Far());
+  replay::Transitions batch;
+  for (auto _ : state) benchmark::DoNotOptimize(buffer->Sample(state.range(0), &batch, Far()));
+}
+BENCHMARK(BM_BufferSample)->Arg(256)->Unit(benchmark::kMicrosecond);
+
+// One server for the gRPC benchmarks, started on a free loopback port.
+struct Server {
+  Server() {
+    ReplayServerOptions o;
+    o.buffer = Unlimited();
+    port = *server.Start(o);
+    channel = grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials());
+  }
+  ReplayServer server;
+  int port = 0;
+  std::shared_ptr<grpc::Channel> channel;
+};
+
+Server& SharedServer() {
+  static Server* s = new Server();  // outlives the benchmark threads
+  return *s;
+}
+
+void BM_GrpcInsert(benchmark::State& state) {
+  auto stub = v1::ReplayService::NewStub(SharedServer().channel);
+  v1::TransitionChunk chunk;
+  ToProto(testing::RandomTransitions(state.range(0), state.thread_index() + 1), &chunk);
+  grpc::ClientContext context;
+  v1::InsertSummary summary;
+  auto writer = stub->Insert(&context, &summary);
+  for (auto _ : state) {
+    if (!writer->Write(chunk)) state.SkipWithError("stream broke");
+  }
+  writer->WritesDone();
+  if (!writer->Finish().ok()) state.SkipWithError("insert failed");
+  state.SetItemsProcessed(state.iterations() * state.range(0));
+}
+BENCHMARK(BM_GrpcInsert)
+    ->ArgName("chunk")
+    ->Arg(64)
+    ->Arg(512)
+    ->Threads(1)
+    ->Threads(2)
+    ->Threads(4)
+    ->Threads(8)
+    ->UseRealTime();
+
+void BM_GrpcSample(benchmark::State& state) {
+  Server& s = SharedServer();
+  auto stub = v1::ReplayService::NewStub(s.channel);
+  {  // enough to sample from
+    grpc::ClientContext context;
+    v1::InsertSummary summary;
+    auto writer = stub->Insert(&context, &summary);
+    v1::TransitionChunk chunk;
+    ToProto(testing::RandomTransitions(1024, 3), &chunk);
+    writer->Write(chunk);
+    writer->WritesDone();
+    (void)writer->Finish();
+  }
+  v1::SampleRequest request;
+  request.set_batch_size(static_cast<int>(state.range(0)));
+  v1::TransitionChunk batch;
+  for (auto _ : state) {
+    grpc::ClientContext context;
+    if (!stub->Sample(&context, request, &batch).ok()) state.SkipWithError("sample failed");
+  }
+}
+BENCHMARK(BM_GrpcSample)->Arg(256)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+}  // namespace
+}  // namespace desac::rpc
+
+BENCHMARK_MAIN();
