@@ -62,16 +62,6 @@ absl::Status RadarEnvOptions::Validate() const {
   return absl::OkStatus();
 }
 
-std::string_view OutcomeName(Outcome outcome) {
-  switch (outcome) {
-    case Outcome::kRunning: return "running";
-    case Outcome::kTarget: return "target";
-    case Outcome::kDetected: return "detected";
-    case Outcome::kTimeout: return "timeout";
-  }
-  return "unknown";
-}
-
 uint64_t EnvSeed(uint64_t run_seed, uint64_t actor_id, uint64_t env_index) {
   return common::DeriveSeed({run_seed, actor_id, env_index});
 }

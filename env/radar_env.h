@@ -9,7 +9,6 @@
 #include <array>
 #include <cstdint>
 #include <optional>
-#include <string_view>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -58,8 +57,6 @@ struct RadarEnvOptions {
 
 // How a step ended the episode, if it did. Exactly one per step.
 enum class Outcome : uint8_t { kRunning = 0, kTarget = 1, kDetected = 2, kTimeout = 3 };
-
-std::string_view OutcomeName(Outcome outcome);
 
 // Target and detection end the episode in a terminal state.
 inline bool IsTerminal(Outcome o) { return o == Outcome::kTarget || o == Outcome::kDetected; }
