@@ -1,6 +1,7 @@
 #include "env/radar_env.h"
 
 #include <cmath>
+#include <string_view>
 
 #include "common/random.h"
 #include "env/fast_math.h"
