@@ -5,6 +5,7 @@
 #include <thread>
 
 #include "fmt/format.h"
+#include "learner/json_fields.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::learner {
@@ -98,19 +99,9 @@ absl::Status FromJson(const nlohmann::json& j, LearnerOptions* o) {
       o->network.algo = *algo;
       continue;
     }
-    bool known = false;
-    absl::Status status;
-    ForEachNumber(*o, [&](const char* name, auto& field) {
-      if (key != name) return;
-      known = true;
-      if (!value.is_number()) {
-        status = absl::InvalidArgumentError(fmt::format("learner option {} must be a number", key));
-        return;
-      }
-      field = value.get<std::decay_t<decltype(field)>>();
-    });
-    if (!status.ok()) return status;
-    if (!known) return absl::InvalidArgumentError(fmt::format("unknown learner option '{}'", key));
+    const absl::Status s = internal::AssignNumber(
+        [&](auto&& f) { ForEachNumber(*o, f); }, key, value, "learner");
+    if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }
   return o->Validate();
 }

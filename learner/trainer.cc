@@ -14,6 +14,7 @@
 #include "env/vec_env.h"
 #include "fmt/format.h"
 #include "learner/evaluation.h"
+#include "learner/json_fields.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
 #include "replay/replay_buffer.h"
@@ -135,19 +136,9 @@ absl::Status FromJson(const nlohmann::json& j, TrainOptions* o) {
       (key == "preset" ? o->preset : o->curriculum) = value.get<std::string>();
       continue;
     }
-    bool known = false;
-    absl::Status status;
-    ForEachTrainField(*o, [&](const char* name, auto& field) {
-      if (key != name) return;
-      known = true;
-      if (!value.is_number()) {
-        status = absl::InvalidArgumentError(fmt::format("train option {} must be a number", key));
-      } else {
-        field = value.get<std::decay_t<decltype(field)>>();
-      }
-    });
-    if (!status.ok()) return status;
-    if (!known) return absl::InvalidArgumentError(fmt::format("unknown train option '{}'", key));
+    const absl::Status s = internal::AssignNumber(
+        [&](auto&& f) { ForEachTrainField(*o, f); }, key, value, "train");
+    if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }
   return o->Validate();
 }
