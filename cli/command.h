@@ -27,6 +27,9 @@ Subcommand AddEvalCommand(CLI::App& parent);
 Subcommand AddPlotCommand(CLI::App& parent);
 Subcommand AddExportCommand(CLI::App& parent);
 Subcommand AddReplayCommand(CLI::App& parent);
+Subcommand AddLearnerCommand(CLI::App& parent);
+Subcommand AddActorCommand(CLI::App& parent);
+Subcommand AddStatusCommand(CLI::App& parent);
 
 // Prints "desac COMMAND: error: MESSAGE" as one line on stderr and returns the
 // exit code for it: kExitUsage for InvalidArgument, kExitFailure otherwise.

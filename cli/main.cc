@@ -5,6 +5,7 @@
 
 #include "CLI/CLI.hpp"
 #include "cli/command.h"
+#include "spdlog/spdlog.h"
 
 namespace desac::cli {
 
@@ -18,11 +19,16 @@ namespace {
 int Main(int argc, char** argv) {
   CLI::App app{"DESAC: distributional ensemble soft actor-critic for the radar-avoidance task",
                "desac"};
+  // Service logs: one timestamped line each, written at once (they go to files).
+  spdlog::set_pattern("[%Y-%m-%d %H:%M:%S.%e] [%l] %v");
+  spdlog::flush_on(spdlog::level::info);
   app.set_version_flag("--version", "desac 0.1.0");
   app.require_subcommand(1);
   const std::vector<Subcommand> commands = {AddTrainCommand(app), AddEvalCommand(app),
                                             AddEnvCommand(app), AddPlotCommand(app),
-                                            AddExportCommand(app), AddReplayCommand(app)};
+                                            AddExportCommand(app), AddReplayCommand(app),
+                                            AddLearnerCommand(app), AddActorCommand(app),
+                                            AddStatusCommand(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -9,13 +9,12 @@
 #include <mutex>
 #include <thread>
 
+#include "actor/actor_core.h"
 #include "common/random.h"
 #include "env/curriculum.h"
-#include "env/vec_env.h"
 #include "fmt/format.h"
 #include "learner/evaluation.h"
 #include "learner/json_fields.h"
-#include "model/agent.h"
 #include "nlohmann/json.hpp"
 #include "replay/replay_buffer.h"
 
@@ -23,10 +22,10 @@ namespace desac::learner {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-constexpr uint64_t kActorStream = 0x6163746f72ULL;
 constexpr uint64_t kReplayStream = 0x7265706c6179ULL;
 constexpr int kRecentEpisodes = 100;
 constexpr auto kWaitSlice = std::chrono::milliseconds(200);  // how often blocked loops look at stop
+constexpr auto kRateWindow = std::chrono::seconds(10);       // of the status' rates
 
 template <typename F>
 void ForEachTrainField(TrainOptions& o, F&& f) {
@@ -62,7 +61,7 @@ absl::Status TrainOptions::Validate() const {
        "min_replay_size must be in [batch_size, replay_capacity]"},
       {samples_per_insert >= 0, "samples_per_insert must be >= 0"},
       {error_buffer >= 0, "error_buffer must be >= 0 (0 = automatic)"},
-      {actor_threads >= 1, "actor_threads must be >= 1"},
+      {actor_threads >= 0, "actor_threads must be >= 0 (0 = remote actors)"},
       {envs_per_actor >= 1, "envs_per_actor must be >= 1"},
       {push_every >= 1, "push_every must be >= 1"},
       {log_every >= 1, "log_every must be >= 1"},
@@ -148,90 +147,101 @@ struct Trainer::Impl {
   std::string out_dir;
   env::Curriculum curriculum;
   std::unique_ptr<Learner> learner;
-  std::unique_ptr<replay::ReplayBuffer> replay;
+  std::unique_ptr<replay::ReplayBuffer> local_replay;  // embedded mode
+  std::unique_ptr<replay::BatchSource> remote;         // distributed mode
+  replay::BatchSource* source = nullptr;               // whichever of the two
+  PolicyBoard board;
   std::atomic<bool> stop{false};
   std::atomic<int64_t> env_steps{0};
-  double previous_seconds = 0;  // of earlier sessions of a resumed run
-
-  // The weights and curriculum stage the actors should use.
-  std::mutex published_mu;
-  std::shared_ptr<const model::WeightsSnapshot> published;  // guarded by published_mu
-  float published_scale = 1.0f;                              // guarded by published_mu
-  std::atomic<int64_t> published_version{-1};
+  std::atomic<int64_t> updates{0};  // a copy of learner->updates() for Status()
+  double previous_seconds = 0;      // of earlier sessions of a resumed run
+  double initial_alpha = 0;         // the status' alpha before the first update
+  const Clock::time_point created = Clock::now();
 
   std::mutex episodes_mu;
   std::deque<env::EpisodeRecord> recent;  // guarded by episodes_mu
   int64_t episodes = 0;                   // guarded by episodes_mu
 
+  // What Status() reports beyond the counters.
+  struct Sample {
+    Clock::time_point when;
+    int64_t updates, env_steps;
+  };
+  mutable std::mutex status_mu;
+  UpdateReport last_report;         // guarded by status_mu
+  std::deque<Sample> rate_samples;  // guarded by status_mu; one a second over kRateWindow
+  double loop_seconds = 0, wait_seconds = 0;  // guarded by status_mu
+  bool done = false;                          // guarded by status_mu
+
   std::string CheckpointPath() const { return out_dir + "/checkpoint.pt"; }
-  void Publish();
+  bool InWarmup() const { return env_steps.load() < options.warmup_steps; }
+  void Publish(bool finished);
+  void RecordEpisodes(const std::vector<env::EpisodeRecord>& ended);
+  void RecentEpisodes(int64_t* count, double* return_mean, double* detection_rate);
   void ActorLoop(int actor_id);
   absl::Status SaveCheckpoint(double seconds);
   absl::Status FinalEvaluation();
 };
 
-void Trainer::Impl::Publish() {
-  auto weights = std::make_shared<const model::WeightsSnapshot>(learner->PolicyWeights());
-  std::lock_guard<std::mutex> lock(published_mu);
-  published = weights;
-  published_scale = curriculum.ScaleAt(learner->updates());
-  published_version.store(weights->version);
+void Trainer::Impl::Publish(bool finished) {
+  PolicyPublication p;
+  p.weights = std::make_shared<const model::WeightsSnapshot>(learner->PolicyWeights());
+  p.curriculum_stage = curriculum.StageAt(learner->updates());
+  p.detection_scale = curriculum.ScaleAt(learner->updates());
+  p.random_actions = InWarmup();
+  p.done = finished;
+  board.Publish(std::move(p));
+}
+
+void Trainer::Impl::RecordEpisodes(const std::vector<env::EpisodeRecord>& ended) {
+  std::lock_guard<std::mutex> lock(episodes_mu);
+  for (const env::EpisodeRecord& e : ended) {
+    recent.push_back(e);
+    if (recent.size() > kRecentEpisodes) recent.pop_front();
+    ++episodes;
+  }
+}
+
+void Trainer::Impl::RecentEpisodes(int64_t* count, double* return_mean, double* detection_rate) {
+  std::lock_guard<std::mutex> lock(episodes_mu);
+  *count = episodes;
+  double returns = 0, detected = 0;
+  for (const env::EpisodeRecord& e : recent) {
+    returns += e.episode_return;
+    detected += e.outcome == env::Outcome::kDetected;
+  }
+  *return_mean = recent.empty() ? 0.0 : returns / recent.size();
+  *detection_rate = recent.empty() ? 0.0 : detected / recent.size();
 }
 
 void Trainer::Impl::ActorLoop(int actor_id) {
   model::SetTorchThreads(1);
-  const uint64_t seed = options.learner.seed;
-  const int k = options.envs_per_actor;
-  std::unique_ptr<model::Agent> agent =
-      *model::Agent::Create(options.learner.network,
-                            common::DeriveSeed({seed, kActorStream, static_cast<uint64_t>(actor_id)}));
-  env::VecEnv envs = *env::VecEnv::Create(options.env, k, seed, static_cast<uint64_t>(actor_id));
-  common::Random warmup_random(common::DeriveSeed({seed, kActorStream, static_cast<uint64_t>(actor_id), 1}));
-  std::vector<float> actions(k), observations(k * kObservationSize);
-  int64_t applied = -1;
+  actor::ActorCoreOptions core_options;
+  core_options.network = options.learner.network;
+  core_options.env = options.env;
+  core_options.envs = options.envs_per_actor;
+  core_options.seed = options.learner.seed;
+  core_options.id = actor_id;
+  std::unique_ptr<actor::ActorCore> core = *actor::ActorCore::Create(core_options);  // validated with options
+  int64_t applied = 0;
   replay::Transitions chunk;
+  std::vector<env::EpisodeRecord> ended;
   while (!stop.load()) {
-    if (published_version.load() != applied) {
-      std::shared_ptr<const model::WeightsSnapshot> weights;
-      float scale;
-      {
-        std::lock_guard<std::mutex> lock(published_mu);
-        weights = published;
-        scale = published_scale;
-      }
-      (void)agent->SetPolicyWeights(*weights);  // same network as the learner's: cannot fail
-      envs.set_detection_scale(scale);
-      applied = weights->version;
+    if (board.serial() != applied) {
+      const PolicyPublication p = board.Latest();
+      (void)core->SetPolicy(*p.weights, p.detection_scale);  // the learner's own network: cannot fail
+      applied = p.serial;
     }
-    std::copy_n(envs.observations(), k * kObservationSize, observations.begin());
-    if (env_steps.load() < options.warmup_steps) {
-      for (float& a : actions) a = warmup_random.Uniform(-1.0f, 1.0f);
-    } else {
-      agent->Act(observations.data(), k, /*deterministic=*/false, actions.data());
-    }
-    envs.Step(actions.data());
     chunk.Clear();
-    for (int i = 0; i < k; ++i) {
-      const bool ended = envs.outcomes()[i] != env::Outcome::kRunning;
-      const float* next = (ended ? envs.final_observations() : envs.observations()) + i * kObservationSize;
-      chunk.Append(&observations[i * kObservationSize], actions[i], envs.rewards()[i], next,
-                   envs.terminated()[i] != 0, applied);
-    }
-    env_steps.fetch_add(k);
-    if (envs.episodes_ended() > 0) {
-      std::lock_guard<std::mutex> lock(episodes_mu);
-      for (int i = 0; i < k; ++i) {
-        if (envs.outcomes()[i] == env::Outcome::kRunning) continue;
-        recent.push_back({envs.final_returns()[i], envs.final_lengths()[i], envs.outcomes()[i]});
-        if (recent.size() > kRecentEpisodes) recent.pop_front();
-        ++episodes;
-      }
-    }
+    ended.clear();
+    core->Step(InWarmup(), &chunk, &ended);
+    env_steps.fetch_add(core->envs());
+    if (!ended.empty()) RecordEpisodes(ended);
     int64_t done = 0;
     while (done < chunk.size()) {
       int64_t inserted = 0;
-      const absl::Status s = replay->Insert(done == 0 ? chunk : chunk.Tail(done),
-                                            Clock::now() + kWaitSlice, &inserted);
+      const absl::Status s = local_replay->Insert(done == 0 ? chunk : chunk.Tail(done),
+                                                  Clock::now() + kWaitSlice, &inserted);
       done += inserted;
       if (s.ok() || absl::IsCancelled(s) || stop.load()) break;
     }
@@ -274,7 +284,8 @@ Trainer::Trainer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Trainer::~Trainer() = default;
 
 absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& requested,
-                                                         const std::string& out_dir, bool resume) {
+                                                         const std::string& out_dir, bool resume,
+                                                         std::unique_ptr<replay::BatchSource> remote) {
   auto impl = std::make_unique<Impl>();
   impl->out_dir = out_dir;
   impl->options = requested;
@@ -282,12 +293,14 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     absl::StatusOr<std::string> extra = Learner::ReadExtra(impl->CheckpointPath());
     if (!extra.ok()) return extra.status();
     const nlohmann::json j = nlohmann::json::parse(*extra);
-    TrainOptions saved;
-    if (auto s = FromJson(j.at("train_options"), &saved); !s.ok()) return s;
+    absl::StatusOr<TrainOptions> read = ReadRunOptions(out_dir);
+    if (!read.ok()) return read.status();
+    TrainOptions saved = *read;
     // The run's own options win, except how many threads this machine gives it.
     saved.learner.workers = requested.learner.workers;
     saved.learner.intra_op_threads = requested.learner.intra_op_threads;
     saved.eval_threads = requested.eval_threads;
+    saved.actor_threads = remote ? 0 : std::max(saved.actor_threads, 1);
     impl->options = saved;
     impl->env_steps = j.at("env_steps").get<int64_t>();
     impl->episodes = j.at("episodes").get<int64_t>();
@@ -298,6 +311,9 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     impl->learner = std::move(*learner);
   } else {
     if (auto s = requested.Validate(); !s.ok()) return s;
+    if ((requested.actor_threads == 0) != (remote != nullptr)) {
+      return absl::InvalidArgumentError("actor_threads must be 0 exactly when batches come from a remote replay");
+    }
     std::error_code ec;
     std::filesystem::create_directories(out_dir, ec);
     if (ec) {
@@ -307,24 +323,87 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     if (!learner.ok()) return learner.status();
     impl->learner = std::move(*learner);
   }
+  impl->updates = impl->learner->updates();
+  impl->initial_alpha = impl->learner->alpha();
   impl->curriculum = *env::Curriculum::Parse(impl->options.curriculum);
-  replay::ReplayBufferOptions replay_options;
-  replay_options.capacity = impl->options.replay_capacity;
-  replay_options.seed = common::DeriveSeed({impl->options.learner.seed, kReplayStream});
-  replay_options.limiter.samples_per_insert = impl->options.samples_per_insert;
-  replay_options.limiter.min_size_to_sample = impl->options.min_replay_size;
-  replay_options.limiter.error_buffer = impl->options.ResolvedErrorBuffer();
-  absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> replay =
-      replay::ReplayBuffer::Create(replay_options);
-  if (!replay.ok()) return replay.status();
-  impl->replay = std::move(*replay);
+  if (remote) {
+    impl->remote = std::move(remote);
+    impl->source = impl->remote.get();
+  } else {
+    replay::ReplayBufferOptions replay_options;
+    replay_options.capacity = impl->options.replay_capacity;
+    replay_options.seed = common::DeriveSeed({impl->options.learner.seed, kReplayStream});
+    replay_options.limiter.samples_per_insert = impl->options.samples_per_insert;
+    replay_options.limiter.min_size_to_sample = impl->options.min_replay_size;
+    replay_options.limiter.error_buffer = impl->options.ResolvedErrorBuffer();
+    absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> replay =
+        replay::ReplayBuffer::Create(replay_options);
+    if (!replay.ok()) return replay.status();
+    impl->local_replay = std::move(*replay);
+    impl->source = impl->local_replay.get();
+  }
+  impl->Publish(/*finished=*/false);
   return std::unique_ptr<Trainer>(new Trainer(std::move(impl)));
+}
+
+absl::StatusOr<TrainOptions> Trainer::ReadRunOptions(const std::string& out_dir) {
+  absl::StatusOr<std::string> extra = Learner::ReadExtra(out_dir + "/checkpoint.pt");
+  if (!extra.ok()) return extra.status();
+  const nlohmann::json j = nlohmann::json::parse(*extra, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object() || !j.contains("train_options")) {
+    return absl::InvalidArgumentError(fmt::format("'{}/checkpoint.pt' holds no train options", out_dir));
+  }
+  TrainOptions saved;
+  if (auto s = FromJson(j.at("train_options"), &saved); !s.ok()) return s;
+  return saved;
 }
 
 void Trainer::Stop() {
   impl_->stop.store(true);
-  impl_->replay->Close();
+  impl_->source->Close();
+  impl_->board.Close();
 }
+
+void Trainer::ReportEpisodes(int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes) {
+  impl_->env_steps.fetch_add(env_steps);
+  if (!episodes.empty()) impl_->RecordEpisodes(episodes);
+}
+
+TrainStatus Trainer::Status() const {
+  Impl& m = *impl_;
+  TrainStatus s;
+  s.algo = std::string(model::AlgoName(m.options.learner.network.algo));
+  s.train_steps = m.updates.load();
+  s.total_train_steps = m.options.updates;
+  s.env_steps = m.env_steps.load();
+  const PolicyPublication p = m.board.Latest();
+  s.weights_version = p.weights ? p.weights->version : 0;
+  s.actors_connected = m.options.actor_threads;
+  const replay::ReplayInfo info = m.source->Info();
+  s.replay_size = info.size;
+  s.replay_capacity = info.capacity;
+  s.curriculum_stage = m.curriculum.StageAt(s.train_steps);
+  s.detection_scale = m.curriculum.ScaleAt(s.train_steps);
+  m.RecentEpisodes(&s.episodes, &s.recent_return_mean, &s.recent_detection_rate);
+  s.uptime_seconds = std::chrono::duration<double>(Clock::now() - m.created).count();
+  std::lock_guard<std::mutex> lock(m.status_mu);
+  s.alpha = m.last_report.update > 0 ? m.last_report.alpha : m.initial_alpha;
+  s.critic_loss = m.last_report.critic_loss;
+  s.actor_loss = m.last_report.actor_loss;
+  s.epistemic_mean = m.last_report.epistemic_mean;
+  s.aleatoric_mean = m.last_report.aleatoric_mean;
+  if (m.rate_samples.size() >= 2) {
+    const Impl::Sample& a = m.rate_samples.front();
+    const double dt = std::chrono::duration<double>(Clock::now() - a.when).count();
+    s.updates_per_second = (s.train_steps - a.updates) / dt;
+    s.env_steps_per_second = (s.env_steps - a.env_steps) / dt;
+  }
+  s.data_wait_share = m.loop_seconds > 0 ? m.wait_seconds / m.loop_seconds : 0.0;
+  s.done = m.done;
+  return s;
+}
+
+const PolicyBoard& Trainer::board() const { return impl_->board; }
 
 const TrainOptions& Trainer::options() const { return impl_->options; }
 
@@ -333,24 +412,56 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   const TrainOptions& o = m.options;
   std::ofstream metrics(m.out_dir + "/metrics.jsonl", std::ios::app);
   if (!metrics) return absl::UnavailableError(fmt::format("cannot write '{}/metrics.jsonl'", m.out_dir));
-  m.Publish();
   std::vector<std::thread> actors;
   for (int a = 0; a < o.actor_threads; ++a) actors.emplace_back(&Impl::ActorLoop, &m, a);
 
   const auto start = Clock::now();
   auto interval_start = start;
+  auto last_rate_sample = start - std::chrono::seconds(1);
   int64_t interval_updates = 0, interval_env_start = m.env_steps.load();
+  bool published_warmup = m.board.Latest().random_actions;
   UpdateReport sum;
   replay::Transitions batch;
   absl::Status status;
   while (m.learner->updates() < o.updates && !m.stop.load()) {
-    const absl::Status sampled = m.replay->Sample(o.learner.batch_size, &batch, Clock::now() + kWaitSlice);
+    const auto loop_start = Clock::now();
+    if (loop_start - last_rate_sample >= std::chrono::seconds(1)) {
+      std::lock_guard<std::mutex> lock(m.status_mu);
+      m.rate_samples.push_back({loop_start, m.updates.load(), m.env_steps.load()});
+      while (m.rate_samples.size() > 2 && loop_start - m.rate_samples.front().when > kRateWindow) {
+        m.rate_samples.pop_front();
+      }
+      last_rate_sample = loop_start;
+    }
+    // Remote actors learn that the warm-up is over from a publication.
+    if (published_warmup && !m.InWarmup()) {
+      m.Publish(/*finished=*/false);
+      published_warmup = false;
+    }
+    const absl::Status sampled = m.source->Sample(o.learner.batch_size, &batch, loop_start + kWaitSlice);
+    const auto sampled_at = Clock::now();
+    {
+      std::lock_guard<std::mutex> lock(m.status_mu);
+      const double waited = std::chrono::duration<double>(sampled_at - loop_start).count();
+      m.wait_seconds += waited;
+      m.loop_seconds += waited;
+    }
     if (absl::IsDeadlineExceeded(sampled)) continue;
-    if (!sampled.ok()) break;  // closed by Stop()
+    if (absl::IsCancelled(sampled)) break;  // closed by Stop()
+    if (!sampled.ok()) {
+      status = sampled;
+      break;
+    }
     absl::StatusOr<UpdateReport> report = m.learner->Update(batch);
     if (!report.ok()) {
       status = report.status();
       break;
+    }
+    m.updates.store(report->update);
+    {
+      std::lock_guard<std::mutex> lock(m.status_mu);
+      m.last_report = *report;
+      m.loop_seconds += std::chrono::duration<double>(Clock::now() - sampled_at).count();
     }
     ++interval_updates;
     sum.critic_loss += report->critic_loss;
@@ -361,7 +472,10 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
     sum.log_pi_mean += report->log_pi_mean;
     sum.seconds += report->seconds;
     const int64_t u = report->update;
-    if (u % o.push_every == 0) m.Publish();
+    if (u % o.push_every == 0) {
+      m.Publish(/*finished=*/false);
+      published_warmup = m.InWarmup();
+    }
     if (u % o.log_every == 0 || u == o.updates) {
       const auto now = Clock::now();
       const double interval = std::chrono::duration<double>(now - interval_start).count();
@@ -373,19 +487,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       p.updates_per_second = interval_updates / interval;
       p.env_steps_per_second = (p.env_steps - interval_env_start) / interval;
       p.eta_seconds = (o.updates - u) / std::max(p.updates_per_second, 1e-9);
-      {
-        std::lock_guard<std::mutex> lock(m.episodes_mu);
-        p.episodes = m.episodes;
-        double returns = 0, detected = 0;
-        for (const env::EpisodeRecord& e : m.recent) {
-          returns += e.episode_return;
-          detected += e.outcome == env::Outcome::kDetected;
-        }
-        if (!m.recent.empty()) {
-          p.recent_return = returns / m.recent.size();
-          p.recent_detection_rate = detected / m.recent.size();
-        }
-      }
+      m.RecentEpisodes(&p.episodes, &p.recent_return, &p.recent_detection_rate);
       p.curriculum_stage = m.curriculum.StageAt(u);
       p.detection_scale = m.curriculum.ScaleAt(u);
       const double n = interval_updates;
@@ -425,13 +527,19 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       }
     }
   }
+  const bool finished = status.ok() && m.learner->updates() >= o.updates;
+  if (finished) {
+    m.Publish(/*finished=*/true);  // remote actors stop
+    std::lock_guard<std::mutex> lock(m.status_mu);
+    m.done = true;
+  }
   m.stop.store(true);
-  m.replay->Close();
+  m.source->Close();
   for (std::thread& t : actors) t.join();
   const double seconds = m.previous_seconds + std::chrono::duration<double>(Clock::now() - start).count();
   if (auto s = m.SaveCheckpoint(seconds); !s.ok() && status.ok()) status = s;
   if (!status.ok()) return status;
-  if (m.learner->updates() >= o.updates) return m.FinalEvaluation();
+  if (finished) return m.FinalEvaluation();
   return absl::OkStatus();
 }
 

@@ -1,9 +1,11 @@
-// The embedded training job (`desac train`): actor threads stepping VecEnvs
-// with batched inference, the in-process replay buffer, the learner loop and
-// the curriculum, in one process. Writes metrics, checkpoints and a final
-// evaluation under its output directory.
+// A training job: the learner loop with the curriculum, metrics, checkpoints
+// and a final evaluation under its output directory. Embedded (`desac train`):
+// actor threads and the in-process replay buffer in this process. Distributed
+// (`desac learner`): batches come from a remote BatchSource, the policy goes
+// out through board() and actors report episodes with ReportEpisodes().
 //
-// Thread-safe: Stop() may be called from any thread while Run() runs.
+// Thread-safe: Stop(), Status(), ReportEpisodes() and board() may be used from
+// any thread while Run() runs.
 #pragma once
 
 #include <atomic>
@@ -15,7 +17,10 @@
 
 #include "absl/status/statusor.h"
 #include "env/radar_env.h"
+#include "env/rollout.h"
 #include "learner/learner.h"
+#include "learner/policy_board.h"
+#include "replay/batch_source.h"
 #include "nlohmann/json_fwd.hpp"
 
 namespace desac::learner {
@@ -36,7 +41,7 @@ struct TrainOptions {
   double samples_per_insert = 256.0;
   int64_t min_replay_size = 5'000;
   double error_buffer = 0.0;
-  int actor_threads = 1;
+  int actor_threads = 1;  // 0: the actors are other processes
   int envs_per_actor = 16;
   // Weights go to the actors every push_every updates.
   int64_t push_every = 100;
@@ -69,22 +74,51 @@ struct TrainProgress {
   UpdateReport last;  // means over the interval
 };
 
+// ARCHITECTURE.md's status fields (GetStatus, `desac status --json`).
+struct TrainStatus {
+  std::string algo;
+  int64_t train_steps = 0, total_train_steps = 0, env_steps = 0, weights_version = 0;
+  double updates_per_second = 0, env_steps_per_second = 0;  // over the last ~10 s
+  int actors_connected = 0;  // actor threads; the learner service counts remote ones
+  int64_t replay_size = 0, replay_capacity = 0;
+  float detection_scale = 0;
+  int curriculum_stage = 0;
+  double alpha = 0, critic_loss = 0, actor_loss = 0, epistemic_mean = 0, aleatoric_mean = 0;
+  int64_t episodes = 0;
+  double recent_return_mean = 0, recent_detection_rate = 0;  // over the last 100 episodes
+  double uptime_seconds = 0;
+  double data_wait_share = 0;  // of the learner loop's time, waiting for batches
+  bool done = false;
+};
+
 class Trainer {
  public:
   ~Trainer();
 
   // A new run writing into out_dir (created), or, with resume, the run whose
   // checkpoint is out_dir/checkpoint.pt, continued with its options and counters
-  // (the replay buffer is refilled, not restored).
-  static absl::StatusOr<std::unique_ptr<Trainer>> Create(const TrainOptions& options,
-                                                         const std::string& out_dir, bool resume);
+  // (the replay buffer is refilled, not restored). With `remote`, batches come
+  // from it and no actor thread or local buffer is made.
+  static absl::StatusOr<std::unique_ptr<Trainer>> Create(
+      const TrainOptions& options, const std::string& out_dir, bool resume,
+      std::unique_ptr<replay::BatchSource> remote = nullptr);
+
+  // The options stored in the checkpoint of the run in out_dir.
+  static absl::StatusOr<TrainOptions> ReadRunOptions(const std::string& out_dir);
 
   // Trains until the update budget is spent or Stop() is called, then writes
   // the final checkpoint and (unless stopped) the evaluation.
   absl::Status Run(const std::function<void(const TrainProgress&)>& on_progress);
-  // Asks Run() to finish after the current update.
+  // Asks Run() to finish after the current update; closes board().
   void Stop();
 
+  // Env steps taken by remote actors since their last report, and the episodes
+  // that ended in them.
+  void ReportEpisodes(int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes);
+  TrainStatus Status() const;
+  // The policy for the actors: published every push_every updates, when the
+  // warm-up ends, and with done set when the budget is spent.
+  const PolicyBoard& board() const;
   const TrainOptions& options() const;
 
  private:

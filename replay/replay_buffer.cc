@@ -37,11 +37,25 @@ absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point de
     ++rejected_chunks_;
     return valid;
   }
+  // Inserters take turns, first come first served: a chunk goes in whole (or
+  // up to its deadline) before the next one starts, so that no actor starves
+  // while the rate limiter holds them back.
+  const int64_t ticket = next_ticket_++;
+  insert_queue_.push_back(ticket);
+  struct LeaveQueue {
+    ReplayBuffer* buffer;
+    int64_t ticket;
+    ~LeaveQueue() {
+      auto& q = buffer->insert_queue_;
+      q.erase(std::find(q.begin(), q.end(), ticket));
+      buffer->can_insert_.notify_all();
+    }
+  } leave{this, ticket};
   for (int64_t i = 0; i < chunk.size(); ++i) {
-    if (!closed_ && !limiter_.CanInsert(1)) {
+    const auto may_insert = [&] { return insert_queue_.front() == ticket && limiter_.CanInsert(1); };
+    if (!closed_ && !may_insert()) {
       ++blocked_inserts_;
-      const bool ready = can_insert_.wait_until(
-          lock, deadline, [&] { return closed_ || limiter_.CanInsert(1); });
+      const bool ready = can_insert_.wait_until(lock, deadline, [&] { return closed_ || may_insert(); });
       --blocked_inserts_;
       if (!ready) {
         return absl::DeadlineExceededError(fmt::format(
@@ -67,8 +81,7 @@ absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point de
     limiter_.Inserted(1);
     if (inserted != nullptr) *inserted = i + 1;
   }
-  lock.unlock();
-  can_sample_.notify_all();
+  can_sample_.notify_all();  // under the lock: `leave` still needs it
   return absl::OkStatus();
 }
 

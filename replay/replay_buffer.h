@@ -7,20 +7,19 @@
 // them all.
 #pragma once
 
-#include <chrono>
 #include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <memory>
 #include <mutex>
 
 #include "absl/status/statusor.h"
 #include "common/random.h"
+#include "replay/batch_source.h"
 #include "replay/rate_limiter.h"
 #include "replay/transitions.h"
 
 namespace desac::replay {
-
-using Clock = std::chrono::steady_clock;
 
 struct ReplayBufferOptions {
   // Transitions kept; the oldest is overwritten first.
@@ -32,16 +31,7 @@ struct ReplayBufferOptions {
   absl::Status Validate() const;
 };
 
-struct ReplayInfo {
-  int64_t size = 0, capacity = 0;
-  int64_t inserted = 0, sampled = 0;  // items, since creation
-  int64_t rejected_chunks = 0;        // refused by validation
-  double limiter_diff = 0, limiter_min_diff = 0, limiter_max_diff = 0;
-  int64_t blocked_inserts = 0, blocked_samples = 0;  // callers waiting now
-  bool closed = false;
-};
-
-class ReplayBuffer {
+class ReplayBuffer final : public BatchSource {
  public:
   // InvalidArgument if `options` fail Validate().
   static absl::StatusOr<std::unique_ptr<ReplayBuffer>> Create(const ReplayBufferOptions& options);
@@ -53,11 +43,11 @@ class ReplayBuffer {
                       int64_t* inserted = nullptr);
   // Replaces *out with n transitions drawn uniformly with replacement, once the
   // limiter allows it. DeadlineExceeded or Cancelled (Close) leave *out unchanged.
-  absl::Status Sample(int64_t n, Transitions* out, Clock::time_point deadline);
+  absl::Status Sample(int64_t n, Transitions* out, Clock::time_point deadline) override;
   // Wakes every waiter; later Insert and Sample calls return Cancelled. Idempotent.
-  void Close();
+  void Close() override;
 
-  ReplayInfo Info() const;
+  ReplayInfo Info() const override;
 
  private:
   explicit ReplayBuffer(const ReplayBufferOptions& options);
@@ -72,6 +62,8 @@ class ReplayBuffer {
   RateLimiter limiter_;
   common::Random random_;
   int64_t rejected_chunks_ = 0, blocked_inserts_ = 0, blocked_samples_ = 0;
+  std::deque<int64_t> insert_queue_;  // tickets of the Insert calls, in arrival order
+  int64_t next_ticket_ = 0;
   bool closed_ = false;
 };
 

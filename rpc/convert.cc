@@ -1,6 +1,13 @@
 #include "rpc/convert.h"
 
+#include <cmath>
+#include <cstring>
+
+#include "fmt/format.h"
+
 namespace desac::rpc {
+
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "tensors travel as the host's float bytes");
 
 replay::Transitions FromProto(const v1::TransitionChunk& c) {
   replay::Transitions t;
@@ -21,6 +28,152 @@ void ToProto(const replay::Transitions& t, v1::TransitionChunk* c) {
   c->mutable_next_observations()->Add(t.next_observations.begin(), t.next_observations.end());
   for (uint8_t v : t.terminated) c->add_terminated(v != 0);
   c->mutable_versions()->Add(t.versions.begin(), t.versions.end());
+}
+
+void ToProto(const replay::ReplayInfo& i, v1::ReplayInfo* out) {
+  out->set_size(i.size);
+  out->set_capacity(i.capacity);
+  out->set_inserted(i.inserted);
+  out->set_sampled(i.sampled);
+  out->set_rejected_chunks(i.rejected_chunks);
+  out->set_limiter_diff(i.limiter_diff);
+  out->set_limiter_min_diff(i.limiter_min_diff);
+  out->set_limiter_max_diff(i.limiter_max_diff);
+  out->set_blocked_inserts(i.blocked_inserts);
+  out->set_blocked_samples(i.blocked_samples);
+}
+
+replay::ReplayInfo FromProto(const v1::ReplayInfo& i) {
+  replay::ReplayInfo out;
+  out.size = i.size();
+  out.capacity = i.capacity();
+  out.inserted = i.inserted();
+  out.sampled = i.sampled();
+  out.rejected_chunks = i.rejected_chunks();
+  out.limiter_diff = i.limiter_diff();
+  out.limiter_min_diff = i.limiter_min_diff();
+  out.limiter_max_diff = i.limiter_max_diff();
+  out.blocked_inserts = i.blocked_inserts();
+  out.blocked_samples = i.blocked_samples();
+  return out;
+}
+
+void ToProto(const learner::PolicyPublication& p, const model::NetworkOptions& network, v1::Weights* out) {
+  out->Clear();
+  out->set_version(p.weights ? p.weights->version : 0);
+  out->set_curriculum_stage(p.curriculum_stage);
+  out->set_detection_scale(p.detection_scale);
+  out->set_random_actions(p.random_actions);
+  out->set_done(p.done);
+  out->mutable_network()->set_algo(std::string(model::AlgoName(network.algo)));
+  out->mutable_network()->set_hidden(network.hidden);
+  out->mutable_network()->set_layers(network.layers);
+  if (!p.weights) return;
+  for (const model::NamedTensor& t : p.weights->tensors) {
+    v1::Tensor* w = out->add_tensors();
+    w->set_name(t.name);
+    w->mutable_shape()->Add(t.shape.begin(), t.shape.end());
+    w->set_dtype("float32");
+    w->set_data(t.values.data(), t.values.size() * sizeof(float));
+  }
+}
+
+absl::StatusOr<model::WeightsSnapshot> WeightsFromProto(const v1::Weights& w) {
+  model::WeightsSnapshot snapshot;
+  snapshot.version = w.version();
+  for (const v1::Tensor& t : w.tensors()) {
+    if (t.dtype() != "float32") {
+      return absl::InvalidArgumentError(fmt::format("tensor '{}': dtype '{}', expected float32", t.name(), t.dtype()));
+    }
+    int64_t elements = 1;
+    for (int64_t d : t.shape()) {
+      if (d < 0) return absl::InvalidArgumentError(fmt::format("tensor '{}': negative dimension {}", t.name(), d));
+      elements *= d;
+    }
+    if (t.data().size() != static_cast<size_t>(elements) * sizeof(float)) {
+      return absl::InvalidArgumentError(fmt::format("tensor '{}': {} bytes for {} float32 values", t.name(),
+                                                    t.data().size(), elements));
+    }
+    model::NamedTensor& out = snapshot.tensors.emplace_back();
+    out.name = t.name();
+    out.shape.assign(t.shape().begin(), t.shape().end());
+    out.values.resize(elements);
+    std::memcpy(out.values.data(), t.data().data(), t.data().size());
+  }
+  return snapshot;
+}
+
+absl::StatusOr<model::NetworkOptions> NetworkFromProto(const v1::NetworkShape& shape) {
+  absl::StatusOr<model::Algo> algo = model::ParseAlgo(shape.algo());
+  if (!algo.ok()) return algo.status();
+  model::NetworkOptions network;
+  network.algo = *algo;
+  network.hidden = shape.hidden();
+  network.layers = shape.layers();
+  if (auto s = network.Validate(); !s.ok()) return s;
+  return network;
+}
+
+void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes,
+             v1::EpisodeReport* out) {
+  out->Clear();
+  out->set_actor_id(actor_id);
+  out->set_env_steps(env_steps);
+  for (const env::EpisodeRecord& e : episodes) {
+    v1::Episode* p = out->add_episodes();
+    p->set_episode_return(e.episode_return);
+    p->set_length(e.length);
+    p->set_outcome(static_cast<v1::Outcome>(e.outcome));  // the same numbers
+  }
+}
+
+absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::EpisodeReport& report) {
+  if (report.env_steps() < 0) {
+    return absl::InvalidArgumentError(fmt::format("env_steps must be >= 0, got {}", report.env_steps()));
+  }
+  std::vector<env::EpisodeRecord> episodes;
+  episodes.reserve(report.episodes_size());
+  for (int i = 0; i < report.episodes_size(); ++i) {
+    const v1::Episode& e = report.episodes(i);
+    if (e.outcome() != v1::OUTCOME_TARGET && e.outcome() != v1::OUTCOME_DETECTED &&
+        e.outcome() != v1::OUTCOME_TIMEOUT) {
+      return absl::InvalidArgumentError(fmt::format("episode {}: outcome {} is not target, detected or timeout",
+                                                    i, static_cast<int>(e.outcome())));
+    }
+    if (e.length() < 1) return absl::InvalidArgumentError(fmt::format("episode {}: length {} < 1", i, e.length()));
+    if (!std::isfinite(e.episode_return())) {
+      return absl::InvalidArgumentError(fmt::format("episode {}: return is not finite", i));
+    }
+    episodes.push_back({e.episode_return(), e.length(), static_cast<env::Outcome>(e.outcome())});
+  }
+  return episodes;
+}
+
+void ToProto(const learner::TrainStatus& s, v1::Status* out) {
+  out->Clear();
+  out->set_algo(s.algo);
+  out->set_train_steps(s.train_steps);
+  out->set_env_steps(s.env_steps);
+  out->set_weights_version(s.weights_version);
+  out->set_updates_per_second(s.updates_per_second);
+  out->set_env_steps_per_second(s.env_steps_per_second);
+  out->set_actors_connected(s.actors_connected);
+  out->set_replay_size(s.replay_size);
+  out->set_replay_capacity(s.replay_capacity);
+  out->set_detection_scale(s.detection_scale);
+  out->set_curriculum_stage(s.curriculum_stage);
+  out->set_alpha(s.alpha);
+  out->set_critic_loss(s.critic_loss);
+  out->set_actor_loss(s.actor_loss);
+  out->set_epistemic_mean(s.epistemic_mean);
+  out->set_aleatoric_mean(s.aleatoric_mean);
+  out->set_episodes(s.episodes);
+  out->set_recent_return_mean(s.recent_return_mean);
+  out->set_recent_detection_rate(s.recent_detection_rate);
+  out->set_uptime_seconds(s.uptime_seconds);
+  out->set_total_train_steps(s.total_train_steps);
+  out->set_data_wait_share(s.data_wait_share);
+  out->set_done(s.done);
 }
 
 }  // namespace desac::rpc

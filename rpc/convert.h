@@ -1,14 +1,41 @@
-// Transitions between their wire form (desac.v1.TransitionChunk) and the
-// replay library's arrays. Nothing is checked here: replay::ValidateTransitions
-// checks lengths and values of what arrives.
+// The wire forms of proto/desac.proto and the project's own types. Transitions
+// are not checked here (replay::ValidateTransitions checks what arrives);
+// weights and episode reports are, since nothing downstream checks them.
 #pragma once
 
+#include <vector>
+
+#include "absl/status/statusor.h"
 #include "desac.pb.h"
+#include "env/rollout.h"
+#include "learner/policy_board.h"
+#include "learner/trainer.h"
+#include "model/model_options.h"
+#include "model/weights.h"
+#include "replay/batch_source.h"
 #include "replay/transitions.h"
 
 namespace desac::rpc {
 
 replay::Transitions FromProto(const v1::TransitionChunk& chunk);
 void ToProto(const replay::Transitions& t, v1::TransitionChunk* chunk);
+
+void ToProto(const replay::ReplayInfo& info, v1::ReplayInfo* out);
+replay::ReplayInfo FromProto(const v1::ReplayInfo& info);
+
+// Tensors as float32 raw little-endian bytes.
+void ToProto(const learner::PolicyPublication& p, const model::NetworkOptions& network, v1::Weights* out);
+// InvalidArgument naming the tensor if a dtype is not float32 or the bytes do
+// not match the shape.
+absl::StatusOr<model::WeightsSnapshot> WeightsFromProto(const v1::Weights& w);
+// InvalidArgument for an unknown algo or bad sizes.
+absl::StatusOr<model::NetworkOptions> NetworkFromProto(const v1::NetworkShape& shape);
+
+void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes,
+             v1::EpisodeReport* out);
+// InvalidArgument naming the episode if an outcome, length or return is invalid.
+absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::EpisodeReport& report);
+
+void ToProto(const learner::TrainStatus& s, v1::Status* out);
 
 }  // namespace desac::rpc

@@ -71,19 +71,9 @@ class ReplayServiceImpl final : public v1::ReplayService::Service {
   }
 
   grpc::Status Info(grpc::ServerContext*, const v1::InfoRequest*, v1::ReplayInfo* out) override {
-    const replay::ReplayInfo i = buffer_->Info();
-    out->set_size(i.size);
-    out->set_capacity(i.capacity);
-    out->set_inserted(i.inserted);
-    out->set_sampled(i.sampled);
-    out->set_rejected_chunks(i.rejected_chunks);
+    ToProto(buffer_->Info(), out);
     out->set_samples_per_insert(options_.buffer.limiter.samples_per_insert);
     out->set_min_size_to_sample(options_.buffer.limiter.min_size_to_sample);
-    out->set_limiter_diff(i.limiter_diff);
-    out->set_limiter_min_diff(i.limiter_min_diff);
-    out->set_limiter_max_diff(i.limiter_max_diff);
-    out->set_blocked_inserts(i.blocked_inserts);
-    out->set_blocked_samples(i.blocked_samples);
     return grpc::Status::OK;
   }
 
@@ -115,8 +105,9 @@ absl::Status ReplayServerOptions::Validate() const {
   if (listen.empty() || listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(fmt::format("listen address '{}' is not host:port", listen));
   }
-  if (max_message_bytes < 1024 || max_wait_ms < 1 || max_batch_size < 1) {
-    return absl::InvalidArgumentError("max_message_bytes (>= 1024), max_wait_ms and max_batch_size must be positive");
+  if (max_message_bytes < 1024 || max_wait_ms < 1 || max_batch_size < 1 || stream_window_bytes < 1024) {
+    return absl::InvalidArgumentError(
+        "max_message_bytes and stream_window_bytes (>= 1024), max_wait_ms and max_batch_size must be positive");
   }
   return absl::OkStatus();
 }
@@ -139,6 +130,8 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
   builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &port);
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);  // else the window grows to megabytes
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, options.stream_window_bytes);
   builder.RegisterService(service_.get());
   server_ = builder.BuildAndStart();
   if (server_ == nullptr || port == 0) {

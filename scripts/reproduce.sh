@@ -5,25 +5,26 @@
 # Writes docs/results/reproduction.md and docs/figures/*.png.
 #
 #   scripts/reproduce.sh [--seeds "1 2 3"] [--preset fast] [--episodes 1000] [--ablations]
-#                        [--out docs/results/reproduction.md]
+#                        [--jobs 2] [--out docs/results/reproduction.md]
 #
 # DESAC=path/to/desac runs another copy of the binary (so a rebuild cannot
 # replace it under running jobs).
 #
 # Runs go to runs/NAME (a run whose eval.json exists is reused, so an
-# interrupted reproduction continues). Two single-threaded runs at a time, one
-# per core. --ablations adds DESAC with beta 1.0 and 0.4, with w_e = w_a = 0,
+# interrupted reproduction continues). --jobs single-threaded runs at a time
+# (default: one per core). --ablations adds DESAC with beta 1.0 and 0.4, with w_e = w_a = 0,
 # and with N = 5, for every seed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-seeds="1 2 3" preset=fast episodes=1000 ablations=0 out=docs/results/reproduction.md
+seeds="1 2 3" preset=fast episodes=1000 ablations=0 jobs=$(nproc) out=docs/results/reproduction.md
 while [ $# -gt 0 ]; do
   case "$1" in
     --seeds) seeds=$2; shift 2 ;;
     --preset) preset=$2; shift 2 ;;
     --episodes) episodes=$2; shift 2 ;;
     --ablations) ablations=1; shift ;;
+    --jobs) jobs=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
     *) echo "reproduce.sh: unknown argument '$1' (see the comment at the top)" >&2; exit 2 ;;
   esac
@@ -58,7 +59,7 @@ train() {  # name flags seed
 while IFS='|' read -r name flags; do
   for seed in $seeds; do
     train "$name" "$flags" "$seed" &
-    while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n || true; done
+    while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n || true; done
   done
 done <<< "$variants"
 wait

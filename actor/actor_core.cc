@@ -1,0 +1,90 @@
+#include "actor/actor_core.h"
+
+#include <algorithm>
+#include <chrono>
+
+#include "common/spaces.h"
+#include "fmt/format.h"
+
+namespace desac::actor {
+namespace {
+
+// Names the actors' policy and warm-up streams (DeriveSeed).
+constexpr uint64_t kActorStream = 0x6163746f72ULL;
+
+void BusyWait(double microseconds) {
+  const auto until = std::chrono::steady_clock::now() +
+                     std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                         std::chrono::duration<double, std::micro>(microseconds));
+  while (std::chrono::steady_clock::now() < until) {
+  }
+}
+
+}  // namespace
+
+absl::Status ActorCoreOptions::Validate() const {
+  if (auto s = network.Validate(); !s.ok()) return s;
+  if (auto s = env.Validate(); !s.ok()) return s;
+  if (envs < 1) return absl::InvalidArgumentError(fmt::format("actor envs must be >= 1, got {}", envs));
+  if (id < 0) return absl::InvalidArgumentError(fmt::format("actor id must be >= 0, got {}", id));
+  if (!(env_step_cost_us >= 0.0)) {
+    return absl::InvalidArgumentError(fmt::format("env_step_cost_us must be >= 0, got {}", env_step_cost_us));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<ActorCore>> ActorCore::Create(const ActorCoreOptions& options) {
+  if (auto s = options.Validate(); !s.ok()) return s;
+  const uint64_t id = static_cast<uint64_t>(options.id);
+  absl::StatusOr<std::unique_ptr<model::Agent>> agent =
+      model::Agent::Create(options.network, common::DeriveSeed({options.seed, kActorStream, id}));
+  if (!agent.ok()) return agent.status();
+  absl::StatusOr<env::VecEnv> envs = env::VecEnv::Create(options.env, options.envs, options.seed, id);
+  if (!envs.ok()) return envs.status();
+  return std::unique_ptr<ActorCore>(new ActorCore(options, std::move(*agent), std::move(*envs)));
+}
+
+ActorCore::ActorCore(const ActorCoreOptions& options, std::unique_ptr<model::Agent> agent, env::VecEnv envs)
+    : options_(options),
+      agent_(std::move(agent)),
+      envs_(std::move(envs)),
+      warmup_random_(common::DeriveSeed({options.seed, kActorStream, static_cast<uint64_t>(options.id), 1})),
+      detection_scale_(options.env.detection_scale),
+      actions_(options.envs),
+      observations_(options.envs * kObservationSize) {}
+
+absl::Status ActorCore::SetPolicy(const model::WeightsSnapshot& weights, float detection_scale) {
+  if (!(detection_scale > 0.0f)) {
+    return absl::InvalidArgumentError(fmt::format("detection scale must be > 0, got {}", detection_scale));
+  }
+  if (auto s = agent_->SetPolicyWeights(weights); !s.ok()) return s;
+  envs_.set_detection_scale(detection_scale);
+  detection_scale_ = detection_scale;
+  return absl::OkStatus();
+}
+
+void ActorCore::Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended) {
+  const int k = options_.envs;
+  std::copy_n(envs_.observations(), k * kObservationSize, observations_.begin());
+  if (random_actions) {
+    for (float& a : actions_) a = warmup_random_.Uniform(-1.0f, 1.0f);
+  } else {
+    agent_->Act(observations_.data(), k, /*deterministic=*/false, actions_.data());
+  }
+  envs_.Step(actions_.data());
+  if (options_.env_step_cost_us > 0) BusyWait(options_.env_step_cost_us * k);
+  const int64_t version = agent_->policy_version();
+  for (int i = 0; i < k; ++i) {
+    const env::Outcome outcome = envs_.outcomes()[i];
+    const float* next =
+        (outcome != env::Outcome::kRunning ? envs_.final_observations() : envs_.observations()) +
+        i * kObservationSize;
+    chunk->Append(&observations_[i * kObservationSize], actions_[i], envs_.rewards()[i], next,
+                  envs_.terminated()[i] != 0, version);
+    if (outcome != env::Outcome::kRunning) {
+      ended->push_back({envs_.final_returns()[i], envs_.final_lengths()[i], outcome});
+    }
+  }
+}
+
+}  // namespace desac::actor

@@ -1,0 +1,69 @@
+// One actor's share of the work: K radar environments stepped together with
+// one batched policy pass per step, each transition stamped with the weights
+// version that chose it. The actor threads of `desac train` and the `desac
+// actor` process both drive one, so both produce the same streams for the
+// same seed and id.
+//
+// Not thread-safe: one thread drives an ActorCore.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "common/random.h"
+#include "env/radar_env.h"
+#include "env/rollout.h"
+#include "env/vec_env.h"
+#include "model/agent.h"
+#include "model/weights.h"
+#include "replay/transitions.h"
+
+namespace desac::actor {
+
+struct ActorCoreOptions {
+  model::NetworkOptions network;
+  env::RadarEnvOptions env;  // its detection_scale comes with each policy
+  int envs = 16;             // K
+  // The run's seed and this actor's id name the env, policy and warm-up streams.
+  uint64_t seed = 1;
+  int id = 0;
+  // A busy wait per env step (microseconds), to emulate a costly simulator
+  // such as the paper's Unity environment. 0 = none.
+  double env_step_cost_us = 0.0;
+
+  absl::Status Validate() const;
+};
+
+class ActorCore {
+ public:
+  // InvalidArgument if `options` fail Validate().
+  static absl::StatusOr<std::unique_ptr<ActorCore>> Create(const ActorCoreOptions& options);
+
+  // Acts with `weights` at `detection_scale` from the next step on.
+  // InvalidArgument if the tensors do not fit the network.
+  absl::Status SetPolicy(const model::WeightsSnapshot& weights, float detection_scale);
+
+  // Steps every env once: uniform random actions when random_actions (the
+  // warm-up), else samples of the policy. Appends K transitions to *chunk
+  // (versioned with the policy's version) and the episodes that ended to
+  // *ended.
+  void Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended);
+
+  int64_t policy_version() const { return agent_->policy_version(); }
+  float detection_scale() const { return detection_scale_; }
+  int envs() const { return options_.envs; }
+
+ private:
+  ActorCore(const ActorCoreOptions& options, std::unique_ptr<model::Agent> agent, env::VecEnv envs);
+
+  const ActorCoreOptions options_;
+  std::unique_ptr<model::Agent> agent_;
+  env::VecEnv envs_;
+  common::Random warmup_random_;
+  float detection_scale_;
+  std::vector<float> actions_, observations_;
+};
+
+}  // namespace desac::actor

@@ -1,0 +1,67 @@
+// `desac actor`: one actor process of the distributed service.
+#include <atomic>
+#include <iostream>
+#include <memory>
+
+#include "cli/command.h"
+#include "cli/signals.h"
+#include "fmt/format.h"
+#include "rpc/actor_client.h"
+
+namespace desac::cli {
+namespace {
+
+int Run(const rpc::RemoteActorOptions& options) {
+  std::atomic<rpc::RemoteActor*> running{nullptr};
+  StopOnSignal stop_on_signal([&] {
+    if (rpc::RemoteActor* a = running.load()) a->Stop();
+  });
+  if (auto s = options.Validate(); !s.ok()) return ReportError("actor", s);
+  rpc::RemoteActor actor(options);
+  std::cout << fmt::format("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.id, options.envs,
+                           options.replay, options.learner, options.seed,
+                           options.env_step_cost_us > 0
+                               ? fmt::format(", {} us busy per env step", options.env_step_cost_us)
+                               : std::string())
+            << std::endl;
+  running.store(&actor);
+  if (stop_on_signal.signal() != 0) actor.Stop();
+  const absl::Status status = actor.Run();
+  running.store(nullptr);
+  const rpc::RemoteActorCounters& c = actor.counters();
+  if (!status.ok()) {
+    std::cerr << "desac actor " << options.id << ": error: " << status.message() << "\n";
+    return kExitFailure;
+  }
+  std::cout << fmt::format("desac actor {}: stopped; {} env steps, {} chunks, {} episodes, last weights version {}",
+                           options.id, c.env_steps.load(), c.chunks_sent.load(), c.episodes.load(),
+                           c.policy_version.load())
+            << std::endl;
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand AddActorCommand(CLI::App& parent) {
+  auto o = std::make_shared<rpc::RemoteActorOptions>();
+  CLI::App* app = parent.add_subcommand(
+      "actor", "Step K radar envs with the learner's policy and stream the transitions to the replay server");
+  app->add_option("--replay", o->replay, "host:port of the replay server")->capture_default_str();
+  app->add_option("--learner", o->learner, "host:port of the learner")->capture_default_str();
+  app->add_option("--id", o->id, "This actor's id (names its env and policy streams)")
+      ->check(CLI::Range(0, 1'000'000))
+      ->capture_default_str();
+  app->add_option("--envs", o->envs, "Environments stepped together, K")->check(CLI::Range(1, 65536))->capture_default_str();
+  app->add_option("--chunk", o->chunk, "Transitions per Insert message (rounded up to a multiple of K)")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
+  app->add_option("--seed", o->seed, "The run's seed (the learner's, for results like desac train)")->capture_default_str();
+  app->add_option("--env-step-cost-us", o->env_step_cost_us,
+                  "Busy microseconds added per env step, to emulate a costly simulator")
+      ->check(CLI::Range(0.0, 1e7))
+      ->capture_default_str();
+  app->add_option("--log-every-ms", o->log_every_ms, "Progress line interval")->check(CLI::Range(1, 86'400'000))->capture_default_str();
+  return {app, [o] { return Run(*o); }};
+}
+
+}  // namespace desac::cli

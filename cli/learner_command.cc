@@ -1,0 +1,102 @@
+// `desac learner`: the learner of the distributed service. Batches come from a
+// replay server; policy publications go to subscribed actors.
+#include <atomic>
+#include <chrono>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "cli/command.h"
+#include "cli/signals.h"
+#include "cli/training_flags.h"
+#include "fmt/format.h"
+#include "learner/trainer.h"
+#include "rpc/learner_service.h"
+#include "rpc/remote_sampler.h"
+
+namespace desac::cli {
+namespace {
+
+struct LearnerFlags {
+  TrainingFlags training;
+  rpc::LearnerServerOptions server;
+  std::string replay = "127.0.0.1:50051";
+  int prefetch = 4;
+};
+
+int Run(const LearnerFlags& f, const CLI::App& app) {
+  std::atomic<learner::Trainer*> running{nullptr};
+  StopOnSignal stop_on_signal([&] {
+    if (learner::Trainer* t = running.load()) t->Stop();
+  });
+  const bool resume = !f.training.resume.empty();
+  learner::TrainOptions options;
+  if (!resume) {
+    absl::StatusOr<learner::TrainOptions> built = BuildTrainOptions(f.training, app);
+    if (!built.ok()) return ReportError("learner", built.status());
+    options = *built;
+    options.actor_threads = 0;  // the actors are other processes
+    if (auto s = options.Validate(); !s.ok()) return ReportError("learner", s);
+  } else if (app.count("--threads")) {
+    options.learner.workers = f.training.threads;
+  }
+  if (auto s = f.server.Validate(); !s.ok()) return ReportError("learner", s);
+  rpc::RemoteSamplerOptions sampler_options;
+  sampler_options.replay = f.replay;
+  sampler_options.prefetch = f.prefetch;
+  sampler_options.batch_size = options.learner.batch_size;
+  if (resume) {  // the batch size is the checkpoint's
+    absl::StatusOr<learner::TrainOptions> saved = learner::Trainer::ReadRunOptions(f.training.resume);
+    if (!saved.ok()) return ReportError("learner", saved.status());
+    sampler_options.batch_size = saved->learner.batch_size;
+  }
+  absl::StatusOr<std::unique_ptr<rpc::RemoteSampler>> sampler = rpc::RemoteSampler::Create(sampler_options);
+  if (!sampler.ok()) return ReportError("learner", sampler.status());
+  const std::string out = OutputDirectory(f.training, options);
+  absl::StatusOr<std::unique_ptr<learner::Trainer>> trainer =
+      learner::Trainer::Create(options, out, resume, std::move(*sampler));
+  if (!trainer.ok()) return ReportError("learner", trainer.status());
+  rpc::LearnerServer server;
+  absl::StatusOr<int> port = server.Start(f.server, trainer->get());
+  if (!port.ok()) return ReportError("learner", port.status());
+  const learner::TrainOptions& o = (*trainer)->options();
+  std::cout << fmt::format("desac learner: listening on {}:{}; {} preset {}, {} updates, {} critics, "
+                           "curriculum {}, seed {}, batches from replay {}, writing {}{}",
+                           f.server.listen.substr(0, f.server.listen.rfind(':')), *port,
+                           model::AlgoName(o.learner.network.algo), o.preset, o.updates, o.learner.network.critics,
+                           o.curriculum, o.learner.seed, f.replay, out, resume ? " (resumed)" : "")
+            << std::endl;
+  running.store(trainer->get());
+  if (stop_on_signal.signal() != 0) (*trainer)->Stop();
+  const absl::Status status = (*trainer)->Run(PrintProgress);
+  running.store(nullptr);
+  // Let subscribed actors read the final publication before the server goes.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+  while (stop_on_signal.signal() == 0 && server.actors_connected() > 0 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  server.Stop();
+  if (!status.ok()) return ReportError("learner", status);
+  std::cout << fmt::format("desac learner: {}; {}/checkpoint.pt", stop_on_signal.signal() != 0 ? "stopped by signal" : "done", out)
+            << std::endl;
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand AddLearnerCommand(CLI::App& parent) {
+  auto f = std::make_shared<LearnerFlags>();
+  f->server.listen = "127.0.0.1:50052";
+  CLI::App* app = parent.add_subcommand(
+      "learner", "Serve the learner (LearnerService): train on batches from a replay server, push weights to actors");
+  AddTrainingFlags(app, &f->training);
+  app->add_option("--listen", f->server.listen, "host:port to bind (port 0 picks a free one)")->capture_default_str();
+  app->add_option("--replay", f->replay, "host:port of the replay server")->capture_default_str();
+  app->add_option("--prefetch", f->prefetch, "Batches sampled ahead of the update loop")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  return {app, [f, app] { return Run(*f, *app); }};
+}
+
+}  // namespace desac::cli

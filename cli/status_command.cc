@@ -1,0 +1,100 @@
+// `desac status`: what a learner is doing, as a summary or as JSON.
+#include <grpcpp/grpcpp.h>
+
+#include <chrono>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include "cli/command.h"
+#include "desac.grpc.pb.h"
+#include "fmt/format.h"
+#include "nlohmann/json.hpp"
+
+namespace desac::cli {
+namespace {
+
+struct StatusFlags {
+  std::string learner = "127.0.0.1:50052";
+  bool json = false;
+  int timeout_ms = 5000;
+};
+
+nlohmann::json ToJson(const v1::Status& s) {
+  return {{"algo", s.algo()},
+          {"train_steps", s.train_steps()},
+          {"total_train_steps", s.total_train_steps()},
+          {"env_steps", s.env_steps()},
+          {"weights_version", s.weights_version()},
+          {"updates_per_second", s.updates_per_second()},
+          {"env_steps_per_second", s.env_steps_per_second()},
+          {"actors_connected", s.actors_connected()},
+          {"replay_size", s.replay_size()},
+          {"replay_capacity", s.replay_capacity()},
+          {"detection_scale", s.detection_scale()},
+          {"curriculum_stage", s.curriculum_stage()},
+          {"alpha", s.alpha()},
+          {"critic_loss", s.critic_loss()},
+          {"actor_loss", s.actor_loss()},
+          {"epistemic_mean", s.epistemic_mean()},
+          {"aleatoric_mean", s.aleatoric_mean()},
+          {"episodes", s.episodes()},
+          {"recent_return_mean", s.recent_return_mean()},
+          {"recent_detection_rate", s.recent_detection_rate()},
+          {"uptime_seconds", s.uptime_seconds()},
+          {"data_wait_share", s.data_wait_share()},
+          {"done", s.done()}};
+}
+
+void PrintSummary(const std::string& address, const v1::Status& s) {
+  std::cout << fmt::format(
+      "learner {}: {}, up {:.0f} s{}\n"
+      "  train steps  {} / {} ({:.1f}%), {:.1f} updates/s, waiting for data {:.1f}% of the time\n"
+      "  env steps    {}, {:.0f}/s, {} episodes\n"
+      "  weights      version {}, {} actor(s) subscribed\n"
+      "  replay       {} / {} transitions\n"
+      "  curriculum   stage {}, detection scale {}\n"
+      "  recent       return {:.2f}, detection rate {:.3f} (last 100 episodes)\n"
+      "  losses       critic {:.4g}, actor {:.4g}, alpha {:.4g}\n"
+      "  uncertainty  epistemic {:.4g}, aleatoric {:.4g}\n",
+      address, s.algo(), s.uptime_seconds(), s.done() ? " (done)" : "", s.train_steps(), s.total_train_steps(),
+      s.total_train_steps() > 0 ? 100.0 * s.train_steps() / s.total_train_steps() : 0.0, s.updates_per_second(),
+      100.0 * s.data_wait_share(), s.env_steps(), s.env_steps_per_second(), s.episodes(), s.weights_version(),
+      s.actors_connected(), s.replay_size(), s.replay_capacity(), s.curriculum_stage(), s.detection_scale(),
+      s.recent_return_mean(), s.recent_detection_rate(), s.critic_loss(), s.actor_loss(), s.alpha(),
+      s.epistemic_mean(), s.aleatoric_mean());
+}
+
+int Run(const StatusFlags& f) {
+  auto stub = v1::LearnerService::NewStub(grpc::CreateChannel(f.learner, grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(f.timeout_ms));
+  v1::Status status;
+  const grpc::Status rpc = stub->GetStatus(&context, v1::StatusRequest{}, &status);
+  if (!rpc.ok()) {
+    std::cerr << fmt::format("desac status: error: learner {} did not answer GetStatus ({}: {})\n", f.learner,
+                             static_cast<int>(rpc.error_code()), rpc.error_message());
+    return kExitFailure;
+  }
+  if (f.json) {
+    std::cout << ToJson(status).dump(2) << "\n";
+  } else {
+    PrintSummary(f.learner, status);
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Subcommand AddStatusCommand(CLI::App& parent) {
+  auto f = std::make_shared<StatusFlags>();
+  CLI::App* app = parent.add_subcommand("status", "Ask a learner what it is doing (LearnerService.GetStatus)");
+  app->add_option("--learner", f->learner, "host:port of the learner")->capture_default_str();
+  app->add_flag("--json", f->json, "The status as JSON (ARCHITECTURE.md's keys)");
+  app->add_option("--timeout-ms", f->timeout_ms, "How long to wait for the answer")
+      ->check(CLI::Range(1, 3'600'000))
+      ->capture_default_str();
+  return {app, [f] { return Run(*f); }};
+}
+
+}  // namespace desac::cli

@@ -1,0 +1,99 @@
+#include "cli/training_flags.h"
+
+#include <fstream>
+#include <iostream>
+
+#include "fmt/format.h"
+#include "nlohmann/json.hpp"
+
+namespace desac::cli {
+namespace {
+
+std::string Duration(double seconds) {
+  const int64_t s = static_cast<int64_t>(seconds + 0.5);
+  if (s >= 3600) return fmt::format("{}h{:02}m", s / 3600, s / 60 % 60);
+  return fmt::format("{}m{:02}s", s / 60, s % 60);
+}
+
+}  // namespace
+
+void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
+  app->add_option("--algo", f->algo, "Algorithm")->check(CLI::IsMember({"desac", "sac"}))->capture_default_str();
+  app->add_option("--preset", f->preset, "Option preset: fast (about half an hour) or paper (Table 2)")
+      ->check(CLI::IsMember({"fast", "paper"}))
+      ->capture_default_str();
+  app->add_option("--config", f->config, "JSON file of train options, applied over the preset")
+      ->check(CLI::ExistingFile);
+  app->add_option("--out", f->out, "Output directory (default runs/ALGO-PRESET-seedS)");
+  app->add_option("--resume", f->resume, "Continue the run in this directory from its checkpoint")
+      ->check(CLI::ExistingDirectory)
+      ->excludes("--config");
+  app->add_option("--seed", f->seed, "Seed of networks, actors and replay")->capture_default_str();
+  app->add_option("--updates", f->updates, "Learner updates (default: the preset's)")
+      ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}));
+  app->add_option("--critics", f->critics, "Critics in the ensemble, N")->check(CLI::Range(1, 64))->capture_default_str();
+  app->add_option("--threads", f->threads, "Learner worker threads W (default min(N, cores))")->check(CLI::Range(1, 256));
+  app->add_option("--curriculum", f->curriculum, "Detection scale by update, e.g. 1@0,4@200000,9@400000");
+  app->add_option("--eval-episodes", f->eval_episodes, "Episodes of the final evaluation")
+      ->check(CLI::Range(int64_t{0}, int64_t{100'000'000}))
+      ->capture_default_str();
+  app->add_option("--push-every", f->push_every, "Publish the policy to the actors every P updates")
+      ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
+      ->capture_default_str();
+  app->add_option("--beta", f->beta, "CVaR level beta (DESAC)")->check(CLI::Range(1e-6, 1.0));
+  app->add_option("--epistemic-weight", f->epistemic_weight, "Intrinsic reward weight w_e (DESAC)");
+  app->add_option("--aleatoric-weight", f->aleatoric_weight, "Intrinsic reward weight w_a (DESAC)");
+  for (const char* flag : {"--algo", "--preset", "--out", "--seed", "--updates", "--critics", "--curriculum",
+                           "--eval-episodes", "--push-every", "--beta", "--epistemic-weight", "--aleatoric-weight"}) {
+    app->get_option(flag)->excludes("--resume");
+  }
+}
+
+absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& f, const CLI::App& app) {
+  absl::StatusOr<learner::TrainOptions> options = learner::PresetOptions(f.preset);
+  if (!options.ok()) return options.status();
+  if (!f.config.empty()) {
+    std::ifstream in(f.config);
+    if (!in) return absl::InvalidArgumentError(fmt::format("--config: cannot read '{}'", f.config));
+    const nlohmann::json j = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
+    if (j.is_discarded()) {
+      return absl::InvalidArgumentError(fmt::format("--config: '{}' is not valid JSON", f.config));
+    }
+    if (auto s = learner::FromJson(j, &*options); !s.ok()) {
+      return absl::InvalidArgumentError(fmt::format("--config '{}': {}", f.config, std::string(s.message())));
+    }
+  }
+  learner::TrainOptions& o = *options;
+  if (app.count("--algo")) o.learner.network.algo = *model::ParseAlgo(f.algo);
+  if (app.count("--seed")) o.learner.seed = f.seed;
+  if (app.count("--updates")) o.updates = f.updates;
+  if (app.count("--critics")) o.learner.network.critics = f.critics;
+  if (app.count("--threads")) o.learner.workers = f.threads;
+  if (app.count("--eval-episodes")) o.eval_episodes = f.eval_episodes;
+  if (app.count("--push-every")) o.push_every = f.push_every;
+  if (app.count("--curriculum")) o.curriculum = f.curriculum;
+  if (app.count("--beta")) o.learner.beta = f.beta;
+  if (app.count("--epistemic-weight")) o.learner.epistemic_weight = f.epistemic_weight;
+  if (app.count("--aleatoric-weight")) o.learner.aleatoric_weight = f.aleatoric_weight;
+  return options;
+}
+
+std::string OutputDirectory(const TrainingFlags& f, const learner::TrainOptions& o) {
+  if (!f.resume.empty()) return f.resume;
+  if (!f.out.empty()) return f.out;
+  return fmt::format("runs/{}-{}-seed{}", model::AlgoName(o.learner.network.algo), o.preset, o.learner.seed);
+}
+
+void PrintProgress(const learner::TrainProgress& p) {
+  std::cout << fmt::format(
+                   "{:>8}/{} updates {:5.1f}%  env {:>9}  {:6.1f} upd/s  {:7.0f} env/s  ETA {:>7}"
+                   "  return {:6.2f}  detect {:.2f}  alpha {:.4f}  u_e {:.3g}  u_a {:.3g}"
+                   "  critic {:.3g}  scale {}",
+                   p.updates, p.total_updates, 100.0 * p.updates / p.total_updates, p.env_steps,
+                   p.updates_per_second, p.env_steps_per_second, Duration(p.eta_seconds),
+                   p.recent_return, p.recent_detection_rate, p.last.alpha, p.last.epistemic_mean,
+                   p.last.aleatoric_mean, p.last.critic_loss, p.detection_scale)
+            << std::endl;
+}
+
+}  // namespace desac::cli

@@ -1,0 +1,40 @@
+// The flags `desac train` and `desac learner` share: algorithm, preset,
+// config file, budget, curriculum and hyperparameters, and the progress line.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "CLI/CLI.hpp"
+#include "learner/trainer.h"
+
+namespace desac::cli {
+
+struct TrainingFlags {
+  std::string algo = "desac";
+  std::string preset = "fast";
+  std::string config;
+  std::string out;
+  std::string resume;
+  std::string curriculum;
+  uint64_t seed = 1;
+  int64_t updates = 0;
+  int critics = 2;
+  int threads = 0;
+  int64_t eval_episodes = 1000;
+  int64_t push_every = 100;
+  double beta = 0.7, epistemic_weight = 0, aleatoric_weight = 0;
+};
+
+// Registers the shared flags on `app`; every one but --threads excludes --resume.
+void AddTrainingFlags(CLI::App* app, TrainingFlags* flags);
+// Preset, then --config, then the flags given on the command line.
+// InvalidArgument naming the flag or file that is wrong.
+absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& flags, const CLI::App& app);
+// runs/ALGO-PRESET-seedS unless --out or --resume says otherwise.
+std::string OutputDirectory(const TrainingFlags& flags, const learner::TrainOptions& options);
+// One progress line on stdout.
+void PrintProgress(const learner::TrainProgress& progress);
+
+}  // namespace desac::cli

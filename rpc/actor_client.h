@@ -1,0 +1,66 @@
+// The `desac actor` process: an ActorCore whose transitions stream to a replay
+// server on one long-lived Insert call, whose policy comes from the learner's
+// SubscribeWeights stream (the newest applied between steps, never waited for
+// after the first), and whose episodes are reported to the learner.
+// Reconnects with backoff when a server is unavailable, and logs it.
+//
+// Thread-safe: Stop() may be called from any thread while Run() runs.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "absl/status/status.h"
+#include "env/radar_env.h"
+
+namespace desac::rpc {
+
+struct RemoteActorOptions {
+  std::string replay = "127.0.0.1:50051";
+  std::string learner = "127.0.0.1:50052";
+  int id = 0;
+  int envs = 16;  // K
+  // Transitions per Insert message (a multiple of K is sent: the first
+  // multiple at or above this).
+  int chunk = 64;
+  // Must equal the learner's seed for a run to match `desac train`.
+  uint64_t seed = 1;
+  double env_step_cost_us = 0.0;  // see ActorCoreOptions
+  env::RadarEnvOptions env;
+  int report_every_ms = 250;  // episode reports to the learner
+  int log_every_ms = 10'000;  // progress lines
+  int first_backoff_ms = 100, max_backoff_ms = 5'000;
+  int max_message_bytes = 64 << 20;
+
+  absl::Status Validate() const;
+};
+
+// Counters of a Run(), readable while it runs.
+struct RemoteActorCounters {
+  std::atomic<int64_t> env_steps{0}, chunks_sent{0}, episodes{0}, policy_version{-1};
+  std::atomic<int> reconnects{0};
+};
+
+class RemoteActor {
+ public:
+  explicit RemoteActor(const RemoteActorOptions& options);
+  ~RemoteActor();
+
+  // Acts until Stop() or until the learner says it is done (OK both ways).
+  // InvalidArgument if the options are bad or the replay refused a chunk (a
+  // bug here, not a transient fault); FailedPrecondition if the learner's
+  // weights do not fit.
+  absl::Status Run();
+  void Stop();
+  const RemoteActorCounters& counters() const { return counters_; }
+
+ private:
+  struct Impl;
+  const RemoteActorOptions options_;
+  RemoteActorCounters counters_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace desac::rpc

@@ -1,0 +1,56 @@
+// The learner's gRPC face (LearnerService of proto/desac.proto): streams the
+// trainer's policy publications to subscribed actors, takes their episode
+// reports and answers GetStatus, with the health service and reflection.
+//
+// LearnerServer is thread-safe; Stop() is idempotent and called by the destructor.
+#pragma once
+
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "learner/trainer.h"
+
+namespace grpc {
+class Server;
+}
+
+namespace desac::rpc {
+
+struct LearnerServerOptions {
+  // host:port; port 0 picks a free one. Loopback unless told otherwise.
+  std::string listen = "127.0.0.1:0";
+  // Largest message accepted or sent (a policy of hidden 64 is ~20 KiB).
+  int max_message_bytes = 64 << 20;
+
+  absl::Status Validate() const;
+};
+
+class LearnerServiceImpl;
+
+class LearnerServer {
+ public:
+  LearnerServer();
+  ~LearnerServer();
+  LearnerServer(const LearnerServer&) = delete;
+  LearnerServer& operator=(const LearnerServer&) = delete;
+
+  // Binds and starts serving `trainer` (which must outlive the server);
+  // returns the bound port. Unavailable if the address cannot be bound.
+  absl::StatusOr<int> Start(const LearnerServerOptions& options, learner::Trainer* trainer);
+  // Ends the weights streams (subscribers see UNAVAILABLE and may reconnect
+  // elsewhere), then shuts gRPC down with a short deadline. Idempotent.
+  void Stop();
+
+  // Actors subscribed to the weights now.
+  int actors_connected() const;
+
+ private:
+  std::mutex mu_;
+  std::unique_ptr<LearnerServiceImpl> service_;
+  std::unique_ptr<grpc::Server> server_;
+  bool stopped_ = false;  // guarded by mu_
+};
+
+}  // namespace desac::rpc

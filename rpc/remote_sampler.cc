@@ -1,0 +1,153 @@
+#include "rpc/remote_sampler.h"
+
+#include <grpcpp/grpcpp.h>
+
+#include <algorithm>
+
+#include "desac.grpc.pb.h"
+#include "fmt/format.h"
+#include "rpc/convert.h"
+#include "spdlog/spdlog.h"
+
+namespace desac::rpc {
+
+struct RemoteSampler::Channel {
+  std::shared_ptr<grpc::Channel> channel;
+  std::unique_ptr<v1::ReplayService::Stub> stub;
+};
+
+absl::Status RemoteSamplerOptions::Validate() const {
+  if (replay.empty() || replay.find(':') == std::string::npos) {
+    return absl::InvalidArgumentError(fmt::format("replay address '{}' is not host:port", replay));
+  }
+  if (batch_size < 1 || prefetch < 1 || info_every_ms < 1 || first_backoff_ms < 1 ||
+      max_backoff_ms < first_backoff_ms || max_message_bytes < 1024) {
+    return absl::InvalidArgumentError(
+        "remote sampler: batch_size, prefetch, info_every_ms and backoffs must be positive "
+        "(max_backoff_ms >= first_backoff_ms)");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<RemoteSampler>> RemoteSampler::Create(const RemoteSamplerOptions& options) {
+  if (auto s = options.Validate(); !s.ok()) return s;
+  std::unique_ptr<RemoteSampler> sampler(new RemoteSampler(options));
+  sampler->stream_thread_ = std::thread(&RemoteSampler::StreamLoop, sampler.get());
+  sampler->info_thread_ = std::thread(&RemoteSampler::InfoLoop, sampler.get());
+  return sampler;
+}
+
+RemoteSampler::RemoteSampler(const RemoteSamplerOptions& options)
+    : options_(options), channel_(std::make_unique<Channel>()) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(options.max_message_bytes);
+  channel_->channel = grpc::CreateCustomChannel(options.replay, grpc::InsecureChannelCredentials(), args);
+  channel_->stub = v1::ReplayService::NewStub(channel_->channel);
+}
+
+RemoteSampler::~RemoteSampler() {
+  Close();
+  if (stream_thread_.joinable()) stream_thread_.join();
+  if (info_thread_.joinable()) info_thread_.join();
+}
+
+absl::Status RemoteSampler::Sample(int64_t n, replay::Transitions* out, replay::Clock::time_point deadline) {
+  if (n != options_.batch_size) {
+    return absl::InvalidArgumentError(fmt::format("remote sampler serves batches of {}, asked for {}",
+                                                  options_.batch_size, n));
+  }
+  std::unique_lock<std::mutex> lock(mu_);
+  changed_.wait_until(lock, deadline, [&] { return closed_ || !fatal_.ok() || !ready_.empty(); });
+  if (closed_) return absl::CancelledError("remote sampler closed");
+  if (!fatal_.ok()) return fatal_;
+  if (ready_.empty()) return absl::DeadlineExceededError("no batch from the replay yet");
+  *out = std::move(ready_.front());
+  ready_.pop_front();
+  lock.unlock();
+  changed_.notify_all();  // room for the stream thread
+  return absl::OkStatus();
+}
+
+void RemoteSampler::Close() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    closed_ = true;
+    if (stream_context_ != nullptr) stream_context_->TryCancel();
+  }
+  changed_.notify_all();
+}
+
+replay::ReplayInfo RemoteSampler::Info() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return info_;
+}
+
+bool RemoteSampler::WaitUnlessClosed(std::chrono::milliseconds delay) {
+  std::unique_lock<std::mutex> lock(mu_);
+  return !changed_.wait_for(lock, delay, [&] { return closed_; });
+}
+
+void RemoteSampler::StreamLoop() {
+  v1::SampleRequest request;
+  request.set_batch_size(options_.batch_size);
+  auto backoff = std::chrono::milliseconds(options_.first_backoff_ms);
+  bool was_connected = true;  // so that the first failure is logged
+  while (true) {
+    grpc::ClientContext context;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (closed_) return;
+      stream_context_ = &context;
+    }
+    std::unique_ptr<grpc::ClientReader<v1::TransitionChunk>> reader =
+        channel_->stub->SampleStream(&context, request);
+    v1::TransitionChunk batch;
+    while (reader->Read(&batch)) {
+      if (!was_connected) spdlog::info("replay {}: sampling again", options_.replay);
+      was_connected = true;
+      backoff = std::chrono::milliseconds(options_.first_backoff_ms);
+      replay::Transitions t = FromProto(batch);
+      std::unique_lock<std::mutex> lock(mu_);
+      // Backpressure: the next Read starts only when the queue has room.
+      changed_.wait(lock, [&] { return closed_ || static_cast<int>(ready_.size()) < options_.prefetch; });
+      if (closed_) break;
+      ready_.push_back(std::move(t));
+      lock.unlock();
+      changed_.notify_all();
+    }
+    const grpc::Status status = reader->Finish();
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      stream_context_ = nullptr;
+      if (closed_) return;
+      if (status.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
+        fatal_ = absl::FailedPreconditionError(
+            fmt::format("replay {} refused to sample: {}", options_.replay, status.error_message()));
+        spdlog::error("{}", std::string(fatal_.message()));
+        changed_.notify_all();
+        return;
+      }
+    }
+    if (was_connected) {
+      spdlog::warn("replay {} unavailable ({}); retrying with backoff up to {} ms", options_.replay,
+                   status.error_message(), options_.max_backoff_ms);
+    }
+    was_connected = false;
+    if (!WaitUnlessClosed(backoff)) return;
+    backoff = std::min(2 * backoff, std::chrono::milliseconds(options_.max_backoff_ms));
+  }
+}
+
+void RemoteSampler::InfoLoop() {
+  do {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    v1::ReplayInfo info;
+    if (channel_->stub->Info(&context, v1::InfoRequest{}, &info).ok()) {
+      std::lock_guard<std::mutex> lock(mu_);
+      info_ = FromProto(info);
+    }
+  } while (WaitUnlessClosed(std::chrono::milliseconds(options_.info_every_ms)));
+}
+
+}  // namespace desac::rpc

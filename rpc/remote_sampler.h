@@ -1,0 +1,72 @@
+// The learner's side of a remote replay: batches from ReplayService.SampleStream
+// kept in a prefetch queue, so an update never waits on a round trip, and the
+// replay's Info polled in the background. Reconnects with backoff when the
+// replay is unavailable, and logs it.
+//
+// Thread-safe (a replay::BatchSource).
+#pragma once
+
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "absl/status/statusor.h"
+#include "replay/batch_source.h"
+
+namespace grpc {
+class ClientContext;
+}
+
+namespace desac::rpc {
+
+struct RemoteSamplerOptions {
+  std::string replay = "127.0.0.1:50051";
+  int batch_size = 256;
+  // Batches held ready; one more is in flight on the stream.
+  int prefetch = 4;
+  // How often the replay's Info is fetched for Info().
+  int info_every_ms = 500;
+  // Reconnect waits double from the first to the last.
+  int first_backoff_ms = 100, max_backoff_ms = 5'000;
+  int max_message_bytes = 64 << 20;
+
+  absl::Status Validate() const;
+};
+
+class RemoteSampler final : public replay::BatchSource {
+ public:
+  // Starts streaming at once; the replay need not be up yet.
+  static absl::StatusOr<std::unique_ptr<RemoteSampler>> Create(const RemoteSamplerOptions& options);
+  ~RemoteSampler() override;  // Close() and joins
+
+  // n must be the batch size. FailedPrecondition if the replay refused the
+  // stream for good (e.g. a batch size it does not allow).
+  absl::Status Sample(int64_t n, replay::Transitions* out, replay::Clock::time_point deadline) override;
+  void Close() override;
+  replay::ReplayInfo Info() const override;
+
+ private:
+  explicit RemoteSampler(const RemoteSamplerOptions& options);
+  void StreamLoop();
+  void InfoLoop();
+  // Waits up to `delay` unless closed first; false once closed.
+  bool WaitUnlessClosed(std::chrono::milliseconds delay);
+
+  struct Channel;
+  const RemoteSamplerOptions options_;
+  std::unique_ptr<Channel> channel_;
+  mutable std::mutex mu_;
+  std::condition_variable changed_;
+  // Guarded by mu_:
+  std::deque<replay::Transitions> ready_;
+  replay::ReplayInfo info_;
+  absl::Status fatal_;
+  bool closed_ = false;
+  grpc::ClientContext* stream_context_ = nullptr;  // the open SampleStream, to cancel
+  std::thread stream_thread_, info_thread_;
+};
+
+}  // namespace desac::rpc
