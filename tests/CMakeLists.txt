@@ -34,5 +34,12 @@ desac_test(desac_learning_test learning
   TIMEOUT 600)
 
 desac_test(desac_rpc_test unit
-  SOURCES rpc_test.cc
+  SOURCES rpc_test.cc learner_service_test.cc
   DEPS desac_rpc)
+
+desac_test(desac_integration_test integration
+  SOURCES integration_test.cc
+  DEPS desac_rpc nlohmann_json::nlohmann_json
+  TIMEOUT 400)
+target_compile_definitions(desac_integration_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>")
+add_dependencies(desac_integration_test desac)

@@ -1,6 +1,5 @@
 // The `desac` binary as a user runs it: exit codes, one-line errors, JSON keys.
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 
 #include <array>
@@ -14,12 +13,12 @@
 #include <thread>
 #include <vector>
 
-#include <fcntl.h>
 #include <unistd.h>
 
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "tests/exact_detection.h"
+#include "tests/support/child_process.h"
 
 namespace desac {
 namespace {
@@ -96,13 +95,22 @@ TEST(DesacCli, WrongFlagsAndValuesGiveOneLineAndExitTwo) {
   for (const char* args :
        {"", "env --episodes 0", "env --episodes many", "env --action 3", "env --policy spiral",
         "env --detection-scale -1", "env --threads 0", "env --bogus", "nosuchcommand",
-        "env --policy random --action 0.5"}) {
+        "env --policy random --action 0.5", "actor --envs 0", "actor --replay nocolon",
+        "learner --listen nocolon", "learner --prefetch 0", "status --timeout-ms 0",
+        "replay --capacity 0"}) {
     const Result r = RunDesac(args);
     EXPECT_EQ(r.exit_code, 2) << "'" << args << "'";
     EXPECT_EQ(CountLines(r.err), 1) << "'" << args << "': " << r.err;
     EXPECT_NE(r.err.find("error"), std::string::npos) << r.err;
     EXPECT_TRUE(r.out.empty()) << r.out;
   }
+}
+
+TEST(DesacCli, StatusOfAnUnreachableLearnerIsOneLineAndExitOne) {
+  const Result r = RunDesac("status --learner 127.0.0.1:1 --timeout-ms 2000");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(CountLines(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find("desac status: error: learner 127.0.0.1:1 did not answer"), std::string::npos) << r.err;
 }
 
 TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
@@ -123,45 +131,10 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
   EXPECT_NE(r.err.find("unknown train option 'updatez'"), std::string::npos) << r.err;
 }
 
-// A child `desac` process with its output in files.
-class Child {
+// A child `desac` process with its output in a log file.
+class Child : public testing::ChildProcess {
  public:
-  explicit Child(const std::vector<std::string>& args, const std::string& log) {
-    std::vector<char*> argv;
-    std::vector<std::string> all = {DESAC_BINARY};
-    all.insert(all.end(), args.begin(), args.end());
-    for (std::string& a : all) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_adddup2(&actions, 1, 2);
-    EXPECT_EQ(posix_spawn(&pid_, DESAC_BINARY, &actions, nullptr, argv.data(), environ), 0);
-    posix_spawn_file_actions_destroy(&actions);
-  }
-  ~Child() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-  }
-  void Signal(int sig) { kill(pid_, sig); }
-  // The exit code, or -1 if it has not exited by the deadline.
-  int Wait(std::chrono::seconds limit) {
-    const auto deadline = std::chrono::steady_clock::now() + limit;
-    while (std::chrono::steady_clock::now() < deadline) {
-      int status = 0;
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return -1;
-  }
-
- private:
-  pid_t pid_ = -1;
+  Child(const std::vector<std::string>& args, const std::string& log) : ChildProcess(DESAC_BINARY, args, log) {}
 };
 
 int MetricsRows(const std::string& path) {
@@ -173,12 +146,7 @@ int MetricsRows(const std::string& path) {
 
 // Polls (bounded by a deadline) until the run has written `rows` metrics rows.
 bool WaitForRows(const std::string& path, int rows, std::chrono::seconds limit) {
-  const auto deadline = std::chrono::steady_clock::now() + limit;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (MetricsRows(path) >= rows) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return false;
+  return testing::WaitUntil([&] { return MetricsRows(path) >= rows; }, limit);
 }
 
 TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {

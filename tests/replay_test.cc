@@ -131,6 +131,36 @@ TEST(ReplayBuffer, InsertBlocksUntilSamplingMakesRoomAndNeverDrops) {
   EXPECT_EQ(b->Info().inserted, 6);
 }
 
+TEST(ReplayBuffer, BlockedInsertersTakeTurnsFirstComeFirstServed) {
+  auto b = Make(100, 1.0, 2, 2.0);  // as above: 4 go in before a sample
+  ASSERT_TRUE(b->Insert(Numbered(0, 4), Soon()).ok());
+  const auto wait_blocked = [&](int64_t n) {
+    const auto deadline = Clock::now() + std::chrono::seconds(10);
+    while (b->Info().blocked_inserts < n && Clock::now() < deadline) std::this_thread::yield();
+    ASSERT_EQ(b->Info().blocked_inserts, n);
+  };
+  std::atomic<bool> first_done{false}, second_done{false};
+  std::thread first([&] {
+    EXPECT_TRUE(b->Insert(Numbered(100, 2), Soon()).ok());
+    first_done = true;
+  });
+  wait_blocked(1);
+  std::thread second([&] {
+    EXPECT_TRUE(b->Insert(Numbered(200, 2), Soon()).ok());
+    second_done = true;
+  });
+  wait_blocked(2);
+  Transitions out;
+  ASSERT_TRUE(b->Sample(2, &out, Soon()).ok());  // room for exactly 2: all of the first chunk
+  first.join();
+  EXPECT_TRUE(first_done);
+  EXPECT_FALSE(second_done);
+  EXPECT_EQ(b->Info().size, 6);
+  ASSERT_TRUE(b->Sample(2, &out, Soon()).ok());
+  second.join();
+  EXPECT_EQ(b->Info().size, 8);
+}
+
 TEST(ReplayBuffer, CloseWakesBlockedCallersWithCancelled) {
   auto b = Make(100, 0.0, 50, 0.0);
   std::atomic<int> cancelled{0};

@@ -1,0 +1,211 @@
+// The distributed service as users run it: real `desac replay`, `desac
+// learner` and `desac actor` processes on 127.0.0.1, with deadlines, and every
+// child reaped (ChildProcess kills what a failed test leaves).
+#include <grpcpp/grpcpp.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <regex>
+#include <string>
+
+#include "desac.grpc.pb.h"
+#include "fmt/format.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+#include "rpc/convert.h"
+#include "tests/support/child_process.h"
+#include "tests/support/random_transitions.h"
+
+namespace desac {
+namespace {
+
+using std::chrono::seconds;
+using testing::ChildProcess;
+using testing::ReadFile;
+using testing::WaitUntil;
+
+// A port nothing listens on now (bound to 0, then released), for a server
+// that must start after its clients.
+int FreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  socklen_t size = sizeof(a);
+  EXPECT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&a), size), 0);
+  EXPECT_EQ(getsockname(fd, reinterpret_cast<sockaddr*>(&a), &size), 0);
+  close(fd);
+  return ntohs(a.sin_port);
+}
+
+std::string Dir(const std::string& name) {
+  const std::string dir = ::testing::TempDir() + "integration_" + name;
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+// "127.0.0.1:PORT" from a server's "listening on 127.0.0.1:PORT" line.
+std::string ListeningAddress(const std::string& log) {
+  std::string address;
+  EXPECT_TRUE(WaitUntil(
+      [&] {
+        std::smatch m;
+        const std::string text = ReadFile(log);
+        if (!std::regex_search(text, m, std::regex("listening on (127\\.0\\.0\\.1:[0-9]+)"))) return false;
+        address = m[1];
+        return true;
+      },
+      seconds(30)))
+      << ReadFile(log);
+  return address;
+}
+
+// The learner's status as `desac status --json` prints it (null if it failed).
+nlohmann::json Status(const std::string& learner) {
+  const std::string command = fmt::format("{} status --learner {} --json --timeout-ms 5000 2>/dev/null", DESAC_BINARY, learner);
+  FILE* pipe = popen(command.c_str(), "r");
+  std::string out;
+  char buffer[4096];
+  for (size_t n; (n = fread(buffer, 1, sizeof(buffer), pipe)) > 0;) out.append(buffer, n);
+  const int rc = pclose(pipe);
+  if (rc != 0) return nullptr;
+  return nlohmann::json::parse(out, nullptr, false);
+}
+
+// The largest "weights version N" an actor has logged.
+int64_t LoggedVersion(const std::string& log) {
+  const std::string text = ReadFile(log);
+  std::regex re("weights version ([0-9]+)");
+  int64_t best = -1;
+  for (auto it = std::sregex_iterator(text.begin(), text.end(), re); it != std::sregex_iterator(); ++it) {
+    best = std::max<int64_t>(best, std::stoll((*it)[1]));
+  }
+  return best;
+}
+
+// A learner small enough to run beside the tests: a tiny DESAC, short warm-up,
+// a three-stage curriculum within the first 200 updates.
+std::string TinyConfig(const std::string& dir) {
+  const std::string path = dir + "/config.json";
+  std::ofstream(path) << R"({"updates": 100000000, "warmup_steps": 256, "log_every": 50, "push_every": 20,
+      "curriculum": "1@0,4@60,9@120",
+      "learner": {"batch_size": 32, "quantiles": 8, "target_quantiles": 8, "hidden": 16, "workers": 1}})";
+  return path;
+}
+
+TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanly) {
+  const std::string dir = Dir("service");
+  const std::string replay = fmt::format("127.0.0.1:{}", FreePort());
+  const std::string learner_address = fmt::format("127.0.0.1:{}", FreePort());
+  const auto actor = [&](int id) {
+    return std::make_unique<ChildProcess>(
+        DESAC_BINARY,
+        std::vector<std::string>{"actor", "--replay", replay, "--learner", learner_address, "--id",
+                                 std::to_string(id), "--envs", "8", "--log-every-ms", "300"},
+        fmt::format("{}/actor{}.log", dir, id));
+  };
+  // Actor 0 starts before the servers exist: it waits and reconnects.
+  std::unique_ptr<ChildProcess> actor0 = actor(0);
+  ASSERT_TRUE(WaitUntil([&] { return ReadFile(dir + "/actor0.log").find("unavailable") != std::string::npos; },
+                        seconds(30)))
+      << ReadFile(dir + "/actor0.log");
+  ChildProcess replay_process(DESAC_BINARY,
+                              {"replay", "--listen", replay, "--min-size", "256", "--samples-per-insert", "32",
+                               "--error-buffer", "2048"},
+                              dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", learner_address, "--replay", replay, "--config", TinyConfig(dir),
+                        "--out", dir + "/run"},
+                       dir + "/learner.log");
+  std::unique_ptr<ChildProcess> actor1 = actor(1);
+
+  nlohmann::json s;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        s = Status(learner_address);
+        return s.is_object() && s["train_steps"] > 150 && s["actors_connected"] == 2 &&
+               LoggedVersion(dir + "/actor0.log") > 1 && LoggedVersion(dir + "/actor1.log") > 1;
+      },
+      seconds(120)))
+      << s.dump() << "\n" << ReadFile(dir + "/learner.log") << ReadFile(dir + "/actor1.log");
+  EXPECT_EQ(s["algo"], "desac");
+  EXPECT_GT(s["env_steps"].get<int64_t>(), 256);
+  EXPECT_GT(s["weights_version"].get<int64_t>(), 1);
+  EXPECT_GT(s["replay_size"].get<int64_t>(), 256);
+  EXPECT_EQ(s["curriculum_stage"], 2);
+  EXPECT_EQ(s["detection_scale"], 9.0);
+  EXPECT_NE(ReadFile(dir + "/actor0.log").find("reachable again"), std::string::npos);
+  for (int id : {0, 1}) {  // the actors went through the curriculum with the weights
+    const std::string log = ReadFile(fmt::format("{}/actor{}.log", dir, id));
+    EXPECT_NE(log.find("detection scale 9 (curriculum stage 2)"), std::string::npos) << log;
+  }
+
+  actor1->Signal(SIGKILL);
+  EXPECT_EQ(actor1->Wait(seconds(10)), 128 + SIGKILL);
+  const int64_t steps_after_kill = s["train_steps"].get<int64_t>();
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        s = Status(learner_address);
+        return s.is_object() && s["actors_connected"] == 1 && s["train_steps"] > steps_after_kill + 100;
+      },
+      seconds(60)))
+      << s.dump();
+
+  for (ChildProcess* p : {actor0.get(), &learner, &replay_process}) p->Signal(SIGTERM);
+  EXPECT_EQ(actor0->Wait(seconds(30)), 0) << ReadFile(dir + "/actor0.log");
+  EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
+  EXPECT_EQ(replay_process.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
+  EXPECT_TRUE(std::filesystem::exists(dir + "/run/checkpoint.pt"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/run/metrics.jsonl"));
+}
+
+TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
+  const std::string dir = Dir("malformed");
+  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--samples-per-insert", "0"},
+                      dir + "/replay.log");
+  const std::string address = ListeningAddress(dir + "/replay.log");
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  const auto insert = [&](const v1::TransitionChunk& chunk) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + seconds(10));
+    v1::InsertSummary summary;
+    auto writer = stub->Insert(&context, &summary);
+    writer->Write(chunk);
+    writer->WritesDone();
+    return writer->Finish();
+  };
+  const auto info = [&] {
+    grpc::ClientContext context;
+    v1::ReplayInfo i;
+    EXPECT_TRUE(stub->Info(&context, v1::InfoRequest{}, &i).ok());
+    return i;
+  };
+  v1::TransitionChunk good;
+  rpc::ToProto(testing::RandomTransitions(10, 1), &good);
+  ASSERT_TRUE(insert(good).ok());
+  ASSERT_EQ(info().size(), 10);
+  v1::TransitionChunk size = good, nan = good, action = good;
+  size.add_rewards(0.0f);
+  nan.set_next_observations(12, NAN);
+  action.set_actions(4, 3.0f);
+  for (const auto& [chunk, reason] : {std::pair{size, "field sizes disagree"},
+                                      std::pair{nan, "transition 2: next observation is not finite"},
+                                      std::pair{action, "transition 4: action is outside [-1, 1]"}}) {
+    const grpc::Status status = insert(chunk);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << reason;
+    EXPECT_NE(status.error_message().find(reason), std::string::npos) << status.error_message();
+  }
+  EXPECT_EQ(info().size(), 10);
+  EXPECT_EQ(info().rejected_chunks(), 3);
+  replay.Signal(SIGTERM);
+  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
+}  // namespace
+}  // namespace desac

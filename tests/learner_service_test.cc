@@ -1,0 +1,252 @@
+// The learner service and the remote sampler over real gRPC on 127.0.0.1, port
+// 0, with a Trainer whose "remote" replay is an in-process buffer.
+#include <grpcpp/grpcpp.h>
+
+#include <filesystem>
+#include <thread>
+
+#include "desac.grpc.pb.h"
+#include "fmt/format.h"
+#include "gtest/gtest.h"
+#include "replay/replay_buffer.h"
+#include "rpc/convert.h"
+#include "rpc/learner_service.h"
+#include "rpc/remote_sampler.h"
+#include "rpc/replay_service.h"
+#include "tests/support/random_transitions.h"
+
+namespace desac::rpc {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+learner::TrainOptions Tiny() {
+  learner::TrainOptions o = *learner::PresetOptions("fast");
+  o.learner.batch_size = 16;
+  o.learner.quantiles = o.learner.target_quantiles = 4;
+  o.learner.network.hidden = 8;
+  o.learner.workers = 1;
+  o.updates = 30;
+  o.push_every = 10;
+  o.warmup_steps = 100;
+  o.min_replay_size = 16;
+  o.actor_threads = 0;
+  o.eval_episodes = 0;
+  o.curriculum = "1@0,9@20";
+  return o;
+}
+
+class LearnerServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    replay::ReplayBufferOptions b;
+    b.capacity = 1000;
+    b.limiter.samples_per_insert = 0;
+    b.limiter.min_size_to_sample = 16;
+    auto buffer = *replay::ReplayBuffer::Create(b);
+    buffer_ = buffer.get();
+    dir_ = ::testing::TempDir() + "learner_service_test_" + ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    std::filesystem::remove_all(dir_);
+    absl::StatusOr<std::unique_ptr<learner::Trainer>> t = learner::Trainer::Create(Tiny(), dir_, false, std::move(buffer));
+    ASSERT_TRUE(t.ok()) << t.status();
+    trainer_ = std::move(*t);
+    absl::StatusOr<int> port = server_.Start(LearnerServerOptions{}, trainer_.get());
+    ASSERT_TRUE(port.ok()) << port.status();
+    stub_ = v1::LearnerService::NewStub(
+        grpc::CreateChannel(fmt::format("127.0.0.1:{}", *port), grpc::InsecureChannelCredentials()));
+  }
+
+  v1::Status GetStatus() {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::Status s;
+    EXPECT_TRUE(stub_->GetStatus(&context, v1::StatusRequest{}, &s).ok());
+    return s;
+  }
+
+  grpc::Status Report(const std::vector<env::EpisodeRecord>& episodes, int64_t env_steps) {
+    v1::EpisodeReport report;
+    ToProto(3, env_steps, episodes, &report);
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::ReportSummary summary;
+    return stub_->ReportEpisodes(&context, report, &summary);
+  }
+
+  std::string dir_;
+  replay::ReplayBuffer* buffer_ = nullptr;  // owned by the trainer
+  std::unique_ptr<learner::Trainer> trainer_;
+  LearnerServer server_;  // stops before the trainer goes
+  std::unique_ptr<v1::LearnerService::Stub> stub_;
+};
+
+TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionUntilDone) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  v1::WeightsRequest request;
+  request.set_have_version(-1);
+  auto reader = stub_->SubscribeWeights(&context, request);
+  v1::Weights first;
+  ASSERT_TRUE(reader->Read(&first));
+  EXPECT_EQ(first.version(), 0);
+  EXPECT_TRUE(first.random_actions());  // no env step reported yet: the warm-up
+  EXPECT_EQ(first.detection_scale(), 1.0f);
+  EXPECT_EQ(first.network().algo(), "desac");
+  EXPECT_EQ(first.network().hidden(), 8);
+  absl::StatusOr<model::WeightsSnapshot> weights = WeightsFromProto(first);
+  ASSERT_TRUE(weights.ok()) << weights.status();
+  const learner::PolicyPublication published = trainer_->board().Latest();
+  ASSERT_EQ(weights->tensors.size(), published.weights->tensors.size());
+  for (size_t i = 0; i < weights->tensors.size(); ++i) {
+    EXPECT_EQ(weights->tensors[i].name, published.weights->tensors[i].name);
+    EXPECT_EQ(weights->tensors[i].shape, published.weights->tensors[i].shape);
+    EXPECT_EQ(weights->tensors[i].values, published.weights->tensors[i].values);  // bit for bit
+  }
+
+  ASSERT_TRUE(Report({}, 100).ok());  // the warm-up is over
+  ASSERT_TRUE(buffer_->Insert(testing::RandomTransitions(64, 1), Clock::now() + std::chrono::seconds(5)).ok());
+  std::thread run([&] { EXPECT_TRUE(trainer_->Run(nullptr).ok()); });
+  std::vector<v1::Weights> seen;
+  for (v1::Weights w; reader->Read(&w);) seen.push_back(w);
+  EXPECT_TRUE(reader->Finish().ok());  // the stream ends when the learner is done
+  run.join();
+  ASSERT_FALSE(seen.empty());
+  for (const v1::Weights& w : seen) EXPECT_FALSE(w.random_actions());
+  EXPECT_TRUE(seen.back().done());
+  // A slow reader may skip publications (it gets the newest), but versions
+  // never go back, come every push_every updates and carry their stage.
+  int64_t previous = 0;
+  for (const v1::Weights& w : seen) {
+    EXPECT_GE(w.version(), previous);
+    EXPECT_EQ(w.version() % 10, 0);
+    EXPECT_EQ(w.detection_scale(), w.version() >= 20 ? 9.0f : 1.0f);  // curriculum 1@0,9@20
+    EXPECT_EQ(w.curriculum_stage(), w.version() >= 20 ? 1 : 0);
+    previous = w.version();
+  }
+  EXPECT_EQ(seen.back().version(), 30);
+  const v1::Status s = GetStatus();
+  EXPECT_EQ(s.train_steps(), 30);
+  EXPECT_EQ(s.weights_version(), 30);
+  EXPECT_TRUE(s.done());
+}
+
+TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
+  using env::Outcome;
+  ASSERT_TRUE(Report({{100.0, 120, Outcome::kTarget}, {50.0, 80, Outcome::kDetected}, {0.0, 500, Outcome::kTimeout}},
+                     700)
+                  .ok());
+  v1::EpisodeReport bad;
+  ToProto(3, 10, {{1.0, 10, Outcome::kTarget}}, &bad);
+  bad.mutable_episodes(0)->set_outcome(v1::OUTCOME_UNSPECIFIED);
+  grpc::ClientContext context;
+  v1::ReportSummary summary;
+  const grpc::Status refused = stub_->ReportEpisodes(&context, bad, &summary);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(refused.error_message().find("episode 0: outcome 0"), std::string::npos) << refused.error_message();
+  EXPECT_EQ(Report({{1.0, 0, Outcome::kTarget}}, 1).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  const v1::Status s = GetStatus();
+  EXPECT_EQ(s.episodes(), 3);
+  EXPECT_EQ(s.env_steps(), 700);
+  EXPECT_DOUBLE_EQ(s.recent_return_mean(), 50.0);
+  EXPECT_DOUBLE_EQ(s.recent_detection_rate(), 1.0 / 3.0);
+  EXPECT_EQ(s.algo(), "desac");
+  EXPECT_EQ(s.train_steps(), 0);
+  EXPECT_EQ(s.total_train_steps(), 30);
+  EXPECT_EQ(s.replay_capacity(), 1000);
+  EXPECT_EQ(s.actors_connected(), 0);
+  EXPECT_GT(s.uptime_seconds(), 0.0);
+  EXPECT_FLOAT_EQ(s.alpha(), 0.1);  // the initial temperature, before any update
+}
+
+TEST(StatusMessage, HasEveryFieldOfArchitectureMd) {
+  const google::protobuf::Descriptor* d = v1::Status::descriptor();
+  for (const char* name : {"algo", "train_steps", "env_steps", "weights_version", "updates_per_second",
+                           "env_steps_per_second", "actors_connected", "replay_size", "replay_capacity",
+                           "detection_scale", "curriculum_stage", "alpha", "critic_loss", "actor_loss",
+                           "epistemic_mean", "aleatoric_mean", "episodes", "recent_return_mean",
+                           "recent_detection_rate", "uptime_seconds"}) {
+    EXPECT_NE(d->FindFieldByName(name), nullptr) << name;
+  }
+}
+
+TEST(Convert, WeightsRoundTripAndBadTensorsAreRefused) {
+  learner::PolicyPublication p;
+  auto snapshot = std::make_shared<model::WeightsSnapshot>();
+  snapshot->version = 42;
+  snapshot->tensors.push_back({"trunk.0.weight", {2, 3}, {1, -2, 3.5f, 0, 1e-30f, -7}});
+  p.weights = snapshot;
+  p.detection_scale = 4.0f;
+  v1::Weights w;
+  ToProto(p, model::NetworkOptions{}, &w);
+  EXPECT_EQ(w.tensors(0).data().size(), 6 * sizeof(float));
+  absl::StatusOr<model::WeightsSnapshot> back = WeightsFromProto(w);
+  ASSERT_TRUE(back.ok());
+  EXPECT_EQ(back->version, 42);
+  EXPECT_EQ(back->tensors[0].values, snapshot->tensors[0].values);
+  EXPECT_EQ(back->tensors[0].shape, (std::vector<int64_t>{2, 3}));
+  v1::Weights short_data = w;
+  short_data.mutable_tensors(0)->mutable_data()->pop_back();
+  EXPECT_NE(WeightsFromProto(short_data).status().message().find("tensor 'trunk.0.weight': 23 bytes for 6 float32"),
+            std::string::npos);
+  v1::Weights wrong_type = w;
+  wrong_type.mutable_tensors(0)->set_dtype("float64");
+  EXPECT_EQ(WeightsFromProto(wrong_type).status().code(), absl::StatusCode::kInvalidArgument);
+  v1::NetworkShape shape;
+  shape.set_algo("ppo");
+  EXPECT_EQ(NetworkFromProto(shape).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(RemoteSampler, PrefetchesBatchesFromAReplayServerAndCloseWakesIt) {
+  ReplayServer server;
+  ReplayServerOptions o;
+  o.buffer.capacity = 1000;
+  o.buffer.limiter.samples_per_insert = 0;
+  o.buffer.limiter.min_size_to_sample = 8;
+  const int port = *server.Start(o);
+  auto stub = v1::ReplayService::NewStub(
+      grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials()));
+  {
+    grpc::ClientContext context;
+    v1::InsertSummary summary;
+    auto writer = stub->Insert(&context, &summary);
+    v1::TransitionChunk chunk;
+    replay::Transitions t = testing::RandomTransitions(64, 7);
+    for (int64_t i = 0; i < t.size(); ++i) t.rewards[i] = static_cast<float>(i);  // traceable rows
+    ToProto(t, &chunk);
+    ASSERT_TRUE(writer->Write(chunk));
+    writer->WritesDone();
+    ASSERT_TRUE(writer->Finish().ok());
+  }
+  RemoteSamplerOptions so;
+  so.replay = fmt::format("127.0.0.1:{}", port);
+  so.batch_size = 8;
+  so.info_every_ms = 20;
+  std::unique_ptr<RemoteSampler> sampler = *RemoteSampler::Create(so);
+  replay::Transitions batch;
+  ASSERT_TRUE(sampler->Sample(8, &batch, Clock::now() + std::chrono::seconds(10)).ok());
+  ASSERT_EQ(batch.size(), 8);
+  for (float r : batch.rewards) {
+    EXPECT_EQ(r, std::floor(r));
+    EXPECT_TRUE(r >= 0 && r < 64);
+  }
+  EXPECT_EQ(sampler->Sample(4, &batch, Clock::now()).code(), absl::StatusCode::kInvalidArgument);
+  const auto deadline = Clock::now() + std::chrono::seconds(10);
+  while (sampler->Info().size != 64 && Clock::now() < deadline) std::this_thread::yield();
+  EXPECT_EQ(sampler->Info().size, 64);
+  EXPECT_EQ(sampler->Info().capacity, 1000);
+  sampler->Close();
+  EXPECT_EQ(sampler->Sample(8, &batch, Clock::now() + std::chrono::seconds(10)).code(), absl::StatusCode::kCancelled);
+}
+
+TEST(RemoteSampler, AnUnreachableReplayIsADeadlineNotAnError) {
+  RemoteSamplerOptions so;
+  so.replay = "127.0.0.1:1";  // nothing listens on port 1
+  so.batch_size = 8;
+  std::unique_ptr<RemoteSampler> sampler = *RemoteSampler::Create(so);
+  replay::Transitions batch;
+  EXPECT_EQ(sampler->Sample(8, &batch, Clock::now() + std::chrono::milliseconds(300)).code(),
+            absl::StatusCode::kDeadlineExceeded);
+}
+
+}  // namespace
+}  // namespace desac::rpc
