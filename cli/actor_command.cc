@@ -1,5 +1,9 @@
 // `desac actor`: one actor process of the distributed service.
+#include <unistd.h>
+
 #include <atomic>
+#include <functional>
+#include <string>
 #include <iostream>
 #include <memory>
 
@@ -11,7 +15,22 @@
 namespace desac::cli {
 namespace {
 
-int Run(const rpc::RemoteActorOptions& options) {
+struct ActorFlags {
+  rpc::RemoteActorOptions actor;
+  bool id_from_hostname = false;
+};
+
+// Replicas of one container or pod spec share their flags; their hostnames
+// differ, and so must their env and policy streams.
+int IdFromHostname() {
+  char name[256] = {};
+  gethostname(name, sizeof(name) - 1);
+  return static_cast<int>(std::hash<std::string>{}(name) % 1'000'000);
+}
+
+int Run(ActorFlags& f) {
+  if (f.id_from_hostname) f.actor.id = IdFromHostname();
+  const rpc::RemoteActorOptions& options = f.actor;
   std::atomic<rpc::RemoteActor*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
     if (rpc::RemoteActor* a = running.load()) a->Stop();
@@ -43,7 +62,8 @@ int Run(const rpc::RemoteActorOptions& options) {
 }  // namespace
 
 Subcommand AddActorCommand(CLI::App& parent) {
-  auto o = std::make_shared<rpc::RemoteActorOptions>();
+  auto f = std::make_shared<ActorFlags>();
+  rpc::RemoteActorOptions* o = &f->actor;
   CLI::App* app = parent.add_subcommand(
       "actor", "Step K radar envs with the learner's policy and stream the transitions to the replay server");
   app->add_option("--replay", o->replay, "host:port of the replay server")->capture_default_str();
@@ -61,7 +81,10 @@ Subcommand AddActorCommand(CLI::App& parent) {
       ->check(CLI::Range(0.0, 1e7))
       ->capture_default_str();
   app->add_option("--log-every-ms", o->log_every_ms, "Progress line interval")->check(CLI::Range(1, 86'400'000))->capture_default_str();
-  return {app, [o] { return Run(*o); }};
+  app->add_flag("--id-from-hostname", f->id_from_hostname,
+                "Derive the id from the hostname (for docker-compose --scale and Kubernetes replicas)")
+      ->excludes("--id");
+  return {app, [f] { return Run(*f); }};
 }
 
 }  // namespace desac::cli

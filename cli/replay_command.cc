@@ -7,12 +7,34 @@
 #include "cli/command.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
+#include "learner/trainer.h"
 #include "rpc/replay_service.h"
 
 namespace desac::cli {
 namespace {
 
-int Run(const rpc::ReplayServerOptions& options) {
+struct ReplayFlags {
+  rpc::ReplayServerOptions server;
+  std::string preset;
+};
+
+// The buffer settings of a training preset, so that a distributed run's replay
+// matches `desac train`'s; flags given explicitly still win.
+absl::Status ApplyPreset(const std::string& name, const CLI::App& app, rpc::ReplayServerOptions* o) {
+  absl::StatusOr<learner::TrainOptions> preset = learner::PresetOptions(name);
+  if (!preset.ok()) return preset.status();
+  if (!app.count("--capacity")) o->buffer.capacity = preset->replay_capacity;
+  if (!app.count("--samples-per-insert")) o->buffer.limiter.samples_per_insert = preset->samples_per_insert;
+  if (!app.count("--min-size")) o->buffer.limiter.min_size_to_sample = preset->min_replay_size;
+  if (!app.count("--error-buffer")) o->buffer.limiter.error_buffer = preset->ResolvedErrorBuffer();
+  return absl::OkStatus();
+}
+
+int Run(ReplayFlags& f, const CLI::App& app) {
+  if (!f.preset.empty()) {
+    if (auto s = ApplyPreset(f.preset, app, &f.server); !s.ok()) return ReportError("replay", s);
+  }
+  const rpc::ReplayServerOptions& options = f.server;
   std::atomic<rpc::ReplayServer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
     if (rpc::ReplayServer* s = running.load()) s->Stop();
@@ -40,7 +62,8 @@ int Run(const rpc::ReplayServerOptions& options) {
 }  // namespace
 
 Subcommand AddReplayCommand(CLI::App& parent) {
-  auto o = std::make_shared<rpc::ReplayServerOptions>();
+  auto f = std::make_shared<ReplayFlags>();
+  rpc::ReplayServerOptions* o = &f->server;
   CLI::App* app = parent.add_subcommand("replay", "Serve the replay buffer over gRPC (ReplayService)");
   app->add_option("--listen", o->listen, "host:port to bind (port 0 picks a free one)")->capture_default_str();
   app->add_option("--capacity", o->buffer.capacity, "Transitions kept")
@@ -61,7 +84,10 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   app->add_option("--max-message-bytes", o->max_message_bytes, "Largest gRPC message")
       ->check(CLI::Range(1024, 1 << 30))
       ->capture_default_str();
-  return {app, [o] { return Run(*o); }};
+  app->add_option("--preset", f->preset,
+                  "Take capacity, rate limiter and minimum size from this train preset (fast, paper)")
+      ->check(CLI::IsMember({"fast", "paper"}));
+  return {app, [f, app] { return Run(*f, *app); }};
 }
 
 }  // namespace desac::cli

@@ -41,5 +41,6 @@ desac_test(desac_integration_test integration
   SOURCES integration_test.cc
   DEPS desac_rpc nlohmann_json::nlohmann_json
   TIMEOUT 400)
-target_compile_definitions(desac_integration_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>")
+target_compile_definitions(desac_integration_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>"
+                                                         DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(desac_integration_test desac)

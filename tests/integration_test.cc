@@ -5,6 +5,8 @@
 #include <netinet/in.h>
 #include <sys/socket.h>
 
+#include <sys/wait.h>
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -205,6 +207,71 @@ TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
   EXPECT_EQ(info().rejected_chunks(), 3);
   replay.Signal(SIGTERM);
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
+// What a shell command prints on stdout, and its exit code.
+std::pair<int, std::string> Shell(const std::string& command) {
+  FILE* pipe = popen(command.c_str(), "r");
+  std::string out;
+  char buffer[4096];
+  for (size_t n; (n = fread(buffer, 1, sizeof(buffer), pipe)) > 0;) out.append(buffer, n);
+  const int status = pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+TEST(Deploy, LocalShStartsReportsAndStopsEverything) {
+  const std::string dir = Dir("local_sh");
+  const std::string prefix = fmt::format("DESAC={} {}/deploy/local.sh", DESAC_BINARY, DESAC_SOURCE_DIR);
+  const auto [up_rc, up] = Shell(fmt::format("{} up --actors 2 --run-dir {}/run -- --config {} --eval-episodes 0",
+                                             prefix, dir, TinyConfig(dir)));
+  ASSERT_EQ(up_rc, 0) << up;
+  EXPECT_TRUE(std::regex_search(up, std::regex("replay  127\\.0\\.0\\.1:[0-9]+"))) << up;
+  EXPECT_TRUE(std::regex_search(up, std::regex("learner 127\\.0\\.0\\.1:[0-9]+"))) << up;
+  std::vector<int> pids;
+  for (const char* name : {"replay", "learner", "actor0", "actor1"}) {
+    pids.push_back(std::stoi(ReadFile(fmt::format("{}/run/pids/{}.pid", dir, name))));
+  }
+  nlohmann::json first, s;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        const auto [rc, out] = Shell(fmt::format("{} status --json --run-dir {}/run", prefix, dir));
+        s = nlohmann::json::parse(out, nullptr, false);
+        if (rc != 0 || !s.is_object() || s["train_steps"] == 0) return false;
+        if (first.is_null()) first = s;
+        return s["weights_version"] > 1 && s["train_steps"] > first["train_steps"] &&
+               s["env_steps"] > first["env_steps"] && s["actors_connected"] == 2;
+      },
+      seconds(120)))
+      << s.dump() << ReadFile(dir + "/run/logs/learner.log");
+  const auto [down_rc, down] = Shell(fmt::format("{} down --run-dir {}/run", prefix, dir));
+  EXPECT_EQ(down_rc, 0) << down;
+  for (int pid : pids) {  // gone, or a zombie of an init that does not reap
+    const std::string stat = ReadFile(fmt::format("/proc/{}/stat", pid));
+    EXPECT_TRUE(stat.empty() || stat.find(") Z ") != std::string::npos) << "pid " << pid << " still runs: " << stat;
+  }
+  EXPECT_NE(ReadFile(dir + "/run/logs/learner.log").find("desac learner: stopped by signal"), std::string::npos);
+}
+
+TEST(Deploy, ComposeAndKubernetesFilesParse) {
+  const std::string deploy = std::string(DESAC_SOURCE_DIR) + "/deploy";
+  bool checked = false;
+  for (const char* compose : {"docker compose", "docker-compose"}) {
+    if (Shell(fmt::format("{} version >/dev/null 2>&1", compose)).first != 0) continue;
+    const auto [rc, out] = Shell(fmt::format("{} -f {}/docker-compose.yml config 2>&1", compose, deploy));
+    EXPECT_EQ(rc, 0) << out;
+    for (const char* service : {"replay:", "learner:", "actor:"}) EXPECT_NE(out.find(service), std::string::npos);
+    checked = true;
+    break;
+  }
+  if (Shell("kubectl version --client >/dev/null 2>&1").first == 0) {
+    const auto [rc, out] = Shell(fmt::format("kubectl kustomize {}/k8s 2>&1", deploy));
+    EXPECT_EQ(rc, 0) << out;
+    for (const char* name : {"name: desac-replay", "name: desac-learner", "name: desac-actor", "grpc:"}) {
+      EXPECT_NE(out.find(name), std::string::npos) << name;
+    }
+    checked = true;
+  }
+  if (!checked) GTEST_SKIP() << "neither docker compose, docker-compose nor kubectl is installed";
 }
 
 }  // namespace

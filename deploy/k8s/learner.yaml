@@ -1,0 +1,49 @@
+# The learner: one pod behind a Service (actors subscribe to its weights;
+# `desac status --learner desac-learner:50052` asks what it does). Checkpoints
+# and metrics go to a volume; swap the emptyDir for a PersistentVolumeClaim to
+# keep them.
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: desac-learner
+  labels: {app: desac, role: learner}
+spec:
+  replicas: 1
+  strategy: {type: Recreate}
+  selector:
+    matchLabels: {app: desac, role: learner}
+  template:
+    metadata:
+      labels: {app: desac, role: learner}
+    spec:
+      terminationGracePeriodSeconds: 60  # SIGTERM writes a final checkpoint
+      containers:
+        - name: learner
+          image: desac:latest
+          args: ["learner", "--listen", "0.0.0.0:50052", "--replay", "desac-replay:50051",
+                 "--preset", "fast", "--algo", "desac", "--out", "/runs/learner"]
+          ports:
+            - {name: grpc, containerPort: 50052}
+          readinessProbe:
+            grpc: {port: 50052}
+            periodSeconds: 5
+          livenessProbe:
+            grpc: {port: 50052}
+            initialDelaySeconds: 10
+            periodSeconds: 10
+          resources:
+            requests: {cpu: "2", memory: 2Gi}
+          volumeMounts:
+            - {name: runs, mountPath: /runs}
+      volumes:
+        - name: runs
+          emptyDir: {}
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: desac-learner
+spec:
+  selector: {app: desac, role: learner}
+  ports:
+    - {name: grpc, port: 50052, targetPort: grpc}
