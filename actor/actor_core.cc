@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <thread>
 
 #include "common/spaces.h"
 #include "fmt/format.h"
@@ -12,10 +13,14 @@ namespace {
 // Names the actors' policy and warm-up streams (DeriveSeed).
 constexpr uint64_t kActorStream = 0x6163746f72ULL;
 
-void BusyWait(double microseconds) {
+void Wait(double microseconds, bool sleep) {
   const auto until = std::chrono::steady_clock::now() +
                      std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                          std::chrono::duration<double, std::micro>(microseconds));
+  if (sleep) {
+    std::this_thread::sleep_until(until);
+    return;
+  }
   while (std::chrono::steady_clock::now() < until) {
   }
 }
@@ -72,7 +77,7 @@ void ActorCore::Step(bool random_actions, replay::Transitions* chunk, std::vecto
     agent_->Act(observations_.data(), k, /*deterministic=*/false, actions_.data());
   }
   envs_.Step(actions_.data());
-  if (options_.env_step_cost_us > 0) BusyWait(options_.env_step_cost_us * k);
+  if (options_.env_step_cost_us > 0) Wait(options_.env_step_cost_us * k, options_.env_step_cost_sleeps);
   const int64_t version = agent_->policy_version();
   for (int i = 0; i < k; ++i) {
     const env::Outcome outcome = envs_.outcomes()[i];

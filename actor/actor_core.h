@@ -29,9 +29,12 @@ struct ActorCoreOptions {
   // The run's seed and this actor's id name the env, policy and warm-up streams.
   uint64_t seed = 1;
   int id = 0;
-  // A busy wait per env step (microseconds), to emulate a costly simulator
-  // such as the paper's Unity environment. 0 = none.
+  // A fixed cost per env step (microseconds), to emulate a costly simulator
+  // such as the paper's Unity environment. 0 = none. Busy: it takes a core,
+  // like a simulator in this process; sleeping: it does not, like one that
+  // runs elsewhere (a GPU, another machine).
   double env_step_cost_us = 0.0;
+  bool env_step_cost_sleeps = false;
 
   absl::Status Validate() const;
 };

@@ -1,13 +1,18 @@
 // Replay throughput: in-process inserts and samples, and the same over
-// loopback gRPC (client-streaming Insert from T threads, unary Sample).
+// loopback gRPC (client-streaming Insert from T threads, unary Sample, and
+// the learner's prefetching sampler), with sample latency percentiles.
 // Run: build/bin/desac_bench_replay (docs/BENCHMARKS.md has the numbers).
 #include <grpcpp/grpcpp.h>
+
+#include <algorithm>
+#include <vector>
 
 #include "benchmark/benchmark.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "replay/replay_buffer.h"
 #include "rpc/convert.h"
+#include "rpc/remote_sampler.h"
 #include "rpc/replay_service.h"
 #include "tests/support/random_transitions.h"
 
@@ -24,6 +29,23 @@ replay::ReplayBufferOptions Unlimited() {
 
 auto Far() { return replay::Clock::now() + std::chrono::seconds(60); }
 
+// Per-iteration latencies, reported as p50 / p99 counters (microseconds).
+class Latencies {
+ public:
+  void Start() { start_ = std::chrono::steady_clock::now(); }
+  void Stop() { us_.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start_).count()); }
+  void Report(benchmark::State& state) {
+    if (us_.empty()) return;
+    std::sort(us_.begin(), us_.end());
+    state.counters["p50_us"] = us_[us_.size() / 2];
+    state.counters["p99_us"] = us_[std::min(us_.size() - 1, us_.size() * 99 / 100)];
+  }
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+  std::vector<double> us_;
+};
+
 void BM_BufferInsert(benchmark::State& state) {
   std::unique_ptr<replay::ReplayBuffer> buffer = *replay::ReplayBuffer::Create(Unlimited());
   const replay::Transitions chunk = testing::RandomTransitions(state.range(0), 1);
@@ -36,7 +58,13 @@ void BM_BufferSample(benchmark::State& state) {
   std::unique_ptr<replay::ReplayBuffer> buffer = *replay::ReplayBuffer::Create(Unlimited());
   (void)buffer->Insert(testing::RandomTransitions(100'000, 1), Far());
   replay::Transitions batch;
-  for (auto _ : state) benchmark::DoNotOptimize(buffer->Sample(state.range(0), &batch, Far()));
+  Latencies latencies;
+  for (auto _ : state) {
+    latencies.Start();
+    benchmark::DoNotOptimize(buffer->Sample(state.range(0), &batch, Far()));
+    latencies.Stop();
+  }
+  latencies.Report(state);
 }
 BENCHMARK(BM_BufferSample)->Arg(256)->Unit(benchmark::kMicrosecond);
 
@@ -98,12 +126,35 @@ void BM_GrpcSample(benchmark::State& state) {
   v1::SampleRequest request;
   request.set_batch_size(static_cast<int>(state.range(0)));
   v1::TransitionChunk batch;
+  Latencies latencies;
   for (auto _ : state) {
+    latencies.Start();
     grpc::ClientContext context;
     if (!stub->Sample(&context, request, &batch).ok()) state.SkipWithError("sample failed");
+    latencies.Stop();
   }
+  latencies.Report(state);
 }
 BENCHMARK(BM_GrpcSample)->Arg(256)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// What the learner sees: a Sample() from the prefetch queue of the streaming
+// client, with the stream refilling it in the background.
+void BM_RemoteSamplerSample(benchmark::State& state) {
+  Server& s = SharedServer();
+  RemoteSamplerOptions o;
+  o.replay = fmt::format("127.0.0.1:{}", s.port);
+  o.batch_size = static_cast<int>(state.range(0));
+  std::unique_ptr<RemoteSampler> sampler = *RemoteSampler::Create(o);
+  replay::Transitions batch;
+  Latencies latencies;
+  for (auto _ : state) {
+    latencies.Start();
+    if (!sampler->Sample(o.batch_size, &batch, Far()).ok()) state.SkipWithError("sample failed");
+    latencies.Stop();
+  }
+  latencies.Report(state);
+}
+BENCHMARK(BM_RemoteSamplerSample)->Arg(256)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 }  // namespace
 }  // namespace desac::rpc

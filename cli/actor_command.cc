@@ -18,6 +18,7 @@ namespace {
 struct ActorFlags {
   rpc::RemoteActorOptions actor;
   bool id_from_hostname = false;
+  std::string cost_mode = "busy";
 };
 
 // Replicas of one container or pod spec share their flags; their hostnames
@@ -30,6 +31,7 @@ int IdFromHostname() {
 
 int Run(ActorFlags& f) {
   if (f.id_from_hostname) f.actor.id = IdFromHostname();
+  f.actor.env_step_cost_sleeps = f.cost_mode == "sleep";
   const rpc::RemoteActorOptions& options = f.actor;
   std::atomic<rpc::RemoteActor*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
@@ -40,7 +42,7 @@ int Run(ActorFlags& f) {
   std::cout << fmt::format("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.id, options.envs,
                            options.replay, options.learner, options.seed,
                            options.env_step_cost_us > 0
-                               ? fmt::format(", {} us busy per env step", options.env_step_cost_us)
+                               ? fmt::format(", {} us {} per env step", options.env_step_cost_us, f.cost_mode)
                                : std::string())
             << std::endl;
   running.store(&actor);
@@ -77,8 +79,12 @@ Subcommand AddActorCommand(CLI::App& parent) {
       ->capture_default_str();
   app->add_option("--seed", o->seed, "The run's seed (the learner's, for results like desac train)")->capture_default_str();
   app->add_option("--env-step-cost-us", o->env_step_cost_us,
-                  "Busy microseconds added per env step, to emulate a costly simulator")
+                  "Microseconds added per env step, to emulate a costly simulator (see --env-step-cost-mode)")
       ->check(CLI::Range(0.0, 1e7))
+      ->capture_default_str();
+  app->add_option("--env-step-cost-mode", f->cost_mode,
+                  "busy: the cost takes a core (a simulator in this process); sleep: it does not")
+      ->check(CLI::IsMember({"busy", "sleep"}))
       ->capture_default_str();
   app->add_option("--log-every-ms", o->log_every_ms, "Progress line interval")->check(CLI::Range(1, 86'400'000))->capture_default_str();
   app->add_flag("--id-from-hostname", f->id_from_hostname,

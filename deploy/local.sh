@@ -3,7 +3,8 @@
 # one learner and M actors, each its own process.
 #
 #   deploy/local.sh up [--actors M] [--algo desac|sac] [--preset fast|paper] [--seed S]
-#                      [--envs K] [--run-dir DIR] [-- EXTRA LEARNER FLAGS...]
+#                      [--envs K] [--run-dir DIR] [--replay-arg ARG]... [--actor-arg ARG]...
+#                      [-- EXTRA LEARNER FLAGS...]
 #   deploy/local.sh status [--run-dir DIR] [--json]
 #   deploy/local.sh down [--run-dir DIR]
 #
@@ -19,7 +20,7 @@ desac=${DESAC:-build/bin/desac}
 command=${1:-}
 [ $# -gt 0 ] && shift
 actors=2 algo=desac preset=fast seed=1 envs=16 run_dir=runs/local json=
-learner_extra=()
+learner_extra=() replay_extra=() actor_extra=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --actors) actors=$2; shift 2 ;;
@@ -29,6 +30,8 @@ while [ $# -gt 0 ]; do
     --envs) envs=$2; shift 2 ;;
     --run-dir) run_dir=$2; shift 2 ;;
     --json) json=--json; shift ;;
+    --replay-arg) replay_extra+=("$2"); shift 2 ;;
+    --actor-arg) actor_extra+=("$2"); shift 2 ;;
     --) shift; learner_extra=("$@"); break ;;
     *) echo "local.sh: unknown argument '$1' (see the comment at the top of deploy/local.sh)" >&2; exit 2 ;;
   esac
@@ -65,13 +68,15 @@ case "$command" in
     fi
     rm -rf "$run_dir/pids" "$run_dir/logs"
     mkdir -p "$run_dir/pids" "$run_dir/logs"
-    start replay "$desac" replay --listen 127.0.0.1:0 --preset "$preset" --seed "$seed"
+    start replay "$desac" replay --listen 127.0.0.1:0 --preset "$preset" --seed "$seed" \
+      "${replay_extra[@]}"
     replay=$(address_of "$run_dir/logs/replay.log" "$(cat "$run_dir/pids/replay.pid")")
     start learner "$desac" learner --listen 127.0.0.1:0 --replay "$replay" --algo "$algo" --preset "$preset" \
       --seed "$seed" --out "$run_dir/learner" "${learner_extra[@]}"
     learner=$(address_of "$run_dir/logs/learner.log" "$(cat "$run_dir/pids/learner.pid")")
     for ((i = 0; i < actors; i++)); do
-      start "actor$i" "$desac" actor --replay "$replay" --learner "$learner" --id "$i" --envs "$envs" --seed "$seed"
+      start "actor$i" "$desac" actor --replay "$replay" --learner "$learner" --id "$i" --envs "$envs" --seed "$seed" \
+        "${actor_extra[@]}"
     done
     echo "replay=$replay" > "$run_dir/addresses"
     echo "learner=$learner" >> "$run_dir/addresses"

@@ -285,6 +285,7 @@ absl::Status RemoteActor::Run() {
   core_options.seed = o.seed;
   core_options.id = o.id;
   core_options.env_step_cost_us = o.env_step_cost_us;
+  core_options.env_step_cost_sleeps = o.env_step_cost_sleeps;
   absl::StatusOr<std::unique_ptr<actor::ActorCore>> core = actor::ActorCore::Create(core_options);
   if (!core.ok()) return core.status();
 

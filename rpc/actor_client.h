@@ -28,6 +28,7 @@ struct RemoteActorOptions {
   // Must equal the learner's seed for a run to match `desac train`.
   uint64_t seed = 1;
   double env_step_cost_us = 0.0;  // see ActorCoreOptions
+  bool env_step_cost_sleeps = false;
   env::RadarEnvOptions env;
   int report_every_ms = 250;  // episode reports to the learner
   int log_every_ms = 10'000;  // progress lines
