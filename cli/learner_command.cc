@@ -31,16 +31,11 @@ int Run(const LearnerFlags& f, const CLI::App& app) {
     if (learner::Trainer* t = running.load()) t->Stop();
   });
   const bool resume = !f.training.resume.empty();
-  learner::TrainOptions options;
-  if (!resume) {
-    absl::StatusOr<learner::TrainOptions> built = BuildTrainOptions(f.training, app);
-    if (!built.ok()) return ReportError("learner", built.status());
-    options = *built;
-    options.actor_threads = 0;  // the actors are other processes
-    if (auto s = options.Validate(); !s.ok()) return ReportError("learner", s);
-  } else if (app.count("--threads")) {
-    options.learner.workers = f.training.threads;
-  }
+  absl::StatusOr<learner::TrainOptions> built = RunOptions(f.training, app, [](learner::TrainOptions* o) {
+    o->actor_threads = 0;  // the actors are other processes
+  });
+  if (!built.ok()) return ReportError("learner", built.status());
+  const learner::TrainOptions& options = *built;
   if (auto s = f.server.Validate(); !s.ok()) return ReportError("learner", s);
   rpc::RemoteSamplerOptions sampler_options;
   sampler_options.replay = f.replay;

@@ -26,19 +26,13 @@ int Run(const TrainFlags& f, const CLI::App& app) {
     if (learner::Trainer* t = running.load()) t->Stop();
   });
   const bool resume = !f.training.resume.empty();
-  learner::TrainOptions options;
-  if (!resume) {
-    absl::StatusOr<learner::TrainOptions> built = BuildTrainOptions(f.training, app);
-    if (!built.ok()) return ReportError("train", built.status());
-    options = *built;
-    if (app.count("--actors")) options.actor_threads = f.actors;
-    if (app.count("--envs")) options.envs_per_actor = f.envs;
-    if (auto s = options.Validate(); !s.ok()) return ReportError("train", s);
-  } else if (app.count("--threads")) {
-    options.learner.workers = f.training.threads;
-  }
-  const std::string out = OutputDirectory(f.training, options);
-  absl::StatusOr<std::unique_ptr<learner::Trainer>> trainer = learner::Trainer::Create(options, out, resume);
+  absl::StatusOr<learner::TrainOptions> options = RunOptions(f.training, app, [&](learner::TrainOptions* o) {
+    if (app.count("--actors")) o->actor_threads = f.actors;
+    if (app.count("--envs")) o->envs_per_actor = f.envs;
+  });
+  if (!options.ok()) return ReportError("train", options.status());
+  const std::string out = OutputDirectory(f.training, *options);
+  absl::StatusOr<std::unique_ptr<learner::Trainer>> trainer = learner::Trainer::Create(*options, out, resume);
   if (!trainer.ok()) return ReportError("train", trainer.status());
   const learner::TrainOptions& o = (*trainer)->options();
   std::cout << fmt::format("desac train: {} preset {}, {} updates, {} critics, curriculum {}, seed {}, "

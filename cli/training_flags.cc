@@ -78,6 +78,20 @@ absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& f, 
   return options;
 }
 
+absl::StatusOr<learner::TrainOptions> RunOptions(const TrainingFlags& f, const CLI::App& app,
+                                                 const std::function<void(learner::TrainOptions*)>& customize) {
+  learner::TrainOptions options;
+  if (!f.resume.empty()) {
+    if (app.count("--threads")) options.learner.workers = f.threads;
+    return options;
+  }
+  absl::StatusOr<learner::TrainOptions> built = BuildTrainOptions(f, app);
+  if (!built.ok()) return built.status();
+  customize(&*built);
+  if (auto s = built->Validate(); !s.ok()) return s;
+  return built;
+}
+
 std::string OutputDirectory(const TrainingFlags& f, const learner::TrainOptions& o) {
   if (!f.resume.empty()) return f.resume;
   if (!f.out.empty()) return f.out;

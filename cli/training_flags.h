@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 
 #include "absl/status/statusor.h"
@@ -32,6 +33,11 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* flags);
 // Preset, then --config, then the flags given on the command line.
 // InvalidArgument naming the flag or file that is wrong.
 absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& flags, const CLI::App& app);
+// The options to hand Trainer::Create: for a new run BuildTrainOptions with
+// `customize` applied, validated; with --resume only the thread count (the
+// checkpoint's options win).
+absl::StatusOr<learner::TrainOptions> RunOptions(const TrainingFlags& flags, const CLI::App& app,
+                                                 const std::function<void(learner::TrainOptions*)>& customize);
 // runs/ALGO-PRESET-seedS unless --out or --resume says otherwise.
 std::string OutputDirectory(const TrainingFlags& flags, const learner::TrainOptions& options);
 // One progress line on stdout.

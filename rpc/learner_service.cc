@@ -1,8 +1,6 @@
 #include "rpc/learner_service.h"
 
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
-#include <grpcpp/health_check_service_interface.h>
 
 #include <atomic>
 #include <chrono>
@@ -10,6 +8,7 @@
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "rpc/convert.h"
+#include "rpc/server_start.h"
 #include "rpc/status.h"
 #include "spdlog/spdlog.h"
 
@@ -102,20 +101,11 @@ absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, le
   std::lock_guard<std::mutex> lock(mu_);
   if (server_ != nullptr) return absl::FailedPreconditionError("learner server already started");
   service_ = std::make_unique<LearnerServiceImpl>(trainer);
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
-  grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &port);
-  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
-  builder.SetMaxSendMessageSize(options.max_message_bytes);
-  builder.RegisterService(service_.get());
-  server_ = builder.BuildAndStart();
-  if (server_ == nullptr || port == 0) {
-    server_.reset();
-    return absl::UnavailableError(fmt::format("learner server: cannot listen on {}", options.listen));
-  }
-  return port;
+  absl::StatusOr<StartedServer> started =
+      StartServer("learner", options.listen, options.max_message_bytes, service_.get());
+  if (!started.ok()) return started.status();
+  server_ = std::move(started->server);
+  return started->port;
 }
 
 void LearnerServer::Stop() {

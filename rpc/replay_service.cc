@@ -1,8 +1,6 @@
 #include "rpc/replay_service.h"
 
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
-#include <grpcpp/health_check_service_interface.h>
 
 #include <algorithm>
 #include <chrono>
@@ -10,6 +8,7 @@
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "rpc/convert.h"
+#include "rpc/server_start.h"
 #include "rpc/status.h"
 
 namespace desac::rpc {
@@ -123,22 +122,17 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
   if (!buffer.ok()) return buffer.status();
   buffer_ = std::move(*buffer);
   service_ = std::make_unique<ReplayServiceImpl>(buffer_.get(), options);
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
-  grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &port);
-  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
-  builder.SetMaxSendMessageSize(options.max_message_bytes);
-  builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);  // else the window grows to megabytes
-  builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, options.stream_window_bytes);
-  builder.RegisterService(service_.get());
-  server_ = builder.BuildAndStart();
-  if (server_ == nullptr || port == 0) {
-    server_.reset();
-    return absl::UnavailableError(fmt::format("replay server: cannot listen on {}", options.listen));
-  }
-  return port;
+  // A small flow-control window (see stream_window_bytes); without the BDP
+  // probe gRPC would grow it to megabytes.
+  const auto window = [](grpc::ServerBuilder& builder, int bytes) {
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, bytes);
+  };
+  absl::StatusOr<StartedServer> started = StartServer("replay", options.listen, options.max_message_bytes,
+                                                      service_.get(), window, options.stream_window_bytes);
+  if (!started.ok()) return started.status();
+  server_ = std::move(started->server);
+  return started->port;
 }
 
 void ReplayServer::Stop() {

@@ -1,0 +1,30 @@
+#include "rpc/server_start.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include "fmt/format.h"
+
+namespace desac::rpc {
+
+absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::string& listen,
+                                          int max_message_bytes, grpc::Service* service,
+                                          void (*configure)(grpc::ServerBuilder&, int), int configure_arg) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  StartedServer started;
+  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &started.port);
+  builder.SetMaxReceiveMessageSize(max_message_bytes);
+  builder.SetMaxSendMessageSize(max_message_bytes);
+  if (configure != nullptr) configure(builder, configure_arg);
+  builder.RegisterService(service);
+  started.server = builder.BuildAndStart();
+  if (started.server == nullptr || started.port == 0) {
+    return absl::UnavailableError(fmt::format("{} server: cannot listen on {}", name, listen));
+  }
+  return started;
+}
+
+}  // namespace desac::rpc

@@ -1,0 +1,32 @@
+// Starting a gRPC server the way every desac server starts: one listening
+// address (port 0 picks a free one), a message size cap, the standard health
+// service and server reflection.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <utility>
+
+#include "absl/status/statusor.h"
+
+namespace grpc {
+class Server;
+class ServerBuilder;
+class Service;
+}  // namespace grpc
+
+namespace desac::rpc {
+
+struct StartedServer {
+  std::unique_ptr<grpc::Server> server;
+  int port = 0;
+};
+
+// `name` says whose server failed in the error. `configure`, if given, adds
+// channel arguments before the server starts. Unavailable if it cannot bind.
+absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::string& listen,
+                                          int max_message_bytes, grpc::Service* service,
+                                          void (*configure)(grpc::ServerBuilder&, int) = nullptr,
+                                          int configure_arg = 0);
+
+}  // namespace desac::rpc
