@@ -43,13 +43,15 @@ nlohmann::json ToJson(const v1::Status& s) {
           {"recent_detection_rate", s.recent_detection_rate()},
           {"uptime_seconds", s.uptime_seconds()},
           {"data_wait_share", s.data_wait_share()},
+          {"policy_lag", s.policy_lag()},
           {"done", s.done()}};
 }
 
 void PrintSummary(const std::string& address, const v1::Status& s) {
   std::cout << fmt::format(
       "learner {}: {}, up {:.0f} s{}\n"
-      "  train steps  {} / {} ({:.1f}%), {:.1f} updates/s, waiting for data {:.1f}% of the time\n"
+      "  train steps  {} / {} ({:.1f}%), {:.1f} updates/s, waiting for data {:.1f}% of the time, "
+      "data {:.0f} updates old\n"
       "  env steps    {}, {:.0f}/s, {} episodes\n"
       "  weights      version {}, {} actor(s) subscribed\n"
       "  replay       {} / {} transitions\n"
@@ -59,7 +61,7 @@ void PrintSummary(const std::string& address, const v1::Status& s) {
       "  uncertainty  epistemic {:.4g}, aleatoric {:.4g}\n",
       address, s.algo(), s.uptime_seconds(), s.done() ? " (done)" : "", s.train_steps(), s.total_train_steps(),
       s.total_train_steps() > 0 ? 100.0 * s.train_steps() / s.total_train_steps() : 0.0, s.updates_per_second(),
-      100.0 * s.data_wait_share(), s.env_steps(), s.env_steps_per_second(), s.episodes(), s.weights_version(),
+      100.0 * s.data_wait_share(), s.policy_lag(), s.env_steps(), s.env_steps_per_second(), s.episodes(), s.weights_version(),
       s.actors_connected(), s.replay_size(), s.replay_capacity(), s.curriculum_stage(), s.detection_scale(),
       s.recent_return_mean(), s.recent_detection_rate(), s.critic_loss(), s.actor_loss(), s.alpha(),
       s.epistemic_mean(), s.aleatoric_mean());

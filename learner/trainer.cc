@@ -171,6 +171,7 @@ struct Trainer::Impl {
   UpdateReport last_report;         // guarded by status_mu
   std::deque<Sample> rate_samples;  // guarded by status_mu; one a second over kRateWindow
   double loop_seconds = 0, wait_seconds = 0;  // guarded by status_mu
+  double last_policy_lag = 0;                 // guarded by status_mu
   bool done = false;                          // guarded by status_mu
 
   std::string CheckpointPath() const { return out_dir + "/checkpoint.pt"; }
@@ -399,6 +400,7 @@ TrainStatus Trainer::Status() const {
     s.env_steps_per_second = (s.env_steps - a.env_steps) / dt;
   }
   s.data_wait_share = m.loop_seconds > 0 ? m.wait_seconds / m.loop_seconds : 0.0;
+  s.policy_lag = m.last_policy_lag;
   s.done = m.done;
   return s;
 }
@@ -421,6 +423,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   int64_t interval_updates = 0, interval_env_start = m.env_steps.load();
   bool published_warmup = m.board.Latest().random_actions;
   UpdateReport sum;
+  double sum_lag = 0;
   replay::Transitions batch;
   absl::Status status;
   while (m.learner->updates() < o.updates && !m.stop.load()) {
@@ -458,9 +461,14 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       break;
     }
     m.updates.store(report->update);
+    double lag = 0;
+    for (int64_t v : batch.versions) lag += static_cast<double>(report->update - 1 - v);
+    lag /= static_cast<double>(batch.size());
+    sum_lag += lag;
     {
       std::lock_guard<std::mutex> lock(m.status_mu);
       m.last_report = *report;
+      m.last_policy_lag = lag;
       m.loop_seconds += std::chrono::duration<double>(Clock::now() - sampled_at).count();
     }
     ++interval_updates;
@@ -491,6 +499,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       p.curriculum_stage = m.curriculum.StageAt(u);
       p.detection_scale = m.curriculum.ScaleAt(u);
       const double n = interval_updates;
+      p.policy_lag = sum_lag / n;
       p.last = {u, sum.critic_loss / n, sum.actor_loss / n, report->alpha, sum.epistemic_mean / n,
                 sum.aleatoric_mean / n, sum.q_mean / n, sum.log_pi_mean / n, sum.seconds / n};
       metrics << nlohmann::json{{"update", u},
@@ -507,6 +516,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
                                 {"q_mean", p.last.q_mean},
                                 {"log_pi_mean", p.last.log_pi_mean},
                                 {"update_ms", 1e3 * p.last.seconds},
+                                {"policy_lag", p.policy_lag},
                                 {"recent_return_mean", p.recent_return},
                                 {"recent_detection_rate", p.recent_detection_rate},
                                 {"detection_scale", p.detection_scale},
@@ -518,6 +528,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       interval_updates = 0;
       interval_env_start = p.env_steps;
       sum = UpdateReport{};
+      sum_lag = 0;
     }
     if (u % o.checkpoint_every == 0) {
       const double seconds = m.previous_seconds + std::chrono::duration<double>(Clock::now() - start).count();

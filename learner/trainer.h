@@ -72,6 +72,7 @@ struct TrainProgress {
   float detection_scale = 0;
   int curriculum_stage = 0;
   UpdateReport last;  // means over the interval
+  double policy_lag = 0;  // mean over the interval; see TrainStatus
 };
 
 // ARCHITECTURE.md's status fields (GetStatus, `desac status --json`).
@@ -88,6 +89,9 @@ struct TrainStatus {
   double recent_return_mean = 0, recent_detection_rate = 0;  // over the last 100 episodes
   double uptime_seconds = 0;
   double data_wait_share = 0;  // of the learner loop's time, waiting for batches
+  // Updates between the policy that chose a trained-on transition and the
+  // learner, averaged over the last batch: how stale the data is.
+  double policy_lag = 0;
   bool done = false;
 };
 

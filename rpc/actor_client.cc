@@ -107,6 +107,17 @@ struct RemoteActor::Impl {
         v1::LearnerService::NewStub(grpc::CreateCustomChannel(o.learner, grpc::InsecureChannelCredentials(), args));
   }
 
+  // Ends Run(): wakes every wait and cancels every open call (an Insert may
+  // be blocked by a replay whose learner no longer samples).
+  void Halt() {
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      stopping = true;
+      for (grpc::ClientContext* c : open_calls) c->TryCancel();
+    }
+    changed.notify_all();
+  }
+
   bool Stopping() {
     std::lock_guard<std::mutex> lock(mu);
     return stopping;
@@ -170,7 +181,12 @@ struct RemoteActor::Impl {
       if (done) context.TryCancel();
       const grpc::Status status = reader->Finish();
       Close(&context);
-      if (done || Stopping()) return;
+      if (done) {
+        spdlog::info("actor {}: the learner is done; stopping", o.id);
+        Halt();
+        return;
+      }
+      if (Stopping()) return;
       outage.Failed(status, o.max_backoff_ms);
       if (!Backoff(backoff)) return;
       backoff = std::min(2 * backoff, std::chrono::milliseconds(o.max_backoff_ms));
@@ -245,14 +261,7 @@ RemoteActor::RemoteActor(const RemoteActorOptions& options)
 
 RemoteActor::~RemoteActor() { Stop(); }
 
-void RemoteActor::Stop() {
-  {
-    std::lock_guard<std::mutex> lock(impl_->mu);
-    impl_->stopping = true;
-    for (grpc::ClientContext* c : impl_->open_calls) c->TryCancel();
-  }
-  impl_->changed.notify_all();
-}
+void RemoteActor::Stop() { impl_->Halt(); }
 
 absl::Status RemoteActor::Run() {
   if (auto s = options_.Validate(); !s.ok()) return s;
@@ -313,10 +322,7 @@ absl::Status RemoteActor::Run() {
       }
     }
     if (policy) {
-      if (policy->done) {
-        spdlog::info("actor {}: the learner is done; stopping", o.id);
-        break;
-      }
+      if (policy->done) break;
       if (auto s = (*core)->SetPolicy(policy->weights, policy->detection_scale); !s.ok()) {
         return absl::FailedPreconditionError(
             fmt::format("weights version {} from learner {}: {}", policy->weights.version, o.learner, std::string(s.message())));

@@ -174,6 +174,7 @@ void ToProto(const learner::TrainStatus& s, v1::Status* out) {
   out->set_total_train_steps(s.total_train_steps);
   out->set_data_wait_share(s.data_wait_share);
   out->set_done(s.done);
+  out->set_policy_lag(s.policy_lag);
 }
 
 }  // namespace desac::rpc

@@ -10,6 +10,12 @@
 #include "spdlog/spdlog.h"
 
 namespace desac::rpc {
+namespace {
+
+// A transition on the wire: 12 floats, a bool and a varint version.
+constexpr int kBytesPerTransition = 64;
+
+}  // namespace
 
 struct RemoteSampler::Channel {
   std::shared_ptr<grpc::Channel> channel;
@@ -41,6 +47,12 @@ RemoteSampler::RemoteSampler(const RemoteSamplerOptions& options)
     : options_(options), channel_(std::make_unique<Channel>()) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(options.max_message_bytes);
+  // Room for about the prefetch queue in the stream's flow-control window:
+  // gRPC's default would let the replay sample megabytes ahead, and the
+  // learner train on batches drawn long before it needs them.
+  args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES,
+              std::max(16 << 10, options.prefetch * options.batch_size * kBytesPerTransition));
   channel_->channel = grpc::CreateCustomChannel(options.replay, grpc::InsecureChannelCredentials(), args);
   channel_->stub = v1::ReplayService::NewStub(channel_->channel);
 }

@@ -167,6 +167,31 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
   EXPECT_TRUE(std::filesystem::exists(dir + "/run/metrics.jsonl"));
 }
 
+TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
+  const std::string dir = Dir("budget");
+  ChildProcess replay(DESAC_BINARY,
+                      {"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert", "32",
+                       "--error-buffer", "2048"},
+                      dir + "/replay.log");
+  const std::string replay_address = ListeningAddress(dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
+                        TinyConfig(dir), "--updates", "200", "--eval-episodes", "20", "--out", dir + "/run"},
+                       dir + "/learner.log");
+  const std::string learner_address = ListeningAddress(dir + "/learner.log");
+  ChildProcess actor(DESAC_BINARY,
+                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8"},
+                     dir + "/actor.log");
+  // The rate limiter holds the actor back once the learner stops sampling;
+  // it must still notice that training is over.
+  EXPECT_EQ(actor.Wait(seconds(120)), 0) << ReadFile(dir + "/actor.log");
+  EXPECT_NE(ReadFile(dir + "/actor.log").find("the learner is done"), std::string::npos);
+  EXPECT_EQ(learner.Wait(seconds(60)), 0) << ReadFile(dir + "/learner.log");
+  EXPECT_TRUE(std::filesystem::exists(dir + "/run/eval.json"));
+  replay.Signal(SIGTERM);
+  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
 TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
   const std::string dir = Dir("malformed");
   ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--samples-per-insert", "0"},
