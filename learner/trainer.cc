@@ -166,6 +166,7 @@ struct Trainer::Impl {
   struct Sample {
     Clock::time_point when;
     int64_t updates, env_steps;
+    double loop_seconds, wait_seconds;
   };
   mutable std::mutex status_mu;
   UpdateReport last_report;         // guarded by status_mu
@@ -399,7 +400,9 @@ TrainStatus Trainer::Status() const {
     s.updates_per_second = (s.train_steps - a.updates) / dt;
     s.env_steps_per_second = (s.env_steps - a.env_steps) / dt;
   }
-  s.data_wait_share = m.loop_seconds > 0 ? m.wait_seconds / m.loop_seconds : 0.0;
+  const Impl::Sample since = m.rate_samples.empty() ? Impl::Sample{} : m.rate_samples.front();
+  const double looped = m.loop_seconds - since.loop_seconds;
+  s.data_wait_share = looped > 0 ? (m.wait_seconds - since.wait_seconds) / looped : 0.0;
   s.policy_lag = m.last_policy_lag;
   s.done = m.done;
   return s;
@@ -430,7 +433,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
     const auto loop_start = Clock::now();
     if (loop_start - last_rate_sample >= std::chrono::seconds(1)) {
       std::lock_guard<std::mutex> lock(m.status_mu);
-      m.rate_samples.push_back({loop_start, m.updates.load(), m.env_steps.load()});
+      m.rate_samples.push_back({loop_start, m.updates.load(), m.env_steps.load(), m.loop_seconds, m.wait_seconds});
       while (m.rate_samples.size() > 2 && loop_start - m.rate_samples.front().when > kRateWindow) {
         m.rate_samples.pop_front();
       }

@@ -88,7 +88,7 @@ struct TrainStatus {
   int64_t episodes = 0;
   double recent_return_mean = 0, recent_detection_rate = 0;  // over the last 100 episodes
   double uptime_seconds = 0;
-  double data_wait_share = 0;  // of the learner loop's time, waiting for batches
+  double data_wait_share = 0;  // of the learner loop's time over the last ~10 s, waiting for batches
   // Updates between the policy that chose a trained-on transition and the
   // learner, averaged over the last batch: how stale the data is.
   double policy_lag = 0;
