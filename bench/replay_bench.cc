@@ -5,6 +5,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <algorithm>
+#include <thread>
 #include <vector>
 
 #include "benchmark/benchmark.h"
@@ -68,11 +69,13 @@ void BM_BufferSample(benchmark::State& state) {
 }
 BENCHMARK(BM_BufferSample)->Arg(256)->Unit(benchmark::kMicrosecond);
 
-// One server for the gRPC benchmarks, started on a free loopback port.
+// A server for the gRPC benchmarks, started on a free loopback port, with the
+// Insert flow-control window of the replay's default or (0) gRPC's own.
 struct Server {
-  Server() {
+  explicit Server(int window_bytes) {
     ReplayServerOptions o;
     o.buffer = Unlimited();
+    o.stream_window_bytes = window_bytes;
     port = *server.Start(o);
     channel = grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials());
   }
@@ -81,13 +84,16 @@ struct Server {
   std::shared_ptr<grpc::Channel> channel;
 };
 
-Server& SharedServer() {
-  static Server* s = new Server();  // outlives the benchmark threads
-  return *s;
+Server& SharedServer(bool grpc_window = false) {
+  static Server* ours = new Server(ReplayServerOptions{}.stream_window_bytes);  // outlive the benchmark threads
+  static Server* theirs = new Server(0);
+  return grpc_window ? *theirs : *ours;
 }
 
+// Args: chunk size, and 1 for gRPC's own flow-control window (the baseline
+// of the replay's small one).
 void BM_GrpcInsert(benchmark::State& state) {
-  auto stub = v1::ReplayService::NewStub(SharedServer().channel);
+  auto stub = v1::ReplayService::NewStub(SharedServer(state.range(1) == 1).channel);
   v1::TransitionChunk chunk;
   ToProto(testing::RandomTransitions(state.range(0), state.thread_index() + 1), &chunk);
   grpc::ClientContext context;
@@ -101,9 +107,8 @@ void BM_GrpcInsert(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * state.range(0));
 }
 BENCHMARK(BM_GrpcInsert)
-    ->ArgName("chunk")
-    ->Arg(64)
-    ->Arg(512)
+    ->ArgNames({"chunk", "grpc_window"})
+    ->ArgsProduct({{64, 512}, {0, 1}})
     ->Threads(1)
     ->Threads(2)
     ->Threads(4)
@@ -138,7 +143,9 @@ void BM_GrpcSample(benchmark::State& state) {
 BENCHMARK(BM_GrpcSample)->Arg(256)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // What the learner sees: a Sample() from the prefetch queue of the streaming
-// client, with the stream refilling it in the background.
+// client, with the stream refilling it in the background while the learner
+// works for range(1) ms per batch (a fast-preset DESAC update takes ~13 ms;
+// 0 drains the queue as fast as the stream fills it).
 void BM_RemoteSamplerSample(benchmark::State& state) {
   Server& s = SharedServer();
   RemoteSamplerOptions o;
@@ -151,10 +158,20 @@ void BM_RemoteSamplerSample(benchmark::State& state) {
     latencies.Start();
     if (!sampler->Sample(o.batch_size, &batch, Far()).ok()) state.SkipWithError("sample failed");
     latencies.Stop();
+    if (state.range(1) > 0) {
+      state.PauseTiming();
+      std::this_thread::sleep_for(std::chrono::milliseconds(state.range(1)));
+      state.ResumeTiming();
+    }
   }
   latencies.Report(state);
 }
-BENCHMARK(BM_RemoteSamplerSample)->Arg(256)->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_RemoteSamplerSample)
+    ->ArgNames({"batch", "work_ms"})
+    ->Args({256, 0})
+    ->Args({256, 5})
+    ->Unit(benchmark::kMicrosecond)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace desac::rpc

@@ -24,7 +24,7 @@ struct RemoteActorOptions {
   int envs = 16;  // K
   // Transitions per Insert message (a multiple of K is sent: the first
   // multiple at or above this).
-  int chunk = 64;
+  int chunk = 256;
   // Must equal the learner's seed for a run to match `desac train`.
   uint64_t seed = 1;
   double env_step_cost_us = 0.0;  // see ActorCoreOptions

@@ -104,9 +104,11 @@ absl::Status ReplayServerOptions::Validate() const {
   if (listen.empty() || listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(fmt::format("listen address '{}' is not host:port", listen));
   }
-  if (max_message_bytes < 1024 || max_wait_ms < 1 || max_batch_size < 1 || stream_window_bytes < 1024) {
+  if (max_message_bytes < 1024 || max_wait_ms < 1 || max_batch_size < 1 ||
+      (stream_window_bytes != 0 && stream_window_bytes < 1024)) {
     return absl::InvalidArgumentError(
-        "max_message_bytes and stream_window_bytes (>= 1024), max_wait_ms and max_batch_size must be positive");
+        "max_message_bytes (>= 1024), stream_window_bytes (0 or >= 1024), max_wait_ms and max_batch_size "
+        "must be positive");
   }
   return absl::OkStatus();
 }
@@ -128,8 +130,9 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
     builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
     builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, bytes);
   };
-  absl::StatusOr<StartedServer> started = StartServer("replay", options.listen, options.max_message_bytes,
-                                                      service_.get(), window, options.stream_window_bytes);
+  absl::StatusOr<StartedServer> started =
+      StartServer("replay", options.listen, options.max_message_bytes, service_.get(),
+                  options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);
   return started->port;

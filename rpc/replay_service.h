@@ -28,10 +28,12 @@ struct ReplayServerOptions {
   // DEADLINE_EXCEEDED (the caller's own deadline applies if shorter).
   int max_wait_ms = 10'000;
   // HTTP/2 flow-control window of each Insert stream: what an actor may have
-  // in flight beyond the chunk being inserted (~280 transitions). Small, so
-  // that a rate-limited replay holds actors back at once instead of letting
-  // megabytes of stale transitions queue up.
-  int stream_window_bytes = 16 << 10;
+  // in flight beyond the chunk being inserted (~1,100 transitions). Bounded,
+  // so that a rate-limited replay holds actors back within seconds; gRPC's
+  // own window (0) grows to megabytes, and an actor then runs minutes ahead
+  // of the limiter. It costs small chunks about half their insert rate
+  // (docs/BENCHMARKS.md).
+  int stream_window_bytes = 64 << 10;
   // Largest batch a Sample may ask for.
   int max_batch_size = 65'536;
 
