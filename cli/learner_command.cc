@@ -5,7 +5,6 @@
 #include <iostream>
 #include <memory>
 #include <string>
-#include <thread>
 
 #include "cli/command.h"
 #include "cli/signals.h"
@@ -67,9 +66,8 @@ int Run(const LearnerFlags& f, const CLI::App& app) {
   const absl::Status status = (*trainer)->Run(PrintProgress);
   running.store(nullptr);
   // Let subscribed actors read the final publication before the server goes.
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(2);
-  while (stop_on_signal.signal() == 0 && server.actors_connected() > 0 && std::chrono::steady_clock::now() < deadline) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  if (stop_on_signal.signal() == 0) {
+    (void)server.WaitUntilNoSubscribers(std::chrono::steady_clock::now() + std::chrono::seconds(2));
   }
   server.Stop();
   if (!status.ok()) return ReportError("learner", status);

@@ -3,6 +3,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
+#include <condition_variable>
 #include <chrono>
 
 #include "desac.grpc.pb.h"
@@ -28,18 +29,25 @@ class LearnerServiceImpl final : public v1::LearnerService::Service {
   grpc::Status SubscribeWeights(grpc::ServerContext* context, const v1::WeightsRequest* request,
                                 grpc::ServerWriter<v1::Weights>* writer) override {
     const int id = request->actor_id();
-    subscribers_.fetch_add(1);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      ++subscribers_;
+    }
     spdlog::info("actor {} subscribed to the weights (has version {}, from {})", id, request->have_version(),
                  context->peer());
     const grpc::Status status = Stream(context, writer);
-    subscribers_.fetch_sub(1);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      --subscribers_;
+    }
+    left_.notify_all();
     spdlog::info("actor {} left the weights stream ({})", id, status.ok() ? std::string("learner done") : status.error_message());
     return status;
   }
 
   grpc::Status GetStatus(grpc::ServerContext*, const v1::StatusRequest*, v1::Status* out) override {
     learner::TrainStatus s = trainer_->Status();
-    s.actors_connected = subscribers_.load();
+    s.actors_connected = subscribers();
     ToProto(s, out);
     return grpc::Status::OK;
   }
@@ -55,7 +63,14 @@ class LearnerServiceImpl final : public v1::LearnerService::Service {
   }
 
   void Stop() { stopping_.store(true); }
-  int subscribers() const { return subscribers_.load(); }
+  int subscribers() const {
+    std::lock_guard<std::mutex> lock(mu_);
+    return subscribers_;
+  }
+  bool WaitUntilNoSubscribers(std::chrono::steady_clock::time_point deadline) const {
+    std::unique_lock<std::mutex> lock(mu_);
+    return left_.wait_until(lock, deadline, [&] { return subscribers_ == 0; });
+  }
 
  private:
   // The newest publication at once, then each newer one, until the learner is
@@ -81,7 +96,9 @@ class LearnerServiceImpl final : public v1::LearnerService::Service {
   }
 
   learner::Trainer* const trainer_;
-  std::atomic<int> subscribers_{0};
+  mutable std::mutex mu_;
+  mutable std::condition_variable left_;  // a subscriber left
+  int subscribers_ = 0;                   // guarded by mu_
   std::atomic<bool> stopping_{false};
 };
 
@@ -117,5 +134,9 @@ void LearnerServer::Stop() {
 }
 
 int LearnerServer::actors_connected() const { return service_ ? service_->subscribers() : 0; }
+
+bool LearnerServer::WaitUntilNoSubscribers(std::chrono::steady_clock::time_point deadline) const {
+  return service_ == nullptr || service_->WaitUntilNoSubscribers(deadline);
+}
 
 }  // namespace desac::rpc

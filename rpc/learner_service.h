@@ -5,6 +5,7 @@
 // LearnerServer is thread-safe; Stop() is idempotent and called by the destructor.
 #pragma once
 
+#include <chrono>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -45,6 +46,9 @@ class LearnerServer {
 
   // Actors subscribed to the weights now.
   int actors_connected() const;
+  // Waits until every subscriber has left (after the final publication) or
+  // the deadline passes; whether they left.
+  bool WaitUntilNoSubscribers(std::chrono::steady_clock::time_point deadline) const;
 
  private:
   std::mutex mu_;
