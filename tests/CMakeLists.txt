@@ -16,6 +16,10 @@ desac_test(desac_replay_test unit
   SOURCES replay_test.cc
   DEPS desac_replay)
 
+desac_test(desac_actor_test unit
+  SOURCES actor_test.cc
+  DEPS desac_actor)
+
 desac_test(desac_learner_math_test unit
   SOURCES learner_math_test.cc
   DEPS desac_learner ${TORCH_LIBRARIES})

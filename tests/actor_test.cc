@@ -1,0 +1,66 @@
+// ActorCore: what both the actor threads of `desac train` and `desac actor`
+// produce, so equal seeds and ids must give equal streams.
+#include <cmath>
+
+#include "actor/actor_core.h"
+#include "gtest/gtest.h"
+
+namespace desac::actor {
+namespace {
+
+ActorCoreOptions Options(int id) {
+  ActorCoreOptions o;
+  o.network.hidden = 8;
+  o.envs = 4;
+  o.seed = 7;
+  o.id = id;
+  return o;
+}
+
+// Steps `steps` times with random actions; the transitions and episodes.
+std::pair<replay::Transitions, std::vector<env::EpisodeRecord>> RandomSteps(int id, int steps) {
+  std::unique_ptr<ActorCore> core = *ActorCore::Create(Options(id));
+  replay::Transitions chunk;
+  std::vector<env::EpisodeRecord> ended;
+  for (int i = 0; i < steps; ++i) core->Step(/*random_actions=*/true, &chunk, &ended);
+  return {chunk, ended};
+}
+
+TEST(ActorCore, EqualSeedsAndIdsGiveEqualStreamsAndIdsDiffer) {
+  const auto [a, a_ended] = RandomSteps(0, 300);
+  const auto [b, b_ended] = RandomSteps(0, 300);
+  const auto [c, c_ended] = RandomSteps(1, 300);
+  ASSERT_EQ(a.size(), 4 * 300);
+  EXPECT_EQ(a.observations, b.observations);
+  EXPECT_EQ(a.actions, b.actions);
+  EXPECT_EQ(a.rewards, b.rewards);
+  EXPECT_EQ(a_ended.size(), b_ended.size());
+  EXPECT_NE(a.actions, c.actions);
+  for (float x : a.actions) EXPECT_TRUE(x >= -1.0f && x <= 1.0f);
+  for (int64_t v : a.versions) EXPECT_EQ(v, 0);  // no policy applied yet
+  EXPECT_FALSE(a_ended.empty());
+  int terminal = 0;
+  for (uint8_t t : a.terminated) terminal += t;
+  int terminal_episodes = 0;
+  for (const env::EpisodeRecord& e : a_ended) terminal_episodes += env::IsTerminal(e.outcome);
+  EXPECT_EQ(terminal, terminal_episodes);  // one terminal transition per terminal episode
+}
+
+TEST(ActorCore, AppliesAPolicyAndItsDetectionScale) {
+  std::unique_ptr<ActorCore> core = *ActorCore::Create(Options(0));
+  model::WeightsSnapshot wrong;
+  wrong.version = 5;
+  wrong.tensors.push_back({"nope", {1}, {0.0f}});
+  EXPECT_EQ(core->SetPolicy(wrong, 4.0f).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(core->policy_version(), 0);
+  EXPECT_EQ(core->SetPolicy(model::WeightsSnapshot{}, 0.0f).code(), absl::StatusCode::kInvalidArgument);
+  ActorCoreOptions bad = Options(0);
+  bad.envs = 0;
+  EXPECT_EQ(ActorCore::Create(bad).status().code(), absl::StatusCode::kInvalidArgument);
+  bad = Options(0);
+  bad.env_step_cost_us = -1;
+  EXPECT_EQ(ActorCore::Create(bad).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace desac::actor
