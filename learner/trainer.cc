@@ -47,6 +47,20 @@ void ForEachTrainField(TrainOptions& o, F&& f) {
 
 int Cores() { return std::max(1u, std::thread::hardware_concurrency()); }
 
+// The train options in the checkpoint of the run in out_dir, and (*extra) all
+// the run's counters stored beside them.
+absl::StatusOr<TrainOptions> ReadCheckpointExtra(const std::string& out_dir, nlohmann::json* extra) {
+  absl::StatusOr<std::string> text = Learner::ReadExtra(out_dir + "/checkpoint.pt");
+  if (!text.ok()) return text.status();
+  *extra = nlohmann::json::parse(*text, nullptr, /*allow_exceptions=*/false);
+  if (!extra->is_object() || !extra->contains("train_options")) {
+    return absl::InvalidArgumentError(fmt::format("'{}/checkpoint.pt' holds no train options", out_dir));
+  }
+  TrainOptions saved;
+  if (auto s = FromJson(extra->at("train_options"), &saved); !s.ok()) return s;
+  return saved;
+}
+
 }  // namespace
 
 absl::Status TrainOptions::Validate() const {
@@ -147,9 +161,8 @@ struct Trainer::Impl {
   std::string out_dir;
   env::Curriculum curriculum;
   std::unique_ptr<Learner> learner;
-  std::unique_ptr<replay::ReplayBuffer> local_replay;  // embedded mode
-  std::unique_ptr<replay::BatchSource> remote;         // distributed mode
-  replay::BatchSource* source = nullptr;               // whichever of the two
+  std::unique_ptr<replay::BatchSource> source;  // the local buffer, or the remote one
+  replay::ReplayBuffer* local_replay = nullptr;  // = source in embedded mode, for the actor threads
   PolicyBoard board;
   std::atomic<bool> stop{false};
   std::atomic<int64_t> env_steps{0};
@@ -292,10 +305,8 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
   impl->out_dir = out_dir;
   impl->options = requested;
   if (resume) {
-    absl::StatusOr<std::string> extra = Learner::ReadExtra(impl->CheckpointPath());
-    if (!extra.ok()) return extra.status();
-    const nlohmann::json j = nlohmann::json::parse(*extra);
-    absl::StatusOr<TrainOptions> read = ReadRunOptions(out_dir);
+    nlohmann::json j;
+    absl::StatusOr<TrainOptions> read = ReadCheckpointExtra(out_dir, &j);
     if (!read.ok()) return read.status();
     TrainOptions saved = *read;
     // The run's own options win, except how many threads this machine gives it.
@@ -329,8 +340,7 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
   impl->initial_alpha = impl->learner->alpha();
   impl->curriculum = *env::Curriculum::Parse(impl->options.curriculum);
   if (remote) {
-    impl->remote = std::move(remote);
-    impl->source = impl->remote.get();
+    impl->source = std::move(remote);
   } else {
     replay::ReplayBufferOptions replay_options;
     replay_options.capacity = impl->options.replay_capacity;
@@ -341,23 +351,16 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> replay =
         replay::ReplayBuffer::Create(replay_options);
     if (!replay.ok()) return replay.status();
-    impl->local_replay = std::move(*replay);
-    impl->source = impl->local_replay.get();
+    impl->local_replay = replay->get();
+    impl->source = std::move(*replay);
   }
   impl->Publish(/*finished=*/false);
   return std::unique_ptr<Trainer>(new Trainer(std::move(impl)));
 }
 
 absl::StatusOr<TrainOptions> Trainer::ReadRunOptions(const std::string& out_dir) {
-  absl::StatusOr<std::string> extra = Learner::ReadExtra(out_dir + "/checkpoint.pt");
-  if (!extra.ok()) return extra.status();
-  const nlohmann::json j = nlohmann::json::parse(*extra, nullptr, /*allow_exceptions=*/false);
-  if (!j.is_object() || !j.contains("train_options")) {
-    return absl::InvalidArgumentError(fmt::format("'{}/checkpoint.pt' holds no train options", out_dir));
-  }
-  TrainOptions saved;
-  if (auto s = FromJson(j.at("train_options"), &saved); !s.ok()) return s;
-  return saved;
+  nlohmann::json extra;
+  return ReadCheckpointExtra(out_dir, &extra);
 }
 
 void Trainer::Stop() {

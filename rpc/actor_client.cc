@@ -14,6 +14,7 @@
 #include "fmt/format.h"
 #include "model/agent.h"
 #include "rpc/convert.h"
+#include "rpc/reconnect.h"
 #include "spdlog/spdlog.h"
 
 namespace desac::rpc {
@@ -29,28 +30,7 @@ struct Received {
   model::NetworkOptions network;
   float detection_scale = 1.0f;
   int curriculum_stage = 0;
-  bool random_actions = false, done = false;
-};
-
-// Logs the first failure of an outage and the recovery, not every retry.
-class OutageLog {
- public:
-  OutageLog(int id, std::string what) : id_(id), what_(std::move(what)) {}
-  void Failed(const grpc::Status& status, int max_backoff_ms) {
-    if (down_) return;
-    down_ = true;
-    spdlog::warn("actor {}: {} unavailable ({}); reconnecting with backoff up to {} ms", id_, what_,
-                 status.error_message(), max_backoff_ms);
-  }
-  void Succeeded() {
-    if (down_) spdlog::info("actor {}: {} reachable again", id_, what_);
-    down_ = false;
-  }
-
- private:
-  const int id_;
-  const std::string what_;
-  bool down_ = false;
+  bool random_actions = false;
 };
 
 }  // namespace
@@ -97,8 +77,10 @@ struct RemoteActor::Impl {
   std::vector<env::EpisodeRecord> unreported;
 
   Impl(const RemoteActorOptions& options, RemoteActorCounters& c)
-      : o(options), counters(c), replay_log(options.id, "replay " + options.replay),
-        report_log(options.id, "learner " + options.learner + " (episode reports)") {
+      : o(options),
+        counters(c),
+        replay_log(fmt::format("actor {}", options.id), "replay " + options.replay),
+        report_log(fmt::format("actor {}", options.id), "learner " + options.learner + " (episode reports)") {
     grpc::ChannelArguments args;
     args.SetMaxReceiveMessageSize(o.max_message_bytes);
     args.SetMaxSendMessageSize(o.max_message_bytes);
@@ -136,14 +118,14 @@ struct RemoteActor::Impl {
   }
 
   // Waits `delay` unless stopped first; false once stopping.
-  bool Backoff(std::chrono::milliseconds delay) {
+  bool Wait(std::chrono::milliseconds delay) {
     std::unique_lock<std::mutex> lock(mu);
     return !changed.wait_for(lock, delay, [&] { return stopping; });
   }
 
   void WeightsLoop() {
-    OutageLog outage(o.id, "learner " + o.learner);
-    auto backoff = std::chrono::milliseconds(o.first_backoff_ms);
+    OutageLog outage(fmt::format("actor {}", o.id), "learner " + o.learner);
+    Backoff backoff(o.first_backoff_ms, o.max_backoff_ms);
     while (true) {
       grpc::ClientContext context;
       if (!Open(&context)) return;
@@ -152,51 +134,55 @@ struct RemoteActor::Impl {
       request.set_actor_id(o.id);
       std::unique_ptr<grpc::ClientReader<v1::Weights>> reader = learner->SubscribeWeights(&context, request);
       v1::Weights message;
-      bool done = false;
-      while (!done && reader->Read(&message)) {
+      bool done = false, unusable = false;
+      while (!done && !unusable && reader->Read(&message)) {
         outage.Succeeded();
-        backoff = std::chrono::milliseconds(o.first_backoff_ms);
-        absl::StatusOr<model::WeightsSnapshot> weights = WeightsFromProto(message);
-        absl::StatusOr<model::NetworkOptions> network = NetworkFromProto(message.network());
-        auto received = std::make_shared<Received>();
-        std::lock_guard<std::mutex> lock(mu);
-        if (!weights.ok() || !network.ok()) {
-          fatal = absl::FailedPreconditionError(fmt::format(
-              "weights from learner {} unusable: {}", o.learner,
-              std::string((weights.ok() ? network.status() : weights.status()).message())));
-          changed.notify_all();
-          done = true;
-          break;
-        }
-        received->weights = std::move(*weights);
-        received->network = *network;
-        received->detection_scale = message.detection_scale();
-        received->curriculum_stage = message.curriculum_stage();
-        received->random_actions = message.random_actions();
-        received->done = done = message.done();
-        latest = std::move(received);
-        ++latest_serial;
-        changed.notify_all();
+        backoff.Reset();
+        done = message.done();
+        if (done) break;  // the final publication: nothing more to act with
+        unusable = !Store(message);
       }
-      if (done) context.TryCancel();
+      if (done || unusable) context.TryCancel();
       const grpc::Status status = reader->Finish();
       Close(&context);
-      if (done) {
-        spdlog::info("actor {}: the learner is done; stopping", o.id);
+      if (done) spdlog::info("actor {}: the learner is done; stopping", o.id);
+      if (done || unusable) {
         Halt();
         return;
       }
       if (Stopping()) return;
       outage.Failed(status, o.max_backoff_ms);
-      if (!Backoff(backoff)) return;
-      backoff = std::min(2 * backoff, std::chrono::milliseconds(o.max_backoff_ms));
+      if (!Wait(backoff.Next())) return;
     }
+  }
+
+  // Makes `message` the newest policy; false (and `fatal` set) if it is unusable.
+  bool Store(const v1::Weights& message) {
+    absl::StatusOr<model::WeightsSnapshot> weights = WeightsFromProto(message);
+    absl::StatusOr<model::NetworkOptions> network = NetworkFromProto(message.network());
+    std::lock_guard<std::mutex> lock(mu);
+    if (!weights.ok() || !network.ok()) {
+      fatal = absl::FailedPreconditionError(
+          fmt::format("weights from learner {} unusable: {}", o.learner,
+                      std::string((weights.ok() ? network.status() : weights.status()).message())));
+      return false;
+    }
+    auto received = std::make_shared<Received>();
+    received->weights = std::move(*weights);
+    received->network = *network;
+    received->detection_scale = message.detection_scale();
+    received->curriculum_stage = message.curriculum_stage();
+    received->random_actions = message.random_actions();
+    latest = std::move(received);
+    ++latest_serial;
+    changed.notify_all();
+    return true;
   }
 
   // Sends one chunk on the long-lived Insert call, reopening it with backoff
   // while the replay is unavailable. OK once sent or when stopping.
   absl::Status Send(const v1::TransitionChunk& chunk) {
-    auto backoff = std::chrono::milliseconds(o.first_backoff_ms);
+    Backoff backoff(o.first_backoff_ms, o.max_backoff_ms);
     while (true) {
       if (insert_writer == nullptr) {
         insert_context = std::make_unique<grpc::ClientContext>();
@@ -218,9 +204,7 @@ struct RemoteActor::Impl {
       }
       if (Stopping()) return absl::OkStatus();
       replay_log.Failed(status, o.max_backoff_ms);
-      counters.reconnects.fetch_add(1);
-      if (!Backoff(backoff)) return absl::OkStatus();
-      backoff = std::min(2 * backoff, std::chrono::milliseconds(o.max_backoff_ms));
+      if (!Wait(backoff.Next())) return absl::OkStatus();
     }
   }
 
@@ -249,7 +233,7 @@ struct RemoteActor::Impl {
       unreported.clear();
       return;
     }
-    report_log.Failed(status, o.max_backoff_ms);
+    report_log.Failed(status, o.report_every_ms);  // retried with the next report
     if (unreported.size() > kMaxUnreportedEpisodes) {
       unreported.erase(unreported.begin(), unreported.end() - kMaxUnreportedEpisodes);
     }
@@ -312,8 +296,8 @@ absl::Status RemoteActor::Run() {
   while (true) {
     {
       std::lock_guard<std::mutex> lock(m.mu);
-      if (m.stopping) break;
       if (!m.fatal.ok()) return m.fatal;
+      if (m.stopping) break;
       if (m.latest_serial != applied_serial) {
         policy = m.latest;
         applied_serial = m.latest_serial;
@@ -322,7 +306,6 @@ absl::Status RemoteActor::Run() {
       }
     }
     if (policy) {
-      if (policy->done) break;
       if (auto s = (*core)->SetPolicy(policy->weights, policy->detection_scale); !s.ok()) {
         return absl::FailedPreconditionError(
             fmt::format("weights version {} from learner {}: {}", policy->weights.version, o.learner, std::string(s.message())));

@@ -41,7 +41,6 @@ struct RemoteActorOptions {
 // Counters of a Run(), readable while it runs.
 struct RemoteActorCounters {
   std::atomic<int64_t> env_steps{0}, chunks_sent{0}, episodes{0}, policy_version{-1};
-  std::atomic<int> reconnects{0};
 };
 
 class RemoteActor {

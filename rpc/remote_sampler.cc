@@ -7,6 +7,7 @@
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "rpc/convert.h"
+#include "rpc/reconnect.h"
 #include "spdlog/spdlog.h"
 
 namespace desac::rpc {
@@ -102,8 +103,8 @@ bool RemoteSampler::WaitUnlessClosed(std::chrono::milliseconds delay) {
 void RemoteSampler::StreamLoop() {
   v1::SampleRequest request;
   request.set_batch_size(options_.batch_size);
-  auto backoff = std::chrono::milliseconds(options_.first_backoff_ms);
-  bool was_connected = true;  // so that the first failure is logged
+  Backoff backoff(options_.first_backoff_ms, options_.max_backoff_ms);
+  OutageLog outage("learner", "replay " + options_.replay + " (sampling)");
   while (true) {
     grpc::ClientContext context;
     {
@@ -115,9 +116,8 @@ void RemoteSampler::StreamLoop() {
         channel_->stub->SampleStream(&context, request);
     v1::TransitionChunk batch;
     while (reader->Read(&batch)) {
-      if (!was_connected) spdlog::info("replay {}: sampling again", options_.replay);
-      was_connected = true;
-      backoff = std::chrono::milliseconds(options_.first_backoff_ms);
+      outage.Succeeded();
+      backoff.Reset();
       replay::Transitions t = FromProto(batch);
       std::unique_lock<std::mutex> lock(mu_);
       // Backpressure: the next Read starts only when the queue has room.
@@ -140,13 +140,8 @@ void RemoteSampler::StreamLoop() {
         return;
       }
     }
-    if (was_connected) {
-      spdlog::warn("replay {} unavailable ({}); retrying with backoff up to {} ms", options_.replay,
-                   status.error_message(), options_.max_backoff_ms);
-    }
-    was_connected = false;
-    if (!WaitUnlessClosed(backoff)) return;
-    backoff = std::min(2 * backoff, std::chrono::milliseconds(options_.max_backoff_ms));
+    outage.Failed(status, options_.max_backoff_ms);
+    if (!WaitUnlessClosed(backoff.Next())) return;
   }
 }
 

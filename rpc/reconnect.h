@@ -1,0 +1,55 @@
+// How clients of the service retry an unavailable server: waits that double
+// from a first to a last value, and a log that says once that a server is
+// unavailable and once that it is back, not every retry.
+//
+// Not thread-safe: one per retrying loop.
+#pragma once
+
+#include <algorithm>
+#include <chrono>
+#include <string>
+
+#include <grpcpp/support/status.h>
+
+#include "spdlog/spdlog.h"
+
+namespace desac::rpc {
+
+class Backoff {
+ public:
+  Backoff(int first_ms, int max_ms) : first_(first_ms), max_(max_ms), next_(first_ms) {}
+  // The wait before the next retry; each call doubles the one after.
+  std::chrono::milliseconds Next() {
+    const std::chrono::milliseconds wait = next_;
+    next_ = std::min(2 * next_, max_);
+    return wait;
+  }
+  void Reset() { next_ = first_; }
+
+ private:
+  const std::chrono::milliseconds first_, max_;
+  std::chrono::milliseconds next_;
+};
+
+class OutageLog {
+ public:
+  // Lines read "WHO: WHAT unavailable (...)" and "WHO: WHAT reachable again".
+  OutageLog(std::string who, std::string what) : who_(std::move(who)), what_(std::move(what)) {}
+  // `retry_ms`: the longest wait between retries, for the reader of the log.
+  void Failed(const grpc::Status& status, int retry_ms) {
+    if (down_) return;
+    down_ = true;
+    spdlog::warn("{}: {} unavailable ({}); retrying, at most {} ms apart", who_, what_, status.error_message(),
+                 retry_ms);
+  }
+  void Succeeded() {
+    if (down_) spdlog::info("{}: {} reachable again", who_, what_);
+    down_ = false;
+  }
+
+ private:
+  const std::string who_, what_;
+  bool down_ = false;
+};
+
+}  // namespace desac::rpc
