@@ -6,3 +6,7 @@ target_link_libraries(desac_bench_learner PRIVATE desac_learner benchmark::bench
 
 add_executable(desac_bench_replay replay_bench.cc)
 target_link_libraries(desac_bench_replay PRIVATE desac_rpc benchmark::benchmark desac_warnings)
+
+add_executable(desac_bench_peak peak_bench.cc)
+target_link_libraries(desac_bench_peak PRIVATE benchmark::benchmark desac_warnings)
+target_include_directories(desac_bench_peak PRIVATE ${PROJECT_SOURCE_DIR})

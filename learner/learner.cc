@@ -29,8 +29,9 @@ namespace {
 
 // The quantile loss and its gradient in one pass over [B, K, K'], without the
 // five [B, K, K'] temporaries (and their backward) that the tensor expression
-// allocates: 2-3x faster per critic. The loops are serial and in a fixed
-// order, so the result does not depend on thread counts.
+// allocates. The loops are serial and in a fixed order, so the result does not
+// depend on thread counts. The reference critic's loss; the fused critic
+// computes the same inside its kernel.
 class QuantileLossFunction : public torch::autograd::Function<QuantileLossFunction> {
  public:
   static Tensor forward(torch::autograd::AutogradContext* ctx, const Tensor& z, const Tensor& taus,
@@ -45,26 +46,10 @@ class QuantileLossFunction : public torch::autograd::Function<QuantileLossFuncti
     const double scale = 1.0 / static_cast<double>(b * kt);  // mean_b and mean_k
     double total = 0.0;
     for (int64_t row = 0; row < b; ++row) {
-      const float* y_row = yp + row * kt;
       for (int64_t j = 0; j < k; ++j) {
-        const float zj = zp[row * k + j];
-        const float tau = tp[row * k + j];
-        float loss = 0.0f, slope = 0.0f;
-        for (int64_t m = 0; m < kt; ++m) {
-          const float d = y_row[m] - zj;
-          const float w = d < 0.0f ? 1.0f - tau : tau;  // |tau - 1{d < 0}|
-          const float a = std::fabs(d);
-          float l, dl;  // L(d) and L'(d)
-          if (kappa == 0.0 || a > kappa) {
-            l = kappa == 0.0 ? a : a - 0.5f * static_cast<float>(kappa);
-            dl = d > 0.0f ? 1.0f : (d < 0.0f ? -1.0f : 0.0f);
-          } else {
-            l = 0.5f * d * d / static_cast<float>(kappa);
-            dl = d / static_cast<float>(kappa);
-          }
-          loss += w * l;
-          slope += w * dl;
-        }
+        float loss, slope;
+        model::QuantileRowLoss(zp[row * k + j], tp[row * k + j], yp + row * kt, static_cast<int>(kt),
+                               static_cast<float>(kappa), &loss, &slope);
         total += loss;
         gp[row * k + j] = static_cast<float>(-slope * scale);  // d rho / d z = -w L'(d)
       }
@@ -149,6 +134,19 @@ void KeepFreedMemory() {
   });
 }
 
+// Runs the caller's share of an update (actor, targets, temperature) on one
+// torch thread, whatever the caller's setting, and restores it after.
+class OneTorchThread {
+ public:
+  OneTorchThread() : saved_(at::get_num_threads()) { at::set_num_threads(1); }
+  ~OneTorchThread() { at::set_num_threads(saved_); }
+  OneTorchThread(const OneTorchThread&) = delete;
+  OneTorchThread& operator=(const OneTorchThread&) = delete;
+
+ private:
+  int saved_;
+};
+
 std::unique_ptr<torch::optim::Adam> MakeAdam(std::vector<Tensor> params, double lr, double eps) {
   return std::make_unique<torch::optim::Adam>(std::move(params),
                                               torch::optim::AdamOptions(lr).eps(eps));
@@ -172,6 +170,7 @@ struct Learner::Impl {
   Tensor log_alpha;
   std::unique_ptr<torch::optim::Adam> alpha_optimizer;
   std::vector<QuantileCritic> quantile, quantile_target;  // DESAC
+  std::vector<model::IqnHead> heads;  // the fused head's scratch, one per critic (its owner's)
   std::vector<SacCritic> sac, sac_target;                 // SAC
   std::vector<std::unique_ptr<torch::optim::Adam>> critic_optimizers;
   int64_t updates = 0;
@@ -246,6 +245,7 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_criti
   const LearnerOptions& o = options;
   const int n = o.network.critics, batch = o.batch_size, e = o.network.embedding;
   const int64_t u = updates;
+  const bool fused = !o.reference_critic;
   UpdateReport report;
 
   if (update_critics) {
@@ -254,12 +254,13 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_criti
     {
       torch::NoGradGuard no_grad;
       const model::internal::PolicySample next = SamplePolicy(actor, b.next_obs, generator);
-      const Tensor features =
-          model::internal::CosineFeatures(at::rand({batch, o.target_quantiles}, generator), e);
+      const Tensor taus = at::rand({batch, o.target_quantiles}, generator);
+      const Tensor features = fused ? Tensor() : model::internal::CosineFeatures(taus, e);
       std::vector<Tensor> zt(n);
       ForEachCritic([&](int i) {
         torch::NoGradGuard worker_no_grad;
-        zt[i] = quantile_target[i]->forward(b.next_obs, next.action, features);
+        zt[i] = fused ? quantile_target[i]->FusedForward(b.next_obs, next.action, taus, heads[i])
+                      : quantile_target[i]->forward(b.next_obs, next.action, features);
       });
       const Tensor stacked = torch::stack(zt);  // [N, B, K']
       y = internal::DistributionalTarget(b.reward, b.not_done, stacked, next.log_prob, alpha,
@@ -273,6 +274,7 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_criti
       at::Generator g = StreamGenerator({o.seed, kCriticStream, static_cast<uint64_t>(i),
                                          static_cast<uint64_t>(u)});
       const Tensor taus = at::rand({batch, o.quantiles}, g);
+      if (fused) return quantile[i]->FusedQuantileLoss(b.obs, b.act, taus, y, o.huber_kappa, heads[i]);
       const Tensor z = quantile[i]->forward(b.obs, b.act, model::internal::CosineFeatures(taus, e));
       return internal::QuantileLoss(z, taus, y, o.huber_kappa);
     });
@@ -280,10 +282,11 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_criti
 
   // Step 6: CVaR_beta of the updated, frozen critics at a^ ~ pi(s).
   const model::internal::PolicySample sample = SamplePolicy(actor, b.obs, generator);
-  const Tensor features = model::internal::CosineFeatures(
-      internal::CvarTaus(batch, o.quantiles, o.beta, generator), e);
+  const Tensor taus = internal::CvarTaus(batch, o.quantiles, o.beta, generator);
+  const Tensor features = fused ? Tensor() : model::internal::CosineFeatures(taus, e);
   auto [q, dq] = CriticGradients(sample.action, [&](int i, const Tensor& leaf) {
-    return quantile[i]->forward(b.obs, leaf, features).mean(1);
+    return fused ? quantile[i]->FusedMeanQ(b.obs, leaf, taus, heads[i])
+                 : quantile[i]->forward(b.obs, leaf, features).mean(1);
   });
   Tensor dq_sum = dq[0];
   for (int i = 1; i < n; ++i) dq_sum = dq_sum + dq[i];  // fixed order: same bits for every W
@@ -370,6 +373,10 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const LearnerOptions& o
   try {
     auto impl = std::make_unique<Impl>();
     impl->options = options;
+    // The fused head's kernels need H to be a multiple of their vector width.
+    if (!model::IqnHeadSupports(options.network.embedding, options.network.hidden)) {
+      impl->options.reference_critic = true;
+    }
     const model::NetworkOptions& net = options.network;
     torch::manual_seed(options.seed);
     impl->actor = Actor(net);
@@ -391,10 +398,10 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const LearnerOptions& o
       for (Tensor& p : impl->critic(i, true).parameters()) p.set_requires_grad(false);
       impl->critic_optimizers.push_back(MakeAdam(params, options.critic_lr, options.adam_eps));
     }
-    const int intra = options.ResolvedIntraOpThreads();
-    at::set_num_threads(intra);
-    impl->pool = std::make_unique<ShardPool>(options.ResolvedWorkers(),
-                                             [intra] { at::set_num_threads(intra); });
+    impl->heads.resize(net.critics);
+    // One torch thread per worker: a kernel's result may depend on how many
+    // threads run it (OpenBLAS's does), so parallelism comes from the critics.
+    impl->pool = std::make_unique<ShardPool>(options.ResolvedWorkers(), [] { at::set_num_threads(1); });
     return std::unique_ptr<Learner>(new Learner(std::move(impl)));
   } catch (const c10::Error& e) {
     return absl::InternalError(fmt::format("learner: torch failed: {}", e.what_without_backtrace()));
@@ -407,6 +414,7 @@ absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, U
                                                   batch.size(), impl_->options.batch_size));
   }
   const auto start = std::chrono::steady_clock::now();
+  const OneTorchThread one_thread;
   try {
     const BatchTensors b = ToTensors(batch);
     const bool critics = scope == UpdateScope::kFull;
@@ -521,7 +529,7 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path,
       return s;
     }
     options.workers = threads.workers;
-    options.intra_op_threads = threads.intra_op_threads;
+    options.reference_critic = threads.reference_critic;
     absl::StatusOr<std::unique_ptr<Learner>> learner = Create(options);
     if (!learner.ok()) return learner.status();
     Impl& m = *(*learner)->impl_;

@@ -40,7 +40,8 @@ class Learner {
   static absl::StatusOr<std::unique_ptr<Learner>> Create(const LearnerOptions& options);
   // Restores everything a checkpoint holds (weights, targets, optimisers,
   // alpha, update count). The file's options win, except the thread counts,
-  // which come from `threads` (its workers and intra_op_threads fields).
+  // which come from `threads` (its workers field), and the critic's implementation
+  // (reference_critic).
   static absl::StatusOr<std::unique_ptr<Learner>> Load(const std::string& path,
                                                        const LearnerOptions& threads);
 

@@ -37,8 +37,10 @@ void ForEachNumber(LearnerOptions& o, F&& f) {
   f("batch_size", o.batch_size);
   f("seed", o.seed);
   f("workers", o.workers);
-  f("intra_op_threads", o.intra_op_threads);
 }
+
+// Written by builds whose workers ran several torch threads each; read and ignored.
+constexpr const char* kRetiredIntraOpThreads = "intra_op_threads";
 
 absl::Status Check(bool ok, std::string_view what, double value) {
   if (ok) return absl::OkStatus();
@@ -66,7 +68,6 @@ absl::Status LearnerOptions::Validate() const {
       {huber_kappa >= 0, {"huber_kappa must be >= 0", huber_kappa}},
       {batch_size >= 1, {"batch_size must be >= 1", batch_size}},
       {workers >= 0, {"workers must be >= 0 (0 = automatic)", workers}},
-      {intra_op_threads >= 0, {"intra_op_threads must be >= 0 (0 = automatic)", intra_op_threads}},
   };
   for (const auto& [ok, what] : checks) {
     if (auto s = Check(ok, what.first, what.second); !s.ok()) return s;
@@ -76,10 +77,6 @@ absl::Status LearnerOptions::Validate() const {
 
 int LearnerOptions::ResolvedWorkers() const {
   return workers > 0 ? workers : std::min(network.critics, Cores());
-}
-
-int LearnerOptions::ResolvedIntraOpThreads() const {
-  return intra_op_threads > 0 ? intra_op_threads : std::max(1, Cores() / ResolvedWorkers());
 }
 
 void to_json(nlohmann::json& j, const LearnerOptions& options) {
@@ -99,6 +96,7 @@ absl::Status FromJson(const nlohmann::json& j, LearnerOptions* o) {
       o->network.algo = *algo;
       continue;
     }
+    if (key == kRetiredIntraOpThreads) continue;
     const absl::Status s = internal::AssignNumber(
         [&](auto&& f) { ForEachNumber(*o, f); }, key, value, "learner");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());

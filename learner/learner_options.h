@@ -38,14 +38,17 @@ struct LearnerOptions {
   int batch_size = 256;
   uint64_t seed = 1;
   // Worker threads W; critic i is owned by worker i mod W. 0 = min(N, cores).
+  // Each worker runs torch on one thread, so W is the update's parallelism and
+  // results do not depend on it.
   int workers = 0;
-  // Torch intra-op threads per worker; 0 = max(1, cores / W).
-  int intra_op_threads = 0;
+  // DESAC's critics on the LibTorch graph instead of the fused head
+  // (model/iqn_head.h): the reference that tests and benchmarks compare with.
+  // Not saved in checkpoints or read from JSON.
+  bool reference_critic = false;
 
   absl::Status Validate() const;
-  // W and the intra-op thread count after resolving the 0 defaults.
+  // W after resolving the 0 default.
   int ResolvedWorkers() const;
-  int ResolvedIntraOpThreads() const;
 };
 
 void to_json(nlohmann::json& j, const LearnerOptions& o);

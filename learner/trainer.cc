@@ -311,7 +311,6 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     TrainOptions saved = *read;
     // The run's own options win, except how many threads this machine gives it.
     saved.learner.workers = requested.learner.workers;
-    saved.learner.intra_op_threads = requested.learner.intra_op_threads;
     saved.eval_threads = requested.eval_threads;
     saved.actor_threads = remote ? 0 : std::max(saved.actor_threads, 1);
     impl->options = saved;

@@ -1,6 +1,9 @@
 # The only library besides learner/ that compiles against torch; torch is
 # linked privately, so nothing that uses Agent parses torch headers.
 desac_library(desac_model
-  SOURCES model_options.cc networks.cc agent.cc
+  SOURCES model_options.cc networks.cc agent.cc iqn_head.cc
   DEPS desac_common absl::status absl::statusor fmt::fmt)
 target_link_libraries(desac_model PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
+# The fused critic head: built per instruction set (target_clones) and relies
+# on FMA contraction in the products; it includes no torch.
+set_source_files_properties(iqn_head.cc PROPERTIES COMPILE_OPTIONS "-O3;-ffp-contract=fast")

@@ -50,8 +50,9 @@ PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations,
 }
 
 torch::Tensor CosineFeatures(const torch::Tensor& taus, int embedding) {
-  const torch::Tensor j = torch::arange(embedding, taus.options());
-  return torch::cos(M_PI * taus.unsqueeze(-1) * j);
+  const torch::Tensor t = taus.to(torch::kFloat64);
+  const torch::Tensor j = torch::arange(embedding, t.options());
+  return torch::cos(M_PI * t.unsqueeze(-1) * j).to(taus.scalar_type());
 }
 
 QuantileCriticImpl::QuantileCriticImpl(const NetworkOptions& o) {
@@ -70,6 +71,120 @@ torch::Tensor QuantileCriticImpl::forward(const torch::Tensor& observations,
   return out->forward(h).squeeze(-1);  // [B, K]
 }
 
+namespace {
+
+IqnHeadWeights HeadWeights(const QuantileCriticImpl& c) {
+  IqnHeadWeights w;
+  w.embedding = static_cast<int>(c.embed->weight.size(1));
+  w.hidden = static_cast<int>(c.embed->weight.size(0));
+  w.embed_weight = c.embed->weight.data_ptr<float>();
+  w.embed_bias = c.embed->bias.data_ptr<float>();
+  w.merge_weight = c.merge->weight.data_ptr<float>();
+  w.merge_bias = c.merge->bias.data_ptr<float>();
+  w.out_weight = c.out->weight.data_ptr<float>();
+  w.out_bias = c.out->bias.item<float>();
+  return w;
+}
+
+// Checks what the kernels assume: float, contiguous, the sizes they were given.
+torch::Tensor Dense(const torch::Tensor& t, std::initializer_list<int64_t> shape) {
+  TORCH_CHECK(t.sizes() == c10::IntArrayRef(shape), "fused critic: tensor of shape ", t.sizes(),
+              ", expected ", c10::IntArrayRef(shape));
+  return t.to(torch::kFloat32).contiguous();
+}
+
+// The loss's gradients are computed with its value, in one pass; backward
+// scales them by the incoming gradient.
+class FusedQuantileLossFunction : public torch::autograd::Function<FusedQuantileLossFunction> {
+ public:
+  // inputs: phi [B, H], the head's six parameters (as QuantileCriticImpl holds them).
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& phi,
+                               const torch::Tensor& embed_w, const torch::Tensor& embed_b,
+                               const torch::Tensor& merge_w, const torch::Tensor& merge_b,
+                               const torch::Tensor& out_w, const torch::Tensor& out_b,
+                               const IqnHeadWeights& weights, const torch::Tensor& taus,
+                               const torch::Tensor& y, double kappa, IqnHead* head) {
+    const int64_t b = phi.size(0), k = taus.size(1), kt = y.size(1);
+    const torch::Tensor p = Dense(phi.detach(), {b, weights.hidden});
+    const torch::Tensor t = Dense(taus, {b, k}), yc = Dense(y.detach(), {b, kt});
+    torch::Tensor g_ew = torch::zeros_like(embed_w), g_eb = torch::zeros_like(embed_b);
+    torch::Tensor g_mw = torch::zeros_like(merge_w), g_mb = torch::zeros_like(merge_b);
+    torch::Tensor g_ow = torch::zeros_like(out_w), g_ob = torch::zeros_like(out_b);
+    torch::Tensor dphi = torch::empty_like(p);
+    IqnHeadGradients grads{g_ew.data_ptr<float>(), g_eb.data_ptr<float>(), g_mw.data_ptr<float>(),
+                           g_mb.data_ptr<float>(), g_ow.data_ptr<float>(), g_ob.data_ptr<float>()};
+    const double loss = head->QuantileLossBackward(
+        weights, p.data_ptr<float>(), t.data_ptr<float>(), static_cast<int>(b), static_cast<int>(k),
+        yc.data_ptr<float>(), static_cast<int>(kt), static_cast<float>(kappa), grads,
+        dphi.data_ptr<float>());
+    ctx->save_for_backward({dphi, g_ew, g_eb, g_mw, g_mb, g_ow, g_ob});
+    return torch::full({}, loss, phi.options());
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grad_output) {
+    torch::autograd::variable_list out;
+    for (const torch::Tensor& g : ctx->get_saved_variables()) out.push_back(g * grad_output[0]);
+    for (int i = 0; i < 5; ++i) out.emplace_back();  // weights view, taus, y, kappa, head
+    return out;
+  }
+};
+
+class FusedMeanQFunction : public torch::autograd::Function<FusedMeanQFunction> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& phi,
+                               const IqnHeadWeights& weights, const torch::Tensor& taus,
+                               IqnHead* head) {
+    const int64_t b = phi.size(0), k = taus.size(1);
+    const torch::Tensor p = Dense(phi.detach(), {b, weights.hidden}), t = Dense(taus, {b, k});
+    torch::Tensor q = torch::empty({b}, p.options()), dphi = torch::empty_like(p);
+    head->MeanInputGradient(weights, p.data_ptr<float>(), t.data_ptr<float>(), static_cast<int>(b),
+                            static_cast<int>(k), q.data_ptr<float>(), dphi.data_ptr<float>());
+    ctx->save_for_backward({dphi});
+    return q;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grad_output) {
+    // q_b depends on phi_b alone: each row of d(sum q)/d phi scales by dL/dq_b.
+    const torch::Tensor dphi = ctx->get_saved_variables()[0];
+    return {dphi * grad_output[0].unsqueeze(1), torch::Tensor(), torch::Tensor(), torch::Tensor()};
+  }
+};
+
+}  // namespace
+
+torch::Tensor QuantileCriticImpl::FusedForward(const torch::Tensor& observations,
+                                               const torch::Tensor& actions,
+                                               const torch::Tensor& taus, IqnHead& head) {
+  torch::NoGradGuard no_grad;
+  const IqnHeadWeights w = HeadWeights(*this);
+  const int64_t b = observations.size(0), k = taus.size(1);
+  const torch::Tensor p = Dense(phi->forward(torch::cat({observations, actions}, 1)), {b, w.hidden});
+  const torch::Tensor t = Dense(taus, {b, k});
+  torch::Tensor z = torch::empty({b, k}, p.options());
+  head.Forward(w, p.data_ptr<float>(), t.data_ptr<float>(), static_cast<int>(b), static_cast<int>(k),
+               z.data_ptr<float>());
+  return z;
+}
+
+torch::Tensor QuantileCriticImpl::FusedQuantileLoss(const torch::Tensor& observations,
+                                                    const torch::Tensor& actions,
+                                                    const torch::Tensor& taus, const torch::Tensor& y,
+                                                    double kappa, IqnHead& head) {
+  const torch::Tensor p = phi->forward(torch::cat({observations, actions}, 1));
+  return FusedQuantileLossFunction::apply(p, embed->weight, embed->bias, merge->weight, merge->bias,
+                                          out->weight, out->bias, HeadWeights(*this), taus, y, kappa,
+                                          &head);
+}
+
+torch::Tensor QuantileCriticImpl::FusedMeanQ(const torch::Tensor& observations,
+                                             const torch::Tensor& actions, const torch::Tensor& taus,
+                                             IqnHead& head) {
+  const torch::Tensor p = phi->forward(torch::cat({observations, actions}, 1));
+  return FusedMeanQFunction::apply(p, HeadWeights(*this), taus, &head);
+}
+
 SacCriticImpl::SacCriticImpl(const NetworkOptions& o) {
   net = register_module("net", MakeMlp(kObservationSize + kActionSize, o.hidden, o.layers, 1));
 }
@@ -79,12 +194,14 @@ torch::Tensor SacCriticImpl::forward(const torch::Tensor& observations,
   return net->forward(torch::cat({observations, actions}, 1));
 }
 
+// Written out rather than Tensor::var, whose reduction over a short leading
+// dimension took 1.1 ms on [2, 256, 32] here (these take 20 us).
 torch::Tensor EpistemicUncertainty(const torch::Tensor& quantiles) {
-  return quantiles.var(0, /*unbiased=*/false).mean(-1);
+  return (quantiles - quantiles.mean(0)).square().mean(0).mean(-1);
 }
 
 torch::Tensor AleatoricUncertainty(const torch::Tensor& quantiles) {
-  return quantiles.var(2, /*unbiased=*/false).mean(0);
+  return (quantiles - quantiles.mean(2, /*keepdim=*/true)).square().mean(2).mean(0);
 }
 
 void CopyParameters(const torch::nn::Module& from, torch::nn::Module& to) {

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "model/iqn_head.h"
 #include "model/model_options.h"
 #include "model/weights.h"
 
@@ -45,15 +46,33 @@ struct PolicySample {
 PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations,
                           at::Generator& generator);
 
-// cos(pi * j * tau) for j = 0..E-1: [B, K] -> [B, K, E].
+// cos(pi * j * tau) for j = 0..E-1: [B, K] -> [B, K, E], computed in double
+// and rounded once, like the fused head's features.
 torch::Tensor CosineFeatures(const torch::Tensor& taus, int embedding);
 
 // IQN critic: Z = Linear(ReLU(Linear(phi(s, a) * ReLU(W cos + b)))).
+//
+// forward() is the LibTorch graph, the reference; the Fused* methods run the
+// head (everything after phi) on model/iqn_head.h's kernels with `head` as
+// scratch, and agree with forward() and its gradients within float rounding.
 struct QuantileCriticImpl : torch::nn::Module {
   explicit QuantileCriticImpl(const NetworkOptions& options);
   // observations [B, 5], actions [B, 1], cosine features [B, K, E] -> [B, K].
   torch::Tensor forward(const torch::Tensor& observations, const torch::Tensor& actions,
                         const torch::Tensor& cosine_features);
+
+  // Z at taus [B, K] -> [B, K], without gradients.
+  torch::Tensor FusedForward(const torch::Tensor& observations, const torch::Tensor& actions,
+                             const torch::Tensor& taus, IqnHead& head);
+  // The quantile loss of ALGORITHM.md step 5 against y [B, K'] as a scalar
+  // whose backward reaches every weight (and the inputs).
+  torch::Tensor FusedQuantileLoss(const torch::Tensor& observations, const torch::Tensor& actions,
+                                  const torch::Tensor& taus, const torch::Tensor& y, double kappa,
+                                  IqnHead& head);
+  // mean_k Z at taus [B, K] -> [B], whose backward reaches phi and the inputs
+  // (the actions), never the head's weights: the actor's step.
+  torch::Tensor FusedMeanQ(const torch::Tensor& observations, const torch::Tensor& actions,
+                           const torch::Tensor& taus, IqnHead& head);
 
   torch::nn::Sequential phi{nullptr};
   torch::nn::Linear embed{nullptr}, merge{nullptr}, out{nullptr};

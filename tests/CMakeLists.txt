@@ -21,12 +21,12 @@ desac_test(desac_actor_test unit
   DEPS desac_actor)
 
 desac_test(desac_learner_math_test unit
-  SOURCES learner_math_test.cc
+  SOURCES learner_math_test.cc iqn_head_test.cc
   DEPS desac_learner ${TORCH_LIBRARIES})
 
 desac_test(desac_learner_test unit
   SOURCES learner_test.cc
-  DEPS desac_learner)
+  DEPS desac_learner ${TORCH_LIBRARIES})
 
 desac_test(desac_trainer_test unit
   SOURCES trainer_test.cc

@@ -1,3 +1,5 @@
+#include <ATen/Parallel.h>
+
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -48,32 +50,102 @@ std::vector<float> AllParameters(const Learner& l) {
 
 std::string TempPath(const std::string& name) { return ::testing::TempDir() + name; }
 
-class Sharding : public ::testing::TestWithParam<model::Algo> {};
+// ALGORITHM.md's default sizes (B = 256, K = K' = 32), large enough for torch
+// and BLAS to split work across threads if they were allowed to.
+LearnerOptions Default(model::Algo algo, int critics) {
+  LearnerOptions o;
+  o.network.algo = algo;
+  o.network.critics = critics;
+  o.actor_lr = o.critic_lr = o.alpha_lr = 1e-3;
+  o.seed = 9;
+  return o;
+}
 
-TEST_P(Sharding, UpdatesAreBitIdenticalForOneTwoAndThreeWorkers) {
+struct ShardingCase {
+  model::Algo algo;
+  bool default_sizes;
+};
+
+class Sharding : public ::testing::TestWithParam<ShardingCase> {};
+
+// The same updates with W = 1, 2, 3 workers, each with the caller's torch
+// intra-op threads at 1 and at 2, give the same bits: the update runs every
+// kernel at a fixed thread count, whatever W, the caller or OPENBLAS_* say.
+TEST_P(Sharding, UpdatesAreBitIdenticalForAnyWorkerAndThreadCount) {
+  const ShardingCase c = GetParam();
+  const int batch = c.default_sizes ? 256 : 32;
+  const int saved_threads = at::get_num_threads();
   std::vector<std::vector<float>> results;
   std::vector<double> losses;
+  std::vector<std::string> runs;
   for (int workers : {1, 2, 3}) {
-    LearnerOptions o = Small(GetParam(), 3);
-    o.workers = workers;  // intra-op threads follow the default, max(1, cores / W)
-    std::unique_ptr<Learner> l = Make(o);
-    ASSERT_EQ(l->workers(), workers);
-    double loss = 0;
-    for (int u = 0; u < 4; ++u) loss += l->Update(testing::RandomTransitions(32, 100 + u))->critic_loss;
-    results.push_back(AllParameters(*l));
-    losses.push_back(loss);
+    for (int caller_threads : {1, 2}) {
+      at::set_num_threads(caller_threads);
+      LearnerOptions o = c.default_sizes ? Default(c.algo, 3) : Small(c.algo, 3);
+      o.workers = workers;
+      std::unique_ptr<Learner> l = Make(o);
+      ASSERT_EQ(l->workers(), workers);
+      double loss = 0;
+      for (int u = 0; u < 3; ++u) {
+        loss += l->Update(testing::RandomTransitions(batch, 100 + u))->critic_loss;
+      }
+      results.push_back(AllParameters(*l));
+      losses.push_back(loss);
+      runs.push_back("W=" + std::to_string(workers) + ", caller threads " + std::to_string(caller_threads));
+    }
   }
+  at::set_num_threads(saved_threads);
   for (size_t w = 1; w < results.size(); ++w) {
     ASSERT_EQ(results[w].size(), results[0].size());
     for (size_t k = 0; k < results[0].size(); ++k) {
-      ASSERT_EQ(results[w][k], results[0][k]) << "W=" << w + 1 << ", parameter " << k;
+      ASSERT_EQ(results[w][k], results[0][k]) << runs[w] << ", parameter " << k;
     }
-    EXPECT_EQ(losses[w], losses[0]);
+    EXPECT_EQ(losses[w], losses[0]) << runs[w];
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Algos, Sharding, ::testing::Values(model::Algo::kDesac, model::Algo::kSac),
-                         [](const auto& info) { return std::string(model::AlgoName(info.param)); });
+INSTANTIATE_TEST_SUITE_P(Algos, Sharding,
+                         ::testing::Values(ShardingCase{model::Algo::kDesac, false},
+                                           ShardingCase{model::Algo::kDesac, true},
+                                           ShardingCase{model::Algo::kSac, false},
+                                           ShardingCase{model::Algo::kSac, true}),
+                         [](const auto& info) {
+                           return std::string(model::AlgoName(info.param.algo)) +
+                                  (info.param.default_sizes ? "_default_sizes" : "_small");
+                         });
+
+// The fused critic (the default) and the LibTorch graph it replaced make the
+// same update from the same state: every parameter within 1e-5 of its
+// network's largest, and the same reported numbers within that.
+TEST(Learner, FusedCriticUpdatesLikeTheReferenceGraph) {
+  LearnerOptions o = Default(model::Algo::kDesac, 2);
+  std::unique_ptr<Learner> fused = Make(o);
+  o.reference_critic = true;
+  std::unique_ptr<Learner> reference = Make(o);
+  for (int u = 0; u < 3; ++u) {
+    const replay::Transitions batch = testing::RandomTransitions(256, 40 + u);
+    const UpdateReport a = *fused->Update(batch), b = *reference->Update(batch);
+    EXPECT_NEAR(a.critic_loss, b.critic_loss, 1e-5 * std::fabs(b.critic_loss)) << "update " << u;
+    EXPECT_NEAR(a.actor_loss, b.actor_loss, 1e-5 * std::fabs(b.actor_loss)) << "update " << u;
+    EXPECT_NEAR(a.q_mean, b.q_mean, 1e-5 * std::fabs(b.q_mean)) << "update " << u;
+    EXPECT_NEAR(a.epistemic_mean, b.epistemic_mean, 1e-4 * b.epistemic_mean) << "update " << u;
+    EXPECT_NEAR(a.aleatoric_mean, b.aleatoric_mean, 1e-5 * b.aleatoric_mean) << "update " << u;
+  }
+  auto expect_close = [](const std::vector<float>& a, const std::vector<float>& b, const char* what) {
+    ASSERT_EQ(a.size(), b.size());
+    float scale = 0, worst = 0;
+    for (size_t k = 0; k < a.size(); ++k) {
+      scale = std::max(scale, std::fabs(b[k]));
+      worst = std::max(worst, std::fabs(a[k] - b[k]));
+    }
+    EXPECT_LE(worst, 1e-5f * scale) << what;
+  };
+  expect_close(fused->ActorParameters(), reference->ActorParameters(), "actor");
+  for (int i = 0; i < 2; ++i) {
+    expect_close(fused->CriticParameters(i, false), reference->CriticParameters(i, false), "critic");
+    expect_close(fused->CriticParameters(i, true), reference->CriticParameters(i, true), "target");
+  }
+}
 
 TEST(Learner, UpdateChangesEveryNetworkAndReportsSaneNumbers) {
   std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
