@@ -68,7 +68,7 @@ inline void QuantileRowLoss(float z, float tau, const float* y, int target_quant
 
 // cos(pi j tau) for j = 0..embedding-1 into out, by the Chebyshev recurrence
 // cos((j+1)x) = 2 cos(x) cos(jx) - cos((j-1)x) in double precision (one FMA a
-// feature instead of a transcendental), rounded to float: within 1e-7 of the
+// feature instead of a transcendental), rounded to float: within 1e-6 of the
 // exact value for tau in [0, 1] and j < 64 (tested).
 void CosineFeatureRow(float tau, int embedding, float* out);
 
