@@ -63,7 +63,7 @@ int Run(const LearnerFlags& f, const CLI::App& app) {
             << std::endl;
   running.store(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();
-  const absl::Status status = (*trainer)->Run(PrintProgress);
+  const absl::Status status = (*trainer)->Run(PrintProgress, PrintEvaluation);
   running.store(nullptr);
   // Let subscribed actors read the final publication before the server goes.
   if (stop_on_signal.signal() == 0) {

@@ -129,16 +129,24 @@ int Curves(const PlotFlags& f) {
                                    "critic_loss",        "actor_loss",            "epistemic_mean",
                                    "aleatoric_mean",     "detection_scale"};
   std::string arrows;
-  std::vector<std::string> data;
+  std::vector<std::string> data, evals;  // training rows; periodic evaluations
+  bool any_eval = false;
   for (size_t m = 0; m < f.metrics.size(); ++m) {
     std::ifstream in(f.metrics[m]);
     if (!in) return ReportError("plot", absl::NotFoundError(fmt::format("cannot read '{}'", f.metrics[m])));
     data.push_back(fmt::format("{}.{}.dat", f.out, m));
-    std::ofstream dat(data.back());
+    evals.push_back(fmt::format("{}.{}.eval.dat", f.out, m));
+    std::ofstream dat(data.back()), eval_dat(evals.back());
     double last_scale = -1;
     for (std::string line; std::getline(in, line);) {
       const nlohmann::json row = nlohmann::json::parse(line, nullptr, false);
       if (row.is_discarded()) continue;
+      if (row.value("kind", "") == "eval") {
+        any_eval = true;
+        eval_dat << row.value("update", 0) << " " << row.value("detection_rate", 0.0) << " "
+                 << row.value("detection_upper95", 0.0) << " " << row.value("return_mean", 0.0) << "\n";
+        continue;
+      }
       dat << row.value("update", 0);
       for (const char* c : kColumns) dat << " " << row.value(c, 0.0);
       dat << "\n";
@@ -160,6 +168,18 @@ int Curves(const PlotFlags& f) {
       const std::string label = m < f.labels.size() ? f.labels[m] : f.metrics[m];
       body += fmt::format("{}'{}' using 1:{} with lines lw 1.5 title '{}'", m ? ", " : "", data[m], c + 2,
                           label);
+    }
+    body += "\n";
+  }
+  // Periodic evaluations of the deterministic policy at the final radar, where the run made them.
+  static const char* kEvalTitles[] = {"eval detection (deterministic; dashed: upper 95%)", "eval mean return"};
+  for (int c = 0; any_eval && c < 2; ++c) {
+    body += fmt::format("set title '{}'\nunset logscale y\nplot ", kEvalTitles[c]);
+    for (size_t m = 0; m < evals.size(); ++m) {
+      const std::string label = m < f.labels.size() ? f.labels[m] : f.metrics[m];
+      body += fmt::format("{}'{}' using 1:{} with linespoints lw 1.5 lc {} title '{}'", m ? ", " : "", evals[m],
+                          c == 0 ? 2 : 4, m + 1, label);
+      if (c == 0) body += fmt::format(", '{}' using 1:3 with lines dt 2 lc {} notitle", evals[m], m + 1);
     }
     body += "\n";
   }

@@ -43,7 +43,7 @@ int Run(const TrainFlags& f, const CLI::App& app) {
             << std::endl;
   running.store(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();  // arrived while setting up
-  const absl::Status status = (*trainer)->Run(PrintProgress);
+  const absl::Status status = (*trainer)->Run(PrintProgress, PrintEvaluation);
   running.store(nullptr);
   if (!status.ok()) return ReportError("train", status);
   if (stop_on_signal.signal() != 0) {

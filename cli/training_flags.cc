@@ -19,8 +19,10 @@ std::string Duration(double seconds) {
 
 void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
   app->add_option("--algo", f->algo, "Algorithm")->check(CLI::IsMember({"desac", "sac"}))->capture_default_str();
-  app->add_option("--preset", f->preset, "Option preset: fast (about half an hour) or paper (Table 2)")
-      ->check(CLI::IsMember({"fast", "paper"}))
+  app->add_option("--preset", f->preset,
+                  "Option preset: fast (minutes), fast-paper-lr (fast with Table 2's learning rates and tau) "
+                  "or paper (Table 2)")
+      ->check(CLI::IsMember({"fast", "fast-paper-lr", "paper"}))
       ->capture_default_str();
   app->add_option("--config", f->config, "JSON file of train options, applied over the preset")
       ->check(CLI::ExistingFile);
@@ -37,6 +39,9 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
   app->add_option("--eval-episodes", f->eval_episodes, "Episodes of the final evaluation")
       ->check(CLI::Range(int64_t{0}, int64_t{100'000'000}))
       ->capture_default_str();
+  app->add_option("--eval-every", f->eval_every,
+                  "Periodic evaluation every E updates, 0 = none (default: the preset's)")
+      ->check(CLI::Range(int64_t{0}, int64_t{1'000'000'000}));
   app->add_option("--push-every", f->push_every, "Publish the policy to the actors every P updates")
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
       ->capture_default_str();
@@ -44,7 +49,7 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
   app->add_option("--epistemic-weight", f->epistemic_weight, "Intrinsic reward weight w_e (DESAC)");
   app->add_option("--aleatoric-weight", f->aleatoric_weight, "Intrinsic reward weight w_a (DESAC)");
   for (const char* flag : {"--algo", "--preset", "--out", "--seed", "--updates", "--critics", "--curriculum",
-                           "--eval-episodes", "--push-every", "--beta", "--epistemic-weight", "--aleatoric-weight"}) {
+                           "--eval-episodes", "--eval-every", "--push-every", "--beta", "--epistemic-weight", "--aleatoric-weight"}) {
     app->get_option(flag)->excludes("--resume");
   }
 }
@@ -70,6 +75,7 @@ absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& f, 
   if (app.count("--critics")) o.learner.network.critics = f.critics;
   if (app.count("--threads")) o.learner.workers = f.threads;
   if (app.count("--eval-episodes")) o.eval_episodes = f.eval_episodes;
+  if (app.count("--eval-every")) o.eval_every = f.eval_every;
   if (app.count("--push-every")) o.push_every = f.push_every;
   if (app.count("--curriculum")) o.curriculum = f.curriculum;
   if (app.count("--beta")) o.learner.beta = f.beta;
@@ -107,6 +113,15 @@ void PrintProgress(const learner::TrainProgress& p) {
                    p.updates_per_second, p.env_steps_per_second, Duration(p.eta_seconds),
                    p.recent_return, p.recent_detection_rate, p.last.alpha, p.last.epistemic_mean,
                    p.last.aleatoric_mean, p.last.critic_loss, p.detection_scale)
+            << std::endl;
+}
+
+void PrintEvaluation(const learner::PeriodicEval& e) {
+  std::cout << fmt::format("{:>8} updates  eval {} episodes at scale {}: detection {:.3f} (upper 95% {:.3f})"
+                           "  return {:6.2f}  target {:.3f}  timeout {:.3f}  {:.1f} s{}",
+                           e.update, e.episodes, e.detection_scale, e.detection_rate, e.detection_upper95,
+                           e.return_mean, e.target_rate, e.timeout_rate, e.seconds,
+                           e.best ? "  -> best.pt" : "")
             << std::endl;
 }
 

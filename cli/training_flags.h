@@ -24,6 +24,7 @@ struct TrainingFlags {
   int critics = 2;
   int threads = 0;
   int64_t eval_episodes = 1000;
+  int64_t eval_every = 0;
   int64_t push_every = 100;
   double beta = 0.7, epistemic_weight = 0, aleatoric_weight = 0;
 };
@@ -42,5 +43,7 @@ absl::StatusOr<learner::TrainOptions> RunOptions(const TrainingFlags& flags, con
 std::string OutputDirectory(const TrainingFlags& flags, const learner::TrainOptions& options);
 // One progress line on stdout.
 void PrintProgress(const learner::TrainProgress& progress);
+// One line per periodic evaluation on stdout.
+void PrintEvaluation(const learner::PeriodicEval& eval);
 
 }  // namespace desac::cli

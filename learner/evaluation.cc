@@ -22,7 +22,7 @@ struct BlockResult {
 
 absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, int64_t end,
                       std::vector<env::EpisodeRecord>& records, BlockResult* out) {
-  const bool uncertainty = agent.has_uncertainty();
+  const bool uncertainty = agent.has_uncertainty() && (o.uncertainty || o.throttle_u_max);
   for (int64_t g = begin; g < end; g += kGroup) {
     const int64_t n = std::min(kGroup, end - g);
     std::vector<env::RadarEnv> envs;
@@ -99,7 +99,7 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
     return absl::FailedPreconditionError(
         fmt::format("throttling needs u_e, and '{}' has no quantile critics (a SAC checkpoint?)", path));
   }
-  const bool uncertainty = (*probe)->has_uncertainty();
+  const bool uncertainty = (*probe)->has_uncertainty() && (o.uncertainty || o.throttle_u_max);
   std::vector<env::EpisodeRecord> records(o.episodes);
   const int threads = static_cast<int>(std::min<int64_t>(o.threads, (o.episodes + kGroup - 1) / kGroup));
   std::vector<BlockResult> blocks(threads);

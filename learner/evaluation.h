@@ -24,6 +24,8 @@ struct EvalOptions {
   // Throttling: where u_e(s, pi(s)) > u_max the fallback action is taken.
   std::optional<double> throttle_u_max;
   float fallback_action = 0.0f;  // hold heading
+  // Whether to compute u_e and u_a at every step (DESAC); throttling needs them.
+  bool uncertainty = true;
 
   absl::Status Validate() const;
 };

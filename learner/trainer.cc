@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include "actor/actor_core.h"
@@ -26,6 +27,9 @@ constexpr uint64_t kReplayStream = 0x7265706c6179ULL;
 constexpr int kRecentEpisodes = 100;
 constexpr auto kWaitSlice = std::chrono::milliseconds(200);  // how often blocked loops look at stop
 constexpr auto kRateWindow = std::chrono::seconds(10);       // of the status' rates
+// Evaluation seeds, apart from each other and from the actors' EnvSeed(seed, id, ...).
+constexpr uint64_t kFinalEvalSeedOffset = 1'000'000;
+constexpr uint64_t kPeriodicEvalSeedOffset = 2'000'000;
 
 template <typename F>
 void ForEachTrainField(TrainOptions& o, F&& f) {
@@ -42,10 +46,42 @@ void ForEachTrainField(TrainOptions& o, F&& f) {
   f("checkpoint_every", o.checkpoint_every);
   f("eval_episodes", o.eval_episodes);
   f("eval_threads", o.eval_threads);
+  f("eval_every", o.eval_every);
+  f("eval_episodes_periodic", o.eval_episodes_periodic);
   f("time_limit", o.env.time_limit);
 }
 
 int Cores() { return std::max(1u, std::thread::hardware_concurrency()); }
+
+nlohmann::json PeriodicEvalJson(const PeriodicEval& e) {
+  return {{"update", e.update},
+          {"curriculum_stage", e.curriculum_stage},
+          {"detection_scale", e.detection_scale},
+          {"episodes", e.episodes},
+          {"detected", e.detected},
+          {"detection_rate", e.detection_rate},
+          {"detection_upper95", e.detection_upper95},
+          {"return_mean", e.return_mean},
+          {"target_rate", e.target_rate},
+          {"timeout_rate", e.timeout_rate},
+          {"seconds", e.seconds}};
+}
+
+PeriodicEval PeriodicEvalFromJson(const nlohmann::json& j) {
+  PeriodicEval e;
+  e.update = j.at("update").get<int64_t>();
+  e.curriculum_stage = j.at("curriculum_stage").get<int>();
+  e.detection_scale = j.at("detection_scale").get<float>();
+  e.episodes = j.at("episodes").get<int64_t>();
+  e.detected = j.at("detected").get<int64_t>();
+  e.detection_rate = j.at("detection_rate").get<double>();
+  e.detection_upper95 = j.at("detection_upper95").get<double>();
+  e.return_mean = j.at("return_mean").get<double>();
+  e.target_rate = j.at("target_rate").get<double>();
+  e.timeout_rate = j.at("timeout_rate").get<double>();
+  e.seconds = j.at("seconds").get<double>();
+  return e;
+}
 
 // The train options in the checkpoint of the run in out_dir, and (*extra) all
 // the run's counters stored beside them.
@@ -82,6 +118,8 @@ absl::Status TrainOptions::Validate() const {
       {checkpoint_every >= 1, "checkpoint_every must be >= 1"},
       {eval_episodes >= 0, "eval_episodes must be >= 0"},
       {eval_threads >= 0, "eval_threads must be >= 0 (0 = cores)"},
+      {eval_every >= 0, "eval_every must be >= 0 (0 = no periodic evaluation)"},
+      {eval_episodes_periodic >= 1, "eval_episodes_periodic must be >= 1"},
   };
   for (const auto& [ok, what] : checks) {
     if (!ok) return absl::InvalidArgumentError(fmt::format("train option {}", what));
@@ -101,11 +139,20 @@ double TrainOptions::ResolvedErrorBuffer() const {
   return 16.0 * std::max<double>(learner.batch_size, samples_per_insert * envs_per_actor);
 }
 
+bool BetterEvaluation(const PeriodicEval& candidate, const PeriodicEval* best, int last_stage) {
+  if (candidate.curriculum_stage != last_stage) return false;
+  if (best == nullptr) return true;
+  if (candidate.detection_upper95 != best->detection_upper95) {
+    return candidate.detection_upper95 < best->detection_upper95;
+  }
+  return candidate.return_mean > best->return_mean;
+}
+
 absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
   TrainOptions o;
   o.preset = std::string(name);
   if (name == "paper") return o;  // every default is the paper's
-  if (name == "fast") {
+  if (name == "fast" || name == "fast-paper-lr") {
     // Chosen by measurement for a DESAC run of about 15 minutes on 2 cores;
     // docs/RESULTS.md has the runs behind each choice.
     o.learner.actor_lr = 3e-4;
@@ -123,9 +170,20 @@ absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
     o.samples_per_insert = 64.0;  // 4 env steps per update
     o.log_every = 500;
     o.checkpoint_every = 5'000;
+    o.eval_every = 2'500;
+    if (name == "fast-paper-lr") {
+      // The fast budget with Table 2's learning rates and tau: does slow
+      // learning on a short budget make the paper's SAC unsafe?
+      const LearnerOptions paper;
+      o.learner.actor_lr = paper.actor_lr;
+      o.learner.critic_lr = paper.critic_lr;
+      o.learner.alpha_lr = paper.alpha_lr;
+      o.learner.tau = paper.tau;
+    }
     return o;
   }
-  return absl::InvalidArgumentError(fmt::format("unknown preset '{}': expected fast or paper", name));
+  return absl::InvalidArgumentError(
+      fmt::format("unknown preset '{}': expected fast, fast-paper-lr or paper", name));
 }
 
 void to_json(nlohmann::json& j, const TrainOptions& options) {
@@ -187,14 +245,19 @@ struct Trainer::Impl {
   double loop_seconds = 0, wait_seconds = 0;  // guarded by status_mu
   double last_policy_lag = 0;                 // guarded by status_mu
   bool done = false;                          // guarded by status_mu
+  std::optional<PeriodicEval> best;           // learner thread only
 
   std::string CheckpointPath() const { return out_dir + "/checkpoint.pt"; }
+  std::string BestPath() const { return out_dir + "/best.pt"; }
+  int LastStage() const { return static_cast<int>(curriculum.stages().size()) - 1; }
   bool InWarmup() const { return env_steps.load() < options.warmup_steps; }
   void Publish(bool finished);
   void RecordEpisodes(const std::vector<env::EpisodeRecord>& ended);
   void RecentEpisodes(int64_t* count, double* return_mean, double* detection_rate);
   void ActorLoop(int actor_id);
   absl::Status SaveCheckpoint(double seconds);
+  EvalOptions EvaluationOptions(int64_t episodes, uint64_t seed_offset) const;
+  absl::StatusOr<PeriodicEval> EvaluatePeriodically(double seconds);
   absl::Status FinalEvaluation();
 };
 
@@ -269,29 +332,84 @@ absl::Status Trainer::Impl::SaveCheckpoint(double seconds) {
     std::lock_guard<std::mutex> lock(episodes_mu);
     episode_count = episodes;
   }
-  const nlohmann::json extra = {{"train_options", options},
-                                {"env_steps", env_steps.load()},
-                                {"episodes", episode_count},
-                                {"seconds", seconds}};
+  nlohmann::json extra = {{"train_options", options},
+                          {"env_steps", env_steps.load()},
+                          {"episodes", episode_count},
+                          {"seconds", seconds}};
+  if (best) extra["best_eval"] = PeriodicEvalJson(*best);
   return learner->Save(CheckpointPath(), extra.dump());
 }
 
-absl::Status Trainer::Impl::FinalEvaluation() {
-  if (options.eval_episodes == 0) return absl::OkStatus();
+EvalOptions Trainer::Impl::EvaluationOptions(int64_t episodes, uint64_t seed_offset) const {
   EvalOptions eval;
   eval.env = options.env;
   eval.env.detection_scale = curriculum.stages().back().detection_scale;
-  eval.episodes = options.eval_episodes;
-  eval.seed = options.learner.seed + 1'000'000;  // episodes unseen in training
+  eval.episodes = episodes;
+  eval.seed = options.learner.seed + seed_offset;
   eval.threads = options.eval_threads > 0 ? options.eval_threads : Cores();
+  return eval;
+}
+
+// Saves the checkpoint, flies it, and copies it to best.pt when it wins.
+absl::StatusOr<PeriodicEval> Trainer::Impl::EvaluatePeriodically(double seconds) {
+  const auto start = Clock::now();
+  if (auto s = SaveCheckpoint(seconds); !s.ok()) return s;
+  EvalOptions eval = EvaluationOptions(options.eval_episodes_periodic, kPeriodicEvalSeedOffset);
+  eval.uncertainty = false;  // not needed for the criterion; costs a critic pass a step
   absl::StatusOr<EvalResult> result = EvaluateCheckpoint(CheckpointPath(), eval);
   if (!result.ok()) return result.status();
-  nlohmann::json j = EvalResultToJson(*result);
+  PeriodicEval e;
+  e.update = learner->updates();
+  e.curriculum_stage = curriculum.StageAt(e.update);
+  e.detection_scale = eval.env.detection_scale;
+  e.episodes = result->stats.episodes;
+  e.detected = result->stats.detected;
+  e.detection_rate = result->stats.detection_rate();
+  e.detection_upper95 = result->detection_ci95.second;
+  e.return_mean = result->stats.returns.mean;
+  e.target_rate = result->stats.target_rate();
+  e.timeout_rate = result->stats.timeout_rate();
+  if (BetterEvaluation(e, best ? &*best : nullptr, LastStage())) {
+    const std::string tmp = BestPath() + ".tmp";
+    std::error_code ec;
+    std::filesystem::copy_file(CheckpointPath(), tmp, std::filesystem::copy_options::overwrite_existing, ec);
+    if (!ec) std::filesystem::rename(tmp, BestPath(), ec);
+    if (ec) return absl::UnavailableError(fmt::format("cannot write '{}': {}", BestPath(), ec.message()));
+    e.best = true;
+    best = e;
+    if (auto s = SaveCheckpoint(seconds); !s.ok()) return s;  // records the new best
+  }
+  e.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  if (e.best) best->seconds = e.seconds;
+  return e;
+}
+
+// The last checkpoint and best.pt on episodes neither training nor the
+// periodic evaluations (which chose best.pt) have seen.
+absl::Status Trainer::Impl::FinalEvaluation() {
+  if (options.eval_episodes == 0) return absl::OkStatus();
+  const EvalOptions eval = EvaluationOptions(options.eval_episodes, kFinalEvalSeedOffset);
+  absl::StatusOr<EvalResult> last = EvaluateCheckpoint(CheckpointPath(), eval);
+  if (!last.ok()) return last.status();
+  nlohmann::json j = EvalResultToJson(*last);
   j["checkpoint"] = CheckpointPath();
+  j["update"] = learner->updates();
   j["detection_scale"] = eval.env.detection_scale;
   j["seed"] = eval.seed;
+  std::vector<std::pair<std::string, EvalResult>> columns = {
+      {fmt::format("last (update {})", learner->updates()), *last}};
+  if (best) {
+    absl::StatusOr<EvalResult> best_result = EvaluateCheckpoint(BestPath(), eval);
+    if (!best_result.ok()) return best_result.status();
+    nlohmann::json b = EvalResultToJson(*best_result);
+    b["checkpoint"] = BestPath();
+    b["update"] = best->update;
+    b["periodic_eval"] = PeriodicEvalJson(*best);
+    j["best"] = b;
+    columns.emplace_back(fmt::format("best.pt (update {})", best->update), *best_result);
+  }
   std::ofstream(out_dir + "/eval.json") << j.dump(2) << "\n";
-  std::ofstream(out_dir + "/eval.md") << EvalResultToMarkdown({{"this run", *result}}) << "\n";
+  std::ofstream(out_dir + "/eval.md") << EvalResultToMarkdown(columns) << "\n";
   return absl::OkStatus();
 }
 
@@ -317,6 +435,7 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     impl->env_steps = j.at("env_steps").get<int64_t>();
     impl->episodes = j.at("episodes").get<int64_t>();
     impl->previous_seconds = j.at("seconds").get<double>();
+    if (j.contains("best_eval")) impl->best = PeriodicEvalFromJson(j.at("best_eval"));
     absl::StatusOr<std::unique_ptr<Learner>> learner =
         Learner::Load(impl->CheckpointPath(), impl->options.learner);
     if (!learner.ok()) return learner.status();
@@ -414,7 +533,8 @@ const PolicyBoard& Trainer::board() const { return impl_->board; }
 
 const TrainOptions& Trainer::options() const { return impl_->options; }
 
-absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_progress) {
+absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_progress,
+                          const std::function<void(const PeriodicEval&)>& on_eval) {
   Impl& m = *impl_;
   const TrainOptions& o = m.options;
   std::ofstream metrics(m.out_dir + "/metrics.jsonl", std::ios::app);
@@ -535,8 +655,21 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       sum = UpdateReport{};
       sum_lag = 0;
     }
-    if (u % o.checkpoint_every == 0) {
-      const double seconds = m.previous_seconds + std::chrono::duration<double>(Clock::now() - start).count();
+    const double seconds = m.previous_seconds + std::chrono::duration<double>(Clock::now() - start).count();
+    if (o.eval_every > 0 && u % o.eval_every == 0) {  // saves the checkpoint too
+      absl::StatusOr<PeriodicEval> e = m.EvaluatePeriodically(seconds);
+      if (!e.ok()) {
+        status = e.status();
+        break;
+      }
+      nlohmann::json row = PeriodicEvalJson(*e);
+      row["kind"] = "eval";
+      row["best"] = e->best;
+      metrics << row.dump() << std::endl;
+      if (on_eval) on_eval(*e);
+      // The interval's rates count training, not the evaluation.
+      interval_start += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(e->seconds));
+    } else if (u % o.checkpoint_every == 0) {
       if (auto s = m.SaveCheckpoint(seconds); !s.ok()) {
         status = s;
         break;

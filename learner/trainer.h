@@ -47,9 +47,15 @@ struct TrainOptions {
   int64_t push_every = 100;
   int64_t log_every = 1'000;
   int64_t checkpoint_every = 10'000;
-  // Final evaluation at the last curriculum stage's detection scale.
+  // Final evaluation at the last curriculum stage's detection scale, of the
+  // last checkpoint and of best.pt.
   int64_t eval_episodes = 1'000;
   int eval_threads = 0;  // 0 = cores
+  // Every eval_every updates (0 = never) the deterministic policy flies
+  // eval_episodes_periodic episodes at the final detection scale; see
+  // BetterEvaluation for how best.pt is chosen from them.
+  int64_t eval_every = 5'000;
+  int64_t eval_episodes_periodic = 100;
 
   absl::Status Validate() const;
   double ResolvedErrorBuffer() const;
@@ -63,6 +69,25 @@ void to_json(nlohmann::json& j, const TrainOptions& o);
 // Overrides the fields present in `j` (a --config file or a checkpoint); unknown
 // keys are an error.
 absl::Status FromJson(const nlohmann::json& j, TrainOptions* o);
+
+// One periodic evaluation (TrainOptions::eval_every).
+struct PeriodicEval {
+  int64_t update = 0;
+  int curriculum_stage = 0;
+  float detection_scale = 0;
+  int64_t episodes = 0, detected = 0;
+  double detection_rate = 0, detection_upper95 = 0;  // the Wilson interval's upper end
+  double return_mean = 0, target_rate = 0, timeout_rate = 0;
+  double seconds = 0;  // wall-clock it took
+  bool best = false;   // it became best.pt
+};
+
+// The criterion of best.pt: only evaluations in the curriculum's last stage
+// count (the policy has met the final radar); among them the lowest upper 95%
+// Wilson bound of the detection probability wins, ties by the higher mean
+// return, then the earlier update. Whether `candidate` beats `best`
+// (`best` absent: the first evaluation of the last stage wins).
+bool BetterEvaluation(const PeriodicEval& candidate, const PeriodicEval* best, int last_stage);
 
 // What the job shows while it runs, once per log interval.
 struct TrainProgress {
@@ -111,8 +136,10 @@ class Trainer {
   static absl::StatusOr<TrainOptions> ReadRunOptions(const std::string& out_dir);
 
   // Trains until the update budget is spent or Stop() is called, then writes
-  // the final checkpoint and (unless stopped) the evaluation.
-  absl::Status Run(const std::function<void(const TrainProgress&)>& on_progress);
+  // the final checkpoint and (unless stopped) the evaluation. on_eval sees
+  // each periodic evaluation.
+  absl::Status Run(const std::function<void(const TrainProgress&)>& on_progress,
+                   const std::function<void(const PeriodicEval&)>& on_eval = nullptr);
   // Asks Run() to finish after the current update; closes board().
   void Stop();
 

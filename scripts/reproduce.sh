@@ -1,14 +1,17 @@
 #!/usr/bin/env bash
-# Reproduces the SAC / DESAC comparison: both trained with the same preset,
-# seeds and budget, each evaluated on --episodes episodes at detection scale 9,
-# per seed and pooled over seeds, beside the paper's Table 1, with the figures.
-# Writes docs/results/reproduction.md and docs/figures/*.png.
+# Reproduces the SAC / DESAC comparison: twin-critic SAC, the paper's SAC (one
+# critic, no min) and DESAC trained with the same preset, seeds and budget,
+# each run's last checkpoint and best.pt (chosen by the periodic evaluations)
+# evaluated on --episodes episodes at detection scale 9, per seed and pooled
+# over seeds, beside the paper's Table 1, with the figures.
+# Writes docs/results/reproduction.md (or --out) and docs/figures/*.png.
 #
-#   scripts/reproduce.sh [--seeds "1 2 3"] [--preset fast] [--episodes 1000] [--ablations]
-#                        [--jobs 2] [--out docs/results/reproduction.md]
+#   scripts/reproduce.sh [--seeds "1 2 3"] [--preset fast|fast-paper-lr|paper] [--episodes 1000]
+#                        [--ablations] [--jobs 2] [--train-only] [--out docs/results/reproduction.md]
 #
 # DESAC=path/to/desac runs another copy of the binary (so a rebuild cannot
-# replace it under running jobs).
+# replace it under running jobs) and skips the install and build steps.
+# --train-only trains (or reuses) the runs and writes nothing else.
 #
 # Runs go to runs/NAME (a run whose eval.json exists is reused, so an
 # interrupted reproduction continues). --jobs single-threaded runs at a time
@@ -17,7 +20,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-seeds="1 2 3" preset=fast episodes=1000 ablations=0 jobs=$(nproc) out=docs/results/reproduction.md
+seeds="1 2 3" preset=fast episodes=1000 ablations=0 jobs=$(nproc) out=docs/results/reproduction.md train_only=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --seeds) seeds=$2; shift 2 ;;
@@ -26,17 +29,25 @@ while [ $# -gt 0 ]; do
     --ablations) ablations=1; shift ;;
     --jobs) jobs=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
+    --train-only) train_only=1; shift ;;
     *) echo "reproduce.sh: unknown argument '$1' (see the comment at the top)" >&2; exit 2 ;;
   esac
 done
 
-scripts/install-deps.sh
-scripts/build.sh
+if [ -z "${DESAC:-}" ]; then
+  scripts/install-deps.sh
+  scripts/build.sh
+fi
 desac=${DESAC:-build/bin/desac}
+# Evaluation episodes that neither training (EnvSeed(seed, actor, env)), the
+# periodic evaluations (seed + 2,000,000) nor the runs' own eval.json
+# (seed + 1,000,000) used.
+eval_seed=3000000
 mkdir -p runs docs/results docs/figures
 
 # name|flags, one variant per line.
 variants="sac|--algo sac
+sac1|--algo sac --critics 1
 desac|--algo desac"
 if [ "$ablations" = 1 ]; then
   variants="$variants
@@ -67,6 +78,7 @@ if compgen -G "runs/*-$preset-seed*.failed" > /dev/null; then
   echo "reproduce: some runs failed (runs/*.failed); rerun to retry them" >&2
   exit 1
 fi
+[ "$train_only" = 1 ] && exit 0
 
 {
   echo "# Reproduction: preset $preset, seeds $seeds, $episodes evaluation episodes at detection scale 9"
@@ -89,8 +101,20 @@ fi
     echo
     echo "## $name ($flags): per seed and pooled"
     echo
-    "$desac" eval "${args[@]}" --pool --episodes "$episodes" --detection-scale 9 --threads "$(nproc)" \
+    "$desac" eval "${args[@]}" --pool --episodes "$episodes" --seed "$eval_seed" --detection-scale 9 --threads "$(nproc)" \
       | tail -n +3
+    best=()
+    for seed in $seeds; do
+      f="runs/$name-$preset-seed$seed/best.pt"
+      [ -f "$f" ] && best+=(--checkpoint "$f")
+    done
+    if [ ${#best[@]} -gt 0 ]; then
+      echo
+      echo "best.pt of each seed (the periodic evaluation's choice, on the same evaluation episodes):"
+      echo
+      "$desac" eval "${best[@]}" --pool --episodes "$episodes" --seed "$eval_seed" --detection-scale 9 --threads "$(nproc)" \
+        | tail -n +3
+    fi
     echo
     echo -n "Wall-clock of training + evaluation, per seed (s):"
     for seed in $seeds; do

@@ -1,3 +1,4 @@
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -41,6 +42,16 @@ TEST(TrainOptions, PresetsAndJson) {
   EXPECT_EQ(paper.replay_capacity, 150'000);
   EXPECT_EQ(paper.warmup_steps, 5'000);
   EXPECT_EQ(PresetOptions("slow").status().code(), absl::StatusCode::kInvalidArgument);
+  // fast-paper-lr: the fast preset's budget and curriculum with Table 2's rates and tau.
+  const TrainOptions fast = *PresetOptions("fast"), slow_lr = *PresetOptions("fast-paper-lr");
+  EXPECT_EQ(slow_lr.updates, fast.updates);
+  EXPECT_EQ(slow_lr.curriculum, fast.curriculum);
+  EXPECT_EQ(slow_lr.learner.quantiles, fast.learner.quantiles);
+  EXPECT_EQ(slow_lr.learner.actor_lr, 2e-5);
+  EXPECT_EQ(slow_lr.learner.critic_lr, 1e-4);
+  EXPECT_EQ(slow_lr.learner.alpha_lr, 1e-5);
+  EXPECT_EQ(slow_lr.learner.tau, 0.005);
+  EXPECT_EQ(fast.learner.critic_lr, 1e-3);
   TrainOptions o = Tiny();
   TrainOptions back = *PresetOptions("paper");
   ASSERT_TRUE(FromJson(nlohmann::json(o), &back).ok());
@@ -89,6 +100,89 @@ TEST(Trainer, WritesMetricsCheckpointAndEvaluationThenResumes) {
   EXPECT_EQ(resumed->options().updates, 120);  // the run's own options win
   ASSERT_TRUE(resumed->Run(nullptr).ok());      // budget already spent: no new updates
   EXPECT_EQ(ReadLines(dir + "/metrics.jsonl").size(), 3u);
+}
+
+TEST(Trainer, BestEvaluationIsTheLowestUpperBoundOfTheLastStageThenTheHigherReturn) {
+  PeriodicEval best;
+  best.curriculum_stage = 2;
+  best.detection_upper95 = 0.05;
+  best.return_mean = 90;
+  PeriodicEval c = best;
+  c.curriculum_stage = 1;
+  c.detection_upper95 = 0.0;  // far safer, but not yet against the final radar
+  EXPECT_FALSE(BetterEvaluation(c, &best, 2));
+  EXPECT_FALSE(BetterEvaluation(c, nullptr, 2));
+  c.curriculum_stage = 2;
+  EXPECT_TRUE(BetterEvaluation(c, nullptr, 2));
+  EXPECT_TRUE(BetterEvaluation(c, &best, 2));
+  c.detection_upper95 = 0.06;
+  c.return_mean = 101;  // a better return does not buy a looser bound
+  EXPECT_FALSE(BetterEvaluation(c, &best, 2));
+  c.detection_upper95 = 0.05;
+  EXPECT_TRUE(BetterEvaluation(c, &best, 2));
+  c.return_mean = 90;  // a tie keeps the earlier one
+  EXPECT_FALSE(BetterEvaluation(c, &best, 2));
+}
+
+// The upper end of the 95% Wilson interval, written out here.
+double WilsonUpper(double k, double n) {
+  const double z = 1.959963984540054, p = k / n;
+  return (p + z * z / (2 * n) + z * std::sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / (1 + z * z / n);
+}
+
+TEST(Trainer, EvaluatesPeriodicallyAndKeepsTheBestCheckpoint) {
+  const std::string dir = ::testing::TempDir() + "trainer_periodic_run";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.eval_every = 40;  // updates 40 (stage 0), 80 and 120 (stage 1, the last)
+  o.eval_episodes_periodic = 20;
+  std::vector<PeriodicEval> seen;
+  {
+    std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false);
+    ASSERT_TRUE(t->Run(nullptr, [&](const PeriodicEval& e) { seen.push_back(e); }).ok());
+  }
+  std::vector<nlohmann::json> evals;
+  for (const nlohmann::json& row : ReadLines(dir + "/metrics.jsonl")) {
+    if (row.value("kind", "") == "eval") evals.push_back(row);
+  }
+  ASSERT_EQ(evals.size(), 3u);
+  ASSERT_EQ(seen.size(), 3u);
+  int64_t best_update = -1;
+  double best_upper = 2, best_return = 0;
+  for (size_t i = 0; i < evals.size(); ++i) {
+    const nlohmann::json& e = evals[i];
+    EXPECT_EQ(e["update"], 40 * static_cast<int64_t>(i + 1));
+    EXPECT_EQ(seen[i].update, e["update"].get<int64_t>());
+    EXPECT_EQ(e["episodes"], 20);
+    EXPECT_EQ(e["detection_scale"], 9.0);  // always the final radar
+    EXPECT_EQ(e["curriculum_stage"], i == 0 ? 0 : 1);
+    EXPECT_DOUBLE_EQ(e["detection_rate"].get<double>(), e["detected"].get<double>() / 20);
+    EXPECT_NEAR(e["detection_upper95"].get<double>(), WilsonUpper(e["detected"].get<double>(), 20), 1e-12);
+    const double upper = e["detection_upper95"], ret = e["return_mean"];
+    const bool expect_best = i > 0 && (upper < best_upper || (upper == best_upper && ret > best_return));
+    EXPECT_EQ(e["best"].get<bool>(), expect_best) << "evaluation at update " << e["update"];
+    if (expect_best) {
+      best_update = e["update"];
+      best_upper = upper;
+      best_return = ret;
+    }
+  }
+  ASSERT_GE(best_update, 80);
+  ASSERT_TRUE(std::filesystem::exists(dir + "/best.pt"));
+  // best.pt is the checkpoint as it was evaluated.
+  EXPECT_EQ((*Learner::Load(dir + "/best.pt", o.learner))->updates(), best_update);
+  const nlohmann::json last_extra = nlohmann::json::parse(*Learner::ReadExtra(dir + "/checkpoint.pt"));
+  EXPECT_EQ(last_extra["best_eval"]["update"], best_update);
+  std::ifstream eval_file(dir + "/eval.json");
+  const nlohmann::json eval = nlohmann::json::parse(eval_file);
+  EXPECT_EQ(eval["update"], 120);
+  EXPECT_EQ(eval["best"]["update"], best_update);
+  EXPECT_EQ(eval["best"]["episodes"], 30);  // the final evaluation's episodes, not the periodic ones
+  // Resumed, the run still knows its best.
+  std::unique_ptr<Trainer> resumed = *Trainer::Create(o, dir, true);
+  ASSERT_TRUE(resumed->Run(nullptr).ok());
+  EXPECT_EQ(nlohmann::json::parse(*Learner::ReadExtra(dir + "/checkpoint.pt"))["best_eval"]["update"],
+            best_update);
 }
 
 TEST(Trainer, StopEndsTheRunWithACheckpointThatResumes) {
