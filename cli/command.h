@@ -30,6 +30,7 @@ Subcommand AddReplayCommand(CLI::App& parent);
 Subcommand AddLearnerCommand(CLI::App& parent);
 Subcommand AddActorCommand(CLI::App& parent);
 Subcommand AddStatusCommand(CLI::App& parent);
+Subcommand AddCompareCommand(CLI::App& parent);
 
 // Prints "desac COMMAND: error: MESSAGE" as one line on stderr and returns the
 // exit code for it: kExitUsage for InvalidArgument, kExitFailure otherwise.

@@ -28,7 +28,7 @@ int Main(int argc, char** argv) {
                                             AddEnvCommand(app), AddPlotCommand(app),
                                             AddExportCommand(app), AddReplayCommand(app),
                                             AddLearnerCommand(app), AddActorCommand(app),
-                                            AddStatusCommand(app)};
+                                            AddStatusCommand(app), AddCompareCommand(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "common/random.h"
+
 namespace desac::common {
 
 SampleSummary Summarize(const std::vector<double>& values) {
@@ -29,6 +31,32 @@ std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, doub
   const double centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
   const double half = z * std::sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n)) / (1.0 + z2 / n);
   return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+BootstrapInterval BootstrapMeanDifference(const std::vector<double>& a, const std::vector<double>& b,
+                                          int resamples, double confidence, uint64_t seed) {
+  auto mean = [](const std::vector<double>& v) {
+    double sum = 0.0;
+    for (double x : v) sum += x;
+    return sum / static_cast<double>(v.size());
+  };
+  Random random(seed);
+  auto resampled_mean = [&](const std::vector<double>& v) {
+    double sum = 0.0;
+    for (size_t i = 0; i < v.size(); ++i) {
+      sum += v[(static_cast<uint64_t>(random.NextU32()) * v.size()) >> 32];
+    }
+    return sum / static_cast<double>(v.size());
+  };
+  std::vector<double> diffs(resamples);
+  for (double& d : diffs) d = resampled_mean(a) - resampled_mean(b);
+  std::sort(diffs.begin(), diffs.end());
+  const double tail = (1.0 - confidence) / 2.0;
+  const auto at = [&](double q) {
+    const auto i = static_cast<int64_t>(std::floor(q * (resamples - 1) + 0.5));
+    return diffs[std::clamp<int64_t>(i, 0, resamples - 1)];
+  };
+  return {mean(a) - mean(b), at(tail), at(1.0 - tail)};
 }
 
 }  // namespace desac::common

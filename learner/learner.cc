@@ -152,6 +152,11 @@ std::unique_ptr<torch::optim::Adam> MakeAdam(std::vector<Tensor> params, double 
                                               torch::optim::AdamOptions(lr).eps(eps));
 }
 
+std::vector<float> ToVector(const Tensor& t) {
+  const Tensor c = t.detach().to(torch::kFloat32).contiguous();
+  return std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+}
+
 std::vector<float> Flatten(const torch::nn::Module& m) {
   std::vector<float> out;
   for (const Tensor& p : m.parameters()) {
@@ -175,6 +180,7 @@ struct Learner::Impl {
   std::vector<std::unique_ptr<torch::optim::Adam>> critic_optimizers;
   int64_t updates = 0;
   std::unique_ptr<ShardPool> pool;
+  UpdateProbe* probe = nullptr;  // during an Update() that asked for one
 
   torch::nn::Module& critic(int i, bool target) {
     if (options.network.algo == Algo::kDesac) {
@@ -265,6 +271,12 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_criti
       const Tensor stacked = torch::stack(zt);  // [N, B, K']
       y = internal::DistributionalTarget(b.reward, b.not_done, stacked, next.log_prob, alpha,
                                          o.gamma, o.epistemic_weight, o.aleatoric_weight);
+      if (probe) {
+        probe->next_actions = ToVector(next.action);
+        probe->next_log_pi = ToVector(next.log_prob);
+        probe->target_taus = ToVector(taus);
+        probe->target = ToVector(y);
+      }
       report.epistemic_mean = model::internal::EpistemicUncertainty(stacked).mean().item<double>();
       report.aleatoric_mean = model::internal::AleatoricUncertainty(stacked).mean().item<double>();
     }
@@ -283,6 +295,7 @@ UpdateReport Learner::Impl::UpdateDesac(const BatchTensors& b, bool update_criti
   // Step 6: CVaR_beta of the updated, frozen critics at a^ ~ pi(s).
   const model::internal::PolicySample sample = SamplePolicy(actor, b.obs, generator);
   const Tensor taus = internal::CvarTaus(batch, o.quantiles, o.beta, generator);
+  if (probe) probe->actor_taus = ToVector(taus);
   const Tensor features = fused ? Tensor() : model::internal::CosineFeatures(taus, e);
   auto [q, dq] = CriticGradients(sample.action, [&](int i, const Tensor& leaf) {
     return fused ? quantile[i]->FusedMeanQ(b.obs, leaf, taus, heads[i])
@@ -319,6 +332,11 @@ UpdateReport Learner::Impl::UpdateSac(const BatchTensors& b, bool update_critics
         qt[i] = sac_target[i]->forward(b.next_obs, next.action);
       });
       y = internal::SacTarget(b.reward, b.not_done, torch::stack(qt), next.log_prob, alpha, o.gamma);
+      if (probe) {
+        probe->next_actions = ToVector(next.action);
+        probe->next_log_pi = ToVector(next.log_prob);
+        probe->target = ToVector(y);
+      }
     }
     report.critic_loss =
         StepCritics([&](int i) { return torch::mse_loss(sac[i]->forward(b.obs, b.act), y); });
@@ -350,6 +368,14 @@ double Learner::Impl::UpdateActorAndAlpha(const model::internal::PolicySample& s
   actor_optimizer->zero_grad();
   torch::autograd::backward({entropy_term, sample.action},
                             {torch::ones_like(entropy_term), -dq_da / batch});
+  if (probe) {
+    probe->actor_noise = ToVector(sample.noise);
+    probe->actor_gradient.clear();
+    for (const Tensor& p : actor->parameters()) {
+      const std::vector<float> g = ToVector(p.grad());
+      probe->actor_gradient.insert(probe->actor_gradient.end(), g.begin(), g.end());
+    }
+  }
   actor_optimizer->step();
 
   const Tensor log_pi = sample.log_prob.detach();
@@ -408,7 +434,8 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const LearnerOptions& o
   }
 }
 
-absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, UpdateScope scope) {
+absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, UpdateScope scope,
+                                             UpdateProbe* probe) {
   if (batch.size() != impl_->options.batch_size) {
     return absl::InvalidArgumentError(fmt::format("learner update: batch of {} transitions, need {}",
                                                   batch.size(), impl_->options.batch_size));
@@ -421,13 +448,17 @@ absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, U
     at::Generator generator = StreamGenerator(
         {impl_->options.seed, kLearnerStream, static_cast<uint64_t>(impl_->updates)});
     const double alpha = impl_->log_alpha.exp().item<double>();
+    if (probe) *probe = UpdateProbe{alpha};
+    impl_->probe = probe;
     UpdateReport report = impl_->options.network.algo == Algo::kDesac
                               ? impl_->UpdateDesac(b, critics, generator, alpha)
                               : impl_->UpdateSac(b, critics, generator, alpha);
+    impl_->probe = nullptr;
     report.update = ++impl_->updates;
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return report;
   } catch (const std::exception& e) {
+    impl_->probe = nullptr;
     return absl::InternalError(fmt::format("learner update {}: {}", impl_->updates + 1, e.what()));
   }
 }

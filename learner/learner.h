@@ -26,6 +26,19 @@ struct UpdateReport {
   double seconds = 0;
 };
 
+// For tests: the random draws and intermediate results of one update, so that
+// a test can recompute steps 4 and 6 from the networks with its own formulas.
+// Row-major copies; DESAC's taus and targets are [B, K] / [B, K'], SAC's target [B].
+struct UpdateProbe {
+  double alpha = 0;                                    // the alpha the update used
+  std::vector<float> next_actions, next_log_pi;        // a', log pi' [B] (steps 1, full updates)
+  std::vector<float> target_taus;                      // tau' [B, K'] (DESAC)
+  std::vector<float> target;                           // y
+  std::vector<float> actor_noise;                      // eps of a^ = tanh(mu + std eps) [B]
+  std::vector<float> actor_taus;                       // the taus the critics saw in step 6, beta tau^ (DESAC)
+  std::vector<float> actor_gradient;                   // dL_actor / d(actor parameters), flattened
+};
+
 // Which steps of ALGORITHM.md an update runs.
 enum class UpdateScope {
   kFull,       // steps 1-8
@@ -48,7 +61,8 @@ class Learner {
   // One update from batch_size transitions. InvalidArgument for a batch of the
   // wrong size; Internal if torch fails.
   absl::StatusOr<UpdateReport> Update(const replay::Transitions& batch,
-                                      UpdateScope scope = UpdateScope::kFull);
+                                      UpdateScope scope = UpdateScope::kFull,
+                                      UpdateProbe* probe = nullptr);
 
   // Writes a checkpoint atomically (to path + ".tmp", then renamed), with
   // `extra_json` (the caller's counters and options) stored beside it.

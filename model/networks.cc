@@ -46,7 +46,7 @@ PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations,
   auto [mu, log_std] = actor->forward(observations);
   const torch::Tensor eps = at::normal(0.0, 1.0, mu.sizes(), generator);
   const torch::Tensor u = mu + torch::exp(log_std) * eps;
-  return {torch::tanh(u), TanhGaussianLogProb(u, mu, log_std)};
+  return {torch::tanh(u), TanhGaussianLogProb(u, mu, log_std), eps};
 }
 
 torch::Tensor CosineFeatures(const torch::Tensor& taus, int embedding) {

@@ -41,6 +41,7 @@ torch::Tensor TanhGaussianLogProb(const torch::Tensor& u, const torch::Tensor& m
 struct PolicySample {
   torch::Tensor action;    // tanh(u), [B, 1]
   torch::Tensor log_prob;  // [B, 1]
+  torch::Tensor noise;     // eps of u = mu + std * eps, [B, 1]
 };
 // A reparameterised sample (gradients flow to the actor) with noise from `generator`.
 PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations,

@@ -1,5 +1,6 @@
 // ActorCore: what both the actor threads of `desac train` and `desac actor`
 // produce, so equal seeds and ids must give equal streams.
+#include <algorithm>
 #include <cmath>
 
 #include "actor/actor_core.h"
@@ -44,6 +45,53 @@ TEST(ActorCore, EqualSeedsAndIdsGiveEqualStreamsAndIdsDiffer) {
   int terminal_episodes = 0;
   for (const env::EpisodeRecord& e : a_ended) terminal_episodes += env::IsTerminal(e.outcome);
   EXPECT_EQ(terminal, terminal_episodes);  // one terminal transition per terminal episode
+}
+
+// Past T = 500 steps: every transition equals a RadarEnv replayed with the
+// same seed and actions, so a timeout is stored as not terminated (it
+// bootstraps) with its real last observation, and the env's next transition
+// starts a new episode.
+TEST(ActorCore, StoresTimeoutsAsNotTerminatedWithTheirLastObservation) {
+  ActorCoreOptions o = Options(0);
+  o.envs = 8;
+  std::unique_ptr<ActorCore> core = *ActorCore::Create(o);
+  replay::Transitions chunk;
+  std::vector<env::EpisodeRecord> ended;
+  const int steps = 1100;
+  for (int t = 0; t < steps; ++t) core->Step(/*random_actions=*/true, &chunk, &ended);
+  int timeouts = 0, terminals = 0;
+  for (int i = 0; i < o.envs; ++i) {
+    env::RadarEnv replay = *env::RadarEnv::Create(o.env, env::EnvSeed(o.seed, o.id, i));
+    env::Observation obs = replay.Reset();
+    for (int t = 0; t < steps; ++t) {
+      const int64_t row = int64_t{t} * o.envs + i;
+      const float* stored = &chunk.observations[row * kObservationSize];
+      ASSERT_TRUE(std::equal(obs.begin(), obs.end(), stored)) << "env " << i << ", step " << t;
+      const env::StepResult r = replay.Step(chunk.actions[row]);
+      const float* next = &chunk.next_observations[row * kObservationSize];
+      ASSERT_TRUE(std::equal(r.observation.begin(), r.observation.end(), next)) << "env " << i << ", step " << t;
+      ASSERT_EQ(chunk.rewards[row], r.reward);
+      ASSERT_EQ(chunk.terminated[row] != 0, env::IsTerminal(r.outcome)) << "env " << i << ", step " << t;
+      if (r.outcome == env::Outcome::kTimeout) {
+        ++timeouts;
+        EXPECT_EQ(replay.steps(), 500);
+        EXPECT_EQ(chunk.terminated[row], 0);
+      }
+      terminals += env::IsTerminal(r.outcome);
+      obs = r.done() ? replay.Reset() : r.observation;
+    }
+  }
+  // Random headings from (45, 0) often wander for 500 steps.
+  EXPECT_GT(timeouts, 0);
+  EXPECT_GT(terminals, 0);
+  int recorded_timeouts = 0;
+  for (const env::EpisodeRecord& e : ended) {
+    if (e.outcome == env::Outcome::kTimeout) {
+      ++recorded_timeouts;
+      EXPECT_EQ(e.length, 500);
+    }
+  }
+  EXPECT_EQ(recorded_timeouts, timeouts);
 }
 
 TEST(ActorCore, AppliesAPolicyAndItsDetectionScale) {

@@ -122,7 +122,8 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
        {std::string("train --preset nope"), std::string("train --config /no/such/file.json"),
         std::string("train --algo ppo"), "train --config " + bad_config,
         std::string("eval --checkpoint /no/such/checkpoint.pt"), "eval --checkpoint " + junk,
-        std::string("eval")}) {
+        std::string("eval"), std::string("compare --a /no/such/checkpoint.pt --b /no/such/checkpoint.pt"),
+        "compare --a " + junk}) {
     const Result r = RunDesac(args);
     EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
     EXPECT_EQ(CountLines(r.err), 1) << args << ": " << r.err;
@@ -187,6 +188,19 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
                                          "length_mean", "epistemic_mean", "aleatoric_mean"}));
   EXPECT_EQ(j["detection_ci95"].size(), 2u);
   EXPECT_TRUE(j["epistemic_mean"].is_number());
+
+  // The same checkpoint as both methods, on the same episodes: per-seed values
+  // are eval's, and the seed-level difference is exactly 0.
+  const std::string ckpt = dir + "/checkpoint.pt";
+  const Result c = RunDesac("compare --a " + ckpt + " " + ckpt + " --b " + ckpt + " --episodes 20 --json");
+  ASSERT_EQ(c.exit_code, 0) << c.err;
+  const nlohmann::json cj = nlohmann::json::parse(c.out);
+  EXPECT_EQ(cj["a"]["detection_per_seed"][0].get<double>(), j["detection_probability"].get<double>());
+  EXPECT_EQ(cj["a"]["detection_per_seed"].size(), 2u);
+  EXPECT_EQ(cj["b"]["mean_return_per_seed"][0].get<double>(), j["return_mean"].get<double>());
+  EXPECT_EQ(cj["detection_difference_b_minus_a"]["estimate"], 0.0);
+  EXPECT_EQ(cj["detection_difference_b_minus_a"]["ci95"], nlohmann::json::array({0.0, 0.0}));
+  EXPECT_NE(cj["detection_verdict"].get<std::string>().find("no difference"), std::string::npos);
 }
 
 }  // namespace

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 
 #include "common/random.h"
@@ -70,6 +71,36 @@ TEST(WilsonInterval, PublishedValues) {
   std::tie(lo, hi) = WilsonInterval(0, 0);
   EXPECT_EQ(lo, 0.0);
   EXPECT_EQ(hi, 1.0);
+}
+
+TEST(BootstrapMeanDifference, ConstantArmsHaveNoSpread) {
+  const BootstrapInterval i = BootstrapMeanDifference({1, 1, 1}, {0.25, 0.25});
+  EXPECT_DOUBLE_EQ(i.estimate, 0.75);
+  EXPECT_DOUBLE_EQ(i.low, 0.75);
+  EXPECT_DOUBLE_EQ(i.high, 0.75);
+}
+
+TEST(BootstrapMeanDifference, PercentilesOfTheResampledMean) {
+  // Two seeds {0, 1}: a resample's mean is 0, 1/2 or 1 with probability
+  // 1/4, 1/2, 1/4, so the 2.5% and 97.5% points are 0 and 1.
+  BootstrapInterval i = BootstrapMeanDifference({0, 1}, {0});
+  EXPECT_DOUBLE_EQ(i.estimate, 0.5);
+  EXPECT_DOUBLE_EQ(i.low, 0.0);
+  EXPECT_DOUBLE_EQ(i.high, 1.0);
+  // Twenty seeds, half 0 and half 1: 20 x the resampled mean is Binomial(20,
+  // 1/2), whose 2.5% point is 6 (P(X <= 5) = 0.021, P(X <= 6) = 0.058) and
+  // 97.5% point 14; b's one seed shifts it by 0.1.
+  std::vector<double> a(20, 0.0);
+  std::fill(a.begin() + 10, a.end(), 1.0);
+  i = BootstrapMeanDifference(a, {0.1});
+  EXPECT_DOUBLE_EQ(i.estimate, 0.4);
+  EXPECT_NEAR(i.low, 6.0 / 20 - 0.1, 1e-12);
+  EXPECT_NEAR(i.high, 14.0 / 20 - 0.1, 1e-12);
+  // The same seeds in both arms: the interval straddles 0.
+  i = BootstrapMeanDifference(a, a);
+  EXPECT_EQ(i.estimate, 0.0);
+  EXPECT_LT(i.low, 0.0);
+  EXPECT_GT(i.high, 0.0);
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 #include "learner/losses.h"
 #include "model/agent.h"
 #include "model/networks.h"
+#include "tests/support/random_transitions.h"
 
 namespace desac::learner::internal {
 namespace {
@@ -164,6 +165,253 @@ TEST(Export, TorchScriptPolicyLoadsBackAndActsLikeTheAgent) {
   agent->Act(obs.contiguous().data_ptr<float>(), 7, /*deterministic=*/true, actions.data());
   for (int i = 0; i < 7; ++i) EXPECT_FLOAT_EQ(scripted[i][0].item<float>(), actions[i]);
   EXPECT_EQ(agent->ExportTorchScript("/no/such/dir/policy.pt").code(), absl::StatusCode::kUnavailable);
+}
+
+// Update-level tests: a Learner update against the plain formulas of
+// ALGORITHM.md, recomputed here from the networks in its checkpoints and the
+// random draws the update reports in an UpdateProbe.
+
+// The networks of a learner checkpoint, as the reference LibTorch modules.
+struct Networks {
+  model::internal::Actor actor{nullptr};
+  std::vector<model::internal::QuantileCritic> quantile;
+  std::vector<model::internal::SacCritic> sac;
+};
+
+Networks LoadNetworks(const std::string& path, const LearnerOptions& o, bool target) {
+  torch::serialize::InputArchive archive;
+  archive.load_from(path);
+  auto read = [&](const std::string& key, torch::nn::Module& m) {
+    torch::serialize::InputArchive sub;
+    archive.read(key, sub);
+    m.load(sub);
+  };
+  Networks n;
+  n.actor = model::internal::Actor(o.network);
+  read("actor", *n.actor);
+  for (int i = 0; i < o.network.critics; ++i) {
+    const std::string key = target ? model::internal::TargetKey(i) : model::internal::CriticKey(i);
+    if (o.network.algo == model::Algo::kDesac) {
+      n.quantile.emplace_back(o.network);
+      read(key, *n.quantile.back());
+    } else {
+      n.sac.emplace_back(o.network);
+      read(key, *n.sac.back());
+    }
+  }
+  return n;
+}
+
+Tensor FromVector(const std::vector<float>& v, std::vector<int64_t> shape) {
+  return torch::tensor(v).reshape(shape);
+}
+
+Tensor Obs(const std::vector<float>& v) { return FromVector(v, {-1, kObservationSize}); }
+
+LearnerOptions UpdateTestOptions(model::Algo algo, int critics) {
+  LearnerOptions o;
+  o.network.algo = algo;
+  o.network.critics = critics;
+  o.batch_size = 32;
+  o.quantiles = 8;
+  o.target_quantiles = 6;  // K != K', so a mix-up of the two shows
+  o.actor_lr = o.critic_lr = o.alpha_lr = 1e-3;
+  o.epistemic_weight = 0.5;  // large, so the intrinsic terms matter in y
+  o.aleatoric_weight = -0.25;
+  o.seed = 21;
+  return o;
+}
+
+// A batch with a terminal transition (row 0) and a non-terminal one (row 1),
+// which a timeout is: it bootstraps.
+replay::Transitions BatchWithTerminalAndTimeout(uint64_t seed) {
+  replay::Transitions b = desac::testing::RandomTransitions(32, seed);
+  b.terminated[0] = 1;
+  b.terminated[1] = 0;
+  return b;
+}
+
+// The largest |a - b| over the largest |b|: a relative error for vectors.
+double RelativeError(const std::vector<float>& a, const std::vector<float>& b) {
+  EXPECT_EQ(a.size(), b.size());
+  double worst = 0, scale = 1e-30;
+  for (size_t k = 0; k < std::min(a.size(), b.size()); ++k) {
+    worst = std::max(worst, std::fabs(double(a[k]) - b[k]));
+    scale = std::max(scale, std::fabs(double(b[k])));
+  }
+  return worst / scale;
+}
+
+std::vector<float> ToVector(const Tensor& t) {
+  const Tensor c = t.detach().to(torch::kFloat32).contiguous();
+  return std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+}
+
+// Step 4 by hand, in double, from the target critics of the checkpoint before
+// the update and the update's own draws (a', log pi', tau').
+TEST(Update, DesacTargetIsTheFormulaOnTheTargetCritics) {
+  const LearnerOptions o = UpdateTestOptions(model::Algo::kDesac, 3);
+  std::unique_ptr<Learner> l = *Learner::Create(o);
+  ASSERT_TRUE(l->Update(desac::testing::RandomTransitions(32, 1)).ok());  // targets != online, alpha moved
+  const std::string before = ::testing::TempDir() + "update_target_before.pt";
+  ASSERT_TRUE(l->Save(before, "{}").ok());
+  const replay::Transitions batch = BatchWithTerminalAndTimeout(2);
+  UpdateProbe probe;
+  const UpdateReport report = *l->Update(batch, UpdateScope::kFull, &probe);
+
+  const int n = 3, bsz = 32, kt = 6;
+  Networks targets = LoadNetworks(before, o, /*target=*/true);
+  const Tensor next_obs = Obs(batch.next_observations), next_act = FromVector(probe.next_actions, {bsz, 1});
+  const Tensor features = model::internal::CosineFeatures(FromVector(probe.target_taus, {bsz, kt}), o.network.embedding);
+  std::vector<Tensor> zt;
+  for (int i = 0; i < n; ++i) zt.push_back(targets.quantile[i]->forward(next_obs, next_act, features));
+  const Tensor z = torch::stack(zt).to(torch::kFloat64);  // [N, B, K']
+  auto zv = z.accessor<double, 3>();
+  double ue_sum = 0, ua_sum = 0;
+  for (int b = 0; b < bsz; ++b) {
+    double ue = 0, ua = 0, mean_over_critics[6];
+    for (int k = 0; k < kt; ++k) {
+      double m = 0, m2 = 0;
+      for (int i = 0; i < n; ++i) m += zv[i][b][k] / n;
+      for (int i = 0; i < n; ++i) m2 += (zv[i][b][k] - m) * (zv[i][b][k] - m) / n;
+      ue += m2 / kt;  // mean over k of the variance across critics
+      mean_over_critics[k] = m;
+    }
+    for (int i = 0; i < n; ++i) {
+      double m = 0, m2 = 0;
+      for (int k = 0; k < kt; ++k) m += zv[i][b][k] / kt;
+      for (int k = 0; k < kt; ++k) m2 += (zv[i][b][k] - m) * (zv[i][b][k] - m) / kt;
+      ua += m2 / n;  // mean over critics of the variance across k
+    }
+    ue_sum += ue;
+    ua_sum += ua;
+    const double not_done = 1.0 - batch.terminated[b];
+    for (int k = 0; k < kt; ++k) {
+      const double y = batch.rewards[b] + o.epistemic_weight * ue + o.aleatoric_weight * ua +
+                       o.gamma * not_done * (mean_over_critics[k] - probe.alpha * probe.next_log_pi[b]);
+      EXPECT_NEAR(probe.target[b * kt + k], y, 1e-5 * std::max(1.0, std::fabs(y))) << "row " << b << ", k " << k;
+    }
+  }
+  // The terminal row has neither the bootstrap nor the entropy term: y is the
+  // same for every k; the timeout row varies with k.
+  for (int k = 1; k < kt; ++k) EXPECT_EQ(probe.target[k], probe.target[0]);
+  EXPECT_NE(probe.target[kt + 1], probe.target[kt]);
+  EXPECT_NEAR(report.epistemic_mean, ue_sum / bsz, 1e-4 * ue_sum / bsz);
+  EXPECT_NEAR(report.aleatoric_mean, ua_sum / bsz, 1e-5 * ua_sum / bsz);
+}
+
+// Step 6: the actor's gradient, as the update splits it (entropy term by
+// autograd, the critics' part through dQ/da at a^), equals autograd of the
+// plain L_actor = mean_b(alpha log pi^ - (1/N) sum_i mean_k Z_i(s, a^, beta tau^))
+// on the online critics after their step; the taus are beta * U(0, 1).
+TEST(Update, DesacActorGradientIsAutogradOfTheCvarObjective) {
+  LearnerOptions o = UpdateTestOptions(model::Algo::kDesac, 3);
+  o.beta = 0.7;
+  std::unique_ptr<Learner> l = *Learner::Create(o);
+  ASSERT_TRUE(l->Update(desac::testing::RandomTransitions(32, 1)).ok());
+  const std::string before = ::testing::TempDir() + "update_actor_before.pt",
+                    after = ::testing::TempDir() + "update_actor_after.pt";
+  ASSERT_TRUE(l->Save(before, "{}").ok());
+  const replay::Transitions batch = BatchWithTerminalAndTimeout(3);
+  UpdateProbe probe;
+  const UpdateReport report = *l->Update(batch, UpdateScope::kFull, &probe);
+  ASSERT_TRUE(l->Save(after, "{}").ok());
+
+  // beta tau^ with tau^ ~ U(0, 1): inside [0, beta], mean beta / 2 (256 draws, 5 sigma).
+  const Tensor taus = FromVector(probe.actor_taus, {32, 8});
+  EXPECT_LE(taus.max().item<double>(), o.beta);
+  EXPECT_GE(taus.min().item<double>(), 0.0);
+  EXPECT_NEAR(taus.mean().item<double>(), o.beta / 2, 5 * o.beta / std::sqrt(12.0 * 256));
+
+  model::internal::Actor actor = LoadNetworks(before, o, false).actor;
+  Networks critics = LoadNetworks(after, o, false);  // online critics after step 5
+  const Tensor obs = Obs(batch.observations);
+  auto [mu, log_std] = actor->forward(obs);
+  const Tensor u = mu + torch::exp(log_std) * FromVector(probe.actor_noise, {32, 1});
+  const Tensor log_pi = model::internal::TanhGaussianLogProb(u, mu, log_std);
+  const Tensor features = model::internal::CosineFeatures(taus, o.network.embedding);
+  Tensor q = torch::zeros({32});
+  for (int i = 0; i < 3; ++i) q = q + critics.quantile[i]->forward(obs, torch::tanh(u), features).mean(1) / 3;
+  const Tensor loss = (probe.alpha * log_pi.squeeze(1) - q).mean();
+  const std::vector<Tensor> grads = torch::autograd::grad({loss}, actor->parameters());
+  std::vector<float> expected;
+  for (const Tensor& g : grads) {
+    const std::vector<float> v = ToVector(g);
+    expected.insert(expected.end(), v.begin(), v.end());
+  }
+  EXPECT_LE(RelativeError(probe.actor_gradient, expected), 1e-5);
+  EXPECT_NEAR(report.actor_loss, loss.item<double>(), 1e-5 * std::fabs(loss.item<double>()));
+  EXPECT_NEAR(report.q_mean, q.mean().item<double>(), 1e-5 * std::fabs(q.mean().item<double>()));
+  EXPECT_NEAR(report.log_pi_mean, log_pi.mean().item<double>(), 1e-5);
+}
+
+// SAC's actor follows, per sample, the lowest of its critics: autograd of
+// mean_b(alpha log pi^ - min_i Q_i(s, a^)); with one critic (the paper's SAC)
+// the target is that critic's, no minimum.
+TEST(Update, SacActorFollowsEachSamplesLowestCriticAndTargetsTakeTheMin) {
+  for (int n : {1, 3}) {
+    const LearnerOptions o = UpdateTestOptions(model::Algo::kSac, n);
+    std::unique_ptr<Learner> l = *Learner::Create(o);
+    ASSERT_TRUE(l->Update(desac::testing::RandomTransitions(32, 1)).ok());
+    const std::string before = ::testing::TempDir() + "update_sac_before.pt",
+                      after = ::testing::TempDir() + "update_sac_after.pt";
+    ASSERT_TRUE(l->Save(before, "{}").ok());
+    const replay::Transitions batch = BatchWithTerminalAndTimeout(4);
+    UpdateProbe probe;
+    ASSERT_TRUE(l->Update(batch, UpdateScope::kFull, &probe).ok());
+    ASSERT_TRUE(l->Save(after, "{}").ok());
+
+    // Target: r + gamma (1 - terminated) (min_i Qt_i(s', a') - alpha log pi').
+    Networks targets = LoadNetworks(before, o, /*target=*/true);
+    const Tensor next_obs = Obs(batch.next_observations), next_act = FromVector(probe.next_actions, {32, 1});
+    std::vector<std::vector<float>> qt;
+    for (int i = 0; i < n; ++i) qt.push_back(ToVector(targets.sac[i]->forward(next_obs, next_act)));
+    ASSERT_EQ(probe.target.size(), 32u);
+    for (int b = 0; b < 32; ++b) {
+      double lowest = qt[0][b];
+      for (int i = 1; i < n; ++i) lowest = std::min<double>(lowest, qt[i][b]);
+      const double y = batch.rewards[b] + o.gamma * (1.0 - batch.terminated[b]) *
+                                              (lowest - probe.alpha * probe.next_log_pi[b]);
+      EXPECT_NEAR(probe.target[b], y, 1e-5 * std::max(1.0, std::fabs(y))) << "N = " << n << ", row " << b;
+    }
+
+    model::internal::Actor actor = LoadNetworks(before, o, false).actor;
+    Networks critics = LoadNetworks(after, o, false);
+    const Tensor obs = Obs(batch.observations);
+    auto [mu, log_std] = actor->forward(obs);
+    const Tensor u = mu + torch::exp(log_std) * FromVector(probe.actor_noise, {32, 1});
+    const Tensor log_pi = model::internal::TanhGaussianLogProb(u, mu, log_std);
+    std::vector<Tensor> q;
+    for (int i = 0; i < n; ++i) q.push_back(critics.sac[i]->forward(obs, torch::tanh(u)).squeeze(1));
+    const Tensor lowest = std::get<0>(torch::stack(q).min(0));
+    if (n == 3) {  // the case needs samples whose lowest critic is not critic 0
+      const Tensor which = std::get<1>(torch::stack(q).min(0));
+      EXPECT_GT((which != 0).sum().item<int64_t>(), 0);
+    }
+    const Tensor loss = (probe.alpha * log_pi.squeeze(1) - lowest).mean();
+    std::vector<float> expected;
+    for (const Tensor& g : torch::autograd::grad({loss}, actor->parameters())) {
+      const std::vector<float> v = ToVector(g);
+      expected.insert(expected.end(), v.begin(), v.end());
+    }
+    EXPECT_LE(RelativeError(probe.actor_gradient, expected), 1e-5) << "N = " << n;
+  }
+}
+
+// Step 7 after one update from alpha_0 = 0.1: Adam's first step (bias-corrected
+// m = g, sqrt(v) = |g|) moves log alpha by -lr g / (|g| + eps), about lr against
+// the sign of g = dL_alpha / dlog_alpha = -(mean log pi^ + target_entropy).
+TEST(Update, AlphaTakesAdamsFirstStepAgainstTheEntropyGap) {
+  for (model::Algo algo : {model::Algo::kDesac, model::Algo::kSac}) {
+    const LearnerOptions o = UpdateTestOptions(algo, 2);
+    std::unique_ptr<Learner> l = *Learner::Create(o);
+    const UpdateReport r = *l->Update(desac::testing::RandomTransitions(32, 5));
+    const double g = -(r.log_pi_mean + o.target_entropy);
+    ASSERT_GT(std::fabs(g), 1e-3);
+    const double expected = o.initial_alpha * std::exp(-o.alpha_lr * g / (std::fabs(g) + o.adam_eps));
+    EXPECT_NEAR(r.alpha, expected, 1e-7) << model::AlgoName(algo);
+    EXPECT_NEAR(l->alpha(), expected, 1e-7);
+  }
 }
 
 }  // namespace

@@ -147,7 +147,9 @@ TEST(Learner, FusedCriticUpdatesLikeTheReferenceGraph) {
   }
 }
 
-TEST(Learner, UpdateChangesEveryNetworkAndReportsSaneNumbers) {
+// What the update's numbers are is checked against the formulas in
+// learner_math_test.cc (Update.*); here, that every network moves.
+TEST(Learner, UpdateChangesEveryNetwork) {
   std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
   const std::vector<float> actor = l->ActorParameters(), critic = l->CriticParameters(0, false),
                            target = l->CriticParameters(0, true);
@@ -159,11 +161,6 @@ TEST(Learner, UpdateChangesEveryNetworkAndReportsSaneNumbers) {
   EXPECT_NE(l->ActorParameters(), actor);
   EXPECT_NE(l->CriticParameters(0, false), critic);
   EXPECT_NE(l->CriticParameters(0, true), target);
-  EXPECT_GT(r->critic_loss, 0.0);
-  EXPECT_GE(r->epistemic_mean, 0.0);
-  EXPECT_GE(r->aleatoric_mean, 0.0);
-  EXPECT_GT(r->alpha, 0.0);
-  EXPECT_TRUE(std::isfinite(r->actor_loss));
   EXPECT_EQ(l->Update(testing::RandomTransitions(31, 1)).status().code(), absl::StatusCode::kInvalidArgument);
 }
 

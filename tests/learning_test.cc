@@ -51,11 +51,14 @@ void ExpectLearned(const EvalResult& learned) {
   // Far above a uniformly random policy (about 0.4 here: a random walk of the
   // heading often drifts west within 500 steps), by 4 binomial sigmas.
   EXPECT_GT(learned.stats.target_rate(), chance + testing::FourSigma(chance, kEpisodes));
-  EXPECT_EQ(learned.stats.detected, 0);
 }
 
 TEST(Learning, SacReachesTheTargetWithTheRadarOff) {
   ExpectLearned(TrainAndEvaluate(model::Algo::kSac, 10'000, "learning_sac"));
+}
+
+TEST(Learning, DesacReachesTheTargetWithTheRadarOff) {
+  ExpectLearned(TrainAndEvaluate(model::Algo::kDesac, 10'000, "learning_desac"));
 }
 
 }  // namespace

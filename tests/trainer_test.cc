@@ -1,7 +1,7 @@
-#include <cmath>
 #include <filesystem>
 #include <fstream>
 
+#include "common/stats.h"
 #include "gtest/gtest.h"
 #include "learner/trainer.h"
 #include "nlohmann/json.hpp"
@@ -65,8 +65,12 @@ TEST(Trainer, WritesMetricsCheckpointAndEvaluationThenResumes) {
   const std::string dir = ::testing::TempDir() + "trainer_test_run";
   std::filesystem::remove_all(dir);
   std::vector<TrainProgress> seen;
+  TrainOptions o = Tiny();
+  // The smallest drift allowed (one batch + one actor step of 8 inserts at 64
+  // samples each), so the env-step count below has a tight band.
+  o.error_buffer = 32 + 64 * 8;
   {
-    std::unique_ptr<Trainer> t = *Trainer::Create(Tiny(), dir, /*resume=*/false);
+    std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, /*resume=*/false);
     ASSERT_TRUE(t->Run([&](const TrainProgress& p) { seen.push_back(p); }).ok());
   }
   ASSERT_EQ(seen.size(), 3u);
@@ -74,8 +78,13 @@ TEST(Trainer, WritesMetricsCheckpointAndEvaluationThenResumes) {
   EXPECT_EQ(seen[0].detection_scale, 1.0f);
   EXPECT_EQ(seen.back().detection_scale, 9.0f);
   EXPECT_EQ(seen.back().curriculum_stage, 1);
-  // Warm-up, then 4 env steps per update (samples_per_insert 64 / batch... at least the minimum).
-  EXPECT_GE(seen.back().env_steps, 300);
+  // The rate limiter keeps 64 * inserted - sampled within error_buffer (544)
+  // of 64 * min_replay_size (300): after 120 updates of 32 samples (3,840),
+  // the 120th sample needed inserted >= (19,200 - 544 + 3,840) / 64 = 351.5,
+  // and inserts stop at 300 + (544 + 3,840) / 64 = 368.5; the actor counts one
+  // chunk of 8 before inserting it. That is 300 + 0.5 per update (32 / 64), +-8.
+  EXPECT_GE(seen.back().env_steps, 352);
+  EXPECT_LE(seen.back().env_steps, 368 + 8);
   const std::vector<nlohmann::json> rows = ReadLines(dir + "/metrics.jsonl");
   ASSERT_EQ(rows.size(), 3u);
   for (const char* key : {"update", "env_steps", "critic_loss", "actor_loss", "alpha", "epistemic_mean",
@@ -124,12 +133,6 @@ TEST(Trainer, BestEvaluationIsTheLowestUpperBoundOfTheLastStageThenTheHigherRetu
   EXPECT_FALSE(BetterEvaluation(c, &best, 2));
 }
 
-// The upper end of the 95% Wilson interval, written out here.
-double WilsonUpper(double k, double n) {
-  const double z = 1.959963984540054, p = k / n;
-  return (p + z * z / (2 * n) + z * std::sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / (1 + z * z / n);
-}
-
 TEST(Trainer, EvaluatesPeriodicallyAndKeepsTheBestCheckpoint) {
   const std::string dir = ::testing::TempDir() + "trainer_periodic_run";
   std::filesystem::remove_all(dir);
@@ -157,7 +160,7 @@ TEST(Trainer, EvaluatesPeriodicallyAndKeepsTheBestCheckpoint) {
     EXPECT_EQ(e["detection_scale"], 9.0);  // always the final radar
     EXPECT_EQ(e["curriculum_stage"], i == 0 ? 0 : 1);
     EXPECT_DOUBLE_EQ(e["detection_rate"].get<double>(), e["detected"].get<double>() / 20);
-    EXPECT_NEAR(e["detection_upper95"].get<double>(), WilsonUpper(e["detected"].get<double>(), 20), 1e-12);
+    EXPECT_EQ(e["detection_upper95"].get<double>(), common::WilsonInterval(e["detected"].get<int64_t>(), 20).second);
     const double upper = e["detection_upper95"], ret = e["return_mean"];
     const bool expect_best = i > 0 && (upper < best_upper || (upper == best_upper && ret > best_return));
     EXPECT_EQ(e["best"].get<bool>(), expect_best) << "evaluation at update " << e["update"];
