@@ -3,6 +3,7 @@
 #include <spawn.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -67,8 +68,10 @@ int Trajectories(const PlotFlags& f) {
   for (size_t c = 0; c < f.checkpoints.size(); ++c) {
     absl::StatusOr<std::unique_ptr<model::Agent>> agent = model::Agent::Load(f.checkpoints[c], 1);
     if (!agent.ok()) return ReportError("plot", agent.status());
-    const bool sac = (*agent)->options().algo == model::Algo::kSac;
-    const std::string label = c < f.labels.size() ? f.labels[c] : (sac ? "SAC" : "DESAC");
+    const model::AlgoInfo& algo = model::Info((*agent)->options().algo);
+    const bool sac = !algo.quantile_critics;
+    std::string label = c < f.labels.size() ? f.labels[c] : std::string(algo.name);
+    if (c >= f.labels.size()) std::transform(label.begin(), label.end(), label.begin(), ::toupper);
     absl::StatusOr<std::vector<std::vector<std::pair<float, float>>>> paths =
         learner::PolicyPaths(f.checkpoints[c], f.headings, env);
     if (!paths.ok()) return ReportError("plot", paths.status());

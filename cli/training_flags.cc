@@ -18,7 +18,7 @@ std::string Duration(double seconds) {
 }  // namespace
 
 void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
-  app->add_option("--algo", f->algo, "Algorithm")->check(CLI::IsMember({"desac", "sac"}))->capture_default_str();
+  app->add_option("--algo", f->algo, "Algorithm")->check(CLI::IsMember(model::AlgoNames()))->capture_default_str();
   app->add_option("--preset", f->preset,
                   "Option preset: fast (minutes), fast-paper-lr (fast with Table 2's learning rates and tau) "
                   "or paper (Table 2)")

@@ -7,6 +7,7 @@
 
 #include "common/spaces.h"
 #include "fmt/format.h"
+#include "model/checkpoint_format.h"
 #include "model/networks.h"
 #include "nlohmann/json.hpp"
 
@@ -23,7 +24,7 @@ struct Agent::Impl {
   std::vector<QuantileCritic> critics;  // DESAC checkpoints only
   at::Generator generator;
   int64_t version = 0;
-  int quantiles = 32;  // K of the checkpoint's learner
+  int quantiles = 0;  // K of the checkpoint's learner (quantile critics only)
 };
 
 Agent::Agent(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -47,7 +48,7 @@ absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint
     torch::serialize::InputArchive archive;
     archive.load_from(path);
     c10::IValue network_json;
-    if (!archive.try_read(internal::kNetworkKey, network_json)) {
+    if (!archive.try_read(checkpoint::kNetwork, network_json)) {
       return absl::InvalidArgumentError(fmt::format("'{}' is not a desac checkpoint", path));
     }
     absl::StatusOr<NetworkOptions> options =
@@ -57,19 +58,24 @@ absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint
     if (!agent.ok()) return agent.status();
     Impl& impl = *(*agent)->impl_;
     torch::serialize::InputArchive actor_archive;
-    archive.read("actor", actor_archive);
+    archive.read(checkpoint::kActor, actor_archive);
     impl.actor->load(actor_archive);
-    c10::IValue learner_json;
-    if (archive.try_read("learner", learner_json)) {
-      impl.quantiles = nlohmann::json::parse(learner_json.toStringRef()).value("quantiles", 32);
-    }
     c10::IValue version;
-    if (archive.try_read("policy_version", version)) impl.version = version.toInt();
-    if (options->algo == Algo::kDesac) {
+    if (archive.try_read(checkpoint::kPolicyVersion, version)) impl.version = version.toInt();
+    if (Info(options->algo).quantile_critics) {
+      c10::IValue learner_json;
+      const nlohmann::json learner = archive.try_read(checkpoint::kLearner, learner_json)
+                                         ? nlohmann::json::parse(learner_json.toStringRef(), nullptr, false)
+                                         : nlohmann::json();
+      if (!learner.is_object() || !learner.contains(checkpoint::kLearnerQuantiles)) {
+        return absl::InvalidArgumentError(
+            fmt::format("'{}' has quantile critics but no learner options giving their quantile count", path));
+      }
+      impl.quantiles = learner.at(checkpoint::kLearnerQuantiles).get<int>();
       for (int i = 0; i < options->critics; ++i) {
         QuantileCritic critic(*options);
         torch::serialize::InputArchive critic_archive;
-        archive.read(internal::CriticKey(i), critic_archive);
+        archive.read(checkpoint::CriticKey(i), critic_archive);
         critic->load(critic_archive);
         critic->eval();
         impl.critics.push_back(critic);

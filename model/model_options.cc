@@ -1,15 +1,39 @@
 #include "model/model_options.h"
 
 #include "fmt/format.h"
+#include "fmt/ranges.h"
 
 namespace desac::model {
 
-std::string_view AlgoName(Algo algo) { return algo == Algo::kSac ? "sac" : "desac"; }
+const std::vector<AlgoInfo>& Algorithms() {
+  static const std::vector<AlgoInfo> kAlgorithms = {
+      {Algo::kDesac, "desac", /*quantile_critics=*/true},
+      {Algo::kSac, "sac", /*quantile_critics=*/false},
+  };
+  return kAlgorithms;
+}
+
+std::vector<std::string> AlgoNames() {
+  std::vector<std::string> names;
+  for (const AlgoInfo& a : Algorithms()) names.emplace_back(a.name);
+  return names;
+}
+
+const AlgoInfo& Info(Algo algo) {
+  for (const AlgoInfo& a : Algorithms()) {
+    if (a.algo == algo) return a;
+  }
+  return Algorithms().front();  // unreachable: every Algo is registered
+}
+
+std::string_view AlgoName(Algo algo) { return Info(algo).name; }
 
 absl::StatusOr<Algo> ParseAlgo(std::string_view name) {
-  if (name == "sac") return Algo::kSac;
-  if (name == "desac") return Algo::kDesac;
-  return absl::InvalidArgumentError(fmt::format("unknown algo '{}': expected sac or desac", name));
+  for (const AlgoInfo& a : Algorithms()) {
+    if (a.name == name) return a.algo;
+  }
+  return absl::InvalidArgumentError(
+      fmt::format("unknown algo '{}': expected one of {}", name, fmt::join(AlgoNames(), ", ")));
 }
 
 absl::Status NetworkOptions::Validate() const {

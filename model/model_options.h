@@ -3,7 +3,9 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <string_view>
+#include <vector>
 
 #include "absl/status/statusor.h"
 
@@ -11,8 +13,19 @@ namespace desac::model {
 
 enum class Algo { kSac, kDesac };
 
+// The algorithm registry: every list of algorithms (flags, checkpoints,
+// plots, the learner's critic ensemble) reads this one.
+struct AlgoInfo {
+  Algo algo;
+  std::string_view name;
+  bool quantile_critics;  // IQN critics with u_e / u_a; otherwise scalar Q critics
+};
+const std::vector<AlgoInfo>& Algorithms();
+std::vector<std::string> AlgoNames();
+const AlgoInfo& Info(Algo algo);
+
 std::string_view AlgoName(Algo algo);
-// "sac" or "desac"; InvalidArgument otherwise.
+// A registered name; InvalidArgument otherwise.
 absl::StatusOr<Algo> ParseAlgo(std::string_view name);
 
 struct NetworkOptions {

@@ -278,7 +278,5 @@ absl::StatusOr<NetworkOptions> NetworkOptionsFromJson(const std::string& text) {
   }
 }
 
-std::string CriticKey(int i) { return fmt::format("critic.{}", i); }
-std::string TargetKey(int i) { return fmt::format("target.{}", i); }
 
 }  // namespace desac::model::internal

@@ -104,13 +104,8 @@ void SoftUpdate(const torch::nn::Module& from, torch::nn::Module& to, double tau
 std::vector<NamedTensor> ToNamedTensors(const torch::nn::Module& module);
 absl::Status LoadNamedTensors(const std::vector<NamedTensor>& tensors, torch::nn::Module& module);
 
-// Checkpoint layout: one torch archive holding sub-archives "actor",
-// "critic.<i>" and (learner only) "target.<i>", optimiser states, and the
-// JSON strings "network" (NetworkOptions) and "learner" (everything else).
-inline constexpr const char* kNetworkKey = "network";
+// NetworkOptions as the JSON of a checkpoint's "network" entry (model/checkpoint_format.h).
 std::string NetworkOptionsToJson(const NetworkOptions& options);
 absl::StatusOr<NetworkOptions> NetworkOptionsFromJson(const std::string& json);
-std::string CriticKey(int i);
-std::string TargetKey(int i);
 
 }  // namespace desac::model::internal

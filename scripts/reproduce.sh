@@ -2,12 +2,18 @@
 # Reproduces the SAC / DESAC comparison: twin-critic SAC, the paper's SAC (one
 # critic, no min) and DESAC trained with the same preset, seeds and budget,
 # each run's last checkpoint and best.pt (chosen by the periodic evaluations)
-# evaluated on --episodes episodes at detection scale 9, per seed and pooled
-# over seeds, beside the paper's Table 1, with the figures.
+# evaluated on --episodes episodes at the final detection scale, per seed and
+# pooled over seeds, beside the paper's Table 1, with seed-level comparisons
+# (`desac compare`) and the figures.
 # Writes docs/results/reproduction.md (or --out) and docs/figures/*.png.
 #
-#   scripts/reproduce.sh [--seeds "1 2 3"] [--preset fast|fast-paper-lr|paper] [--episodes 1000]
-#                        [--ablations] [--jobs 2] [--train-only] [--out docs/results/reproduction.md]
+#   scripts/reproduce.sh [--seeds "1 2 3"] [--preset fast|fast-paper-lr|paper] [--scale 9]
+#                        [--episodes 1000] [--ablations] [--jobs 2] [--train-only]
+#                        [--out docs/results/reproduction.md]
+#
+# --scale S trains with the preset's curriculum ending at detection scale S
+# (1 -> 4 -> S) and evaluates there; runs other than S = 9 are named
+# runs/NAME-PRESET-sS-seedN and their figures docs/figures/PRESET-sS-*.png.
 #
 # DESAC=path/to/desac runs another copy of the binary (so a rebuild cannot
 # replace it under running jobs) and skips the install and build steps.
@@ -17,14 +23,18 @@
 # interrupted reproduction continues). --jobs single-threaded runs at a time
 # (default: one per core). --ablations adds DESAC with beta 1.0 and 0.4, with w_e = w_a = 0,
 # and with N = 5, for every seed.
+# The body is one block, read whole before it runs, so editing this file
+# while a reproduction runs cannot change what it does.
+{
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-seeds="1 2 3" preset=fast episodes=1000 ablations=0 jobs=$(nproc) out=docs/results/reproduction.md train_only=0
+seeds="1 2 3" preset=fast scale=9 episodes=1000 ablations=0 jobs=$(nproc) out=docs/results/reproduction.md train_only=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --seeds) seeds=$2; shift 2 ;;
     --preset) preset=$2; shift 2 ;;
+    --scale) scale=$2; shift 2 ;;
     --episodes) episodes=$2; shift 2 ;;
     --ablations) ablations=1; shift ;;
     --jobs) jobs=$2; shift 2 ;;
@@ -44,6 +54,15 @@ desac=${DESAC:-build/bin/desac}
 # (seed + 1,000,000) used.
 eval_seed=3000000
 mkdir -p runs docs/results docs/figures
+tag="" figures=docs/figures/ curriculum_flags=()
+if [ "$scale" != 9 ]; then
+  tag="-s$scale" figures="docs/figures/$preset-s$scale-"
+  case "$preset" in
+    paper) curriculum_flags=(--curriculum "1@0,4@200000,$scale@400000") ;;
+    *) curriculum_flags=(--curriculum "1@0,4@12500,$scale@25000") ;;
+  esac
+fi
+run_dir() { echo "runs/$1-$preset$tag-seed$2"; }  # name seed
 
 # name|flags, one variant per line.
 variants="sac|--algo sac
@@ -58,13 +77,14 @@ desac-n5|--algo desac --critics 5"
 fi
 
 train() {  # name flags seed
-  local dir="runs/$1-$preset-seed$3"
+  local dir
+  dir=$(run_dir "$1" "$3")
   if [ -f "$dir/eval.json" ]; then echo "reproduce: reusing $dir"; return; fi
   echo "reproduce: training $dir"
   rm -f "$dir.failed"
   # shellcheck disable=SC2086
   /usr/bin/time -f "%e" -o "$dir.seconds" "$desac" train $2 --preset "$preset" --seed "$3" \
-    --threads 1 --out "$dir" > "$dir.log" 2>&1 || { touch "$dir.failed"; echo "reproduce: $dir failed, see $dir.log" >&2; }
+    "${curriculum_flags[@]}" --threads 1 --out "$dir" > "$dir.log" 2>&1 || { touch "$dir.failed"; echo "reproduce: $dir failed, see $dir.log" >&2; }
 }
 
 while IFS='|' read -r name flags; do
@@ -74,17 +94,18 @@ while IFS='|' read -r name flags; do
   done
 done <<< "$variants"
 wait
-if compgen -G "runs/*-$preset-seed*.failed" > /dev/null; then
+if compgen -G "runs/*-$preset$tag-seed*.failed" > /dev/null; then
   echo "reproduce: some runs failed (runs/*.failed); rerun to retry them" >&2
   exit 1
 fi
 [ "$train_only" = 1 ] && exit 0
 
 {
-  echo "# Reproduction: preset $preset, seeds $seeds, $episodes evaluation episodes at detection scale 9"
+  echo "# Reproduction: preset $preset, seeds $seeds, $episodes evaluation episodes at detection scale $scale"
   echo
-  echo "Made by \`scripts/reproduce.sh --seeds \"$seeds\" --preset $preset --episodes $episodes$( [ "$ablations" = 1 ] && echo ' --ablations') --out $out\`"
+  echo "Made by \`scripts/reproduce.sh --seeds \"$seeds\" --preset $preset --scale $scale --episodes $episodes$( [ "$ablations" = 1 ] && echo ' --ablations') --out $out\`"
   echo "on $(nproc) cores ($(lscpu | sed -n 's/^Model name: *//p')), $(date -u +%F)."
+  echo "Evaluation episodes: seed $eval_seed, unseen by training and by the periodic evaluations."
   echo
   echo "The paper's Table 1:"
   echo
@@ -97,39 +118,59 @@ fi
   echo "| Detection probability | 0.247 | 0.130 |"
   while IFS='|' read -r name flags; do
     args=()
-    for seed in $seeds; do args+=(--checkpoint "runs/$name-$preset-seed$seed/checkpoint.pt"); done
+    for seed in $seeds; do args+=(--checkpoint "$(run_dir "$name" "$seed")/checkpoint.pt"); done
     echo
     echo "## $name ($flags): per seed and pooled"
     echo
-    "$desac" eval "${args[@]}" --pool --episodes "$episodes" --seed "$eval_seed" --detection-scale 9 --threads "$(nproc)" \
+    "$desac" eval "${args[@]}" --pool --episodes "$episodes" --seed "$eval_seed" --detection-scale "$scale" --threads "$(nproc)" \
       | tail -n +3
     best=()
     for seed in $seeds; do
-      f="runs/$name-$preset-seed$seed/best.pt"
+      f="$(run_dir "$name" "$seed")/best.pt"
       [ -f "$f" ] && best+=(--checkpoint "$f")
     done
     if [ ${#best[@]} -gt 0 ]; then
       echo
       echo "best.pt of each seed (the periodic evaluation's choice, on the same evaluation episodes):"
       echo
-      "$desac" eval "${best[@]}" --pool --episodes "$episodes" --seed "$eval_seed" --detection-scale 9 --threads "$(nproc)" \
+      "$desac" eval "${best[@]}" --pool --episodes "$episodes" --seed "$eval_seed" --detection-scale "$scale" --threads "$(nproc)" \
         | tail -n +3
     fi
     echo
     echo -n "Wall-clock of training + evaluation, per seed (s):"
     for seed in $seeds; do
-      f="runs/$name-$preset-seed$seed.seconds"
+      f="$(run_dir "$name" "$seed").seconds"
       echo -n " $( [ -f "$f" ] && cat "$f" || echo '(reused run, not timed here)')"
     done
     echo
   done <<< "$variants"
+
+  # Seed-level comparisons: DESAC against each SAC, last checkpoints and best.pt.
+  for other in "sac|SAC (twin critics)" "sac1|SAC (one critic, the paper's)"; do
+    IFS='|' read -r name label <<< "$other"
+    for file in checkpoint.pt best.pt; do
+      a=() b=()
+      for seed in $seeds; do
+        a+=("$(run_dir "$name" "$seed")/$file")
+        b+=("$(run_dir desac "$seed")/$file")
+      done
+      echo
+      echo "## DESAC against $label, $file of each seed"
+      echo
+      "$desac" compare --a "${a[@]}" --label-a "$label" --b "${b[@]}" --label-b DESAC \
+        --episodes "$episodes" --seed "$eval_seed" --detection-scale "$scale" --threads "$(nproc)"
+    done
+  done
 } > "$out"
 
 first=${seeds%% *}
-"$desac" plot trajectories --checkpoint "runs/sac-$preset-seed$first/checkpoint.pt" \
-  --checkpoint "runs/desac-$preset-seed$first/checkpoint.pt" --out docs/figures/trajectories.png
-"$desac" plot uncertainty --checkpoint "runs/desac-$preset-seed$first/checkpoint.pt" \
-  --out docs/figures/uncertainty.png
-"$desac" plot curves --metrics "runs/sac-$preset-seed$first/metrics.jsonl" --label SAC \
-  --metrics "runs/desac-$preset-seed$first/metrics.jsonl" --label DESAC --out docs/figures/curves.png
-echo "reproduce: wrote $out and docs/figures/"
+"$desac" plot trajectories --checkpoint "$(run_dir sac "$first")/checkpoint.pt" \
+  --checkpoint "$(run_dir desac "$first")/checkpoint.pt" --out "${figures}trajectories.png"
+"$desac" plot uncertainty --checkpoint "$(run_dir desac "$first")/checkpoint.pt" \
+  --out "${figures}uncertainty.png"
+"$desac" plot curves --metrics "$(run_dir sac "$first")/metrics.jsonl" --label SAC \
+  --metrics "$(run_dir sac1 "$first")/metrics.jsonl" --label "SAC, one critic" \
+  --metrics "$(run_dir desac "$first")/metrics.jsonl" --label DESAC --out "${figures}curves.png"
+echo "reproduce: wrote $out and ${figures}*.png"
+exit 0
+}

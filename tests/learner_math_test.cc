@@ -8,6 +8,7 @@
 #include "learner/learner.h"
 #include "learner/losses.h"
 #include "model/agent.h"
+#include "model/checkpoint_format.h"
 #include "model/networks.h"
 #include "tests/support/random_transitions.h"
 
@@ -188,9 +189,9 @@ Networks LoadNetworks(const std::string& path, const LearnerOptions& o, bool tar
   };
   Networks n;
   n.actor = model::internal::Actor(o.network);
-  read("actor", *n.actor);
+  read(model::checkpoint::kActor, *n.actor);
   for (int i = 0; i < o.network.critics; ++i) {
-    const std::string key = target ? model::internal::TargetKey(i) : model::internal::CriticKey(i);
+    const std::string key = target ? model::checkpoint::TargetKey(i) : model::checkpoint::CriticKey(i);
     if (o.network.algo == model::Algo::kDesac) {
       n.quantile.emplace_back(o.network);
       read(key, *n.quantile.back());
