@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "cli/command.h"
+#include "cli/episode_flags.h"
 #include "common/stats.h"
 #include "fmt/format.h"
 #include "learner/evaluation.h"
@@ -19,10 +20,7 @@ namespace {
 struct CompareFlags {
   std::vector<std::string> a, b;
   std::string label_a = "A", label_b = "B";
-  int64_t episodes = 1000;
-  uint64_t seed = 1;
-  float detection_scale = 9.0f;
-  int threads = 1;
+  EpisodeFlags episodes;
   int resamples = 10'000;
   bool json = false;
 };
@@ -36,7 +34,8 @@ struct Arm {
 
 absl::StatusOr<Arm> EvaluateArm(const std::string& label, const std::vector<std::string>& paths,
                                 const learner::EvalOptions& options) {
-  Arm arm{label};
+  Arm arm;
+  arm.label = label;
   for (const std::string& path : paths) {
     absl::StatusOr<learner::EvalResult> r = learner::EvaluateCheckpoint(path, options);
     if (!r.ok()) return r.status();
@@ -70,10 +69,7 @@ std::string Verdict(const common::BootstrapInterval& d, const std::string& more,
 
 int Run(const CompareFlags& f) {
   learner::EvalOptions options;
-  options.env.detection_scale = f.detection_scale;
-  options.episodes = f.episodes;
-  options.seed = f.seed;
-  options.threads = f.threads;
+  ApplyEpisodeFlags(f.episodes, &options);
   options.uncertainty = false;
   absl::StatusOr<Arm> a = EvaluateArm(f.label_a, f.a, options);
   if (!a.ok()) return ReportError("compare", a.status());
@@ -97,9 +93,9 @@ int Run(const CompareFlags& f) {
     };
     std::cout << nlohmann::json{{"a", arm_json(*a)},
                                 {"b", arm_json(*b)},
-                                {"episodes", f.episodes},
-                                {"seed", f.seed},
-                                {"detection_scale", f.detection_scale},
+                                {"episodes", f.episodes.episodes},
+                                {"seed", f.episodes.seed},
+                                {"detection_scale", f.episodes.detection_scale},
                                 {"detection_difference_b_minus_a", interval_json(detection)},
                                 {"mean_return_difference_b_minus_a", interval_json(returns)},
                                 {"detection_verdict", detection_verdict},
@@ -124,7 +120,7 @@ int Run(const CompareFlags& f) {
       "{} - {}, seed level (95% bootstrap over seeds, {} resamples):\n"
       "- detection: {:+.3f} [{:+.3f}, {:+.3f}]: {}\n"
       "- mean return: {:+.2f} [{:+.2f}, {:+.2f}]: {}\n",
-      f.episodes, f.detection_scale, f.seed, a->seeds.size(), f.label_a, b->seeds.size(), f.label_b, f.label_a,
+      f.episodes.episodes, f.episodes.detection_scale, f.episodes.seed, a->seeds.size(), f.label_a, b->seeds.size(), f.label_b, f.label_a,
       f.label_b, Values(a->detection, 3), Values(b->detection, 3), Mean(a->detection), Mean(b->detection),
       pooled(*a), pooled(*b), Values(a->mean_return, 2), Values(b->mean_return, 2), Mean(a->mean_return),
       Mean(b->mean_return), f.label_b, f.label_a, f.resamples, detection.estimate, detection.low, detection.high,
@@ -142,16 +138,7 @@ Subcommand AddCompareCommand(CLI::App& parent) {
   app->add_option("--b", f->b, "Checkpoints of method B, one per seed")->required()->check(CLI::ExistingFile);
   app->add_option("--label-a", f->label_a, "Name of method A")->capture_default_str();
   app->add_option("--label-b", f->label_b, "Name of method B")->capture_default_str();
-  app->add_option("--episodes", f->episodes, "Episodes per checkpoint")
-      ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
-      ->capture_default_str();
-  app->add_option("--seed", f->seed, "Seed of the evaluation episodes")->capture_default_str();
-  app->add_option("--detection-scale", f->detection_scale, "sigma2 of the radar")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  app->add_option("--threads", f->threads, "Evaluation threads (results do not depend on it)")
-      ->check(CLI::Range(1, 1024))
-      ->capture_default_str();
+  AddEpisodeFlags(app, &f->episodes);
   app->add_option("--resamples", f->resamples, "Bootstrap resamples")
       ->check(CLI::Range(100, 10'000'000))
       ->capture_default_str();

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "cli/command.h"
+#include "cli/episode_flags.h"
 #include "fmt/format.h"
 #include "learner/evaluation.h"
 #include "nlohmann/json.hpp"
@@ -15,11 +16,8 @@ namespace {
 
 struct EvalFlags {
   std::vector<std::string> checkpoints;
-  int64_t episodes = 1000;
-  uint64_t seed = 1;
-  float detection_scale = 9.0f;
+  EpisodeFlags episodes;
   float start_x = 45.0f, start_y = 0.0f;
-  int threads = 1;
   double throttle = -1.0;
   bool json = false;
   bool pool = false;
@@ -27,12 +25,9 @@ struct EvalFlags {
 
 int Run(const EvalFlags& f, const CLI::App& app) {
   learner::EvalOptions options;
-  options.env.detection_scale = f.detection_scale;
+  ApplyEpisodeFlags(f.episodes, &options);
   options.env.start_x = f.start_x;
   options.env.start_y = f.start_y;
-  options.episodes = f.episodes;
-  options.seed = f.seed;
-  options.threads = f.threads;
   const bool throttled = app.count("--throttle") > 0;
   if (throttled) options.throttle_u_max = f.throttle;
   std::vector<std::pair<std::string, learner::EvalResult>> results;
@@ -60,7 +55,8 @@ int Run(const EvalFlags& f, const CLI::App& app) {
     }
   } else {
     std::cout << fmt::format("{} episodes per checkpoint, detection scale {}, start ({}, {}), seed {}{}\n\n",
-                             f.episodes, f.detection_scale, f.start_x, f.start_y, f.seed,
+                             f.episodes.episodes, f.episodes.detection_scale, f.start_x, f.start_y,
+                             f.episodes.seed,
                              throttled ? fmt::format(", throttle u_e > {}", f.throttle) : "")
               << learner::EvalResultToMarkdown(results, throttled);
   }
@@ -69,13 +65,7 @@ int Run(const EvalFlags& f, const CLI::App& app) {
 
 }  // namespace
 
-Subcommand AddEvalCommand(CLI::App& parent) {
-  auto f = std::make_shared<EvalFlags>();
-  CLI::App* app = parent.add_subcommand(
-      "eval", "Evaluate checkpoints' deterministic policies: Table 1 statistics");
-  app->add_option("--checkpoint", f->checkpoints, "Checkpoint file (repeat to compare side by side)")
-      ->required()
-      ->check(CLI::ExistingFile);
+void AddEpisodeFlags(CLI::App* app, EpisodeFlags* f) {
   app->add_option("--episodes", f->episodes, "Episodes per checkpoint")
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
       ->capture_default_str();
@@ -83,11 +73,28 @@ Subcommand AddEvalCommand(CLI::App& parent) {
   app->add_option("--detection-scale", f->detection_scale, "sigma2 of the radar")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  app->add_option("--start-x", f->start_x, "Start x in nmi (training uses 45)")->capture_default_str();
-  app->add_option("--start-y", f->start_y, "Start y in nmi (training uses 0)")->capture_default_str();
   app->add_option("--threads", f->threads, "Evaluation threads (results do not depend on it)")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
+}
+
+void ApplyEpisodeFlags(const EpisodeFlags& f, learner::EvalOptions* options) {
+  options->episodes = f.episodes;
+  options->seed = f.seed;
+  options->env.detection_scale = f.detection_scale;
+  options->threads = f.threads;
+}
+
+Subcommand AddEvalCommand(CLI::App& parent) {
+  auto f = std::make_shared<EvalFlags>();
+  CLI::App* app = parent.add_subcommand(
+      "eval", "Evaluate checkpoints' deterministic policies: Table 1 statistics");
+  app->add_option("--checkpoint", f->checkpoints, "Checkpoint file (repeat to compare side by side)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  AddEpisodeFlags(app, &f->episodes);
+  app->add_option("--start-x", f->start_x, "Start x in nmi (training uses 45)")->capture_default_str();
+  app->add_option("--start-y", f->start_y, "Start y in nmi (training uses 0)")->capture_default_str();
   app->add_option("--throttle", f->throttle,
                   "Take the fallback action (hold heading) where u_e(s, pi(s)) exceeds this")
       ->check(CLI::NonNegativeNumber);

@@ -134,6 +134,7 @@ int Curves(const PlotFlags& f) {
   std::string arrows;
   std::vector<std::string> data, evals;  // training rows; periodic evaluations
   bool any_eval = false;
+  std::vector<bool> has_uncertainty;  // per run: SAC's rows carry zeros
   for (size_t m = 0; m < f.metrics.size(); ++m) {
     std::ifstream in(f.metrics[m]);
     if (!in) return ReportError("plot", absl::NotFoundError(fmt::format("cannot read '{}'", f.metrics[m])));
@@ -141,6 +142,7 @@ int Curves(const PlotFlags& f) {
     evals.push_back(fmt::format("{}.{}.eval.dat", f.out, m));
     std::ofstream dat(data.back()), eval_dat(evals.back());
     double last_scale = -1;
+    has_uncertainty.push_back(false);
     for (std::string line; std::getline(in, line);) {
       const nlohmann::json row = nlohmann::json::parse(line, nullptr, false);
       if (row.is_discarded()) continue;
@@ -152,6 +154,7 @@ int Curves(const PlotFlags& f) {
       }
       dat << row.value("update", 0);
       for (const char* c : kColumns) dat << " " << row.value(c, 0.0);
+      if (row.value("epistemic_mean", 0.0) > 0) has_uncertainty.back() = true;
       dat << "\n";
       const double scale = row.value("detection_scale", 0.0);
       if (m == 0 && last_scale >= 0 && scale != last_scale) {
@@ -164,15 +167,18 @@ int Curves(const PlotFlags& f) {
   static const char* kTitles[] = {"return (last 100 episodes)", "detection rate (last 100)", "alpha",
                                   "critic loss", "actor loss", "epistemic u_e", "aleatoric u_a"};
   std::string body = "set multiplot layout 3,3 title 'Training curves (dashed: curriculum switches)'\n"
-                     "set grid\nset key top left font ',8'\nset xlabel 'updates'\n" + arrows;
+                     "set grid\nset key top left font ',8'\nset xlabel 'updates'\n"
+                     "set format x '%.0s%c'\n" + arrows;
   for (int c = 0; c < 7; ++c) {
     body += fmt::format("set title '{}'\n{}plot ", kTitles[c], c == 2 || c >= 5 ? "set logscale y\n" : "unset logscale y\n");
+    std::string lines;
     for (size_t m = 0; m < data.size(); ++m) {
+      if (c >= 5 && !has_uncertainty[m]) continue;  // u_e, u_a: only runs with quantile critics
       const std::string label = m < f.labels.size() ? f.labels[m] : f.metrics[m];
-      body += fmt::format("{}'{}' using 1:{} with lines lw 1.5 title '{}'", m ? ", " : "", data[m], c + 2,
-                          label);
+      lines += fmt::format("{}'{}' using 1:{} with lines lw 1.5 lc {} title '{}'", lines.empty() ? "" : ", ",
+                           data[m], c + 2, m + 1, label);
     }
-    body += "\n";
+    body += (lines.empty() ? "NaN title 'no quantile critics'" : lines) + "\n";
   }
   // Periodic evaluations of the deterministic policy at the final radar, where the run made them.
   static const char* kEvalTitles[] = {"eval detection (deterministic; dashed: upper 95%)", "eval mean return"};

@@ -13,7 +13,8 @@
 #
 # --scale S trains with the preset's curriculum ending at detection scale S
 # (1 -> 4 -> S) and evaluates there; runs other than S = 9 are named
-# runs/NAME-PRESET-sS-seedN and their figures docs/figures/PRESET-sS-*.png.
+# runs/NAME-PRESET-sS-seedN. Figures: docs/figures/*.png for the fast preset
+# at S = 9, else docs/figures/PRESET[-sS]-*.png.
 #
 # DESAC=path/to/desac runs another copy of the binary (so a rebuild cannot
 # replace it under running jobs) and skips the install and build steps.
@@ -55,6 +56,7 @@ desac=${DESAC:-build/bin/desac}
 eval_seed=3000000
 mkdir -p runs docs/results docs/figures
 tag="" figures=docs/figures/ curriculum_flags=()
+[ "$preset" = fast ] || figures="docs/figures/$preset-"
 if [ "$scale" != 9 ]; then
   tag="-s$scale" figures="docs/figures/$preset-s$scale-"
   case "$preset" in
