@@ -9,6 +9,8 @@
 #include "cli/command.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
+#include "learner/trainer.h"
+#include "rpc/convert.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::cli {
@@ -20,34 +22,7 @@ struct StatusFlags {
   int timeout_ms = 5000;
 };
 
-nlohmann::json ToJson(const v1::Status& s) {
-  return {{"algo", s.algo()},
-          {"train_steps", s.train_steps()},
-          {"total_train_steps", s.total_train_steps()},
-          {"env_steps", s.env_steps()},
-          {"weights_version", s.weights_version()},
-          {"updates_per_second", s.updates_per_second()},
-          {"env_steps_per_second", s.env_steps_per_second()},
-          {"actors_connected", s.actors_connected()},
-          {"replay_size", s.replay_size()},
-          {"replay_capacity", s.replay_capacity()},
-          {"detection_scale", s.detection_scale()},
-          {"curriculum_stage", s.curriculum_stage()},
-          {"alpha", s.alpha()},
-          {"critic_loss", s.critic_loss()},
-          {"actor_loss", s.actor_loss()},
-          {"epistemic_mean", s.epistemic_mean()},
-          {"aleatoric_mean", s.aleatoric_mean()},
-          {"episodes", s.episodes()},
-          {"recent_return_mean", s.recent_return_mean()},
-          {"recent_detection_rate", s.recent_detection_rate()},
-          {"uptime_seconds", s.uptime_seconds()},
-          {"data_wait_share", s.data_wait_share()},
-          {"policy_lag", s.policy_lag()},
-          {"done", s.done()}};
-}
-
-void PrintSummary(const std::string& address, const v1::Status& s) {
+void PrintSummary(const std::string& address, const learner::TrainStatus& s) {
   std::cout << fmt::format(
       "learner {}: {}, up {:.0f} s{}\n"
       "  train steps  {} / {} ({:.1f}%), {:.1f} updates/s, waiting for data {:.1f}% of the time, "
@@ -59,12 +34,12 @@ void PrintSummary(const std::string& address, const v1::Status& s) {
       "  recent       return {:.2f}, detection rate {:.3f} (last 100 episodes)\n"
       "  losses       critic {:.4g}, actor {:.4g}, alpha {:.4g}\n"
       "  uncertainty  epistemic {:.4g}, aleatoric {:.4g}\n",
-      address, s.algo(), s.uptime_seconds(), s.done() ? " (done)" : "", s.train_steps(), s.total_train_steps(),
-      s.total_train_steps() > 0 ? 100.0 * s.train_steps() / s.total_train_steps() : 0.0, s.updates_per_second(),
-      100.0 * s.data_wait_share(), s.policy_lag(), s.env_steps(), s.env_steps_per_second(), s.episodes(), s.weights_version(),
-      s.actors_connected(), s.replay_size(), s.replay_capacity(), s.curriculum_stage(), s.detection_scale(),
-      s.recent_return_mean(), s.recent_detection_rate(), s.critic_loss(), s.actor_loss(), s.alpha(),
-      s.epistemic_mean(), s.aleatoric_mean());
+      address, s.algo, s.uptime_seconds, s.done ? " (done)" : "", s.train_steps, s.total_train_steps,
+      s.total_train_steps > 0 ? 100.0 * s.train_steps / s.total_train_steps : 0.0, s.updates_per_second,
+      100.0 * s.data_wait_share, s.policy_lag, s.env_steps, s.env_steps_per_second, s.episodes, s.weights_version,
+      s.actors_connected, s.replay_size, s.replay_capacity, s.curriculum_stage, s.detection_scale,
+      s.recent_return_mean, s.recent_detection_rate, s.critic_loss, s.actor_loss, s.alpha, s.epistemic_mean,
+      s.aleatoric_mean);
 }
 
 int Run(const StatusFlags& f) {
@@ -78,10 +53,11 @@ int Run(const StatusFlags& f) {
                              static_cast<int>(rpc.error_code()), rpc.error_message());
     return kExitFailure;
   }
+  const learner::TrainStatus s = rpc::FromProto(status);
   if (f.json) {
-    std::cout << ToJson(status).dump(2) << "\n";
+    std::cout << nlohmann::json(s).dump(2) << "\n";
   } else {
-    PrintSummary(f.learner, status);
+    PrintSummary(f.learner, s);
   }
   return kExitOk;
 }

@@ -139,6 +139,11 @@ double TrainOptions::ResolvedErrorBuffer() const {
   return 16.0 * std::max<double>(learner.batch_size, samples_per_insert * envs_per_actor);
 }
 
+void to_json(nlohmann::json& j, const TrainStatus& s) {
+  j = nlohmann::json::object();
+  ForEachStatusField(s, [&](const char* name, const auto& field) { j[name] = field; });
+}
+
 bool BetterEvaluation(const PeriodicEval& candidate, const PeriodicEval* best, int last_stage) {
   if (candidate.curriculum_stage != last_stage) return false;
   if (best == nullptr) return true;

@@ -120,6 +120,39 @@ struct TrainStatus {
   bool done = false;
 };
 
+// Every status field once, in ARCHITECTURE.md's order: f(name, field). The
+// proto conversion, `desac status` (JSON) and tests all go through it; the
+// proto's Status has exactly these fields under these names.
+template <typename Status, typename F>
+void ForEachStatusField(Status& s, F&& f) {
+  f("algo", s.algo);
+  f("train_steps", s.train_steps);
+  f("total_train_steps", s.total_train_steps);
+  f("env_steps", s.env_steps);
+  f("weights_version", s.weights_version);
+  f("updates_per_second", s.updates_per_second);
+  f("env_steps_per_second", s.env_steps_per_second);
+  f("actors_connected", s.actors_connected);
+  f("replay_size", s.replay_size);
+  f("replay_capacity", s.replay_capacity);
+  f("detection_scale", s.detection_scale);
+  f("curriculum_stage", s.curriculum_stage);
+  f("alpha", s.alpha);
+  f("critic_loss", s.critic_loss);
+  f("actor_loss", s.actor_loss);
+  f("epistemic_mean", s.epistemic_mean);
+  f("aleatoric_mean", s.aleatoric_mean);
+  f("episodes", s.episodes);
+  f("recent_return_mean", s.recent_return_mean);
+  f("recent_detection_rate", s.recent_detection_rate);
+  f("uptime_seconds", s.uptime_seconds);
+  f("data_wait_share", s.data_wait_share);
+  f("policy_lag", s.policy_lag);
+  f("done", s.done);
+}
+
+void to_json(nlohmann::json& j, const TrainStatus& s);
+
 class Trainer {
  public:
   ~Trainer();

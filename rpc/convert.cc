@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <cstring>
+#include <string>
+#include <type_traits>
 
 #include "fmt/format.h"
 
@@ -149,32 +151,46 @@ absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::Epis
   return episodes;
 }
 
+namespace {
+
+using google::protobuf::FieldDescriptor;
+
+// The proto field of a status field: same name (a test checks every one exists with its type).
+const FieldDescriptor* StatusField(const char* name) {
+  return v1::Status::descriptor()->FindFieldByName(name);
+}
+
+}  // namespace
+
 void ToProto(const learner::TrainStatus& s, v1::Status* out) {
   out->Clear();
-  out->set_algo(s.algo);
-  out->set_train_steps(s.train_steps);
-  out->set_env_steps(s.env_steps);
-  out->set_weights_version(s.weights_version);
-  out->set_updates_per_second(s.updates_per_second);
-  out->set_env_steps_per_second(s.env_steps_per_second);
-  out->set_actors_connected(s.actors_connected);
-  out->set_replay_size(s.replay_size);
-  out->set_replay_capacity(s.replay_capacity);
-  out->set_detection_scale(s.detection_scale);
-  out->set_curriculum_stage(s.curriculum_stage);
-  out->set_alpha(s.alpha);
-  out->set_critic_loss(s.critic_loss);
-  out->set_actor_loss(s.actor_loss);
-  out->set_epistemic_mean(s.epistemic_mean);
-  out->set_aleatoric_mean(s.aleatoric_mean);
-  out->set_episodes(s.episodes);
-  out->set_recent_return_mean(s.recent_return_mean);
-  out->set_recent_detection_rate(s.recent_detection_rate);
-  out->set_uptime_seconds(s.uptime_seconds);
-  out->set_total_train_steps(s.total_train_steps);
-  out->set_data_wait_share(s.data_wait_share);
-  out->set_done(s.done);
-  out->set_policy_lag(s.policy_lag);
+  const google::protobuf::Reflection* r = out->GetReflection();
+  learner::ForEachStatusField(s, [&](const char* name, const auto& v) {
+    const FieldDescriptor* fd = StatusField(name);
+    using T = std::decay_t<decltype(v)>;
+    if constexpr (std::is_same_v<T, std::string>) r->SetString(out, fd, v);
+    else if constexpr (std::is_same_v<T, bool>) r->SetBool(out, fd, v);
+    else if constexpr (std::is_same_v<T, int>) r->SetInt32(out, fd, v);
+    else if constexpr (std::is_same_v<T, int64_t>) r->SetInt64(out, fd, v);
+    else if constexpr (std::is_same_v<T, float>) r->SetFloat(out, fd, v);
+    else r->SetDouble(out, fd, v);
+  });
+}
+
+learner::TrainStatus FromProto(const v1::Status& in) {
+  learner::TrainStatus s;
+  const google::protobuf::Reflection* r = in.GetReflection();
+  learner::ForEachStatusField(s, [&](const char* name, auto& v) {
+    const FieldDescriptor* fd = StatusField(name);
+    using T = std::decay_t<decltype(v)>;
+    if constexpr (std::is_same_v<T, std::string>) v = r->GetString(in, fd);
+    else if constexpr (std::is_same_v<T, bool>) v = r->GetBool(in, fd);
+    else if constexpr (std::is_same_v<T, int>) v = r->GetInt32(in, fd);
+    else if constexpr (std::is_same_v<T, int64_t>) v = r->GetInt64(in, fd);
+    else if constexpr (std::is_same_v<T, float>) v = r->GetFloat(in, fd);
+    else v = r->GetDouble(in, fd);
+  });
+  return s;
 }
 
 }  // namespace desac::rpc

@@ -36,6 +36,9 @@ void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeReco
 // InvalidArgument naming the episode if an outcome, length or return is invalid.
 absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::EpisodeReport& report);
 
+// Field by field through learner::ForEachStatusField, by name (the proto's
+// names are the list's).
 void ToProto(const learner::TrainStatus& s, v1::Status* out);
+learner::TrainStatus FromProto(const v1::Status& s);
 
 }  // namespace desac::rpc

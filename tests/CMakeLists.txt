@@ -39,7 +39,7 @@ desac_test(desac_learning_test learning
 
 desac_test(desac_rpc_test unit
   SOURCES rpc_test.cc learner_service_test.cc
-  DEPS desac_rpc)
+  DEPS desac_rpc nlohmann_json::nlohmann_json)
 
 desac_test(desac_integration_test integration
   SOURCES integration_test.cc

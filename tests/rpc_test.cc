@@ -5,10 +5,12 @@
 #include <cmath>
 #include <future>
 #include <thread>
+#include <type_traits>
 
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
 #include "rpc/convert.h"
 #include "rpc/replay_service.h"
 #include "tests/support/random_transitions.h"
@@ -58,6 +60,39 @@ class ReplayServerTest : public ::testing::Test {
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::ReplayService::Stub> stub_;
 };
+
+// The status list and the proto agree: the same names, each with its type, no
+// field on either side alone, and a status with a distinct value in every
+// field survives the round trip.
+TEST(StatusConversion, EveryListedFieldIsTheProtoFieldOfThatNameAndRoundTrips) {
+  using google::protobuf::FieldDescriptor;
+  learner::TrainStatus s;
+  int listed = 0;
+  learner::ForEachStatusField(s, [&](const char* name, auto& v) {
+    using T = std::decay_t<decltype(v)>;
+    const FieldDescriptor* fd = v1::Status::descriptor()->FindFieldByName(name);
+    ASSERT_NE(fd, nullptr) << name;
+    const FieldDescriptor::CppType expected =
+        std::is_same_v<T, std::string> ? FieldDescriptor::CPPTYPE_STRING
+        : std::is_same_v<T, bool>      ? FieldDescriptor::CPPTYPE_BOOL
+        : std::is_same_v<T, int>       ? FieldDescriptor::CPPTYPE_INT32
+        : std::is_same_v<T, int64_t>   ? FieldDescriptor::CPPTYPE_INT64
+        : std::is_same_v<T, float>     ? FieldDescriptor::CPPTYPE_FLOAT
+                                       : FieldDescriptor::CPPTYPE_DOUBLE;
+    EXPECT_EQ(fd->cpp_type(), expected) << name;
+    ++listed;
+    if constexpr (std::is_same_v<T, std::string>) v = "desac";
+    else if constexpr (std::is_same_v<T, bool>) v = true;
+    else v = static_cast<T>(listed) + static_cast<T>(std::is_floating_point_v<T> ? 0.25 : 0);
+  });
+  EXPECT_EQ(listed, v1::Status::descriptor()->field_count());
+  v1::Status wire;
+  rpc::ToProto(s, &wire);
+  EXPECT_EQ(wire.weights_version(), 5);  // the fifth listed field
+  EXPECT_EQ(wire.algo(), "desac");
+  EXPECT_TRUE(wire.done());
+  EXPECT_EQ(nlohmann::json(rpc::FromProto(wire)), nlohmann::json(s));
+}
 
 TEST_F(ReplayServerTest, InsertsChunksOnOneStreamAndSamplesThem) {
   v1::InsertSummary summary;
