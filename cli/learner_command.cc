@@ -29,8 +29,9 @@ int Run(const LearnerFlags& f, const CLI::App& app) {
   StopOnSignal stop_on_signal([&] {
     if (learner::Trainer* t = running.load()) t->Stop();
   });
-  const bool resume = !f.training.resume.empty();
-  absl::StatusOr<learner::TrainOptions> built = RunOptions(f.training, app, [](learner::TrainOptions* o) {
+  const TrainingFlags training = ResolveResume(f.training);
+  const bool resume = !training.resume.empty();
+  absl::StatusOr<learner::TrainOptions> built = RunOptions(training, app, [](learner::TrainOptions* o) {
     o->actor_threads = 0;  // the actors are other processes
   });
   if (!built.ok()) return ReportError("learner", built.status());
@@ -41,13 +42,13 @@ int Run(const LearnerFlags& f, const CLI::App& app) {
   sampler_options.prefetch = f.prefetch;
   sampler_options.batch_size = options.learner.batch_size;
   if (resume) {  // the batch size is the checkpoint's
-    absl::StatusOr<learner::TrainOptions> saved = learner::Trainer::ReadRunOptions(f.training.resume);
+    absl::StatusOr<learner::TrainOptions> saved = learner::Trainer::ReadRunOptions(training.resume);
     if (!saved.ok()) return ReportError("learner", saved.status());
     sampler_options.batch_size = saved->learner.batch_size;
   }
   absl::StatusOr<std::unique_ptr<rpc::RemoteSampler>> sampler = rpc::RemoteSampler::Create(sampler_options);
   if (!sampler.ok()) return ReportError("learner", sampler.status());
-  const std::string out = OutputDirectory(f.training, options);
+  const std::string out = OutputDirectory(training, options);
   absl::StatusOr<std::unique_ptr<learner::Trainer>> trainer =
       learner::Trainer::Create(options, out, resume, std::move(*sampler));
   if (!trainer.ok()) return ReportError("learner", trainer.status());

@@ -25,13 +25,14 @@ int Run(const TrainFlags& f, const CLI::App& app) {
   StopOnSignal stop_on_signal([&] {
     if (learner::Trainer* t = running.load()) t->Stop();
   });
-  const bool resume = !f.training.resume.empty();
-  absl::StatusOr<learner::TrainOptions> options = RunOptions(f.training, app, [&](learner::TrainOptions* o) {
+  const TrainingFlags training = ResolveResume(f.training);
+  const bool resume = !training.resume.empty();
+  absl::StatusOr<learner::TrainOptions> options = RunOptions(training, app, [&](learner::TrainOptions* o) {
     if (app.count("--actors")) o->actor_threads = f.actors;
     if (app.count("--envs")) o->envs_per_actor = f.envs;
   });
   if (!options.ok()) return ReportError("train", options.status());
-  const std::string out = OutputDirectory(f.training, *options);
+  const std::string out = OutputDirectory(training, *options);
   absl::StatusOr<std::unique_ptr<learner::Trainer>> trainer = learner::Trainer::Create(*options, out, resume);
   if (!trainer.ok()) return ReportError("train", trainer.status());
   const learner::TrainOptions& o = (*trainer)->options();

@@ -1,5 +1,6 @@
 #include "cli/training_flags.h"
 
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 
@@ -30,6 +31,10 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
   app->add_option("--resume", f->resume, "Continue the run in this directory from its checkpoint")
       ->check(CLI::ExistingDirectory)
       ->excludes("--config");
+  app->add_flag("--resume-if-exists", f->resume_if_exists,
+               "Continue the run in --out if it holds a checkpoint, else start it (for restarted containers)")
+      ->needs("--out")
+      ->excludes("--resume");
   app->add_option("--seed", f->seed, "Seed of networks, actors and replay")->capture_default_str();
   app->add_option("--updates", f->updates, "Learner updates (default: the preset's)")
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}));
@@ -52,6 +57,12 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
                            "--eval-episodes", "--eval-every", "--push-every", "--beta", "--epistemic-weight", "--aleatoric-weight"}) {
     app->get_option(flag)->excludes("--resume");
   }
+}
+
+TrainingFlags ResolveResume(const TrainingFlags& flags) {
+  TrainingFlags f = flags;
+  if (f.resume_if_exists && std::filesystem::exists(f.out + "/checkpoint.pt")) f.resume = f.out;
+  return f;
 }
 
 absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& f, const CLI::App& app) {

@@ -18,6 +18,7 @@ struct TrainingFlags {
   std::string config;
   std::string out;
   std::string resume;
+  bool resume_if_exists = false;
   std::string curriculum;
   uint64_t seed = 1;
   int64_t updates = 0;
@@ -31,6 +32,9 @@ struct TrainingFlags {
 
 // Registers the shared flags on `app`; every one but --threads excludes --resume.
 void AddTrainingFlags(CLI::App* app, TrainingFlags* flags);
+// --resume-if-exists: where --out holds a checkpoint, the run continues as if
+// --resume OUT had been given (the run's own options win over the flags).
+TrainingFlags ResolveResume(const TrainingFlags& flags);
 // Preset, then --config, then the flags given on the command line.
 // InvalidArgument naming the flag or file that is wrong.
 absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& flags, const CLI::App& app);

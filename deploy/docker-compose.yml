@@ -12,7 +12,7 @@ services:
   learner:
     image: desac
     command: ["learner", "--listen", "0.0.0.0:50052", "--replay", "replay:50051", "--preset", "fast",
-              "--algo", "desac", "--out", "/runs/learner"]
+              "--algo", "desac", "--out", "/runs/learner", "--resume-if-exists"]
     depends_on: [replay]
     volumes:
       - ./runs:/runs

@@ -83,6 +83,24 @@ PeriodicEval PeriodicEvalFromJson(const nlohmann::json& j) {
   return e;
 }
 
+// Keeps the metrics rows of updates <= `updates`: after a crash, the rows
+// written since the last checkpoint come again when the run resumes.
+absl::Status TruncateMetrics(const std::string& out_dir, int64_t updates) {
+  const std::string path = out_dir + "/metrics.jsonl", tmp = path + ".tmp";
+  std::ifstream in(path);
+  if (!in) return absl::OkStatus();  // no rows yet
+  std::ofstream out(tmp, std::ios::trunc);
+  for (std::string line; std::getline(in, line);) {
+    const nlohmann::json row = nlohmann::json::parse(line, nullptr, /*allow_exceptions=*/false);
+    if (row.is_object() && row.value("update", int64_t{0}) <= updates) out << line << "\n";
+  }
+  out.close();
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (!out || ec) return absl::UnavailableError(fmt::format("cannot rewrite '{}'", path));
+  return absl::OkStatus();
+}
+
 // The train options in the checkpoint of the run in out_dir, and (*extra) all
 // the run's counters stored beside them.
 absl::StatusOr<TrainOptions> ReadCheckpointExtra(const std::string& out_dir, nlohmann::json* extra) {
@@ -445,8 +463,15 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
         Learner::Load(impl->CheckpointPath(), impl->options.learner);
     if (!learner.ok()) return learner.status();
     impl->learner = std::move(*learner);
+    if (auto s = TruncateMetrics(out_dir, impl->learner->updates()); !s.ok()) return s;
   } else {
     if (auto s = requested.Validate(); !s.ok()) return s;
+    if (std::filesystem::exists(impl->CheckpointPath())) {
+      return absl::FailedPreconditionError(fmt::format(
+          "'{}' already holds a run ({}); continue it with --resume {} (or --resume-if-exists), or choose "
+          "another --out",
+          out_dir, impl->CheckpointPath(), out_dir));
+    }
     if ((requested.actor_threads == 0) != (remote != nullptr)) {
       return absl::InvalidArgumentError("actor_threads must be 0 exactly when batches come from a remote replay");
     }

@@ -164,8 +164,15 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   }
   ASSERT_TRUE(std::filesystem::exists(dir + "/checkpoint.pt"));
   const int rows = MetricsRows(dir + "/metrics.jsonl");
-  {
-    Child resumed({"train", "--resume", dir}, dir + ".resume.log");
+  {  // A new run on the same --out is refused in one line and changes nothing.
+    const Result again = RunDesac("train --config " + config + " --out " + dir);
+    EXPECT_EQ(again.exit_code, 1) << again.err;
+    EXPECT_EQ(CountLines(again.err), 1) << again.err;
+    EXPECT_NE(again.err.find("already holds a run"), std::string::npos) << again.err;
+    EXPECT_EQ(MetricsRows(dir + "/metrics.jsonl"), rows);
+  }
+  {  // --resume-if-exists continues it, as a restarted container does.
+    Child resumed({"train", "--config", config, "--out", dir, "--resume-if-exists"}, dir + ".resume.log");
     ASSERT_TRUE(WaitForRows(dir + "/metrics.jsonl", rows + 1, std::chrono::seconds(120)));
     resumed.Signal(SIGTERM);
     EXPECT_EQ(resumed.Wait(std::chrono::seconds(60)), 0);

@@ -1,5 +1,7 @@
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <string>
 
 #include "common/stats.h"
 #include "gtest/gtest.h"
@@ -217,6 +219,38 @@ TEST(Trainer, StopEndsTheRunWithACheckpointThatResumes) {
                      }).ok());
   EXPECT_GT(first_update, stopped_at);
   EXPECT_GE(first_env_steps, env_steps);
+}
+
+std::string FileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// A second run started on an existing one's directory is refused and leaves
+// its checkpoint as it was; resuming drops the metrics rows written after the
+// checkpoint (as after a crash), since they will come again.
+TEST(Trainer, NeverOverwritesARunAndResumesWithoutDuplicateRows) {
+  const std::string dir = ::testing::TempDir() + "trainer_no_clobber";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.eval_episodes = 0;
+  {
+    std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false);
+    ASSERT_TRUE(t->Run(nullptr).ok());
+  }
+  const std::string before = FileBytes(dir + "/checkpoint.pt");
+  const absl::StatusOr<std::unique_ptr<Trainer>> again = Trainer::Create(o, dir, false);
+  EXPECT_EQ(again.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(again.status().message().find("--resume"), std::string::npos) << again.status();
+  EXPECT_EQ(FileBytes(dir + "/checkpoint.pt"), before);
+
+  const size_t rows = ReadLines(dir + "/metrics.jsonl").size();
+  std::ofstream(dir + "/metrics.jsonl", std::ios::app) << R"({"update": 160, "critic_loss": 1})" << "\n"
+                                                       << R"({"kind": "eval", "update": 200})" << "\n";
+  std::unique_ptr<Trainer> resumed = *Trainer::Create(o, dir, true);  // the checkpoint is at update 120
+  const std::vector<nlohmann::json> kept = ReadLines(dir + "/metrics.jsonl");
+  ASSERT_EQ(kept.size(), rows);
+  for (const nlohmann::json& row : kept) EXPECT_LE(row["update"].get<int64_t>(), 120);
 }
 
 TEST(Trainer, RefusesBadOptionsAndMissingCheckpoints) {

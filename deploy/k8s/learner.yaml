@@ -21,7 +21,7 @@ spec:
         - name: learner
           image: desac:latest
           args: ["learner", "--listen", "0.0.0.0:50052", "--replay", "desac-replay:50051",
-                 "--preset", "fast", "--algo", "desac", "--out", "/runs/learner"]
+                 "--preset", "fast", "--algo", "desac", "--out", "/runs/learner", "--resume-if-exists"]
           ports:
             - {name: grpc, containerPort: 50052}
           readinessProbe:
