@@ -20,8 +20,8 @@
 # replace it under running jobs) and skips the install and build steps.
 # --train-only trains (or reuses) the runs and writes nothing else.
 #
-# Runs go to runs/NAME (a run whose eval.json exists is reused, so an
-# interrupted reproduction continues). --jobs single-threaded runs at a time
+# Runs go to runs/NAME (a run whose eval.json exists is reused, and an
+# interrupted one continues from its checkpoint). --jobs single-threaded runs at a time
 # (default: one per core). --ablations adds DESAC with beta 1.0 and 0.4, with w_e = w_a = 0,
 # and with N = 5, for every seed.
 # The body is one block, read whole before it runs, so editing this file
@@ -86,7 +86,7 @@ train() {  # name flags seed
   rm -f "$dir.failed"
   # shellcheck disable=SC2086
   /usr/bin/time -f "%e" -o "$dir.seconds" "$desac" train $2 --preset "$preset" --seed "$3" \
-    "${curriculum_flags[@]}" --threads 1 --out "$dir" > "$dir.log" 2>&1 || { touch "$dir.failed"; echo "reproduce: $dir failed, see $dir.log" >&2; }
+    "${curriculum_flags[@]}" --threads 1 --out "$dir" --resume-if-exists >> "$dir.log" 2>&1 || { touch "$dir.failed"; echo "reproduce: $dir failed, see $dir.log" >&2; }
 }
 
 while IFS='|' read -r name flags; do
