@@ -34,6 +34,8 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   if (!f.preset.empty()) {
     if (auto s = ApplyPreset(f.preset, app, &f.server); !s.ok()) return ReportError("replay", s);
   }
+  // Inserts must hold what ENV.md's environment can produce.
+  f.server.buffer.bounds = learner::TransitionBoundsFor(env::RadarEnvOptions{});
   const rpc::ReplayServerOptions& options = f.server;
   std::atomic<rpc::ReplayServer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {

@@ -63,6 +63,18 @@ absl::Status RadarEnvOptions::Validate() const {
   return absl::OkStatus();
 }
 
+OutputBounds OutputBoundsOf(const RadarEnvOptions& o) {
+  OutputBounds b;
+  b.time_limit = o.time_limit;
+  b.max_reward = double(o.distance_reward_scale) + o.target_reward;
+  b.max_return = double(o.distance_reward_scale) * o.time_limit + o.target_reward;
+  const double reach = std::hypot(double(o.start_x), double(o.start_y)) + double(o.speed) * o.time_limit;
+  // |x|, |y| <= reach; the radar distance <= reach + |radar|; sin and cos <= 1.
+  b.max_abs_observation =
+      std::max(1.0, (reach + std::hypot(double(o.radar_x), double(o.radar_y))) / o.observation_scale);
+  return b;
+}
+
 uint64_t EnvSeed(uint64_t run_seed, uint64_t actor_id, uint64_t env_index) {
   return common::DeriveSeed({run_seed, actor_id, env_index});
 }

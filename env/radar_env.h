@@ -55,6 +55,17 @@ struct RadarEnvOptions {
   absl::Status Validate() const;
 };
 
+// What the environment can produce (ENV.md), for checking data that comes
+// from elsewhere: every step's reward is in [0, max_reward], an episode's
+// return in [0, max_return] and its length in [1, time_limit], and every
+// observation value within +-max_abs_observation (positions stay within
+// start + speed * T of the origin). Exact suprema; callers add their margin.
+struct OutputBounds {
+  double max_reward = 0, max_return = 0, max_abs_observation = 0;
+  int32_t time_limit = 0;
+};
+OutputBounds OutputBoundsOf(const RadarEnvOptions& options);
+
 // How a step ended the episode, if it did. Exactly one per step.
 enum class Outcome : uint8_t { kRunning = 0, kTarget = 1, kDetected = 2, kTimeout = 3 };
 

@@ -157,6 +157,15 @@ double TrainOptions::ResolvedErrorBuffer() const {
   return 16.0 * std::max<double>(learner.batch_size, samples_per_insert * envs_per_actor);
 }
 
+replay::TransitionBounds TransitionBoundsFor(const env::RadarEnvOptions& env) {
+  const env::OutputBounds b = env::OutputBoundsOf(env);
+  replay::TransitionBounds t;
+  t.min_reward = -1e-6f;
+  t.max_reward = static_cast<float>(b.max_reward * 1.001);
+  t.max_abs_observation = static_cast<float>(b.max_abs_observation * 1.001);
+  return t;
+}
+
 void to_json(nlohmann::json& j, const TrainStatus& s) {
   j = nlohmann::json::object();
   ForEachStatusField(s, [&](const char* name, const auto& field) { j[name] = field; });
@@ -496,6 +505,7 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     replay_options.limiter.samples_per_insert = impl->options.samples_per_insert;
     replay_options.limiter.min_size_to_sample = impl->options.min_replay_size;
     replay_options.limiter.error_buffer = impl->options.ResolvedErrorBuffer();
+    replay_options.bounds = TransitionBoundsFor(impl->options.env);
     absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> replay =
         replay::ReplayBuffer::Create(replay_options);
     if (!replay.ok()) return replay.status();
@@ -580,6 +590,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   UpdateReport sum;
   double sum_lag = 0;
   replay::Transitions batch;
+  const replay::TransitionBounds bounds = TransitionBoundsFor(o.env);
   absl::Status status;
   while (m.learner->updates() < o.updates && !m.stop.load()) {
     const auto loop_start = Clock::now();
@@ -608,6 +619,10 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
     if (absl::IsCancelled(sampled)) break;  // closed by Stop()
     if (!sampled.ok()) {
       status = sampled;
+      break;
+    }
+    if (auto valid = replay::ValidateTransitions(batch, bounds); !valid.ok()) {  // a remote replay's, say
+      status = absl::DataLossError(fmt::format("batch from the replay refused: {}", std::string(valid.message())));
       break;
     }
     absl::StatusOr<UpdateReport> report = m.learner->Update(batch);

@@ -61,6 +61,10 @@ struct TrainOptions {
   double ResolvedErrorBuffer() const;
 };
 
+// What a transition of this environment may hold: its OutputBounds with a
+// 0.1% margin (float rounding), for the replay's inserts and the learner's batches.
+replay::TransitionBounds TransitionBoundsFor(const env::RadarEnvOptions& env);
+
 // "paper" (Table 2 and the paper's curriculum, ~1M updates) or "fast" (see
 // docs/RESULTS.md for why). InvalidArgument for another name.
 absl::StatusOr<TrainOptions> PresetOptions(std::string_view name);

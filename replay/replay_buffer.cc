@@ -31,7 +31,7 @@ ReplayBuffer::ReplayBuffer(const ReplayBufferOptions& options)
 absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point deadline,
                                   int64_t* inserted) {
   if (inserted != nullptr) *inserted = 0;
-  absl::Status valid = ValidateTransitions(chunk);
+  absl::Status valid = ValidateTransitions(chunk, options_.bounds);
   std::unique_lock<std::mutex> lock(mu_);
   if (!valid.ok()) {
     ++rejected_chunks_;

@@ -27,6 +27,8 @@ struct ReplayBufferOptions {
   RateLimiterOptions limiter;
   // Seed of the sampling stream.
   uint64_t seed = 1;
+  // What an inserted transition may hold (the environment's range).
+  TransitionBounds bounds;
 
   absl::Status Validate() const;
 };

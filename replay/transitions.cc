@@ -15,6 +15,13 @@ bool AllFinite(const float* v, int n) {
   return true;
 }
 
+bool WithinBound(const float* observation, float bound) {
+  for (int k = 0; k < kObservationSize; ++k) {
+    if (std::fabs(observation[k]) > bound) return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 void Transitions::Resize(int64_t n) {
@@ -48,7 +55,7 @@ void Transitions::Append(const float* observation, float action, float reward,
   versions.push_back(version);
 }
 
-absl::Status ValidateTransitions(const Transitions& t) {
+absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& bounds) {
   const size_t n = t.rewards.size();
   if (t.observations.size() != n * kObservationSize || t.actions.size() != n * kActionSize ||
       t.next_observations.size() != n * kObservationSize || t.terminated.size() != n ||
@@ -68,6 +75,12 @@ absl::Status ValidateTransitions(const Transitions& t) {
       problem = "next observation is not finite";
     } else if (!std::isfinite(t.rewards[i])) {
       problem = "reward is not finite";
+    } else if (t.rewards[i] < bounds.min_reward || t.rewards[i] > bounds.max_reward) {
+      problem = "reward is outside what the environment can give";
+    } else if (!WithinBound(&t.observations[i * kObservationSize], bounds.max_abs_observation)) {
+      problem = "observation is outside what the environment can give";
+    } else if (!WithinBound(&t.next_observations[i * kObservationSize], bounds.max_abs_observation)) {
+      problem = "next observation is outside what the environment can give";
     } else if (!(t.actions[i] >= -1.0f && t.actions[i] <= 1.0f)) {
       problem = "action is outside [-1, 1]";
     } else if (t.terminated[i] > 1) {

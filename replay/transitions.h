@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -33,9 +34,16 @@ struct Transitions {
               bool terminated, int64_t version);
 };
 
+// The values an environment can produce (its OutputBounds plus a margin);
+// the defaults admit any finite value.
+struct TransitionBounds {
+  float min_reward = -std::numeric_limits<float>::max(), max_reward = std::numeric_limits<float>::max();
+  float max_abs_observation = std::numeric_limits<float>::max();
+};
+
 // OK, or InvalidArgument saying which transition is wrong and how: field sizes
-// that disagree, a NaN or Inf, an action outside [-1, 1], a terminated flag
-// other than 0/1, or a negative version.
-absl::Status ValidateTransitions(const Transitions& t);
+// that disagree, a NaN or Inf, a reward or observation outside `bounds`, an
+// action outside [-1, 1], a terminated flag other than 0/1, or a negative version.
+absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& bounds = {});
 
 }  // namespace desac::replay

@@ -129,9 +129,18 @@ void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeReco
   }
 }
 
-absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::EpisodeReport& report) {
-  if (report.env_steps() < 0) {
-    return absl::InvalidArgumentError(fmt::format("env_steps must be >= 0, got {}", report.env_steps()));
+absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::EpisodeReport& report,
+                                                                  const env::OutputBounds& bounds) {
+  // Far more than an actor steps between two reports (seconds apart), far
+  // less than what would wrap the learner's counter.
+  constexpr int64_t kMaxEnvStepsPerReport = 1'000'000'000;
+  if (report.env_steps() < 0 || report.env_steps() > kMaxEnvStepsPerReport) {
+    return absl::InvalidArgumentError(
+        fmt::format("env_steps must be in [0, {}], got {}", kMaxEnvStepsPerReport, report.env_steps()));
+  }
+  if (report.episodes_size() > report.env_steps()) {
+    return absl::InvalidArgumentError(fmt::format("episodes: {} ended in {} env_steps (each takes a step)",
+                                                  report.episodes_size(), report.env_steps()));
   }
   std::vector<env::EpisodeRecord> episodes;
   episodes.reserve(report.episodes_size());
@@ -142,9 +151,13 @@ absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::Epis
       return absl::InvalidArgumentError(fmt::format("episode {}: outcome {} is not target, detected or timeout",
                                                     i, static_cast<int>(e.outcome())));
     }
-    if (e.length() < 1) return absl::InvalidArgumentError(fmt::format("episode {}: length {} < 1", i, e.length()));
-    if (!std::isfinite(e.episode_return())) {
-      return absl::InvalidArgumentError(fmt::format("episode {}: return is not finite", i));
+    if (e.length() < 1 || e.length() > bounds.time_limit) {
+      return absl::InvalidArgumentError(
+          fmt::format("episode {}: length {} is outside [1, {}]", i, e.length(), bounds.time_limit));
+    }
+    if (!(e.episode_return() >= -1e-6 && e.episode_return() <= bounds.max_return * 1.001)) {
+      return absl::InvalidArgumentError(fmt::format("episode {}: return {} is outside [0, {}]", i,
+                                                    e.episode_return(), bounds.max_return));
     }
     episodes.push_back({e.episode_return(), e.length(), static_cast<env::Outcome>(e.outcome())});
   }

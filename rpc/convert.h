@@ -33,8 +33,11 @@ absl::StatusOr<model::NetworkOptions> NetworkFromProto(const v1::NetworkShape& s
 
 void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes,
              v1::EpisodeReport* out);
-// InvalidArgument naming the episode if an outcome, length or return is invalid.
-absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::EpisodeReport& report);
+// InvalidArgument naming the field: env_steps outside [0, 10^9] or fewer than
+// the episodes that ended in them, an outcome that is not an end, a length
+// outside [1, T], a return outside [0, max_return] (+0.1%) of `bounds`.
+absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::EpisodeReport& report,
+                                                                  const env::OutputBounds& bounds);
 
 // Field by field through learner::ForEachStatusField, by name (the proto's
 // names are the list's).

@@ -53,7 +53,8 @@ class LearnerServiceImpl final : public v1::LearnerService::Service {
   }
 
   grpc::Status ReportEpisodes(grpc::ServerContext*, const v1::EpisodeReport* report, v1::ReportSummary*) override {
-    absl::StatusOr<std::vector<env::EpisodeRecord>> episodes = EpisodesFromProto(*report);
+    absl::StatusOr<std::vector<env::EpisodeRecord>> episodes =
+        EpisodesFromProto(*report, env::OutputBoundsOf(trainer_->options().env));
     if (!episodes.ok()) {
       return ToGrpc(absl::InvalidArgumentError(fmt::format("episode report of actor {} refused: {}",
                                                            report->actor_id(), std::string(episodes.status().message()))));

@@ -45,6 +45,29 @@ TEST(RadarEnvOptions, DefaultsAreEnvMd) {
   EXPECT_EQ(o.time_limit, 500);
 }
 
+// ENV.md's suprema by hand: a step gives at most 0.05 + 100, an episode at
+// most 500 x 0.05 + 100; positions stay within 45 + 500 / 3 nmi of the origin,
+// so the radar distance within that + 20, and observations divide by 45.
+TEST(OutputBounds, HandComputedAndNeverExceededByRandomFlight) {
+  const OutputBounds b = OutputBoundsOf(RadarEnvOptions{});
+  EXPECT_NEAR(b.max_reward, 100.05, 1e-6);
+  EXPECT_NEAR(b.max_return, 125.0, 1e-5);
+  EXPECT_NEAR(b.max_abs_observation, (45.0 + 500.0 / 3.0 + 20.0) / 45.0, 1e-6);
+  EXPECT_EQ(b.time_limit, 500);
+  ScriptedRolloutOptions random;
+  random.policy = ScriptedPolicy::kRandom;
+  random.episodes = 2000;
+  random.seed = 11;
+  const absl::StatusOr<std::vector<EpisodeRecord>> episodes = RunScriptedEpisodes(random);
+  ASSERT_TRUE(episodes.ok());
+  for (const EpisodeRecord& e : *episodes) {
+    EXPECT_GE(e.episode_return, 0.0);
+    EXPECT_LE(e.episode_return, b.max_return);
+    EXPECT_GE(e.length, 1);
+    EXPECT_LE(e.length, b.time_limit);
+  }
+}
+
 TEST(RadarEnvOptions, ValidateNamesTheBadField) {
   RadarEnvOptions o;
   o.detection_scale = 0.0f;

@@ -144,6 +144,28 @@ TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_NE(refused.error_message().find("episode 0: outcome 0"), std::string::npos) << refused.error_message();
   EXPECT_EQ(Report({{1.0, 0, Outcome::kTarget}}, 1).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  // Values no actor can report (ENV.md: length <= T = 500, return in [0, 125]),
+  // each refused with its field named, the status untouched.
+  const struct {
+    std::vector<env::EpisodeRecord> episodes;
+    int64_t env_steps;
+    const char* named;
+  } hostile[] = {
+      {{}, INT64_MAX, "env_steps must be in"},
+      {{}, -5, "env_steps must be in"},
+      {{{1.0, 10, Outcome::kTarget}, {1.0, 10, Outcome::kTarget}}, 1, "2 ended in 1 env_steps"},
+      {{{1e300, 120, Outcome::kTarget}}, 200, "return 1e+300 is outside"},
+      {{{-3.0, 120, Outcome::kTarget}}, 200, "return -3 is outside"},
+      {{{100.0, 501, Outcome::kTimeout}}, 600, "length 501 is outside [1, 500]"},
+  };
+  for (const auto& h : hostile) {
+    v1::EpisodeReport r;
+    ToProto(3, h.env_steps, h.episodes, &r);
+    grpc::ClientContext c;
+    const grpc::Status st = stub_->ReportEpisodes(&c, r, &summary);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << h.named;
+    EXPECT_NE(st.error_message().find(h.named), std::string::npos) << st.error_message();
+  }
   const v1::Status s = GetStatus();
   EXPECT_EQ(s.episodes(), 3);
   EXPECT_EQ(s.env_steps(), 700);

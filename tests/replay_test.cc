@@ -1,3 +1,4 @@
+#include <functional>
 #include <atomic>
 #include <cmath>
 #include <thread>
@@ -101,6 +102,34 @@ TEST(ReplayBuffer, RefusesABadChunkWholeAndKeepsEarlierOnes) {
   EXPECT_NE(b->Insert(bad, Soon()).message().find("sizes disagree"), std::string::npos);
   EXPECT_EQ(b->Info().size, 3);
   EXPECT_EQ(b->Info().rejected_chunks, 3);
+}
+
+// Values no environment step can produce are refused like malformed ones.
+TEST(ReplayBuffer, RefusesRewardsAndObservationsOutsideTheBounds) {
+  ReplayBufferOptions o;
+  o.capacity = 100;
+  o.limiter.samples_per_insert = 0;
+  o.limiter.min_size_to_sample = 1;
+  o.bounds = {0.0f, 100.1f, 5.2f};  // ENV.md's, roughly: TransitionBoundsFor gives the exact ones
+  std::unique_ptr<ReplayBuffer> b = *ReplayBuffer::Create(o);
+  ASSERT_TRUE(b->Insert(Numbered(0, 3), Soon()).ok());
+  struct Case {
+    const char* what;
+    std::function<void(Transitions&)> spoil;
+  } cases[] = {
+      {"transition 1: reward is outside", [](Transitions& t) { t.rewards[1] = 3e38f; }},
+      {"transition 0: reward is outside", [](Transitions& t) { t.rewards[0] = -1.0f; }},
+      {"transition 2: observation is outside", [](Transitions& t) { t.observations[2 * kObservationSize] = 1e30f; }},
+      {"transition 0: next observation is outside", [](Transitions& t) { t.next_observations[4] = -6.0f; }},
+  };
+  for (const Case& c : cases) {
+    Transitions bad = Numbered(0, 3);
+    c.spoil(bad);
+    const absl::Status s = b->Insert(bad, Soon());
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << c.what;
+    EXPECT_NE(s.message().find(c.what), std::string::npos) << s;
+  }
+  EXPECT_EQ(b->Info().size, 3);
 }
 
 TEST(ReplayBuffer, SamplingWaitsForTheMinimumSizeUntilItsDeadline) {
