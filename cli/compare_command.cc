@@ -53,11 +53,7 @@ std::string Values(const std::vector<double>& v, int digits) {
   return out;
 }
 
-double Mean(const std::vector<double>& v) {
-  double sum = 0;
-  for (double x : v) sum += x;
-  return sum / static_cast<double>(v.size());
-}
+double Mean(const std::vector<double>& v) { return common::Summarize(v).mean; }
 
 // What the interval of (b - a) says, in words.
 std::string Verdict(const common::BootstrapInterval& d, const std::string& more, const std::string& less,

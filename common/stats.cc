@@ -35,11 +35,6 @@ std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, doub
 
 BootstrapInterval BootstrapMeanDifference(const std::vector<double>& a, const std::vector<double>& b,
                                           int resamples, double confidence, uint64_t seed) {
-  auto mean = [](const std::vector<double>& v) {
-    double sum = 0.0;
-    for (double x : v) sum += x;
-    return sum / static_cast<double>(v.size());
-  };
   Random random(seed);
   auto resampled_mean = [&](const std::vector<double>& v) {
     double sum = 0.0;
@@ -56,7 +51,7 @@ BootstrapInterval BootstrapMeanDifference(const std::vector<double>& a, const st
     const auto i = static_cast<int64_t>(std::floor(q * (resamples - 1) + 0.5));
     return diffs[std::clamp<int64_t>(i, 0, resamples - 1)];
   };
-  return {mean(a) - mean(b), at(tail), at(1.0 - tail)};
+  return {Summarize(a).mean - Summarize(b).mean, at(tail), at(1.0 - tail)};
 }
 
 }  // namespace desac::common

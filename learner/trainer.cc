@@ -583,6 +583,8 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   for (int a = 0; a < o.actor_threads; ++a) actors.emplace_back(&Impl::ActorLoop, &m, a);
 
   const auto start = Clock::now();
+  // The run's training time so far, earlier sessions included.
+  const auto elapsed = [&] { return m.previous_seconds + std::chrono::duration<double>(Clock::now() - start).count(); };
   auto interval_start = start;
   auto last_rate_sample = start - std::chrono::seconds(1);
   int64_t interval_updates = 0, interval_env_start = m.env_steps.load();
@@ -700,9 +702,8 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       sum = UpdateReport{};
       sum_lag = 0;
     }
-    const double seconds = m.previous_seconds + std::chrono::duration<double>(Clock::now() - start).count();
     if (o.eval_every > 0 && u % o.eval_every == 0) {  // saves the checkpoint too
-      absl::StatusOr<PeriodicEval> e = m.EvaluatePeriodically(seconds);
+      absl::StatusOr<PeriodicEval> e = m.EvaluatePeriodically(elapsed());
       if (!e.ok()) {
         status = e.status();
         break;
@@ -715,7 +716,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       // The interval's rates count training, not the evaluation.
       interval_start += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(e->seconds));
     } else if (u % o.checkpoint_every == 0) {
-      if (auto s = m.SaveCheckpoint(seconds); !s.ok()) {
+      if (auto s = m.SaveCheckpoint(elapsed()); !s.ok()) {
         status = s;
         break;
       }
@@ -730,8 +731,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   m.stop.store(true);
   m.source->Close();
   for (std::thread& t : actors) t.join();
-  const double seconds = m.previous_seconds + std::chrono::duration<double>(Clock::now() - start).count();
-  if (auto s = m.SaveCheckpoint(seconds); !s.ok() && status.ok()) status = s;
+  if (auto s = m.SaveCheckpoint(elapsed()); !s.ok() && status.ok()) status = s;
   if (!status.ok()) return status;
   if (finished) return m.FinalEvaluation();
   return absl::OkStatus();

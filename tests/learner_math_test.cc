@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "gtest/gtest.h"
+#include "learner/critic_ensemble.h"
 #include "learner/learner.h"
 #include "learner/losses.h"
 #include "model/agent.h"
@@ -243,9 +244,42 @@ double RelativeError(const std::vector<float>& a, const std::vector<float>& b) {
   return worst / scale;
 }
 
-std::vector<float> ToVector(const Tensor& t) {
-  const Tensor c = t.detach().to(torch::kFloat32).contiguous();
-  return std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+// One update with its draws recorded, and the learner's checkpoints just
+// before (actor and targets as the update found them) and just after (the
+// online critics that step 6 used).
+struct ProbedUpdate {
+  UpdateProbe probe;
+  UpdateReport report;
+  std::string before, after;
+};
+
+ProbedUpdate RunProbedUpdate(Learner& l, const replay::Transitions& batch, const std::string& name) {
+  ProbedUpdate u{{}, {}, ::testing::TempDir() + name + "_before.pt", ::testing::TempDir() + name + "_after.pt"};
+  EXPECT_TRUE(l.Save(u.before, "{}").ok());
+  u.report = *l.Update(batch, UpdateScope::kFull, &u.probe);
+  EXPECT_TRUE(l.Save(u.after, "{}").ok());
+  return u;
+}
+
+// a^ = tanh(u) and log pi^ for the recorded noise, differentiable in the actor's weights.
+struct ActorSample {
+  Tensor action, log_pi;  // [B, 1] each
+};
+
+ActorSample Resample(model::internal::Actor& actor, const Tensor& obs, const std::vector<float>& noise) {
+  auto [mu, log_std] = actor->forward(obs);
+  const Tensor u = mu + torch::exp(log_std) * FromVector(noise, {obs.size(0), 1});
+  return {torch::tanh(u), model::internal::TanhGaussianLogProb(u, mu, log_std)};
+}
+
+// d loss / d(actor parameters), flattened in the learner's order.
+std::vector<float> ActorGradient(const Tensor& loss, model::internal::Actor& actor) {
+  std::vector<float> flat;
+  for (const Tensor& g : torch::autograd::grad({loss}, actor->parameters())) {
+    const std::vector<float> v = ToVector(g);
+    flat.insert(flat.end(), v.begin(), v.end());
+  }
+  return flat;
 }
 
 // Step 4 by hand, in double, from the target critics of the checkpoint before
@@ -254,14 +288,13 @@ TEST(Update, DesacTargetIsTheFormulaOnTheTargetCritics) {
   const LearnerOptions o = UpdateTestOptions(model::Algo::kDesac, 3);
   std::unique_ptr<Learner> l = *Learner::Create(o);
   ASSERT_TRUE(l->Update(desac::testing::RandomTransitions(32, 1)).ok());  // targets != online, alpha moved
-  const std::string before = ::testing::TempDir() + "update_target_before.pt";
-  ASSERT_TRUE(l->Save(before, "{}").ok());
   const replay::Transitions batch = BatchWithTerminalAndTimeout(2);
-  UpdateProbe probe;
-  const UpdateReport report = *l->Update(batch, UpdateScope::kFull, &probe);
+  const ProbedUpdate u = RunProbedUpdate(*l, batch, "update_target");
+  const UpdateProbe& probe = u.probe;
+  const UpdateReport& report = u.report;
 
   const int n = 3, bsz = 32, kt = 6;
-  Networks targets = LoadNetworks(before, o, /*target=*/true);
+  Networks targets = LoadNetworks(u.before, o, /*target=*/true);
   const Tensor next_obs = Obs(batch.next_observations), next_act = FromVector(probe.next_actions, {bsz, 1});
   const Tensor features = model::internal::CosineFeatures(FromVector(probe.target_taus, {bsz, kt}), o.network.embedding);
   std::vector<Tensor> zt;
@@ -310,13 +343,10 @@ TEST(Update, DesacActorGradientIsAutogradOfTheCvarObjective) {
   o.beta = 0.7;
   std::unique_ptr<Learner> l = *Learner::Create(o);
   ASSERT_TRUE(l->Update(desac::testing::RandomTransitions(32, 1)).ok());
-  const std::string before = ::testing::TempDir() + "update_actor_before.pt",
-                    after = ::testing::TempDir() + "update_actor_after.pt";
-  ASSERT_TRUE(l->Save(before, "{}").ok());
   const replay::Transitions batch = BatchWithTerminalAndTimeout(3);
-  UpdateProbe probe;
-  const UpdateReport report = *l->Update(batch, UpdateScope::kFull, &probe);
-  ASSERT_TRUE(l->Save(after, "{}").ok());
+  const ProbedUpdate u = RunProbedUpdate(*l, batch, "update_actor");
+  const UpdateProbe& probe = u.probe;
+  const UpdateReport& report = u.report;
 
   // beta tau^ with tau^ ~ U(0, 1): inside [0, beta], mean beta / 2 (256 draws, 5 sigma).
   const Tensor taus = FromVector(probe.actor_taus, {32, 8});
@@ -324,23 +354,16 @@ TEST(Update, DesacActorGradientIsAutogradOfTheCvarObjective) {
   EXPECT_GE(taus.min().item<double>(), 0.0);
   EXPECT_NEAR(taus.mean().item<double>(), o.beta / 2, 5 * o.beta / std::sqrt(12.0 * 256));
 
-  model::internal::Actor actor = LoadNetworks(before, o, false).actor;
-  Networks critics = LoadNetworks(after, o, false);  // online critics after step 5
+  model::internal::Actor actor = LoadNetworks(u.before, o, false).actor;
+  Networks critics = LoadNetworks(u.after, o, false);  // online critics after step 5
   const Tensor obs = Obs(batch.observations);
-  auto [mu, log_std] = actor->forward(obs);
-  const Tensor u = mu + torch::exp(log_std) * FromVector(probe.actor_noise, {32, 1});
-  const Tensor log_pi = model::internal::TanhGaussianLogProb(u, mu, log_std);
+  const ActorSample a = Resample(actor, obs, probe.actor_noise);
+  const Tensor log_pi = a.log_pi;
   const Tensor features = model::internal::CosineFeatures(taus, o.network.embedding);
   Tensor q = torch::zeros({32});
-  for (int i = 0; i < 3; ++i) q = q + critics.quantile[i]->forward(obs, torch::tanh(u), features).mean(1) / 3;
+  for (int i = 0; i < 3; ++i) q = q + critics.quantile[i]->forward(obs, a.action, features).mean(1) / 3;
   const Tensor loss = (probe.alpha * log_pi.squeeze(1) - q).mean();
-  const std::vector<Tensor> grads = torch::autograd::grad({loss}, actor->parameters());
-  std::vector<float> expected;
-  for (const Tensor& g : grads) {
-    const std::vector<float> v = ToVector(g);
-    expected.insert(expected.end(), v.begin(), v.end());
-  }
-  EXPECT_LE(RelativeError(probe.actor_gradient, expected), 1e-5);
+  EXPECT_LE(RelativeError(probe.actor_gradient, ActorGradient(loss, actor)), 1e-5);
   EXPECT_NEAR(report.actor_loss, loss.item<double>(), 1e-5 * std::fabs(loss.item<double>()));
   EXPECT_NEAR(report.q_mean, q.mean().item<double>(), 1e-5 * std::fabs(q.mean().item<double>()));
   EXPECT_NEAR(report.log_pi_mean, log_pi.mean().item<double>(), 1e-5);
@@ -354,16 +377,12 @@ TEST(Update, SacActorFollowsEachSamplesLowestCriticAndTargetsTakeTheMin) {
     const LearnerOptions o = UpdateTestOptions(model::Algo::kSac, n);
     std::unique_ptr<Learner> l = *Learner::Create(o);
     ASSERT_TRUE(l->Update(desac::testing::RandomTransitions(32, 1)).ok());
-    const std::string before = ::testing::TempDir() + "update_sac_before.pt",
-                      after = ::testing::TempDir() + "update_sac_after.pt";
-    ASSERT_TRUE(l->Save(before, "{}").ok());
     const replay::Transitions batch = BatchWithTerminalAndTimeout(4);
-    UpdateProbe probe;
-    ASSERT_TRUE(l->Update(batch, UpdateScope::kFull, &probe).ok());
-    ASSERT_TRUE(l->Save(after, "{}").ok());
+    const ProbedUpdate u = RunProbedUpdate(*l, batch, "update_sac");
+    const UpdateProbe& probe = u.probe;
 
     // Target: r + gamma (1 - terminated) (min_i Qt_i(s', a') - alpha log pi').
-    Networks targets = LoadNetworks(before, o, /*target=*/true);
+    Networks targets = LoadNetworks(u.before, o, /*target=*/true);
     const Tensor next_obs = Obs(batch.next_observations), next_act = FromVector(probe.next_actions, {32, 1});
     std::vector<std::vector<float>> qt;
     for (int i = 0; i < n; ++i) qt.push_back(ToVector(targets.sac[i]->forward(next_obs, next_act)));
@@ -376,26 +395,19 @@ TEST(Update, SacActorFollowsEachSamplesLowestCriticAndTargetsTakeTheMin) {
       EXPECT_NEAR(probe.target[b], y, 1e-5 * std::max(1.0, std::fabs(y))) << "N = " << n << ", row " << b;
     }
 
-    model::internal::Actor actor = LoadNetworks(before, o, false).actor;
-    Networks critics = LoadNetworks(after, o, false);
+    model::internal::Actor actor = LoadNetworks(u.before, o, false).actor;
+    Networks critics = LoadNetworks(u.after, o, false);
     const Tensor obs = Obs(batch.observations);
-    auto [mu, log_std] = actor->forward(obs);
-    const Tensor u = mu + torch::exp(log_std) * FromVector(probe.actor_noise, {32, 1});
-    const Tensor log_pi = model::internal::TanhGaussianLogProb(u, mu, log_std);
+    const ActorSample a = Resample(actor, obs, probe.actor_noise);
     std::vector<Tensor> q;
-    for (int i = 0; i < n; ++i) q.push_back(critics.sac[i]->forward(obs, torch::tanh(u)).squeeze(1));
+    for (int i = 0; i < n; ++i) q.push_back(critics.sac[i]->forward(obs, a.action).squeeze(1));
     const Tensor lowest = std::get<0>(torch::stack(q).min(0));
     if (n == 3) {  // the case needs samples whose lowest critic is not critic 0
       const Tensor which = std::get<1>(torch::stack(q).min(0));
       EXPECT_GT((which != 0).sum().item<int64_t>(), 0);
     }
-    const Tensor loss = (probe.alpha * log_pi.squeeze(1) - lowest).mean();
-    std::vector<float> expected;
-    for (const Tensor& g : torch::autograd::grad({loss}, actor->parameters())) {
-      const std::vector<float> v = ToVector(g);
-      expected.insert(expected.end(), v.begin(), v.end());
-    }
-    EXPECT_LE(RelativeError(probe.actor_gradient, expected), 1e-5) << "N = " << n;
+    const Tensor loss = (probe.alpha * a.log_pi.squeeze(1) - lowest).mean();
+    EXPECT_LE(RelativeError(probe.actor_gradient, ActorGradient(loss, actor)), 1e-5) << "N = " << n;
   }
 }
 
