@@ -28,6 +28,8 @@ add_subdirectory(replay)
 add_subdirectory(model)
 add_subdirectory(actor)
 add_subdirectory(learner)
+add_subdirectory(eval)
+add_subdirectory(job)
 add_subdirectory(rpc)
 add_subdirectory(cli)
 

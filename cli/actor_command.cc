@@ -10,7 +10,7 @@
 #include "cli/command.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
-#include "rpc/actor_client.h"
+#include "rpc/remote_actor.h"
 
 namespace desac::cli {
 namespace {
@@ -30,8 +30,8 @@ int IdFromHostname() {
 }
 
 int Run(ActorFlags& f) {
-  if (f.id_from_hostname) f.actor.id = IdFromHostname();
-  f.actor.env_step_cost_sleeps = f.cost_mode == "sleep";
+  if (f.id_from_hostname) f.actor.core.id = IdFromHostname();
+  f.actor.core.env_step_cost_sleeps = f.cost_mode == "sleep";
   const rpc::RemoteActorOptions& options = f.actor;
   std::atomic<rpc::RemoteActor*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
@@ -39,10 +39,10 @@ int Run(ActorFlags& f) {
   });
   if (auto s = options.Validate(); !s.ok()) return ReportError("actor", s);
   rpc::RemoteActor actor(options);
-  std::cout << fmt::format("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.id, options.envs,
-                           options.replay, options.learner, options.seed,
-                           options.env_step_cost_us > 0
-                               ? fmt::format(", {} us {} per env step", options.env_step_cost_us, f.cost_mode)
+  std::cout << fmt::format("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.core.id, options.core.envs,
+                           options.replay, options.learner, options.core.seed,
+                           options.core.env_step_cost_us > 0
+                               ? fmt::format(", {} us {} per env step", options.core.env_step_cost_us, f.cost_mode)
                                : std::string())
             << std::endl;
   running.store(&actor);
@@ -51,11 +51,11 @@ int Run(ActorFlags& f) {
   running.store(nullptr);
   const rpc::RemoteActorCounters& c = actor.counters();
   if (!status.ok()) {
-    std::cerr << "desac actor " << options.id << ": error: " << status.message() << "\n";
+    std::cerr << "desac actor " << options.core.id << ": error: " << status.message() << "\n";
     return kExitFailure;
   }
   std::cout << fmt::format("desac actor {}: stopped; {} env steps, {} chunks, {} episodes, last weights version {}",
-                           options.id, c.env_steps.load(), c.chunks_sent.load(), c.episodes.load(),
+                           options.core.id, c.env_steps.load(), c.chunks_sent.load(), c.episodes.load(),
                            c.policy_version.load())
             << std::endl;
   return kExitOk;
@@ -70,15 +70,15 @@ Subcommand AddActorCommand(CLI::App& parent) {
       "actor", "Step K radar envs with the learner's policy and stream the transitions to the replay server");
   app->add_option("--replay", o->replay, "host:port of the replay server")->capture_default_str();
   app->add_option("--learner", o->learner, "host:port of the learner")->capture_default_str();
-  app->add_option("--id", o->id, "This actor's id (names its env and policy streams)")
+  app->add_option("--id", o->core.id, "This actor's id (names its env and policy streams)")
       ->check(CLI::Range(0, 1'000'000))
       ->capture_default_str();
-  app->add_option("--envs", o->envs, "Environments stepped together, K")->check(CLI::Range(1, 65536))->capture_default_str();
+  app->add_option("--envs", o->core.envs, "Environments stepped together, K")->check(CLI::Range(1, 65536))->capture_default_str();
   app->add_option("--chunk", o->chunk, "Transitions per Insert message (rounded up to a multiple of K)")
       ->check(CLI::Range(1, 1 << 20))
       ->capture_default_str();
-  app->add_option("--seed", o->seed, "The run's seed (the learner's, for results like desac train)")->capture_default_str();
-  app->add_option("--env-step-cost-us", o->env_step_cost_us,
+  app->add_option("--seed", o->core.seed, "The run's seed (the learner's, for results like desac train)")->capture_default_str();
+  app->add_option("--env-step-cost-us", o->core.env_step_cost_us,
                   "Microseconds added per env step, to emulate a costly simulator (see --env-step-cost-mode)")
       ->check(CLI::Range(0.0, 1e7))
       ->capture_default_str();

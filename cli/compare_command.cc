@@ -11,7 +11,7 @@
 #include "cli/episode_flags.h"
 #include "common/stats.h"
 #include "fmt/format.h"
-#include "learner/evaluation.h"
+#include "eval/evaluation.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::cli {
@@ -27,23 +27,23 @@ struct CompareFlags {
 
 struct Arm {
   std::string label;
-  std::vector<learner::EvalResult> seeds;
+  std::vector<eval::EvalResult> seeds;
   std::vector<double> detection, mean_return;  // per seed
-  learner::EvalResult pooled;
+  eval::EvalResult pooled;
 };
 
 absl::StatusOr<Arm> EvaluateArm(const std::string& label, const std::vector<std::string>& paths,
-                                const learner::EvalOptions& options) {
+                                const eval::EvalOptions& options) {
   Arm arm;
   arm.label = label;
   for (const std::string& path : paths) {
-    absl::StatusOr<learner::EvalResult> r = learner::EvaluateCheckpoint(path, options);
+    absl::StatusOr<eval::EvalResult> r = eval::EvaluateCheckpoint(path, options);
     if (!r.ok()) return r.status();
     arm.detection.push_back(r->stats.detection_rate());
     arm.mean_return.push_back(r->stats.returns.mean);
     arm.seeds.push_back(std::move(*r));
   }
-  arm.pooled = learner::PoolResults(arm.seeds);
+  arm.pooled = eval::PoolResults(arm.seeds);
   return arm;
 }
 
@@ -64,7 +64,7 @@ std::string Verdict(const common::BootstrapInterval& d, const std::string& more,
 }
 
 int Run(const CompareFlags& f) {
-  learner::EvalOptions options;
+  eval::EvalOptions options;
   ApplyEpisodeFlags(f.episodes, &options);
   options.uncertainty = false;
   absl::StatusOr<Arm> a = EvaluateArm(f.label_a, f.a, options);
@@ -82,7 +82,7 @@ int Run(const CompareFlags& f) {
       return nlohmann::json{{"label", arm.label},
                             {"detection_per_seed", arm.detection},
                             {"mean_return_per_seed", arm.mean_return},
-                            {"pooled", learner::EvalResultToJson(arm.pooled)}};
+                            {"pooled", eval::EvalResultToJson(arm.pooled)}};
     };
     auto interval_json = [](const common::BootstrapInterval& d) {
       return nlohmann::json{{"estimate", d.estimate}, {"ci95", {d.low, d.high}}};

@@ -4,7 +4,7 @@
 #include <cstdint>
 
 #include "CLI/CLI.hpp"
-#include "learner/evaluation.h"
+#include "eval/evaluation.h"
 
 namespace desac::cli {
 
@@ -18,6 +18,6 @@ struct EpisodeFlags {
 // --episodes, --seed, --detection-scale, --threads.
 void AddEpisodeFlags(CLI::App* app, EpisodeFlags* flags);
 // Copies them into `options` (episodes, seed, the env's detection scale, threads).
-void ApplyEpisodeFlags(const EpisodeFlags& flags, learner::EvalOptions* options);
+void ApplyEpisodeFlags(const EpisodeFlags& flags, eval::EvalOptions* options);
 
 }  // namespace desac::cli

@@ -8,7 +8,7 @@
 #include "cli/command.h"
 #include "cli/episode_flags.h"
 #include "fmt/format.h"
-#include "learner/evaluation.h"
+#include "eval/evaluation.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::cli {
@@ -24,30 +24,30 @@ struct EvalFlags {
 };
 
 int Run(const EvalFlags& f, const CLI::App& app) {
-  learner::EvalOptions options;
+  eval::EvalOptions options;
   ApplyEpisodeFlags(f.episodes, &options);
   options.env.start_x = f.start_x;
   options.env.start_y = f.start_y;
   const bool throttled = app.count("--throttle") > 0;
   if (throttled) options.throttle_u_max = f.throttle;
-  std::vector<std::pair<std::string, learner::EvalResult>> results;
+  std::vector<std::pair<std::string, eval::EvalResult>> results;
   for (const std::string& path : f.checkpoints) {
-    absl::StatusOr<learner::EvalResult> r = learner::EvaluateCheckpoint(path, options);
+    absl::StatusOr<eval::EvalResult> r = eval::EvaluateCheckpoint(path, options);
     if (!r.ok()) return ReportError("eval", r.status());
     results.emplace_back(path, std::move(*r));
   }
   if (f.pool && results.size() > 1) {
-    std::vector<learner::EvalResult> all;
+    std::vector<eval::EvalResult> all;
     for (const auto& [path, r] : results) all.push_back(r);
-    results.emplace_back("pooled", learner::PoolResults(all));
+    results.emplace_back("pooled", eval::PoolResults(all));
   }
   if (f.json) {
     if (results.size() == 1) {
-      std::cout << learner::EvalResultToJson(results[0].second, throttled).dump() << "\n";
+      std::cout << eval::EvalResultToJson(results[0].second, throttled).dump() << "\n";
     } else {
       nlohmann::json all = nlohmann::json::array();
       for (const auto& [path, r] : results) {
-        nlohmann::json j = learner::EvalResultToJson(r, throttled);
+        nlohmann::json j = eval::EvalResultToJson(r, throttled);
         j["checkpoint"] = path;
         all.push_back(j);
       }
@@ -58,7 +58,7 @@ int Run(const EvalFlags& f, const CLI::App& app) {
                              f.episodes.episodes, f.episodes.detection_scale, f.start_x, f.start_y,
                              f.episodes.seed,
                              throttled ? fmt::format(", throttle u_e > {}", f.throttle) : "")
-              << learner::EvalResultToMarkdown(results, throttled);
+              << eval::EvalResultToMarkdown(results, throttled);
   }
   return kExitOk;
 }
@@ -78,7 +78,7 @@ void AddEpisodeFlags(CLI::App* app, EpisodeFlags* f) {
       ->capture_default_str();
 }
 
-void ApplyEpisodeFlags(const EpisodeFlags& f, learner::EvalOptions* options) {
+void ApplyEpisodeFlags(const EpisodeFlags& f, eval::EvalOptions* options) {
   options->episodes = f.episodes;
   options->seed = f.seed;
   options->env.detection_scale = f.detection_scale;

@@ -10,7 +10,7 @@
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
-#include "learner/trainer.h"
+#include "job/trainer.h"
 #include "rpc/learner_service.h"
 #include "rpc/remote_sampler.h"
 
@@ -25,37 +25,34 @@ struct LearnerFlags {
 };
 
 int Run(const LearnerFlags& f, const CLI::App& app) {
-  std::atomic<learner::Trainer*> running{nullptr};
+  std::atomic<job::Trainer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
-    if (learner::Trainer* t = running.load()) t->Stop();
+    if (job::Trainer* t = running.load()) t->Stop();
   });
   const TrainingFlags training = ResolveResume(f.training);
   const bool resume = !training.resume.empty();
-  absl::StatusOr<learner::TrainOptions> built = RunOptions(training, app, [](learner::TrainOptions* o) {
+  absl::StatusOr<job::TrainOptions> built = RunOptions(training, app, [](job::TrainOptions* o) {
     o->actor_threads = 0;  // the actors are other processes
   });
   if (!built.ok()) return ReportError("learner", built.status());
-  const learner::TrainOptions& options = *built;
+  const std::string out = OutputDirectory(training, *built);
+  // What the trainer will run with: the checkpoint's options when resuming.
+  absl::StatusOr<job::TrainOptions> run = job::Trainer::RunOptions(*built, out, resume, /*remote=*/true);
+  if (!run.ok()) return ReportError("learner", run.status());
   if (auto s = f.server.Validate(); !s.ok()) return ReportError("learner", s);
   rpc::RemoteSamplerOptions sampler_options;
   sampler_options.replay = f.replay;
   sampler_options.prefetch = f.prefetch;
-  sampler_options.batch_size = options.learner.batch_size;
-  if (resume) {  // the batch size is the checkpoint's
-    absl::StatusOr<learner::TrainOptions> saved = learner::Trainer::ReadRunOptions(training.resume);
-    if (!saved.ok()) return ReportError("learner", saved.status());
-    sampler_options.batch_size = saved->learner.batch_size;
-  }
+  sampler_options.batch_size = run->learner.batch_size;
   absl::StatusOr<std::unique_ptr<rpc::RemoteSampler>> sampler = rpc::RemoteSampler::Create(sampler_options);
   if (!sampler.ok()) return ReportError("learner", sampler.status());
-  const std::string out = OutputDirectory(training, options);
-  absl::StatusOr<std::unique_ptr<learner::Trainer>> trainer =
-      learner::Trainer::Create(options, out, resume, std::move(*sampler));
+  absl::StatusOr<std::unique_ptr<job::Trainer>> trainer =
+      job::Trainer::Create(*built, out, resume, std::move(*sampler));
   if (!trainer.ok()) return ReportError("learner", trainer.status());
   rpc::LearnerServer server;
   absl::StatusOr<int> port = server.Start(f.server, trainer->get());
   if (!port.ok()) return ReportError("learner", port.status());
-  const learner::TrainOptions& o = (*trainer)->options();
+  const job::TrainOptions& o = (*trainer)->options();
   std::cout << fmt::format("desac learner: listening on {}:{}; {} preset {}, {} updates, {} critics, "
                            "curriculum {}, seed {}, batches from replay {}, writing {}{}",
                            f.server.listen.substr(0, f.server.listen.rfind(':')), *port,

@@ -13,7 +13,7 @@
 
 #include "cli/command.h"
 #include "fmt/format.h"
-#include "learner/figures.h"
+#include "eval/figures.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
 
@@ -73,7 +73,7 @@ int Trajectories(const PlotFlags& f) {
     std::string label = c < f.labels.size() ? f.labels[c] : std::string(algo.name);
     if (c >= f.labels.size()) std::transform(label.begin(), label.end(), label.begin(), ::toupper);
     absl::StatusOr<std::vector<std::vector<std::pair<float, float>>>> paths =
-        learner::PolicyPaths(f.checkpoints[c], f.headings, env);
+        eval::PolicyPaths(f.checkpoints[c], f.headings, env);
     if (!paths.ok()) return ReportError("plot", paths.status());
     for (const auto& path : *paths) {
       for (const auto& [x, y] : path) dat << x << " " << y << "\n";
@@ -101,7 +101,7 @@ int Trajectories(const PlotFlags& f) {
 
 int Uncertainty(const PlotFlags& f) {
   env::RadarEnvOptions env;
-  absl::StatusOr<learner::UncertaintyGrid> grid = learner::UncertaintyMap(
+  absl::StatusOr<eval::UncertaintyGrid> grid = eval::UncertaintyMap(
       f.checkpoints.front(), 0.0f, 45.0f, f.nx, -20.0f, 20.0f, f.ny, static_cast<float>(-M_PI / 2), env);
   if (!grid.ok()) return ReportError("plot", grid.status());
   const std::string data = f.out + ".dat";

@@ -7,7 +7,7 @@
 #include "cli/command.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
-#include "learner/trainer.h"
+#include "job/trainer.h"
 #include "rpc/replay_service.h"
 
 namespace desac::cli {
@@ -21,7 +21,7 @@ struct ReplayFlags {
 // The buffer settings of a training preset, so that a distributed run's replay
 // matches `desac train`'s; flags given explicitly still win.
 absl::Status ApplyPreset(const std::string& name, const CLI::App& app, rpc::ReplayServerOptions* o) {
-  absl::StatusOr<learner::TrainOptions> preset = learner::PresetOptions(name);
+  absl::StatusOr<job::TrainOptions> preset = job::PresetOptions(name);
   if (!preset.ok()) return preset.status();
   if (!app.count("--capacity")) o->buffer.capacity = preset->replay_capacity;
   if (!app.count("--samples-per-insert")) o->buffer.limiter.samples_per_insert = preset->samples_per_insert;
@@ -35,7 +35,7 @@ int Run(ReplayFlags& f, const CLI::App& app) {
     if (auto s = ApplyPreset(f.preset, app, &f.server); !s.ok()) return ReportError("replay", s);
   }
   // Inserts must hold what ENV.md's environment can produce.
-  f.server.buffer.bounds = learner::TransitionBoundsFor(env::RadarEnvOptions{});
+  f.server.buffer.bounds = job::TransitionBoundsFor(env::RadarEnvOptions{});
   const rpc::ReplayServerOptions& options = f.server;
   std::atomic<rpc::ReplayServer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {

@@ -9,7 +9,7 @@
 #include "cli/command.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
-#include "learner/trainer.h"
+#include "job/trainer.h"
 #include "rpc/convert.h"
 #include "nlohmann/json.hpp"
 
@@ -22,7 +22,7 @@ struct StatusFlags {
   int timeout_ms = 5000;
 };
 
-void PrintSummary(const std::string& address, const learner::TrainStatus& s) {
+void PrintSummary(const std::string& address, const job::TrainStatus& s) {
   std::cout << fmt::format(
       "learner {}: {}, up {:.0f} s{}\n"
       "  train steps  {} / {} ({:.1f}%), {:.1f} updates/s, waiting for data {:.1f}% of the time, "
@@ -53,7 +53,7 @@ int Run(const StatusFlags& f) {
                              static_cast<int>(rpc.error_code()), rpc.error_message());
     return kExitFailure;
   }
-  const learner::TrainStatus s = rpc::FromProto(status);
+  const job::TrainStatus s = rpc::FromProto(status);
   if (f.json) {
     std::cout << nlohmann::json(s).dump(2) << "\n";
   } else {

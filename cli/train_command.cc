@@ -8,7 +8,7 @@
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
-#include "learner/trainer.h"
+#include "job/trainer.h"
 
 namespace desac::cli {
 namespace {
@@ -21,21 +21,21 @@ struct TrainFlags {
 
 int Run(const TrainFlags& f, const CLI::App& app) {
   // First, before any thread exists, so that every thread blocks the signals.
-  std::atomic<learner::Trainer*> running{nullptr};
+  std::atomic<job::Trainer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
-    if (learner::Trainer* t = running.load()) t->Stop();
+    if (job::Trainer* t = running.load()) t->Stop();
   });
   const TrainingFlags training = ResolveResume(f.training);
   const bool resume = !training.resume.empty();
-  absl::StatusOr<learner::TrainOptions> options = RunOptions(training, app, [&](learner::TrainOptions* o) {
+  absl::StatusOr<job::TrainOptions> options = RunOptions(training, app, [&](job::TrainOptions* o) {
     if (app.count("--actors")) o->actor_threads = f.actors;
     if (app.count("--envs")) o->envs_per_actor = f.envs;
   });
   if (!options.ok()) return ReportError("train", options.status());
   const std::string out = OutputDirectory(training, *options);
-  absl::StatusOr<std::unique_ptr<learner::Trainer>> trainer = learner::Trainer::Create(*options, out, resume);
+  absl::StatusOr<std::unique_ptr<job::Trainer>> trainer = job::Trainer::Create(*options, out, resume);
   if (!trainer.ok()) return ReportError("train", trainer.status());
-  const learner::TrainOptions& o = (*trainer)->options();
+  const job::TrainOptions& o = (*trainer)->options();
   std::cout << fmt::format("desac train: {} preset {}, {} updates, {} critics, curriculum {}, seed {}, "
                            "{} actor thread(s) x {} envs, writing {}{}",
                            model::AlgoName(o.learner.network.algo), o.preset, o.updates,

@@ -65,8 +65,8 @@ TrainingFlags ResolveResume(const TrainingFlags& flags) {
   return f;
 }
 
-absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& f, const CLI::App& app) {
-  absl::StatusOr<learner::TrainOptions> options = learner::PresetOptions(f.preset);
+absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f, const CLI::App& app) {
+  absl::StatusOr<job::TrainOptions> options = job::PresetOptions(f.preset);
   if (!options.ok()) return options.status();
   if (!f.config.empty()) {
     std::ifstream in(f.config);
@@ -75,11 +75,11 @@ absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& f, 
     if (j.is_discarded()) {
       return absl::InvalidArgumentError(fmt::format("--config: '{}' is not valid JSON", f.config));
     }
-    if (auto s = learner::FromJson(j, &*options); !s.ok()) {
+    if (auto s = job::FromJson(j, &*options); !s.ok()) {
       return absl::InvalidArgumentError(fmt::format("--config '{}': {}", f.config, std::string(s.message())));
     }
   }
-  learner::TrainOptions& o = *options;
+  job::TrainOptions& o = *options;
   if (app.count("--algo")) o.learner.network.algo = *model::ParseAlgo(f.algo);
   if (app.count("--seed")) o.learner.seed = f.seed;
   if (app.count("--updates")) o.updates = f.updates;
@@ -95,27 +95,27 @@ absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& f, 
   return options;
 }
 
-absl::StatusOr<learner::TrainOptions> RunOptions(const TrainingFlags& f, const CLI::App& app,
-                                                 const std::function<void(learner::TrainOptions*)>& customize) {
-  learner::TrainOptions options;
+absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& f, const CLI::App& app,
+                                                 const std::function<void(job::TrainOptions*)>& customize) {
+  job::TrainOptions options;
   if (!f.resume.empty()) {
     if (app.count("--threads")) options.learner.workers = f.threads;
     return options;
   }
-  absl::StatusOr<learner::TrainOptions> built = BuildTrainOptions(f, app);
+  absl::StatusOr<job::TrainOptions> built = BuildTrainOptions(f, app);
   if (!built.ok()) return built.status();
   customize(&*built);
   if (auto s = built->Validate(); !s.ok()) return s;
   return built;
 }
 
-std::string OutputDirectory(const TrainingFlags& f, const learner::TrainOptions& o) {
+std::string OutputDirectory(const TrainingFlags& f, const job::TrainOptions& o) {
   if (!f.resume.empty()) return f.resume;
   if (!f.out.empty()) return f.out;
   return fmt::format("runs/{}-{}-seed{}", model::AlgoName(o.learner.network.algo), o.preset, o.learner.seed);
 }
 
-void PrintProgress(const learner::TrainProgress& p) {
+void PrintProgress(const job::TrainProgress& p) {
   std::cout << fmt::format(
                    "{:>8}/{} updates {:5.1f}%  env {:>9}  {:6.1f} upd/s  {:7.0f} env/s  ETA {:>7}"
                    "  return {:6.2f}  detect {:.2f}  alpha {:.4f}  u_e {:.3g}  u_a {:.3g}"
@@ -127,7 +127,7 @@ void PrintProgress(const learner::TrainProgress& p) {
             << std::endl;
 }
 
-void PrintEvaluation(const learner::PeriodicEval& e) {
+void PrintEvaluation(const job::PeriodicEval& e) {
   std::cout << fmt::format("{:>8} updates  eval {} episodes at scale {}: detection {:.3f} (upper 95% {:.3f})"
                            "  return {:6.2f}  target {:.3f}  timeout {:.3f}  {:.1f} s{}",
                            e.update, e.episodes, e.detection_scale, e.detection_rate, e.detection_upper95,

@@ -8,7 +8,7 @@
 
 #include "absl/status/statusor.h"
 #include "CLI/CLI.hpp"
-#include "learner/trainer.h"
+#include "job/trainer.h"
 
 namespace desac::cli {
 
@@ -37,17 +37,17 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* flags);
 TrainingFlags ResolveResume(const TrainingFlags& flags);
 // Preset, then --config, then the flags given on the command line.
 // InvalidArgument naming the flag or file that is wrong.
-absl::StatusOr<learner::TrainOptions> BuildTrainOptions(const TrainingFlags& flags, const CLI::App& app);
+absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& flags, const CLI::App& app);
 // The options to hand Trainer::Create: for a new run BuildTrainOptions with
 // `customize` applied, validated; with --resume only the thread count (the
 // checkpoint's options win).
-absl::StatusOr<learner::TrainOptions> RunOptions(const TrainingFlags& flags, const CLI::App& app,
-                                                 const std::function<void(learner::TrainOptions*)>& customize);
+absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& flags, const CLI::App& app,
+                                                 const std::function<void(job::TrainOptions*)>& customize);
 // runs/ALGO-PRESET-seedS unless --out or --resume says otherwise.
-std::string OutputDirectory(const TrainingFlags& flags, const learner::TrainOptions& options);
+std::string OutputDirectory(const TrainingFlags& flags, const job::TrainOptions& options);
 // One progress line on stdout.
-void PrintProgress(const learner::TrainProgress& progress);
+void PrintProgress(const job::TrainProgress& progress);
 // One line per periodic evaluation on stdout.
-void PrintEvaluation(const learner::PeriodicEval& eval);
+void PrintEvaluation(const job::PeriodicEval& eval);
 
 }  // namespace desac::cli

@@ -5,7 +5,7 @@
 #include <thread>
 
 #include "fmt/format.h"
-#include "learner/json_fields.h"
+#include "common/json_fields.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::learner {
@@ -97,7 +97,7 @@ absl::Status FromJson(const nlohmann::json& j, LearnerOptions* o) {
       continue;
     }
     if (key == kRetiredIntraOpThreads) continue;
-    const absl::Status s = internal::AssignNumber(
+    const absl::Status s = common::AssignJsonNumber(
         [&](auto&& f) { ForEachNumber(*o, f); }, key, value, "learner");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }

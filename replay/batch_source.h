@@ -12,6 +12,8 @@
 namespace desac::replay {
 
 using Clock = std::chrono::steady_clock;
+// A deadline that never passes: wait until the call can proceed or the source closes.
+inline constexpr Clock::time_point kNoDeadline = Clock::time_point::max();
 
 // A replay buffer's counters and rate-limiter state.
 struct ReplayInfo {

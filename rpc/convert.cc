@@ -60,7 +60,7 @@ replay::ReplayInfo FromProto(const v1::ReplayInfo& i) {
   return out;
 }
 
-void ToProto(const learner::PolicyPublication& p, const model::NetworkOptions& network, v1::Weights* out) {
+void ToProto(const actor::Policy& p, const model::NetworkOptions& network, v1::Weights* out) {
   out->Clear();
   out->set_version(p.weights ? p.weights->version : 0);
   out->set_curriculum_stage(p.curriculum_stage);
@@ -175,10 +175,10 @@ const FieldDescriptor* StatusField(const char* name) {
 
 }  // namespace
 
-void ToProto(const learner::TrainStatus& s, v1::Status* out) {
+void ToProto(const job::TrainStatus& s, v1::Status* out) {
   out->Clear();
   const google::protobuf::Reflection* r = out->GetReflection();
-  learner::ForEachStatusField(s, [&](const char* name, const auto& v) {
+  job::ForEachStatusField(s, [&](const char* name, const auto& v) {
     const FieldDescriptor* fd = StatusField(name);
     using T = std::decay_t<decltype(v)>;
     if constexpr (std::is_same_v<T, std::string>) r->SetString(out, fd, v);
@@ -190,10 +190,10 @@ void ToProto(const learner::TrainStatus& s, v1::Status* out) {
   });
 }
 
-learner::TrainStatus FromProto(const v1::Status& in) {
-  learner::TrainStatus s;
+job::TrainStatus FromProto(const v1::Status& in) {
+  job::TrainStatus s;
   const google::protobuf::Reflection* r = in.GetReflection();
-  learner::ForEachStatusField(s, [&](const char* name, auto& v) {
+  job::ForEachStatusField(s, [&](const char* name, auto& v) {
     const FieldDescriptor* fd = StatusField(name);
     using T = std::decay_t<decltype(v)>;
     if constexpr (std::is_same_v<T, std::string>) v = r->GetString(in, fd);

@@ -6,10 +6,10 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "actor/actor_loop.h"
 #include "desac.pb.h"
 #include "env/rollout.h"
-#include "learner/policy_board.h"
-#include "learner/trainer.h"
+#include "job/trainer.h"
 #include "model/model_options.h"
 #include "model/weights.h"
 #include "replay/batch_source.h"
@@ -24,7 +24,7 @@ void ToProto(const replay::ReplayInfo& info, v1::ReplayInfo* out);
 replay::ReplayInfo FromProto(const v1::ReplayInfo& info);
 
 // Tensors as float32 raw little-endian bytes.
-void ToProto(const learner::PolicyPublication& p, const model::NetworkOptions& network, v1::Weights* out);
+void ToProto(const actor::Policy& p, const model::NetworkOptions& network, v1::Weights* out);
 // InvalidArgument naming the tensor if a dtype is not float32 or the bytes do
 // not match the shape.
 absl::StatusOr<model::WeightsSnapshot> WeightsFromProto(const v1::Weights& w);
@@ -39,9 +39,9 @@ void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeReco
 absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::EpisodeReport& report,
                                                                   const env::OutputBounds& bounds);
 
-// Field by field through learner::ForEachStatusField, by name (the proto's
+// Field by field through job::ForEachStatusField, by name (the proto's
 // names are the list's).
-void ToProto(const learner::TrainStatus& s, v1::Status* out);
-learner::TrainStatus FromProto(const v1::Status& s);
+void ToProto(const job::TrainStatus& s, v1::Status* out);
+job::TrainStatus FromProto(const v1::Status& s);
 
 }  // namespace desac::rpc

@@ -24,7 +24,7 @@ constexpr auto kWaitSlice = std::chrono::milliseconds(200);
 // The RPC logic; the trainer outlives it. Thread-safe.
 class LearnerServiceImpl final : public v1::LearnerService::Service {
  public:
-  explicit LearnerServiceImpl(learner::Trainer* trainer) : trainer_(trainer) {}
+  explicit LearnerServiceImpl(job::Trainer* trainer) : trainer_(trainer) {}
 
   grpc::Status SubscribeWeights(grpc::ServerContext* context, const v1::WeightsRequest* request,
                                 grpc::ServerWriter<v1::Weights>* writer) override {
@@ -46,7 +46,7 @@ class LearnerServiceImpl final : public v1::LearnerService::Service {
   }
 
   grpc::Status GetStatus(grpc::ServerContext*, const v1::StatusRequest*, v1::Status* out) override {
-    learner::TrainStatus s = trainer_->Status();
+    job::TrainStatus s = trainer_->Status();
     s.actors_connected = subscribers();
     ToProto(s, out);
     return grpc::Status::OK;
@@ -77,7 +77,7 @@ class LearnerServiceImpl final : public v1::LearnerService::Service {
   // The newest publication at once, then each newer one, until the learner is
   // done (OK), the client cancels or the server stops (UNAVAILABLE).
   grpc::Status Stream(grpc::ServerContext* context, grpc::ServerWriter<v1::Weights>* writer) {
-    const learner::PolicyBoard& board = trainer_->board();
+    const job::PolicyBoard& board = trainer_->board();
     const model::NetworkOptions& network = trainer_->options().learner.network;
     int64_t sent = 0;
     v1::Weights message;
@@ -86,7 +86,7 @@ class LearnerServiceImpl final : public v1::LearnerService::Service {
       if (stopping_.load() || board.closed()) {
         return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the learner is shutting down");
       }
-      learner::PolicyPublication p;
+      actor::Policy p;
       if (!board.WaitNewer(sent, std::chrono::steady_clock::now() + kWaitSlice, &p)) continue;
       sent = p.serial;
       ToProto(p, network, &message);
@@ -96,7 +96,7 @@ class LearnerServiceImpl final : public v1::LearnerService::Service {
     }
   }
 
-  learner::Trainer* const trainer_;
+  job::Trainer* const trainer_;
   mutable std::mutex mu_;
   mutable std::condition_variable left_;  // a subscriber left
   int subscribers_ = 0;                   // guarded by mu_
@@ -114,7 +114,7 @@ absl::Status LearnerServerOptions::Validate() const {
 LearnerServer::LearnerServer() = default;
 LearnerServer::~LearnerServer() { Stop(); }
 
-absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, learner::Trainer* trainer) {
+absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, job::Trainer* trainer) {
   if (auto s = options.Validate(); !s.ok()) return s;
   std::lock_guard<std::mutex> lock(mu_);
   if (server_ != nullptr) return absl::FailedPreconditionError("learner server already started");

@@ -11,7 +11,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "learner/trainer.h"
+#include "job/trainer.h"
 
 namespace grpc {
 class Server;
@@ -39,7 +39,7 @@ class LearnerServer {
 
   // Binds and starts serving `trainer` (which must outlive the server);
   // returns the bound port. Unavailable if the address cannot be bound.
-  absl::StatusOr<int> Start(const LearnerServerOptions& options, learner::Trainer* trainer);
+  absl::StatusOr<int> Start(const LearnerServerOptions& options, job::Trainer* trainer);
   // Ends the weights streams (subscribers see UNAVAILABLE and may reconnect
   // elsewhere), then shuts gRPC down with a short deadline. Idempotent.
   void Stop();

@@ -26,15 +26,15 @@ desac_test(desac_learner_math_test unit
 
 desac_test(desac_learner_test unit
   SOURCES learner_test.cc
-  DEPS desac_learner ${TORCH_LIBRARIES})
+  DEPS desac_learner desac_eval ${TORCH_LIBRARIES})
 
 desac_test(desac_trainer_test unit
   SOURCES trainer_test.cc
-  DEPS desac_learner)
+  DEPS desac_job)
 
 desac_test(desac_learning_test learning
   SOURCES learning_test.cc
-  DEPS desac_learner desac_env
+  DEPS desac_job desac_env
   TIMEOUT 600)
 
 desac_test(desac_rpc_test unit

@@ -20,8 +20,8 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-learner::TrainOptions Tiny() {
-  learner::TrainOptions o = *learner::PresetOptions("fast");
+job::TrainOptions Tiny() {
+  job::TrainOptions o = *job::PresetOptions("fast");
   o.learner.batch_size = 16;
   o.learner.quantiles = o.learner.target_quantiles = 4;
   o.learner.network.hidden = 8;
@@ -47,7 +47,7 @@ class LearnerServiceTest : public ::testing::Test {
     buffer_ = buffer.get();
     dir_ = ::testing::TempDir() + "learner_service_test_" + ::testing::UnitTest::GetInstance()->current_test_info()->name();
     std::filesystem::remove_all(dir_);
-    absl::StatusOr<std::unique_ptr<learner::Trainer>> t = learner::Trainer::Create(Tiny(), dir_, false, std::move(buffer));
+    absl::StatusOr<std::unique_ptr<job::Trainer>> t = job::Trainer::Create(Tiny(), dir_, false, std::move(buffer));
     ASSERT_TRUE(t.ok()) << t.status();
     trainer_ = std::move(*t);
     absl::StatusOr<int> port = server_.Start(LearnerServerOptions{}, trainer_.get());
@@ -75,7 +75,7 @@ class LearnerServiceTest : public ::testing::Test {
 
   std::string dir_;
   replay::ReplayBuffer* buffer_ = nullptr;  // owned by the trainer
-  std::unique_ptr<learner::Trainer> trainer_;
+  std::unique_ptr<job::Trainer> trainer_;
   LearnerServer server_;  // stops before the trainer goes
   std::unique_ptr<v1::LearnerService::Stub> stub_;
 };
@@ -95,7 +95,7 @@ TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionU
   EXPECT_EQ(first.network().hidden(), 8);
   absl::StatusOr<model::WeightsSnapshot> weights = WeightsFromProto(first);
   ASSERT_TRUE(weights.ok()) << weights.status();
-  const learner::PolicyPublication published = trainer_->board().Latest();
+  const actor::Policy published = trainer_->board().Latest();
   ASSERT_EQ(weights->tensors.size(), published.weights->tensors.size());
   for (size_t i = 0; i < weights->tensors.size(); ++i) {
     EXPECT_EQ(weights->tensors[i].name, published.weights->tensors[i].name);
@@ -192,7 +192,7 @@ TEST(StatusMessage, HasEveryFieldOfArchitectureMd) {
 }
 
 TEST(Convert, WeightsRoundTripAndBadTensorsAreRefused) {
-  learner::PolicyPublication p;
+  actor::Policy p;
   auto snapshot = std::make_shared<model::WeightsSnapshot>();
   snapshot->version = 42;
   snapshot->tensors.push_back({"trunk.0.weight", {2, 3}, {1, -2, 3.5f, 0, 1e-30f, -7}});

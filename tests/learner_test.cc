@@ -6,7 +6,7 @@
 
 #include "gtest/gtest.h"
 #include "common/stats.h"
-#include "learner/evaluation.h"
+#include "eval/evaluation.h"
 #include "learner/learner.h"
 #include "tests/support/random_transitions.h"
 #include "learner/shard_pool.h"
@@ -268,7 +268,7 @@ TEST(LearnerOptions, DefaultsAreAlgorithmMdAndJsonRoundTrips) {
 }
 
 TEST(PoolResults, PoolsEpisodesAndWeightsUncertaintyBySteps) {
-  EvalResult a, b;
+  eval::EvalResult a, b;
   a.episodes = {{1.0, 10, env::Outcome::kDetected}, {3.0, 10, env::Outcome::kTarget}};
   a.steps = 20;
   a.epistemic_mean = 1.0;
@@ -277,7 +277,7 @@ TEST(PoolResults, PoolsEpisodesAndWeightsUncertaintyBySteps) {
   b.steps = 60;
   b.epistemic_mean = 3.0;
   b.aleatoric_mean = 8.0;
-  const EvalResult p = PoolResults({a, b});
+  const eval::EvalResult p = eval::PoolResults({a, b});
   EXPECT_EQ(p.stats.episodes, 3);
   EXPECT_DOUBLE_EQ(p.stats.returns.mean, 3.0);
   EXPECT_DOUBLE_EQ(p.stats.returns.variance, 8.0 / 3.0);
@@ -288,7 +288,7 @@ TEST(PoolResults, PoolsEpisodesAndWeightsUncertaintyBySteps) {
   EXPECT_EQ(p.detection_ci95.first, lo);
   EXPECT_EQ(p.detection_ci95.second, hi);
   b.epistemic_mean.reset();  // a SAC result: no pooled uncertainty
-  EXPECT_FALSE(PoolResults({a, b}).epistemic_mean.has_value());
+  EXPECT_FALSE(eval::PoolResults({a, b}).epistemic_mean.has_value());
 }
 
 TEST(ShardPool, RunsTheJobOnEveryWorkerAndPropagatesErrors) {

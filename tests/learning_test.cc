@@ -5,12 +5,17 @@
 
 #include "env/rollout.h"
 #include "gtest/gtest.h"
-#include "learner/evaluation.h"
-#include "learner/trainer.h"
+#include "eval/evaluation.h"
+#include "job/trainer.h"
 #include "tests/exact_detection.h"
 
-namespace desac::learner {
+namespace desac::job {
 namespace {
+
+using learner::Learner;
+using learner::LearnerOptions;
+using eval::EvalOptions;
+using eval::EvalResult;
 
 constexpr float kRadarOff = 1e-6f;  // p_d = exp(-d^2 / 1e-6): nil beyond 0.01 nmi
 constexpr int kEpisodes = 200;
@@ -62,4 +67,4 @@ TEST(Learning, DesacReachesTheTargetWithTheRadarOff) {
 }
 
 }  // namespace
-}  // namespace desac::learner
+}  // namespace desac::job

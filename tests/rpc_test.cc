@@ -66,9 +66,9 @@ class ReplayServerTest : public ::testing::Test {
 // field survives the round trip.
 TEST(StatusConversion, EveryListedFieldIsTheProtoFieldOfThatNameAndRoundTrips) {
   using google::protobuf::FieldDescriptor;
-  learner::TrainStatus s;
+  job::TrainStatus s;
   int listed = 0;
-  learner::ForEachStatusField(s, [&](const char* name, auto& v) {
+  job::ForEachStatusField(s, [&](const char* name, auto& v) {
     using T = std::decay_t<decltype(v)>;
     const FieldDescriptor* fd = v1::Status::descriptor()->FindFieldByName(name);
     ASSERT_NE(fd, nullptr) << name;

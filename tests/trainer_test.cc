@@ -5,11 +5,14 @@
 
 #include "common/stats.h"
 #include "gtest/gtest.h"
-#include "learner/trainer.h"
+#include "job/trainer.h"
 #include "nlohmann/json.hpp"
 
-namespace desac::learner {
+namespace desac::job {
 namespace {
+
+using learner::Learner;
+using learner::LearnerOptions;
 
 // A run small enough for a unit test: 120 updates of a tiny DESAC.
 TrainOptions Tiny() {
@@ -264,4 +267,4 @@ TEST(Trainer, RefusesBadOptionsAndMissingCheckpoints) {
 }
 
 }  // namespace
-}  // namespace desac::learner
+}  // namespace desac::job

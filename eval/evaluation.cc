@@ -1,4 +1,4 @@
-#include "learner/evaluation.h"
+#include "eval/evaluation.h"
 
 #include <algorithm>
 #include <mutex>
@@ -9,7 +9,7 @@
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
 
-namespace desac::learner {
+namespace desac::eval {
 namespace {
 
 // Episodes run in lockstep groups so the policy sees one batch per step.
@@ -228,4 +228,4 @@ std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalRe
   return out;
 }
 
-}  // namespace desac::learner
+}  // namespace desac::eval

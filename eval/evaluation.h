@@ -14,7 +14,7 @@
 #include "env/rollout.h"
 #include "nlohmann/json_fwd.hpp"
 
-namespace desac::learner {
+namespace desac::eval {
 
 struct EvalOptions {
   env::RadarEnvOptions env;  // its detection_scale is the evaluation's
@@ -60,4 +60,4 @@ nlohmann::json EvalResultToJson(const EvalResult& result, bool throttled = false
 std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalResult>>& results,
                                  bool throttled = false);
 
-}  // namespace desac::learner
+}  // namespace desac::eval

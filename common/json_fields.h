@@ -1,5 +1,5 @@
 // Reading options from JSON through a visitor over their numeric fields, so a
-// struct lists its fields once for both directions. Internal to desac_learner.
+// struct lists its fields once for both directions.
 #pragma once
 
 #include <string>
@@ -10,13 +10,13 @@
 #include "fmt/format.h"
 #include "nlohmann/json.hpp"
 
-namespace desac::learner::internal {
+namespace desac::common {
 
 // Sets the field named `key` among those for_each(f) passes to f(name, field).
 // NotFound if none has that name; InvalidArgument if `value` is not a number.
 // `what` names the options in messages ("learner", "train").
 template <typename ForEach>
-absl::Status AssignNumber(ForEach&& for_each, const std::string& key, const nlohmann::json& value,
+absl::Status AssignJsonNumber(ForEach&& for_each, const std::string& key, const nlohmann::json& value,
                           std::string_view what) {
   bool known = false;
   absl::Status status;
@@ -33,4 +33,4 @@ absl::Status AssignNumber(ForEach&& for_each, const std::string& key, const nloh
   return status;
 }
 
-}  // namespace desac::learner::internal
+}  // namespace desac::common

@@ -1,7 +1,7 @@
-// The `desac actor` process: an ActorCore whose transitions stream to a replay
-// server on one long-lived Insert call, whose policy comes from the learner's
-// SubscribeWeights stream (the newest applied between steps, never waited for
-// after the first), and whose episodes are reported to the learner.
+// The `desac actor` process: actor::Run with the remote policy source (the
+// learner's SubscribeWeights stream; the newest applied between steps, never
+// waited for after the first), the remote sink (one long-lived Insert call to
+// the replay server) and the remote reporter (ReportEpisodes to the learner).
 // Reconnects with backoff when a server is unavailable, and logs it.
 //
 // Thread-safe: Stop() may be called from any thread while Run() runs.
@@ -13,23 +13,19 @@
 #include <string>
 
 #include "absl/status/status.h"
-#include "env/radar_env.h"
+#include "actor/actor_core.h"
 
 namespace desac::rpc {
 
 struct RemoteActorOptions {
   std::string replay = "127.0.0.1:50051";
   std::string learner = "127.0.0.1:50052";
-  int id = 0;
-  int envs = 16;  // K
+  // Id, K, seed (must equal the learner's for a run to match `desac train`),
+  // environment and step cost; the network is the learner's.
+  actor::ActorCoreOptions core;
   // Transitions per Insert message (a multiple of K is sent: the first
   // multiple at or above this).
   int chunk = 256;
-  // Must equal the learner's seed for a run to match `desac train`.
-  uint64_t seed = 1;
-  double env_step_cost_us = 0.0;  // see ActorCoreOptions
-  bool env_step_cost_sleeps = false;
-  env::RadarEnvOptions env;
   int report_every_ms = 250;  // episode reports to the learner
   int log_every_ms = 10'000;  // progress lines
   int first_backoff_ms = 100, max_backoff_ms = 5'000;

@@ -1,11 +1,11 @@
-#include "learner/figures.h"
+#include "eval/figures.h"
 
 #include <cmath>
 
 #include "fmt/format.h"
 #include "model/agent.h"
 
-namespace desac::learner {
+namespace desac::eval {
 
 absl::StatusOr<std::vector<std::vector<std::pair<float, float>>>> PolicyPaths(
     const std::string& checkpoint, const std::vector<double>& headings_degrees,
@@ -72,4 +72,4 @@ absl::StatusOr<UncertaintyGrid> UncertaintyMap(const std::string& checkpoint, fl
   return grid;
 }
 
-}  // namespace desac::learner
+}  // namespace desac::eval

@@ -10,7 +10,7 @@
 #include "absl/status/statusor.h"
 #include "env/radar_env.h"
 
-namespace desac::learner {
+namespace desac::eval {
 
 // (x, y) after every step of the deterministic policy from the start position,
 // one path per start heading (degrees), until the episode ends. `env` sets the
@@ -31,4 +31,4 @@ absl::StatusOr<UncertaintyGrid> UncertaintyMap(const std::string& checkpoint, fl
                                                int ny, float heading,
                                                const env::RadarEnvOptions& env);
 
-}  // namespace desac::learner
+}  // namespace desac::eval

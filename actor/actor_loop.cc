@@ -1,0 +1,45 @@
+#include "actor/actor_loop.h"
+
+#include <string>
+
+#include "fmt/format.h"
+
+namespace desac::actor {
+
+absl::Status Run(ActorCore& core, PolicySource& policies, TransitionSink& sink, EpisodeReporter& reporter,
+                 int64_t chunk_transitions) {
+  Policy applied;
+  replay::Transitions pending;
+  std::vector<env::EpisodeRecord> ended;
+  absl::Status status;
+  while (true) {
+    absl::StatusOr<std::optional<Policy>> newest = policies.Newest(applied.serial);
+    if (!newest.ok()) {
+      if (!absl::IsCancelled(newest.status())) status = newest.status();
+      break;
+    }
+    if (newest->has_value()) {
+      const Policy& p = **newest;
+      if (auto s = core.SetPolicy(*p.weights, p.detection_scale); !s.ok()) {
+        return absl::FailedPreconditionError(
+            fmt::format("weights version {}: {}", p.weights->version, std::string(s.message())));
+      }
+      applied = p;
+    }
+    ended.clear();
+    core.Step(policies.RandomActions(applied), &pending, &ended);
+    reporter.Record(core.envs(), ended);
+    if (pending.size() < chunk_transitions) continue;
+    if (auto s = sink.Put(pending); !s.ok()) {
+      if (!absl::IsCancelled(s)) status = s;
+      break;
+    }
+    pending.Clear();
+  }
+  if (!status.ok()) return status;
+  sink.Finish();
+  reporter.Finish();
+  return absl::OkStatus();
+}
+
+}  // namespace desac::actor

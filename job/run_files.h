@@ -1,0 +1,48 @@
+// The files of a run directory: checkpoint.pt, best.pt, metrics.jsonl and
+// the final eval.json / eval.md. Paths and their rules in one place.
+#pragma once
+
+#include <cstdint>
+#include <fstream>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "eval/evaluation.h"
+#include "job/periodic_eval.h"
+#include "job/train_options.h"
+#include "nlohmann/json_fwd.hpp"
+
+namespace desac::job {
+
+class RunFiles {
+ public:
+  RunFiles() = default;
+  explicit RunFiles(std::string dir) : dir_(std::move(dir)) {}
+
+  std::string Checkpoint() const { return dir_ + "/checkpoint.pt"; }
+  std::string Best() const { return dir_ + "/best.pt"; }
+  std::string Metrics() const { return dir_ + "/metrics.jsonl"; }
+
+  // Creates the directory; FailedPrecondition if it holds a checkpoint
+  // already (a run is never overwritten).
+  absl::Status CreateForNewRun() const;
+  // The train options stored in the checkpoint, and (*extra) every counter
+  // beside them.
+  absl::StatusOr<TrainOptions> ReadCheckpointExtra(nlohmann::json* extra) const;
+  // Keeps the metrics rows of updates <= `updates`: after a crash, the rows
+  // written since the last checkpoint come again when the run resumes.
+  absl::Status TruncateMetrics(int64_t updates) const;
+  // metrics.jsonl for appending.
+  absl::StatusOr<std::ofstream> OpenMetrics() const;
+  // best.pt := checkpoint.pt, through a temporary file.
+  absl::Status CopyCheckpointToBest() const;
+  // eval.json and eval.md: the last checkpoint (at `update`) and, when there
+  // is one, best.pt with the periodic evaluation that chose it.
+  absl::Status WriteFinalEvaluation(const eval::EvalOptions& options, int64_t update, const eval::EvalResult& last,
+                                    const PeriodicEval* best, const eval::EvalResult* best_result) const;
+
+ private:
+  std::string dir_;
+};
+
+}  // namespace desac::job

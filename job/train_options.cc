@@ -1,0 +1,184 @@
+#include "job/train_options.h"
+
+#include <algorithm>
+#include <utility>
+
+#include "common/json_fields.h"
+#include "common/random.h"
+#include "env/curriculum.h"
+#include "fmt/format.h"
+#include "nlohmann/json.hpp"
+
+namespace desac::job {
+namespace {
+
+constexpr uint64_t kReplayStream = 0x7265706c6179ULL;
+
+template <typename F>
+void ForEachTrainField(TrainOptions& o, F&& f) {
+  f("updates", o.updates);
+  f("replay_capacity", o.replay_capacity);
+  f("warmup_steps", o.warmup_steps);
+  f("samples_per_insert", o.samples_per_insert);
+  f("min_replay_size", o.min_replay_size);
+  f("error_buffer", o.error_buffer);
+  f("actor_threads", o.actor_threads);
+  f("envs_per_actor", o.envs_per_actor);
+  f("push_every", o.push_every);
+  f("log_every", o.log_every);
+  f("checkpoint_every", o.checkpoint_every);
+  f("eval_episodes", o.eval_episodes);
+  f("eval_threads", o.eval_threads);
+  f("eval_every", o.eval_every);
+  f("eval_episodes_periodic", o.eval_episodes_periodic);
+  f("time_limit", o.env.time_limit);
+}
+
+// Chosen by measurement for a DESAC run of about 15 minutes on 2 cores;
+// docs/RESULTS.md has the runs behind each choice.
+void ApplyFast(TrainOptions* o) {
+  o->learner.actor_lr = 3e-4;
+  o->learner.critic_lr = 1e-3;  // values of ~100 need a faster critic than 1e-4
+  o->learner.alpha_lr = 3e-4;
+  o->learner.tau = 0.02;        // the terminal reward propagates 4x faster
+  o->learner.quantiles = 16;    // half the cost of K = 32
+  o->learner.target_quantiles = 16;
+  // u_a reaches ~1,000 here: at -1e-3 the penalty (-1 a step) outweighs the
+  // distance reward 20x and the agent learns to loiter.
+  o->learner.epistemic_weight = 1e-4;
+  o->learner.aleatoric_weight = -1e-5;
+  o->updates = 50'000;
+  o->curriculum = "1@0,4@12500,9@25000";
+  o->samples_per_insert = 64.0;  // 4 env steps per update
+  o->log_every = 500;
+  o->checkpoint_every = 5'000;
+  o->eval_every = 2'500;
+}
+
+}  // namespace
+
+absl::Status TrainOptions::Validate() const {
+  if (auto s = learner.Validate(); !s.ok()) return s;
+  if (auto s = env.Validate(); !s.ok()) return s;
+  if (auto c = env::Curriculum::Parse(curriculum); !c.ok()) return c.status();
+  const std::pair<bool, const char*> checks[] = {
+      {updates >= 1, "updates must be >= 1"},
+      {replay_capacity >= learner.batch_size, "replay_capacity must hold at least one batch"},
+      {warmup_steps >= 0, "warmup_steps must be >= 0"},
+      {min_replay_size >= learner.batch_size && min_replay_size <= replay_capacity,
+       "min_replay_size must be in [batch_size, replay_capacity]"},
+      {samples_per_insert >= 0, "samples_per_insert must be >= 0"},
+      {error_buffer >= 0, "error_buffer must be >= 0 (0 = automatic)"},
+      {actor_threads >= 0, "actor_threads must be >= 0 (0 = remote actors)"},
+      {envs_per_actor >= 1, "envs_per_actor must be >= 1"},
+      {push_every >= 1, "push_every must be >= 1"},
+      {log_every >= 1, "log_every must be >= 1"},
+      {checkpoint_every >= 1, "checkpoint_every must be >= 1"},
+      {eval_episodes >= 0, "eval_episodes must be >= 0"},
+      {eval_threads >= 0, "eval_threads must be >= 0 (0 = cores)"},
+      {eval_every >= 0, "eval_every must be >= 0 (0 = no periodic evaluation)"},
+      {eval_episodes_periodic >= 1, "eval_episodes_periodic must be >= 1"},
+  };
+  for (const auto& [ok, what] : checks) {
+    if (!ok) return absl::InvalidArgumentError(fmt::format("train option {}", what));
+  }
+  if (ResolvedErrorBuffer() < learner.batch_size + samples_per_insert * envs_per_actor &&
+      samples_per_insert > 0) {
+    return absl::InvalidArgumentError(fmt::format(
+        "train option error_buffer ({}) must cover one batch ({}) plus one actor step "
+        "(samples_per_insert x envs_per_actor = {})",
+        ResolvedErrorBuffer(), learner.batch_size, samples_per_insert * envs_per_actor));
+  }
+  return absl::OkStatus();
+}
+
+double TrainOptions::ResolvedErrorBuffer() const {
+  if (error_buffer > 0) return error_buffer;
+  return 16.0 * std::max<double>(learner.batch_size, samples_per_insert * envs_per_actor);
+}
+
+replay::ReplayBufferOptions TrainOptions::ReplayOptions() const {
+  replay::ReplayBufferOptions r;
+  r.capacity = replay_capacity;
+  r.seed = common::DeriveSeed({learner.seed, kReplayStream});
+  r.limiter.samples_per_insert = samples_per_insert;
+  r.limiter.min_size_to_sample = min_replay_size;
+  r.limiter.error_buffer = ResolvedErrorBuffer();
+  r.bounds = TransitionBoundsFor(env);
+  return r;
+}
+
+actor::ActorCoreOptions TrainOptions::ActorOptions(int id) const {
+  actor::ActorCoreOptions a;
+  a.network = learner.network;
+  a.env = env;
+  a.envs = envs_per_actor;
+  a.seed = learner.seed;
+  a.id = id;
+  return a;
+}
+
+replay::TransitionBounds TransitionBoundsFor(const env::RadarEnvOptions& env) {
+  const env::OutputBounds b = env::OutputBoundsOf(env);
+  replay::TransitionBounds t;
+  t.min_reward = -1e-6f;
+  t.max_reward = static_cast<float>(b.max_reward * 1.001);
+  t.max_abs_observation = static_cast<float>(b.max_abs_observation * 1.001);
+  return t;
+}
+
+const std::vector<std::string>& PresetNames() {
+  static const std::vector<std::string> names = {"fast", "fast-paper-lr", "paper"};
+  return names;
+}
+
+absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
+  TrainOptions o;
+  o.preset = std::string(name);
+  if (name == "paper") return o;  // every default is the paper's
+  if (name == "fast" || name == "fast-paper-lr") {
+    ApplyFast(&o);
+    if (name == "fast-paper-lr") {
+      // The fast budget with Table 2's learning rates and tau: does slow
+      // learning on a short budget make the paper's SAC unsafe?
+      const learner::LearnerOptions paper;
+      o.learner.actor_lr = paper.actor_lr;
+      o.learner.critic_lr = paper.critic_lr;
+      o.learner.alpha_lr = paper.alpha_lr;
+      o.learner.tau = paper.tau;
+    }
+    return o;
+  }
+  return absl::InvalidArgumentError(
+      fmt::format("unknown preset '{}': expected fast, fast-paper-lr or paper", name));
+}
+
+void to_json(nlohmann::json& j, const TrainOptions& options) {
+  TrainOptions o = options;
+  j = nlohmann::json::object();
+  j["preset"] = o.preset;
+  j["curriculum"] = o.curriculum;
+  ForEachTrainField(o, [&](const char* name, auto& field) { j[name] = field; });
+  j["learner"] = o.learner;
+}
+
+absl::Status FromJson(const nlohmann::json& j, TrainOptions* o) {
+  if (!j.is_object()) return absl::InvalidArgumentError("train options must be a JSON object");
+  for (const auto& [key, value] : j.items()) {
+    if (key == "learner") {
+      if (auto s = FromJson(value, &o->learner); !s.ok()) return s;
+      continue;
+    }
+    if (key == "preset" || key == "curriculum") {
+      if (!value.is_string()) return absl::InvalidArgumentError(fmt::format("train option {} must be a string", key));
+      (key == "preset" ? o->preset : o->curriculum) = value.get<std::string>();
+      continue;
+    }
+    const absl::Status s = common::AssignJsonNumber(
+        [&](auto&& f) { ForEachTrainField(*o, f); }, key, value, "train");
+    if (!s.ok()) return absl::InvalidArgumentError(s.message());
+  }
+  return o->Validate();
+}
+
+}  // namespace desac::job

@@ -1,0 +1,78 @@
+// The options of a training job: the learner's, the environment's, the
+// curriculum, replay and rate limiter, actors, logging, checkpoints and
+// evaluation; the presets; and what follows from them (the replay buffer's
+// settings, the bounds of a valid transition).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "actor/actor_core.h"
+#include "env/radar_env.h"
+#include "learner/learner_options.h"
+#include "nlohmann/json_fwd.hpp"
+#include "replay/replay_buffer.h"
+
+namespace desac::job {
+
+struct TrainOptions {
+  std::string preset = "fast";
+  ::desac::learner::LearnerOptions learner;
+  env::RadarEnvOptions env;  // its detection_scale is set by the curriculum
+  // Detection scale by update count, "SCALE@FIRST_UPDATE,...".
+  std::string curriculum = "1@0,4@200000,9@400000";
+  int64_t updates = 1'000'000;
+  int64_t replay_capacity = 150'000;
+  // Env steps of uniformly random actions before the policy acts.
+  int64_t warmup_steps = 5'000;
+  // Rate limiter: transitions sampled per transition inserted (batch size x
+  // updates per env step), the minimum size before the first update, and the
+  // allowed drift (0 = 16 x max(batch, samples_per_insert)).
+  double samples_per_insert = 256.0;
+  int64_t min_replay_size = 5'000;
+  double error_buffer = 0.0;
+  int actor_threads = 1;  // 0: the actors are other processes
+  int envs_per_actor = 16;
+  // Weights go to the actors every push_every updates.
+  int64_t push_every = 100;
+  int64_t log_every = 1'000;
+  int64_t checkpoint_every = 10'000;
+  // Final evaluation at the last curriculum stage's detection scale, of the
+  // last checkpoint and of best.pt.
+  int64_t eval_episodes = 1'000;
+  int eval_threads = 0;  // 0 = cores
+  // Every eval_every updates (0 = never) the deterministic policy flies
+  // eval_episodes_periodic episodes at the final detection scale; see
+  // BetterEvaluation for how best.pt is chosen from them.
+  int64_t eval_every = 5'000;
+  int64_t eval_episodes_periodic = 100;
+
+  absl::Status Validate() const;
+  double ResolvedErrorBuffer() const;
+  // The replay buffer of this job: capacity, rate limiter, sampling seed and
+  // the bounds of what an insert may hold. The same for `desac train`'s
+  // in-process buffer and `desac replay --preset`.
+  replay::ReplayBufferOptions ReplayOptions() const;
+  // Actor thread `id`'s core (its network is the learner's).
+  actor::ActorCoreOptions ActorOptions(int id) const;
+};
+
+// What a transition of this environment may hold: its OutputBounds with a
+// 0.1% margin (float rounding), for the replay's inserts and the learner's batches.
+replay::TransitionBounds TransitionBoundsFor(const env::RadarEnvOptions& env);
+
+// The preset names, in the order --help lists them.
+const std::vector<std::string>& PresetNames();
+// "paper" (Table 2 and the paper's curriculum, ~1M updates), "fast" or
+// "fast-paper-lr" (see docs/RESULTS.md for why). InvalidArgument for another name.
+absl::StatusOr<TrainOptions> PresetOptions(std::string_view name);
+
+void to_json(nlohmann::json& j, const TrainOptions& o);
+// Overrides the fields present in `j` (a --config file or a checkpoint); unknown
+// keys are an error.
+absl::Status FromJson(const nlohmann::json& j, TrainOptions* o);
+
+}  // namespace desac::job

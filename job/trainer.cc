@@ -1,0 +1,480 @@
+#include "job/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "actor/actor_core.h"
+#include "env/curriculum.h"
+#include "fmt/format.h"
+#include "job/in_process_actor.h"
+#include "job/run_files.h"
+#include "learner/learner.h"
+#include "model/agent.h"
+#include "nlohmann/json.hpp"
+
+namespace desac::job {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr int kRecentEpisodes = 100;
+constexpr auto kRateWindow = std::chrono::seconds(10);  // of the status' rates
+
+double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+// The sums of one log interval.
+struct Interval {
+  Interval(Clock::time_point at, int64_t env_steps) : start(at), env_steps_at_start(env_steps) {}
+
+  Clock::time_point start;
+  int64_t env_steps_at_start = 0, updates = 0;
+  learner::UpdateReport sum;
+  double lag = 0;
+
+  void Add(const learner::UpdateReport& r, double policy_lag) {
+    ++updates;
+    sum.critic_loss += r.critic_loss;
+    sum.actor_loss += r.actor_loss;
+    sum.epistemic_mean += r.epistemic_mean;
+    sum.aleatoric_mean += r.aleatoric_mean;
+    sum.q_mean += r.q_mean;
+    sum.log_pi_mean += r.log_pi_mean;
+    sum.seconds += r.seconds;
+    lag += policy_lag;
+  }
+  // The means over the interval, `last` being its final update.
+  void Fill(const learner::UpdateReport& last, TrainProgress* p) const {
+    const double n = static_cast<double>(updates);
+    p->policy_lag = lag / n;
+    p->last = {last.update,           sum.critic_loss / n, sum.actor_loss / n,  last.alpha,        sum.epistemic_mean / n,
+               sum.aleatoric_mean / n, sum.q_mean / n,      sum.log_pi_mean / n, sum.seconds / n};
+    p->update_ms = 1e3 * p->last.seconds;
+  }
+};
+
+// Updates between the policy that chose each transition and the learner.
+double PolicyLag(const replay::Transitions& batch, int64_t update) {
+  double lag = 0;
+  for (int64_t v : batch.versions) lag += static_cast<double>(update - 1 - v);
+  return lag / static_cast<double>(batch.size());
+}
+
+}  // namespace
+
+struct Trainer::Impl {
+  TrainOptions options;
+  RunFiles files;
+  env::Curriculum curriculum;
+  std::unique_ptr<learner::Learner> learner;
+  std::shared_ptr<replay::BatchSource> source;  // the in-process buffer, or a remote one
+  // The in-process buffer's sink for the actor threads; null with remote actors.
+  std::shared_ptr<replay::ReplayBuffer> local_replay;
+  replay::TransitionBounds bounds;  // of a valid batch
+  PolicyBoard board;
+  std::atomic<bool> stop{false};
+  std::atomic<int64_t> env_steps{0};
+  std::atomic<int64_t> updates{0};  // a copy of learner->updates() for Status()
+  double previous_seconds = 0;      // of earlier sessions of a resumed run
+  double initial_alpha = 0;         // the status' alpha before the first update
+  const Clock::time_point created = Clock::now();
+
+  std::mutex episodes_mu;
+  std::deque<env::EpisodeRecord> recent;  // guarded by episodes_mu
+  int64_t episodes = 0;                   // guarded by episodes_mu
+
+  // What Status() reports beyond the counters.
+  struct Sample {
+    Clock::time_point when;
+    int64_t updates, env_steps;
+    double loop_seconds, wait_seconds;
+  };
+  mutable std::mutex status_mu;
+  learner::UpdateReport last_report;          // guarded by status_mu
+  std::deque<Sample> rate_samples;            // guarded by status_mu; one a second over kRateWindow
+  double loop_seconds = 0, wait_seconds = 0;  // guarded by status_mu
+  std::optional<Clock::time_point> waiting_since;  // guarded by status_mu; in Sample now
+  double last_policy_lag = 0;                 // guarded by status_mu
+  bool done = false;                          // guarded by status_mu
+  std::optional<PeriodicEval> best;           // learner thread only
+
+  int LastStage() const { return static_cast<int>(curriculum.stages().size()) - 1; }
+  bool InWarmup() const { return env_steps.load() < options.warmup_steps; }
+  void Publish(bool finished);
+  void CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended);
+  void RecentEpisodes(int64_t* count, double* return_mean, double* detection_rate);
+  void ActorThread(int actor_id);
+  absl::Status SaveCheckpoint(double seconds);
+  eval::EvalOptions EvaluationOptions(int64_t episodes, uint64_t seed_offset) const;
+  absl::StatusOr<PeriodicEval> EvaluatePeriodically(double seconds);
+  absl::Status FinalEvaluation();
+  void SampleRates(Clock::time_point now);
+  absl::Status NextBatch(replay::Transitions* batch);
+  void Learned(const learner::UpdateReport& report, double lag, Clock::time_point update_start);
+  TrainProgress Progress(const Interval& interval, const learner::UpdateReport& last, double seconds);
+};
+
+void Trainer::Impl::Publish(bool finished) {
+  actor::Policy p;
+  p.weights = std::make_shared<const model::WeightsSnapshot>(learner->PolicyWeights());
+  p.curriculum_stage = curriculum.StageAt(learner->updates());
+  p.detection_scale = curriculum.ScaleAt(learner->updates());
+  p.random_actions = InWarmup();
+  p.done = finished;
+  board.Publish(std::move(p));
+}
+
+void Trainer::Impl::CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended) {
+  const int64_t before = env_steps.fetch_add(steps);
+  // Remote actors learn that the warm-up is over from a publication.
+  if (before < options.warmup_steps && before + steps >= options.warmup_steps) board.EndWarmup();
+  if (ended.empty()) return;
+  std::lock_guard<std::mutex> lock(episodes_mu);
+  for (const env::EpisodeRecord& e : ended) {
+    recent.push_back(e);
+    if (recent.size() > kRecentEpisodes) recent.pop_front();
+    ++episodes;
+  }
+}
+
+void Trainer::Impl::RecentEpisodes(int64_t* count, double* return_mean, double* detection_rate) {
+  std::lock_guard<std::mutex> lock(episodes_mu);
+  *count = episodes;
+  double returns = 0, detected = 0;
+  for (const env::EpisodeRecord& e : recent) {
+    returns += e.episode_return;
+    detected += e.outcome == env::Outcome::kDetected;
+  }
+  *return_mean = recent.empty() ? 0.0 : returns / recent.size();
+  *detection_rate = recent.empty() ? 0.0 : detected / recent.size();
+}
+
+void Trainer::Impl::ActorThread(int actor_id) {
+  model::SetTorchThreads(1);
+  std::unique_ptr<actor::ActorCore> core =
+      *actor::ActorCore::Create(options.ActorOptions(actor_id));  // validated with the options
+  BoardPolicySource policies(board, [this] { return InWarmup(); }, stop);
+  ReplayBufferSink sink(*local_replay);
+  CallbackReporter reporter([this](int64_t steps, const auto& ended) { CountSteps(steps, ended); });
+  // Ends when the buffer closes: the learner's own network always fits.
+  (void)actor::Run(*core, policies, sink, reporter, core->envs());
+}
+
+absl::Status Trainer::Impl::SaveCheckpoint(double seconds) {
+  int64_t episode_count;
+  {
+    std::lock_guard<std::mutex> lock(episodes_mu);
+    episode_count = episodes;
+  }
+  nlohmann::json extra = {{"train_options", options},
+                          {"env_steps", env_steps.load()},
+                          {"episodes", episode_count},
+                          {"seconds", seconds}};
+  if (best) extra["best_eval"] = PeriodicEvalToJson(*best);
+  return learner->Save(files.Checkpoint(), extra.dump());
+}
+
+eval::EvalOptions Trainer::Impl::EvaluationOptions(int64_t episode_count, uint64_t seed_offset) const {
+  eval::EvalOptions e;
+  e.env = options.env;
+  e.env.detection_scale = curriculum.stages().back().detection_scale;
+  e.episodes = episode_count;
+  e.seed = options.learner.seed + seed_offset;
+  e.threads = options.eval_threads > 0 ? options.eval_threads
+                                       : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  return e;
+}
+
+// Saves the checkpoint, flies it, and copies it to best.pt when it wins.
+absl::StatusOr<PeriodicEval> Trainer::Impl::EvaluatePeriodically(double seconds) {
+  const auto start = Clock::now();
+  if (auto s = SaveCheckpoint(seconds); !s.ok()) return s;
+  eval::EvalOptions e = EvaluationOptions(options.eval_episodes_periodic, kPeriodicEvalSeedOffset);
+  e.uncertainty = false;  // not needed for the criterion; costs a critic pass a step
+  absl::StatusOr<eval::EvalResult> result = eval::EvaluateCheckpoint(files.Checkpoint(), e);
+  if (!result.ok()) return result.status();
+  PeriodicEval p = Summarize(*result, learner->updates(), curriculum.StageAt(learner->updates()),
+                             e.env.detection_scale);
+  if (BetterEvaluation(p, best ? &*best : nullptr, LastStage())) {
+    if (auto s = files.CopyCheckpointToBest(); !s.ok()) return s;
+    p.best = true;
+    best = p;
+    if (auto s = SaveCheckpoint(seconds); !s.ok()) return s;  // records the new best
+  }
+  p.seconds = Seconds(Clock::now() - start);
+  if (p.best) best->seconds = p.seconds;
+  return p;
+}
+
+// The last checkpoint and best.pt on episodes neither training nor the
+// periodic evaluations (which chose best.pt) have seen.
+absl::Status Trainer::Impl::FinalEvaluation() {
+  if (options.eval_episodes == 0) return absl::OkStatus();
+  const eval::EvalOptions e = EvaluationOptions(options.eval_episodes, kFinalEvalSeedOffset);
+  absl::StatusOr<eval::EvalResult> last = eval::EvaluateCheckpoint(files.Checkpoint(), e);
+  if (!last.ok()) return last.status();
+  std::optional<eval::EvalResult> best_result;
+  if (best) {
+    absl::StatusOr<eval::EvalResult> b = eval::EvaluateCheckpoint(files.Best(), e);
+    if (!b.ok()) return b.status();
+    best_result = std::move(*b);
+  }
+  return files.WriteFinalEvaluation(e, learner->updates(), *last, best ? &*best : nullptr,
+                                    best_result ? &*best_result : nullptr);
+}
+
+void Trainer::Impl::SampleRates(Clock::time_point now) {
+  std::lock_guard<std::mutex> lock(status_mu);
+  if (!rate_samples.empty() && now - rate_samples.back().when < std::chrono::seconds(1)) return;
+  rate_samples.push_back({now, updates.load(), env_steps.load(), loop_seconds, wait_seconds});
+  while (rate_samples.size() > 2 && now - rate_samples.front().when > kRateWindow) rate_samples.pop_front();
+}
+
+// A valid batch, waiting as long as the source needs; Cancelled once closed.
+absl::Status Trainer::Impl::NextBatch(replay::Transitions* batch) {
+  const auto start = Clock::now();
+  {
+    std::lock_guard<std::mutex> lock(status_mu);
+    waiting_since = start;
+  }
+  const absl::Status sampled = source->Sample(options.learner.batch_size, batch, replay::kNoDeadline);
+  {
+    std::lock_guard<std::mutex> lock(status_mu);
+    const double waited = Seconds(Clock::now() - start);
+    wait_seconds += waited;
+    loop_seconds += waited;
+    waiting_since.reset();
+  }
+  if (!sampled.ok()) return sampled;
+  if (auto valid = replay::ValidateTransitions(*batch, bounds); !valid.ok()) {
+    return absl::DataLossError(fmt::format("batch from the replay refused: {}", std::string(valid.message())));
+  }
+  return absl::OkStatus();
+}
+
+void Trainer::Impl::Learned(const learner::UpdateReport& report, double lag, Clock::time_point update_start) {
+  updates.store(report.update);
+  std::lock_guard<std::mutex> lock(status_mu);
+  last_report = report;
+  last_policy_lag = lag;
+  loop_seconds += Seconds(Clock::now() - update_start);
+}
+
+TrainProgress Trainer::Impl::Progress(const Interval& interval, const learner::UpdateReport& last, double seconds) {
+  const double length = Seconds(Clock::now() - interval.start);
+  TrainProgress p;
+  p.updates = last.update;
+  p.total_updates = options.updates;
+  p.env_steps = env_steps.load();
+  p.seconds = seconds;
+  p.updates_per_second = interval.updates / length;
+  p.env_steps_per_second = (p.env_steps - interval.env_steps_at_start) / length;
+  p.eta_seconds = (options.updates - last.update) / std::max(p.updates_per_second, 1e-9);
+  RecentEpisodes(&p.episodes, &p.recent_return, &p.recent_detection_rate);
+  p.curriculum_stage = curriculum.StageAt(last.update);
+  p.detection_scale = curriculum.ScaleAt(last.update);
+  interval.Fill(last, &p);
+  return p;
+}
+
+Trainer::Trainer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Trainer::~Trainer() = default;
+
+absl::StatusOr<TrainOptions> Trainer::RunOptions(const TrainOptions& requested, const std::string& out_dir,
+                                                 bool resume, bool remote) {
+  if (!resume) return requested;
+  nlohmann::json extra;
+  absl::StatusOr<TrainOptions> saved = RunFiles(out_dir).ReadCheckpointExtra(&extra);
+  if (!saved.ok()) return saved.status();
+  // The run's own options win, except how many threads this machine gives it.
+  saved->learner.workers = requested.learner.workers;
+  saved->eval_threads = requested.eval_threads;
+  saved->actor_threads = remote ? 0 : std::max(saved->actor_threads, 1);
+  return saved;
+}
+
+absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& requested,
+                                                         const std::string& out_dir, bool resume,
+                                                         std::unique_ptr<replay::BatchSource> remote) {
+  auto impl = std::make_unique<Impl>();
+  impl->files = RunFiles(out_dir);
+  absl::StatusOr<TrainOptions> options = RunOptions(requested, out_dir, resume, remote != nullptr);
+  if (!options.ok()) return options.status();
+  impl->options = *options;
+  if (resume) {
+    nlohmann::json j;
+    if (auto s = impl->files.ReadCheckpointExtra(&j).status(); !s.ok()) return s;
+    impl->env_steps = j.at("env_steps").get<int64_t>();
+    impl->episodes = j.at("episodes").get<int64_t>();
+    impl->previous_seconds = j.at("seconds").get<double>();
+    if (j.contains("best_eval")) {
+      absl::StatusOr<PeriodicEval> best = PeriodicEvalFromJson(j.at("best_eval"));
+      if (!best.ok()) return best.status();
+      impl->best = *best;
+    }
+    absl::StatusOr<std::unique_ptr<learner::Learner>> learner =
+        learner::Learner::Load(impl->files.Checkpoint(), impl->options.learner);
+    if (!learner.ok()) return learner.status();
+    impl->learner = std::move(*learner);
+    if (auto s = impl->files.TruncateMetrics(impl->learner->updates()); !s.ok()) return s;
+  } else {
+    if (auto s = requested.Validate(); !s.ok()) return s;
+    if ((requested.actor_threads == 0) != (remote != nullptr)) {
+      return absl::InvalidArgumentError("actor_threads must be 0 exactly when batches come from a remote replay");
+    }
+    if (auto s = impl->files.CreateForNewRun(); !s.ok()) return s;
+    absl::StatusOr<std::unique_ptr<learner::Learner>> learner = learner::Learner::Create(requested.learner);
+    if (!learner.ok()) return learner.status();
+    impl->learner = std::move(*learner);
+  }
+  impl->updates = impl->learner->updates();
+  impl->initial_alpha = impl->learner->alpha();
+  impl->curriculum = *env::Curriculum::Parse(impl->options.curriculum);
+  impl->bounds = TransitionBoundsFor(impl->options.env);
+  if (remote) {
+    impl->source = std::move(remote);
+  } else {
+    absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> replay =
+        replay::ReplayBuffer::Create(impl->options.ReplayOptions());
+    if (!replay.ok()) return replay.status();
+    impl->local_replay = std::move(*replay);
+    impl->source = impl->local_replay;
+  }
+  impl->Publish(/*finished=*/false);
+  return std::unique_ptr<Trainer>(new Trainer(std::move(impl)));
+}
+
+void Trainer::Stop() {
+  impl_->stop.store(true);
+  impl_->source->Close();
+  impl_->board.Close();
+}
+
+void Trainer::ReportEpisodes(int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes) {
+  impl_->CountSteps(env_steps, episodes);
+}
+
+TrainStatus Trainer::Status() const {
+  Impl& m = *impl_;
+  TrainStatus s;
+  s.algo = std::string(model::AlgoName(m.options.learner.network.algo));
+  s.train_steps = m.updates.load();
+  s.total_train_steps = m.options.updates;
+  s.env_steps = m.env_steps.load();
+  const actor::Policy p = m.board.Latest();
+  s.weights_version = p.weights ? p.weights->version : 0;
+  s.actors_connected = m.options.actor_threads;
+  const replay::ReplayInfo info = m.source->Info();
+  s.replay_size = info.size;
+  s.replay_capacity = info.capacity;
+  s.curriculum_stage = m.curriculum.StageAt(s.train_steps);
+  s.detection_scale = m.curriculum.ScaleAt(s.train_steps);
+  m.RecentEpisodes(&s.episodes, &s.recent_return_mean, &s.recent_detection_rate);
+  const auto now = Clock::now();
+  s.uptime_seconds = Seconds(now - m.created);
+  std::lock_guard<std::mutex> lock(m.status_mu);
+  s.alpha = m.last_report.update > 0 ? m.last_report.alpha : m.initial_alpha;
+  s.critic_loss = m.last_report.critic_loss;
+  s.actor_loss = m.last_report.actor_loss;
+  s.epistemic_mean = m.last_report.epistemic_mean;
+  s.aleatoric_mean = m.last_report.aleatoric_mean;
+  if (m.rate_samples.size() >= 2) {
+    const Impl::Sample& a = m.rate_samples.front();
+    const double dt = Seconds(now - a.when);
+    s.updates_per_second = (s.train_steps - a.updates) / dt;
+    s.env_steps_per_second = (s.env_steps - a.env_steps) / dt;
+  }
+  // A wait still going on counts as far as it has come.
+  const double waiting = m.waiting_since ? Seconds(now - *m.waiting_since) : 0.0;
+  const Impl::Sample since = m.rate_samples.empty() ? Impl::Sample{} : m.rate_samples.front();
+  const double looped = m.loop_seconds + waiting - since.loop_seconds;
+  s.data_wait_share = looped > 0 ? (m.wait_seconds + waiting - since.wait_seconds) / looped : 0.0;
+  s.policy_lag = m.last_policy_lag;
+  s.done = m.done;
+  return s;
+}
+
+const PolicyBoard& Trainer::board() const { return impl_->board; }
+
+const TrainOptions& Trainer::options() const { return impl_->options; }
+
+absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_progress,
+                          const std::function<void(const PeriodicEval&)>& on_eval) {
+  Impl& m = *impl_;
+  const TrainOptions& o = m.options;
+  absl::StatusOr<std::ofstream> metrics = m.files.OpenMetrics();
+  if (!metrics.ok()) return metrics.status();
+  std::vector<std::thread> actors;
+  for (int a = 0; a < o.actor_threads; ++a) actors.emplace_back(&Impl::ActorThread, &m, a);
+
+  const auto start = Clock::now();
+  // The run's training time so far, earlier sessions included.
+  const auto elapsed = [&] { return m.previous_seconds + Seconds(Clock::now() - start); };
+  Interval interval(start, m.env_steps.load());
+  replay::Transitions batch;
+  absl::Status status;
+  bool published_warmup = m.board.Latest().random_actions;
+  while (m.learner->updates() < o.updates && !m.stop.load()) {
+    m.SampleRates(Clock::now());
+    // The first update after the warm-up publishes the weights the actors
+    // start acting with (CountSteps has cleared the flag already).
+    if (published_warmup && !m.InWarmup()) {
+      m.Publish(/*finished=*/false);
+      published_warmup = false;
+    }
+    if (status = m.NextBatch(&batch); !status.ok()) break;
+    const auto update_start = Clock::now();
+    absl::StatusOr<learner::UpdateReport> report = m.learner->Update(batch);
+    if (!report.ok()) {
+      status = report.status();
+      break;
+    }
+    const double lag = PolicyLag(batch, report->update);
+    m.Learned(*report, lag, update_start);
+    interval.Add(*report, lag);
+    const int64_t u = report->update;
+    if (u % o.push_every == 0) {
+      m.Publish(/*finished=*/false);
+      published_warmup = m.InWarmup();
+    }
+    if (u % o.log_every == 0 || u == o.updates) {
+      const TrainProgress p = m.Progress(interval, *report, elapsed());
+      *metrics << MetricsRow(p).dump() << std::endl;
+      if (on_progress) on_progress(p);
+      interval = Interval(Clock::now(), p.env_steps);
+    }
+    if (o.eval_every > 0 && u % o.eval_every == 0) {  // saves the checkpoint too
+      absl::StatusOr<PeriodicEval> e = m.EvaluatePeriodically(elapsed());
+      if (!e.ok()) {
+        status = e.status();
+        break;
+      }
+      *metrics << PeriodicEvalRow(*e).dump() << std::endl;
+      if (on_eval) on_eval(*e);
+      // The interval's rates count training, not the evaluation.
+      interval.start += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(e->seconds));
+    } else if (u % o.checkpoint_every == 0) {
+      if (status = m.SaveCheckpoint(elapsed()); !status.ok()) break;
+    }
+  }
+  if (absl::IsCancelled(status)) status = absl::OkStatus();  // closed by Stop()
+  const bool finished = status.ok() && m.learner->updates() >= o.updates;
+  if (finished) {
+    m.Publish(/*finished=*/true);  // remote actors stop
+    std::lock_guard<std::mutex> lock(m.status_mu);
+    m.done = true;
+  }
+  m.stop.store(true);
+  m.source->Close();
+  for (std::thread& t : actors) t.join();
+  if (auto s = m.SaveCheckpoint(elapsed()); !s.ok() && status.ok()) status = s;
+  if (!status.ok()) return status;
+  if (finished) return m.FinalEvaluation();
+  return absl::OkStatus();
+}
+
+}  // namespace desac::job

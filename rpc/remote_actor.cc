@@ -1,0 +1,387 @@
+#include "rpc/remote_actor.h"
+
+#include <grpcpp/grpcpp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "actor/actor_loop.h"
+#include "desac.grpc.pb.h"
+#include "fmt/format.h"
+#include "model/agent.h"
+#include "rpc/convert.h"
+#include "rpc/reconnect.h"
+#include "spdlog/spdlog.h"
+
+namespace desac::rpc {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+// Episodes kept for the learner while it is unreachable; older ones are dropped.
+constexpr size_t kMaxUnreportedEpisodes = 100'000;
+
+// The open calls and waits of one actor, so that Stop() ends them all (an
+// Insert may be blocked by a replay whose learner no longer samples).
+// Thread-safe.
+class Calls {
+ public:
+  void Halt() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      stopping_ = true;
+      for (grpc::ClientContext* c : open_) c->TryCancel();
+    }
+    changed_.notify_all();
+  }
+  bool stopping() const {
+    std::lock_guard<std::mutex> lock(mu_);
+    return stopping_;
+  }
+  // Registers a call for cancellation; false (not registered) if stopping.
+  bool Open(grpc::ClientContext* context) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (stopping_) return false;
+    open_.push_back(context);
+    return true;
+  }
+  void Close(grpc::ClientContext* context) {
+    std::lock_guard<std::mutex> lock(mu_);
+    open_.erase(std::remove(open_.begin(), open_.end(), context), open_.end());
+  }
+  // Waits `delay` unless stopped first; false once stopping.
+  bool Wait(std::chrono::milliseconds delay) {
+    std::unique_lock<std::mutex> lock(mu_);
+    return !changed_.wait_for(lock, delay, [&] { return stopping_; });
+  }
+
+ private:
+  mutable std::mutex mu_;
+  std::condition_variable changed_;
+  bool stopping_ = false;                // guarded by mu_
+  std::vector<grpc::ClientContext*> open_;  // guarded by mu_
+};
+
+std::shared_ptr<grpc::Channel> Channel(const std::string& address, int max_message_bytes) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(max_message_bytes);
+  args.SetMaxSendMessageSize(max_message_bytes);
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+}
+
+// The learner's publications, read by a thread of its own. Thread-safe.
+class RemotePolicySource final : public actor::PolicySource {
+ public:
+  RemotePolicySource(const RemoteActorOptions& o, Calls& calls, RemoteActorCounters& counters)
+      : o_(o), calls_(calls), counters_(counters), stub_(v1::LearnerService::NewStub(Channel(o.learner, o.max_message_bytes))) {}
+
+  // Reads the stream until the learner is done, the weights are unusable or
+  // the actor stops; reconnects in between.
+  void Subscribe() {
+    OutageLog outage(fmt::format("actor {}", o_.core.id), "learner " + o_.learner);
+    Backoff backoff(o_.first_backoff_ms, o_.max_backoff_ms);
+    while (true) {
+      grpc::ClientContext context;
+      if (!calls_.Open(&context)) return;
+      v1::WeightsRequest request;
+      request.set_have_version(counters_.policy_version.load());
+      request.set_actor_id(o_.core.id);
+      std::unique_ptr<grpc::ClientReader<v1::Weights>> reader = stub_->SubscribeWeights(&context, request);
+      v1::Weights message;
+      bool done = false, unusable = false;
+      while (!done && !unusable && reader->Read(&message)) {
+        outage.Succeeded();
+        backoff.Reset();
+        done = message.done();  // the final publication: nothing more to act with
+        if (!done) unusable = !Store(message);
+      }
+      if (done || unusable) context.TryCancel();
+      const grpc::Status status = reader->Finish();
+      calls_.Close(&context);
+      if (done) spdlog::info("actor {}: the learner is done; stopping", o_.core.id);
+      if (done || unusable) {
+        calls_.Halt();
+        return;
+      }
+      if (calls_.stopping()) return;
+      outage.Failed(status, o_.max_backoff_ms);
+      if (!calls_.Wait(backoff.Next())) return;
+    }
+  }
+
+  // Blocks until the first publication: the network of the learner.
+  // Cancelled if stopped first; FailedPrecondition for unusable weights.
+  absl::StatusOr<model::NetworkOptions> WaitFirst() {
+    spdlog::info("actor {}: waiting for weights from learner {}", o_.core.id, o_.learner);
+    std::unique_lock<std::mutex> lock(mu_);
+    arrived_.wait(lock, [&] { return !fatal_.ok() || latest_.serial > 0 || calls_.stopping(); });
+    if (!fatal_.ok()) return fatal_;
+    if (latest_.serial == 0) return absl::CancelledError("stopped");
+    return network_;
+  }
+  // After Halt(): WaitFirst() sees it (taking mu_ orders it after the check).
+  void WakeWaiters() {
+    { std::lock_guard<std::mutex> lock(mu_); }
+    arrived_.notify_all();
+  }
+
+  absl::StatusOr<std::optional<actor::Policy>> Newest(int64_t applied) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!fatal_.ok()) return fatal_;
+    if (calls_.stopping()) return absl::CancelledError("stopping");
+    if (latest_.serial == applied) return std::nullopt;
+    counters_.policy_version.store(latest_.weights->version);
+    if (latest_.detection_scale != applied_scale_) {
+      spdlog::info("actor {}: detection scale {} (curriculum stage {}) from weights version {}", o_.core.id,
+                   latest_.detection_scale, latest_.curriculum_stage, latest_.weights->version);
+      applied_scale_ = latest_.detection_scale;
+    }
+    return latest_;
+  }
+  float applied_scale() const {
+    std::lock_guard<std::mutex> lock(mu_);
+    return applied_scale_;
+  }
+
+ private:
+  // Makes `message` the newest policy; false (and fatal_ set) if it is unusable.
+  bool Store(const v1::Weights& message) {
+    absl::StatusOr<model::WeightsSnapshot> weights = WeightsFromProto(message);
+    absl::StatusOr<model::NetworkOptions> network = NetworkFromProto(message.network());
+    bool usable;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (!weights.ok() || !network.ok()) {
+        fatal_ = absl::FailedPreconditionError(
+            fmt::format("weights from learner {} unusable: {}", o_.learner,
+                        std::string((weights.ok() ? network.status() : weights.status()).message())));
+      } else {
+        if (latest_.serial == 0) network_ = *network;
+        latest_.weights = std::make_shared<const model::WeightsSnapshot>(std::move(*weights));
+        latest_.detection_scale = message.detection_scale();
+        latest_.curriculum_stage = message.curriculum_stage();
+        latest_.random_actions = message.random_actions();
+        ++latest_.serial;
+      }
+      usable = fatal_.ok();
+    }
+    arrived_.notify_all();
+    return usable;
+  }
+
+  const RemoteActorOptions& o_;
+  Calls& calls_;
+  RemoteActorCounters& counters_;
+  const std::unique_ptr<v1::LearnerService::Stub> stub_;
+  mutable std::mutex mu_;
+  std::condition_variable arrived_;
+  actor::Policy latest_;          // guarded by mu_
+  model::NetworkOptions network_;  // guarded by mu_; of the first publication
+  absl::Status fatal_;            // guarded by mu_
+  float applied_scale_ = 0;       // guarded by mu_
+};
+
+// One long-lived Insert call, reopened with backoff. Not thread-safe.
+class RemoteTransitionSink final : public actor::TransitionSink {
+ public:
+  RemoteTransitionSink(const RemoteActorOptions& o, Calls& calls, RemoteActorCounters& counters)
+      : o_(o),
+        calls_(calls),
+        counters_(counters),
+        stub_(v1::ReplayService::NewStub(Channel(o.replay, o.max_message_bytes))),
+        outage_(fmt::format("actor {}", o.core.id), "replay " + o.replay) {}
+
+  absl::Status Put(const replay::Transitions& chunk) override {
+    ToProto(chunk, &message_);
+    message_.set_actor_id(o_.core.id);
+    Backoff backoff(o_.first_backoff_ms, o_.max_backoff_ms);
+    while (true) {
+      if (writer_ == nullptr) {
+        context_ = std::make_unique<grpc::ClientContext>();
+        if (!calls_.Open(context_.get())) return absl::CancelledError("stopping");
+        writer_ = stub_->Insert(context_.get(), &summary_);
+      }
+      if (writer_->Write(message_)) {
+        outage_.Succeeded();
+        counters_.chunks_sent.fetch_add(1);
+        return absl::OkStatus();
+      }
+      const grpc::Status status = writer_->Finish();
+      Drop();
+      if (status.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
+        return absl::InvalidArgumentError(
+            fmt::format("replay {} refused a chunk: {}", o_.replay, status.error_message()));
+      }
+      if (calls_.stopping()) return absl::CancelledError("stopping");
+      outage_.Failed(status, o_.max_backoff_ms);
+      if (!calls_.Wait(backoff.Next())) return absl::CancelledError("stopping");
+    }
+  }
+
+  void Finish() override {
+    if (writer_ == nullptr) return;
+    writer_->WritesDone();
+    (void)writer_->Finish();
+    Drop();
+  }
+
+ private:
+  void Drop() {
+    calls_.Close(context_.get());
+    writer_.reset();
+    context_.reset();
+  }
+
+  const RemoteActorOptions& o_;
+  Calls& calls_;
+  RemoteActorCounters& counters_;
+  const std::unique_ptr<v1::ReplayService::Stub> stub_;
+  OutageLog outage_;
+  v1::TransitionChunk message_;
+  std::unique_ptr<grpc::ClientContext> context_;
+  std::unique_ptr<grpc::ClientWriter<v1::TransitionChunk>> writer_;
+  v1::InsertSummary summary_;
+};
+
+// Episode reports every report_every_ms and a progress line every
+// log_every_ms. Not thread-safe.
+class RemoteReporter final : public actor::EpisodeReporter {
+ public:
+  RemoteReporter(const RemoteActorOptions& o, RemoteActorCounters& counters, const RemotePolicySource& policies)
+      : o_(o),
+        counters_(counters),
+        policies_(policies),
+        stub_(v1::LearnerService::NewStub(Channel(o.learner, o.max_message_bytes))),
+        outage_(fmt::format("actor {}", o.core.id), "learner " + o.learner + " (episode reports)") {}
+
+  void Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) override {
+    counters_.env_steps.fetch_add(env_steps);
+    counters_.episodes.fetch_add(static_cast<int64_t>(ended.size()));
+    unreported_steps_ += env_steps;
+    unreported_.insert(unreported_.end(), ended.begin(), ended.end());
+    const auto now = Clock::now();
+    if (now >= next_report_) {
+      Report();
+      next_report_ = now + std::chrono::milliseconds(o_.report_every_ms);
+    }
+    if (now >= next_log_) Log(now);
+  }
+  void Finish() override { Report(); }
+
+ private:
+  // Best effort: what the learner does not get now goes with the next report.
+  void Report() {
+    if (unreported_steps_ == 0 && unreported_.empty()) return;
+    v1::EpisodeReport report;
+    ToProto(o_.core.id, unreported_steps_, unreported_, &report);
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    v1::ReportSummary summary;
+    const grpc::Status status = stub_->ReportEpisodes(&context, report, &summary);
+    if (status.ok() || status.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
+      if (!status.ok()) {
+        spdlog::error("actor {}: learner refused an episode report: {}", o_.core.id, status.error_message());
+      }
+      outage_.Succeeded();
+      unreported_steps_ = 0;
+      unreported_.clear();
+      return;
+    }
+    outage_.Failed(status, o_.report_every_ms);  // retried with the next report
+    if (unreported_.size() > kMaxUnreportedEpisodes) {
+      unreported_.erase(unreported_.begin(), unreported_.end() - kMaxUnreportedEpisodes);
+    }
+  }
+
+  void Log(Clock::time_point now) {
+    const int64_t steps = counters_.env_steps.load();
+    spdlog::info("actor {}: {} env steps ({:.0f}/s), {} chunks sent, {} episodes, weights version {}, "
+                 "detection scale {}",
+                 o_.core.id, steps, (steps - logged_steps_) / std::chrono::duration<double>(now - logged_at_).count(),
+                 counters_.chunks_sent.load(), counters_.episodes.load(), counters_.policy_version.load(),
+                 policies_.applied_scale());
+    logged_steps_ = steps;
+    logged_at_ = now;
+    next_log_ = now + std::chrono::milliseconds(o_.log_every_ms);
+  }
+
+  const RemoteActorOptions& o_;
+  RemoteActorCounters& counters_;
+  const RemotePolicySource& policies_;
+  const std::unique_ptr<v1::LearnerService::Stub> stub_;
+  OutageLog outage_;
+  int64_t unreported_steps_ = 0;
+  std::vector<env::EpisodeRecord> unreported_;
+  Clock::time_point next_report_ = Clock::now(), logged_at_ = Clock::now();
+  Clock::time_point next_log_ = logged_at_ + std::chrono::milliseconds(o_.log_every_ms);
+  int64_t logged_steps_ = 0;
+};
+
+}  // namespace
+
+absl::Status RemoteActorOptions::Validate() const {
+  for (const std::string* address : {&replay, &learner}) {
+    if (address->empty() || address->find(':') == std::string::npos) {
+      return absl::InvalidArgumentError(fmt::format("address '{}' is not host:port", *address));
+    }
+  }
+  if (chunk < 1 || report_every_ms < 1 || log_every_ms < 1 || first_backoff_ms < 1 ||
+      max_backoff_ms < first_backoff_ms || max_message_bytes < 1024) {
+    return absl::InvalidArgumentError(
+        "actor: chunk, report_every_ms, log_every_ms and backoffs > 0 (max_backoff_ms >= first_backoff_ms)");
+  }
+  return core.Validate();
+}
+
+struct RemoteActor::Impl {
+  Calls calls;
+  RemotePolicySource policies;
+  RemoteTransitionSink sink;
+  RemoteReporter reporter;
+
+  Impl(const RemoteActorOptions& o, RemoteActorCounters& counters)
+      : policies(o, calls, counters), sink(o, calls, counters), reporter(o, counters, policies) {}
+};
+
+RemoteActor::RemoteActor(const RemoteActorOptions& options)
+    : options_(options), impl_(std::make_unique<Impl>(options_, counters_)) {}
+
+RemoteActor::~RemoteActor() { Stop(); }
+
+void RemoteActor::Stop() {
+  impl_->calls.Halt();
+  impl_->policies.WakeWaiters();
+}
+
+absl::Status RemoteActor::Run() {
+  if (auto s = options_.Validate(); !s.ok()) return s;
+  model::SetTorchThreads(1);
+  std::thread subscriber([this] {
+    impl_->policies.Subscribe();
+    impl_->policies.WakeWaiters();
+  });
+  struct Joiner {
+    RemoteActor* actor;
+    std::thread& thread;
+    ~Joiner() {
+      actor->Stop();
+      thread.join();
+    }
+  } joiner{this, subscriber};
+
+  absl::StatusOr<model::NetworkOptions> network = impl_->policies.WaitFirst();
+  if (absl::IsCancelled(network.status())) return absl::OkStatus();
+  if (!network.ok()) return network.status();
+  actor::ActorCoreOptions core_options = options_.core;
+  core_options.network = *network;
+  absl::StatusOr<std::unique_ptr<actor::ActorCore>> core = actor::ActorCore::Create(core_options);
+  if (!core.ok()) return core.status();
+  const int envs = options_.core.envs;
+  const int64_t per_chunk = (options_.chunk + envs - 1) / envs * envs;
+  return actor::Run(**core, impl_->policies, impl_->sink, impl_->reporter, per_chunk);
+}
+
+}  // namespace desac::rpc
