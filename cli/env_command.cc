@@ -6,6 +6,7 @@
 
 #include "cli/command.h"
 #include "env/rollout.h"
+#include "eval/evaluation.h"
 #include "fmt/format.h"
 #include "nlohmann/json.hpp"
 
@@ -55,17 +56,7 @@ int Run(const EnvFlags& flags, const CLI::App& app) {
   if (!records.ok()) return ReportError("env", records.status());
   const env::EpisodeStats stats = env::SummarizeEpisodes(*records);
   if (flags.json) {
-    const nlohmann::json out = {
-        {"episodes", stats.episodes},
-        {"detection_rate", stats.detection_rate()},
-        {"target_rate", stats.target_rate()},
-        {"timeout_rate", stats.timeout_rate()},
-        {"return_mean", stats.returns.mean},
-        {"return_variance", stats.returns.variance},
-        {"return_min", stats.returns.min},
-        {"return_max", stats.returns.max},
-        {"length_mean", stats.length_mean},
-    };
+    const nlohmann::json out = eval::EpisodeStatsToJson(stats);
     std::cout << out.dump() << "\n";
   } else {
     PrintTable(options, stats);

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 #include <iostream>
+#include <iterator>
 #include <memory>
 #include <string>
 #include <vector>
@@ -14,6 +15,8 @@
 #include "cli/command.h"
 #include "fmt/format.h"
 #include "eval/figures.h"
+#include "job/periodic_eval.h"
+#include "job/train_status.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
 
@@ -30,7 +33,27 @@ struct PlotFlags {
   std::string out;
   int nx = 91, ny = 81;
   float detection_scale = 1e-6f;
+  float contour_scale = 9.0f;
 };
+
+// The radar as gnuplot objects: its position, and the circle where a step's
+// detection probability exp(-d^2 / scale) is 1% at detection scale `scale`.
+std::string RadarObjects(const env::RadarEnvOptions& env, float scale, const char* colour) {
+  const double radius = std::sqrt(scale * std::log(100.0));
+  return fmt::format(
+      "set object 1 circle at {0},{1} size {2:.2f} front fs empty border lc rgb '{3}' lw 2\n"
+      "set object 2 circle at {0},{1} size 0.5 fillstyle solid fc rgb '{3}' front\n"
+      "set label 1 'radar: p_d = 1%/step at scale {4:g}' at {0},{5:.2f} center front tc rgb '{3}' font ',9'\n",
+      env.radar_x, env.radar_y, radius, colour, scale, env.radar_y - radius - 1.2);
+}
+
+// Writes the paths to `data`, one gnuplot index each.
+void WritePaths(const std::vector<std::vector<std::pair<float, float>>>& paths, std::ofstream& data) {
+  for (const auto& path : paths) {
+    for (const auto& [x, y] : path) data << x << " " << y << "\n";
+    data << "\n\n";
+  }
+}
 
 // Runs gnuplot on `script`; Unavailable if it cannot.
 absl::Status RunGnuplot(const std::string& script) {
@@ -75,10 +98,7 @@ int Trajectories(const PlotFlags& f) {
     absl::StatusOr<std::vector<std::vector<std::pair<float, float>>>> paths =
         eval::PolicyPaths(f.checkpoints[c], f.headings, env);
     if (!paths.ok()) return ReportError("plot", paths.status());
-    for (const auto& path : *paths) {
-      for (const auto& [x, y] : path) dat << x << " " << y << "\n";
-      dat << "\n\n";
-    }
+    WritePaths(*paths, dat);
     const size_t first = c * f.headings.size();
     plots += fmt::format("{}for [i={}:{}] '{}' index i using 1:2 with lines lw 1.5 lc rgb '{}' notitle, "
                          "NaN with lines lw 2 lc rgb '{}' title '{}'",
@@ -86,15 +106,20 @@ int Trajectories(const PlotFlags& f) {
                          sac ? "#ff7f0e" : "#1f77b4", sac ? "#ff7f0e" : "#1f77b4", label);
   }
   dat.close();
+  const std::string radar_note =
+      f.detection_scale < 1e-3f ? "radar off while flying, so whole paths show"
+                                : fmt::format("radar on at scale {:g}: paths end where detected", f.detection_scale);
   const std::string body = fmt::format(
-      "set title 'Flight paths of the deterministic policies from (45, 0), {} start headings'\n"
+      "set title \"Flight paths of the deterministic policies from ({}, {}), {} start headings\\n{{/*0.8 {}}}\"\n"
       "set xlabel 'x (nmi east)'\nset ylabel 'y (nmi north)'\nset size ratio -1\n"
-      "set xrange [-5:*]\nset yrange [*:*]\nset grid\nset key outside right top\n"
-      "set object 1 circle at 20,0 size 6 fc rgb 'red' lw 2 front\n"
-      "set object 2 circle at 20,0 size 0.5 fillstyle solid fc rgb 'red' front\n"
+      "set xrange [-5:*]\nset yrange [*:*]\nset grid\nset key outside right top\n{}"
+      "set object 3 circle at {},{} size 0.6 fillstyle solid fc rgb 'black' front\n"
+      "set label 2 'start' at {},{} left offset 1,1 front\n"
       "set arrow from first 0,graph 0 to first 0,graph 1 nohead dt 2 lc rgb 'gray40'\n"
+      "set label 3 'x = 0 (the goal)' at first 0,graph 0.97 left offset 0.5,0 tc rgb 'gray30' font ',9'\n"
       "plot {}\n",
-      f.headings.size(), plots);
+      env.start_x, env.start_y, f.headings.size(), radar_note, RadarObjects(env, f.contour_scale, "red"),
+      env.start_x, env.start_y, env.start_x, env.start_y, plots);
   if (auto s = Draw(f.out, body); !s.ok()) return ReportError("plot", s);
   return kExitOk;
 }
@@ -104,7 +129,7 @@ int Uncertainty(const PlotFlags& f) {
   absl::StatusOr<eval::UncertaintyGrid> grid = eval::UncertaintyMap(
       f.checkpoints.front(), 0.0f, 45.0f, f.nx, -20.0f, 20.0f, f.ny, static_cast<float>(-M_PI / 2), env);
   if (!grid.ok()) return ReportError("plot", grid.status());
-  const std::string data = f.out + ".dat";
+  const std::string data = f.out + ".dat", paths_data = f.out + ".paths.dat";
   std::ofstream dat(data);
   for (size_t j = 0; j < grid->ys.size(); ++j) {
     for (size_t i = 0; i < grid->xs.size(); ++i) {
@@ -114,23 +139,48 @@ int Uncertainty(const PlotFlags& f) {
     dat << "\n";
   }
   dat.close();
+  // The same policy's flight paths (radar off), over the maps.
+  env::RadarEnvOptions flying = env;
+  flying.detection_scale = f.detection_scale;
+  absl::StatusOr<std::vector<std::vector<std::pair<float, float>>>> paths =
+      eval::PolicyPaths(f.checkpoints.front(), f.headings, flying);
+  if (!paths.ok()) return ReportError("plot", paths.status());
+  std::ofstream paths_out(paths_data);
+  WritePaths(*paths, paths_out);
+  paths_out.close();
   const std::string panel =
       "set xlabel 'x (nmi)'\nset ylabel 'y (nmi)'\nset size ratio -1\nset xrange [0:45]\nset yrange [-20:20]\n"
-      "set palette defined (0 '#2c7bb6', 0.5 '#ffffbf', 1 '#d7191c')\nset colorbox\n"
-      "set object 1 circle at 20,0 size 6 front fs empty border lc rgb 'black' lw 1.5\n";
+      "set palette defined (0 '#2c7bb6', 0.5 '#ffffbf', 1 '#d7191c')\nset colorbox\n" +
+      RadarObjects(env, f.contour_scale, "black");
+  const std::string overlay = fmt::format(
+      ", for [i=0:{}] '{}' index i using 1:2 with lines lw 1 lc rgb 'gray20' notitle", paths->size() - 1, paths_data);
   const std::string body = fmt::format(
-      "set multiplot layout 1,2 title 'DESAC uncertainty at heading due west, a = pi(s): {}'\n"
-      "{}set title 'epistemic u_e'\nplot '{}' using 1:2:3 with image notitle\n"
-      "set title 'aleatoric u_a'\nplot '{}' using 1:2:4 with image notitle\nunset multiplot\n",
-      f.checkpoints.front(), panel, data, data);
+      "set multiplot layout 1,2 title 'DESAC uncertainty at heading due west, a = pi(s); grey: its flight paths "
+      "(radar off)'\n"
+      "{0}set title 'epistemic u_e(s, pi(s))'\nset cblabel 'u_e'\nplot '{1}' using 1:2:3 with image notitle{2}\n"
+      "set title 'aleatoric u_a(s, pi(s))'\nset cblabel 'u_a'\nplot '{1}' using 1:2:4 with image notitle{2}\n"
+      "unset multiplot\n",
+      panel, data, overlay);
   if (auto s = Draw(f.out, body, 1200, 560); !s.ok()) return ReportError("plot", s);
   return kExitOk;
 }
 
+// The training-row columns of the curves, in panel order after the update.
+struct CurveColumn {
+  const char* title;
+  double (*value)(const job::TrainProgress&);
+};
+const CurveColumn kCurveColumns[] = {
+    {"return (last 100 episodes)", [](const job::TrainProgress& p) { return p.recent_return; }},
+    {"detection rate (last 100)", [](const job::TrainProgress& p) { return p.recent_detection_rate; }},
+    {"alpha", [](const job::TrainProgress& p) { return p.last.alpha; }},
+    {"critic loss", [](const job::TrainProgress& p) { return p.last.critic_loss; }},
+    {"actor loss", [](const job::TrainProgress& p) { return p.last.actor_loss; }},
+    {"epistemic u_e", [](const job::TrainProgress& p) { return p.last.epistemic_mean; }},
+    {"aleatoric u_a", [](const job::TrainProgress& p) { return p.last.aleatoric_mean; }},
+};
+
 int Curves(const PlotFlags& f) {
-  static const char* kColumns[] = {"recent_return_mean", "recent_detection_rate", "alpha",
-                                   "critic_loss",        "actor_loss",            "epistemic_mean",
-                                   "aleatoric_mean",     "detection_scale"};
   std::string arrows;
   std::vector<std::string> data, evals;  // training rows; periodic evaluations
   bool any_eval = false;
@@ -147,30 +197,30 @@ int Curves(const PlotFlags& f) {
       const nlohmann::json row = nlohmann::json::parse(line, nullptr, false);
       if (row.is_discarded()) continue;
       if (row.value("kind", "") == "eval") {
+        absl::StatusOr<job::PeriodicEval> e = job::PeriodicEvalFromJson(row);
+        if (!e.ok()) continue;
         any_eval = true;
-        eval_dat << row.value("update", 0) << " " << row.value("detection_rate", 0.0) << " "
-                 << row.value("detection_upper95", 0.0) << " " << row.value("return_mean", 0.0) << "\n";
+        eval_dat << e->update << " " << e->detection_rate << " " << e->detection_upper95 << " " << e->return_mean
+                 << "\n";
         continue;
       }
-      dat << row.value("update", 0);
-      for (const char* c : kColumns) dat << " " << row.value(c, 0.0);
-      if (row.value("epistemic_mean", 0.0) > 0) has_uncertainty.back() = true;
+      const job::TrainProgress p = job::ProgressFromMetricsRow(row);
+      dat << p.updates;
+      for (const CurveColumn& c : kCurveColumns) dat << " " << c.value(p);
+      if (p.last.epistemic_mean > 0) has_uncertainty.back() = true;
       dat << "\n";
-      const double scale = row.value("detection_scale", 0.0);
-      if (m == 0 && last_scale >= 0 && scale != last_scale) {
-        arrows += fmt::format("set arrow from {},graph 0 to {},graph 1 nohead dt 2 lc rgb 'gray50'\n",
-                              row.value("update", 0), row.value("update", 0));
+      if (m == 0 && last_scale >= 0 && p.detection_scale != last_scale) {
+        arrows += fmt::format("set arrow from {},graph 0 to {},graph 1 nohead dt 2 lc rgb 'gray50'\n", p.updates,
+                              p.updates);
       }
-      last_scale = scale;
+      last_scale = p.detection_scale;
     }
   }
-  static const char* kTitles[] = {"return (last 100 episodes)", "detection rate (last 100)", "alpha",
-                                  "critic loss", "actor loss", "epistemic u_e", "aleatoric u_a"};
   std::string body = "set multiplot layout 3,3 title 'Training curves (dashed: curriculum switches)'\n"
                      "set grid\nset key top left font ',8'\nset xlabel 'updates'\n"
                      "set format x '%.0s%c'\n" + arrows;
-  for (int c = 0; c < 7; ++c) {
-    body += fmt::format("set title '{}'\n{}plot ", kTitles[c], c == 2 || c >= 5 ? "set logscale y\n" : "unset logscale y\n");
+  for (int c = 0; c < static_cast<int>(std::size(kCurveColumns)); ++c) {
+    body += fmt::format("set title '{}'\n{}plot ", kCurveColumns[c].title, c == 2 || c >= 5 ? "set logscale y\n" : "unset logscale y\n");
     std::string lines;
     for (size_t m = 0; m < data.size(); ++m) {
       if (c >= 5 && !has_uncertainty[m]) continue;  // u_e, u_a: only runs with quantile critics
@@ -207,7 +257,7 @@ Subcommand AddPlotCommand(CLI::App& parent) {
       "trajectories", "Figure 1: flight paths of SAC (orange) and DESAC (blue) from fixed start headings");
   paths->add_option("--checkpoint", f->checkpoints, "Checkpoint (repeat)")->required()->check(CLI::ExistingFile);
   paths->add_option("--label", f->labels, "Legend label per checkpoint (default SAC / DESAC)");
-  paths->add_option("--headings", f->headings, "Start headings in degrees")->delimiter(',');
+
   paths->add_option("--detection-scale", f->detection_scale,
                     "Radar scale while flying (default tiny: whole paths, no detection)")
       ->check(CLI::PositiveNumber);
@@ -216,6 +266,12 @@ Subcommand AddPlotCommand(CLI::App& parent) {
   maps->add_option("--checkpoint", f->checkpoints, "DESAC checkpoint")->required()->check(CLI::ExistingFile)->expected(1);
   maps->add_option("--nx", f->nx, "Grid points in x")->check(CLI::Range(2, 2000));
   maps->add_option("--ny", f->ny, "Grid points in y")->check(CLI::Range(2, 2000));
+  for (CLI::App* sub : {paths, maps}) {
+    sub->add_option("--headings", f->headings, "Start headings of the flight paths, degrees")->delimiter(',');
+    sub->add_option("--contour-scale", f->contour_scale, "Detection scale of the radar circle drawn")
+        ->check(CLI::PositiveNumber)
+        ->capture_default_str();
+  }
   CLI::App* curves = app->add_subcommand("curves", "Training curves from metrics.jsonl files");
   curves->add_option("--metrics", f->metrics, "metrics.jsonl of a run (repeat)")->required()->check(CLI::ExistingFile);
   curves->add_option("--label", f->labels, "Legend label per run");

@@ -23,10 +23,11 @@ struct ReplayFlags {
 absl::Status ApplyPreset(const std::string& name, const CLI::App& app, rpc::ReplayServerOptions* o) {
   absl::StatusOr<job::TrainOptions> preset = job::PresetOptions(name);
   if (!preset.ok()) return preset.status();
-  if (!app.count("--capacity")) o->buffer.capacity = preset->replay_capacity;
-  if (!app.count("--samples-per-insert")) o->buffer.limiter.samples_per_insert = preset->samples_per_insert;
-  if (!app.count("--min-size")) o->buffer.limiter.min_size_to_sample = preset->min_replay_size;
-  if (!app.count("--error-buffer")) o->buffer.limiter.error_buffer = preset->ResolvedErrorBuffer();
+  const replay::ReplayBufferOptions r = preset->ReplayOptions();
+  if (!app.count("--capacity")) o->buffer.capacity = r.capacity;
+  if (!app.count("--samples-per-insert")) o->buffer.limiter.samples_per_insert = r.limiter.samples_per_insert;
+  if (!app.count("--min-size")) o->buffer.limiter.min_size_to_sample = r.limiter.min_size_to_sample;
+  if (!app.count("--error-buffer")) o->buffer.limiter.error_buffer = r.limiter.error_buffer;
   return absl::OkStatus();
 }
 
@@ -34,7 +35,7 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   if (!f.preset.empty()) {
     if (auto s = ApplyPreset(f.preset, app, &f.server); !s.ok()) return ReportError("replay", s);
   }
-  // Inserts must hold what ENV.md's environment can produce.
+  // Inserts must hold what the environment can produce.
   f.server.buffer.bounds = job::TransitionBoundsFor(env::RadarEnvOptions{});
   const rpc::ReplayServerOptions& options = f.server;
   std::atomic<rpc::ReplayServer*> running{nullptr};
@@ -87,8 +88,8 @@ Subcommand AddReplayCommand(CLI::App& parent) {
       ->check(CLI::Range(1024, 1 << 30))
       ->capture_default_str();
   app->add_option("--preset", f->preset,
-                  "Take capacity, rate limiter and minimum size from this train preset (fast, paper)")
-      ->check(CLI::IsMember({"fast", "paper"}));
+                  "Take capacity, rate limiter and minimum size from this train preset")
+      ->check(CLI::IsMember(job::PresetNames()));
   return {app, [f, app] { return Run(*f, *app); }};
 }
 

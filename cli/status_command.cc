@@ -1,23 +1,22 @@
-// `desac status`: what a learner is doing, as a summary or as JSON.
-#include <grpcpp/grpcpp.h>
-
+// `desac status`: what a learner (and, with --replay, a replay server) is
+// doing, as a summary or as JSON.
 #include <chrono>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "cli/command.h"
-#include "desac.grpc.pb.h"
 #include "fmt/format.h"
-#include "job/trainer.h"
-#include "rpc/convert.h"
 #include "nlohmann/json.hpp"
+#include "rpc/clients.h"
 
 namespace desac::cli {
 namespace {
 
 struct StatusFlags {
   std::string learner = "127.0.0.1:50052";
+  std::string replay;  // empty: the learner only
   bool json = false;
   int timeout_ms = 5000;
 };
@@ -42,23 +41,41 @@ void PrintSummary(const std::string& address, const job::TrainStatus& s) {
       s.aleatoric_mean);
 }
 
+nlohmann::json ReplayJson(const replay::ReplayInfo& info) {
+  nlohmann::json j = nlohmann::json::object();
+  replay::ForEachReplayInfoField(info, [&](const char* name, const auto& field) { j[name] = field; });
+  return j;
+}
+
+void PrintReplay(const std::string& address, const replay::ReplayInfo& i) {
+  std::cout << fmt::format(
+      "replay {}:{}\n"
+      "  size         {} / {} transitions, {} inserted, {} sampled, {} chunks refused\n"
+      "  limiter      {} samples per insert, min size {}, diff {:.0f} in [{:.0f}, {:.0f}]\n"
+      "  waiting now  {} insert(s), {} sample(s)\n",
+      address, i.closed ? " (closing)" : "", i.size, i.capacity, i.inserted, i.sampled, i.rejected_chunks,
+      i.samples_per_insert, i.min_size_to_sample, i.limiter_diff, i.limiter_min_diff, i.limiter_max_diff,
+      i.blocked_inserts, i.blocked_samples);
+}
+
 int Run(const StatusFlags& f) {
-  auto stub = v1::LearnerService::NewStub(grpc::CreateChannel(f.learner, grpc::InsecureChannelCredentials()));
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(f.timeout_ms));
-  v1::Status status;
-  const grpc::Status rpc = stub->GetStatus(&context, v1::StatusRequest{}, &status);
-  if (!rpc.ok()) {
-    std::cerr << fmt::format("desac status: error: learner {} did not answer GetStatus ({}: {})\n", f.learner,
-                             static_cast<int>(rpc.error_code()), rpc.error_message());
-    return kExitFailure;
+  const std::chrono::milliseconds timeout(f.timeout_ms);
+  const absl::StatusOr<job::TrainStatus> status = rpc::LearnerClient(f.learner).GetStatus(timeout);
+  if (!status.ok()) return ReportError("status", status.status());
+  std::optional<replay::ReplayInfo> info;
+  if (!f.replay.empty()) {
+    absl::StatusOr<replay::ReplayInfo> answer = rpc::ReplayClient(f.replay).Info(timeout);
+    if (!answer.ok()) return ReportError("status", answer.status());
+    info = *answer;
   }
-  const job::TrainStatus s = rpc::FromProto(status);
   if (f.json) {
-    std::cout << nlohmann::json(s).dump(2) << "\n";
-  } else {
-    PrintSummary(f.learner, s);
+    nlohmann::json j = *status;
+    if (info) j = {{"learner", j}, {"replay", ReplayJson(*info)}};
+    std::cout << j.dump(2) << "\n";
+    return kExitOk;
   }
+  PrintSummary(f.learner, *status);
+  if (info) PrintReplay(f.replay, *info);
   return kExitOk;
 }
 
@@ -68,7 +85,9 @@ Subcommand AddStatusCommand(CLI::App& parent) {
   auto f = std::make_shared<StatusFlags>();
   CLI::App* app = parent.add_subcommand("status", "Ask a learner what it is doing (LearnerService.GetStatus)");
   app->add_option("--learner", f->learner, "host:port of the learner")->capture_default_str();
-  app->add_flag("--json", f->json, "The status as JSON (ARCHITECTURE.md's keys)");
+  app->add_option("--replay", f->replay, "host:port of a replay server to ask too (ReplayService.Info)");
+  app->add_flag("--json", f->json,
+                "The status as JSON (ARCHITECTURE.md's keys; with --replay, {\"learner\": ..., \"replay\": ...})");
   app->add_option("--timeout-ms", f->timeout_ms, "How long to wait for the answer")
       ->check(CLI::Range(1, 3'600'000))
       ->capture_default_str();

@@ -23,7 +23,7 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
   app->add_option("--preset", f->preset,
                   "Option preset: fast (minutes), fast-paper-lr (fast with Table 2's learning rates and tau) "
                   "or paper (Table 2)")
-      ->check(CLI::IsMember({"fast", "fast-paper-lr", "paper"}))
+      ->check(CLI::IsMember(job::PresetNames()))
       ->capture_default_str();
   app->add_option("--config", f->config, "JSON file of train options, applied over the preset")
       ->check(CLI::ExistingFile);

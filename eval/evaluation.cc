@@ -172,23 +172,28 @@ EvalResult PoolResults(const std::vector<EvalResult>& results) {
   return pooled;
 }
 
+nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& s) {
+  const std::pair<double, double> ci = common::WilsonInterval(s.detected, s.episodes);
+  return {{"episodes", s.episodes},
+          {"detected", s.detected},
+          {"return_min", s.returns.min},
+          {"return_mean", s.returns.mean},
+          {"return_max", s.returns.max},
+          {"return_variance", s.returns.variance},
+          {"detection_probability", s.detection_rate()},
+          {"detection_ci95", {ci.first, ci.second}},
+          {"target_rate", s.target_rate()},
+          {"timeout_rate", s.timeout_rate()},
+          {"length_mean", s.length_mean}};
+}
+
 nlohmann::json EvalResultToJson(const EvalResult& r, bool throttled) {
-  const env::EpisodeStats& s = r.stats;
   auto optional = [](const std::optional<double>& v) {
     return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
   };
-  nlohmann::json j = {{"episodes", s.episodes},
-                      {"return_min", s.returns.min},
-                      {"return_mean", s.returns.mean},
-                      {"return_max", s.returns.max},
-                      {"return_variance", s.returns.variance},
-                      {"detection_probability", s.detection_rate()},
-                      {"detection_ci95", {r.detection_ci95.first, r.detection_ci95.second}},
-                      {"target_rate", s.target_rate()},
-                      {"timeout_rate", s.timeout_rate()},
-                      {"length_mean", s.length_mean},
-                      {"epistemic_mean", optional(r.epistemic_mean)},
-                      {"aleatoric_mean", optional(r.aleatoric_mean)}};
+  nlohmann::json j = EpisodeStatsToJson(r.stats);
+  j["epistemic_mean"] = optional(r.epistemic_mean);
+  j["aleatoric_mean"] = optional(r.aleatoric_mean);
   if (throttled) j["throttled_share"] = r.throttled_share;
   return j;
 }

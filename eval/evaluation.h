@@ -55,6 +55,11 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& checkpoint_path
 // return_max, return_variance, detection_probability, detection_ci95,
 // target_rate, timeout_rate, length_mean, epistemic_mean, aleatoric_mean
 // (null without quantile critics) and, when throttling, throttled_share.
+// Episode statistics as JSON, the same keys for `desac env` and `desac eval`:
+// episodes, detected, return_{min,mean,max,variance}, detection_probability
+// with its 95% Wilson interval (detection_ci95), target_rate, timeout_rate,
+// length_mean.
+nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& stats);
 nlohmann::json EvalResultToJson(const EvalResult& result, bool throttled = false);
 // A Markdown table with one column per labelled result.
 std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalResult>>& results,

@@ -20,10 +20,32 @@ struct ReplayInfo {
   int64_t size = 0, capacity = 0;
   int64_t inserted = 0, sampled = 0;  // items, since creation
   int64_t rejected_chunks = 0;        // refused by validation
+  double samples_per_insert = 0;
+  int64_t min_size_to_sample = 0;
+  // inserted * samples_per_insert - sampled, and the band it must stay in.
   double limiter_diff = 0, limiter_min_diff = 0, limiter_max_diff = 0;
   int64_t blocked_inserts = 0, blocked_samples = 0;  // callers waiting now
   bool closed = false;
 };
+
+// Every ReplayInfo field once: f(name, field). The proto's ReplayInfo has
+// exactly these fields under these names.
+template <typename Info, typename F>
+void ForEachReplayInfoField(Info& i, F&& f) {
+  f("size", i.size);
+  f("capacity", i.capacity);
+  f("inserted", i.inserted);
+  f("sampled", i.sampled);
+  f("rejected_chunks", i.rejected_chunks);
+  f("samples_per_insert", i.samples_per_insert);
+  f("min_size_to_sample", i.min_size_to_sample);
+  f("limiter_diff", i.limiter_diff);
+  f("limiter_min_diff", i.limiter_min_diff);
+  f("limiter_max_diff", i.limiter_max_diff);
+  f("blocked_inserts", i.blocked_inserts);
+  f("blocked_samples", i.blocked_samples);
+  f("closed", i.closed);
+}
 
 // Implementations say whether they are thread-safe; both here are.
 class BatchSource {

@@ -136,6 +136,8 @@ ReplayInfo ReplayBuffer::Info() const {
   info.inserted = limiter_.inserted();
   info.sampled = limiter_.sampled();
   info.rejected_chunks = rejected_chunks_;
+  info.samples_per_insert = options_.limiter.samples_per_insert;
+  info.min_size_to_sample = options_.limiter.min_size_to_sample;
   info.limiter_diff = limiter_.diff();
   info.limiter_min_diff = limiter_.min_diff();
   info.limiter_max_diff = limiter_.max_diff();

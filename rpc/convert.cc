@@ -32,34 +32,6 @@ void ToProto(const replay::Transitions& t, v1::TransitionChunk* c) {
   c->mutable_versions()->Add(t.versions.begin(), t.versions.end());
 }
 
-void ToProto(const replay::ReplayInfo& i, v1::ReplayInfo* out) {
-  out->set_size(i.size);
-  out->set_capacity(i.capacity);
-  out->set_inserted(i.inserted);
-  out->set_sampled(i.sampled);
-  out->set_rejected_chunks(i.rejected_chunks);
-  out->set_limiter_diff(i.limiter_diff);
-  out->set_limiter_min_diff(i.limiter_min_diff);
-  out->set_limiter_max_diff(i.limiter_max_diff);
-  out->set_blocked_inserts(i.blocked_inserts);
-  out->set_blocked_samples(i.blocked_samples);
-}
-
-replay::ReplayInfo FromProto(const v1::ReplayInfo& i) {
-  replay::ReplayInfo out;
-  out.size = i.size();
-  out.capacity = i.capacity();
-  out.inserted = i.inserted();
-  out.sampled = i.sampled();
-  out.rejected_chunks = i.rejected_chunks();
-  out.limiter_diff = i.limiter_diff();
-  out.limiter_min_diff = i.limiter_min_diff();
-  out.limiter_max_diff = i.limiter_max_diff();
-  out.blocked_inserts = i.blocked_inserts();
-  out.blocked_samples = i.blocked_samples();
-  return out;
-}
-
 void ToProto(const actor::Policy& p, const model::NetworkOptions& network, v1::Weights* out) {
   out->Clear();
   out->set_version(p.weights ? p.weights->version : 0);
@@ -168,18 +140,14 @@ namespace {
 
 using google::protobuf::FieldDescriptor;
 
-// The proto field of a status field: same name (a test checks every one exists with its type).
-const FieldDescriptor* StatusField(const char* name) {
-  return v1::Status::descriptor()->FindFieldByName(name);
-}
-
-}  // namespace
-
-void ToProto(const job::TrainStatus& s, v1::Status* out) {
+// Copies each field that ForEach lists into the proto field of the same name
+// (a test checks that every one exists with its type), and back.
+template <typename Struct, typename ForEach>
+void StructToProto(const Struct& s, google::protobuf::Message* out, ForEach&& for_each) {
   out->Clear();
   const google::protobuf::Reflection* r = out->GetReflection();
-  job::ForEachStatusField(s, [&](const char* name, const auto& v) {
-    const FieldDescriptor* fd = StatusField(name);
+  for_each(s, [&](const char* name, const auto& v) {
+    const FieldDescriptor* fd = out->GetDescriptor()->FindFieldByName(name);
     using T = std::decay_t<decltype(v)>;
     if constexpr (std::is_same_v<T, std::string>) r->SetString(out, fd, v);
     else if constexpr (std::is_same_v<T, bool>) r->SetBool(out, fd, v);
@@ -190,11 +158,12 @@ void ToProto(const job::TrainStatus& s, v1::Status* out) {
   });
 }
 
-job::TrainStatus FromProto(const v1::Status& in) {
-  job::TrainStatus s;
+template <typename Struct, typename ForEach>
+Struct StructFromProto(const google::protobuf::Message& in, ForEach&& for_each) {
+  Struct s;
   const google::protobuf::Reflection* r = in.GetReflection();
-  job::ForEachStatusField(s, [&](const char* name, auto& v) {
-    const FieldDescriptor* fd = StatusField(name);
+  for_each(s, [&](const char* name, auto& v) {
+    const FieldDescriptor* fd = in.GetDescriptor()->FindFieldByName(name);
     using T = std::decay_t<decltype(v)>;
     if constexpr (std::is_same_v<T, std::string>) v = r->GetString(in, fd);
     else if constexpr (std::is_same_v<T, bool>) v = r->GetBool(in, fd);
@@ -204,6 +173,21 @@ job::TrainStatus FromProto(const v1::Status& in) {
     else v = r->GetDouble(in, fd);
   });
   return s;
+}
+
+constexpr auto kStatusFields = [](auto& s, auto&& f) { job::ForEachStatusField(s, f); };
+constexpr auto kReplayInfoFields = [](auto& i, auto&& f) { replay::ForEachReplayInfoField(i, f); };
+
+}  // namespace
+
+void ToProto(const job::TrainStatus& s, v1::Status* out) { StructToProto(s, out, kStatusFields); }
+
+job::TrainStatus FromProto(const v1::Status& in) { return StructFromProto<job::TrainStatus>(in, kStatusFields); }
+
+void ToProto(const replay::ReplayInfo& i, v1::ReplayInfo* out) { StructToProto(i, out, kReplayInfoFields); }
+
+replay::ReplayInfo FromProto(const v1::ReplayInfo& in) {
+  return StructFromProto<replay::ReplayInfo>(in, kReplayInfoFields);
 }
 
 }  // namespace desac::rpc

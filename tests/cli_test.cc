@@ -65,17 +65,19 @@ TEST(DesacCli, HelpWorksForTheBinaryAndTheEnvCommand) {
   }
 }
 
+// The episode statistics of `desac env` and `desac eval` share their keys.
 TEST(DesacCli, EnvJsonHasExactlyTheDocumentedKeys) {
   const Result r = RunDesac("env --episodes 50 --seed 3 --json");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json j = nlohmann::json::parse(r.out);
   std::set<std::string> keys;
   for (const auto& [key, value] : j.items()) keys.insert(key);
-  EXPECT_EQ(keys, (std::set<std::string>{"episodes", "detection_rate", "target_rate", "timeout_rate",
-                                         "return_mean", "return_variance", "return_min",
-                                         "return_max", "length_mean"}));
+  EXPECT_EQ(keys, (std::set<std::string>{"episodes", "detected", "detection_probability", "detection_ci95",
+                                         "target_rate", "timeout_rate", "return_mean", "return_variance",
+                                         "return_min", "return_max", "length_mean"}));
   EXPECT_EQ(j["episodes"], 50);
-  EXPECT_NEAR(j["detection_rate"].get<double>() + j["target_rate"].get<double>() +
+  EXPECT_DOUBLE_EQ(j["detection_probability"].get<double>(), j["detected"].get<double>() / 50.0);
+  EXPECT_NEAR(j["detection_probability"].get<double>() + j["target_rate"].get<double>() +
                   j["timeout_rate"].get<double>(),
               1.0, 1e-12);
 }
@@ -87,7 +89,7 @@ TEST(DesacCli, IssueAcceptanceCommandMatchesTheExactDetectionProbability) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const double exact =
       testing::ExactConstantFlight(-76.1 * M_PI / 180.0, 0.0, 9.0).detection_probability;
-  EXPECT_NEAR(nlohmann::json::parse(r.out)["detection_rate"].get<double>(), exact,
+  EXPECT_NEAR(nlohmann::json::parse(r.out)["detection_probability"].get<double>(), exact,
               testing::FourSigma(exact, 20000));
 }
 
@@ -189,7 +191,7 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   const nlohmann::json j = nlohmann::json::parse(r.out);
   std::set<std::string> keys;
   for (const auto& [key, value] : j.items()) keys.insert(key);
-  EXPECT_EQ(keys, (std::set<std::string>{"episodes", "return_min", "return_mean", "return_max",
+  EXPECT_EQ(keys, (std::set<std::string>{"episodes", "detected", "return_min", "return_mean", "return_max",
                                          "return_variance", "detection_probability",
                                          "detection_ci95", "target_rate", "timeout_rate",
                                          "length_mean", "epistemic_mean", "aleatoric_mean"}));

@@ -61,16 +61,17 @@ class ReplayServerTest : public ::testing::Test {
   std::unique_ptr<v1::ReplayService::Stub> stub_;
 };
 
-// The status list and the proto agree: the same names, each with its type, no
-// field on either side alone, and a status with a distinct value in every
-// field survives the round trip.
-TEST(StatusConversion, EveryListedFieldIsTheProtoFieldOfThatNameAndRoundTrips) {
+// A field list and its proto message agree: the same names, each with its
+// type, no field on either side alone, and a struct with a distinct value in
+// every field survives the round trip. Returns the filled struct's message.
+template <typename Struct, typename Proto, typename ForEach>
+Proto ExpectFieldListIsTheProto(ForEach&& for_each) {
   using google::protobuf::FieldDescriptor;
-  job::TrainStatus s;
+  Struct s;
   int listed = 0;
-  job::ForEachStatusField(s, [&](const char* name, auto& v) {
+  for_each(s, [&](const char* name, auto& v) {
     using T = std::decay_t<decltype(v)>;
-    const FieldDescriptor* fd = v1::Status::descriptor()->FindFieldByName(name);
+    const FieldDescriptor* fd = Proto::descriptor()->FindFieldByName(name);
     ASSERT_NE(fd, nullptr) << name;
     const FieldDescriptor::CppType expected =
         std::is_same_v<T, std::string> ? FieldDescriptor::CPPTYPE_STRING
@@ -85,13 +86,31 @@ TEST(StatusConversion, EveryListedFieldIsTheProtoFieldOfThatNameAndRoundTrips) {
     else if constexpr (std::is_same_v<T, bool>) v = true;
     else v = static_cast<T>(listed) + static_cast<T>(std::is_floating_point_v<T> ? 0.25 : 0);
   });
-  EXPECT_EQ(listed, v1::Status::descriptor()->field_count());
-  v1::Status wire;
+  EXPECT_EQ(listed, Proto::descriptor()->field_count());
+  Proto wire;
   rpc::ToProto(s, &wire);
+  Struct back = rpc::FromProto(wire);
+  std::vector<std::string> expected, got;
+  for_each(s, [&](const char* name, auto& v) { expected.push_back(fmt::format("{}={}", name, v)); });
+  for_each(back, [&](const char* name, auto& v) { got.push_back(fmt::format("{}={}", name, v)); });
+  EXPECT_EQ(got, expected);
+  return wire;
+}
+
+TEST(StatusConversion, EveryListedFieldIsTheProtoFieldOfThatNameAndRoundTrips) {
+  const v1::Status wire = ExpectFieldListIsTheProto<job::TrainStatus, v1::Status>(
+      [](auto& s, auto&& f) { job::ForEachStatusField(s, f); });
   EXPECT_EQ(wire.weights_version(), 5);  // the fifth listed field
   EXPECT_EQ(wire.algo(), "desac");
   EXPECT_TRUE(wire.done());
-  EXPECT_EQ(nlohmann::json(rpc::FromProto(wire)), nlohmann::json(s));
+}
+
+TEST(ReplayInfoConversion, EveryListedFieldIsTheProtoFieldOfThatNameAndRoundTrips) {
+  const v1::ReplayInfo wire = ExpectFieldListIsTheProto<replay::ReplayInfo, v1::ReplayInfo>(
+      [](auto& i, auto&& f) { replay::ForEachReplayInfoField(i, f); });
+  EXPECT_EQ(wire.rejected_chunks(), 5);  // the fifth listed field
+  EXPECT_DOUBLE_EQ(wire.samples_per_insert(), 6.25);
+  EXPECT_TRUE(wire.closed());
 }
 
 TEST_F(ReplayServerTest, InsertsChunksOnOneStreamAndSamplesThem) {

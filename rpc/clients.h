@@ -1,0 +1,45 @@
+// Clients of the two services for commands and tests: one call each, with a
+// deadline, errors as absl::Status whose message names the server and the
+// call. The actor's long-lived streams are in remote_actor.h and
+// remote_sampler.h.
+//
+// Thread-safe (as gRPC stubs are).
+#pragma once
+
+#include <chrono>
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "job/train_status.h"
+#include "replay/batch_source.h"
+
+namespace desac::rpc {
+
+class LearnerClient {
+ public:
+  explicit LearnerClient(std::string address);
+  ~LearnerClient();
+  // LearnerService.GetStatus.
+  absl::StatusOr<job::TrainStatus> GetStatus(std::chrono::milliseconds timeout) const;
+
+ private:
+  struct Stub;
+  const std::string address_;
+  std::unique_ptr<Stub> stub_;
+};
+
+class ReplayClient {
+ public:
+  explicit ReplayClient(std::string address);
+  ~ReplayClient();
+  // ReplayService.Info.
+  absl::StatusOr<replay::ReplayInfo> Info(std::chrono::milliseconds timeout) const;
+
+ private:
+  struct Stub;
+  const std::string address_;
+  std::unique_ptr<Stub> stub_;
+};
+
+}  // namespace desac::rpc
