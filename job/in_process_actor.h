@@ -12,33 +12,51 @@
 
 namespace desac::job {
 
-// Thread-safe as the board is.
-class BoardPolicySource final : public actor::PolicySource {
- public:
-  // `in_warmup` answers from the run's live env-step count, so one actor
-  // thread's random-action steps do not depend on when the learner publishes.
-  // Cancelled once `stop` is set.
-  BoardPolicySource(const PolicyBoard& board, std::function<bool()> in_warmup, const std::atomic<bool>& stop)
-      : board_(board), in_warmup_(std::move(in_warmup)), stop_(stop) {}
-
-  absl::StatusOr<std::optional<actor::Policy>> Newest(int64_t applied) override;
-  bool RandomActions(const actor::Policy&) override { return in_warmup_(); }
-
- private:
-  const PolicyBoard& board_;
-  const std::function<bool()> in_warmup_;
-  const std::atomic<bool>& stop_;
-};
-
-// Thread-safe as the buffer is.
+// Transitions into the in-process buffer. Thread-safe as the buffer is.
 class ReplayBufferSink final : public actor::TransitionSink {
  public:
   explicit ReplayBufferSink(replay::ReplayBuffer& buffer) : buffer_(buffer) {}
   // Waits for the rate limiter without a deadline; Cancelled once the buffer closes.
   absl::Status Put(const replay::Transitions& chunk) override;
+  // Transitions the learner had sampled when the last Put's chunk was in.
+  int64_t sampled_at_last_put() const { return sampled_.load(); }
 
  private:
   replay::ReplayBuffer& buffer_;
+  std::atomic<int64_t> sampled_{0};
+};
+
+// The board's publications as one in-process actor sees them. Thread-safe
+// as the board is.
+//
+// Reproducible: after a chunk whose last insert followed the learner's j-th
+// sample, the actor acts with the newest publication of weights version <=
+// first_update + j - 1 (made before that sample), never a later one that
+// happens to be on the board already; and random actions follow the run's
+// own env-step count. With a buffer that samples only when saturated
+// (ReplayBufferOptions::sample_when_saturated), one actor's transitions then
+// do not depend on thread timing.
+class BoardPolicySource final : public actor::PolicySource {
+ public:
+  BoardPolicySource(const PolicyBoard& board, const ReplayBufferSink& sink, int64_t batch_size,
+                    int64_t first_update, std::function<bool()> in_warmup, const std::atomic<bool>& stop)
+      : board_(board),
+        sink_(sink),
+        batch_size_(batch_size),
+        first_update_(first_update),
+        in_warmup_(std::move(in_warmup)),
+        stop_(stop) {}
+
+  // Cancelled once `stop` is set.
+  absl::StatusOr<std::optional<actor::Policy>> Newest(int64_t applied) override;
+  bool RandomActions(const actor::Policy&) override { return in_warmup_(); }
+
+ private:
+  const PolicyBoard& board_;
+  const ReplayBufferSink& sink_;
+  const int64_t batch_size_, first_update_;
+  const std::function<bool()> in_warmup_;
+  const std::atomic<bool>& stop_;
 };
 
 // Hands each step's counts to a function (the trainer's ReportEpisodes).

@@ -1,42 +1,56 @@
 #include "job/policy_board.h"
 
+#include "common/deadline.h"
+
 namespace desac::job {
 
 void PolicyBoard::PublishLocked(actor::Policy policy) {
   policy.serial = latest_.serial + 1;
   if (warmup_over_) policy.random_actions = false;
   latest_ = std::move(policy);
+  history_.push_back(latest_);
+  if (history_.size() > kHistory) history_.pop_front();
   serial_.store(latest_.serial);
 }
 
 void PolicyBoard::Publish(actor::Policy policy) {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     PublishLocked(std::move(policy));
   }
-  changed_.notify_all();
+  Notify();
 }
 
 void PolicyBoard::EndWarmup() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     if (warmup_over_) return;
     warmup_over_ = true;
     if (latest_.serial == 0 || !latest_.random_actions) return;
     PublishLocked(latest_);
   }
-  changed_.notify_all();
+  Notify();
 }
 
 actor::Policy PolicyBoard::Latest() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   return latest_;
+}
+
+actor::Policy PolicyBoard::LatestUpTo(int64_t version) const {
+  absl::MutexLock lock(&mu_);
+  if (history_.empty()) return latest_;
+  for (auto p = history_.rbegin(); p != history_.rend(); ++p) {
+    if (p->weights->version <= version) return *p;
+  }
+  return history_.front();
 }
 
 bool PolicyBoard::WaitNewer(int64_t have_serial, std::chrono::steady_clock::time_point deadline,
                             actor::Policy* out) const {
-  std::unique_lock<std::mutex> lock(mu_);
-  changed_.wait_until(lock, deadline, [&] { return closed_ || latest_.serial > have_serial; });
+  absl::MutexLock lock(&mu_);
+  const auto news = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return closed_ || latest_.serial > have_serial; };
+  mu_.AwaitWithDeadline(absl::Condition(&news), common::AbslDeadline(deadline));
   if (closed_ || latest_.serial <= have_serial) return false;
   *out = latest_;
   return true;
@@ -44,15 +58,31 @@ bool PolicyBoard::WaitNewer(int64_t have_serial, std::chrono::steady_clock::time
 
 void PolicyBoard::Close() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     closed_ = true;
   }
-  changed_.notify_all();
+  Notify();
 }
 
 bool PolicyBoard::closed() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   return closed_;
+}
+
+int64_t PolicyBoard::AddListener(std::function<void()> on_change) const {
+  absl::MutexLock lock(&listeners_mu_);
+  listeners_.emplace(next_listener_, std::move(on_change));
+  return next_listener_++;
+}
+
+void PolicyBoard::RemoveListener(int64_t id) const {
+  absl::MutexLock lock(&listeners_mu_);
+  listeners_.erase(id);
+}
+
+void PolicyBoard::Notify() {
+  absl::MutexLock lock(&listeners_mu_);
+  for (const auto& [id, on_change] : listeners_) on_change();
 }
 
 }  // namespace desac::job

@@ -2,10 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
-#include <deque>
 #include <filesystem>
 #include <fstream>
-#include <mutex>
 #include <optional>
 #include <thread>
 
@@ -13,6 +11,7 @@
 #include "env/curriculum.h"
 #include "fmt/format.h"
 #include "job/in_process_actor.h"
+#include "job/run_counters.h"
 #include "job/run_files.h"
 #include "learner/learner.h"
 #include "model/agent.h"
@@ -20,10 +19,6 @@
 
 namespace desac::job {
 namespace {
-
-using Clock = std::chrono::steady_clock;
-constexpr int kRecentEpisodes = 100;
-constexpr auto kRateWindow = std::chrono::seconds(10);  // of the status' rates
 
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
@@ -79,42 +74,24 @@ struct Trainer::Impl {
   std::atomic<bool> stop{false};
   std::atomic<int64_t> env_steps{0};
   std::atomic<int64_t> updates{0};  // a copy of learner->updates() for Status()
+  int64_t first_update = 0;         // learner->updates() when this session began
   double previous_seconds = 0;      // of earlier sessions of a resumed run
-  double initial_alpha = 0;         // the status' alpha before the first update
   const Clock::time_point created = Clock::now();
 
-  std::mutex episodes_mu;
-  std::deque<env::EpisodeRecord> recent;  // guarded by episodes_mu
-  int64_t episodes = 0;                   // guarded by episodes_mu
-
-  // What Status() reports beyond the counters.
-  struct Sample {
-    Clock::time_point when;
-    int64_t updates, env_steps;
-    double loop_seconds, wait_seconds;
-  };
-  mutable std::mutex status_mu;
-  learner::UpdateReport last_report;          // guarded by status_mu
-  std::deque<Sample> rate_samples;            // guarded by status_mu; one a second over kRateWindow
-  double loop_seconds = 0, wait_seconds = 0;  // guarded by status_mu
-  std::optional<Clock::time_point> waiting_since;  // guarded by status_mu; in Sample now
-  double last_policy_lag = 0;                 // guarded by status_mu
-  bool done = false;                          // guarded by status_mu
-  std::optional<PeriodicEval> best;           // learner thread only
+  EpisodeWindow episodes;
+  std::unique_ptr<LoopStats> loop;  // made once the learner's initial alpha is known
+  std::optional<PeriodicEval> best;  // learner thread only
 
   int LastStage() const { return static_cast<int>(curriculum.stages().size()) - 1; }
   bool InWarmup() const { return env_steps.load() < options.warmup_steps; }
   void Publish(bool finished);
   void CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended);
-  void RecentEpisodes(int64_t* count, double* return_mean, double* detection_rate);
   void ActorThread(int actor_id);
   absl::Status SaveCheckpoint(double seconds);
-  eval::EvalOptions EvaluationOptions(int64_t episodes, uint64_t seed_offset) const;
+  eval::EvalOptions EvaluationOptions(int64_t episode_count, uint64_t seed_offset) const;
   absl::StatusOr<PeriodicEval> EvaluatePeriodically(double seconds);
   absl::Status FinalEvaluation();
-  void SampleRates(Clock::time_point now);
   absl::Status NextBatch(replay::Transitions* batch);
-  void Learned(const learner::UpdateReport& report, double lag, Clock::time_point update_start);
   TrainProgress Progress(const Interval& interval, const learner::UpdateReport& last, double seconds);
 };
 
@@ -132,47 +109,25 @@ void Trainer::Impl::CountSteps(int64_t steps, const std::vector<env::EpisodeReco
   const int64_t before = env_steps.fetch_add(steps);
   // Remote actors learn that the warm-up is over from a publication.
   if (before < options.warmup_steps && before + steps >= options.warmup_steps) board.EndWarmup();
-  if (ended.empty()) return;
-  std::lock_guard<std::mutex> lock(episodes_mu);
-  for (const env::EpisodeRecord& e : ended) {
-    recent.push_back(e);
-    if (recent.size() > kRecentEpisodes) recent.pop_front();
-    ++episodes;
-  }
-}
-
-void Trainer::Impl::RecentEpisodes(int64_t* count, double* return_mean, double* detection_rate) {
-  std::lock_guard<std::mutex> lock(episodes_mu);
-  *count = episodes;
-  double returns = 0, detected = 0;
-  for (const env::EpisodeRecord& e : recent) {
-    returns += e.episode_return;
-    detected += e.outcome == env::Outcome::kDetected;
-  }
-  *return_mean = recent.empty() ? 0.0 : returns / recent.size();
-  *detection_rate = recent.empty() ? 0.0 : detected / recent.size();
+  episodes.Add(ended);
 }
 
 void Trainer::Impl::ActorThread(int actor_id) {
   model::SetTorchThreads(1);
   std::unique_ptr<actor::ActorCore> core =
       *actor::ActorCore::Create(options.ActorOptions(actor_id));  // validated with the options
-  BoardPolicySource policies(board, [this] { return InWarmup(); }, stop);
   ReplayBufferSink sink(*local_replay);
+  BoardPolicySource policies(board, sink, options.learner.batch_size, first_update, [this] { return InWarmup(); },
+                             stop);
   CallbackReporter reporter([this](int64_t steps, const auto& ended) { CountSteps(steps, ended); });
   // Ends when the buffer closes: the learner's own network always fits.
   (void)actor::Run(*core, policies, sink, reporter, core->envs());
 }
 
 absl::Status Trainer::Impl::SaveCheckpoint(double seconds) {
-  int64_t episode_count;
-  {
-    std::lock_guard<std::mutex> lock(episodes_mu);
-    episode_count = episodes;
-  }
   nlohmann::json extra = {{"train_options", options},
                           {"env_steps", env_steps.load()},
-                          {"episodes", episode_count},
+                          {"episodes", episodes.Summary().episodes},
                           {"seconds", seconds}};
   if (best) extra["best_eval"] = PeriodicEvalToJson(*best);
   return learner->Save(files.Checkpoint(), extra.dump());
@@ -227,41 +182,16 @@ absl::Status Trainer::Impl::FinalEvaluation() {
                                     best_result ? &*best_result : nullptr);
 }
 
-void Trainer::Impl::SampleRates(Clock::time_point now) {
-  std::lock_guard<std::mutex> lock(status_mu);
-  if (!rate_samples.empty() && now - rate_samples.back().when < std::chrono::seconds(1)) return;
-  rate_samples.push_back({now, updates.load(), env_steps.load(), loop_seconds, wait_seconds});
-  while (rate_samples.size() > 2 && now - rate_samples.front().when > kRateWindow) rate_samples.pop_front();
-}
-
 // A valid batch, waiting as long as the source needs; Cancelled once closed.
 absl::Status Trainer::Impl::NextBatch(replay::Transitions* batch) {
-  const auto start = Clock::now();
-  {
-    std::lock_guard<std::mutex> lock(status_mu);
-    waiting_since = start;
-  }
+  loop->WaitStarted(Clock::now());
   const absl::Status sampled = source->Sample(options.learner.batch_size, batch, replay::kNoDeadline);
-  {
-    std::lock_guard<std::mutex> lock(status_mu);
-    const double waited = Seconds(Clock::now() - start);
-    wait_seconds += waited;
-    loop_seconds += waited;
-    waiting_since.reset();
-  }
+  loop->WaitEnded(Clock::now());
   if (!sampled.ok()) return sampled;
   if (auto valid = replay::ValidateTransitions(*batch, bounds); !valid.ok()) {
     return absl::DataLossError(fmt::format("batch from the replay refused: {}", std::string(valid.message())));
   }
   return absl::OkStatus();
-}
-
-void Trainer::Impl::Learned(const learner::UpdateReport& report, double lag, Clock::time_point update_start) {
-  updates.store(report.update);
-  std::lock_guard<std::mutex> lock(status_mu);
-  last_report = report;
-  last_policy_lag = lag;
-  loop_seconds += Seconds(Clock::now() - update_start);
 }
 
 TrainProgress Trainer::Impl::Progress(const Interval& interval, const learner::UpdateReport& last, double seconds) {
@@ -274,7 +204,10 @@ TrainProgress Trainer::Impl::Progress(const Interval& interval, const learner::U
   p.updates_per_second = interval.updates / length;
   p.env_steps_per_second = (p.env_steps - interval.env_steps_at_start) / length;
   p.eta_seconds = (options.updates - last.update) / std::max(p.updates_per_second, 1e-9);
-  RecentEpisodes(&p.episodes, &p.recent_return, &p.recent_detection_rate);
+  const EpisodeWindow::Recent recent = episodes.Summary();
+  p.episodes = recent.episodes;
+  p.recent_return = recent.return_mean;
+  p.recent_detection_rate = recent.detection_rate;
   p.curriculum_stage = curriculum.StageAt(last.update);
   p.detection_scale = curriculum.ScaleAt(last.update);
   interval.Fill(last, &p);
@@ -309,7 +242,7 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     nlohmann::json j;
     if (auto s = impl->files.ReadCheckpointExtra(&j).status(); !s.ok()) return s;
     impl->env_steps = j.at("env_steps").get<int64_t>();
-    impl->episodes = j.at("episodes").get<int64_t>();
+    impl->episodes.set_count(j.at("episodes").get<int64_t>());
     impl->previous_seconds = j.at("seconds").get<double>();
     if (j.contains("best_eval")) {
       absl::StatusOr<PeriodicEval> best = PeriodicEvalFromJson(j.at("best_eval"));
@@ -331,15 +264,16 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     if (!learner.ok()) return learner.status();
     impl->learner = std::move(*learner);
   }
-  impl->updates = impl->learner->updates();
-  impl->initial_alpha = impl->learner->alpha();
+  impl->updates = impl->first_update = impl->learner->updates();
+  impl->loop = std::make_unique<LoopStats>(impl->learner->alpha());
   impl->curriculum = *env::Curriculum::Parse(impl->options.curriculum);
   impl->bounds = TransitionBoundsFor(impl->options.env);
   if (remote) {
     impl->source = std::move(remote);
   } else {
-    absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> replay =
-        replay::ReplayBuffer::Create(impl->options.ReplayOptions());
+    replay::ReplayBufferOptions replay_options = impl->options.ReplayOptions();
+    replay_options.sample_when_saturated = true;  // reproducible runs
+    absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> replay = replay::ReplayBuffer::Create(replay_options);
     if (!replay.ok()) return replay.status();
     impl->local_replay = std::move(*replay);
     impl->source = impl->local_replay;
@@ -373,28 +307,13 @@ TrainStatus Trainer::Status() const {
   s.replay_capacity = info.capacity;
   s.curriculum_stage = m.curriculum.StageAt(s.train_steps);
   s.detection_scale = m.curriculum.ScaleAt(s.train_steps);
-  m.RecentEpisodes(&s.episodes, &s.recent_return_mean, &s.recent_detection_rate);
+  const EpisodeWindow::Recent recent = m.episodes.Summary();
+  s.episodes = recent.episodes;
+  s.recent_return_mean = recent.return_mean;
+  s.recent_detection_rate = recent.detection_rate;
   const auto now = Clock::now();
   s.uptime_seconds = Seconds(now - m.created);
-  std::lock_guard<std::mutex> lock(m.status_mu);
-  s.alpha = m.last_report.update > 0 ? m.last_report.alpha : m.initial_alpha;
-  s.critic_loss = m.last_report.critic_loss;
-  s.actor_loss = m.last_report.actor_loss;
-  s.epistemic_mean = m.last_report.epistemic_mean;
-  s.aleatoric_mean = m.last_report.aleatoric_mean;
-  if (m.rate_samples.size() >= 2) {
-    const Impl::Sample& a = m.rate_samples.front();
-    const double dt = Seconds(now - a.when);
-    s.updates_per_second = (s.train_steps - a.updates) / dt;
-    s.env_steps_per_second = (s.env_steps - a.env_steps) / dt;
-  }
-  // A wait still going on counts as far as it has come.
-  const double waiting = m.waiting_since ? Seconds(now - *m.waiting_since) : 0.0;
-  const Impl::Sample since = m.rate_samples.empty() ? Impl::Sample{} : m.rate_samples.front();
-  const double looped = m.loop_seconds + waiting - since.loop_seconds;
-  s.data_wait_share = looped > 0 ? (m.wait_seconds + waiting - since.wait_seconds) / looped : 0.0;
-  s.policy_lag = m.last_policy_lag;
-  s.done = m.done;
+  m.loop->Fill(now, s.train_steps, s.env_steps, &s);
   return s;
 }
 
@@ -417,15 +336,8 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   Interval interval(start, m.env_steps.load());
   replay::Transitions batch;
   absl::Status status;
-  bool published_warmup = m.board.Latest().random_actions;
   while (m.learner->updates() < o.updates && !m.stop.load()) {
-    m.SampleRates(Clock::now());
-    // The first update after the warm-up publishes the weights the actors
-    // start acting with (CountSteps has cleared the flag already).
-    if (published_warmup && !m.InWarmup()) {
-      m.Publish(/*finished=*/false);
-      published_warmup = false;
-    }
+    m.loop->Tick(Clock::now(), m.updates.load(), m.env_steps.load());
     if (status = m.NextBatch(&batch); !status.ok()) break;
     const auto update_start = Clock::now();
     absl::StatusOr<learner::UpdateReport> report = m.learner->Update(batch);
@@ -434,13 +346,11 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       break;
     }
     const double lag = PolicyLag(batch, report->update);
-    m.Learned(*report, lag, update_start);
+    m.updates.store(report->update);
+    m.loop->Updated(*report, lag, Seconds(Clock::now() - update_start));
     interval.Add(*report, lag);
     const int64_t u = report->update;
-    if (u % o.push_every == 0) {
-      m.Publish(/*finished=*/false);
-      published_warmup = m.InWarmup();
-    }
+    if (u % o.push_every == 0) m.Publish(/*finished=*/false);
     if (u % o.log_every == 0 || u == o.updates) {
       const TrainProgress p = m.Progress(interval, *report, elapsed());
       *metrics << MetricsRow(p).dump() << std::endl;
@@ -465,8 +375,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   const bool finished = status.ok() && m.learner->updates() >= o.updates;
   if (finished) {
     m.Publish(/*finished=*/true);  // remote actors stop
-    std::lock_guard<std::mutex> lock(m.status_mu);
-    m.done = true;
+    m.loop->Done();
   }
   m.stop.store(true);
   m.source->Close();

@@ -57,8 +57,9 @@ class Trainer {
   // with random_actions cleared.
   void ReportEpisodes(int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes);
   TrainStatus Status() const;
-  // The policy for the actors: published every push_every updates, when the
-  // warm-up ends, and with done set when the budget is spent.
+  // The policy for the actors: published every push_every updates (again,
+  // with random_actions cleared, when the warm-up ends), and with done set
+  // when the budget is spent.
   const PolicyBoard& board() const;
   const TrainOptions& options() const;
 

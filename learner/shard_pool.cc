@@ -8,21 +8,20 @@ ShardPool::ShardPool(int workers, std::function<void()> thread_init) {
 
 ShardPool::~ShardPool() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     stopping_ = true;
   }
-  start_.notify_all();
   for (std::thread& t : threads_) t.join();
 }
 
 void ShardPool::Run(const std::function<void(int)>& job) {
-  std::unique_lock<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   job_ = &job;
   pending_ = workers();
   error_ = nullptr;
   ++generation_;
-  start_.notify_all();
-  done_.wait(lock, [&] { return pending_ == 0; });
+  const auto all_done = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return pending_ == 0; };
+  mu_.Await(absl::Condition(&all_done));
   job_ = nullptr;
   if (error_) std::rethrow_exception(error_);
 }
@@ -30,22 +29,25 @@ void ShardPool::Run(const std::function<void(int)>& job) {
 void ShardPool::Loop(int worker, const std::function<void()>& thread_init) {
   if (thread_init) thread_init();
   int64_t seen = 0;
-  std::unique_lock<std::mutex> lock(mu_);
   while (true) {
-    start_.wait(lock, [&] { return stopping_ || generation_ != seen; });
-    if (stopping_) return;
-    seen = generation_;
-    const std::function<void(int)>* job = job_;
-    lock.unlock();
+    const std::function<void(int)>* job;
+    {
+      absl::MutexLock lock(&mu_);
+      const auto news = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return stopping_ || generation_ != seen; };
+      mu_.Await(absl::Condition(&news));
+      if (stopping_) return;
+      seen = generation_;
+      job = job_;
+    }
     std::exception_ptr error;
     try {
       (*job)(worker);
     } catch (...) {
       error = std::current_exception();
     }
-    lock.lock();
+    absl::MutexLock lock(&mu_);
     if (error && !error_) error_ = error;
-    if (--pending_ == 0) done_.notify_one();
+    --pending_;
   }
 }
 

@@ -5,13 +5,14 @@
 // Thread-safe for one caller at a time: Run() must not be called concurrently.
 #pragma once
 
-#include <condition_variable>
 #include <cstdint>
 #include <exception>
 #include <functional>
-#include <mutex>
 #include <thread>
 #include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 
 namespace desac::learner {
 
@@ -36,15 +37,13 @@ class ShardPool {
  private:
   void Loop(int worker, const std::function<void()>& thread_init);
 
-  std::mutex mu_;
-  std::condition_variable start_, done_;
-  // Guarded by mu_:
-  const std::function<void(int)>* job_ = nullptr;
-  int64_t generation_ = 0;
-  int pending_ = 0;
-  bool stopping_ = false;
-  std::exception_ptr error_;
-  std::vector<std::thread> threads_;
+  absl::Mutex mu_;
+  const std::function<void(int)>* job_ ABSL_GUARDED_BY(mu_) = nullptr;
+  int64_t generation_ ABSL_GUARDED_BY(mu_) = 0;
+  int pending_ ABSL_GUARDED_BY(mu_) = 0;
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  std::exception_ptr error_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::thread> threads_;  // set in the constructor only
 };
 
 }  // namespace desac::learner

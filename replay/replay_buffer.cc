@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "common/deadline.h"
 #include "fmt/format.h"
 
 namespace desac::replay {
@@ -28,11 +29,12 @@ ReplayBuffer::ReplayBuffer(const ReplayBufferOptions& options)
   storage_.Resize(options.capacity);
 }
 
-absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point deadline,
-                                  int64_t* inserted) {
+absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point deadline, int64_t* inserted,
+                                  int64_t* sampled_before) {
   if (inserted != nullptr) *inserted = 0;
   absl::Status valid = ValidateTransitions(chunk, options_.bounds);
-  std::unique_lock<std::mutex> lock(mu_);
+  const absl::Time until = common::AbslDeadline(deadline);
+  absl::MutexLock lock(&mu_);
   if (!valid.ok()) {
     ++rejected_chunks_;
     return valid;
@@ -42,31 +44,27 @@ absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point de
   // while the rate limiter holds them back.
   const int64_t ticket = next_ticket_++;
   insert_queue_.push_back(ticket);
-  struct LeaveQueue {
-    ReplayBuffer* buffer;
-    int64_t ticket;
-    ~LeaveQueue() {
-      auto& q = buffer->insert_queue_;
-      q.erase(std::find(q.begin(), q.end(), ticket));
-      buffer->can_insert_.notify_all();
-    }
-  } leave{this, ticket};
+  const absl::Status status = InsertInTurn(chunk, ticket, until, inserted, sampled_before);
+  insert_queue_.erase(std::find(insert_queue_.begin(), insert_queue_.end(), ticket));
+  return status;
+}
+
+absl::Status ReplayBuffer::InsertInTurn(const Transitions& chunk, int64_t ticket, absl::Time until,
+                                        int64_t* inserted, int64_t* sampled_before) {
+  const auto may_insert = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return closed_ || (insert_queue_.front() == ticket && limiter_.CanInsert(1));
+  };
   for (int64_t i = 0; i < chunk.size(); ++i) {
-    const auto may_insert = [&] { return insert_queue_.front() == ticket && limiter_.CanInsert(1); };
-    if (!closed_ && !may_insert()) {
+    if (!may_insert()) {
       ++blocked_inserts_;
-      const bool ready = can_insert_.wait_until(lock, deadline, [&] { return closed_ || may_insert(); });
+      const bool ready = mu_.AwaitWithDeadline(absl::Condition(&may_insert), until);
       --blocked_inserts_;
       if (!ready) {
         return absl::DeadlineExceededError(fmt::format(
-            "replay insert: rate limiter still full at the deadline; {} of {} inserted", i,
-            chunk.size()));
+            "replay insert: rate limiter still full at the deadline; {} of {} inserted", i, chunk.size()));
       }
     }
-    if (closed_) {
-      return absl::CancelledError(
-          fmt::format("replay buffer closed; {} of {} inserted", i, chunk.size()));
-    }
+    if (closed_) return absl::CancelledError(fmt::format("replay buffer closed; {} of {} inserted", i, chunk.size()));
     const int64_t row = next_;
     std::copy_n(&chunk.observations[i * kObservationSize], kObservationSize,
                 &storage_.observations[row * kObservationSize]);
@@ -81,16 +79,20 @@ absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point de
     limiter_.Inserted(1);
     if (inserted != nullptr) *inserted = i + 1;
   }
-  can_sample_.notify_all();  // under the lock: `leave` still needs it
+  if (sampled_before != nullptr) *sampled_before = limiter_.sampled();
   return absl::OkStatus();
 }
 
 absl::Status ReplayBuffer::Sample(int64_t n, Transitions* out, Clock::time_point deadline) {
-  std::unique_lock<std::mutex> lock(mu_);
-  if (!closed_ && !limiter_.CanSample(n)) {
+  const absl::Time until = common::AbslDeadline(deadline);
+  absl::MutexLock lock(&mu_);
+  const bool saturate = options_.sample_when_saturated && options_.limiter.samples_per_insert > 0;
+  const auto may_sample = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return closed_ || (limiter_.CanSample(n) && !(saturate && limiter_.CanInsert(1)));
+  };
+  if (!may_sample()) {
     ++blocked_samples_;
-    const bool ready =
-        can_sample_.wait_until(lock, deadline, [&] { return closed_ || limiter_.CanSample(n); });
+    const bool ready = mu_.AwaitWithDeadline(absl::Condition(&may_sample), until);
     --blocked_samples_;
     if (!ready) {
       return absl::DeadlineExceededError(fmt::format(
@@ -114,22 +116,16 @@ absl::Status ReplayBuffer::Sample(int64_t n, Transitions* out, Clock::time_point
     out->versions[i] = storage_.versions[row];
   }
   limiter_.Sampled(n);
-  lock.unlock();
-  can_insert_.notify_all();
   return absl::OkStatus();
 }
 
 void ReplayBuffer::Close() {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    closed_ = true;
-  }
-  can_insert_.notify_all();
-  can_sample_.notify_all();
+  absl::MutexLock lock(&mu_);
+  closed_ = true;
 }
 
 ReplayInfo ReplayBuffer::Info() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   ReplayInfo info;
   info.size = size_;
   info.capacity = options_.capacity;

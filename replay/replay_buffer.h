@@ -7,13 +7,13 @@
 // them all.
 #pragma once
 
-#include <condition_variable>
 #include <cstdint>
 #include <deque>
 #include <memory>
-#include <mutex>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "common/random.h"
 #include "replay/batch_source.h"
 #include "replay/rate_limiter.h"
@@ -29,6 +29,12 @@ struct ReplayBufferOptions {
   uint64_t seed = 1;
   // What an inserted transition may hold (the environment's range).
   TransitionBounds bounds;
+  // Sample also waits until the rate limiter blocks inserts (the actors have
+  // filled its window), so that with one in-process actor each batch is drawn
+  // from the same buffer contents whatever the threads' timing: `desac train`
+  // runs are reproducible. Costs nothing while the actors are faster than the
+  // learner; no effect without a limiter (samples_per_insert 0).
+  bool sample_when_saturated = false;
 
   absl::Status Validate() const;
 };
@@ -41,8 +47,9 @@ class ReplayBuffer final : public BatchSource {
   // Inserts the chunk in order, each transition once the limiter allows it.
   // InvalidArgument (nothing inserted) if ValidateTransitions fails;
   // DeadlineExceeded or Cancelled (Close) leave the first *inserted in.
-  absl::Status Insert(const Transitions& chunk, Clock::time_point deadline,
-                      int64_t* inserted = nullptr);
+  // *sampled_before: the transitions sampled so far when the last one went in.
+  absl::Status Insert(const Transitions& chunk, Clock::time_point deadline, int64_t* inserted = nullptr,
+                      int64_t* sampled_before = nullptr);
   // Replaces *out with n transitions drawn uniformly with replacement, once the
   // limiter allows it. DeadlineExceeded or Cancelled (Close) leave *out unchanged.
   absl::Status Sample(int64_t n, Transitions* out, Clock::time_point deadline) override;
@@ -53,20 +60,26 @@ class ReplayBuffer final : public BatchSource {
 
  private:
   explicit ReplayBuffer(const ReplayBufferOptions& options);
+  // Insert's body once the call holds `ticket` in the queue.
+  absl::Status InsertInTurn(const Transitions& chunk, int64_t ticket, absl::Time until, int64_t* inserted,
+                            int64_t* sampled_before) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const ReplayBufferOptions options_;
-  mutable std::mutex mu_;
-  std::condition_variable can_insert_;  // signalled after samples and on Close
-  std::condition_variable can_sample_;  // signalled after inserts and on Close
-  // Guarded by mu_:
-  Transitions storage_;  // capacity rows
-  int64_t size_ = 0, next_ = 0;
-  RateLimiter limiter_;
-  common::Random random_;
-  int64_t rejected_chunks_ = 0, blocked_inserts_ = 0, blocked_samples_ = 0;
-  std::deque<int64_t> insert_queue_;  // tickets of the Insert calls, in arrival order
-  int64_t next_ticket_ = 0;
-  bool closed_ = false;
+  // Blocked inserts and samples wait on conditions over the fields below,
+  // which absl::Mutex re-checks whenever it is released.
+  mutable absl::Mutex mu_;
+  Transitions storage_ ABSL_GUARDED_BY(mu_);  // capacity rows
+  int64_t size_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t next_ ABSL_GUARDED_BY(mu_) = 0;
+  RateLimiter limiter_ ABSL_GUARDED_BY(mu_);
+  common::Random random_ ABSL_GUARDED_BY(mu_);
+  int64_t rejected_chunks_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t blocked_inserts_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t blocked_samples_ ABSL_GUARDED_BY(mu_) = 0;
+  // Tickets of the Insert calls, in arrival order.
+  std::deque<int64_t> insert_queue_ ABSL_GUARDED_BY(mu_);
+  int64_t next_ticket_ ABSL_GUARDED_BY(mu_) = 0;
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
 };
 
 }  // namespace desac::replay

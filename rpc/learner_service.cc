@@ -3,9 +3,14 @@
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
-#include <condition_variable>
 #include <chrono>
+#include <optional>
+#include <set>
+#include <string>
 
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "common/deadline.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "rpc/convert.h"
@@ -14,36 +19,19 @@
 #include "spdlog/spdlog.h"
 
 namespace desac::rpc {
-namespace {
 
-// How often a waiting weights stream looks at cancellation and Stop().
-constexpr auto kWaitSlice = std::chrono::milliseconds(200);
+class WeightsWriter;
 
-}  // namespace
-
-// The RPC logic; the trainer outlives it. Thread-safe.
-class LearnerServiceImpl final : public v1::LearnerService::Service {
+// The RPC logic; the trainer outlives it. SubscribeWeights uses gRPC's
+// callback API: a stream waits for the board's next publication without a
+// thread or a poll. Thread-safe.
+class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_SubscribeWeights<v1::LearnerService::Service> {
  public:
-  explicit LearnerServiceImpl(job::Trainer* trainer) : trainer_(trainer) {}
+  explicit LearnerServiceImpl(job::Trainer* trainer);
+  ~LearnerServiceImpl() override;
 
-  grpc::Status SubscribeWeights(grpc::ServerContext* context, const v1::WeightsRequest* request,
-                                grpc::ServerWriter<v1::Weights>* writer) override {
-    const int id = request->actor_id();
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      ++subscribers_;
-    }
-    spdlog::info("actor {} subscribed to the weights (has version {}, from {})", id, request->have_version(),
-                 context->peer());
-    const grpc::Status status = Stream(context, writer);
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      --subscribers_;
-    }
-    left_.notify_all();
-    spdlog::info("actor {} left the weights stream ({})", id, status.ok() ? std::string("learner done") : status.error_message());
-    return status;
-  }
+  grpc::ServerWriteReactor<v1::Weights>* SubscribeWeights(grpc::CallbackServerContext* context,
+                                                         const v1::WeightsRequest* request) override;
 
   grpc::Status GetStatus(grpc::ServerContext*, const v1::StatusRequest*, v1::Status* out) override {
     job::TrainStatus s = trainer_->Status();
@@ -63,45 +51,154 @@ class LearnerServiceImpl final : public v1::LearnerService::Service {
     return grpc::Status::OK;
   }
 
-  void Stop() { stopping_.store(true); }
+  // Ends every weights stream with UNAVAILABLE (subscribers may reconnect elsewhere).
+  void Stop();
   int subscribers() const {
-    std::lock_guard<std::mutex> lock(mu_);
-    return subscribers_;
+    absl::MutexLock lock(&mu_);
+    return static_cast<int>(writers_.size());
   }
   bool WaitUntilNoSubscribers(std::chrono::steady_clock::time_point deadline) const {
-    std::unique_lock<std::mutex> lock(mu_);
-    return left_.wait_until(lock, deadline, [&] { return subscribers_ == 0; });
+    absl::MutexLock lock(&mu_);
+    const auto none = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return writers_.empty(); };
+    return mu_.AwaitWithDeadline(absl::Condition(&none), common::AbslDeadline(deadline));
   }
 
+  const job::PolicyBoard& board() const { return trainer_->board(); }
+  const model::NetworkOptions& network() const { return trainer_->options().learner.network; }
+  bool stopping() const { return stopping_.load(); }
+  void Left(WeightsWriter* writer);
+
  private:
-  // The newest publication at once, then each newer one, until the learner is
-  // done (OK), the client cancels or the server stops (UNAVAILABLE).
-  grpc::Status Stream(grpc::ServerContext* context, grpc::ServerWriter<v1::Weights>* writer) {
-    const job::PolicyBoard& board = trainer_->board();
-    const model::NetworkOptions& network = trainer_->options().learner.network;
-    int64_t sent = 0;
-    v1::Weights message;
-    while (true) {
-      if (context->IsCancelled()) return grpc::Status::CANCELLED;
-      if (stopping_.load() || board.closed()) {
-        return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the learner is shutting down");
+  void WakeWriters();
+
+  job::Trainer* const trainer_;
+  std::atomic<bool> stopping_{false};
+  int64_t listener_ = 0;
+  mutable absl::Mutex mu_;
+  std::set<WeightsWriter*> writers_ ABSL_GUARDED_BY(mu_);
+};
+
+// One SubscribeWeights stream: the newest publication at once, then each
+// newer one, until the learner is done (OK), the client cancels or the
+// server stops (UNAVAILABLE). At most one write is in flight; a publication
+// that arrives meanwhile is sent when it completes (newer ones replace it).
+class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
+ public:
+  WeightsWriter(LearnerServiceImpl* service, int actor_id) : service_(service), actor_id_(actor_id) {}
+
+  // Sends the newest publication if it is news and no write is in flight.
+  void Wake() {
+    std::optional<grpc::Status> finish;
+    {
+      absl::MutexLock lock(&mu_);
+      if (writing_ || finished_) return;
+      if (service_->stopping() || service_->board().closed()) {
+        finish = grpc::Status(grpc::StatusCode::UNAVAILABLE, "the learner is shutting down");
+      } else if (last_done_) {
+        finish = grpc::Status::OK;
+      } else {
+        const actor::Policy p = service_->board().Latest();
+        if (p.serial <= sent_) return;
+        sent_ = p.serial;
+        last_done_ = p.done;
+        ToProto(p, service_->network(), &message_);
+        writing_ = true;
       }
-      actor::Policy p;
-      if (!board.WaitNewer(sent, std::chrono::steady_clock::now() + kWaitSlice, &p)) continue;
-      sent = p.serial;
-      ToProto(p, network, &message);
-      // The next publication is read only after this write completed.
-      if (!writer->Write(message)) return grpc::Status::CANCELLED;
-      if (p.done) return grpc::Status::OK;
+      if (finish) finished_ = true;
+    }
+    // Outside the lock: gRPC may run a reaction on this thread.
+    if (finish) {
+      Finish(*finish);
+    } else {
+      StartWrite(&message_);
     }
   }
 
-  job::Trainer* const trainer_;
-  mutable std::mutex mu_;
-  mutable std::condition_variable left_;  // a subscriber left
-  int subscribers_ = 0;                   // guarded by mu_
-  std::atomic<bool> stopping_{false};
+  void OnWriteDone(bool ok) override {
+    bool finish = false;
+    {
+      absl::MutexLock lock(&mu_);
+      writing_ = false;
+      if (!ok && !finished_) {
+        finished_ = true;
+        finish = true;
+        why_ = "the actor went away";
+      }
+    }
+    if (finish) Finish(grpc::Status::CANCELLED);
+    if (ok) Wake();
+  }
+
+  // With a write in flight, its failure finishes the stream.
+  void OnCancel() override {
+    bool finish = false;
+    {
+      absl::MutexLock lock(&mu_);
+      why_ = "cancelled by the actor";
+      finish = !finished_ && !writing_;
+      if (finish) finished_ = true;
+    }
+    if (finish) Finish(grpc::Status::CANCELLED);
+  }
+
+  void OnDone() override {
+    spdlog::info("actor {} left the weights stream ({})", actor_id_, Why());
+    service_->Left(this);
+    delete this;
+  }
+
+ private:
+  std::string Why() {
+    absl::MutexLock lock(&mu_);
+    if (!why_.empty()) return why_;
+    return last_done_ ? "learner done" : "the learner is shutting down";
+  }
+
+  LearnerServiceImpl* const service_;
+  const int actor_id_;
+  absl::Mutex mu_;
+  v1::Weights message_;  // the write in flight; touched only while no write is
+  int64_t sent_ ABSL_GUARDED_BY(mu_) = 0;
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  bool last_done_ ABSL_GUARDED_BY(mu_) = false;
+  std::string why_ ABSL_GUARDED_BY(mu_);  // the stream ended because
 };
+
+LearnerServiceImpl::LearnerServiceImpl(job::Trainer* trainer) : trainer_(trainer) {
+  listener_ = trainer_->board().AddListener([this] { WakeWriters(); });
+}
+
+LearnerServiceImpl::~LearnerServiceImpl() { trainer_->board().RemoveListener(listener_); }
+
+grpc::ServerWriteReactor<v1::Weights>* LearnerServiceImpl::SubscribeWeights(grpc::CallbackServerContext* context,
+                                                                            const v1::WeightsRequest* request) {
+  spdlog::info("actor {} subscribed to the weights (has version {}, from {})", request->actor_id(),
+               request->have_version(), context->peer());
+  auto* writer = new WeightsWriter(this, request->actor_id());
+  {
+    absl::MutexLock lock(&mu_);
+    writers_.insert(writer);
+  }
+  writer->Wake();
+  return writer;
+}
+
+void LearnerServiceImpl::Left(WeightsWriter* writer) {
+  absl::MutexLock lock(&mu_);
+  writers_.erase(writer);
+}
+
+void LearnerServiceImpl::WakeWriters() {
+  // Under mu_: a writer leaves (OnDone) only after this loop.
+  absl::MutexLock lock(&mu_);
+  for (WeightsWriter* w : writers_) w->Wake();
+}
+
+void LearnerServiceImpl::Stop() {
+  stopping_.store(true);
+  WakeWriters();
+}
 
 absl::Status LearnerServerOptions::Validate() const {
   if (listen.empty() || listen.find(':') == std::string::npos) {
@@ -116,7 +213,7 @@ LearnerServer::~LearnerServer() { Stop(); }
 
 absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, job::Trainer* trainer) {
   if (auto s = options.Validate(); !s.ok()) return s;
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   if (server_ != nullptr) return absl::FailedPreconditionError("learner server already started");
   service_ = std::make_unique<LearnerServiceImpl>(trainer);
   absl::StatusOr<StartedServer> started =
@@ -127,10 +224,10 @@ absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, jo
 }
 
 void LearnerServer::Stop() {
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   if (stopped_ || server_ == nullptr) return;
   stopped_ = true;
-  service_->Stop();  // weights streams end within one wait slice
+  service_->Stop();  // weights streams end now
   server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
 }
 

@@ -7,10 +7,11 @@
 
 #include <chrono>
 #include <memory>
-#include <mutex>
 #include <string>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "job/trainer.h"
 
 namespace grpc {
@@ -51,10 +52,10 @@ class LearnerServer {
   bool WaitUntilNoSubscribers(std::chrono::steady_clock::time_point deadline) const;
 
  private:
-  std::mutex mu_;
-  std::unique_ptr<LearnerServiceImpl> service_;
-  std::unique_ptr<grpc::Server> server_;
-  bool stopped_ = false;  // guarded by mu_
+  absl::Mutex mu_;
+  std::unique_ptr<LearnerServiceImpl> service_;  // set once by Start
+  std::unique_ptr<grpc::Server> server_ ABSL_GUARDED_BY(mu_);
+  bool stopped_ ABSL_GUARDED_BY(mu_) = false;
 };
 
 }  // namespace desac::rpc

@@ -4,11 +4,11 @@
 
 #include <algorithm>
 #include <chrono>
-#include <condition_variable>
-#include <mutex>
 #include <thread>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 #include "actor/actor_loop.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
@@ -30,39 +30,35 @@ constexpr size_t kMaxUnreportedEpisodes = 100'000;
 class Calls {
  public:
   void Halt() {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      stopping_ = true;
-      for (grpc::ClientContext* c : open_) c->TryCancel();
-    }
-    changed_.notify_all();
+    absl::MutexLock lock(&mu_);
+    stopping_ = true;
+    for (grpc::ClientContext* c : open_) c->TryCancel();
   }
   bool stopping() const {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     return stopping_;
   }
   // Registers a call for cancellation; false (not registered) if stopping.
   bool Open(grpc::ClientContext* context) {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     if (stopping_) return false;
     open_.push_back(context);
     return true;
   }
   void Close(grpc::ClientContext* context) {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     open_.erase(std::remove(open_.begin(), open_.end(), context), open_.end());
   }
   // Waits `delay` unless stopped first; false once stopping.
   bool Wait(std::chrono::milliseconds delay) {
-    std::unique_lock<std::mutex> lock(mu_);
-    return !changed_.wait_for(lock, delay, [&] { return stopping_; });
+    absl::MutexLock lock(&mu_);
+    return !mu_.AwaitWithTimeout(absl::Condition(&stopping_), absl::FromChrono(delay));
   }
 
  private:
-  mutable std::mutex mu_;
-  std::condition_variable changed_;
-  bool stopping_ = false;                // guarded by mu_
-  std::vector<grpc::ClientContext*> open_;  // guarded by mu_
+  mutable absl::Mutex mu_;
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  std::vector<grpc::ClientContext*> open_ ABSL_GUARDED_BY(mu_);
 };
 
 std::shared_ptr<grpc::Channel> Channel(const std::string& address, int max_message_bytes) {
@@ -116,20 +112,23 @@ class RemotePolicySource final : public actor::PolicySource {
   // Cancelled if stopped first; FailedPrecondition for unusable weights.
   absl::StatusOr<model::NetworkOptions> WaitFirst() {
     spdlog::info("actor {}: waiting for weights from learner {}", o_.core.id, o_.learner);
-    std::unique_lock<std::mutex> lock(mu_);
-    arrived_.wait(lock, [&] { return !fatal_.ok() || latest_.serial > 0 || calls_.stopping(); });
+    absl::MutexLock lock(&mu_);
+    const auto arrived = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+      return !fatal_.ok() || latest_.serial > 0 || halted_;
+    };
+    mu_.Await(absl::Condition(&arrived));
     if (!fatal_.ok()) return fatal_;
     if (latest_.serial == 0) return absl::CancelledError("stopped");
     return network_;
   }
-  // After Halt(): WaitFirst() sees it (taking mu_ orders it after the check).
-  void WakeWaiters() {
-    { std::lock_guard<std::mutex> lock(mu_); }
-    arrived_.notify_all();
+  // Ends WaitFirst() (after Calls::Halt()).
+  void Halted() {
+    absl::MutexLock lock(&mu_);
+    halted_ = true;
   }
 
   absl::StatusOr<std::optional<actor::Policy>> Newest(int64_t applied) override {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     if (!fatal_.ok()) return fatal_;
     if (calls_.stopping()) return absl::CancelledError("stopping");
     if (latest_.serial == applied) return std::nullopt;
@@ -142,7 +141,7 @@ class RemotePolicySource final : public actor::PolicySource {
     return latest_;
   }
   float applied_scale() const {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     return applied_scale_;
   }
 
@@ -151,37 +150,32 @@ class RemotePolicySource final : public actor::PolicySource {
   bool Store(const v1::Weights& message) {
     absl::StatusOr<model::WeightsSnapshot> weights = WeightsFromProto(message);
     absl::StatusOr<model::NetworkOptions> network = NetworkFromProto(message.network());
-    bool usable;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (!weights.ok() || !network.ok()) {
-        fatal_ = absl::FailedPreconditionError(
-            fmt::format("weights from learner {} unusable: {}", o_.learner,
-                        std::string((weights.ok() ? network.status() : weights.status()).message())));
-      } else {
-        if (latest_.serial == 0) network_ = *network;
-        latest_.weights = std::make_shared<const model::WeightsSnapshot>(std::move(*weights));
-        latest_.detection_scale = message.detection_scale();
-        latest_.curriculum_stage = message.curriculum_stage();
-        latest_.random_actions = message.random_actions();
-        ++latest_.serial;
-      }
-      usable = fatal_.ok();
+    absl::MutexLock lock(&mu_);
+    if (!weights.ok() || !network.ok()) {
+      fatal_ = absl::FailedPreconditionError(
+          fmt::format("weights from learner {} unusable: {}", o_.learner,
+                      std::string((weights.ok() ? network.status() : weights.status()).message())));
+      return false;
     }
-    arrived_.notify_all();
-    return usable;
+    if (latest_.serial == 0) network_ = *network;
+    latest_.weights = std::make_shared<const model::WeightsSnapshot>(std::move(*weights));
+    latest_.detection_scale = message.detection_scale();
+    latest_.curriculum_stage = message.curriculum_stage();
+    latest_.random_actions = message.random_actions();
+    ++latest_.serial;
+    return true;
   }
 
   const RemoteActorOptions& o_;
   Calls& calls_;
   RemoteActorCounters& counters_;
   const std::unique_ptr<v1::LearnerService::Stub> stub_;
-  mutable std::mutex mu_;
-  std::condition_variable arrived_;
-  actor::Policy latest_;          // guarded by mu_
-  model::NetworkOptions network_;  // guarded by mu_; of the first publication
-  absl::Status fatal_;            // guarded by mu_
-  float applied_scale_ = 0;       // guarded by mu_
+  mutable absl::Mutex mu_;
+  actor::Policy latest_ ABSL_GUARDED_BY(mu_);
+  model::NetworkOptions network_ ABSL_GUARDED_BY(mu_);  // of the first publication
+  absl::Status fatal_ ABSL_GUARDED_BY(mu_);
+  bool halted_ ABSL_GUARDED_BY(mu_) = false;
+  float applied_scale_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 // One long-lived Insert call, reopened with backoff. Not thread-safe.
@@ -353,7 +347,7 @@ RemoteActor::~RemoteActor() { Stop(); }
 
 void RemoteActor::Stop() {
   impl_->calls.Halt();
-  impl_->policies.WakeWaiters();
+  impl_->policies.Halted();
 }
 
 absl::Status RemoteActor::Run() {
@@ -361,7 +355,7 @@ absl::Status RemoteActor::Run() {
   model::SetTorchThreads(1);
   std::thread subscriber([this] {
     impl_->policies.Subscribe();
-    impl_->policies.WakeWaiters();
+    impl_->policies.Halted();
   });
   struct Joiner {
     RemoteActor* actor;

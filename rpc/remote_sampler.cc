@@ -4,6 +4,7 @@
 
 #include <algorithm>
 
+#include "common/deadline.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "rpc/convert.h"
@@ -69,35 +70,34 @@ absl::Status RemoteSampler::Sample(int64_t n, replay::Transitions* out, replay::
     return absl::InvalidArgumentError(fmt::format("remote sampler serves batches of {}, asked for {}",
                                                   options_.batch_size, n));
   }
-  std::unique_lock<std::mutex> lock(mu_);
-  changed_.wait_until(lock, deadline, [&] { return closed_ || !fatal_.ok() || !ready_.empty(); });
+  const absl::Time until = common::AbslDeadline(deadline);
+  absl::MutexLock lock(&mu_);
+  const auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return closed_ || !fatal_.ok() || !ready_.empty();
+  };
+  mu_.AwaitWithDeadline(absl::Condition(&ready), until);
   if (closed_) return absl::CancelledError("remote sampler closed");
   if (!fatal_.ok()) return fatal_;
   if (ready_.empty()) return absl::DeadlineExceededError("no batch from the replay yet");
   *out = std::move(ready_.front());
-  ready_.pop_front();
-  lock.unlock();
-  changed_.notify_all();  // room for the stream thread
+  ready_.pop_front();  // room for the stream thread
   return absl::OkStatus();
 }
 
 void RemoteSampler::Close() {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    closed_ = true;
-    if (stream_context_ != nullptr) stream_context_->TryCancel();
-  }
-  changed_.notify_all();
+  absl::MutexLock lock(&mu_);
+  closed_ = true;
+  if (stream_context_ != nullptr) stream_context_->TryCancel();
 }
 
 replay::ReplayInfo RemoteSampler::Info() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   return info_;
 }
 
 bool RemoteSampler::WaitUnlessClosed(std::chrono::milliseconds delay) {
-  std::unique_lock<std::mutex> lock(mu_);
-  return !changed_.wait_for(lock, delay, [&] { return closed_; });
+  absl::MutexLock lock(&mu_);
+  return !mu_.AwaitWithTimeout(absl::Condition(&closed_), absl::FromChrono(delay));
 }
 
 void RemoteSampler::StreamLoop() {
@@ -108,7 +108,7 @@ void RemoteSampler::StreamLoop() {
   while (true) {
     grpc::ClientContext context;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      absl::MutexLock lock(&mu_);
       if (closed_) return;
       stream_context_ = &context;
     }
@@ -119,24 +119,24 @@ void RemoteSampler::StreamLoop() {
       outage.Succeeded();
       backoff.Reset();
       replay::Transitions t = FromProto(batch);
-      std::unique_lock<std::mutex> lock(mu_);
+      absl::MutexLock lock(&mu_);
       // Backpressure: the next Read starts only when the queue has room.
-      changed_.wait(lock, [&] { return closed_ || static_cast<int>(ready_.size()) < options_.prefetch; });
+      const auto room = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+        return closed_ || static_cast<int>(ready_.size()) < options_.prefetch;
+      };
+      mu_.Await(absl::Condition(&room));
       if (closed_) break;
       ready_.push_back(std::move(t));
-      lock.unlock();
-      changed_.notify_all();
     }
     const grpc::Status status = reader->Finish();
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      absl::MutexLock lock(&mu_);
       stream_context_ = nullptr;
       if (closed_) return;
       if (status.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
         fatal_ = absl::FailedPreconditionError(
             fmt::format("replay {} refused to sample: {}", options_.replay, status.error_message()));
         spdlog::error("{}", std::string(fatal_.message()));
-        changed_.notify_all();
         return;
       }
     }
@@ -151,7 +151,7 @@ void RemoteSampler::InfoLoop() {
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
     v1::ReplayInfo info;
     if (channel_->stub->Info(&context, v1::InfoRequest{}, &info).ok()) {
-      std::lock_guard<std::mutex> lock(mu_);
+      absl::MutexLock lock(&mu_);
       info_ = FromProto(info);
     }
   } while (WaitUnlessClosed(std::chrono::milliseconds(options_.info_every_ms)));

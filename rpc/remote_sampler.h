@@ -6,14 +6,14 @@
 // Thread-safe (a replay::BatchSource).
 #pragma once
 
-#include <condition_variable>
 #include <deque>
 #include <memory>
-#include <mutex>
 #include <string>
 #include <thread>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "replay/batch_source.h"
 
 namespace grpc {
@@ -58,14 +58,13 @@ class RemoteSampler final : public replay::BatchSource {
   struct Channel;
   const RemoteSamplerOptions options_;
   std::unique_ptr<Channel> channel_;
-  mutable std::mutex mu_;
-  std::condition_variable changed_;
-  // Guarded by mu_:
-  std::deque<replay::Transitions> ready_;
-  replay::ReplayInfo info_;
-  absl::Status fatal_;
-  bool closed_ = false;
-  grpc::ClientContext* stream_context_ = nullptr;  // the open SampleStream, to cancel
+  mutable absl::Mutex mu_;
+  std::deque<replay::Transitions> ready_ ABSL_GUARDED_BY(mu_);
+  replay::ReplayInfo info_ ABSL_GUARDED_BY(mu_);
+  absl::Status fatal_ ABSL_GUARDED_BY(mu_);
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  // The open SampleStream, to cancel.
+  grpc::ClientContext* stream_context_ ABSL_GUARDED_BY(mu_) = nullptr;
   std::thread stream_thread_, info_thread_;
 };
 

@@ -71,14 +71,12 @@ class ReplayServiceImpl final : public v1::ReplayService::Service {
 
   grpc::Status Info(grpc::ServerContext*, const v1::InfoRequest*, v1::ReplayInfo* out) override {
     ToProto(buffer_->Info(), out);
-    out->set_samples_per_insert(options_.buffer.limiter.samples_per_insert);
-    out->set_min_size_to_sample(options_.buffer.limiter.min_size_to_sample);
     return grpc::Status::OK;
   }
 
  private:
-  // The earlier of the caller's deadline and one wait slice, so that a
-  // cancelled caller is noticed.
+  // The earlier of the caller's deadline and one wait slice: the synchronous
+  // API tells a handler of a cancelled call only when asked (IsCancelled).
   replay::Clock::time_point WaitDeadline(grpc::ServerContext* context) const {
     const auto slice = replay::Clock::now() + std::chrono::milliseconds(std::min(options_.max_wait_ms, 200));
     const auto remaining = context->deadline() - std::chrono::system_clock::now();
@@ -118,7 +116,7 @@ ReplayServer::~ReplayServer() { Stop(); }
 
 absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
   if (auto s = options.Validate(); !s.ok()) return s;
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   if (server_ != nullptr) return absl::FailedPreconditionError("replay server already started");
   absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> buffer = replay::ReplayBuffer::Create(options.buffer);
   if (!buffer.ok()) return buffer.status();
@@ -139,7 +137,7 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
 }
 
 void ReplayServer::Stop() {
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   if (stopped_ || server_ == nullptr) return;
   stopped_ = true;
   buffer_->Close();  // blocked Insert / Sample calls return at once
@@ -149,7 +147,7 @@ void ReplayServer::Stop() {
 void ReplayServer::Wait() {
   grpc::Server* server;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     server = server_.get();
   }
   if (server != nullptr) server->Wait();

@@ -6,10 +6,11 @@
 
 #include <cstdint>
 #include <memory>
-#include <mutex>
 #include <string>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "replay/replay_buffer.h"
 
 namespace grpc {
@@ -61,11 +62,11 @@ class ReplayServer {
   replay::ReplayInfo Info() const;
 
  private:
-  std::mutex mu_;
-  std::unique_ptr<replay::ReplayBuffer> buffer_;
-  std::unique_ptr<ReplayServiceImpl> service_;
-  std::unique_ptr<grpc::Server> server_;
-  bool stopped_ = false;  // guarded by mu_
+  absl::Mutex mu_;
+  std::unique_ptr<replay::ReplayBuffer> buffer_;  // set once by Start
+  std::unique_ptr<ReplayServiceImpl> service_;    // set once by Start
+  std::unique_ptr<grpc::Server> server_ ABSL_GUARDED_BY(mu_);
+  bool stopped_ ABSL_GUARDED_BY(mu_) = false;
 };
 
 }  // namespace desac::rpc

@@ -1,4 +1,6 @@
+#include <atomic>
 #include <filesystem>
+#include <thread>
 #include <fstream>
 #include <iterator>
 #include <string>
@@ -64,6 +66,38 @@ TEST(TrainOptions, PresetsAndJson) {
   EXPECT_NE(FromJson(nlohmann::json{{"update", 5}}, &back).message().find("unknown train option 'update'"),
             std::string::npos);
   EXPECT_FALSE(FromJson(nlohmann::json{{"curriculum", "9@5"}}, &back).ok());
+}
+
+// The in-process buffer samples only once the actor has filled the rate
+// limiter's window, so the batches, and every row, do not depend on how the
+// threads were scheduled: two runs of one seed agree in every value but the
+// wall-clock ones, also when the second runs beside a load of its own.
+TEST(Trainer, EmbeddedRunsOfOneSeedWriteTheSameRows) {
+  TrainOptions o = Tiny();
+  o.eval_episodes = 0;
+  o.eval_every = 0;
+  std::vector<std::vector<nlohmann::json>> runs;
+  for (int run = 0; run < 2; ++run) {
+    const std::string dir = ::testing::TempDir() + "trainer_test_same_rows" + std::to_string(run);
+    std::filesystem::remove_all(dir);
+    std::atomic<bool> busy{run == 1};
+    std::thread load([&] {  // competes for the cores during the second run
+      while (busy.load()) {
+      }
+    });
+    std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, /*resume=*/false);
+    ASSERT_TRUE(t->Run(nullptr).ok());
+    busy.store(false);
+    load.join();
+    runs.push_back(ReadLines(dir + "/metrics.jsonl"));
+    for (nlohmann::json& row : runs.back()) {
+      for (const char* timing : {"seconds", "updates_per_second", "env_steps_per_second", "update_ms"}) {
+        row.erase(timing);
+      }
+    }
+  }
+  ASSERT_EQ(runs[0].size(), 3u);
+  EXPECT_EQ(runs[0], runs[1]);
 }
 
 TEST(Trainer, WritesMetricsCheckpointAndEvaluationThenResumes) {
