@@ -11,6 +11,7 @@ PACKAGES=(
   libeigen3-dev libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   gnuplot-nox jq
+  clang  # the thread-safety analysis (scripts/check-thread-safety.sh)
 )
 
 as_root() {

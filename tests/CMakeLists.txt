@@ -48,3 +48,9 @@ desac_test(desac_integration_test integration
 target_compile_definitions(desac_integration_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>"
                                                          DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(desac_integration_test desac)
+
+# Clang's thread-safety analysis of the annotated locks (skipped without clang++).
+add_test(NAME ThreadSafety.AnnotatedLocksAreHeld
+         COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-thread-safety.sh ${CMAKE_BINARY_DIR}
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(ThreadSafety.AnnotatedLocksAreHeld PROPERTIES LABELS static SKIP_RETURN_CODE 77 TIMEOUT 300)

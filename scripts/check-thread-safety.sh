@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Clang's thread-safety analysis over every file that declares or takes an
+# annotated lock (ABSL_GUARDED_BY, ABSL_EXCLUSIVE_LOCKS_REQUIRED): a field read
+# or written without its mutex, or a *Locked function called without it, is an
+# error. GCC ignores the annotations, so this runs clang when it is installed
+# (Debian's clang), syntax only.
+#
+#   scripts/check-thread-safety.sh [BUILD_DIR]    (default build; needs its generated proto headers)
+#
+# Exit 0: clean; 1: a finding; 77: no clang++ (ctest counts that as skipped).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+build=${1:-build}
+clang=$(command -v clang++ || command -v clang++-14 || true)
+if [ -z "$clang" ]; then
+  echo "check-thread-safety: clang++ not installed (apt install clang); skipped"
+  exit 77
+fi
+pattern='ABSL_(GUARDED_BY|EXCLUSIVE_LOCKS_REQUIRED|LOCKS_EXCLUDED)'
+mapfile -t files < <({
+  grep -lE "$pattern" -- */*.cc
+  grep -lE "$pattern" -- */*.h | sed 's/\.h$/.cc/'
+} | grep -v '^build\|^tests/' | sort -u)
+status=0
+for f in "${files[@]}"; do
+  [ -f "$f" ] || continue
+  if ! "$clang" -std=c++17 -fsyntax-only -Wthread-safety -Werror=thread-safety -Wno-unknown-warning-option \
+      -I. -I"$build/proto" -isystem /usr/include/eigen3 "$f"; then
+    status=1
+  fi
+done
+echo "check-thread-safety: ${#files[@]} files, $([ $status = 0 ] && echo clean || echo FINDINGS)"
+exit $status
