@@ -3,7 +3,7 @@
 
 namespace desac {
 
-// [x / 45, y / 45, sin psi, cos psi, d / 45]; see shared/spec/ENV.md.
+// [x / 45, y / 45, sin psi, cos psi, d / 45]; see docs/spec/ENV.md.
 inline constexpr int kObservationSize = 5;
 // The turn command in [-1, 1].
 inline constexpr int kActionSize = 1;
