@@ -167,9 +167,9 @@ fi
 
 first=${seeds%% *}
 "$desac" plot trajectories --checkpoint "$(run_dir sac "$first")/checkpoint.pt" \
-  --checkpoint "$(run_dir desac "$first")/checkpoint.pt" --out "${figures}trajectories.png"
+  --checkpoint "$(run_dir desac "$first")/checkpoint.pt" --contour-scale "$scale" --out "${figures}trajectories.png"
 "$desac" plot uncertainty --checkpoint "$(run_dir desac "$first")/checkpoint.pt" \
-  --out "${figures}uncertainty.png"
+  --contour-scale "$scale" --out "${figures}uncertainty.png"
 "$desac" plot curves --metrics "$(run_dir sac "$first")/metrics.jsonl" --label SAC \
   --metrics "$(run_dir sac1 "$first")/metrics.jsonl" --label "SAC, one critic" \
   --metrics "$(run_dir desac "$first")/metrics.jsonl" --label DESAC --out "${figures}curves.png"
