@@ -143,9 +143,12 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
   EXPECT_EQ(s["curriculum_stage"], 2);
   EXPECT_EQ(s["detection_scale"], 9.0);
   EXPECT_NE(ReadFile(dir + "/actor0.log").find("reachable again"), std::string::npos);
-  for (int id : {0, 1}) {  // the actors went through the curriculum with the weights
-    const std::string log = ReadFile(fmt::format("{}/actor{}.log", dir, id));
-    EXPECT_NE(log.find("detection scale 9 (curriculum stage 2)"), std::string::npos) << log;
+  for (int id : {0, 1}) {  // the actors go through the curriculum with the weights (at their next step)
+    const std::string path = fmt::format("{}/actor{}.log", dir, id);
+    EXPECT_TRUE(WaitUntil(
+        [&] { return ReadFile(path).find("detection scale 9 (curriculum stage 2)") != std::string::npos; },
+        seconds(60)))
+        << ReadFile(path);
   }
 
   actor1->Signal(SIGKILL);
