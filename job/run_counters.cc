@@ -5,8 +5,6 @@ namespace {
 
 constexpr auto kRateWindow = std::chrono::seconds(10);  // of the status' rates
 
-double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
-
 }  // namespace
 
 void EpisodeWindow::set_count(int64_t episodes) {

@@ -21,6 +21,8 @@ namespace desac::job {
 
 using Clock = std::chrono::steady_clock;
 
+inline double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
 // The episode count and the last 100 episodes.
 class EpisodeWindow {
  public:

@@ -20,8 +20,6 @@
 namespace desac::job {
 namespace {
 
-double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
-
 // The sums of one log interval.
 struct Interval {
   Interval(Clock::time_point at, int64_t env_steps) : start(at), env_steps_at_start(env_steps) {}
