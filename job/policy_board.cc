@@ -1,7 +1,5 @@
 #include "job/policy_board.h"
 
-#include "common/deadline.h"
-
 namespace desac::job {
 
 void PolicyBoard::PublishLocked(actor::Policy policy) {
@@ -44,16 +42,6 @@ actor::Policy PolicyBoard::LatestUpTo(int64_t version) const {
     if (p->weights->version <= version) return *p;
   }
   return history_.front();
-}
-
-bool PolicyBoard::WaitNewer(int64_t have_serial, std::chrono::steady_clock::time_point deadline,
-                            actor::Policy* out) const {
-  absl::MutexLock lock(&mu_);
-  const auto news = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return closed_ || latest_.serial > have_serial; };
-  mu_.AwaitWithDeadline(absl::Condition(&news), common::AbslDeadline(deadline));
-  if (closed_ || latest_.serial <= have_serial) return false;
-  *out = latest_;
-  return true;
 }
 
 void PolicyBoard::Close() {

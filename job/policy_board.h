@@ -6,7 +6,6 @@
 #pragma once
 
 #include <atomic>
-#include <chrono>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -34,10 +33,7 @@ class PolicyBoard {
   static constexpr size_t kHistory = 8;
   // Serial of the latest publication, without locking: a cheap "is there news".
   int64_t serial() const { return serial_.load(); }
-  // Waits until a publication newer than have_serial exists, the deadline
-  // passes or Close() is called; true and *out set in the first case.
-  bool WaitNewer(int64_t have_serial, std::chrono::steady_clock::time_point deadline, actor::Policy* out) const;
-  // Wakes every waiter; WaitNewer returns false from then on. Idempotent.
+  // Marks the board closed (the learner service ends its streams). Idempotent.
   void Close();
   bool closed() const;
 

@@ -71,8 +71,9 @@ std::shared_ptr<grpc::Channel> Channel(const std::string& address, int max_messa
 // The learner's publications, read by a thread of its own. Thread-safe.
 class RemotePolicySource final : public actor::PolicySource {
  public:
-  RemotePolicySource(const RemoteActorOptions& o, Calls& calls, RemoteActorCounters& counters)
-      : o_(o), calls_(calls), counters_(counters), stub_(v1::LearnerService::NewStub(Channel(o.learner, o.max_message_bytes))) {}
+  RemotePolicySource(const RemoteActorOptions& o, Calls& calls, RemoteActorCounters& counters,
+                     const std::shared_ptr<grpc::Channel>& learner)
+      : o_(o), calls_(calls), counters_(counters), stub_(v1::LearnerService::NewStub(learner)) {}
 
   // Reads the stream until the learner is done, the weights are unusable or
   // the actor stops; reconnects in between.
@@ -244,11 +245,12 @@ class RemoteTransitionSink final : public actor::TransitionSink {
 // log_every_ms. Not thread-safe.
 class RemoteReporter final : public actor::EpisodeReporter {
  public:
-  RemoteReporter(const RemoteActorOptions& o, RemoteActorCounters& counters, const RemotePolicySource& policies)
+  RemoteReporter(const RemoteActorOptions& o, RemoteActorCounters& counters, const RemotePolicySource& policies,
+                 const std::shared_ptr<grpc::Channel>& learner)
       : o_(o),
         counters_(counters),
         policies_(policies),
-        stub_(v1::LearnerService::NewStub(Channel(o.learner, o.max_message_bytes))),
+        stub_(v1::LearnerService::NewStub(learner)),
         outage_(fmt::format("actor {}", o.core.id), "learner " + o.learner + " (episode reports)") {}
 
   void Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) override {
@@ -332,12 +334,16 @@ absl::Status RemoteActorOptions::Validate() const {
 
 struct RemoteActor::Impl {
   Calls calls;
+  const std::shared_ptr<grpc::Channel> learner;  // weights stream and episode reports share it
   RemotePolicySource policies;
   RemoteTransitionSink sink;
   RemoteReporter reporter;
 
   Impl(const RemoteActorOptions& o, RemoteActorCounters& counters)
-      : policies(o, calls, counters), sink(o, calls, counters), reporter(o, counters, policies) {}
+      : learner(Channel(o.learner, o.max_message_bytes)),
+        policies(o, calls, counters, learner),
+        sink(o, calls, counters),
+        reporter(o, counters, policies, learner) {}
 };
 
 RemoteActor::RemoteActor(const RemoteActorOptions& options)
