@@ -1,10 +1,15 @@
 // `desac status`: what a learner (and, with --replay, a replay server) is
-// doing, as a summary or as JSON.
+// doing: every status field, as aligned text or as JSON.
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <iostream>
 #include <memory>
 #include <optional>
 #include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
 
 #include "cli/command.h"
 #include "fmt/format.h"
@@ -21,24 +26,33 @@ struct StatusFlags {
   int timeout_ms = 5000;
 };
 
+// One line per field, in the field list's order, so that a new status or
+// replay field shows up here without touching this file.
+template <typename Fields>
+void PrintFields(const std::string& heading, const Fields& fields) {
+  std::vector<std::pair<std::string, std::string>> rows;
+  size_t width = 0;
+  fields([&](const char* name, const auto& value) {
+    using T = std::decay_t<decltype(value)>;
+    std::string text;
+    if constexpr (std::is_same_v<T, bool>) {
+      text = value ? "yes" : "no";
+    } else if constexpr (std::is_floating_point_v<T>) {
+      const bool whole = std::abs(value) < 1e15 && value == std::floor(value);
+      text = whole ? fmt::format("{:.0f}", value) : fmt::format("{:.6g}", value);
+    } else {
+      text = fmt::format("{}", value);
+    }
+    rows.emplace_back(name, std::move(text));
+    width = std::max(width, rows.back().first.size());
+  });
+  std::cout << heading << "\n";
+  for (const auto& [name, text] : rows) std::cout << fmt::format("  {:<{}}  {}\n", name, width, text);
+}
+
 void PrintSummary(const std::string& address, const job::TrainStatus& s) {
-  std::cout << fmt::format(
-      "learner {}: {}, up {:.0f} s{}\n"
-      "  train steps  {} / {} ({:.1f}%), {:.1f} updates/s, waiting for data {:.1f}% of the time, "
-      "data {:.0f} updates old\n"
-      "  env steps    {}, {:.0f}/s, {} episodes\n"
-      "  weights      version {}, {} actor(s) subscribed\n"
-      "  replay       {} / {} transitions\n"
-      "  curriculum   stage {}, detection scale {}\n"
-      "  recent       return {:.2f}, detection rate {:.3f} (last 100 episodes)\n"
-      "  losses       critic {:.4g}, actor {:.4g}, alpha {:.4g}\n"
-      "  uncertainty  epistemic {:.4g}, aleatoric {:.4g}\n",
-      address, s.algo, s.uptime_seconds, s.done ? " (done)" : "", s.train_steps, s.total_train_steps,
-      s.total_train_steps > 0 ? 100.0 * s.train_steps / s.total_train_steps : 0.0, s.updates_per_second,
-      100.0 * s.data_wait_share, s.policy_lag, s.env_steps, s.env_steps_per_second, s.episodes, s.weights_version,
-      s.actors_connected, s.replay_size, s.replay_capacity, s.curriculum_stage, s.detection_scale,
-      s.recent_return_mean, s.recent_detection_rate, s.critic_loss, s.actor_loss, s.alpha, s.epistemic_mean,
-      s.aleatoric_mean);
+  PrintFields(fmt::format("learner {}", address),
+              [&](auto&& f) { job::ForEachStatusField(s, f); });
 }
 
 nlohmann::json ReplayJson(const replay::ReplayInfo& info) {
@@ -48,14 +62,7 @@ nlohmann::json ReplayJson(const replay::ReplayInfo& info) {
 }
 
 void PrintReplay(const std::string& address, const replay::ReplayInfo& i) {
-  std::cout << fmt::format(
-      "replay {}:{}\n"
-      "  size         {} / {} transitions, {} inserted, {} sampled, {} chunks refused\n"
-      "  limiter      {} samples per insert, min size {}, diff {:.0f} in [{:.0f}, {:.0f}]\n"
-      "  waiting now  {} insert(s), {} sample(s)\n",
-      address, i.closed ? " (closing)" : "", i.size, i.capacity, i.inserted, i.sampled, i.rejected_chunks,
-      i.samples_per_insert, i.min_size_to_sample, i.limiter_diff, i.limiter_min_diff, i.limiter_max_diff,
-      i.blocked_inserts, i.blocked_samples);
+  PrintFields(fmt::format("replay {}", address), [&](auto&& f) { replay::ForEachReplayInfoField(i, f); });
 }
 
 int Run(const StatusFlags& f) {

@@ -68,16 +68,20 @@ std::string ListeningAddress(const std::string& log) {
   return address;
 }
 
-// The learner's status as `desac status --json` prints it (null if it failed).
-nlohmann::json Status(const std::string& learner) {
-  const std::string command = fmt::format("{} status --learner {} --json --timeout-ms 5000 2>/dev/null", DESAC_BINARY, learner);
+// What `desac status <args>` printed on stdout (empty if it failed).
+std::string StatusOutput(const std::string& args) {
+  const std::string command = fmt::format("{} status {} --timeout-ms 5000 2>/dev/null", DESAC_BINARY, args);
   FILE* pipe = popen(command.c_str(), "r");
   std::string out;
   char buffer[4096];
   for (size_t n; (n = fread(buffer, 1, sizeof(buffer), pipe)) > 0;) out.append(buffer, n);
-  const int rc = pclose(pipe);
-  if (rc != 0) return nullptr;
-  return nlohmann::json::parse(out, nullptr, false);
+  return pclose(pipe) == 0 ? out : std::string();
+}
+
+// The learner's status as `desac status --json` prints it (null if it failed).
+nlohmann::json Status(const std::string& learner) {
+  const std::string out = StatusOutput(fmt::format("--learner {} --json", learner));
+  return out.empty() ? nlohmann::json(nullptr) : nlohmann::json::parse(out, nullptr, false);
 }
 
 // The largest "weights version N" an actor has logged.
@@ -142,6 +146,19 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
   EXPECT_GT(s["replay_size"].get<int64_t>(), 256);
   EXPECT_EQ(s["curriculum_stage"], 2);
   EXPECT_EQ(s["detection_scale"], 9.0);
+  {  // the text form has a "  name  value" line for every JSON key, of the learner and of the replay
+    const std::string both = fmt::format("--learner {} --replay {}", learner_address, replay);
+    const nlohmann::json j = nlohmann::json::parse(StatusOutput(both + " --json"), nullptr, false);
+    const std::string text = StatusOutput(both);
+    ASSERT_TRUE(j.is_object() && j["learner"].size() == s.size() && j["replay"].size() > 10) << j.dump();
+    for (const char* part : {"learner", "replay"}) {
+      for (const auto& [key, value] : j[part].items()) {
+        EXPECT_TRUE(std::regex_search(text, std::regex("\n  " + key + " +\\S+\n"))) << key << "\n" << text;
+      }
+    }
+    EXPECT_TRUE(std::regex_search(text, std::regex("\n  algo +desac\n"))) << text;
+    EXPECT_TRUE(std::regex_search(text, std::regex("\n  detection_scale +9\n"))) << text;
+  }
   EXPECT_NE(ReadFile(dir + "/actor0.log").find("reachable again"), std::string::npos);
   for (int id : {0, 1}) {  // the actors go through the curriculum with the weights (at their next step)
     const std::string path = fmt::format("{}/actor{}.log", dir, id);
