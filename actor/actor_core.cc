@@ -4,7 +4,6 @@
 #include <chrono>
 #include <thread>
 
-#include "common/spaces.h"
 #include "fmt/format.h"
 
 namespace desac::actor {
@@ -29,7 +28,12 @@ void Wait(double microseconds, bool sleep) {
 
 absl::Status ActorCoreOptions::Validate() const {
   if (auto s = network.Validate(); !s.ok()) return s;
-  if (auto s = env.Validate(); !s.ok()) return s;
+  return ValidateAllButNetwork();
+}
+
+absl::Status ActorCoreOptions::ValidateAllButNetwork() const {
+  if (auto s = env::FindEnvSpec(env.name).status(); !s.ok()) return s;
+  if (auto s = env.radar.Validate(); !s.ok()) return s;
   if (envs < 1) return absl::InvalidArgumentError(fmt::format("actor envs must be >= 1, got {}", envs));
   if (id < 0) return absl::InvalidArgumentError(fmt::format("actor id must be >= 0, got {}", id));
   if (!(env_step_cost_us >= 0.0)) {
@@ -41,53 +45,55 @@ absl::Status ActorCoreOptions::Validate() const {
 absl::StatusOr<std::unique_ptr<ActorCore>> ActorCore::Create(const ActorCoreOptions& options) {
   if (auto s = options.Validate(); !s.ok()) return s;
   const uint64_t id = static_cast<uint64_t>(options.id);
+  absl::StatusOr<std::unique_ptr<env::BatchEnv>> envs =
+      env::MakeBatchEnv(options.env, options.envs, options.seed, id);
+  if (!envs.ok()) return envs.status();
+  const EnvSpec& spec = (*envs)->spec();
+  if (auto s = spec.CheckSameShape({"the networks", options.network.observation_size, options.network.action_size});
+      !s.ok()) {
+    return s;
+  }
   absl::StatusOr<std::unique_ptr<model::Agent>> agent =
       model::Agent::Create(options.network, common::DeriveSeed({options.seed, kActorStream, id}));
   if (!agent.ok()) return agent.status();
-  absl::StatusOr<env::VecEnv> envs = env::VecEnv::Create(options.env, options.envs, options.seed, id);
-  if (!envs.ok()) return envs.status();
   return std::unique_ptr<ActorCore>(new ActorCore(options, std::move(*agent), std::move(*envs)));
 }
 
-ActorCore::ActorCore(const ActorCoreOptions& options, std::unique_ptr<model::Agent> agent, env::VecEnv envs)
+ActorCore::ActorCore(const ActorCoreOptions& options, std::unique_ptr<model::Agent> agent,
+                     std::unique_ptr<env::BatchEnv> envs)
     : options_(options),
       agent_(std::move(agent)),
       envs_(std::move(envs)),
       warmup_random_(common::DeriveSeed({options.seed, kActorStream, static_cast<uint64_t>(options.id), 1})),
-      detection_scale_(options.env.detection_scale),
-      actions_(options.envs),
-      observations_(options.envs * kObservationSize) {}
+      actions_(options.envs * envs_->spec().action_size),
+      observations_(options.envs * envs_->spec().observation_size) {}
 
-absl::Status ActorCore::SetPolicy(const model::WeightsSnapshot& weights, float detection_scale) {
-  if (!(detection_scale > 0.0f)) {
-    return absl::InvalidArgumentError(fmt::format("detection scale must be > 0, got {}", detection_scale));
-  }
+absl::Status ActorCore::SetPolicy(const model::WeightsSnapshot& weights, const EnvParameters& parameters) {
+  if (auto s = envs_->CheckParameters(parameters); !s.ok()) return s;
   if (auto s = agent_->SetPolicyWeights(weights); !s.ok()) return s;
-  envs_.set_detection_scale(detection_scale);
-  detection_scale_ = detection_scale;
-  return absl::OkStatus();
+  return envs_->SetParameters(parameters);
 }
 
 void ActorCore::Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended) {
   const int k = options_.envs;
-  std::copy_n(envs_.observations(), k * kObservationSize, observations_.begin());
+  const int d = spec().observation_size, a = spec().action_size;
+  std::copy_n(envs_->observations(), k * d, observations_.begin());
   if (random_actions) {
-    for (float& a : actions_) a = warmup_random_.Uniform(-1.0f, 1.0f);
+    for (float& u : actions_) u = warmup_random_.Uniform(-1.0f, 1.0f);
   } else {
     agent_->Act(observations_.data(), k, /*deterministic=*/false, actions_.data());
   }
-  envs_.Step(actions_.data());
+  envs_->Step(actions_.data());
   if (options_.env_step_cost_us > 0) Wait(options_.env_step_cost_us * k, options_.env_step_cost_sleeps);
   const int64_t version = agent_->policy_version();
   for (int i = 0; i < k; ++i) {
-    const env::Outcome outcome = envs_.outcomes()[i];
+    const env::Outcome outcome = envs_->outcomes()[i];
     const float* next =
-        (outcome != env::Outcome::kRunning ? envs_.final_observations() : envs_.observations()) +
-        i * kObservationSize;
-    chunk->Append(&observations_[i * kObservationSize], actions_[i], envs_.rewards()[i], next,
-                  envs_.terminated()[i] != 0, version);
+        (outcome != env::Outcome::kRunning ? envs_->final_observations() : envs_->observations()) + i * d;
+    chunk->Append(&observations_[i * d], &actions_[i * a], envs_->rewards()[i], next,
+                  envs_->terminated()[i] != 0, version);
     if (outcome != env::Outcome::kRunning) {
-      ended->push_back({envs_.final_returns()[i], envs_.final_lengths()[i], outcome});
+      ended->push_back({envs_->final_returns()[i], envs_->final_lengths()[i], outcome});
     }
   }
 }

@@ -1,4 +1,4 @@
-// One actor's share of the work: K radar environments stepped together with
+// One actor's share of the work: K environments stepped together with
 // one batched policy pass per step, each transition stamped with the weights
 // version that chose it. The actor threads of `desac train` and the `desac
 // actor` process both drive one, so both produce the same streams for the
@@ -13,9 +13,9 @@
 
 #include "absl/status/statusor.h"
 #include "common/random.h"
-#include "env/radar_env.h"
+#include "env/batch_env.h"
+#include "env/registry.h"
 #include "env/rollout.h"
-#include "env/vec_env.h"
 #include "model/agent.h"
 #include "model/weights.h"
 #include "replay/transitions.h"
@@ -23,8 +23,8 @@
 namespace desac::actor {
 
 struct ActorCoreOptions {
-  model::NetworkOptions network;
-  env::RadarEnvOptions env;  // its detection_scale comes with each policy
+  model::NetworkOptions network;  // sized as the environment's spec
+  env::EnvOptions env;            // its parameters come with each policy
   int envs = 16;             // K
   // The run's seed and this actor's id name the env, policy and warm-up streams.
   uint64_t seed = 1;
@@ -37,6 +37,8 @@ struct ActorCoreOptions {
   bool env_step_cost_sleeps = false;
 
   absl::Status Validate() const;
+  // All but the network, which a remote actor learns from the learner.
+  absl::Status ValidateAllButNetwork() const;
 };
 
 class ActorCore {
@@ -44,9 +46,10 @@ class ActorCore {
   // InvalidArgument if `options` fail Validate().
   static absl::StatusOr<std::unique_ptr<ActorCore>> Create(const ActorCoreOptions& options);
 
-  // Acts with `weights` at `detection_scale` from the next step on.
-  // InvalidArgument if the tensors do not fit the network.
-  absl::Status SetPolicy(const model::WeightsSnapshot& weights, float detection_scale);
+  // Acts with `weights` in environments with `parameters` from the next step
+  // on. InvalidArgument (nothing changed) if the tensors do not fit the
+  // network or the environment refuses the parameters.
+  absl::Status SetPolicy(const model::WeightsSnapshot& weights, const EnvParameters& parameters);
 
   // Steps every env once: uniform random actions when random_actions (the
   // warm-up), else samples of the policy. Appends K transitions to *chunk
@@ -55,17 +58,17 @@ class ActorCore {
   void Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended);
 
   int64_t policy_version() const { return agent_->policy_version(); }
-  float detection_scale() const { return detection_scale_; }
+  const EnvSpec& spec() const { return envs_->spec(); }
   int envs() const { return options_.envs; }
 
  private:
-  ActorCore(const ActorCoreOptions& options, std::unique_ptr<model::Agent> agent, env::VecEnv envs);
+  ActorCore(const ActorCoreOptions& options, std::unique_ptr<model::Agent> agent,
+            std::unique_ptr<env::BatchEnv> envs);
 
   const ActorCoreOptions options_;
   std::unique_ptr<model::Agent> agent_;
-  env::VecEnv envs_;
+  std::unique_ptr<env::BatchEnv> envs_;
   common::Random warmup_random_;
-  float detection_scale_;
   std::vector<float> actions_, observations_;
 };
 

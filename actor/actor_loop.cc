@@ -9,7 +9,7 @@ namespace desac::actor {
 absl::Status Run(ActorCore& core, PolicySource& policies, TransitionSink& sink, EpisodeReporter& reporter,
                  int64_t chunk_transitions) {
   Policy applied;
-  replay::Transitions pending;
+  replay::Transitions pending(core.spec());
   std::vector<env::EpisodeRecord> ended;
   absl::Status status;
   while (true) {
@@ -20,7 +20,7 @@ absl::Status Run(ActorCore& core, PolicySource& policies, TransitionSink& sink, 
     }
     if (newest->has_value()) {
       const Policy& p = **newest;
-      if (auto s = core.SetPolicy(*p.weights, p.detection_scale); !s.ok()) {
+      if (auto s = core.SetPolicy(*p.weights, p.env_parameters); !s.ok()) {
         return absl::FailedPreconditionError(
             fmt::format("weights version {}: {}", p.weights->version, std::string(s.message())));
       }

@@ -26,7 +26,7 @@ namespace desac::actor {
 struct Policy {
   std::shared_ptr<const model::WeightsSnapshot> weights;  // version = learner updates
   int curriculum_stage = 0;
-  float detection_scale = 1.0f;
+  EnvParameters env_parameters;  // the curriculum stage's
   bool random_actions = false;  // still in the warm-up
   bool done = false;            // the learner has spent its budget
   int64_t serial = 0;           // 1, 2, ... per publication; 0 = nothing yet

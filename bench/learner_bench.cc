@@ -21,7 +21,7 @@ namespace {
 // layer's input; the cosine features need none); the actor's step through a
 // critic 1.5 F (forward and the input gradient only); the target pass F.
 double UpdateGflops(const LearnerOptions& o) {
-  const double b = o.batch_size, h = o.network.hidden, in = kObservationSize + kActionSize;
+  const double b = o.batch_size, h = o.network.hidden, in = o.network.observation_size + o.network.action_size;
   const double trunk = b * (in * h + (o.network.layers - 1) * h * h);
   auto critic_forward = [&](double quantiles) {
     if (o.network.algo == model::Algo::kSac) return 2.0 * (trunk + b * h);
@@ -30,7 +30,7 @@ double UpdateGflops(const LearnerOptions& o) {
   };
   const double per_critic = critic_forward(o.target_quantiles) + 2.5 * critic_forward(o.quantiles) +
                             1.5 * critic_forward(o.quantiles);
-  const double actor = 2.0 * b * (kObservationSize * h + (o.network.layers - 1) * h * h + 2 * h);
+  const double actor = 2.0 * b * (o.network.observation_size * h + (o.network.layers - 1) * h * h + 2 * h);
   return (o.network.critics * per_critic + 5.0 * actor) / 1e9;
 }
 
@@ -42,6 +42,8 @@ double PeakGflops(int threads) {
 
 void BM_Update(benchmark::State& state) {
   LearnerOptions o;
+  o.network.observation_size = testing::TestSpec().observation_size;
+  o.network.action_size = testing::TestSpec().action_size;
   o.network.algo = state.range(0) == 0 ? model::Algo::kSac : model::Algo::kDesac;
   o.network.critics = static_cast<int>(state.range(1));
   o.workers = static_cast<int>(state.range(2));

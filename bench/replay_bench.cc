@@ -22,6 +22,7 @@ namespace {
 
 replay::ReplayBufferOptions Unlimited() {
   replay::ReplayBufferOptions o;
+  o.spec = testing::TestSpec();
   o.capacity = 1'000'000;
   o.limiter.samples_per_insert = 0;  // measure the buffer, not the limiter
   o.limiter.min_size_to_sample = 256;

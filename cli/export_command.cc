@@ -4,6 +4,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "fmt/format.h"
 #include "model/agent.h"
 
 namespace desac::cli {
@@ -18,8 +19,9 @@ int Run(const ExportFlags& f) {
   absl::StatusOr<std::unique_ptr<model::Agent>> agent = model::Agent::Load(f.checkpoint, 1);
   if (!agent.ok()) return ReportError("export", agent.status());
   if (auto s = (*agent)->ExportTorchScript(f.out); !s.ok()) return ReportError("export", s);
-  std::cout << "wrote " << f.out << ": obs [B, 5] -> tanh(mu) [B, 1]; in Python: "
-            << "torch.jit.load('" << f.out << "')(torch.zeros(1, 5))\n";
+  const model::NetworkOptions& n = (*agent)->options();
+  std::cout << fmt::format("wrote {}: obs [B, {}] -> tanh(mu) [B, {}]; in Python: torch.jit.load('{}')(torch.zeros(1, {}))\n",
+                           f.out, n.observation_size, n.action_size, f.out, n.observation_size);
   return kExitOk;
 }
 

@@ -35,8 +35,10 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   if (!f.preset.empty()) {
     if (auto s = ApplyPreset(f.preset, app, &f.server); !s.ok()) return ReportError("replay", s);
   }
-  // Inserts must hold what the environment can produce.
-  f.server.buffer.bounds = job::TransitionBoundsFor(env::RadarEnvOptions{});
+  // Inserts must have the training environment's sizes and hold what it can produce.
+  const job::TrainOptions job;
+  f.server.buffer.spec = job.Spec();
+  f.server.buffer.bounds = job::TransitionBoundsFor(job.env);
   const rpc::ReplayServerOptions& options = f.server;
   std::atomic<rpc::ReplayServer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
@@ -46,9 +48,9 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   absl::StatusOr<int> port = server.Start(options);
   if (!port.ok()) return ReportError("replay", port.status());
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
-  std::cout << fmt::format("desac replay: listening on {}:{} (capacity {}, samples per insert {}, "
+  std::cout << fmt::format("desac replay: listening on {}:{} (environment {}, capacity {}, samples per insert {}, "
                            "min size {})",
-                           host, *port, options.buffer.capacity,
+                           host, *port, options.buffer.spec.name, options.buffer.capacity,
                            options.buffer.limiter.samples_per_insert,
                            options.buffer.limiter.min_size_to_sample)
             << std::endl;

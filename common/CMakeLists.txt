@@ -1,3 +1,3 @@
 desac_library(desac_common
-  SOURCES stats.cc
-  DEPS absl::status absl::statusor)
+  SOURCES stats.cc env_spec.cc
+  DEPS absl::status absl::statusor fmt::fmt)

@@ -3,6 +3,7 @@
 #include <charconv>
 #include <cmath>
 
+#include "env/radar_env.h"
 #include "fmt/format.h"
 
 namespace desac::env {
@@ -75,6 +76,10 @@ int Curriculum::StageAt(int64_t updates) const {
     ++stage;
   }
   return stage;
+}
+
+EnvParameters Curriculum::ParametersAt(int64_t updates) const {
+  return {{kDetectionScaleParameter, ScaleAt(updates)}};
 }
 
 }  // namespace desac::env

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/env_spec.h"
 
 namespace desac::env {
 
@@ -34,6 +35,8 @@ class Curriculum {
   // Index of the stage in force after `updates` updates (0-based).
   int StageAt(int64_t updates) const;
   float ScaleAt(int64_t updates) const { return stages_[StageAt(updates)].detection_scale; }
+  // The radar's parameters in force after `updates` updates.
+  EnvParameters ParametersAt(int64_t updates) const;
   const std::vector<CurriculumStage>& stages() const { return stages_; }
 
  private:

@@ -117,6 +117,8 @@ StepResult RadarEnv::Step(float action) {
   return result;
 }
 
+EnvSpec RadarSpec() { return {"radar", kRadarObservationSize, kRadarActionSize}; }
+
 void RadarEnv::set_detection_scale(float scale) {
   options_.detection_scale = scale;
   params_.set_detection_scale(scale);

@@ -13,15 +13,20 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "common/spaces.h"
+#include "common/env_spec.h"
 #include "env/kernel_params.h"
 
 namespace desac::env {
 
-using desac::kActionSize;
-using desac::kObservationSize;
+// The radar's observation [x / 45, y / 45, sin psi, cos psi, d / 45] and its
+// one action, the turn command. Code outside env/ reads them from RadarSpec().
+inline constexpr int kRadarObservationSize = 5;
+inline constexpr int kRadarActionSize = 1;
+EnvSpec RadarSpec();
+// The one parameter the radar takes while training: sigma2 (> 0).
+inline constexpr const char* kDetectionScaleParameter = "detection_scale";
 
-using Observation = std::array<float, kObservationSize>;
+using Observation = std::array<float, kRadarObservationSize>;
 
 // Every constant of the environment, with ENV.md's defaults. Distances in
 // nautical miles, angles in radians (compass: 0 = north, +pi/2 = east).

@@ -96,7 +96,7 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void StepLanes(
 #pragma GCC ivdep  // lanes and outputs never overlap
     for (int64_t j = 0; j < m; ++j) {
       const int64_t i = begin + j;
-      float* obs = observations + i * kObservationSize;
+      float* obs = observations + i * kRadarObservationSize;
       obs[0] = xs[i] * p.inv_observation_scale;
       obs[1] = ys[i] * p.inv_observation_scale;
       obs[2] = sines[j];

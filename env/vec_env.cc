@@ -1,6 +1,7 @@
 #include "env/vec_env.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "common/random.h"
 #include "env/radar_kernel.h"
@@ -31,8 +32,8 @@ VecEnv::VecEnv(const RadarEnvOptions& options, int64_t num_envs, uint64_t run_se
       rng2_(num_envs),
       rng3_(num_envs),
       returns_(num_envs),
-      observations_(num_envs * kObservationSize),
-      final_observations_(num_envs * kObservationSize),
+      observations_(num_envs * kRadarObservationSize),
+      final_observations_(num_envs * kRadarObservationSize),
       rewards_(num_envs),
       outcomes_(num_envs, Outcome::kRunning),
       terminated_(num_envs),
@@ -54,7 +55,7 @@ void VecEnv::Reset() {
   const internal::Lanes lanes{x_.data(),    y_.data(),    heading_.data(), t_.data(),
                               rng0_.data(), rng1_.data(), rng2_.data(),    rng3_.data()};
   for (int64_t i = 0; i < size(); ++i) {
-    internal::ResetLane(options_, params_, lanes, i, &observations_[i * kObservationSize]);
+    internal::ResetLane(options_, params_, lanes, i, &observations_[i * kRadarObservationSize]);
   }
   std::fill(returns_.begin(), returns_.end(), 0.0);
   std::fill(outcomes_.begin(), outcomes_.end(), Outcome::kRunning);
@@ -79,8 +80,8 @@ void VecEnv::Step(const float* actions) {
   if (ended == 0) return;
   for (int64_t i = 0; i < n; ++i) {
     if (outcomes_[i] == Outcome::kRunning) continue;
-    float* obs = &observations_[i * kObservationSize];
-    std::copy(obs, obs + kObservationSize, &final_observations_[i * kObservationSize]);
+    float* obs = &observations_[i * kRadarObservationSize];
+    std::copy(obs, obs + kRadarObservationSize, &final_observations_[i * kRadarObservationSize]);
     final_returns_[i] = returns_[i];
     final_lengths_[i] = t_[i];
     returns_[i] = 0.0;
@@ -88,9 +89,31 @@ void VecEnv::Step(const float* actions) {
   }
 }
 
-void VecEnv::set_detection_scale(float scale) {
-  options_.detection_scale = scale;
-  params_.set_detection_scale(scale);
+const EnvSpec& VecEnv::spec() const {
+  static const EnvSpec spec = RadarSpec();
+  return spec;
+}
+
+absl::Status VecEnv::CheckParameters(const EnvParameters& parameters) const {
+  for (const auto& [name, value] : parameters) {
+    if (name != kDetectionScaleParameter) {
+      return absl::InvalidArgumentError(
+          fmt::format("the radar has no parameter '{}' (it takes {})", name, kDetectionScaleParameter));
+    }
+    if (!(value > 0.0f) || !std::isfinite(value)) {
+      return absl::InvalidArgumentError(fmt::format("{} must be finite and > 0, got {}", name, value));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status VecEnv::SetParameters(const EnvParameters& parameters) {
+  if (auto s = CheckParameters(parameters); !s.ok()) return s;
+  if (auto it = parameters.find(kDetectionScaleParameter); it != parameters.end()) {
+    options_.detection_scale = it->second;
+    params_.set_detection_scale(it->second);
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace desac::env

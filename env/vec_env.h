@@ -1,23 +1,21 @@
-// K radar environments stepped together over contiguous arrays, for batched
-// policy inference: observations are one [K, 5] row-major block.
+// K radar environments stepped together (the radar's BatchEnv): observations
+// are one [K, 5] row-major block.
 //
 // Environment i is the RadarEnv seeded EnvSeed(run_seed, actor_id,
-// first_env_index + i), and the two agree step for step. An episode that ends is
-// reset within the same Step(), so observations() is always what to act on next;
-// the ended episode's last observation, return and length stay readable until
-// the next Step(). Not thread-safe.
+// first_env_index + i), and the two agree step for step. Not thread-safe.
 #pragma once
 
 #include <cstdint>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "env/batch_env.h"
 #include "env/kernel_params.h"
 #include "env/radar_env.h"
 
 namespace desac::env {
 
-class VecEnv {
+class VecEnv final : public BatchEnv {
  public:
   // InvalidArgument if `options` fail Validate() or num_envs < 1.
   static absl::StatusOr<VecEnv> Create(const RadarEnvOptions& options, int64_t num_envs,
@@ -26,25 +24,21 @@ class VecEnv {
 
   // Starts an episode in every environment. Called by Create().
   void Reset();
-  // Steps every environment with actions[size()] (clipped to [-1, 1], not NaN).
-  void Step(const float* actions);
+  void Step(const float* actions) override;
+  // Takes "detection_scale" (finite, > 0).
+  absl::Status CheckParameters(const EnvParameters& parameters) const override;
+  absl::Status SetParameters(const EnvParameters& parameters) override;
 
-  // Takes effect from the next step in every environment. Must be > 0.
-  void set_detection_scale(float scale);
-
-  int64_t size() const { return static_cast<int64_t>(rewards_.size()); }
-  // [K, 5]: the observations to act on (a new episode's first where one ended).
-  const float* observations() const { return observations_.data(); }
-  // Of the last Step(), [K] each.
-  const float* rewards() const { return rewards_.data(); }
-  const Outcome* outcomes() const { return outcomes_.data(); }
-  const uint8_t* terminated() const { return terminated_.data(); }
+  const EnvSpec& spec() const override;
+  int64_t size() const override { return static_cast<int64_t>(rewards_.size()); }
+  const float* observations() const override { return observations_.data(); }
+  const float* rewards() const override { return rewards_.data(); }
+  const Outcome* outcomes() const override { return outcomes_.data(); }
+  const uint8_t* terminated() const override { return terminated_.data(); }
   const uint8_t* truncated() const { return truncated_.data(); }
-  // Row i / entry i is valid where outcomes()[i] != kRunning: the ended episode's
-  // last observation [K, 5], undiscounted return and length in steps.
-  const float* final_observations() const { return final_observations_.data(); }
-  const double* final_returns() const { return final_returns_.data(); }
-  const int32_t* final_lengths() const { return final_lengths_.data(); }
+  const float* final_observations() const override { return final_observations_.data(); }
+  const double* final_returns() const override { return final_returns_.data(); }
+  const int32_t* final_lengths() const override { return final_lengths_.data(); }
   // Number of episodes that ended in the last Step().
   int64_t episodes_ended() const { return episodes_ended_; }
 

@@ -26,12 +26,12 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
   for (int64_t g = begin; g < end; g += kGroup) {
     const int64_t n = std::min(kGroup, end - g);
     std::vector<env::RadarEnv> envs;
-    std::vector<float> obs(n * kObservationSize), actions(n), ue(n), ua(n);
+    std::vector<float> obs(n * env::kRadarObservationSize), actions(n), ue(n), ua(n);
     std::vector<int64_t> live(n);
     for (int64_t i = 0; i < n; ++i) {
       envs.push_back(*env::RadarEnv::Create(o.env, env::EnvSeed(o.seed, 0, g + i)));
       const env::Observation first = envs.back().Reset();
-      std::copy(first.begin(), first.end(), &obs[i * kObservationSize]);
+      std::copy(first.begin(), first.end(), &obs[i * env::kRadarObservationSize]);
       live[i] = i;
       records[g + i] = {};
     }

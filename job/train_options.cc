@@ -59,6 +59,8 @@ void ApplyFast(TrainOptions* o) {
 
 absl::Status TrainOptions::Validate() const {
   if (auto s = learner.Validate(); !s.ok()) return s;
+  const model::NetworkOptions& n = learner.network;
+  if (auto s = Spec().CheckSameShape({"the networks", n.observation_size, n.action_size}); !s.ok()) return s;
   if (auto s = env.Validate(); !s.ok()) return s;
   if (auto c = env::Curriculum::Parse(curriculum); !c.ok()) return c.status();
   const std::pair<bool, const char*> checks[] = {
@@ -92,6 +94,14 @@ absl::Status TrainOptions::Validate() const {
   return absl::OkStatus();
 }
 
+TrainOptions::TrainOptions() {
+  const EnvSpec spec = Spec();
+  learner.network.observation_size = spec.observation_size;
+  learner.network.action_size = spec.action_size;
+}
+
+EnvSpec TrainOptions::Spec() const { return env::RadarSpec(); }
+
 double TrainOptions::ResolvedErrorBuffer() const {
   if (error_buffer > 0) return error_buffer;
   return 16.0 * std::max<double>(learner.batch_size, samples_per_insert * envs_per_actor);
@@ -99,6 +109,7 @@ double TrainOptions::ResolvedErrorBuffer() const {
 
 replay::ReplayBufferOptions TrainOptions::ReplayOptions() const {
   replay::ReplayBufferOptions r;
+  r.spec = Spec();
   r.capacity = replay_capacity;
   r.seed = common::DeriveSeed({learner.seed, kReplayStream});
   r.limiter.samples_per_insert = samples_per_insert;
@@ -111,7 +122,8 @@ replay::ReplayBufferOptions TrainOptions::ReplayOptions() const {
 actor::ActorCoreOptions TrainOptions::ActorOptions(int id) const {
   actor::ActorCoreOptions a;
   a.network = learner.network;
-  a.env = env;
+  a.env.name = Spec().name;
+  a.env.radar = env;
   a.envs = envs_per_actor;
   a.seed = learner.seed;
   a.id = id;

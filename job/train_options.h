@@ -12,6 +12,7 @@
 #include "absl/status/statusor.h"
 #include "actor/actor_core.h"
 #include "env/radar_env.h"
+#include "env/registry.h"
 #include "learner/learner_options.h"
 #include "nlohmann/json_fwd.hpp"
 #include "replay/replay_buffer.h"
@@ -19,6 +20,9 @@
 namespace desac::job {
 
 struct TrainOptions {
+  // The defaults below, with the networks sized by Spec().
+  TrainOptions();
+
   std::string preset = "fast";
   ::desac::learner::LearnerOptions learner;
   env::RadarEnvOptions env;  // its detection_scale is set by the curriculum
@@ -51,6 +55,9 @@ struct TrainOptions {
   int64_t eval_episodes_periodic = 100;
 
   absl::Status Validate() const;
+  // The environment the job trains in (the radar): its sizes size the
+  // networks and the replay.
+  EnvSpec Spec() const;
   double ResolvedErrorBuffer() const;
   // The replay buffer of this job: capacity, rate limiter, sampling seed and
   // the bounds of what an insert may hold. The same for `desac train`'s

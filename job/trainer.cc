@@ -97,7 +97,7 @@ void Trainer::Impl::Publish(bool finished) {
   actor::Policy p;
   p.weights = std::make_shared<const model::WeightsSnapshot>(learner->PolicyWeights());
   p.curriculum_stage = curriculum.StageAt(learner->updates());
-  p.detection_scale = curriculum.ScaleAt(learner->updates());
+  p.env_parameters = curriculum.ParametersAt(learner->updates());
   p.random_actions = InWarmup();
   p.done = finished;
   board.Publish(std::move(p));

@@ -20,7 +20,8 @@
 
 namespace desac::learner::internal {
 
-// A batch as tensors: [B, 5], [B, 1], [B, 1], [B, 5], [B, 1] (1 - terminated).
+// A batch as tensors: observations [B, D], actions [B, A], rewards [B, 1], next
+// observations [B, D], [B, 1] (1 - terminated); D and A are the spec's sizes.
 struct BatchTensors {
   torch::Tensor obs, act, reward, next_obs, not_done;
 };

@@ -7,7 +7,6 @@
 #include <filesystem>
 #include <mutex>
 
-#include "common/spaces.h"
 #include "fmt/format.h"
 #include "learner/critic_ensemble.h"
 #include "learner/losses.h"
@@ -38,8 +37,8 @@ BatchTensors ToTensors(const replay::Transitions& t) {
   const Tensor terminated =
       torch::from_blob(const_cast<uint8_t*>(t.terminated.data()), {b, 1}, torch::kUInt8)
           .to(torch::kFloat32);
-  return {blob(t.observations, {b, kObservationSize}), blob(t.actions, {b, kActionSize}),
-          blob(t.rewards, {b, 1}), blob(t.next_observations, {b, kObservationSize}),
+  return {blob(t.observations, {b, t.observation_size}), blob(t.actions, {b, t.action_size}),
+          blob(t.rewards, {b, 1}), blob(t.next_observations, {b, t.observation_size}),
           1.0 - terminated};
 }
 
@@ -181,6 +180,17 @@ absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, U
     return absl::InvalidArgumentError(fmt::format("learner update: batch of {} transitions, need {}",
                                                   batch.size(), impl_->options.batch_size));
   }
+  const model::NetworkOptions& network = impl_->options.network;
+  if (batch.observation_size != network.observation_size || batch.action_size != network.action_size) {
+    return absl::InvalidArgumentError(fmt::format(
+        "learner update: batch has observations of {} and actions of {} values, the networks take {} and {}",
+        batch.observation_size, batch.action_size, network.observation_size, network.action_size));
+  }
+  // A batch from another process is read as tensors of these sizes: a short
+  // array or a NaN must not get that far.
+  if (auto s = replay::ValidateTransitions(batch); !s.ok()) {
+    return absl::InvalidArgumentError(fmt::format("learner update: {}", std::string(s.message())));
+  }
   const auto start = std::chrono::steady_clock::now();
   const OneTorchThread one_thread;
   try {
@@ -291,7 +301,17 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path,
     if (!archive->try_read(checkpoint::kLearner, learner_json)) {
       return absl::InvalidArgumentError(fmt::format("'{}' is not a learner checkpoint", path));
     }
+    // The sizes are the environment's, kept with the networks' shape.
+    c10::IValue network_json;
+    if (!archive->try_read(checkpoint::kNetwork, network_json)) {
+      return absl::InvalidArgumentError(fmt::format("'{}' is not a learner checkpoint", path));
+    }
+    absl::StatusOr<model::NetworkOptions> network =
+        model::internal::NetworkOptionsFromJson(network_json.toStringRef());
+    if (!network.ok()) return network.status();
     LearnerOptions options;
+    options.network.observation_size = network->observation_size;
+    options.network.action_size = network->action_size;
     if (auto s = FromJson(nlohmann::json::parse(learner_json.toStringRef()), &options); !s.ok()) {
       return s;
     }

@@ -59,7 +59,8 @@ class Learner {
                                                        const LearnerOptions& threads);
 
   // One update from batch_size transitions. InvalidArgument for a batch of the
-  // wrong size; Internal if torch fails.
+  // wrong size or shape, or one that fails replay::ValidateTransitions;
+  // Internal if torch fails.
   absl::StatusOr<UpdateReport> Update(const replay::Transitions& batch,
                                       UpdateScope scope = UpdateScope::kFull,
                                       UpdateProbe* probe = nullptr);

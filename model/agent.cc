@@ -5,7 +5,6 @@
 
 #include <filesystem>
 
-#include "common/spaces.h"
 #include "fmt/format.h"
 #include "model/checkpoint_format.h"
 #include "model/networks.h"
@@ -99,7 +98,7 @@ int64_t Agent::policy_version() const { return impl_->version; }
 void Agent::Act(const float* observations, int64_t n, bool deterministic, float* actions) {
   torch::NoGradGuard no_grad;
   const torch::Tensor obs =
-      torch::from_blob(const_cast<float*>(observations), {n, kObservationSize}, torch::kFloat32);
+      torch::from_blob(const_cast<float*>(observations), {n, impl_->options.observation_size}, torch::kFloat32);
   torch::Tensor a;
   if (deterministic) {
     a = torch::tanh(impl_->actor->forward(obs).first);
@@ -107,7 +106,7 @@ void Agent::Act(const float* observations, int64_t n, bool deterministic, float*
     a = internal::SamplePolicy(impl_->actor, obs, impl_->generator).action;
   }
   a = a.contiguous();
-  std::copy_n(a.data_ptr<float>(), n, actions);
+  std::copy_n(a.data_ptr<float>(), n * impl_->options.action_size, actions);
 }
 
 bool Agent::has_uncertainty() const { return !impl_->critics.empty(); }
@@ -120,9 +119,9 @@ absl::Status Agent::Uncertainty(const float* observations, const float* actions,
   }
   torch::NoGradGuard no_grad;
   const torch::Tensor obs =
-      torch::from_blob(const_cast<float*>(observations), {n, kObservationSize}, torch::kFloat32);
+      torch::from_blob(const_cast<float*>(observations), {n, impl_->options.observation_size}, torch::kFloat32);
   const torch::Tensor act =
-      torch::from_blob(const_cast<float*>(actions), {n, kActionSize}, torch::kFloat32);
+      torch::from_blob(const_cast<float*>(actions), {n, impl_->options.action_size}, torch::kFloat32);
   const torch::Tensor taus =
       ((torch::arange(quantiles, torch::kFloat32) + 0.5) / quantiles).expand({n, quantiles});
   const torch::Tensor features = internal::CosineFeatures(taus, impl_->options.embedding);
@@ -154,7 +153,7 @@ absl::Status Agent::ExportTorchScript(const std::string& path) const {
     body += fmt::format(
         "    out = torch.addmm(self.head_bias, h, self.head_weight.t())\n"
         "    return torch.tanh(out[:, 0:{}])\n",
-        kActionSize);
+        impl_->options.action_size);
     module.define(body);
     module.save(path);
     return absl::OkStatus();

@@ -35,13 +35,14 @@ class Agent {
   absl::Status SetPolicyWeights(const WeightsSnapshot& weights);
   int64_t policy_version() const;
 
-  // actions[n] for observations[n, 5]: tanh(mu) when deterministic, else a
+  // actions [n, action_size] for observations [n, observation_size]: tanh(mu) when deterministic, else a
   // sample from the tanh-Gaussian policy.
   void Act(const float* observations, int64_t n, bool deterministic, float* actions);
 
   // Whether Uncertainty() works: a DESAC agent loaded from a checkpoint.
   bool has_uncertainty() const;
-  // u_e and u_a of ALGORITHM.md at (observations[n, 5], actions[n]) from the
+  // u_e [n] and u_a [n] of ALGORITHM.md at (observations [n, observation_size],
+  // actions [n, action_size]) from the
   // online critics with midpoint taus (k + 0.5) / K, K being the checkpoint's
   // quantile count. FailedPrecondition without quantile critics.
   absl::Status Uncertainty(const float* observations, const float* actions, int64_t n,
@@ -49,9 +50,9 @@ class Agent {
 
   const NetworkOptions& options() const;
 
-  // Writes the deterministic policy, obs [B, 5] -> tanh(mu) [B, 1], as a
-  // TorchScript module that Python's torch.jit.load (and torch::jit::load)
-  // run without this project. Unavailable if the file cannot be written.
+  // Writes the deterministic policy, obs [B, observation_size] -> tanh(mu)
+  // [B, action_size], as a TorchScript module that Python's torch.jit.load
+  // (and torch::jit::load) run without this project. Unavailable if the file cannot be written.
   absl::Status ExportTorchScript(const std::string& path) const;
 
  private:

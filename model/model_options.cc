@@ -1,5 +1,6 @@
 #include "model/model_options.h"
 
+#include "common/env_spec.h"
 #include "fmt/format.h"
 #include "fmt/ranges.h"
 
@@ -37,6 +38,9 @@ absl::StatusOr<Algo> ParseAlgo(std::string_view name) {
 }
 
 absl::Status NetworkOptions::Validate() const {
+  if (auto s = EnvSpec{"", observation_size, action_size}.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(fmt::format("networks: {}", std::string(s.message())));
+  }
   if (critics < 1 || critics > 64) {
     return absl::InvalidArgumentError(fmt::format("critics must be in [1, 64], got {}", critics));
   }

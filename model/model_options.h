@@ -30,6 +30,10 @@ absl::StatusOr<Algo> ParseAlgo(std::string_view name);
 
 struct NetworkOptions {
   Algo algo = Algo::kDesac;
+  // The environment's sizes (its EnvSpec): the actor's input and output, the
+  // critics' input. Set by whoever knows the environment; 0 fails Validate().
+  int observation_size = 0;
+  int action_size = 0;
   // Critics in the ensemble, N.
   int critics = 2;
   // Hidden width H and hidden layers of every MLP. A critic costs B*K rows

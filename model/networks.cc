@@ -4,7 +4,6 @@
 
 #include <cmath>
 
-#include "common/spaces.h"
 #include "fmt/format.h"
 #include "nlohmann/json.hpp"
 
@@ -22,14 +21,14 @@ torch::nn::Sequential MakeMlp(int in, int hidden, int layers, int out) {
   return mlp;
 }
 
-ActorImpl::ActorImpl(const NetworkOptions& o) {
-  trunk = register_module("trunk", MakeMlp(kObservationSize, o.hidden, o.layers, 0));
-  head = register_module("head", torch::nn::Linear(o.hidden, 2 * kActionSize));
+ActorImpl::ActorImpl(const NetworkOptions& o) : action_size(o.action_size) {
+  trunk = register_module("trunk", MakeMlp(o.observation_size, o.hidden, o.layers, 0));
+  head = register_module("head", torch::nn::Linear(o.hidden, 2 * o.action_size));
 }
 
 std::pair<torch::Tensor, torch::Tensor> ActorImpl::forward(const torch::Tensor& observations) {
   const torch::Tensor h = head->forward(trunk->forward(observations));
-  return {h.slice(1, 0, kActionSize), h.slice(1, kActionSize, 2 * kActionSize).clamp(-20.0, 2.0)};
+  return {h.slice(1, 0, action_size), h.slice(1, action_size, 2 * action_size).clamp(-20.0, 2.0)};
 }
 
 torch::Tensor TanhGaussianLogProb(const torch::Tensor& u, const torch::Tensor& mu,
@@ -56,7 +55,7 @@ torch::Tensor CosineFeatures(const torch::Tensor& taus, int embedding) {
 }
 
 QuantileCriticImpl::QuantileCriticImpl(const NetworkOptions& o) {
-  phi = register_module("phi", MakeMlp(kObservationSize + kActionSize, o.hidden, o.layers, 0));
+  phi = register_module("phi", MakeMlp(o.observation_size + o.action_size, o.hidden, o.layers, 0));
   embed = register_module("embed", torch::nn::Linear(o.embedding, o.hidden));
   merge = register_module("merge", torch::nn::Linear(o.hidden, o.hidden));
   out = register_module("out", torch::nn::Linear(o.hidden, 1));
@@ -186,7 +185,7 @@ torch::Tensor QuantileCriticImpl::FusedMeanQ(const torch::Tensor& observations,
 }
 
 SacCriticImpl::SacCriticImpl(const NetworkOptions& o) {
-  net = register_module("net", MakeMlp(kObservationSize + kActionSize, o.hidden, o.layers, 1));
+  net = register_module("net", MakeMlp(o.observation_size + o.action_size, o.hidden, o.layers, 1));
 }
 
 torch::Tensor SacCriticImpl::forward(const torch::Tensor& observations,
@@ -253,6 +252,8 @@ absl::Status LoadNamedTensors(const std::vector<NamedTensor>& tensors, torch::nn
 
 std::string NetworkOptionsToJson(const NetworkOptions& o) {
   return nlohmann::json{{"algo", AlgoName(o.algo)},
+                        {"observation_size", o.observation_size},
+                        {"action_size", o.action_size},
                         {"critics", o.critics},
                         {"hidden", o.hidden},
                         {"layers", o.layers},
@@ -267,6 +268,9 @@ absl::StatusOr<NetworkOptions> NetworkOptionsFromJson(const std::string& text) {
     absl::StatusOr<Algo> algo = ParseAlgo(j.at("algo").get<std::string>());
     if (!algo.ok()) return algo.status();
     o.algo = *algo;
+    // Checkpoints written before sizes were recorded are the radar's (5, 1).
+    o.observation_size = j.value("observation_size", 5);
+    o.action_size = j.value("action_size", 1);
     o.critics = j.at("critics").get<int>();
     o.hidden = j.at("hidden").get<int>();
     o.layers = j.at("layers").get<int>();

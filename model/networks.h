@@ -25,9 +25,10 @@ torch::nn::Sequential MakeMlp(int in, int hidden, int layers, int out);
 // s -> H -> H -> (mu, log_std); log_std clamped to [-20, 2].
 struct ActorImpl : torch::nn::Module {
   explicit ActorImpl(const NetworkOptions& options);
-  // mu and clamped log_std, [B, 1] each.
+  // mu and clamped log_std, [B, action_size] each.
   std::pair<torch::Tensor, torch::Tensor> forward(const torch::Tensor& observations);
 
+  int action_size = 0;
   torch::nn::Sequential trunk{nullptr};
   torch::nn::Linear head{nullptr};
 };
@@ -58,7 +59,7 @@ torch::Tensor CosineFeatures(const torch::Tensor& taus, int embedding);
 // scratch, and agree with forward() and its gradients within float rounding.
 struct QuantileCriticImpl : torch::nn::Module {
   explicit QuantileCriticImpl(const NetworkOptions& options);
-  // observations [B, 5], actions [B, 1], cosine features [B, K, E] -> [B, K].
+  // observations [B, D], actions [B, A] (the spec's sizes), cosine features [B, K, E] -> [B, K].
   torch::Tensor forward(const torch::Tensor& observations, const torch::Tensor& actions,
                         const torch::Tensor& cosine_features);
 
@@ -83,7 +84,7 @@ TORCH_MODULE(QuantileCritic);
 // SAC critic: MLP(concat(s, a)) -> H -> H -> 1.
 struct SacCriticImpl : torch::nn::Module {
   explicit SacCriticImpl(const NetworkOptions& options);
-  // observations [B, 5], actions [B, 1] -> [B, 1].
+  // observations [B, D], actions [B, A] -> [B, 1].
   torch::Tensor forward(const torch::Tensor& observations, const torch::Tensor& actions);
 
   torch::nn::Sequential net{nullptr};

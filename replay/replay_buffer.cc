@@ -8,6 +8,7 @@
 namespace desac::replay {
 
 absl::Status ReplayBufferOptions::Validate() const {
+  if (auto s = spec.Validate(); !s.ok()) return s;
   if (capacity < 1) return absl::InvalidArgumentError(fmt::format("capacity must be >= 1, got {}", capacity));
   if (auto s = limiter.Validate(); !s.ok()) return s;
   if (limiter.min_size_to_sample > capacity) {
@@ -25,14 +26,14 @@ absl::StatusOr<std::unique_ptr<ReplayBuffer>> ReplayBuffer::Create(
 }
 
 ReplayBuffer::ReplayBuffer(const ReplayBufferOptions& options)
-    : options_(options), limiter_(options.limiter), random_(options.seed) {
+    : options_(options), storage_(options.spec), limiter_(options.limiter), random_(options.seed) {
   storage_.Resize(options.capacity);
 }
 
 absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point deadline, int64_t* inserted,
                                   int64_t* sampled_before) {
   if (inserted != nullptr) *inserted = 0;
-  absl::Status valid = ValidateTransitions(chunk, options_.bounds);
+  absl::Status valid = CheckChunk(chunk);
   const absl::Time until = common::AbslDeadline(deadline);
   absl::MutexLock lock(&mu_);
   if (!valid.ok()) {
@@ -65,31 +66,56 @@ absl::Status ReplayBuffer::InsertInTurn(const Transitions& chunk, int64_t ticket
       }
     }
     if (closed_) return absl::CancelledError(fmt::format("replay buffer closed; {} of {} inserted", i, chunk.size()));
-    const int64_t row = next_;
-    std::copy_n(&chunk.observations[i * kObservationSize], kObservationSize,
-                &storage_.observations[row * kObservationSize]);
-    std::copy_n(&chunk.next_observations[i * kObservationSize], kObservationSize,
-                &storage_.next_observations[row * kObservationSize]);
-    storage_.actions[row] = chunk.actions[i];
-    storage_.rewards[row] = chunk.rewards[i];
-    storage_.terminated[row] = chunk.terminated[i];
-    storage_.versions[row] = chunk.versions[i];
-    next_ = (next_ + 1) % options_.capacity;
-    size_ = std::min(size_ + 1, options_.capacity);
-    limiter_.Inserted(1);
+    InsertRow(chunk, i);
     if (inserted != nullptr) *inserted = i + 1;
   }
   if (sampled_before != nullptr) *sampled_before = limiter_.sampled();
   return absl::OkStatus();
 }
 
+absl::Status ReplayBuffer::TryInsert(const Transitions& chunk, int64_t* done) {
+  absl::Status valid = *done == 0 ? CheckChunk(chunk) : absl::OkStatus();
+  absl::MutexLock lock(&mu_);
+  if (!valid.ok()) {
+    ++rejected_chunks_;
+    return valid;
+  }
+  if (closed_) {
+    return absl::CancelledError(fmt::format("replay buffer closed; {} of {} inserted", *done, chunk.size()));
+  }
+  // Blocked Insert calls came first.
+  while (*done < chunk.size() && insert_queue_.empty() && limiter_.CanInsert(1)) InsertRow(chunk, (*done)++);
+  if (*done == chunk.size()) return absl::OkStatus();
+  return absl::UnavailableError(
+      fmt::format("replay insert: rate limiter full; {} of {} inserted", *done, chunk.size()));
+}
+
+void ReplayBuffer::InsertRow(const Transitions& chunk, int64_t i) {
+  storage_.Set(next_, chunk, i);
+  next_ = (next_ + 1) % options_.capacity;
+  size_ = std::min(size_ + 1, options_.capacity);
+  limiter_.Inserted(1);
+}
+
+absl::Status ReplayBuffer::CheckChunk(const Transitions& chunk) const {
+  if (auto s = CheckShape(chunk); !s.ok()) return s;
+  return ValidateTransitions(chunk, options_.bounds);
+}
+
+absl::Status ReplayBuffer::CheckShape(const Transitions& chunk) const {
+  if (chunk.observation_size == options_.spec.observation_size && chunk.action_size == options_.spec.action_size) {
+    return absl::OkStatus();
+  }
+  return absl::InvalidArgumentError(fmt::format(
+      "chunk has observations of {} and actions of {} values; this replay stores '{}' ({} and {})",
+      chunk.observation_size, chunk.action_size, options_.spec.name, options_.spec.observation_size,
+      options_.spec.action_size));
+}
+
 absl::Status ReplayBuffer::Sample(int64_t n, Transitions* out, Clock::time_point deadline) {
   const absl::Time until = common::AbslDeadline(deadline);
   absl::MutexLock lock(&mu_);
-  const bool saturate = options_.sample_when_saturated && options_.limiter.samples_per_insert > 0;
-  const auto may_sample = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    return closed_ || (limiter_.CanSample(n) && !(saturate && limiter_.CanInsert(1)));
-  };
+  const auto may_sample = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return closed_ || MaySample(n); };
   if (!may_sample()) {
     ++blocked_samples_;
     const bool ready = mu_.AwaitWithDeadline(absl::Condition(&may_sample), until);
@@ -101,22 +127,37 @@ absl::Status ReplayBuffer::Sample(int64_t n, Transitions* out, Clock::time_point
     }
   }
   if (closed_) return absl::CancelledError("replay buffer closed");
+  Draw(n, out);
+  return absl::OkStatus();
+}
+
+absl::Status ReplayBuffer::TrySample(int64_t n, Transitions* out) {
+  absl::MutexLock lock(&mu_);
+  if (closed_) return absl::CancelledError("replay buffer closed");
+  if (!MaySample(n)) {
+    return absl::UnavailableError(fmt::format("replay sample: no batch of {} allowed now (size {}, min size {})", n,
+                                              size_, options_.limiter.min_size_to_sample));
+  }
+  Draw(n, out);
+  return absl::OkStatus();
+}
+
+bool ReplayBuffer::MaySample(int64_t n) const {
+  const bool saturate = options_.sample_when_saturated && options_.limiter.samples_per_insert > 0;
+  return limiter_.CanSample(n) && !(saturate && limiter_.CanInsert(1));
+}
+
+void ReplayBuffer::Draw(int64_t n, Transitions* out) {
+  out->observation_size = storage_.observation_size;
+  out->action_size = storage_.action_size;
   out->Resize(n);
   for (int64_t i = 0; i < n; ++i) {
     // Lemire's multiply-shift maps 32 random bits to [0, size_).
     const int64_t row = static_cast<int64_t>(
         (static_cast<uint64_t>(random_.NextU32()) * static_cast<uint64_t>(size_)) >> 32);
-    std::copy_n(&storage_.observations[row * kObservationSize], kObservationSize,
-                &out->observations[i * kObservationSize]);
-    std::copy_n(&storage_.next_observations[row * kObservationSize], kObservationSize,
-                &out->next_observations[i * kObservationSize]);
-    out->actions[i] = storage_.actions[row];
-    out->rewards[i] = storage_.rewards[row];
-    out->terminated[i] = storage_.terminated[row];
-    out->versions[i] = storage_.versions[row];
+    out->Set(i, storage_, row);
   }
   limiter_.Sampled(n);
-  return absl::OkStatus();
 }
 
 void ReplayBuffer::Close() {

@@ -22,6 +22,8 @@
 namespace desac::replay {
 
 struct ReplayBufferOptions {
+  // The environment whose transitions it stores: chunks of other sizes are refused.
+  EnvSpec spec;
   // Transitions kept; the oldest is overwritten first.
   int64_t capacity = 150'000;
   RateLimiterOptions limiter;
@@ -45,7 +47,8 @@ class ReplayBuffer final : public BatchSource {
   static absl::StatusOr<std::unique_ptr<ReplayBuffer>> Create(const ReplayBufferOptions& options);
 
   // Inserts the chunk in order, each transition once the limiter allows it.
-  // InvalidArgument (nothing inserted) if ValidateTransitions fails;
+  // InvalidArgument (nothing inserted) if its sizes are not the spec's or
+  // ValidateTransitions fails;
   // DeadlineExceeded or Cancelled (Close) leave the first *inserted in.
   // *sampled_before: the transitions sampled so far when the last one went in.
   absl::Status Insert(const Transitions& chunk, Clock::time_point deadline, int64_t* inserted = nullptr,
@@ -53,6 +56,14 @@ class ReplayBuffer final : public BatchSource {
   // Replaces *out with n transitions drawn uniformly with replacement, once the
   // limiter allows it. DeadlineExceeded or Cancelled (Close) leave *out unchanged.
   absl::Status Sample(int64_t n, Transitions* out, Clock::time_point deadline) override;
+  // The non-blocking forms, for callers that wait elsewhere (the replay
+  // service's reactors). TryInsert inserts what the limiter lets in now of
+  // the chunk from *done on (after any blocked Insert call), advancing *done:
+  // OK once all of it is in, Unavailable while the limiter holds the rest;
+  // InvalidArgument (nothing inserted) as Insert, checked when *done is 0.
+  // TrySample: OK, or Unavailable where Sample would wait. Both: Cancelled once closed.
+  absl::Status TryInsert(const Transitions& chunk, int64_t* done);
+  absl::Status TrySample(int64_t n, Transitions* out);
   // Wakes every waiter; later Insert and Sample calls return Cancelled. Idempotent.
   void Close() override;
 
@@ -60,6 +71,12 @@ class ReplayBuffer final : public BatchSource {
 
  private:
   explicit ReplayBuffer(const ReplayBufferOptions& options);
+  absl::Status CheckShape(const Transitions& chunk) const;
+  absl::Status CheckChunk(const Transitions& chunk) const;
+  void InsertRow(const Transitions& chunk, int64_t i) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  bool MaySample(int64_t n) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // n rows drawn uniformly with replacement into *out, charged to the limiter.
+  void Draw(int64_t n, Transitions* out) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Insert's body once the call holds `ticket` in the queue.
   absl::Status InsertInTurn(const Transitions& chunk, int64_t ticket, absl::Time until, int64_t* inserted,
                             int64_t* sampled_before) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

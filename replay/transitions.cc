@@ -15,9 +15,16 @@ bool AllFinite(const float* v, int n) {
   return true;
 }
 
-bool WithinBound(const float* observation, float bound) {
-  for (int k = 0; k < kObservationSize; ++k) {
-    if (std::fabs(observation[k]) > bound) return false;
+bool WithinBound(const float* values, int n, float bound) {
+  for (int k = 0; k < n; ++k) {
+    if (std::fabs(values[k]) > bound) return false;
+  }
+  return true;
+}
+
+bool WithinActionRange(const float* action, int n) {
+  for (int k = 0; k < n; ++k) {
+    if (!(action[k] >= -1.0f && action[k] <= 1.0f)) return false;
   }
   return true;
 }
@@ -25,63 +32,80 @@ bool WithinBound(const float* observation, float bound) {
 }  // namespace
 
 void Transitions::Resize(int64_t n) {
-  observations.resize(n * kObservationSize);
-  actions.resize(n * kActionSize);
+  observations.resize(n * observation_size);
+  actions.resize(n * action_size);
   rewards.resize(n);
-  next_observations.resize(n * kObservationSize);
+  next_observations.resize(n * observation_size);
   terminated.resize(n);
   versions.resize(n);
 }
 
 Transitions Transitions::Tail(int64_t begin) const {
   Transitions out;
+  out.observation_size = observation_size;
+  out.action_size = action_size;
   for (int64_t i = begin; i < size(); ++i) out.Append(*this, i);
   return out;
 }
 
-void Transitions::Append(const Transitions& other, int64_t i) {
-  Append(&other.observations[i * kObservationSize], other.actions[i], other.rewards[i],
-         &other.next_observations[i * kObservationSize], other.terminated[i], other.versions[i]);
+void Transitions::Set(int64_t row, const Transitions& other, int64_t i) {
+  std::copy_n(&other.observations[i * observation_size], observation_size, &observations[row * observation_size]);
+  std::copy_n(&other.next_observations[i * observation_size], observation_size,
+              &next_observations[row * observation_size]);
+  std::copy_n(&other.actions[i * action_size], action_size, &actions[row * action_size]);
+  rewards[row] = other.rewards[i];
+  terminated[row] = other.terminated[i];
+  versions[row] = other.versions[i];
 }
 
-void Transitions::Append(const float* observation, float action, float reward,
+void Transitions::Append(const Transitions& other, int64_t i) {
+  Append(&other.observations[i * observation_size], &other.actions[i * action_size], other.rewards[i],
+         &other.next_observations[i * observation_size], other.terminated[i], other.versions[i]);
+}
+
+void Transitions::Append(const float* observation, const float* action, float reward,
                          const float* next_observation, bool is_terminated, int64_t version) {
-  observations.insert(observations.end(), observation, observation + kObservationSize);
-  actions.push_back(action);
+  observations.insert(observations.end(), observation, observation + observation_size);
+  actions.insert(actions.end(), action, action + action_size);
   rewards.push_back(reward);
-  next_observations.insert(next_observations.end(), next_observation,
-                           next_observation + kObservationSize);
+  next_observations.insert(next_observations.end(), next_observation, next_observation + observation_size);
   terminated.push_back(is_terminated ? 1 : 0);
   versions.push_back(version);
 }
 
 absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& bounds) {
+  const int d = t.observation_size, a = t.action_size;
+  if (d < 1 || d > kMaxSpaceSize || a < 1 || a > kMaxSpaceSize) {
+    return absl::InvalidArgumentError(fmt::format(
+        "observation size {} and action size {} must be in [1, {}]", d, a, kMaxSpaceSize));
+  }
   const size_t n = t.rewards.size();
-  if (t.observations.size() != n * kObservationSize || t.actions.size() != n * kActionSize ||
-      t.next_observations.size() != n * kObservationSize || t.terminated.size() != n ||
-      t.versions.size() != n) {
+  if (t.observations.size() != n * d || t.actions.size() != n * a || t.next_observations.size() != n * d ||
+      t.terminated.size() != n || t.versions.size() != n) {
     return absl::InvalidArgumentError(fmt::format(
         "field sizes disagree: {} rewards need {} observation, {} action, {} next-observation, {} "
         "terminated and {} version values; got {}, {}, {}, {}, {}",
-        n, n * kObservationSize, n * kActionSize, n * kObservationSize, n, n,
-        t.observations.size(), t.actions.size(), t.next_observations.size(), t.terminated.size(),
-        t.versions.size()));
+        n, n * d, n * a, n * d, n, n, t.observations.size(), t.actions.size(), t.next_observations.size(),
+        t.terminated.size(), t.versions.size()));
   }
   for (size_t i = 0; i < n; ++i) {
     const char* problem = nullptr;
-    if (!AllFinite(&t.observations[i * kObservationSize], kObservationSize)) {
+    const float* observation = &t.observations[i * d];
+    const float* next_observation = &t.next_observations[i * d];
+    const float* action = &t.actions[i * a];
+    if (!AllFinite(observation, d)) {
       problem = "observation is not finite";
-    } else if (!AllFinite(&t.next_observations[i * kObservationSize], kObservationSize)) {
+    } else if (!AllFinite(next_observation, d)) {
       problem = "next observation is not finite";
     } else if (!std::isfinite(t.rewards[i])) {
       problem = "reward is not finite";
     } else if (t.rewards[i] < bounds.min_reward || t.rewards[i] > bounds.max_reward) {
       problem = "reward is outside what the environment can give";
-    } else if (!WithinBound(&t.observations[i * kObservationSize], bounds.max_abs_observation)) {
+    } else if (!WithinBound(observation, d, bounds.max_abs_observation)) {
       problem = "observation is outside what the environment can give";
-    } else if (!WithinBound(&t.next_observations[i * kObservationSize], bounds.max_abs_observation)) {
+    } else if (!WithinBound(next_observation, d, bounds.max_abs_observation)) {
       problem = "next observation is outside what the environment can give";
-    } else if (!(t.actions[i] >= -1.0f && t.actions[i] <= 1.0f)) {
+    } else if (!WithinActionRange(action, a)) {
       problem = "action is outside [-1, 1]";
     } else if (t.terminated[i] > 1) {
       problem = "terminated is neither 0 nor 1";
@@ -89,8 +113,8 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
       problem = "weights version is negative";
     }
     if (problem != nullptr) {
-      return absl::InvalidArgumentError(fmt::format("transition {}: {} (action {}, reward {})", i,
-                                                    problem, t.actions[i], t.rewards[i]));
+      return absl::InvalidArgumentError(
+          fmt::format("transition {}: {} (action {}, reward {})", i, problem, action[0], t.rewards[i]));
     }
   }
   return absl::OkStatus();

@@ -7,14 +7,17 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "common/spaces.h"
+#include "common/env_spec.h"
 
 namespace desac::replay {
 
-// n transitions, field by field: observations [n, 5], actions [n, 1], rewards [n],
-// next observations [n, 5], terminated [n] (0 or 1; a timeout is not terminated)
-// and the weights version that chose each action [n].
+// n transitions of one environment, field by field: observations
+// [n, observation_size], actions [n, action_size], rewards [n], next
+// observations [n, observation_size], terminated [n] (0 or 1; a timeout is not
+// terminated) and the weights version that chose each action [n].
 struct Transitions {
+  int observation_size = 0;
+  int action_size = 0;
   std::vector<float> observations;
   std::vector<float> actions;
   std::vector<float> rewards;
@@ -22,15 +25,23 @@ struct Transitions {
   std::vector<uint8_t> terminated;
   std::vector<int64_t> versions;
 
+  Transitions() = default;
+  // Empty, with the spec's sizes.
+  explicit Transitions(const EnvSpec& spec)
+      : observation_size(spec.observation_size), action_size(spec.action_size) {}
+
   int64_t size() const { return static_cast<int64_t>(rewards.size()); }
   void Resize(int64_t n);
   void Clear() { Resize(0); }
   // Transitions [begin, size()), copied.
   Transitions Tail(int64_t begin) const;
-  // Appends transition i of `other`.
+  // Overwrites transition `row` with transition i of `other` (same sizes).
+  void Set(int64_t row, const Transitions& other, int64_t i);
+  // Appends transition i of `other`, which has this one's sizes.
   void Append(const Transitions& other, int64_t i);
-  // Appends one transition.
-  void Append(const float* observation, float action, float reward, const float* next_observation,
+  // Appends one transition: observation_size values at `observation` and
+  // `next_observation`, action_size at `action`.
+  void Append(const float* observation, const float* action, float reward, const float* next_observation,
               bool terminated, int64_t version);
 };
 
@@ -41,8 +52,8 @@ struct TransitionBounds {
   float max_abs_observation = std::numeric_limits<float>::max();
 };
 
-// OK, or InvalidArgument saying which transition is wrong and how: field sizes
-// that disagree, a NaN or Inf, a reward or observation outside `bounds`, an
+// OK, or InvalidArgument saying which transition is wrong and how: sizes
+// outside [1, kMaxSpaceSize], field sizes that disagree, a NaN or Inf, a reward or observation outside `bounds`, an
 // action outside [-1, 1], a terminated flag other than 0/1, or a negative version.
 absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& bounds = {});
 

@@ -13,6 +13,8 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "tensors travel as the 
 
 replay::Transitions FromProto(const v1::TransitionChunk& c) {
   replay::Transitions t;
+  t.observation_size = c.observation_size();
+  t.action_size = c.action_size();
   t.observations.assign(c.observations().begin(), c.observations().end());
   t.actions.assign(c.actions().begin(), c.actions().end());
   t.rewards.assign(c.rewards().begin(), c.rewards().end());
@@ -24,6 +26,8 @@ replay::Transitions FromProto(const v1::TransitionChunk& c) {
 
 void ToProto(const replay::Transitions& t, v1::TransitionChunk* c) {
   c->Clear();
+  c->set_observation_size(t.observation_size);
+  c->set_action_size(t.action_size);
   c->mutable_observations()->Add(t.observations.begin(), t.observations.end());
   c->mutable_actions()->Add(t.actions.begin(), t.actions.end());
   c->mutable_rewards()->Add(t.rewards.begin(), t.rewards.end());
@@ -36,12 +40,14 @@ void ToProto(const actor::Policy& p, const model::NetworkOptions& network, v1::W
   out->Clear();
   out->set_version(p.weights ? p.weights->version : 0);
   out->set_curriculum_stage(p.curriculum_stage);
-  out->set_detection_scale(p.detection_scale);
+  out->mutable_env_parameters()->insert(p.env_parameters.begin(), p.env_parameters.end());
   out->set_random_actions(p.random_actions);
   out->set_done(p.done);
   out->mutable_network()->set_algo(std::string(model::AlgoName(network.algo)));
   out->mutable_network()->set_hidden(network.hidden);
   out->mutable_network()->set_layers(network.layers);
+  out->mutable_network()->set_observation_size(network.observation_size);
+  out->mutable_network()->set_action_size(network.action_size);
   if (!p.weights) return;
   for (const model::NamedTensor& t : p.weights->tensors) {
     v1::Tensor* w = out->add_tensors();
@@ -84,6 +90,8 @@ absl::StatusOr<model::NetworkOptions> NetworkFromProto(const v1::NetworkShape& s
   network.algo = *algo;
   network.hidden = shape.hidden();
   network.layers = shape.layers();
+  network.observation_size = shape.observation_size();
+  network.action_size = shape.action_size();
   if (auto s = network.Validate(); !s.ok()) return s;
   return network;
 }

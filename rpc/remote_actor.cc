@@ -134,16 +134,16 @@ class RemotePolicySource final : public actor::PolicySource {
     if (calls_.stopping()) return absl::CancelledError("stopping");
     if (latest_.serial == applied) return std::nullopt;
     counters_.policy_version.store(latest_.weights->version);
-    if (latest_.detection_scale != applied_scale_) {
-      spdlog::info("actor {}: detection scale {} (curriculum stage {}) from weights version {}", o_.core.id,
-                   latest_.detection_scale, latest_.curriculum_stage, latest_.weights->version);
-      applied_scale_ = latest_.detection_scale;
+    if (latest_.env_parameters != applied_parameters_) {
+      spdlog::info("actor {}: environment {} (curriculum stage {}) from weights version {}", o_.core.id,
+                   EnvParametersText(latest_.env_parameters), latest_.curriculum_stage, latest_.weights->version);
+      applied_parameters_ = latest_.env_parameters;
     }
     return latest_;
   }
-  float applied_scale() const {
+  std::string applied_parameters() const {
     absl::MutexLock lock(&mu_);
-    return applied_scale_;
+    return EnvParametersText(applied_parameters_);
   }
 
  private:
@@ -160,7 +160,7 @@ class RemotePolicySource final : public actor::PolicySource {
     }
     if (latest_.serial == 0) network_ = *network;
     latest_.weights = std::make_shared<const model::WeightsSnapshot>(std::move(*weights));
-    latest_.detection_scale = message.detection_scale();
+    latest_.env_parameters = EnvParameters(message.env_parameters().begin(), message.env_parameters().end());
     latest_.curriculum_stage = message.curriculum_stage();
     latest_.random_actions = message.random_actions();
     ++latest_.serial;
@@ -176,7 +176,7 @@ class RemotePolicySource final : public actor::PolicySource {
   model::NetworkOptions network_ ABSL_GUARDED_BY(mu_);  // of the first publication
   absl::Status fatal_ ABSL_GUARDED_BY(mu_);
   bool halted_ ABSL_GUARDED_BY(mu_) = false;
-  float applied_scale_ ABSL_GUARDED_BY(mu_) = 0;
+  EnvParameters applied_parameters_ ABSL_GUARDED_BY(mu_);
 };
 
 // One long-lived Insert call, reopened with backoff. Not thread-safe.
@@ -295,10 +295,10 @@ class RemoteReporter final : public actor::EpisodeReporter {
   void Log(Clock::time_point now) {
     const int64_t steps = counters_.env_steps.load();
     spdlog::info("actor {}: {} env steps ({:.0f}/s), {} chunks sent, {} episodes, weights version {}, "
-                 "detection scale {}",
+                 "environment {}",
                  o_.core.id, steps, (steps - logged_steps_) / std::chrono::duration<double>(now - logged_at_).count(),
                  counters_.chunks_sent.load(), counters_.episodes.load(), counters_.policy_version.load(),
-                 policies_.applied_scale());
+                 policies_.applied_parameters());
     logged_steps_ = steps;
     logged_at_ = now;
     next_log_ = now + std::chrono::milliseconds(o_.log_every_ms);
@@ -329,7 +329,7 @@ absl::Status RemoteActorOptions::Validate() const {
     return absl::InvalidArgumentError(
         "actor: chunk, report_every_ms, log_every_ms and backoffs > 0 (max_backoff_ms >= first_backoff_ms)");
   }
-  return core.Validate();
+  return core.ValidateAllButNetwork();
 }
 
 struct RemoteActor::Impl {

@@ -4,7 +4,12 @@
 
 #include <algorithm>
 #include <chrono>
+#include <functional>
+#include <optional>
+#include <vector>
 
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "rpc/convert.h"
@@ -12,79 +17,88 @@
 #include "rpc/status.h"
 
 namespace desac::rpc {
+namespace {
 
-// The RPC logic; the buffer it serves outlives it. Thread-safe.
-class ReplayServiceImpl final : public v1::ReplayService::Service {
+// What a waiting call does once the buffer lets it go on, run outside the
+// service's lock (gRPC may run the next reaction on the same thread).
+using Reaction = std::function<void()>;
+
+struct Attempt {
+  bool progressed = false;     // the buffer changed: others may go on now
+  std::optional<Reaction> go;  // the call stops waiting
+};
+
+}  // namespace
+
+// A call that waits on the buffer: the service retries it whenever the
+// buffer changed, in arrival order.
+class Waiter {
+ public:
+  virtual ~Waiter() = default;
+  // Under the service's lock.
+  virtual Attempt Try(replay::ReplayBuffer& buffer) = 0;
+  virtual bool inserts() const = 0;
+};
+
+// The RPC logic on gRPC's callback API: a call the rate limiter holds back
+// waits in a queue, without a thread, until another call (or Close) changes
+// the buffer, its client cancels or its deadline passes (gRPC cancels it).
+// The buffer outlives it. Thread-safe.
+class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
  public:
   ReplayServiceImpl(replay::ReplayBuffer* buffer, const ReplayServerOptions& options)
       : buffer_(buffer), options_(options) {}
 
-  grpc::Status Insert(grpc::ServerContext* context, grpc::ServerReader<v1::TransitionChunk>* reader,
-                      v1::InsertSummary* summary) override {
-    v1::TransitionChunk chunk;
-    while (reader->Read(&chunk)) {
-      const replay::Transitions t = FromProto(chunk);
-      int64_t done = 0;
-      while (true) {
-        int64_t inserted = 0;
-        const absl::Status s =
-            buffer_->Insert(done == 0 ? t : t.Tail(done), WaitDeadline(context), &inserted);
-        done += inserted;
-        if (s.ok()) break;
-        if (absl::IsInvalidArgument(s)) {
-          return ToGrpc(absl::InvalidArgumentError(
-              fmt::format("chunk {} refused, nothing of it inserted: {}", summary->chunks(), std::string(s.message()))));
-        }
-        if (context->IsCancelled()) return grpc::Status::CANCELLED;
-        if (!absl::IsDeadlineExceeded(s) || PastCallDeadline(context)) return ToGrpc(s);
-      }
-      summary->set_chunks(summary->chunks() + 1);
-      summary->set_transitions(summary->transitions() + t.size());
+  grpc::ServerReadReactor<v1::TransitionChunk>* Insert(grpc::CallbackServerContext* context,
+                                                      v1::InsertSummary* summary) override;
+  grpc::ServerUnaryReactor* Sample(grpc::CallbackServerContext* context, const v1::SampleRequest* request,
+                                   v1::TransitionChunk* batch) override;
+  grpc::ServerWriteReactor<v1::TransitionChunk>* SampleStream(grpc::CallbackServerContext* context,
+                                                              const v1::SampleRequest* request) override;
+  grpc::ServerUnaryReactor* Info(grpc::CallbackServerContext* context, const v1::InfoRequest*,
+                                 v1::ReplayInfo* out) override {
+    ToProto(Info(), out);
+    grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+  }
+
+  // The buffer's, with the calls waiting here counted as blocked.
+  replay::ReplayInfo Info() const {
+    replay::ReplayInfo info = buffer_->Info();
+    absl::MutexLock lock(&mu_);
+    for (const Waiter* w : waiting_) ++(w->inserts() ? info.blocked_inserts : info.blocked_samples);
+    return info;
+  }
+
+  // Queues `w` behind the waiting calls and retries them all.
+  void Wait(Waiter* w) {
+    std::vector<Reaction> reactions;
+    {
+      absl::MutexLock lock(&mu_);
+      waiting_.push_back(w);
+      Retry(&reactions);
     }
-    return grpc::Status::OK;
+    for (Reaction& r : reactions) r();
   }
-
-  grpc::Status Sample(grpc::ServerContext* context, const v1::SampleRequest* request,
-                      v1::TransitionChunk* batch) override {
-    if (auto s = CheckBatchSize(request->batch_size()); !s.ok()) return s;
-    replay::Transitions t;
-    if (auto s = buffer_->Sample(request->batch_size(), &t, WaitDeadline(context)); !s.ok()) return ToGrpc(s);
-    ToProto(t, batch);
-    return grpc::Status::OK;
-  }
-
-  grpc::Status SampleStream(grpc::ServerContext* context, const v1::SampleRequest* request,
-                            grpc::ServerWriter<v1::TransitionChunk>* writer) override {
-    if (auto s = CheckBatchSize(request->batch_size()); !s.ok()) return s;
-    replay::Transitions t;
-    v1::TransitionChunk batch;
-    while (!context->IsCancelled()) {
-      const absl::Status s = buffer_->Sample(request->batch_size(), &t, WaitDeadline(context));
-      if (absl::IsDeadlineExceeded(s) && !PastCallDeadline(context)) continue;
-      if (!s.ok()) return ToGrpc(s);
-      ToProto(t, &batch);
-      // The next sample starts only after this write completed: backpressure.
-      if (!writer->Write(batch)) return grpc::Status::CANCELLED;
+  // Retries every waiting call (after Close).
+  void RetryAll() {
+    std::vector<Reaction> reactions;
+    {
+      absl::MutexLock lock(&mu_);
+      Retry(&reactions);
     }
-    return grpc::Status::CANCELLED;
+    for (Reaction& r : reactions) r();
   }
-
-  grpc::Status Info(grpc::ServerContext*, const v1::InfoRequest*, v1::ReplayInfo* out) override {
-    ToProto(buffer_->Info(), out);
-    return grpc::Status::OK;
-  }
-
- private:
-  // The earlier of the caller's deadline and one wait slice: the synchronous
-  // API tells a handler of a cancelled call only when asked (IsCancelled).
-  replay::Clock::time_point WaitDeadline(grpc::ServerContext* context) const {
-    const auto slice = replay::Clock::now() + std::chrono::milliseconds(std::min(options_.max_wait_ms, 200));
-    const auto remaining = context->deadline() - std::chrono::system_clock::now();
-    return std::min(slice, replay::Clock::now() + std::chrono::duration_cast<replay::Clock::duration>(remaining));
-  }
-
-  static bool PastCallDeadline(grpc::ServerContext* context) {
-    return std::chrono::system_clock::now() >= context->deadline();
+  // For OnCancel: true, and `w` no longer queued, if it was waiting; then the
+  // caller finishes it. Otherwise a read, a write or a reaction of its is on
+  // its way and ends it.
+  bool Withdraw(Waiter* w) {
+    absl::MutexLock lock(&mu_);
+    const auto it = std::find(waiting_.begin(), waiting_.end(), w);
+    if (it == waiting_.end()) return false;
+    waiting_.erase(it);
+    return true;
   }
 
   grpc::Status CheckBatchSize(int32_t n) const {
@@ -93,20 +107,178 @@ class ReplayServiceImpl final : public v1::ReplayService::Service {
                         fmt::format("batch_size must be in [1, {}], got {}", options_.max_batch_size, n));
   }
 
+ private:
+  // Passes over the queue until one changes nothing: an insert that got in
+  // may let a sample go, and the other way round.
+  void Retry(std::vector<Reaction>* reactions) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    for (bool again = true; again;) {
+      again = false;
+      for (auto it = waiting_.begin(); it != waiting_.end();) {
+        Attempt a = (*it)->Try(*buffer_);
+        again |= a.progressed;
+        if (a.go) {
+          reactions->push_back(std::move(*a.go));
+          it = waiting_.erase(it);
+        } else {
+          ++it;
+        }
+      }
+    }
+  }
+
   replay::ReplayBuffer* const buffer_;
   const ReplayServerOptions options_;
+  mutable absl::Mutex mu_;
+  std::vector<Waiter*> waiting_ ABSL_GUARDED_BY(mu_);  // in arrival order
 };
+
+namespace {
+
+// One Insert stream: each chunk goes in whole (as the limiter allows) before
+// the next is read, so the stream's flow-control window holds the actor back.
+class InsertReader final : public grpc::ServerReadReactor<v1::TransitionChunk>, public Waiter {
+ public:
+  InsertReader(ReplayServiceImpl* service, v1::InsertSummary* summary) : service_(service), summary_(summary) {
+    StartRead(&message_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {  // the client is done writing, or gone
+      Finish(grpc::Status::OK);
+      return;
+    }
+    chunk_ = FromProto(message_);
+    done_ = 0;
+    service_->Wait(this);
+  }
+  Attempt Try(replay::ReplayBuffer& buffer) override {
+    const int64_t before = done_;
+    const absl::Status s = buffer.TryInsert(chunk_, &done_);
+    Attempt a{done_ > before, std::nullopt};
+    if (s.ok()) {
+      summary_->set_chunks(summary_->chunks() + 1);
+      summary_->set_transitions(summary_->transitions() + chunk_.size());
+      a.go = [this] { StartRead(&message_); };
+    } else if (absl::IsInvalidArgument(s)) {
+      const grpc::Status refused = ToGrpc(absl::InvalidArgumentError(fmt::format(
+          "chunk {} refused, nothing of it inserted: {}", summary_->chunks(), std::string(s.message()))));
+      a.go = [this, refused] { Finish(refused); };
+    } else if (!absl::IsUnavailable(s)) {
+      a.go = [this, s] { Finish(ToGrpc(s)); };
+    }
+    return a;
+  }
+  bool inserts() const override { return true; }
+  void OnCancel() override {
+    if (service_->Withdraw(this)) Finish(grpc::Status::CANCELLED);
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  ReplayServiceImpl* const service_;
+  v1::InsertSummary* const summary_;
+  v1::TransitionChunk message_;
+  replay::Transitions chunk_;
+  int64_t done_ = 0;  // of chunk_, inserted
+};
+
+// One SampleStream: a batch, once the limiter allows it, after each write
+// completed (backpressure), until the client cancels.
+class SampleWriter final : public grpc::ServerWriteReactor<v1::TransitionChunk>, public Waiter {
+ public:
+  SampleWriter(ReplayServiceImpl* service, int64_t batch_size) : service_(service), batch_size_(batch_size) {}
+
+  Attempt Try(replay::ReplayBuffer& buffer) override {
+    const absl::Status s = buffer.TrySample(batch_size_, &batch_);
+    if (absl::IsUnavailable(s)) return {};
+    if (!s.ok()) return {false, [this, s] { Finish(ToGrpc(s)); }};
+    ToProto(batch_, &message_);
+    return {true, [this] { StartWrite(&message_); }};
+  }
+  bool inserts() const override { return false; }
+  void OnWriteDone(bool ok) override {
+    if (!ok) {
+      Finish(grpc::Status::CANCELLED);
+      return;
+    }
+    service_->Wait(this);
+  }
+  void OnCancel() override {
+    if (service_->Withdraw(this)) Finish(grpc::Status::CANCELLED);
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  ReplayServiceImpl* const service_;
+  const int64_t batch_size_;
+  replay::Transitions batch_;
+  v1::TransitionChunk message_;
+};
+
+// One Sample call: a batch once the limiter allows it, or the caller's
+// deadline (DEADLINE_EXCEEDED from gRPC).
+class SampleOnce final : public grpc::ServerUnaryReactor, public Waiter {
+ public:
+  SampleOnce(ReplayServiceImpl* service, int64_t batch_size, v1::TransitionChunk* out)
+      : service_(service), batch_size_(batch_size), out_(out) {}
+
+  Attempt Try(replay::ReplayBuffer& buffer) override {
+    const absl::Status s = buffer.TrySample(batch_size_, &batch_);
+    if (absl::IsUnavailable(s)) return {};
+    if (s.ok()) ToProto(batch_, out_);
+    return {s.ok(), [this, s] { Finish(ToGrpc(s)); }};
+  }
+  bool inserts() const override { return false; }
+  void OnCancel() override {
+    if (service_->Withdraw(this)) Finish(grpc::Status::CANCELLED);
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  ReplayServiceImpl* const service_;
+  const int64_t batch_size_;
+  v1::TransitionChunk* const out_;
+  replay::Transitions batch_;
+};
+
+}  // namespace
+
+grpc::ServerReadReactor<v1::TransitionChunk>* ReplayServiceImpl::Insert(grpc::CallbackServerContext*,
+                                                                       v1::InsertSummary* summary) {
+  return new InsertReader(this, summary);
+}
+
+grpc::ServerUnaryReactor* ReplayServiceImpl::Sample(grpc::CallbackServerContext* context,
+                                                    const v1::SampleRequest* request, v1::TransitionChunk* batch) {
+  if (grpc::Status s = CheckBatchSize(request->batch_size()); !s.ok()) {
+    grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+    reactor->Finish(s);
+    return reactor;
+  }
+  auto* call = new SampleOnce(this, request->batch_size(), batch);
+  Wait(call);
+  return call;
+}
+
+grpc::ServerWriteReactor<v1::TransitionChunk>* ReplayServiceImpl::SampleStream(grpc::CallbackServerContext*,
+                                                                              const v1::SampleRequest* request) {
+  auto* stream = new SampleWriter(this, request->batch_size());
+  if (grpc::Status s = CheckBatchSize(request->batch_size()); !s.ok()) {
+    stream->Finish(s);
+    return stream;
+  }
+  Wait(stream);
+  return stream;
+}
 
 absl::Status ReplayServerOptions::Validate() const {
   if (auto s = buffer.Validate(); !s.ok()) return s;
   if (listen.empty() || listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(fmt::format("listen address '{}' is not host:port", listen));
   }
-  if (max_message_bytes < 1024 || max_wait_ms < 1 || max_batch_size < 1 ||
-      (stream_window_bytes != 0 && stream_window_bytes < 1024)) {
+  if (max_message_bytes < 1024 || max_batch_size < 1 || (stream_window_bytes != 0 && stream_window_bytes < 1024)) {
     return absl::InvalidArgumentError(
-        "max_message_bytes (>= 1024), stream_window_bytes (0 or >= 1024), max_wait_ms and max_batch_size "
-        "must be positive");
+        "max_message_bytes (>= 1024), stream_window_bytes (0 or >= 1024) and max_batch_size must be positive");
   }
   return absl::OkStatus();
 }
@@ -140,7 +312,8 @@ void ReplayServer::Stop() {
   absl::MutexLock lock(&mu_);
   if (stopped_ || server_ == nullptr) return;
   stopped_ = true;
-  buffer_->Close();  // blocked Insert / Sample calls return at once
+  buffer_->Close();
+  service_->RetryAll();  // waiting calls end at once (CANCELLED)
   server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
 }
 
@@ -154,7 +327,7 @@ void ReplayServer::Wait() {
 }
 
 replay::ReplayInfo ReplayServer::Info() const {
-  return buffer_ ? buffer_->Info() : replay::ReplayInfo{};
+  return service_ ? service_->Info() : replay::ReplayInfo{};
 }
 
 }  // namespace desac::rpc

@@ -1,5 +1,7 @@
 // The replay server: the replay library behind gRPC (ReplayService of
 // proto/desac.proto), with the standard health service and server reflection.
+// A call the rate limiter holds back waits without a thread until the buffer
+// lets it go on, its client cancels, or its deadline passes.
 //
 // ReplayServer is thread-safe; Stop() is idempotent and called by the destructor.
 #pragma once
@@ -25,9 +27,6 @@ struct ReplayServerOptions {
   replay::ReplayBufferOptions buffer;
   // Largest message accepted or sent (a 1,024-transition chunk is ~50 KiB).
   int max_message_bytes = 16 << 20;
-  // How long one Insert or Sample waits on the rate limiter before it answers
-  // DEADLINE_EXCEEDED (the caller's own deadline applies if shorter).
-  int max_wait_ms = 10'000;
   // HTTP/2 flow-control window of each Insert stream: what an actor may have
   // in flight beyond the chunk being inserted (~1,100 transitions). Bounded,
   // so that a rate-limited replay holds actors back within seconds; gRPC's

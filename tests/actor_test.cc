@@ -11,6 +11,8 @@ namespace {
 
 ActorCoreOptions Options(int id) {
   ActorCoreOptions o;
+  o.network.observation_size = 5;  // the radar's
+  o.network.action_size = 1;
   o.network.hidden = 8;
   o.envs = 4;
   o.seed = 7;
@@ -21,7 +23,7 @@ ActorCoreOptions Options(int id) {
 // Steps `steps` times with random actions; the transitions and episodes.
 std::pair<replay::Transitions, std::vector<env::EpisodeRecord>> RandomSteps(int id, int steps) {
   std::unique_ptr<ActorCore> core = *ActorCore::Create(Options(id));
-  replay::Transitions chunk;
+  replay::Transitions chunk(core->spec());
   std::vector<env::EpisodeRecord> ended;
   for (int i = 0; i < steps; ++i) core->Step(/*random_actions=*/true, &chunk, &ended);
   return {chunk, ended};
@@ -55,20 +57,20 @@ TEST(ActorCore, StoresTimeoutsAsNotTerminatedWithTheirLastObservation) {
   ActorCoreOptions o = Options(0);
   o.envs = 8;
   std::unique_ptr<ActorCore> core = *ActorCore::Create(o);
-  replay::Transitions chunk;
+  replay::Transitions chunk(core->spec());
   std::vector<env::EpisodeRecord> ended;
   const int steps = 1100;
   for (int t = 0; t < steps; ++t) core->Step(/*random_actions=*/true, &chunk, &ended);
   int timeouts = 0, terminals = 0;
   for (int i = 0; i < o.envs; ++i) {
-    env::RadarEnv replay = *env::RadarEnv::Create(o.env, env::EnvSeed(o.seed, o.id, i));
+    env::RadarEnv replay = *env::RadarEnv::Create(o.env.radar, env::EnvSeed(o.seed, o.id, i));
     env::Observation obs = replay.Reset();
     for (int t = 0; t < steps; ++t) {
       const int64_t row = int64_t{t} * o.envs + i;
-      const float* stored = &chunk.observations[row * kObservationSize];
+      const float* stored = &chunk.observations[row * env::kRadarObservationSize];
       ASSERT_TRUE(std::equal(obs.begin(), obs.end(), stored)) << "env " << i << ", step " << t;
       const env::StepResult r = replay.Step(chunk.actions[row]);
-      const float* next = &chunk.next_observations[row * kObservationSize];
+      const float* next = &chunk.next_observations[row * env::kRadarObservationSize];
       ASSERT_TRUE(std::equal(r.observation.begin(), r.observation.end(), next)) << "env " << i << ", step " << t;
       ASSERT_EQ(chunk.rewards[row], r.reward);
       ASSERT_EQ(chunk.terminated[row] != 0, env::IsTerminal(r.outcome)) << "env " << i << ", step " << t;
@@ -94,19 +96,30 @@ TEST(ActorCore, StoresTimeoutsAsNotTerminatedWithTheirLastObservation) {
   EXPECT_EQ(recorded_timeouts, timeouts);
 }
 
-TEST(ActorCore, AppliesAPolicyAndItsDetectionScale) {
+TEST(ActorCore, RefusesWeightsOrParametersThatDoNotFitAndKeepsItsPolicy) {
   std::unique_ptr<ActorCore> core = *ActorCore::Create(Options(0));
+  EXPECT_EQ(core->spec(), (EnvSpec{"radar", 5, 1}));
   model::WeightsSnapshot wrong;
   wrong.version = 5;
   wrong.tensors.push_back({"nope", {1}, {0.0f}});
-  EXPECT_EQ(core->SetPolicy(wrong, 4.0f).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(core->SetPolicy(wrong, {{"detection_scale", 4.0f}}).code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(core->policy_version(), 0);
-  EXPECT_EQ(core->SetPolicy(model::WeightsSnapshot{}, 0.0f).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(core->SetPolicy(model::WeightsSnapshot{}, {{"detection_scale", 0.0f}}).code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(core->SetPolicy(model::WeightsSnapshot{}, {{"wind", 1.0f}}).code(), absl::StatusCode::kInvalidArgument);
   ActorCoreOptions bad = Options(0);
   bad.envs = 0;
   EXPECT_EQ(ActorCore::Create(bad).status().code(), absl::StatusCode::kInvalidArgument);
   bad = Options(0);
   bad.env_step_cost_us = -1;
+  EXPECT_EQ(ActorCore::Create(bad).status().code(), absl::StatusCode::kInvalidArgument);
+  bad = Options(0);
+  bad.network.observation_size = 4;  // not the radar's
+  const absl::Status shape = ActorCore::Create(bad).status();
+  EXPECT_EQ(shape.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(shape.message().find("'radar' has observations of 5"), std::string::npos) << shape;
+  bad = Options(0);
+  bad.env.name = "cartpole";
   EXPECT_EQ(ActorCore::Create(bad).status().code(), absl::StatusCode::kInvalidArgument);
 }
 

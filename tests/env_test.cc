@@ -1,8 +1,11 @@
 #include <cmath>
+#include <algorithm>
+#include <string>
 #include <vector>
 
 #include "common/random.h"
 #include "env/radar_env.h"
+#include "env/registry.h"
 #include "env/rollout.h"
 #include "env/vec_env.h"
 #include "gtest/gtest.h"
@@ -330,8 +333,8 @@ TEST(VecEnv, EqualsIndependentRadarEnvsStepForStep) {
   for (int64_t i = 0; i < kEnvs; ++i) {
     envs.push_back(MakeEnv(options, EnvSeed(kRunSeed, kActor, kFirst + i)));
     const Observation first = envs.back().Reset();
-    for (int k = 0; k < kObservationSize; ++k) {
-      ASSERT_EQ(vec.observations()[i * kObservationSize + k], first[k]);
+    for (int k = 0; k < kRadarObservationSize; ++k) {
+      ASSERT_EQ(vec.observations()[i * kRadarObservationSize + k], first[k]);
     }
   }
   common::Random policy(1);
@@ -349,15 +352,15 @@ TEST(VecEnv, EqualsIndependentRadarEnvsStepForStep) {
       ASSERT_EQ(vec.terminated()[i], r.terminated());
       ASSERT_EQ(vec.truncated()[i], r.truncated());
       const float* obs = r.done() ? vec.final_observations() : vec.observations();
-      for (int k = 0; k < kObservationSize; ++k) ASSERT_EQ(obs[i * kObservationSize + k], r.observation[k]);
+      for (int k = 0; k < kRadarObservationSize; ++k) ASSERT_EQ(obs[i * kRadarObservationSize + k], r.observation[k]);
       if (r.done()) {
         ++ended;
         ASSERT_EQ(vec.final_returns()[i], returns[i]);
         ASSERT_EQ(vec.final_lengths()[i], envs[i].steps());
         returns[i] = 0.0;
         const Observation next = envs[i].Reset();
-        for (int k = 0; k < kObservationSize; ++k) {
-          ASSERT_EQ(vec.observations()[i * kObservationSize + k], next[k]);
+        for (int k = 0; k < kRadarObservationSize; ++k) {
+          ASSERT_EQ(vec.observations()[i * kRadarObservationSize + k], next[k]);
         }
       }
     }
@@ -371,11 +374,49 @@ TEST(VecEnv, DetectionScaleReachesEveryEnvironment) {
   RadarEnvOptions options;
   options.start_heading = 0.0f;
   VecEnv vec = *VecEnv::Create(options, 16, 1);
-  vec.set_detection_scale(1e30f);
+  ASSERT_TRUE(vec.SetParameters({{"detection_scale", 1e30f}}).ok());
   const std::vector<float> actions(16, 0.0f);
   vec.Step(actions.data());
   EXPECT_EQ(vec.episodes_ended(), 16);
   for (int i = 0; i < 16; ++i) EXPECT_EQ(vec.outcomes()[i], Outcome::kDetected);
+}
+
+TEST(VecEnv, RefusesUnknownOrOutOfRangeParametersAndKeepsItsOwn) {
+  RadarEnvOptions options;
+  options.start_heading = 0.0f;
+  VecEnv vec = *VecEnv::Create(options, 4, 1);
+  for (const EnvParameters& bad : std::vector<EnvParameters>{
+           {{"detection_scale", 1e30f}, {"wind", 3.0f}}, {{"detection_scale", 0.0f}},
+           {{"detection_scale", -1.0f}}, {{"detection_scale", INFINITY}}, {{"detection_scale", NAN}}}) {
+    const absl::Status s = vec.SetParameters(bad);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << EnvParametersText(bad);
+    EXPECT_EQ(s.code(), vec.CheckParameters(bad).code());
+  }
+  EXPECT_NE(vec.SetParameters({{"wind", 3.0f}}).message().find("no parameter 'wind'"), std::string::npos);
+  // Still ENV.md's default scale 9: the first step from (45, 0) is far from detected.
+  const std::vector<float> actions(4, 0.0f);
+  vec.Step(actions.data());
+  EXPECT_EQ(vec.episodes_ended(), 0);
+}
+
+TEST(Registry, FindsTheRadarAndRefusesUnknownNames) {
+  const absl::StatusOr<EnvSpec> radar = FindEnvSpec("radar");
+  ASSERT_TRUE(radar.ok());
+  EXPECT_EQ(*radar, (EnvSpec{"radar", 5, 1}));
+  EXPECT_EQ(EnvNames(), std::vector<std::string>{"radar"});
+  const absl::Status unknown = FindEnvSpec("cartpole").status();
+  EXPECT_EQ(unknown.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(unknown.message().find("unknown environment 'cartpole' (known: radar)"), std::string::npos) << unknown;
+  EnvOptions options;
+  options.radar.detection_scale = 4.0f;
+  std::unique_ptr<BatchEnv> made = *MakeBatchEnv(options, 3, 2024, 1, 5);
+  EXPECT_EQ(made->spec(), *radar);
+  EXPECT_EQ(made->size(), 3);
+  // The same streams as a VecEnv of those seeds.
+  VecEnv direct = *VecEnv::Create(options.radar, 3, 2024, 1, 5);
+  EXPECT_TRUE(std::equal(direct.observations(), direct.observations() + 15, made->observations()));
+  options.name = "cartpole";
+  EXPECT_EQ(MakeBatchEnv(options, 3, 1).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace

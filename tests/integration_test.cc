@@ -163,7 +163,7 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
   for (int id : {0, 1}) {  // the actors go through the curriculum with the weights (at their next step)
     const std::string path = fmt::format("{}/actor{}.log", dir, id);
     EXPECT_TRUE(WaitUntil(
-        [&] { return ReadFile(path).find("detection scale 9 (curriculum stage 2)") != std::string::npos; },
+        [&] { return ReadFile(path).find("environment detection_scale=9 (curriculum stage 2)") != std::string::npos; },
         seconds(60)))
         << ReadFile(path);
   }

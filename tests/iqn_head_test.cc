@@ -51,6 +51,8 @@ class FusedHead : public ::testing::TestWithParam<Sizes> {
     torch::manual_seed(17);
     const Sizes& s = GetParam();
     NetworkOptions o;
+    o.observation_size = 5;
+    o.action_size = 1;
     o.algo = Algo::kDesac;
     o.embedding = s.embedding;
     o.hidden = s.hidden;

@@ -12,10 +12,12 @@
 #include "model/checkpoint_format.h"
 #include "model/networks.h"
 #include "tests/support/random_transitions.h"
+#include "tests/support/sized_options.h"
 
 namespace desac::learner::internal {
 namespace {
 
+using testing::RadarSized;
 using torch::Tensor;
 
 Tensor Row(std::initializer_list<float> v) { return torch::tensor(std::vector<float>(v)).unsqueeze(0); }
@@ -131,6 +133,8 @@ TEST(Alpha, GradientRaisesAlphaWhenEntropyIsBelowTarget) {
 
 TEST(SoftUpdate, MovesTauOfTheWay) {
   model::NetworkOptions o;
+  o.observation_size = 5;
+  o.action_size = 1;
   model::internal::SacCritic online(o), target(o);
   {
     torch::NoGradGuard g;
@@ -150,7 +154,7 @@ TEST(CosineFeatures, AreCosinesOfPiJTau) {
 }
 
 TEST(Export, TorchScriptPolicyLoadsBackAndActsLikeTheAgent) {
-  LearnerOptions o;
+  LearnerOptions o = RadarSized();
   o.batch_size = 16;
   o.quantiles = o.target_quantiles = 4;
   std::unique_ptr<Learner> learner = *Learner::Create(o);
@@ -208,10 +212,10 @@ Tensor FromVector(const std::vector<float>& v, std::vector<int64_t> shape) {
   return torch::tensor(v).reshape(shape);
 }
 
-Tensor Obs(const std::vector<float>& v) { return FromVector(v, {-1, kObservationSize}); }
+Tensor Obs(const std::vector<float>& v) { return FromVector(v, {-1, testing::TestSpec().observation_size}); }
 
 LearnerOptions UpdateTestOptions(model::Algo algo, int critics) {
-  LearnerOptions o;
+  LearnerOptions o = RadarSized();
   o.network.algo = algo;
   o.network.critics = critics;
   o.batch_size = 32;

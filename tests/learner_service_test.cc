@@ -40,6 +40,7 @@ class LearnerServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
     replay::ReplayBufferOptions b;
+    b.spec = testing::TestSpec();
     b.capacity = 1000;
     b.limiter.samples_per_insert = 0;
     b.limiter.min_size_to_sample = 16;
@@ -90,7 +91,10 @@ TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionU
   ASSERT_TRUE(reader->Read(&first));
   EXPECT_EQ(first.version(), 0);
   EXPECT_TRUE(first.random_actions());  // no env step reported yet: the warm-up
-  EXPECT_EQ(first.detection_scale(), 1.0f);
+  ASSERT_EQ(first.env_parameters().size(), 1u);
+  EXPECT_EQ(first.env_parameters().at("detection_scale"), 1.0f);
+  EXPECT_EQ(first.network().observation_size(), 5);
+  EXPECT_EQ(first.network().action_size(), 1);
   EXPECT_EQ(first.network().algo(), "desac");
   EXPECT_EQ(first.network().hidden(), 8);
   absl::StatusOr<model::WeightsSnapshot> weights = WeightsFromProto(first);
@@ -119,7 +123,7 @@ TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionU
   for (const v1::Weights& w : seen) {
     EXPECT_GE(w.version(), previous);
     EXPECT_EQ(w.version() % 10, 0);
-    EXPECT_EQ(w.detection_scale(), w.version() >= 20 ? 9.0f : 1.0f);  // curriculum 1@0,9@20
+    EXPECT_EQ(w.env_parameters().at("detection_scale"), w.version() >= 20 ? 9.0f : 1.0f);  // curriculum 1@0,9@20
     EXPECT_EQ(w.curriculum_stage(), w.version() >= 20 ? 1 : 0);
     previous = w.version();
   }
@@ -197,9 +201,20 @@ TEST(Convert, WeightsRoundTripAndBadTensorsAreRefused) {
   snapshot->version = 42;
   snapshot->tensors.push_back({"trunk.0.weight", {2, 3}, {1, -2, 3.5f, 0, 1e-30f, -7}});
   p.weights = snapshot;
-  p.detection_scale = 4.0f;
+  p.env_parameters = {{"detection_scale", 4.0f}};
+  model::NetworkOptions network;
+  network.observation_size = 3;
+  network.action_size = 2;
+  network.hidden = 7;
   v1::Weights w;
-  ToProto(p, model::NetworkOptions{}, &w);
+  ToProto(p, network, &w);
+  ASSERT_EQ(w.env_parameters().size(), 1u);
+  EXPECT_EQ(w.env_parameters().at("detection_scale"), 4.0f);
+  absl::StatusOr<model::NetworkOptions> shape_back = NetworkFromProto(w.network());
+  ASSERT_TRUE(shape_back.ok()) << shape_back.status();
+  EXPECT_EQ(shape_back->observation_size, 3);
+  EXPECT_EQ(shape_back->action_size, 2);
+  EXPECT_EQ(shape_back->hidden, 7);
   EXPECT_EQ(w.tensors(0).data().size(), 6 * sizeof(float));
   absl::StatusOr<model::WeightsSnapshot> back = WeightsFromProto(w);
   ASSERT_TRUE(back.ok());
@@ -213,14 +228,18 @@ TEST(Convert, WeightsRoundTripAndBadTensorsAreRefused) {
   v1::Weights wrong_type = w;
   wrong_type.mutable_tensors(0)->set_dtype("float64");
   EXPECT_EQ(WeightsFromProto(wrong_type).status().code(), absl::StatusCode::kInvalidArgument);
-  v1::NetworkShape shape;
+  v1::NetworkShape shape = w.network();
   shape.set_algo("ppo");
+  EXPECT_EQ(NetworkFromProto(shape).status().code(), absl::StatusCode::kInvalidArgument);
+  shape = w.network();
+  shape.set_observation_size(0);  // a learner from before the sizes travelled, or a broken one
   EXPECT_EQ(NetworkFromProto(shape).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 TEST(RemoteSampler, PrefetchesBatchesFromAReplayServerAndCloseWakesIt) {
   ReplayServer server;
   ReplayServerOptions o;
+  o.buffer.spec = testing::TestSpec();
   o.buffer.capacity = 1000;
   o.buffer.limiter.samples_per_insert = 0;
   o.buffer.limiter.min_size_to_sample = 8;

@@ -8,17 +8,20 @@
 #include "common/stats.h"
 #include "eval/evaluation.h"
 #include "learner/learner.h"
-#include "tests/support/random_transitions.h"
 #include "learner/shard_pool.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
+#include "tests/support/random_transitions.h"
+#include "tests/support/sized_options.h"
 
 namespace desac::learner {
 namespace {
 
+using testing::RadarSized;
+
 
 LearnerOptions Small(model::Algo algo, int critics) {
-  LearnerOptions o;
+  LearnerOptions o = RadarSized();
   o.network.algo = algo;
   o.network.critics = critics;
   o.batch_size = 32;
@@ -53,7 +56,7 @@ std::string TempPath(const std::string& name) { return ::testing::TempDir() + na
 // ALGORITHM.md's default sizes (B = 256, K = K' = 32), large enough for torch
 // and BLAS to split work across threads if they were allowed to.
 LearnerOptions Default(model::Algo algo, int critics) {
-  LearnerOptions o;
+  LearnerOptions o = RadarSized();
   o.network.algo = algo;
   o.network.critics = critics;
   o.actor_lr = o.critic_lr = o.alpha_lr = 1e-3;
@@ -257,7 +260,7 @@ TEST(LearnerOptions, DefaultsAreAlgorithmMdAndJsonRoundTrips) {
   EXPECT_EQ(d.batch_size, 256);
   LearnerOptions o = Small(model::Algo::kSac, 5);
   o.beta = 0.4;
-  LearnerOptions back;
+  LearnerOptions back = RadarSized();  // the sizes are the environment's, not options
   ASSERT_TRUE(FromJson(nlohmann::json(o), &back).ok());
   EXPECT_EQ(nlohmann::json(back), nlohmann::json(o));
   EXPECT_EQ(back.network.algo, model::Algo::kSac);

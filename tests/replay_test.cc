@@ -1,7 +1,8 @@
-#include <functional>
 #include <atomic>
 #include <cmath>
+#include <functional>
 #include <thread>
+#include <vector>
 
 #include "gtest/gtest.h"
 #include "replay/rate_limiter.h"
@@ -10,18 +11,21 @@
 namespace desac::replay {
 namespace {
 
+// The radar's sizes; one test uses others.
+const EnvSpec kSpec{"radar", 5, 1};
+constexpr int kObs = 5;
+
 // A transition whose every field encodes `id`, so a sampled row can be traced back.
 void AppendNumbered(Transitions* t, int id) {
-  float obs[kObservationSize], next[kObservationSize];
-  for (int k = 0; k < kObservationSize; ++k) {
-    obs[k] = static_cast<float>(id);
-    next[k] = static_cast<float>(id) + 0.5f;
-  }
-  t->Append(obs, 0.0f, static_cast<float>(id), next, id % 2 == 0, id);
+  std::vector<float> obs(t->observation_size, static_cast<float>(id));
+  std::vector<float> next(t->observation_size, static_cast<float>(id) + 0.5f);
+  std::vector<float> action(t->action_size, 0.0f);
+  for (int k = 0; k < t->action_size; ++k) action[k] = (k % 2 == 0 ? 0.25f : -0.25f) * (id % 4);
+  t->Append(obs.data(), action.data(), static_cast<float>(id), next.data(), id % 2 == 0, id);
 }
 
-Transitions Numbered(int first, int n) {
-  Transitions t;
+Transitions Numbered(int first, int n, const EnvSpec& spec = kSpec) {
+  Transitions t(spec);
   for (int i = 0; i < n; ++i) AppendNumbered(&t, first + i);
   return t;
 }
@@ -30,6 +34,7 @@ Clock::time_point Soon() { return Clock::now() + std::chrono::seconds(5); }
 
 std::unique_ptr<ReplayBuffer> Make(int64_t capacity, double spi, int64_t min_size, double error_buffer) {
   ReplayBufferOptions o;
+  o.spec = kSpec;
   o.capacity = capacity;
   o.limiter.samples_per_insert = spi;
   o.limiter.min_size_to_sample = min_size;
@@ -75,8 +80,8 @@ TEST(ReplayBuffer, RingKeepsTheNewestCapacityItems) {
     const int id = static_cast<int>(out.rewards[i]);
     ASSERT_GE(id, 2);  // 0 and 1 were overwritten
     ++seen[id];
-    EXPECT_EQ(out.observations[i * kObservationSize + 4], static_cast<float>(id));
-    EXPECT_EQ(out.next_observations[i * kObservationSize], id + 0.5f);
+    EXPECT_EQ(out.observations[i * kObs + 4], static_cast<float>(id));
+    EXPECT_EQ(out.next_observations[i * kObs], id + 0.5f);
     EXPECT_EQ(out.terminated[i], id % 2 == 0);
     EXPECT_EQ(out.versions[i], id);
   }
@@ -94,7 +99,7 @@ TEST(ReplayBuffer, RefusesABadChunkWholeAndKeepsEarlierOnes) {
   EXPECT_NE(s.message().find("transition 1"), std::string::npos) << s;
   EXPECT_NE(s.message().find("outside [-1, 1]"), std::string::npos) << s;
   bad = Numbered(10, 3);
-  bad.next_observations[2 * kObservationSize + 1] = NAN;
+  bad.next_observations[2 * kObs + 1] = NAN;
   s = b->Insert(bad, Soon());
   EXPECT_NE(s.message().find("transition 2: next observation is not finite"), std::string::npos) << s;
   bad = Numbered(10, 3);
@@ -104,9 +109,39 @@ TEST(ReplayBuffer, RefusesABadChunkWholeAndKeepsEarlierOnes) {
   EXPECT_EQ(b->Info().rejected_chunks, 3);
 }
 
+// Sizes come from the spec at run time: another environment's rows are stored
+// and sampled whole, and a chunk of other sizes is refused.
+TEST(ReplayBuffer, StoresTheSpecsSizesAndRefusesOthers) {
+  const EnvSpec wide{"wide", 3, 2};
+  ReplayBufferOptions o;
+  o.spec = wide;
+  o.capacity = 10;
+  o.limiter.samples_per_insert = 0;
+  o.limiter.min_size_to_sample = 1;
+  std::unique_ptr<ReplayBuffer> b = *ReplayBuffer::Create(o);
+  ASSERT_TRUE(b->Insert(Numbered(7, 1, wide), Soon()).ok());
+  Transitions out;
+  ASSERT_TRUE(b->Sample(3, &out, Soon()).ok());
+  EXPECT_EQ(out.observation_size, 3);
+  EXPECT_EQ(out.action_size, 2);
+  EXPECT_EQ(out.observations, std::vector<float>(9, 7.0f));
+  EXPECT_EQ(out.next_observations, std::vector<float>(9, 7.5f));
+  EXPECT_EQ(out.actions, (std::vector<float>{0.75f, -0.75f, 0.75f, -0.75f, 0.75f, -0.75f}));
+  const absl::Status s = b->Insert(Numbered(0, 2), Soon());
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("observations of 5 and actions of 1 values; this replay stores 'wide' (3 and 2)"),
+            std::string::npos)
+      << s;
+  EXPECT_EQ(b->Info().size, 1);
+  EXPECT_EQ(b->Info().rejected_chunks, 1);
+  o.spec = {"none", 0, 1};
+  EXPECT_EQ(ReplayBuffer::Create(o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 // Values no environment step can produce are refused like malformed ones.
 TEST(ReplayBuffer, RefusesRewardsAndObservationsOutsideTheBounds) {
   ReplayBufferOptions o;
+  o.spec = kSpec;
   o.capacity = 100;
   o.limiter.samples_per_insert = 0;
   o.limiter.min_size_to_sample = 1;
@@ -119,7 +154,7 @@ TEST(ReplayBuffer, RefusesRewardsAndObservationsOutsideTheBounds) {
   } cases[] = {
       {"transition 1: reward is outside", [](Transitions& t) { t.rewards[1] = 3e38f; }},
       {"transition 0: reward is outside", [](Transitions& t) { t.rewards[0] = -1.0f; }},
-      {"transition 2: observation is outside", [](Transitions& t) { t.observations[2 * kObservationSize] = 1e30f; }},
+      {"transition 2: observation is outside", [](Transitions& t) { t.observations[2 * kObs] = 1e30f; }},
       {"transition 0: next observation is outside", [](Transitions& t) { t.next_observations[4] = -6.0f; }},
   };
   for (const Case& c : cases) {
@@ -158,6 +193,37 @@ TEST(ReplayBuffer, InsertBlocksUntilSamplingMakesRoomAndNeverDrops) {
   EXPECT_TRUE(b->Insert(Numbered(4, 2), Soon()).ok());  // waits for the sampler
   sampler.join();
   EXPECT_EQ(b->Info().inserted, 6);
+}
+
+// The same band as above, without blocking: what goes in now goes in, the
+// rest waits for a sample, and a sample waits for the minimum size.
+TEST(ReplayBuffer, TryInsertAndTrySampleDoWhatTheLimiterAllowsNow) {
+  auto b = Make(100, 1.0, 2, 2.0);
+  Transitions out;
+  EXPECT_EQ(b->TrySample(1, &out).code(), absl::StatusCode::kUnavailable);  // below the minimum size
+  const Transitions chunk = Numbered(0, 6);
+  int64_t done = 0;
+  EXPECT_EQ(b->TryInsert(chunk, &done).code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ(done, 4);
+  EXPECT_EQ(b->TryInsert(chunk, &done).code(), absl::StatusCode::kUnavailable);  // no sample yet: no room
+  EXPECT_EQ(done, 4);
+  ASSERT_TRUE(b->TrySample(2, &out).ok());
+  EXPECT_EQ(out.size(), 2);
+  EXPECT_TRUE(b->TryInsert(chunk, &done).ok());
+  EXPECT_EQ(done, 6);
+  EXPECT_EQ(b->Info().size, 6);
+  EXPECT_EQ(b->Info().sampled, 2);
+  Transitions bad = Numbered(10, 2);
+  bad.rewards[1] = NAN;
+  done = 0;
+  EXPECT_EQ(b->TryInsert(bad, &done).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(done, 0);
+  EXPECT_EQ(b->Info().rejected_chunks, 1);
+  b->Close();
+  EXPECT_EQ(b->TrySample(1, &out).code(), absl::StatusCode::kCancelled);
+  done = 0;
+  EXPECT_EQ(b->TryInsert(Numbered(20, 1), &done).code(), absl::StatusCode::kCancelled);
+  EXPECT_EQ(b->Info().size, 6);
 }
 
 TEST(ReplayBuffer, BlockedInsertersTakeTurnsFirstComeFirstServed) {

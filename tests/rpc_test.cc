@@ -3,7 +3,9 @@
 #include <grpcpp/grpcpp.h>
 
 #include <cmath>
+#include <fstream>
 #include <future>
+#include <string>
 #include <thread>
 #include <type_traits>
 
@@ -22,6 +24,7 @@ class ReplayServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
     ReplayServerOptions o;
+    o.buffer.spec = testing::TestSpec();
     o.buffer.capacity = 1000;
     o.buffer.limiter.samples_per_insert = 0;  // only the minimum size gates
     o.buffer.limiter.min_size_to_sample = 8;
@@ -201,6 +204,49 @@ TEST_F(ReplayServerTest, StopWakesABlockedSamplerAndIsIdempotent) {
   server_.Stop();
   ASSERT_EQ(blocked.wait_for(std::chrono::seconds(10)), std::future_status::ready);
   EXPECT_NE(blocked.get(), grpc::StatusCode::OK);
+}
+
+// Threads of this process, from /proc.
+int ThreadCount() {
+  std::ifstream status("/proc/self/status");
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("Threads:", 0) == 0) return std::stoi(line.substr(8));
+  }
+  return -1;
+}
+
+// Calls the limiter holds back wait without a thread each (the callback
+// API), and a cancelled one leaves the queue at once.
+TEST_F(ReplayServerTest, HeldBackStreamsTakeNoThreadAndLeaveWhenCancelled) {
+  constexpr int kStreams = 64;
+  const int before = ThreadCount();
+  ASSERT_GT(before, 1);
+  grpc::CompletionQueue cq;
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<grpc::ClientAsyncReader<v1::TransitionChunk>>> readers;
+  v1::SampleRequest request;
+  request.set_batch_size(4);
+  for (int i = 0; i < kStreams; ++i) {
+    contexts.push_back(std::make_unique<grpc::ClientContext>());
+    readers.push_back(stub_->PrepareAsyncSampleStream(contexts.back().get(), request, &cq));
+    readers.back()->StartCall(reinterpret_cast<void*>(static_cast<intptr_t>(i)));
+  }
+  const auto waited = [&](int64_t n) {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (server_.Info().blocked_samples != n && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    return server_.Info().blocked_samples;
+  };
+  ASSERT_EQ(waited(kStreams), kStreams);  // the buffer is below its minimum size
+  EXPECT_LT(ThreadCount() - before, kStreams / 4) << "threads before " << before;
+  for (auto& c : contexts) c->TryCancel();
+  EXPECT_EQ(waited(0), 0);
+  cq.Shutdown();
+  void* tag;
+  bool ok;
+  while (cq.Next(&tag, &ok)) {
+  }
 }
 
 }  // namespace

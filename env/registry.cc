@@ -1,0 +1,58 @@
+#include "env/registry.h"
+
+#include "absl/strings/str_join.h"
+#include "fmt/format.h"
+#include "env/vec_env.h"
+
+namespace desac::env {
+namespace {
+
+struct Entry {
+  std::string_view name;
+  EnvSpec (*spec)();
+  absl::StatusOr<std::unique_ptr<BatchEnv>> (*make)(const EnvOptions&, int64_t, uint64_t, uint64_t, uint64_t);
+};
+
+absl::StatusOr<std::unique_ptr<BatchEnv>> MakeRadar(const EnvOptions& o, int64_t n, uint64_t seed, uint64_t id,
+                                                    uint64_t first) {
+  absl::StatusOr<VecEnv> envs = VecEnv::Create(o.radar, n, seed, id, first);
+  if (!envs.ok()) return envs.status();
+  return std::unique_ptr<BatchEnv>(new VecEnv(std::move(*envs)));
+}
+
+const std::vector<Entry>& Entries() {
+  static const std::vector<Entry> entries = {{"radar", &RadarSpec, &MakeRadar}};
+  return entries;
+}
+
+absl::StatusOr<const Entry*> Find(std::string_view name) {
+  for (const Entry& e : Entries()) {
+    if (e.name == name) return &e;
+  }
+  return absl::InvalidArgumentError(
+      fmt::format("unknown environment '{}' (known: {})", name, absl::StrJoin(EnvNames(), ", ")));
+}
+
+}  // namespace
+
+std::vector<std::string> EnvNames() {
+  std::vector<std::string> names;
+  for (const Entry& e : Entries()) names.emplace_back(e.name);
+  return names;
+}
+
+absl::StatusOr<EnvSpec> FindEnvSpec(std::string_view name) {
+  absl::StatusOr<const Entry*> e = Find(name);
+  if (!e.ok()) return e.status();
+  return (*e)->spec();
+}
+
+absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs,
+                                                       uint64_t run_seed, uint64_t actor_id,
+                                                       uint64_t first_env_index) {
+  absl::StatusOr<const Entry*> e = Find(options.name);
+  if (!e.ok()) return e.status();
+  return (*e)->make(options, num_envs, run_seed, actor_id, first_env_index);
+}
+
+}  // namespace desac::env

@@ -1,0 +1,34 @@
+// Every environment the actors can run, by name. Adding one means its
+// dynamics, a BatchEnv for it and an entry here; replay, model, learner and
+// actor read its EnvSpec and pass its EnvParameters through.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "common/env_spec.h"
+#include "env/batch_env.h"
+#include "env/radar_env.h"
+
+namespace desac::env {
+
+// Which environment, and its options (one member per environment).
+struct EnvOptions {
+  std::string name = "radar";
+  RadarEnvOptions radar;
+};
+
+std::vector<std::string> EnvNames();
+// InvalidArgument naming the known ones for an unknown name.
+absl::StatusOr<EnvSpec> FindEnvSpec(std::string_view name);
+// K environments seeded EnvSeed(run_seed, actor_id, first_env_index + i).
+// InvalidArgument for an unknown name, bad options or num_envs < 1.
+absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs,
+                                                       uint64_t run_seed, uint64_t actor_id = 0,
+                                                       uint64_t first_env_index = 0);
+
+}  // namespace desac::env
