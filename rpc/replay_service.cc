@@ -134,11 +134,25 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
 
 namespace {
 
+// A call that waits on the buffer; cancelled while queued, it finishes at once.
+template <typename Reactor>
+class WaitingCall : public Reactor, public Waiter {
+ public:
+  explicit WaitingCall(ReplayServiceImpl* service) : service_(service) {}
+  void OnCancel() override {
+    if (service_->Withdraw(this)) this->Finish(grpc::Status::CANCELLED);
+  }
+  void OnDone() override { delete this; }
+
+ protected:
+  ReplayServiceImpl* const service_;
+};
+
 // One Insert stream: each chunk goes in whole (as the limiter allows) before
 // the next is read, so the stream's flow-control window holds the actor back.
-class InsertReader final : public grpc::ServerReadReactor<v1::TransitionChunk>, public Waiter {
+class InsertReader final : public WaitingCall<grpc::ServerReadReactor<v1::TransitionChunk>> {
  public:
-  InsertReader(ReplayServiceImpl* service, v1::InsertSummary* summary) : service_(service), summary_(summary) {
+  InsertReader(ReplayServiceImpl* service, v1::InsertSummary* summary) : WaitingCall(service), summary_(summary) {
     StartRead(&message_);
   }
 
@@ -169,13 +183,8 @@ class InsertReader final : public grpc::ServerReadReactor<v1::TransitionChunk>, 
     return a;
   }
   bool inserts() const override { return true; }
-  void OnCancel() override {
-    if (service_->Withdraw(this)) Finish(grpc::Status::CANCELLED);
-  }
-  void OnDone() override { delete this; }
 
  private:
-  ReplayServiceImpl* const service_;
   v1::InsertSummary* const summary_;
   v1::TransitionChunk message_;
   replay::Transitions chunk_;
@@ -184,9 +193,9 @@ class InsertReader final : public grpc::ServerReadReactor<v1::TransitionChunk>, 
 
 // One SampleStream: a batch, once the limiter allows it, after each write
 // completed (backpressure), until the client cancels.
-class SampleWriter final : public grpc::ServerWriteReactor<v1::TransitionChunk>, public Waiter {
+class SampleWriter final : public WaitingCall<grpc::ServerWriteReactor<v1::TransitionChunk>> {
  public:
-  SampleWriter(ReplayServiceImpl* service, int64_t batch_size) : service_(service), batch_size_(batch_size) {}
+  SampleWriter(ReplayServiceImpl* service, int64_t batch_size) : WaitingCall(service), batch_size_(batch_size) {}
 
   Attempt Try(replay::ReplayBuffer& buffer) override {
     const absl::Status s = buffer.TrySample(batch_size_, &batch_);
@@ -203,13 +212,8 @@ class SampleWriter final : public grpc::ServerWriteReactor<v1::TransitionChunk>,
     }
     service_->Wait(this);
   }
-  void OnCancel() override {
-    if (service_->Withdraw(this)) Finish(grpc::Status::CANCELLED);
-  }
-  void OnDone() override { delete this; }
 
  private:
-  ReplayServiceImpl* const service_;
   const int64_t batch_size_;
   replay::Transitions batch_;
   v1::TransitionChunk message_;
@@ -217,10 +221,10 @@ class SampleWriter final : public grpc::ServerWriteReactor<v1::TransitionChunk>,
 
 // One Sample call: a batch once the limiter allows it, or the caller's
 // deadline (DEADLINE_EXCEEDED from gRPC).
-class SampleOnce final : public grpc::ServerUnaryReactor, public Waiter {
+class SampleOnce final : public WaitingCall<grpc::ServerUnaryReactor> {
  public:
   SampleOnce(ReplayServiceImpl* service, int64_t batch_size, v1::TransitionChunk* out)
-      : service_(service), batch_size_(batch_size), out_(out) {}
+      : WaitingCall(service), batch_size_(batch_size), out_(out) {}
 
   Attempt Try(replay::ReplayBuffer& buffer) override {
     const absl::Status s = buffer.TrySample(batch_size_, &batch_);
@@ -229,13 +233,8 @@ class SampleOnce final : public grpc::ServerUnaryReactor, public Waiter {
     return {s.ok(), [this, s] { Finish(ToGrpc(s)); }};
   }
   bool inserts() const override { return false; }
-  void OnCancel() override {
-    if (service_->Withdraw(this)) Finish(grpc::Status::CANCELLED);
-  }
-  void OnDone() override { delete this; }
 
  private:
-  ReplayServiceImpl* const service_;
   const int64_t batch_size_;
   v1::TransitionChunk* const out_;
   replay::Transitions batch_;
