@@ -77,6 +77,10 @@ Subcommand AddActorCommand(CLI::App& parent) {
   app->add_option("--chunk", o->chunk, "Transitions per Insert message (rounded up to a multiple of K)")
       ->check(CLI::Range(1, 1 << 20))
       ->capture_default_str();
+  app->add_option("--max-message-bytes", o->max_message_bytes,
+                  "Largest gRPC message; chunks must fit the replay's (its --max-message-bytes)")
+      ->check(CLI::Range(1024, 1 << 30))
+      ->capture_default_str();
   app->add_option("--seed", o->core.seed, "The run's seed (the learner's, for results like desac train)")->capture_default_str();
   app->add_option("--env-step-cost-us", o->core.env_step_cost_us,
                   "Microseconds added per env step, to emulate a costly simulator (see --env-step-cost-mode)")

@@ -1,5 +1,7 @@
 #include "cli/signals.h"
 
+#include <unistd.h>
+
 #include <csignal>
 
 namespace desac::cli {
@@ -24,7 +26,15 @@ StopOnSignal::StopOnSignal(std::function<void()> on_signal) {
     while (true) {
       int received = 0;
       if (sigwait(&set, &received) != 0 || received == SIGUSR1) return;
-      if (signal_.exchange(received) == 0) on_signal();
+      if (signal_.exchange(received) == 0) {
+        // On its own thread, so that a second signal is heard while it runs.
+        stopper_ = std::thread(on_signal);
+        continue;
+      }
+      // A second signal: the operator will not wait for a clean stop.
+      constexpr char kMessage[] = "second signal: exiting now, without a final checkpoint\n";
+      (void)!write(STDERR_FILENO, kMessage, sizeof(kMessage) - 1);
+      _exit(128 + received);
     }
   });
 }
@@ -32,6 +42,7 @@ StopOnSignal::StopOnSignal(std::function<void()> on_signal) {
 StopOnSignal::~StopOnSignal() {
   pthread_kill(waiter_.native_handle(), SIGUSR1);
   waiter_.join();
+  if (stopper_.joinable()) stopper_.join();
 }
 
 }  // namespace desac::cli

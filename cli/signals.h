@@ -1,6 +1,7 @@
 // Turns SIGINT and SIGTERM into a callback on a dedicated thread, so no work
-// happens in a signal handler. Construct it before starting other threads:
-// they inherit the blocked signal mask.
+// happens in a signal handler; a second signal ends the process at once with
+// 128 + its number. Construct it before starting other threads: they inherit
+// the blocked signal mask.
 #pragma once
 
 #include <pthread.h>
@@ -24,6 +25,7 @@ class StopOnSignal {
  private:
   std::atomic<int> signal_{0};
   std::thread waiter_;
+  std::thread stopper_;  // runs the callback; started by the waiter only
 };
 
 }  // namespace desac::cli

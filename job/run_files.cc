@@ -4,6 +4,7 @@
 #include <utility>
 #include <vector>
 
+#include "common/durable_file.h"
 #include "fmt/format.h"
 #include "learner/learner.h"
 #include "nlohmann/json.hpp"
@@ -36,20 +37,17 @@ absl::StatusOr<TrainOptions> RunFiles::ReadCheckpointExtra(nlohmann::json* extra
 }
 
 absl::Status RunFiles::TruncateMetrics(int64_t updates) const {
-  const std::string path = Metrics(), tmp = path + ".tmp";
-  std::ifstream in(path);
+  std::ifstream in(Metrics());
   if (!in) return absl::OkStatus();  // no rows yet
-  std::ofstream out(tmp, std::ios::trunc);
+  std::string kept;
   for (std::string line; std::getline(in, line);) {
     const nlohmann::json row = nlohmann::json::parse(line, nullptr, /*allow_exceptions=*/false);
-    if (row.is_object() && row.value("update", int64_t{0}) <= updates) out << line << "\n";
+    if (row.is_object() && row.value("update", int64_t{0}) <= updates) kept += line + "\n";
   }
-  out.close();
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (!out || ec) return absl::UnavailableError(fmt::format("cannot rewrite '{}'", path));
-  return absl::OkStatus();
+  return common::WriteFileDurably(Metrics(), kept);
 }
+
+int RunFiles::RemoveStaleTemporaries() const { return common::RemoveStaleTemporaries(dir_); }
 
 absl::StatusOr<std::ofstream> RunFiles::OpenMetrics() const {
   std::ofstream metrics(Metrics(), std::ios::app);
@@ -57,14 +55,7 @@ absl::StatusOr<std::ofstream> RunFiles::OpenMetrics() const {
   return metrics;
 }
 
-absl::Status RunFiles::CopyCheckpointToBest() const {
-  const std::string tmp = Best() + ".tmp";
-  std::error_code ec;
-  std::filesystem::copy_file(Checkpoint(), tmp, std::filesystem::copy_options::overwrite_existing, ec);
-  if (!ec) std::filesystem::rename(tmp, Best(), ec);
-  if (ec) return absl::UnavailableError(fmt::format("cannot write '{}': {}", Best(), ec.message()));
-  return absl::OkStatus();
-}
+absl::Status RunFiles::CopyCheckpointToBest() const { return common::CopyFileDurably(Checkpoint(), Best()); }
 
 absl::Status RunFiles::WriteFinalEvaluation(const eval::EvalOptions& options, int64_t update,
                                             const eval::EvalResult& last, const PeriodicEval* best,
@@ -83,11 +74,8 @@ absl::Status RunFiles::WriteFinalEvaluation(const eval::EvalOptions& options, in
     j["best"] = b;
     columns.emplace_back(fmt::format("best.pt (update {})", best->update), *best_result);
   }
-  std::ofstream json(dir_ + "/eval.json"), markdown(dir_ + "/eval.md");
-  json << j.dump(2) << "\n";
-  markdown << eval::EvalResultToMarkdown(columns) << "\n";
-  if (!json || !markdown) return absl::UnavailableError(fmt::format("cannot write '{}/eval.json'", dir_));
-  return absl::OkStatus();
+  if (auto s = common::WriteFileDurably(dir_ + "/eval.json", j.dump(2) + "\n"); !s.ok()) return s;
+  return common::WriteFileDurably(dir_ + "/eval.md", eval::EvalResultToMarkdown(columns) + "\n");
 }
 
 }  // namespace desac::job

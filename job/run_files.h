@@ -34,7 +34,9 @@ class RunFiles {
   absl::Status TruncateMetrics(int64_t updates) const;
   // metrics.jsonl for appending.
   absl::StatusOr<std::ofstream> OpenMetrics() const;
-  // best.pt := checkpoint.pt, through a temporary file.
+  // What a crash left half-written here (*.tmp), removed; how many.
+  int RemoveStaleTemporaries() const;
+  // best.pt := checkpoint.pt, durably.
   absl::Status CopyCheckpointToBest() const;
   // eval.json and eval.md: the last checkpoint (at `update`) and, when there
   // is one, best.pt with the periodic evaluation that chose it.

@@ -16,6 +16,7 @@
 #include "learner/learner.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
+#include "spdlog/spdlog.h"
 
 namespace desac::job {
 namespace {
@@ -236,6 +237,9 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
   absl::StatusOr<TrainOptions> options = RunOptions(requested, out_dir, resume, remote != nullptr);
   if (!options.ok()) return options.status();
   impl->options = *options;
+  if (const int stale = impl->files.RemoveStaleTemporaries(); stale > 0) {
+    spdlog::info("{}: removed {} half-written file(s) an earlier crash left", out_dir, stale);
+  }
   if (resume) {
     nlohmann::json j;
     if (auto s = impl->files.ReadCheckpointExtra(&j).status(); !s.ok()) return s;
@@ -319,6 +323,17 @@ const PolicyBoard& Trainer::board() const { return impl_->board; }
 
 const TrainOptions& Trainer::options() const { return impl_->options; }
 
+namespace {
+
+// A checkpoint that could not be written (a full disk) costs at most the
+// updates until the next one: the old file is whole, training goes on.
+void SaveFailed(const absl::Status& s, int64_t update, int64_t checkpoint_every) {
+  spdlog::error("update {}: {}; training goes on, the next try in {} updates", update, std::string(s.message()),
+                checkpoint_every);
+}
+
+}  // namespace
+
 absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_progress,
                           const std::function<void(const PeriodicEval&)>& on_eval) {
   Impl& m = *impl_;
@@ -357,6 +372,10 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
     }
     if (o.eval_every > 0 && u % o.eval_every == 0) {  // saves the checkpoint too
       absl::StatusOr<PeriodicEval> e = m.EvaluatePeriodically(elapsed());
+      if (absl::IsUnavailable(e.status())) {
+        SaveFailed(e.status(), u, o.checkpoint_every);
+        continue;
+      }
       if (!e.ok()) {
         status = e.status();
         break;
@@ -366,7 +385,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       // The interval's rates count training, not the evaluation.
       interval.start += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(e->seconds));
     } else if (u % o.checkpoint_every == 0) {
-      if (status = m.SaveCheckpoint(elapsed()); !status.ok()) break;
+      if (auto s = m.SaveCheckpoint(elapsed()); !s.ok()) SaveFailed(s, u, o.checkpoint_every);
     }
   }
   if (absl::IsCancelled(status)) status = absl::OkStatus();  // closed by Stop()

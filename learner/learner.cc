@@ -6,7 +6,9 @@
 #include <chrono>
 #include <filesystem>
 #include <mutex>
+#include <sstream>
 
+#include "common/durable_file.h"
 #include "fmt/format.h"
 #include "learner/critic_ensemble.h"
 #include "learner/losses.h"
@@ -238,7 +240,7 @@ void ReadInto(torch::serialize::InputArchive& root, const std::string& key, T& t
 
 absl::Status Learner::Save(const std::string& path, const std::string& extra_json) const {
   const Impl& m = *impl_;
-  const std::string tmp = path + ".tmp";
+  std::ostringstream bytes;
   try {
     torch::serialize::OutputArchive root;
     root.write(checkpoint::kNetwork, c10::IValue(model::internal::NetworkOptionsToJson(m.options.network)));
@@ -256,12 +258,13 @@ absl::Status Learner::Save(const std::string& path, const std::string& extra_jso
       WriteModule(root, checkpoint::TargetKey(i), critics.critic(i, true));
       WriteOptimizer(root, checkpoint::CriticOptimizerKey(i), critics.optimizer(i));
     }
-    root.save_to(tmp);
-    std::filesystem::rename(tmp, path);
-    return absl::OkStatus();
+    // To memory first: torch's own file writer ends the process when the
+    // disk fills up; this file's writer reports it.
+    root.save_to(bytes);
   } catch (const std::exception& e) {
-    return absl::UnavailableError(fmt::format("cannot write checkpoint '{}': {}", path, e.what()));
+    return absl::InternalError(fmt::format("cannot serialise checkpoint '{}': {}", path, e.what()));
   }
+  return common::WriteFileDurably(path, bytes.str());
 }
 
 namespace {

@@ -65,8 +65,10 @@ class Learner {
                                       UpdateScope scope = UpdateScope::kFull,
                                       UpdateProbe* probe = nullptr);
 
-  // Writes a checkpoint atomically (to path + ".tmp", then renamed), with
-  // `extra_json` (the caller's counters and options) stored beside it.
+  // Writes a checkpoint durably (common::WriteFileDurably: the old file stays
+  // whole until the new one is on the device), with `extra_json` (the
+  // caller's counters and options) stored beside it. Unavailable if the file
+  // cannot be written (a full disk), the old one untouched.
   absl::Status Save(const std::string& path, const std::string& extra_json) const;
   // The extra JSON of a checkpoint file, without loading the networks.
   static absl::StatusOr<std::string> ReadExtra(const std::string& path);

@@ -15,6 +15,27 @@
 
 namespace desac::rpc {
 
+// Whether a failed call can succeed if tried again: the server is away or
+// slow (UNAVAILABLE, DEADLINE_EXCEEDED, a reset stream), not refusing what it
+// was sent or who sent it (INVALID_ARGUMENT, RESOURCE_EXHAUSTED,
+// UNAUTHENTICATED, PERMISSION_DENIED, UNIMPLEMENTED, FAILED_PRECONDITION, ...).
+inline bool Retryable(const grpc::Status& s) {
+  switch (s.error_code()) {
+    case grpc::StatusCode::INVALID_ARGUMENT:
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+    case grpc::StatusCode::UNAUTHENTICATED:
+    case grpc::StatusCode::PERMISSION_DENIED:
+    case grpc::StatusCode::UNIMPLEMENTED:
+    case grpc::StatusCode::FAILED_PRECONDITION:
+    case grpc::StatusCode::OUT_OF_RANGE:
+    case grpc::StatusCode::NOT_FOUND:
+    case grpc::StatusCode::ALREADY_EXISTS:
+      return false;
+    default:
+      return true;
+  }
+}
+
 class Backoff {
  public:
   Backoff(int first_ms, int max_ms) : first_(first_ms), max_(max_ms), next_(first_ms) {}

@@ -10,7 +10,9 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
 #include "actor/actor_loop.h"
+#include "common/env_spec.h"
 #include "desac.grpc.pb.h"
+#include "env/registry.h"
 #include "fmt/format.h"
 #include "model/agent.h"
 #include "rpc/convert.h"
@@ -104,6 +106,12 @@ class RemotePolicySource final : public actor::PolicySource {
         return;
       }
       if (calls_.stopping()) return;
+      if (!Retryable(status)) {
+        Fail(absl::FailedPreconditionError(fmt::format("learner {} refused the weights stream: {} ({})", o_.learner,
+                                                       status.error_message(), static_cast<int>(status.error_code()))));
+        calls_.Halt();
+        return;
+      }
       outage.Failed(status, o_.max_backoff_ms);
       if (!calls_.Wait(backoff.Next())) return;
     }
@@ -147,6 +155,10 @@ class RemotePolicySource final : public actor::PolicySource {
   }
 
  private:
+  void Fail(absl::Status s) {
+    absl::MutexLock lock(&mu_);
+    fatal_ = std::move(s);
+  }
   // Makes `message` the newest policy; false (and fatal_ set) if it is unusable.
   bool Store(const v1::Weights& message) {
     absl::StatusOr<model::WeightsSnapshot> weights = WeightsFromProto(message);
@@ -206,9 +218,12 @@ class RemoteTransitionSink final : public actor::TransitionSink {
       }
       const grpc::Status status = writer_->Finish();
       Drop();
-      if (status.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
-        return absl::InvalidArgumentError(
-            fmt::format("replay {} refused a chunk: {}", o_.replay, status.error_message()));
+      if (!Retryable(status)) {
+        const bool too_large = status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
+        return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
+                            fmt::format("replay {} refused a chunk of {} transitions ({} bytes): {}{}", o_.replay,
+                                        chunk.size(), message_.ByteSizeLong(), status.error_message(),
+                                        too_large ? "; lower --chunk below the replay's --max-message-bytes" : ""));
       }
       if (calls_.stopping()) return absl::CancelledError("stopping");
       outage_.Failed(status, o_.max_backoff_ms);
@@ -318,6 +333,10 @@ class RemoteReporter final : public actor::EpisodeReporter {
 
 }  // namespace
 
+int64_t RemoteActorOptions::TransitionsPerChunk() const {
+  return (int64_t{chunk} + core.envs - 1) / core.envs * core.envs;
+}
+
 absl::Status RemoteActorOptions::Validate() const {
   for (const std::string* address : {&replay, &learner}) {
     if (address->empty() || address->find(':') == std::string::npos) {
@@ -329,7 +348,19 @@ absl::Status RemoteActorOptions::Validate() const {
     return absl::InvalidArgumentError(
         "actor: chunk, report_every_ms, log_every_ms and backoffs > 0 (max_backoff_ms >= first_backoff_ms)");
   }
-  return core.ValidateAllButNetwork();
+  if (auto s = core.ValidateAllButNetwork(); !s.ok()) return s;
+  // A message the replay would refuse as too large is an error now, not
+  // RESOURCE_EXHAUSTED at the first chunk. Packed floats are 4 bytes, a
+  // flag 1 and a version at most 10.
+  const EnvSpec spec = *env::FindEnvSpec(core.env.name);  // validated above
+  const int64_t per_chunk = TransitionsPerChunk();
+  const int64_t bytes = per_chunk * (4 * (2 * spec.observation_size + spec.action_size) + 4 + 1 + 10) + 64;
+  if (bytes > max_message_bytes) {
+    return absl::InvalidArgumentError(fmt::format(
+        "--chunk {} ({} transitions, a multiple of --envs) makes messages of up to {} bytes, over "
+        "--max-message-bytes {}", chunk, per_chunk, bytes, max_message_bytes));
+  }
+  return absl::OkStatus();
 }
 
 struct RemoteActor::Impl {
@@ -379,9 +410,7 @@ absl::Status RemoteActor::Run() {
   core_options.network = *network;
   absl::StatusOr<std::unique_ptr<actor::ActorCore>> core = actor::ActorCore::Create(core_options);
   if (!core.ok()) return core.status();
-  const int envs = options_.core.envs;
-  const int64_t per_chunk = (options_.chunk + envs - 1) / envs * envs;
-  return actor::Run(**core, impl_->policies, impl_->sink, impl_->reporter, per_chunk);
+  return actor::Run(**core, impl_->policies, impl_->sink, impl_->reporter, options_.TransitionsPerChunk());
 }
 
 }  // namespace desac::rpc

@@ -29,9 +29,12 @@ struct RemoteActorOptions {
   int report_every_ms = 250;  // episode reports to the learner
   int log_every_ms = 10'000;  // progress lines
   int first_backoff_ms = 100, max_backoff_ms = 5'000;
-  int max_message_bytes = 64 << 20;
+  int max_message_bytes = 16 << 20;  // the replay's default cap
 
+  // InvalidArgument also for a chunk whose message would exceed max_message_bytes.
   absl::Status Validate() const;
+  // `chunk` rounded up to a multiple of K.
+  int64_t TransitionsPerChunk() const;
 };
 
 // Counters of a Run(), readable while it runs.
@@ -45,9 +48,11 @@ class RemoteActor {
   ~RemoteActor();
 
   // Acts until Stop() or until the learner says it is done (OK both ways).
-  // InvalidArgument if the options are bad or the replay refused a chunk (a
-  // bug here, not a transient fault); FailedPrecondition if the learner's
-  // weights do not fit.
+  // Retries what can succeed later (rpc::Retryable: a server away or slow);
+  // anything else ends the run with the server's code and what it refused:
+  // InvalidArgument for bad options or a refused chunk, ResourceExhausted for
+  // a chunk over the replay's message cap, FailedPrecondition if the
+  // learner's weights do not fit or it refuses the weights stream.
   absl::Status Run();
   void Stop();
   const RemoteActorCounters& counters() const { return counters_; }

@@ -7,7 +7,7 @@ desac_test(desac_env_test unit
   DEPS desac_env)
 
 desac_test(desac_cli_test unit
-  SOURCES cli_test.cc
+  SOURCES cli_test.cc signals_test.cc ${PROJECT_SOURCE_DIR}/cli/signals.cc
   DEPS desac_env nlohmann_json::nlohmann_json)
 target_compile_definitions(desac_cli_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>")
 add_dependencies(desac_cli_test desac)

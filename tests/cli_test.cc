@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <set>
 #include <string>
 #include <thread>
@@ -99,7 +100,7 @@ TEST(DesacCli, WrongFlagsAndValuesGiveOneLineAndExitTwo) {
         "env --detection-scale -1", "env --threads 0", "env --bogus", "nosuchcommand",
         "env --policy random --action 0.5", "actor --envs 0", "actor --replay nocolon",
         "learner --listen nocolon", "learner --prefetch 0", "status --timeout-ms 0",
-        "replay --capacity 0"}) {
+        "replay --capacity 0", "actor --chunk 1048576", "actor --chunk 4096 --max-message-bytes 4096"}) {
     const Result r = RunDesac(args);
     EXPECT_EQ(r.exit_code, 2) << "'" << args << "'";
     EXPECT_EQ(CountLines(r.err), 1) << "'" << args << "': " << r.err;
@@ -167,7 +168,13 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   ASSERT_TRUE(std::filesystem::exists(dir + "/checkpoint.pt"));
   const int rows = MetricsRows(dir + "/metrics.jsonl");
   {  // A new run on the same --out is refused in one line and changes nothing.
+    const auto bytes = [&] {
+      std::ifstream in(dir + "/checkpoint.pt", std::ios::binary);
+      return std::string(std::istreambuf_iterator<char>(in), {});
+    };
+    const std::string checkpoint = bytes();
     const Result again = RunDesac("train --config " + config + " --out " + dir);
+    EXPECT_EQ(bytes(), checkpoint);
     EXPECT_EQ(again.exit_code, 1) << again.err;
     EXPECT_EQ(CountLines(again.err), 1) << again.err;
     EXPECT_NE(again.err.find("already holds a run"), std::string::npos) << again.err;

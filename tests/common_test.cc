@@ -1,6 +1,12 @@
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
 
+#include "common/durable_file.h"
+#include "common/env_spec.h"
 #include "common/random.h"
 #include "common/stats.h"
 #include "gtest/gtest.h"
@@ -101,6 +107,46 @@ TEST(BootstrapMeanDifference, PercentilesOfTheResampledMean) {
   EXPECT_EQ(i.estimate, 0.0);
   EXPECT_LT(i.low, 0.0);
   EXPECT_GT(i.high, 0.0);
+}
+
+std::string Read(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+TEST(DurableFile, WritesCopiesAndCleansUpAndSaysWhatFailed) {
+  const std::string dir = ::testing::TempDir() + "durable_file_test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string a = dir + "/a.bin", b = dir + "/b.bin";
+  const std::string bytes("one\0two", 7);
+  ASSERT_TRUE(WriteFileDurably(a, bytes).ok());
+  EXPECT_EQ(Read(a), bytes);
+  ASSERT_TRUE(WriteFileDurably(a, "shorter").ok());  // replaces, truncated
+  EXPECT_EQ(Read(a), "shorter");
+  ASSERT_TRUE(CopyFileDurably(a, b).ok());
+  EXPECT_EQ(Read(b), "shorter");
+  EXPECT_FALSE(std::filesystem::exists(TemporaryOf(a)));
+  EXPECT_EQ(CopyFileDurably(dir + "/none", b).code(), absl::StatusCode::kNotFound);
+  const absl::Status no_dir = WriteFileDurably(dir + "/missing/c.bin", "x");
+  EXPECT_EQ(no_dir.code(), absl::StatusCode::kUnavailable);
+  EXPECT_NE(no_dir.message().find("missing/c.bin.tmp': No such file or directory"), std::string::npos) << no_dir;
+  std::ofstream(TemporaryOf(a)) << "half";
+  std::ofstream(dir + "/x.tmp") << "half";
+  EXPECT_EQ(RemoveStaleTemporaries(dir), 2);
+  EXPECT_EQ(Read(a), "shorter");
+  EXPECT_EQ(RemoveStaleTemporaries(dir + "/missing"), 0);
+}
+
+TEST(EnvSpec, ValidatesSizesAndComparesShapes) {
+  EXPECT_TRUE((EnvSpec{"radar", 5, 1}).Validate().ok());
+  EXPECT_FALSE((EnvSpec{"radar", 0, 1}).Validate().ok());
+  EXPECT_FALSE((EnvSpec{"radar", 5, kMaxSpaceSize + 1}).Validate().ok());
+  EXPECT_TRUE((EnvSpec{"a", 5, 1}).CheckSameShape({"b", 5, 1}).ok());
+  const absl::Status s = EnvSpec{"a", 5, 1}.CheckSameShape({"b", 4, 2});
+  EXPECT_EQ(s.message(), "environment shapes differ: 'a' has observations of 5 and actions of 1, 'b' 4 and 2");
+  EXPECT_EQ(EnvParametersText({{"detection_scale", 9.0f}, {"b", 0.5f}}), "b=0.5, detection_scale=9");
+  EXPECT_EQ(EnvParametersText({}), "none");
 }
 
 }  // namespace

@@ -212,6 +212,31 @@ TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
 }
 
+// A refusal that no retry can change ends the actor at once, saying what to
+// change; only a server that is away or slow is retried.
+TEST(Distributed, AnActorEndsOnAChunkOverTheReplaysCap) {
+  const std::string dir = Dir("oversize");
+  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--max-message-bytes", "4096"},
+                      dir + "/replay.log");
+  const std::string replay_address = ListeningAddress(dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
+                        TinyConfig(dir), "--out", dir + "/run"},
+                       dir + "/learner.log");
+  const std::string learner_address = ListeningAddress(dir + "/learner.log");
+  ChildProcess actor(DESAC_BINARY,
+                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8", "--chunk",
+                      "256", "--max-message-bytes", "1048576"},
+                     dir + "/actor.log");
+  EXPECT_EQ(actor.Wait(seconds(60)), 1) << ReadFile(dir + "/actor.log");
+  const std::string log = ReadFile(dir + "/actor.log");
+  EXPECT_NE(log.find("refused a chunk of 256 transitions"), std::string::npos) << log;
+  EXPECT_NE(log.find("lower --chunk below the replay's --max-message-bytes"), std::string::npos) << log;
+  for (ChildProcess* p : {&learner, &replay}) p->Signal(SIGTERM);
+  EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
+  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
 TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
   const std::string dir = Dir("malformed");
   ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--samples-per-insert", "0"},

@@ -290,6 +290,67 @@ TEST(Trainer, NeverOverwritesARunAndResumesWithoutDuplicateRows) {
   for (const nlohmann::json& row : kept) EXPECT_LE(row["update"].get<int64_t>(), 120);
 }
 
+std::string Bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// A full disk behind the checkpoint's temporary (a link to /dev/full): the
+// save fails with the error logged and the old file whole and loadable, and
+// training goes on; the failed temporary goes with the error, so the next
+// checkpoint is written.
+TEST(Trainer, ACheckpointOnAFullDiskFailsAloneAndTrainingGoesOn) {
+  if (!std::filesystem::exists("/dev/full")) GTEST_SKIP() << "no /dev/full";
+  const std::string dir = ::testing::TempDir() + "trainer_full_disk";
+  std::filesystem::remove_all(dir);
+  const std::string checkpoint = dir + "/checkpoint.pt", tmp = checkpoint + ".tmp";
+  TrainOptions o = Tiny();
+  o.eval_episodes = 0;
+  o.eval_every = 0;
+  o.updates = 180;
+  o.checkpoint_every = 60;
+  std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false);
+  std::filesystem::create_symlink("/dev/full", tmp);  // after start-up, which removes temporaries
+  int64_t last = 0;
+  const absl::Status run = t->Run([&](const TrainProgress& p) { last = p.updates; });
+  ASSERT_TRUE(run.ok()) << run;
+  EXPECT_EQ(last, 180);
+  EXPECT_FALSE(std::filesystem::is_symlink(tmp));
+  std::unique_ptr<Learner> learner = *Learner::Load(checkpoint, o.learner);
+  EXPECT_EQ(learner->updates(), 180);
+
+  const std::string before = Bytes(checkpoint);
+  std::filesystem::create_symlink("/dev/full", tmp);
+  const absl::Status full = learner->Save(checkpoint, "{}");
+  EXPECT_EQ(full.code(), absl::StatusCode::kUnavailable);
+  EXPECT_NE(full.message().find("No space left on device"), std::string::npos) << full;
+  EXPECT_EQ(Bytes(checkpoint), before);
+  EXPECT_FALSE(std::filesystem::is_symlink(tmp));
+  EXPECT_EQ(Learner::Load(checkpoint, o.learner).value()->updates(), 180);
+}
+
+// A crash mid-write leaves a temporary; the next start removes it.
+TEST(Trainer, RemovesTheTemporariesACrashLeft) {
+  const std::string dir = ::testing::TempDir() + "trainer_stale_tmp";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.eval_episodes = 0;
+  o.eval_every = 0;
+  o.updates = 40;
+  {
+    std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false);
+    ASSERT_TRUE(t->Run(nullptr).ok());
+  }
+  std::ofstream(dir + "/checkpoint.pt.tmp") << "half a checkpoint";
+  std::ofstream(dir + "/metrics.jsonl.tmp") << "{\"upd";
+  std::ofstream(dir + "/notes.txt") << "mine";
+  o.updates = 80;
+  std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, true);
+  EXPECT_FALSE(std::filesystem::exists(dir + "/checkpoint.pt.tmp"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/metrics.jsonl.tmp"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/notes.txt"));
+}
+
 TEST(Trainer, RefusesBadOptionsAndMissingCheckpoints) {
   TrainOptions o = Tiny();
   o.min_replay_size = 10;  // below one batch
