@@ -43,23 +43,31 @@ absl::Status SyncDirectoryOf(const std::string& path) {
   return rc == 0 ? absl::OkStatus() : Failed("flush directory", dir, error);
 }
 
-}  // namespace
-
-std::string TemporaryOf(const std::string& path) { return path + std::string(kSuffix); }
-
-absl::Status WriteFileDurably(const std::string& path, std::string_view bytes) {
+absl::Status Replace(const std::string& path, std::string_view bytes, bool sync) {
   const std::string tmp = TemporaryOf(path);
   const int fd = open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return Failed("create", tmp, errno);
   absl::Status status = WriteAll(fd, bytes, tmp);
-  if (status.ok() && fsync(fd) != 0) status = Failed("flush", tmp, errno);
+  if (status.ok() && sync && fsync(fd) != 0) status = Failed("flush", tmp, errno);
   if (close(fd) != 0 && status.ok()) status = Failed("close", tmp, errno);
   if (status.ok() && rename(tmp.c_str(), path.c_str()) != 0) status = Failed("rename onto", path, errno);
   if (!status.ok()) {
     unlink(tmp.c_str());
     return status;
   }
-  return SyncDirectoryOf(path);
+  return sync ? SyncDirectoryOf(path) : absl::OkStatus();
+}
+
+}  // namespace
+
+std::string TemporaryOf(const std::string& path) { return path + std::string(kSuffix); }
+
+absl::Status WriteFileDurably(const std::string& path, std::string_view bytes) {
+  return Replace(path, bytes, /*sync=*/true);
+}
+
+absl::Status WriteFileAtomically(const std::string& path, std::string_view bytes) {
+  return Replace(path, bytes, /*sync=*/false);
 }
 
 absl::Status CopyFileDurably(const std::string& from, const std::string& to) {

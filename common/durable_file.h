@@ -16,6 +16,9 @@ std::string TemporaryOf(const std::string& path);
 
 // Unavailable (with errno's text) if any step fails.
 absl::Status WriteFileDurably(const std::string& path, std::string_view bytes);
+// The same without the flushes: whole or not at all after a crash of the
+// process, but not after one of the machine. For files written every second.
+absl::Status WriteFileAtomically(const std::string& path, std::string_view bytes);
 // `to` := the bytes of `from`, durably. NotFound if `from` is missing.
 absl::Status CopyFileDurably(const std::string& from, const std::string& to);
 // Removes the temporaries a crash left in `dir` (not its subfolders); how many.

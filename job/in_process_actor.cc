@@ -8,7 +8,7 @@ absl::StatusOr<std::optional<actor::Policy>> BoardPolicySource::Newest(int64_t a
   if (stop_.load()) return absl::CancelledError("the run is stopping");
   if (board_.serial() == applied) return std::nullopt;
   const int64_t samples = sink_.sampled_at_last_put() / batch_size_;
-  const actor::Policy p = board_.LatestUpTo(first_update_ + std::max<int64_t>(samples - 1, 0));
+  const actor::Policy p = board_.LatestUpTo(first_version_ + std::max<int64_t>(samples - 1, 0));
   if (p.serial == applied) return std::nullopt;
   return p;
 }

@@ -31,7 +31,7 @@ class ReplayBufferSink final : public actor::TransitionSink {
 //
 // Reproducible: after a chunk whose last insert followed the learner's j-th
 // sample, the actor acts with the newest publication of weights version <=
-// first_update + j - 1 (made before that sample), never a later one that
+// first_version + j - 1 (made before that sample), never a later one that
 // happens to be on the board already; and random actions follow the run's
 // own env-step count. With a buffer that samples only when saturated
 // (ReplayBufferOptions::sample_when_saturated), one actor's transitions then
@@ -39,11 +39,11 @@ class ReplayBufferSink final : public actor::TransitionSink {
 class BoardPolicySource final : public actor::PolicySource {
  public:
   BoardPolicySource(const PolicyBoard& board, const ReplayBufferSink& sink, int64_t batch_size,
-                    int64_t first_update, std::function<bool()> in_warmup, const std::atomic<bool>& stop)
+                    int64_t first_version, std::function<bool()> in_warmup, const std::atomic<bool>& stop)
       : board_(board),
         sink_(sink),
         batch_size_(batch_size),
-        first_update_(first_update),
+        first_version_(first_version),
         in_warmup_(std::move(in_warmup)),
         stop_(stop) {}
 
@@ -54,7 +54,7 @@ class BoardPolicySource final : public actor::PolicySource {
  private:
   const PolicyBoard& board_;
   const ReplayBufferSink& sink_;
-  const int64_t batch_size_, first_update_;
+  const int64_t batch_size_, first_version_;
   const std::function<bool()> in_warmup_;
   const std::atomic<bool>& stop_;
 };

@@ -47,6 +47,17 @@ absl::Status RunFiles::TruncateMetrics(int64_t updates) const {
   return common::WriteFileDurably(Metrics(), kept);
 }
 
+absl::Status RunFiles::RecordPublishedVersion(int64_t version) const {
+  return common::WriteFileAtomically(PublishedVersionFile(), fmt::format("{}\n", version));
+}
+
+std::optional<int64_t> RunFiles::PublishedVersion() const {
+  std::ifstream in(PublishedVersionFile());
+  int64_t version = 0;
+  if (!(in >> version)) return std::nullopt;
+  return version;
+}
+
 int RunFiles::RemoveStaleTemporaries() const { return common::RemoveStaleTemporaries(dir_); }
 
 absl::StatusOr<std::ofstream> RunFiles::OpenMetrics() const {

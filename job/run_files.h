@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <fstream>
+#include <optional>
 #include <string>
 
 #include "absl/status/statusor.h"
@@ -22,6 +23,8 @@ class RunFiles {
   std::string Checkpoint() const { return dir_ + "/checkpoint.pt"; }
   std::string Best() const { return dir_ + "/best.pt"; }
   std::string Metrics() const { return dir_ + "/metrics.jsonl"; }
+  // The newest weights version published, kept outside the checkpoint.
+  std::string PublishedVersionFile() const { return dir_ + "/published_version"; }
 
   // Creates the directory; FailedPrecondition if it holds a checkpoint
   // already (a run is never overwritten).
@@ -34,6 +37,11 @@ class RunFiles {
   absl::Status TruncateMetrics(int64_t updates) const;
   // metrics.jsonl for appending.
   absl::StatusOr<std::ofstream> OpenMetrics() const;
+  // Written at every publication (atomically, not flushed to the device:
+  // it has to survive the process, as often as once a second).
+  absl::Status RecordPublishedVersion(int64_t version) const;
+  // The recorded version; nullopt if none was (or the file is not a number).
+  std::optional<int64_t> PublishedVersion() const;
   // What a crash left half-written here (*.tmp), removed; how many.
   int RemoveStaleTemporaries() const;
   // best.pt := checkpoint.pt, durably.

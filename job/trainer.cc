@@ -51,10 +51,11 @@ struct Interval {
   }
 };
 
-// Updates between the policy that chose each transition and the learner.
-double PolicyLag(const replay::Transitions& batch, int64_t update) {
+// Updates between the policy that chose each transition and the learner
+// (whose version is `version` after the update).
+double PolicyLag(const replay::Transitions& batch, int64_t version) {
   double lag = 0;
-  for (int64_t v : batch.versions) lag += static_cast<double>(update - 1 - v);
+  for (int64_t v : batch.versions) lag += static_cast<double>(version - 1 - v);
   return lag / static_cast<double>(batch.size());
 }
 
@@ -73,7 +74,7 @@ struct Trainer::Impl {
   std::atomic<bool> stop{false};
   std::atomic<int64_t> env_steps{0};
   std::atomic<int64_t> updates{0};  // a copy of learner->updates() for Status()
-  int64_t first_update = 0;         // learner->updates() when this session began
+  int64_t first_version = 0;        // learner->policy_version() when this session began
   double previous_seconds = 0;      // of earlier sessions of a resumed run
   const Clock::time_point created = Clock::now();
 
@@ -101,7 +102,10 @@ void Trainer::Impl::Publish(bool finished) {
   p.env_parameters = curriculum.ParametersAt(learner->updates());
   p.random_actions = InWarmup();
   p.done = finished;
+  const int64_t version = p.weights->version;
   board.Publish(std::move(p));
+  // Kept so that a restart from an older checkpoint publishes above it.
+  if (auto s = files.RecordPublishedVersion(version); !s.ok()) spdlog::warn("{}", std::string(s.message()));
 }
 
 void Trainer::Impl::CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended) {
@@ -116,7 +120,7 @@ void Trainer::Impl::ActorThread(int actor_id) {
   std::unique_ptr<actor::ActorCore> core =
       *actor::ActorCore::Create(options.ActorOptions(actor_id));  // validated with the options
   ReplayBufferSink sink(*local_replay);
-  BoardPolicySource policies(board, sink, options.learner.batch_size, first_update, [this] { return InWarmup(); },
+  BoardPolicySource policies(board, sink, options.learner.batch_size, first_version, [this] { return InWarmup(); },
                              stop);
   CallbackReporter reporter([this](int64_t steps, const auto& ended) { CountSteps(steps, ended); });
   // Ends when the buffer closes: the learner's own network always fits.
@@ -256,6 +260,9 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     if (!learner.ok()) return learner.status();
     impl->learner = std::move(*learner);
     if (auto s = impl->files.TruncateMetrics(impl->learner->updates()); !s.ok()) return s;
+    if (const std::optional<int64_t> published = impl->files.PublishedVersion()) {
+      impl->learner->RaiseVersionsAbove(*published);
+    }
   } else {
     if (auto s = requested.Validate(); !s.ok()) return s;
     if ((requested.actor_threads == 0) != (remote != nullptr)) {
@@ -266,7 +273,8 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     if (!learner.ok()) return learner.status();
     impl->learner = std::move(*learner);
   }
-  impl->updates = impl->first_update = impl->learner->updates();
+  impl->updates = impl->learner->updates();
+  impl->first_version = impl->learner->policy_version();
   impl->loop = std::make_unique<LoopStats>(impl->learner->alpha());
   impl->curriculum = *env::Curriculum::Parse(impl->options.curriculum);
   impl->bounds = TransitionBoundsFor(impl->options.env);
@@ -358,7 +366,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
       status = report.status();
       break;
     }
-    const double lag = PolicyLag(batch, report->update);
+    const double lag = PolicyLag(batch, m.learner->policy_version());
     m.updates.store(report->update);
     m.loop->Updated(*report, lag, Seconds(Clock::now() - update_start));
     interval.Add(*report, lag);

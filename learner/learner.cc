@@ -3,6 +3,7 @@
 #include <malloc.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <mutex>
@@ -88,6 +89,8 @@ struct Learner::Impl {
   std::unique_ptr<ShardPool> pool;  // before critics, which run on it
   std::unique_ptr<internal::CriticEnsemble> critics;
   int64_t updates = 0;
+  // policy version - updates: 0 in a fresh run, raised by RaiseVersionsAbove.
+  int64_t version_base = 0;
 
   // ALGORITHM.md's steps in order, from this update's learner stream.
   UpdateReport Run(const BatchTensors& b, bool update_critics, at::Generator& generator, double alpha,
@@ -247,7 +250,7 @@ absl::Status Learner::Save(const std::string& path, const std::string& extra_jso
     root.write(checkpoint::kLearner, c10::IValue(nlohmann::json(m.options).dump()));
     root.write(checkpoint::kExtra, c10::IValue(extra_json));
     root.write(checkpoint::kUpdates, c10::IValue(m.updates));
-    root.write(checkpoint::kPolicyVersion, c10::IValue(m.updates));
+    root.write(checkpoint::kPolicyVersion, c10::IValue(m.updates + m.version_base));
     root.write(checkpoint::kLogAlpha, m.log_alpha.detach());
     WriteModule(root, checkpoint::kActor, *m.actor);
     WriteOptimizer(root, checkpoint::kActorOptimizer, *m.actor_optimizer);
@@ -326,6 +329,9 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path,
     c10::IValue updates;
     archive->read(checkpoint::kUpdates, updates);
     m.updates = updates.toInt();
+    c10::IValue version;
+    archive->read(checkpoint::kPolicyVersion, version);
+    m.version_base = version.toInt() - m.updates;
     Tensor log_alpha;
     archive->read(checkpoint::kLogAlpha, log_alpha);
     {
@@ -347,7 +353,13 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path,
 }
 
 model::WeightsSnapshot Learner::PolicyWeights() const {
-  return {impl_->updates, model::internal::ToNamedTensors(*impl_->actor)};
+  return {policy_version(), model::internal::ToNamedTensors(*impl_->actor)};
+}
+
+int64_t Learner::policy_version() const { return impl_->updates + impl_->version_base; }
+
+void Learner::RaiseVersionsAbove(int64_t published) {
+  impl_->version_base = std::max(impl_->version_base, published + 1 - impl_->updates);
 }
 
 int64_t Learner::updates() const { return impl_->updates; }

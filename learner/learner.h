@@ -73,8 +73,15 @@ class Learner {
   // The extra JSON of a checkpoint file, without loading the networks.
   static absl::StatusOr<std::string> ReadExtra(const std::string& path);
 
-  // The actor's weights, versioned by the update count.
+  // The actor's weights, versioned by policy_version().
   model::WeightsSnapshot PolicyWeights() const;
+  // The update count plus a base that a checkpoint keeps: equal to updates()
+  // in a run that never went back, and above every version published before
+  // a restart from an older checkpoint, so that versions only ever grow.
+  int64_t policy_version() const;
+  // From now on policy_version() > `published` (a version published before a
+  // crash lost the updates that made it).
+  void RaiseVersionsAbove(int64_t published);
   int64_t updates() const;
   double alpha() const;
   const LearnerOptions& options() const;

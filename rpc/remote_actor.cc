@@ -170,6 +170,14 @@ class RemotePolicySource final : public actor::PolicySource {
                       std::string((weights.ok() ? network.status() : weights.status()).message())));
       return false;
     }
+    if (latest_.serial > 0 && weights->version < latest_.weights->version) {
+      // A learner restarted from an older checkpoint publishes above what it
+      // published before (Learner::RaiseVersionsAbove); anything else is not
+      // newer than what this actor holds.
+      spdlog::warn("actor {}: ignoring weights version {}, older than the version {} it holds", o_.core.id,
+                   weights->version, latest_.weights->version);
+      return true;
+    }
     if (latest_.serial == 0) network_ = *network;
     latest_.weights = std::make_shared<const model::WeightsSnapshot>(std::move(*weights));
     latest_.env_parameters = EnvParameters(message.env_parameters().begin(), message.env_parameters().end());

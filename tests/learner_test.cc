@@ -206,6 +206,28 @@ TEST(Learner, CheckpointRoundTripRestoresAndContinuesIdentically) {
   }
 }
 
+// After a restart from an older checkpoint, versions continue above what was
+// published; the base travels in the checkpoint, and updates() is unchanged.
+TEST(Learner, VersionsOnlyGrowAcrossARestartFromAnOlderCheckpoint) {
+  std::unique_ptr<Learner> a = Make(Small(model::Algo::kSac, 2));
+  for (int u = 0; u < 3; ++u) ASSERT_TRUE(a->Update(testing::RandomTransitions(32, u)).ok());
+  EXPECT_EQ(a->policy_version(), 3);
+  a->RaiseVersionsAbove(1);  // below: no change
+  EXPECT_EQ(a->policy_version(), 3);
+  a->RaiseVersionsAbove(10);
+  EXPECT_EQ(a->policy_version(), 11);
+  EXPECT_EQ(a->PolicyWeights().version, 11);
+  EXPECT_EQ(a->updates(), 3);
+  const std::string path = TempPath("learner_versions.pt");
+  ASSERT_TRUE(a->Save(path, "{}").ok());
+  std::unique_ptr<Learner> b = *Learner::Load(path, LearnerOptions{});
+  EXPECT_EQ(b->updates(), 3);
+  EXPECT_EQ(b->policy_version(), 11);
+  ASSERT_TRUE(b->Update(testing::RandomTransitions(32, 9)).ok());
+  EXPECT_EQ(b->policy_version(), 12);
+  EXPECT_EQ(model::Agent::Load(path, 1).value()->policy_version(), 11);
+}
+
 TEST(Learner, LoadSaysWhatIsWrong) {
   EXPECT_EQ(Learner::Load(TempPath("no_such.pt"), {}).status().code(), absl::StatusCode::kNotFound);
   const std::string junk = TempPath("junk.pt");

@@ -3,9 +3,11 @@
 #include <thread>
 #include <fstream>
 #include <iterator>
+#include <set>
 #include <string>
 
 #include "common/stats.h"
+#include "fmt/format.h"
 #include "gtest/gtest.h"
 #include "job/trainer.h"
 #include "nlohmann/json.hpp"
@@ -290,11 +292,6 @@ TEST(Trainer, NeverOverwritesARunAndResumesWithoutDuplicateRows) {
   for (const nlohmann::json& row : kept) EXPECT_LE(row["update"].get<int64_t>(), 120);
 }
 
-std::string Bytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
 // A full disk behind the checkpoint's temporary (a link to /dev/full): the
 // save fails with the error logged and the old file whole and loadable, and
 // training goes on; the failed temporary goes with the error, so the next
@@ -319,14 +316,51 @@ TEST(Trainer, ACheckpointOnAFullDiskFailsAloneAndTrainingGoesOn) {
   std::unique_ptr<Learner> learner = *Learner::Load(checkpoint, o.learner);
   EXPECT_EQ(learner->updates(), 180);
 
-  const std::string before = Bytes(checkpoint);
+  const std::string before = FileBytes(checkpoint);
   std::filesystem::create_symlink("/dev/full", tmp);
   const absl::Status full = learner->Save(checkpoint, "{}");
   EXPECT_EQ(full.code(), absl::StatusCode::kUnavailable);
   EXPECT_NE(full.message().find("No space left on device"), std::string::npos) << full;
-  EXPECT_EQ(Bytes(checkpoint), before);
+  EXPECT_EQ(FileBytes(checkpoint), before);
   EXPECT_FALSE(std::filesystem::is_symlink(tmp));
   EXPECT_EQ(Learner::Load(checkpoint, o.learner).value()->updates(), 180);
+}
+
+// A learner killed after publishing version V restarts from an older
+// checkpoint: its publications continue above V, and every run records the
+// newest version it published.
+TEST(Trainer, PublishedVersionsOnlyGrowAcrossAResume) {
+  const std::string dir = ::testing::TempDir() + "trainer_versions";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.eval_episodes = 0;
+  o.eval_every = 0;
+  o.updates = 1'000'000;
+  o.push_every = 20;
+  {
+    std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false);
+    ASSERT_TRUE(t->Run([&](const TrainProgress& p) {
+                   if (p.updates >= 80) t->Stop();
+                 }).ok());
+  }
+  const int64_t saved = Learner::Load(dir + "/checkpoint.pt", o.learner).value()->updates();
+  ASSERT_GE(saved, 80);
+  EXPECT_EQ(FileBytes(dir + "/published_version"), fmt::format("{}\n", saved / 20 * 20));
+  // As if the lost run had gone on to publish version saved + 500.
+  std::ofstream(dir + "/published_version") << saved + 500 << "\n";
+  std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, true);
+  EXPECT_EQ(t->board().Latest().weights->version, saved + 501);
+  ASSERT_TRUE(t->Run([&](const TrainProgress& p) {
+                 if (p.updates >= saved + 40) t->Stop();
+               }).ok());
+  EXPECT_GE(t->Status().weights_version, saved + 521);
+  const int64_t now = std::stoll(FileBytes(dir + "/published_version"));
+  EXPECT_EQ(now, t->Status().weights_version);
+  // Metrics rows stay one per update across the resume.
+  std::set<int64_t> updates;
+  for (const nlohmann::json& row : ReadLines(dir + "/metrics.jsonl")) {
+    if (row.contains("critic_loss")) EXPECT_TRUE(updates.insert(row["update"].get<int64_t>()).second) << row;
+  }
 }
 
 // A crash mid-write leaves a temporary; the next start removes it.
