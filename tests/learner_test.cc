@@ -228,6 +228,27 @@ TEST(Learner, VersionsOnlyGrowAcrossARestartFromAnOlderCheckpoint) {
   EXPECT_EQ(model::Agent::Load(path, 1).value()->policy_version(), 11);
 }
 
+// A batch from another process is checked before it becomes tensors.
+TEST(Learner, RefusesABatchOfOtherSizesOrNonFiniteValuesAndStaysPut) {
+  std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
+  const std::vector<float> before = l->ActorParameters();
+  replay::Transitions nan = testing::RandomTransitions(32, 1);
+  nan.rewards[5] = NAN;
+  absl::StatusOr<UpdateReport> r = l->Update(nan);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("transition 5: reward is not finite"), std::string::npos) << r.status();
+  const replay::Transitions wide = testing::RandomTransitions(32, 2, {"wide", 5, 2});
+  r = l->Update(wide);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("actions of 2 values, the networks take 5 and 1"), std::string::npos)
+      << r.status();
+  replay::Transitions short_rows = testing::RandomTransitions(32, 3);
+  short_rows.next_observations.pop_back();
+  EXPECT_EQ(l->Update(short_rows).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(l->updates(), 0);
+  EXPECT_EQ(l->ActorParameters(), before);
+}
+
 TEST(Learner, LoadSaysWhatIsWrong) {
   EXPECT_EQ(Learner::Load(TempPath("no_such.pt"), {}).status().code(), absl::StatusCode::kNotFound);
   const std::string junk = TempPath("junk.pt");

@@ -1,7 +1,17 @@
 # The learner: one pod behind a Service (actors subscribe to its weights;
 # `desac status --learner desac-learner:50052` asks what it does). Checkpoints
-# and metrics go to a volume; swap the emptyDir for a PersistentVolumeClaim to
-# keep them.
+# and metrics go to a PersistentVolumeClaim, so a rescheduled pod resumes the
+# run (--resume-if-exists) instead of starting over.
+apiVersion: v1
+kind: PersistentVolumeClaim
+metadata:
+  name: desac-runs
+  labels: {app: desac}
+spec:
+  accessModes: [ReadWriteOnce]
+  resources:
+    requests: {storage: 2Gi}
+---
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -37,7 +47,7 @@ spec:
             - {name: runs, mountPath: /runs}
       volumes:
         - name: runs
-          emptyDir: {}
+          persistentVolumeClaim: {claimName: desac-runs}
 ---
 apiVersion: v1
 kind: Service
