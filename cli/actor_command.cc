@@ -2,10 +2,9 @@
 #include <unistd.h>
 
 #include <atomic>
-#include <functional>
-#include <string>
 #include <iostream>
 #include <memory>
+#include <string>
 
 #include "cli/command.h"
 #include "cli/signals.h"
@@ -26,7 +25,7 @@ struct ActorFlags {
 int IdFromHostname() {
   char name[256] = {};
   gethostname(name, sizeof(name) - 1);
-  return static_cast<int>(std::hash<std::string>{}(name) % 1'000'000);
+  return rpc::ActorIdFromHostname(name);
 }
 
 int Run(ActorFlags& f) {

@@ -3,6 +3,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <thread>
 #include <vector>
@@ -340,6 +341,20 @@ class RemoteReporter final : public actor::EpisodeReporter {
 };
 
 }  // namespace
+
+int ActorIdFromHostname(std::string_view hostname) {
+  const size_t dash = hostname.rfind('-');
+  const std::string_view tail = dash == std::string_view::npos ? std::string_view() : hostname.substr(dash + 1);
+  int ordinal = 0;
+  if (!tail.empty() && tail.size() <= 9 &&
+      std::all_of(tail.begin(), tail.end(), [](char c) { return c >= '0' && c <= '9'; }) &&
+      std::from_chars(tail.data(), tail.data() + tail.size(), ordinal).ec == std::errc()) {
+    return ordinal;
+  }
+  uint64_t h = 14695981039346656037ULL;  // FNV-1a, 64 bit
+  for (char c : hostname) h = (h ^ static_cast<unsigned char>(c)) * 1099511628211ULL;
+  return static_cast<int>(h % 2147483647ULL);
+}
 
 int64_t RemoteActorOptions::TransitionsPerChunk() const {
   return (int64_t{chunk} + core.envs - 1) / core.envs * core.envs;

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "absl/status/status.h"
 #include "actor/actor_core.h"
@@ -41,6 +42,12 @@ struct RemoteActorOptions {
 struct RemoteActorCounters {
   std::atomic<int64_t> env_steps{0}, chunks_sent{0}, episodes{0}, policy_version{-1};
 };
+
+// An actor id from a replica's hostname: a StatefulSet pod's ordinal
+// ("desac-actor-7" -> 7), so that its replicas never share one; otherwise a
+// 31-bit FNV-1a hash of the name (compose replicas, named by container id),
+// the same on every build.
+int ActorIdFromHostname(std::string_view hostname);
 
 class RemoteActor {
  public:

@@ -11,6 +11,7 @@
 #include "replay/replay_buffer.h"
 #include "rpc/convert.h"
 #include "rpc/learner_service.h"
+#include "rpc/remote_actor.h"
 #include "rpc/remote_sampler.h"
 #include "rpc/replay_service.h"
 #include "tests/support/random_transitions.h"
@@ -287,6 +288,16 @@ TEST(RemoteSampler, AnUnreachableReplayIsADeadlineNotAnError) {
   replay::Transitions batch;
   EXPECT_EQ(sampler->Sample(8, &batch, Clock::now() + std::chrono::milliseconds(300)).code(),
             absl::StatusCode::kDeadlineExceeded);
+}
+
+TEST(ActorIdFromHostname, TakesAStatefulSetOrdinalElseAStableHash) {
+  EXPECT_EQ(ActorIdFromHostname("desac-actor-0"), 0);
+  EXPECT_EQ(ActorIdFromHostname("desac-actor-7"), 7);
+  EXPECT_EQ(ActorIdFromHostname("desac-actor-123"), 123);
+  // FNV-1a 64 of the name, modulo 2^31 - 1 (computed by hand in Python).
+  EXPECT_EQ(ActorIdFromHostname("3f2a9c1b0d4e"), 202515413);
+  EXPECT_EQ(ActorIdFromHostname("desac-actor-12x"), 31014270);
+  EXPECT_EQ(ActorIdFromHostname("desac-actor-1234567890"), 734336123);  // too long for an ordinal
 }
 
 }  // namespace

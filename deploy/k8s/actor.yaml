@@ -1,12 +1,15 @@
-# The actors: scale with `kubectl scale deployment/desac-actor --replicas=M`.
-# Each pod takes its id (and so its env and policy streams) from its hostname.
+# The actors: scale with `kubectl scale statefulset/desac-actor --replicas=M`.
+# A StatefulSet, so that pod i is desac-actor-i and takes id i (and with it
+# its env and policy streams) from its hostname: replicas never share an id.
 # Actors serve no port; they reconnect with backoff while the servers start.
 apiVersion: apps/v1
-kind: Deployment
+kind: StatefulSet
 metadata:
   name: desac-actor
   labels: {app: desac, role: actor}
 spec:
+  serviceName: desac-actor
+  podManagementPolicy: Parallel  # start and stop replicas together, not one by one
   replicas: 4
   selector:
     matchLabels: {app: desac, role: actor}
@@ -21,3 +24,13 @@ spec:
                  "--id-from-hostname", "--envs", "16"]
           resources:
             requests: {cpu: "1", memory: 512Mi}
+---
+# The StatefulSet's governing Service (headless; the actors serve nothing).
+apiVersion: v1
+kind: Service
+metadata:
+  name: desac-actor
+  labels: {app: desac, role: actor}
+spec:
+  clusterIP: None
+  selector: {app: desac, role: actor}
