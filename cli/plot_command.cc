@@ -180,8 +180,23 @@ const CurveColumn kCurveColumns[] = {
     {"aleatoric u_a", [](const job::TrainProgress& p) { return p.last.aleatoric_mean; }},
 };
 
+// A tick step of 1, 2 or 5 times a power of ten that puts at most five ticks
+// on [0, span]: labels that do not run into each other.
+double TickStep(double span) {
+  double step = 1;
+  while (step * 5 < span) {
+    for (double m : {2.0, 2.5, 2.0}) {
+      step *= m;
+      if (step * 5 >= span) break;
+    }
+  }
+  return step;
+}
+
 int Curves(const PlotFlags& f) {
   std::string arrows;
+  int64_t last_update = 1;
+  std::vector<int> eval_points;  // per run
   std::vector<std::string> data, evals;  // training rows; periodic evaluations
   bool any_eval = false;
   std::vector<bool> has_uncertainty;  // per run: SAC's rows carry zeros
@@ -193,6 +208,7 @@ int Curves(const PlotFlags& f) {
     std::ofstream dat(data.back()), eval_dat(evals.back());
     double last_scale = -1;
     has_uncertainty.push_back(false);
+    eval_points.push_back(0);
     for (std::string line; std::getline(in, line);) {
       const nlohmann::json row = nlohmann::json::parse(line, nullptr, false);
       if (row.is_discarded()) continue;
@@ -200,11 +216,13 @@ int Curves(const PlotFlags& f) {
         absl::StatusOr<job::PeriodicEval> e = job::PeriodicEvalFromJson(row);
         if (!e.ok()) continue;
         any_eval = true;
+        ++eval_points.back();
         eval_dat << e->update << " " << e->detection_rate << " " << e->detection_upper95 << " " << e->return_mean
                  << "\n";
         continue;
       }
       const job::TrainProgress p = job::ProgressFromMetricsRow(row);
+      last_update = std::max(last_update, p.updates);
       dat << p.updates;
       for (const CurveColumn& c : kCurveColumns) dat << " " << c.value(p);
       if (p.last.epistemic_mean > 0) has_uncertainty.back() = true;
@@ -218,9 +236,12 @@ int Curves(const PlotFlags& f) {
   }
   std::string body = "set multiplot layout 3,3 title 'Training curves (dashed: curriculum switches)'\n"
                      "set grid\nset key top left font ',8'\nset xlabel 'updates'\n"
-                     "set format x '%.0s%c'\n" + arrows;
+                     "set format x '%.0s%c'\n" +
+                     fmt::format("set xtics {}\n", TickStep(static_cast<double>(last_update))) + arrows;
   for (int c = 0; c < static_cast<int>(std::size(kCurveColumns)); ++c) {
-    body += fmt::format("set title '{}'\n{}plot ", kCurveColumns[c].title, c == 2 || c >= 5 ? "set logscale y\n" : "unset logscale y\n");
+    const bool log_y = c == 2 || c >= 5;
+    body += fmt::format("set title '{}'\n{}plot ", kCurveColumns[c].title,
+                        log_y ? "set logscale y\nset format y '%g'\n" : "unset logscale y\nset format y '% h'\n");
     std::string lines;
     for (size_t m = 0; m < data.size(); ++m) {
       if (c >= 5 && !has_uncertainty[m]) continue;  // u_e, u_a: only runs with quantile critics
@@ -236,8 +257,9 @@ int Curves(const PlotFlags& f) {
     body += fmt::format("set title '{}'\nunset logscale y\nplot ", kEvalTitles[c]);
     for (size_t m = 0; m < evals.size(); ++m) {
       const std::string label = m < f.labels.size() ? f.labels[m] : f.metrics[m];
-      body += fmt::format("{}'{}' using 1:{} with linespoints lw 1.5 lc {} title '{}'", m ? ", " : "", evals[m],
-                          c == 0 ? 2 : 4, m + 1, label);
+      // About 20 marks per run, however many evaluations it made.
+      body += fmt::format("{}'{}' using 1:{} with linespoints lw 1.5 lc {} pi {} title '{}'", m ? ", " : "",
+                          evals[m], c == 0 ? 2 : 4, m + 1, std::max(1, eval_points[m] / 20), label);
       if (c == 0) body += fmt::format(", '{}' using 1:3 with lines dt 2 lc {} notitle", evals[m], m + 1);
     }
     body += "\n";

@@ -1,0 +1,45 @@
+set terminal pngcairo size 1200,900 font 'Sans,11'
+set output 'docs/figures/paper-seed1-curves.png'
+set multiplot layout 3,3 title 'Training curves (dashed: curriculum switches)'
+set grid
+set key top left font ',8'
+set xlabel 'updates'
+set format x '%.0s%c'
+set xtics 200000
+set arrow from 200000,graph 0 to 200000,graph 1 nohead dt 2 lc rgb 'gray50'
+set arrow from 400000,graph 0 to 400000,graph 1 nohead dt 2 lc rgb 'gray50'
+set title 'return (last 100 episodes)'
+unset logscale y
+set format y '% h'
+plot 'docs/figures/paper-seed1-curves.png.0.dat' using 1:2 with lines lw 1.5 lc 1 title 'SAC, one critic', 'docs/figures/paper-seed1-curves.png.1.dat' using 1:2 with lines lw 1.5 lc 2 title 'SAC, twin critics', 'docs/figures/paper-seed1-curves.png.2.dat' using 1:2 with lines lw 1.5 lc 3 title 'DESAC'
+set title 'detection rate (last 100)'
+unset logscale y
+set format y '% h'
+plot 'docs/figures/paper-seed1-curves.png.0.dat' using 1:3 with lines lw 1.5 lc 1 title 'SAC, one critic', 'docs/figures/paper-seed1-curves.png.1.dat' using 1:3 with lines lw 1.5 lc 2 title 'SAC, twin critics', 'docs/figures/paper-seed1-curves.png.2.dat' using 1:3 with lines lw 1.5 lc 3 title 'DESAC'
+set title 'alpha'
+set logscale y
+set format y '%g'
+plot 'docs/figures/paper-seed1-curves.png.0.dat' using 1:4 with lines lw 1.5 lc 1 title 'SAC, one critic', 'docs/figures/paper-seed1-curves.png.1.dat' using 1:4 with lines lw 1.5 lc 2 title 'SAC, twin critics', 'docs/figures/paper-seed1-curves.png.2.dat' using 1:4 with lines lw 1.5 lc 3 title 'DESAC'
+set title 'critic loss'
+unset logscale y
+set format y '% h'
+plot 'docs/figures/paper-seed1-curves.png.0.dat' using 1:5 with lines lw 1.5 lc 1 title 'SAC, one critic', 'docs/figures/paper-seed1-curves.png.1.dat' using 1:5 with lines lw 1.5 lc 2 title 'SAC, twin critics', 'docs/figures/paper-seed1-curves.png.2.dat' using 1:5 with lines lw 1.5 lc 3 title 'DESAC'
+set title 'actor loss'
+unset logscale y
+set format y '% h'
+plot 'docs/figures/paper-seed1-curves.png.0.dat' using 1:6 with lines lw 1.5 lc 1 title 'SAC, one critic', 'docs/figures/paper-seed1-curves.png.1.dat' using 1:6 with lines lw 1.5 lc 2 title 'SAC, twin critics', 'docs/figures/paper-seed1-curves.png.2.dat' using 1:6 with lines lw 1.5 lc 3 title 'DESAC'
+set title 'epistemic u_e'
+set logscale y
+set format y '%g'
+plot 'docs/figures/paper-seed1-curves.png.2.dat' using 1:7 with lines lw 1.5 lc 3 title 'DESAC'
+set title 'aleatoric u_a'
+set logscale y
+set format y '%g'
+plot 'docs/figures/paper-seed1-curves.png.2.dat' using 1:8 with lines lw 1.5 lc 3 title 'DESAC'
+set title 'eval detection (deterministic; dashed: upper 95%)'
+unset logscale y
+plot 'docs/figures/paper-seed1-curves.png.0.eval.dat' using 1:2 with linespoints lw 1.5 lc 1 pi 10 title 'SAC, one critic', 'docs/figures/paper-seed1-curves.png.0.eval.dat' using 1:3 with lines dt 2 lc 1 notitle, 'docs/figures/paper-seed1-curves.png.1.eval.dat' using 1:2 with linespoints lw 1.5 lc 2 pi 10 title 'SAC, twin critics', 'docs/figures/paper-seed1-curves.png.1.eval.dat' using 1:3 with lines dt 2 lc 2 notitle, 'docs/figures/paper-seed1-curves.png.2.eval.dat' using 1:2 with linespoints lw 1.5 lc 3 pi 10 title 'DESAC', 'docs/figures/paper-seed1-curves.png.2.eval.dat' using 1:3 with lines dt 2 lc 3 notitle
+set title 'eval mean return'
+unset logscale y
+plot 'docs/figures/paper-seed1-curves.png.0.eval.dat' using 1:4 with linespoints lw 1.5 lc 1 pi 10 title 'SAC, one critic', 'docs/figures/paper-seed1-curves.png.1.eval.dat' using 1:4 with linespoints lw 1.5 lc 2 pi 10 title 'SAC, twin critics', 'docs/figures/paper-seed1-curves.png.2.eval.dat' using 1:4 with linespoints lw 1.5 lc 3 pi 10 title 'DESAC'
+unset multiplot
