@@ -102,9 +102,14 @@ case "$command" in
       for p in "$run_dir"/pids/$group.pid; do
         [ -f "$p" ] && alive "$p" && { pids+=("$(cat "$p")"); kill -TERM "$(cat "$p")"; }
       done
+      # One 30 s grace period for the whole group; a process that is gone by
+      # the time SIGKILL would be sent (kill fails) did stop in time.
+      deadline=$((SECONDS + 30))
       for pid in "${pids[@]}"; do
-        for _ in $(seq 300); do running "$pid" || break; sleep 0.1; done
-        if running "$pid"; then echo "local.sh: pid $pid ignored SIGTERM for 30 s; SIGKILL" >&2; kill -KILL "$pid"; fi
+        while running "$pid" && [ "$SECONDS" -lt "$deadline" ]; do sleep 0.1; done
+        if running "$pid" && kill -KILL "$pid" 2>/dev/null; then
+          echo "local.sh: pid $pid ignored SIGTERM for 30 s; SIGKILL" >&2
+        fi
       done
     done
     rm -f "$run_dir"/pids/*.pid
