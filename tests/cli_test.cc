@@ -8,7 +8,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <iterator>
 #include <set>
 #include <string>
 #include <thread>
@@ -168,10 +167,7 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   ASSERT_TRUE(std::filesystem::exists(dir + "/checkpoint.pt"));
   const int rows = MetricsRows(dir + "/metrics.jsonl");
   {  // A new run on the same --out is refused in one line and changes nothing.
-    const auto bytes = [&] {
-      std::ifstream in(dir + "/checkpoint.pt", std::ios::binary);
-      return std::string(std::istreambuf_iterator<char>(in), {});
-    };
+    const auto bytes = [&] { return testing::ReadFile(dir + "/checkpoint.pt"); };
     const std::string checkpoint = bytes();
     const Result again = RunDesac("train --config " + config + " --out " + dir);
     EXPECT_EQ(bytes(), checkpoint);

@@ -2,7 +2,6 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <iterator>
 #include <string>
 
 #include "common/durable_file.h"
@@ -10,6 +9,7 @@
 #include "common/random.h"
 #include "common/stats.h"
 #include "gtest/gtest.h"
+#include "tests/support/read_file.h"
 
 namespace desac::common {
 namespace {
@@ -109,11 +109,6 @@ TEST(BootstrapMeanDifference, PercentilesOfTheResampledMean) {
   EXPECT_GT(i.high, 0.0);
 }
 
-std::string Read(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
 TEST(DurableFile, WritesCopiesAndCleansUpAndSaysWhatFailed) {
   const std::string dir = ::testing::TempDir() + "durable_file_test";
   std::filesystem::remove_all(dir);
@@ -121,11 +116,11 @@ TEST(DurableFile, WritesCopiesAndCleansUpAndSaysWhatFailed) {
   const std::string a = dir + "/a.bin", b = dir + "/b.bin";
   const std::string bytes("one\0two", 7);
   ASSERT_TRUE(WriteFileDurably(a, bytes).ok());
-  EXPECT_EQ(Read(a), bytes);
+  EXPECT_EQ(testing::ReadFile(a), bytes);
   ASSERT_TRUE(WriteFileDurably(a, "shorter").ok());  // replaces, truncated
-  EXPECT_EQ(Read(a), "shorter");
+  EXPECT_EQ(testing::ReadFile(a), "shorter");
   ASSERT_TRUE(CopyFileDurably(a, b).ok());
-  EXPECT_EQ(Read(b), "shorter");
+  EXPECT_EQ(testing::ReadFile(b), "shorter");
   EXPECT_FALSE(std::filesystem::exists(TemporaryOf(a)));
   EXPECT_EQ(CopyFileDurably(dir + "/none", b).code(), absl::StatusCode::kNotFound);
   const absl::Status no_dir = WriteFileDurably(dir + "/missing/c.bin", "x");
@@ -134,7 +129,7 @@ TEST(DurableFile, WritesCopiesAndCleansUpAndSaysWhatFailed) {
   std::ofstream(TemporaryOf(a)) << "half";
   std::ofstream(dir + "/x.tmp") << "half";
   EXPECT_EQ(RemoveStaleTemporaries(dir), 2);
-  EXPECT_EQ(Read(a), "shorter");
+  EXPECT_EQ(testing::ReadFile(a), "shorter");
   EXPECT_EQ(RemoveStaleTemporaries(dir + "/missing"), 0);
 }
 

@@ -2,7 +2,6 @@
 #include <filesystem>
 #include <thread>
 #include <fstream>
-#include <iterator>
 #include <set>
 #include <string>
 
@@ -11,6 +10,7 @@
 #include "gtest/gtest.h"
 #include "job/trainer.h"
 #include "nlohmann/json.hpp"
+#include "tests/support/read_file.h"
 
 namespace desac::job {
 namespace {
@@ -260,11 +260,6 @@ TEST(Trainer, StopEndsTheRunWithACheckpointThatResumes) {
   EXPECT_GE(first_env_steps, env_steps);
 }
 
-std::string FileBytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
 // A second run started on an existing one's directory is refused and leaves
 // its checkpoint as it was; resuming drops the metrics rows written after the
 // checkpoint (as after a crash), since they will come again.
@@ -277,11 +272,11 @@ TEST(Trainer, NeverOverwritesARunAndResumesWithoutDuplicateRows) {
     std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false);
     ASSERT_TRUE(t->Run(nullptr).ok());
   }
-  const std::string before = FileBytes(dir + "/checkpoint.pt");
+  const std::string before = testing::ReadFile(dir + "/checkpoint.pt");
   const absl::StatusOr<std::unique_ptr<Trainer>> again = Trainer::Create(o, dir, false);
   EXPECT_EQ(again.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(again.status().message().find("--resume"), std::string::npos) << again.status();
-  EXPECT_EQ(FileBytes(dir + "/checkpoint.pt"), before);
+  EXPECT_EQ(testing::ReadFile(dir + "/checkpoint.pt"), before);
 
   const size_t rows = ReadLines(dir + "/metrics.jsonl").size();
   std::ofstream(dir + "/metrics.jsonl", std::ios::app) << R"({"update": 160, "critic_loss": 1})" << "\n"
@@ -316,12 +311,12 @@ TEST(Trainer, ACheckpointOnAFullDiskFailsAloneAndTrainingGoesOn) {
   std::unique_ptr<Learner> learner = *Learner::Load(checkpoint, o.learner);
   EXPECT_EQ(learner->updates(), 180);
 
-  const std::string before = FileBytes(checkpoint);
+  const std::string before = testing::ReadFile(checkpoint);
   std::filesystem::create_symlink("/dev/full", tmp);
   const absl::Status full = learner->Save(checkpoint, "{}");
   EXPECT_EQ(full.code(), absl::StatusCode::kUnavailable);
   EXPECT_NE(full.message().find("No space left on device"), std::string::npos) << full;
-  EXPECT_EQ(FileBytes(checkpoint), before);
+  EXPECT_EQ(testing::ReadFile(checkpoint), before);
   EXPECT_FALSE(std::filesystem::is_symlink(tmp));
   EXPECT_EQ(Learner::Load(checkpoint, o.learner).value()->updates(), 180);
 }
@@ -345,7 +340,7 @@ TEST(Trainer, PublishedVersionsOnlyGrowAcrossAResume) {
   }
   const int64_t saved = Learner::Load(dir + "/checkpoint.pt", o.learner).value()->updates();
   ASSERT_GE(saved, 80);
-  EXPECT_EQ(FileBytes(dir + "/published_version"), fmt::format("{}\n", saved / 20 * 20));
+  EXPECT_EQ(testing::ReadFile(dir + "/published_version"), fmt::format("{}\n", saved / 20 * 20));
   // As if the lost run had gone on to publish version saved + 500.
   std::ofstream(dir + "/published_version") << saved + 500 << "\n";
   std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, true);
@@ -354,7 +349,7 @@ TEST(Trainer, PublishedVersionsOnlyGrowAcrossAResume) {
                  if (p.updates >= saved + 40) t->Stop();
                }).ok());
   EXPECT_GE(t->Status().weights_version, saved + 521);
-  const int64_t now = std::stoll(FileBytes(dir + "/published_version"));
+  const int64_t now = std::stoll(testing::ReadFile(dir + "/published_version"));
   EXPECT_EQ(now, t->Status().weights_version);
   // Metrics rows stay one per update across the resume.
   std::set<int64_t> updates;
