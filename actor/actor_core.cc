@@ -32,8 +32,7 @@ absl::Status ActorCoreOptions::Validate() const {
 }
 
 absl::Status ActorCoreOptions::ValidateAllButNetwork() const {
-  if (auto s = env::FindEnvSpec(env.name).status(); !s.ok()) return s;
-  if (auto s = env.radar.Validate(); !s.ok()) return s;
+  if (auto s = env::ValidateEnvOptions(env); !s.ok()) return s;
   if (envs < 1) return absl::InvalidArgumentError(fmt::format("actor envs must be >= 1, got {}", envs));
   if (id < 0) return absl::InvalidArgumentError(fmt::format("actor id must be >= 0, got {}", id));
   if (!(env_step_cost_us >= 0.0)) {

@@ -10,6 +10,7 @@ namespace {
 struct Entry {
   std::string_view name;
   EnvSpec (*spec)();
+  absl::Status (*validate)(const EnvOptions&);
   absl::StatusOr<std::unique_ptr<BatchEnv>> (*make)(const EnvOptions&, int64_t, uint64_t, uint64_t, uint64_t);
 };
 
@@ -21,7 +22,8 @@ absl::StatusOr<std::unique_ptr<BatchEnv>> MakeRadar(const EnvOptions& o, int64_t
 }
 
 const std::vector<Entry>& Entries() {
-  static const std::vector<Entry> entries = {{"radar", &RadarSpec, &MakeRadar}};
+  static const std::vector<Entry> entries = {
+      {"radar", &RadarSpec, [](const EnvOptions& o) { return o.radar.Validate(); }, &MakeRadar}};
   return entries;
 }
 
@@ -45,6 +47,12 @@ absl::StatusOr<EnvSpec> FindEnvSpec(std::string_view name) {
   absl::StatusOr<const Entry*> e = Find(name);
   if (!e.ok()) return e.status();
   return (*e)->spec();
+}
+
+absl::Status ValidateEnvOptions(const EnvOptions& options) {
+  absl::StatusOr<const Entry*> e = Find(options.name);
+  if (!e.ok()) return e.status();
+  return (*e)->validate(options);
 }
 
 absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs,

@@ -25,6 +25,8 @@ struct EnvOptions {
 std::vector<std::string> EnvNames();
 // InvalidArgument naming the known ones for an unknown name.
 absl::StatusOr<EnvSpec> FindEnvSpec(std::string_view name);
+// OK, or InvalidArgument for an unknown name or bad options of that environment.
+absl::Status ValidateEnvOptions(const EnvOptions& options);
 // K environments seeded EnvSeed(run_seed, actor_id, first_env_index + i).
 // InvalidArgument for an unknown name, bad options or num_envs < 1.
 absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs,

@@ -415,7 +415,12 @@ TEST(Registry, FindsTheRadarAndRefusesUnknownNames) {
   // The same streams as a VecEnv of those seeds.
   VecEnv direct = *VecEnv::Create(options.radar, 3, 2024, 1, 5);
   EXPECT_TRUE(std::equal(direct.observations(), direct.observations() + 15, made->observations()));
+  EXPECT_TRUE(ValidateEnvOptions(options).ok());
+  options.radar.speed = -1.0f;
+  EXPECT_EQ(ValidateEnvOptions(options).code(), absl::StatusCode::kInvalidArgument);
+  options.radar.speed = RadarEnvOptions{}.speed;
   options.name = "cartpole";
+  EXPECT_EQ(ValidateEnvOptions(options).code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(MakeBatchEnv(options, 3, 1).status().code(), absl::StatusCode::kInvalidArgument);
 }
 

@@ -135,7 +135,9 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
   ASSERT_TRUE(WaitUntil(
       [&] {
         s = Status(learner_address);
-        return s.is_object() && s["train_steps"] > 150 && s["actors_connected"] == 2 &&
+        // Episode reports trail the data by up to a report interval (more on a
+        // loaded machine), so env_steps is waited for too.
+        return s.is_object() && s["train_steps"] > 150 && s["actors_connected"] == 2 && s["env_steps"] > 256 &&
                LoggedVersion(dir + "/actor0.log") > 1 && LoggedVersion(dir + "/actor1.log") > 1;
       },
       seconds(120)))
