@@ -54,6 +54,15 @@ int Run(ReplayFlags& f, const CLI::App& app) {
                            options.buffer.limiter.samples_per_insert,
                            options.buffer.limiter.min_size_to_sample)
             << std::endl;
+  if (!options.checkpoint.dir.empty()) {
+    const replay::ReplayInfo info = server.Info();
+    std::cout << fmt::format("desac replay: checkpoints to {} every {} s; {}", options.checkpoint.dir,
+                             options.checkpoint.every_seconds,
+                             info.checkpoint_age_seconds >= 0
+                                 ? fmt::format("restored {} transitions ({} inserted in all)", info.size, info.inserted)
+                                 : std::string("none yet, starting empty"))
+              << std::endl;
+  }
   running.store(&server);
   if (stop_on_signal.signal() != 0) server.Stop();
   server.Wait();
@@ -88,6 +97,12 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   app->add_option("--seed", o->buffer.seed, "Seed of the sampling stream")->capture_default_str();
   app->add_option("--max-message-bytes", o->max_message_bytes, "Largest gRPC message")
       ->check(CLI::Range(1024, 1 << 30))
+      ->capture_default_str();
+  app->add_option("--checkpoint-dir", o->checkpoint.dir,
+                  "Folder of the replay's checkpoint: restored at start if there, written every --checkpoint-every-s "
+                  "and at shutdown (default: none)");
+  app->add_option("--checkpoint-every-s", o->checkpoint.every_seconds, "Seconds between checkpoints")
+      ->check(CLI::PositiveNumber)
       ->capture_default_str();
   app->add_option("--preset", f->preset,
                   "Take capacity, rate limiter and minimum size from this train preset")

@@ -14,6 +14,7 @@ find_package(Threads REQUIRED)
 desac_require(absl libabsl-dev CONFIG)
 desac_require(Protobuf "libprotobuf-dev protobuf-compiler")
 desac_require(gRPC "libgrpc++-dev protobuf-compiler-grpc" CONFIG)
+desac_require(ZLIB zlib1g-dev)  # the replay snapshot's checksum
 desac_require(Eigen3 libeigen3-dev CONFIG)
 desac_require(fmt libfmt-dev CONFIG)
 desac_require(spdlog libspdlog-dev CONFIG)

@@ -70,13 +70,19 @@ absl::Status WriteFileAtomically(const std::string& path, std::string_view bytes
   return Replace(path, bytes, /*sync=*/false);
 }
 
-absl::Status CopyFileDurably(const std::string& from, const std::string& to) {
-  std::ifstream in(from, std::ios::binary);
-  if (!in) return absl::NotFoundError(fmt::format("cannot read '{}'", from));
+absl::StatusOr<std::string> ReadWholeFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(fmt::format("cannot read '{}'", path));
   std::ostringstream bytes;
   bytes << in.rdbuf();
-  if (!in.good() && !in.eof()) return absl::UnavailableError(fmt::format("cannot read '{}'", from));
-  return WriteFileDurably(to, bytes.str());
+  if (!in.good() && !in.eof()) return absl::UnavailableError(fmt::format("cannot read '{}'", path));
+  return bytes.str();
+}
+
+absl::Status CopyFileDurably(const std::string& from, const std::string& to) {
+  absl::StatusOr<std::string> bytes = ReadWholeFile(from);
+  if (!bytes.ok()) return bytes.status();
+  return WriteFileDurably(to, *bytes);
 }
 
 int RemoveStaleTemporaries(const std::string& dir) {

@@ -70,6 +70,10 @@ class Random {
   // Uniform in [lo, hi).
   float Uniform(float lo, float hi) { return lo + (hi - lo) * Uniform(); }
 
+  // Where the stream is, so that a saved one goes on where it stopped.
+  Xoshiro128State state() const { return state_; }
+  void set_state(const Xoshiro128State& state) { state_ = state; }
+
  private:
   Xoshiro128State state_;
 };

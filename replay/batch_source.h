@@ -26,6 +26,10 @@ struct ReplayInfo {
   double limiter_diff = 0, limiter_min_diff = 0, limiter_max_diff = 0;
   int64_t blocked_inserts = 0, blocked_samples = 0;  // callers waiting now
   bool closed = false;
+  // The newest checkpoint written or restored (a replay server with a
+  // checkpoint folder): transitions it holds, seconds since it was taken (-1: none).
+  int64_t checkpoint_size = 0;
+  double checkpoint_age_seconds = -1;
 };
 
 // Every ReplayInfo field once: f(name, field). The proto's ReplayInfo has
@@ -45,6 +49,8 @@ void ForEachReplayInfoField(Info& i, F&& f) {
   f("blocked_inserts", i.blocked_inserts);
   f("blocked_samples", i.blocked_samples);
   f("closed", i.closed);
+  f("checkpoint_size", i.checkpoint_size);
+  f("checkpoint_age_seconds", i.checkpoint_age_seconds);
 }
 
 // Implementations say whether they are thread-safe; both here are.

@@ -32,6 +32,11 @@ class RateLimiter {
   bool CanSample(int64_t items) const;
   void Inserted(int64_t items) { inserted_ += items; }
   void Sampled(int64_t items) { sampled_ += items; }
+  // The counts of a saved limiter.
+  void Restore(int64_t inserted, int64_t sampled) {
+    inserted_ = inserted;
+    sampled_ = sampled;
+  }
 
   int64_t inserted() const { return inserted_; }
   int64_t sampled() const { return sampled_; }

@@ -10,6 +10,9 @@
 #include <cstdint>
 #include <deque>
 #include <memory>
+#include <string>
+#include <string_view>
+#include <unordered_map>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
@@ -41,6 +44,14 @@ struct ReplayBufferOptions {
   absl::Status Validate() const;
 };
 
+// A chunk's place in the stream of the actor process that wrote it. A chunk
+// resent after a reconnect carries the same id, and the rows of it the buffer
+// already holds are not inserted again.
+struct ChunkId {
+  uint64_t writer = 0;   // random per writer process; 0: no id (every call inserts)
+  int64_t sequence = 0;  // 1, 2, ... in the writer's order
+};
+
 class ReplayBuffer final : public BatchSource {
  public:
   // InvalidArgument if `options` fail Validate().
@@ -62,18 +73,40 @@ class ReplayBuffer final : public BatchSource {
   // OK once all of it is in, Unavailable while the limiter holds the rest;
   // InvalidArgument (nothing inserted) as Insert, checked when *done is 0.
   // TrySample: OK, or Unavailable where Sample would wait. Both: Cancelled once closed.
-  absl::Status TryInsert(const Transitions& chunk, int64_t* done);
+  // With an id, *done on return is the rows of the chunk the buffer holds,
+  // whoever inserted them (this call, or an earlier one with the same id):
+  // a chunk older than its writer's newest is held whole.
+  absl::Status TryInsert(const Transitions& chunk, int64_t* done, const ChunkId& id = {});
   absl::Status TrySample(int64_t n, Transitions* out);
   // Wakes every waiter; later Insert and Sample calls return Cancelled. Idempotent.
   void Close() override;
 
   ReplayInfo Info() const override;
 
+  // The whole state (contents, limiter counts, sampling stream, refused
+  // chunks, writers' positions) as bytes, taken at one instant: what a
+  // checkpoint holds. *info: the buffer's Info at that instant.
+  std::string Snapshot(ReplayInfo* info = nullptr) const;
+  // Replaces the state with a Snapshot's. InvalidArgument, the state
+  // unchanged, if the bytes are not a snapshot or are corrupt (a checksum
+  // covers them), hold values the bounds refuse, or come from a buffer of
+  // another environment or capacity.
+  absl::Status Restore(std::string_view bytes);
+
  private:
+  // Where a writer's stream stands: chunk `sequence` has `rows` rows in.
+  struct WriterPosition {
+    int64_t sequence = 0, rows = 0;
+    int64_t touched = 0;  // inserted count at its last row, to forget the oldest writer first
+  };
+
   explicit ReplayBuffer(const ReplayBufferOptions& options);
   absl::Status CheckShape(const Transitions& chunk) const;
   absl::Status CheckChunk(const Transitions& chunk) const;
   void InsertRow(const Transitions& chunk, int64_t i) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  ReplayInfo InfoLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The writer's position, new if unknown.
+  WriterPosition& Writer(uint64_t writer) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   bool MaySample(int64_t n) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // n rows drawn uniformly with replacement into *out, charged to the limiter.
   void Draw(int64_t n, Transitions* out) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -93,6 +126,7 @@ class ReplayBuffer final : public BatchSource {
   int64_t rejected_chunks_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t blocked_inserts_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t blocked_samples_ ABSL_GUARDED_BY(mu_) = 0;
+  std::unordered_map<uint64_t, WriterPosition> writers_ ABSL_GUARDED_BY(mu_);
   // Tickets of the Insert calls, in arrival order.
   std::deque<int64_t> insert_queue_ ABSL_GUARDED_BY(mu_);
   int64_t next_ticket_ ABSL_GUARDED_BY(mu_) = 0;

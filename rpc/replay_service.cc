@@ -46,8 +46,10 @@ class Waiter {
 // The buffer outlives it. Thread-safe.
 class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
  public:
-  ReplayServiceImpl(replay::ReplayBuffer* buffer, const ReplayServerOptions& options)
-      : buffer_(buffer), options_(options) {}
+  // `checkpointer` (null: none) outlives it.
+  ReplayServiceImpl(replay::ReplayBuffer* buffer, const replay::ReplayCheckpointer* checkpointer,
+                    const ReplayServerOptions& options)
+      : buffer_(buffer), checkpointer_(checkpointer), options_(options) {}
 
   grpc::ServerReadReactor<v1::TransitionChunk>* Insert(grpc::CallbackServerContext* context,
                                                       v1::InsertSummary* summary) override;
@@ -63,9 +65,14 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
     return reactor;
   }
 
-  // The buffer's, with the calls waiting here counted as blocked.
+  // The buffer's, with the calls waiting here counted as blocked, and the newest checkpoint's.
   replay::ReplayInfo Info() const {
     replay::ReplayInfo info = buffer_->Info();
+    if (checkpointer_ != nullptr) {
+      const replay::ReplayCheckpointState c = checkpointer_->state();
+      info.checkpoint_size = c.size;
+      info.checkpoint_age_seconds = c.age_seconds;
+    }
     absl::MutexLock lock(&mu_);
     for (const Waiter* w : waiting_) ++(w->inserts() ? info.blocked_inserts : info.blocked_samples);
     return info;
@@ -127,6 +134,7 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   }
 
   replay::ReplayBuffer* const buffer_;
+  const replay::ReplayCheckpointer* const checkpointer_;
   const ReplayServerOptions options_;
   mutable absl::Mutex mu_;
   std::vector<Waiter*> waiting_ ABSL_GUARDED_BY(mu_);  // in arrival order
@@ -272,6 +280,9 @@ grpc::ServerWriteReactor<v1::TransitionChunk>* ReplayServiceImpl::SampleStream(g
 
 absl::Status ReplayServerOptions::Validate() const {
   if (auto s = buffer.Validate(); !s.ok()) return s;
+  if (!checkpoint.dir.empty()) {
+    if (auto s = checkpoint.Validate(); !s.ok()) return s;
+  }
   if (listen.empty() || listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(fmt::format("listen address '{}' is not host:port", listen));
   }
@@ -292,7 +303,13 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
   absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> buffer = replay::ReplayBuffer::Create(options.buffer);
   if (!buffer.ok()) return buffer.status();
   buffer_ = std::move(*buffer);
-  service_ = std::make_unique<ReplayServiceImpl>(buffer_.get(), options);
+  if (!options.checkpoint.dir.empty()) {
+    absl::StatusOr<std::unique_ptr<replay::ReplayCheckpointer>> c =
+        replay::ReplayCheckpointer::Start(buffer_.get(), options.checkpoint);
+    if (!c.ok()) return c.status();
+    checkpointer_ = std::move(*c);
+  }
+  service_ = std::make_unique<ReplayServiceImpl>(buffer_.get(), checkpointer_.get(), options);
   // A small flow-control window (see stream_window_bytes); without the BDP
   // probe gRPC would grow it to megabytes.
   const auto window = [](grpc::ServerBuilder& builder, int bytes) {
@@ -314,6 +331,7 @@ void ReplayServer::Stop() {
   buffer_->Close();
   service_->RetryAll();  // waiting calls end at once (CANCELLED)
   server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  if (checkpointer_ != nullptr) checkpointer_->Stop();
 }
 
 void ReplayServer::Wait() {

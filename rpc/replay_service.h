@@ -13,6 +13,7 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "replay/checkpoint.h"
 #include "replay/replay_buffer.h"
 
 namespace grpc {
@@ -25,6 +26,8 @@ struct ReplayServerOptions {
   // host:port; port 0 picks a free one. Loopback unless told otherwise.
   std::string listen = "127.0.0.1:0";
   replay::ReplayBufferOptions buffer;
+  // Restored at Start, written periodically and at Stop (dir empty: none).
+  replay::ReplayCheckpointOptions checkpoint;
   // Largest message accepted or sent (a 1,024-transition chunk is ~50 KiB).
   int max_message_bytes = 16 << 20;
   // HTTP/2 flow-control window of each Insert stream: what an actor may have
@@ -49,11 +52,12 @@ class ReplayServer {
   ReplayServer(const ReplayServer&) = delete;
   ReplayServer& operator=(const ReplayServer&) = delete;
 
-  // Binds and starts serving; returns the bound port. InvalidArgument for bad
-  // options, Unavailable if the address cannot be bound.
+  // Restores the checkpoint if there is one, binds and starts serving;
+  // returns the bound port. InvalidArgument for bad options or a checkpoint
+  // that cannot be restored, Unavailable if the address cannot be bound.
   absl::StatusOr<int> Start(const ReplayServerOptions& options);
-  // Closes the buffer (waking blocked calls), then shuts gRPC down with a short
-  // deadline. Idempotent.
+  // Closes the buffer (waking blocked calls), shuts gRPC down with a short
+  // deadline, then writes the final checkpoint. Idempotent.
   void Stop();
   // Blocks until the server has shut down (after Stop() from another thread).
   void Wait();
@@ -63,6 +67,7 @@ class ReplayServer {
  private:
   absl::Mutex mu_;
   std::unique_ptr<replay::ReplayBuffer> buffer_;  // set once by Start
+  std::unique_ptr<replay::ReplayCheckpointer> checkpointer_;  // set once by Start, if any
   std::unique_ptr<ReplayServiceImpl> service_;    // set once by Start
   std::unique_ptr<grpc::Server> server_ ABSL_GUARDED_BY(mu_);
   bool stopped_ ABSL_GUARDED_BY(mu_) = false;

@@ -4,9 +4,15 @@
 #include <thread>
 #include <vector>
 
+#include <filesystem>
+#include <fstream>
+
+#include "common/durable_file.h"
 #include "gtest/gtest.h"
+#include "replay/checkpoint.h"
 #include "replay/rate_limiter.h"
 #include "replay/replay_buffer.h"
+#include "support/read_file.h"
 
 namespace desac::replay {
 namespace {
@@ -306,6 +312,183 @@ TEST(ReplayBuffer, ConcurrentInsertersAndSamplersKeepTheRatio) {
   // below min_diff + 8 (else another sample would have been allowed).
   EXPECT_GE(info.limiter_diff, info.limiter_min_diff);
   EXPECT_LT(info.limiter_diff, info.limiter_min_diff + 8);
+}
+
+// Rows of `t` as the ids AppendNumbered wrote.
+std::vector<int> Ids(const Transitions& t) { return std::vector<int>(t.rewards.begin(), t.rewards.end()); }
+
+// A restored buffer is the saved one: same counters, same rows, and its
+// sampling stream goes on where the saved one stopped.
+TEST(ReplayBuffer, ASnapshotRestoresContentsCountersAndTheSamplingStream) {
+  auto a = Make(256, 0.0, 10, 0.0);
+  int64_t done = 0;
+  ASSERT_TRUE(a->TryInsert(Numbered(0, 300), &done).ok());  // wraps: rows 44..299 stay
+  Transitions out;
+  ASSERT_TRUE(a->TrySample(40, &out).ok());
+  Transitions bad = Numbered(0, 1);
+  bad.rewards[0] = NAN;
+  done = 0;
+  ASSERT_FALSE(a->TryInsert(bad, &done).ok());
+
+  auto b = Make(256, 0.0, 10, 0.0);
+  const std::string snapshot = a->Snapshot();
+  ASSERT_TRUE(b->Restore(snapshot).ok());
+  EXPECT_EQ(b->Snapshot(), snapshot);
+  const ReplayInfo ia = a->Info(), ib = b->Info();
+  EXPECT_EQ(ib.size, 256);
+  EXPECT_EQ(ib.inserted, 300);
+  EXPECT_EQ(ib.sampled, 40);
+  EXPECT_EQ(ib.rejected_chunks, 1);
+  EXPECT_EQ(ib.limiter_diff, ia.limiter_diff);
+
+  Transitions from_a, from_b;
+  ASSERT_TRUE(a->TrySample(64, &from_a).ok());
+  ASSERT_TRUE(b->TrySample(64, &from_b).ok());
+  EXPECT_EQ(Ids(from_a), Ids(from_b));
+  for (int id : Ids(from_b)) {
+    EXPECT_GE(id, 44);
+    EXPECT_LT(id, 300);
+  }
+  // Both go on alike: the next insert overwrites the same (oldest) row.
+  done = 0;
+  ASSERT_TRUE(a->TryInsert(Numbered(1000, 1), &done).ok());
+  done = 0;
+  ASSERT_TRUE(b->TryInsert(Numbered(1000, 1), &done).ok());
+  EXPECT_EQ(a->Snapshot(), b->Snapshot());
+}
+
+TEST(ReplayBuffer, RestoreRefusesOtherBuffersAndDamagedBytesAndKeepsItsState) {
+  auto a = Make(64, 0.0, 1, 0.0);
+  int64_t done = 0;
+  ASSERT_TRUE(a->TryInsert(Numbered(0, 20), &done).ok());
+  const std::string snapshot = a->Snapshot();
+
+  auto b = Make(64, 0.0, 1, 0.0);
+  done = 0;
+  ASSERT_TRUE(b->TryInsert(Numbered(500, 3), &done).ok());
+  const std::string before = b->Snapshot();
+  const auto refused = [&](std::string_view bytes, const std::string& says) {
+    const absl::Status s = b->Restore(bytes);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << says;
+    EXPECT_NE(s.message().find(says), std::string::npos) << s.message();
+    EXPECT_EQ(b->Snapshot(), before) << says;
+  };
+  std::string flipped = snapshot;
+  flipped[flipped.size() / 2] ^= 0x10;
+  refused(flipped, "checksum mismatch");
+  refused(std::string_view(snapshot).substr(0, snapshot.size() - 7), "cut short?");
+  refused("not a snapshot at all, but long enough", "no snapshot header");
+  refused("", "no snapshot header");
+
+  auto larger = Make(128, 0.0, 1, 0.0);
+  const absl::Status s = larger->Restore(snapshot);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("capacity of 64, this replay 128"), std::string::npos) << s.message();
+
+  ReplayBufferOptions wide;
+  wide.spec = EnvSpec{"wide", 3, 2};
+  wide.capacity = 64;
+  wide.limiter.samples_per_insert = 0;
+  wide.limiter.min_size_to_sample = 1;
+  auto other = *ReplayBuffer::Create(wide);
+  const absl::Status t = other->Restore(snapshot);
+  EXPECT_NE(t.message().find("holds 'radar' (5 and 1 values), this replay stores 'wide' (3 and 2)"),
+            std::string::npos)
+      << t.message();
+  EXPECT_EQ(other->Info().size, 0);
+}
+
+// An actor resends what was not acknowledged; whatever of it the buffer holds
+// (all of an older chunk, the inserted rows of the newest) is not inserted twice,
+// also after a restore.
+TEST(ReplayBuffer, ResentChunksAreNotInsertedTwice) {
+  auto b = Make(100, 1.0, 2, 2.0);  // 4 go in before a sample
+  const ChunkId first{7, 1}, second{7, 2};
+  int64_t done = 0;
+  ASSERT_TRUE(b->TryInsert(Numbered(0, 3), &done, first).ok());
+  EXPECT_EQ(done, 3);
+  done = 0;
+  ASSERT_TRUE(b->TryInsert(Numbered(0, 3), &done, first).ok());  // resent whole
+  EXPECT_EQ(done, 3);
+  EXPECT_EQ(b->Info().inserted, 3);
+
+  done = 0;
+  EXPECT_EQ(b->TryInsert(Numbered(3, 4), &done, second).code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ(done, 1);  // the limiter let one row in
+  // The connection drops; the buffer is saved and restored; the actor resends both.
+  auto restored = Make(100, 1.0, 2, 2.0);
+  ASSERT_TRUE(restored->Restore(b->Snapshot()).ok());
+  done = 0;
+  ASSERT_TRUE(restored->TryInsert(Numbered(0, 3), &done, first).ok());
+  EXPECT_EQ(done, 3);
+  Transitions out;
+  ASSERT_TRUE(restored->TrySample(3, &out).ok());  // room for three more
+  done = 0;
+  ASSERT_TRUE(restored->TryInsert(Numbered(3, 4), &done, second).ok());
+  EXPECT_EQ(done, 4);
+  EXPECT_EQ(restored->Info().inserted, 7);
+  EXPECT_EQ(restored->Info().size, 7);
+
+  // Another writer's chunk 1 is its own (nothing of it held); sequence 0 is refused.
+  done = 0;
+  EXPECT_EQ(restored->TryInsert(Numbered(10, 1), &done, ChunkId{8, 1}).code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ(done, 0);
+  EXPECT_EQ(restored->TryInsert(Numbered(10, 1), &done, ChunkId{8, 0}).code(), absl::StatusCode::kInvalidArgument);
+}
+
+class ReplayCheckpointerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = (std::filesystem::path(::testing::TempDir()) /
+            ::testing::UnitTest::GetInstance()->current_test_info()->name())
+               .string();
+    std::filesystem::remove_all(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+
+  std::string dir_;
+};
+
+TEST_F(ReplayCheckpointerTest, RestoresAtStartWritesPeriodicallyAndAtStop) {
+  auto a = Make(64, 0.0, 1, 0.0);
+  ReplayCheckpointOptions o{dir_, 0.02};
+  auto c = *ReplayCheckpointer::Start(a.get(), o);
+  EXPECT_EQ(c->state().age_seconds, -1);  // nothing to restore
+  int64_t done = 0;
+  ASSERT_TRUE(a->TryInsert(Numbered(0, 10), &done).ok());
+  const auto deadline = Clock::now() + std::chrono::seconds(20);
+  while (c->state().size != 10 && Clock::now() < deadline) std::this_thread::yield();
+  EXPECT_EQ(c->state().size, 10);  // a periodic write saw the rows
+  EXPECT_GE(c->state().written, 1);
+  done = 0;
+  ASSERT_TRUE(a->TryInsert(Numbered(10, 5), &done).ok());
+  c->Stop();
+  EXPECT_EQ(c->state().size, 15);  // the final write
+  EXPECT_EQ(testing::ReadFile(ReplayCheckpointPath(dir_)), a->Snapshot());
+
+  // A crash's half-written temporary goes; the checkpoint comes back.
+  ASSERT_TRUE(common::WriteFileAtomically(common::TemporaryOf(ReplayCheckpointPath(dir_)) + "-x", "partial").ok());
+  std::ofstream(common::TemporaryOf(ReplayCheckpointPath(dir_))) << "half";
+  auto b = Make(64, 0.0, 1, 0.0);
+  auto restored = *ReplayCheckpointer::Start(b.get(), o);
+  EXPECT_EQ(restored->state().size, 15);
+  EXPECT_EQ(restored->state().inserted, 15);
+  EXPECT_EQ(b->Snapshot(), a->Snapshot());
+  EXPECT_FALSE(std::filesystem::exists(common::TemporaryOf(ReplayCheckpointPath(dir_))));
+}
+
+TEST_F(ReplayCheckpointerTest, ADamagedCheckpointStopsTheStartAndChangesNothing) {
+  std::filesystem::create_directories(dir_);
+  std::ofstream(ReplayCheckpointPath(dir_)) << "DESACRPL but then nothing usable";
+  auto b = Make(64, 0.0, 1, 0.0);
+  int64_t done = 0;
+  ASSERT_TRUE(b->TryInsert(Numbered(0, 2), &done).ok());
+  const absl::StatusOr<std::unique_ptr<ReplayCheckpointer>> c = ReplayCheckpointer::Start(b.get(), {dir_, 60});
+  ASSERT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(c.status().message().find(ReplayCheckpointPath(dir_)), std::string::npos) << c.status();
+  EXPECT_EQ(b->Info().size, 2);
+  EXPECT_EQ(testing::ReadFile(ReplayCheckpointPath(dir_)), "DESACRPL but then nothing usable");  // left for a person
+  EXPECT_EQ(ReplayCheckpointer::Start(b.get(), {dir_, 0}).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace

@@ -354,7 +354,9 @@ TEST(Trainer, PublishedVersionsOnlyGrowAcrossAResume) {
   // Metrics rows stay one per update across the resume.
   std::set<int64_t> updates;
   for (const nlohmann::json& row : ReadLines(dir + "/metrics.jsonl")) {
-    if (row.contains("critic_loss")) EXPECT_TRUE(updates.insert(row["update"].get<int64_t>()).second) << row;
+    if (row.contains("critic_loss")) {
+      EXPECT_TRUE(updates.insert(row["update"].get<int64_t>()).second) << row;
+    }
   }
 }
 

@@ -1,17 +1,12 @@
 // A file's whole contents ("" if it cannot be read), for tests.
 #pragma once
 
-#include <fstream>
-#include <sstream>
 #include <string>
+
+#include "common/durable_file.h"
 
 namespace desac::testing {
 
-inline std::string ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+inline std::string ReadFile(const std::string& path) { return common::ReadWholeFile(path).value_or(""); }
 
 }  // namespace desac::testing

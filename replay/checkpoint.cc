@@ -1,0 +1,115 @@
+#include "replay/checkpoint.h"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+
+#include "common/durable_file.h"
+#include "fmt/format.h"
+#include "spdlog/spdlog.h"
+
+namespace desac::replay {
+
+absl::Status ReplayCheckpointOptions::Validate() const {
+  if (!(std::isfinite(every_seconds) && every_seconds > 0)) {
+    return absl::InvalidArgumentError(fmt::format("checkpoint period must be > 0 seconds, got {}", every_seconds));
+  }
+  return absl::OkStatus();
+}
+
+std::string ReplayCheckpointPath(const std::string& dir) { return (std::filesystem::path(dir) / "replay.snapshot").string(); }
+
+ReplayCheckpointer::ReplayCheckpointer(ReplayBuffer* buffer, const ReplayCheckpointOptions& options)
+    : buffer_(buffer), options_(options), path_(ReplayCheckpointPath(options.dir)) {}
+
+absl::StatusOr<std::unique_ptr<ReplayCheckpointer>> ReplayCheckpointer::Start(
+    ReplayBuffer* buffer, const ReplayCheckpointOptions& options) {
+  if (auto s = options.Validate(); !s.ok()) return s;
+  std::error_code ec;
+  std::filesystem::create_directories(options.dir, ec);
+  if (ec) {
+    return absl::UnavailableError(
+        fmt::format("cannot create the replay checkpoint folder '{}': {}", options.dir, ec.message()));
+  }
+  common::RemoveStaleTemporaries(options.dir);
+  std::unique_ptr<ReplayCheckpointer> c(new ReplayCheckpointer(buffer, options));
+  absl::StatusOr<std::string> bytes = common::ReadWholeFile(c->path_);
+  if (bytes.ok()) {
+    if (auto s = buffer->Restore(*bytes); !s.ok()) {
+      return absl::InvalidArgumentError(fmt::format("replay checkpoint '{}': {}", c->path_, std::string(s.message())));
+    }
+    const ReplayInfo info = buffer->Info();
+    spdlog::info("replay: restored {} transitions ({} inserted, {} sampled since the run began) from {}", info.size,
+                 info.inserted, info.sampled, c->path_);
+    absl::MutexLock lock(&c->mu_);
+    c->state_.size = info.size;
+    c->state_.inserted = info.inserted;
+    c->taken_at_ = Clock::now();
+    c->state_.age_seconds = 0;
+  } else if (std::filesystem::exists(c->path_, ec)) {
+    return absl::UnavailableError(fmt::format("replay checkpoint: {}", std::string(bytes.status().message())));
+  }
+  {
+    absl::MutexLock lock(&c->mu_);
+    c->stopped_ = false;  // from here on, Stop writes the final checkpoint
+  }
+  c->thread_ = std::thread([raw = c.get()] { raw->Loop(); });
+  return c;
+}
+
+ReplayCheckpointer::~ReplayCheckpointer() { Stop(); }
+
+void ReplayCheckpointer::Loop() {
+  const auto period = absl::Seconds(options_.every_seconds);
+  while (true) {
+    {
+      absl::MutexLock lock(&mu_);
+      if (mu_.AwaitWithTimeout(absl::Condition(&stopping_), period)) return;
+    }
+    if (auto s = WriteNow(); !s.ok()) spdlog::warn("replay: checkpoint not written: {}; the previous one stays", std::string(s.message()));
+  }
+}
+
+void ReplayCheckpointer::Stop() {
+  {
+    absl::MutexLock lock(&mu_);
+    if (stopped_) return;
+    stopped_ = stopping_ = true;
+  }
+  if (thread_.joinable()) thread_.join();
+  if (auto s = WriteNow(); !s.ok()) {
+    spdlog::error("replay: final checkpoint not written: {}; the previous one stays", std::string(s.message()));
+    return;
+  }
+  const ReplayCheckpointState s = state();
+  spdlog::info("replay: final checkpoint of {} transitions written to {}", s.size, path_);
+}
+
+absl::Status ReplayCheckpointer::WriteNow() {
+  absl::MutexLock write_lock(&write_mu_);
+  ReplayInfo taken;
+  const Clock::time_point taken_at = Clock::now();
+  const std::string bytes = buffer_->Snapshot(&taken);
+  absl::Status s = common::WriteFileDurably(path_, bytes);
+  absl::MutexLock lock(&mu_);
+  if (!s.ok()) {
+    ++state_.failed;
+    return s;
+  }
+  ++state_.written;
+  state_.inserted = taken.inserted;
+  state_.size = taken.size;
+  taken_at_ = taken_at;
+  return absl::OkStatus();
+}
+
+ReplayCheckpointState ReplayCheckpointer::state() const {
+  absl::MutexLock lock(&mu_);
+  ReplayCheckpointState s = state_;
+  if (s.age_seconds >= 0 || s.written > 0) {
+    s.age_seconds = std::chrono::duration<double>(Clock::now() - taken_at_).count();
+  }
+  return s;
+}
+
+}  // namespace desac::replay
