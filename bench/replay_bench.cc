@@ -15,6 +15,7 @@
 #include "rpc/convert.h"
 #include "rpc/remote_sampler.h"
 #include "rpc/replay_service.h"
+#include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
 
 namespace desac::rpc {
@@ -98,13 +99,14 @@ void BM_GrpcInsert(benchmark::State& state) {
   v1::TransitionChunk chunk;
   ToProto(testing::RandomTransitions(state.range(0), state.thread_index() + 1), &chunk);
   grpc::ClientContext context;
-  v1::InsertSummary summary;
-  auto writer = stub->Insert(&context, &summary);
+  auto stream = stub->Insert(&context);
   for (auto _ : state) {
-    if (!writer->Write(chunk)) state.SkipWithError("stream broke");
+    if (!stream->Write(chunk)) state.SkipWithError("stream broke");
   }
-  writer->WritesDone();
-  if (!writer->Finish().ok()) state.SkipWithError("insert failed");
+  stream->WritesDone();
+  for (v1::InsertAck ack; stream->Read(&ack);) {
+  }
+  if (!stream->Finish().ok()) state.SkipWithError("insert failed");
   state.SetItemsProcessed(state.iterations() * state.range(0));
 }
 BENCHMARK(BM_GrpcInsert)
@@ -120,14 +122,9 @@ void BM_GrpcSample(benchmark::State& state) {
   Server& s = SharedServer();
   auto stub = v1::ReplayService::NewStub(s.channel);
   {  // enough to sample from
-    grpc::ClientContext context;
-    v1::InsertSummary summary;
-    auto writer = stub->Insert(&context, &summary);
     v1::TransitionChunk chunk;
     ToProto(testing::RandomTransitions(1024, 3), &chunk);
-    writer->Write(chunk);
-    writer->WritesDone();
-    (void)writer->Finish();
+    (void)testing::InsertAll(*stub, {chunk});
   }
   v1::SampleRequest request;
   request.set_batch_size(static_cast<int>(state.range(0)));

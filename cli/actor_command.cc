@@ -53,9 +53,10 @@ int Run(ActorFlags& f) {
     std::cerr << "desac actor " << options.core.id << ": error: " << status.message() << "\n";
     return kExitFailure;
   }
-  std::cout << fmt::format("desac actor {}: stopped; {} env steps, {} chunks, {} episodes, last weights version {}",
-                           options.core.id, c.env_steps.load(), c.chunks_sent.load(), c.episodes.load(),
-                           c.policy_version.load())
+  std::cout << fmt::format("desac actor {}: stopped; {} env steps, {} transitions stored by the replay ({} chunks), "
+                           "{} not acknowledged, {} episodes, last weights version {}",
+                           options.core.id, c.env_steps.load(), c.transitions_sent.load(), c.chunks_sent.load(),
+                           c.transitions_unacknowledged.load(), c.episodes.load(), c.policy_version.load())
             << std::endl;
   return kExitOk;
 }
@@ -79,6 +80,11 @@ Subcommand AddActorCommand(CLI::App& parent) {
   app->add_option("--max-message-bytes", o->max_message_bytes,
                   "Largest gRPC message; chunks must fit the replay's (its --max-message-bytes)")
       ->check(CLI::Range(1024, 1 << 30))
+      ->capture_default_str();
+  app->add_option("--max-unacknowledged-bytes", o->max_unacknowledged_bytes,
+                  "Chunks kept until the replay acknowledges them stored (resent after a reconnect); beyond it the "
+                  "actor waits")
+      ->check(CLI::Range(int64_t{1} << 16, int64_t{1} << 40))
       ->capture_default_str();
   app->add_option("--seed", o->core.seed, "The run's seed (the learner's, for results like desac train)")->capture_default_str();
   app->add_option("--env-step-cost-us", o->core.env_step_cost_us,

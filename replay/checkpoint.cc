@@ -91,16 +91,26 @@ absl::Status ReplayCheckpointer::WriteNow() {
   const Clock::time_point taken_at = Clock::now();
   const std::string bytes = buffer_->Snapshot(&taken);
   absl::Status s = common::WriteFileDurably(path_, bytes);
-  absl::MutexLock lock(&mu_);
-  if (!s.ok()) {
-    ++state_.failed;
-    return s;
+  std::function<void(int64_t)> on_written;
+  {
+    absl::MutexLock lock(&mu_);
+    if (!s.ok()) {
+      ++state_.failed;
+      return s;
+    }
+    ++state_.written;
+    state_.inserted = taken.inserted;
+    state_.size = taken.size;
+    taken_at_ = taken_at;
+    on_written = on_written_;
   }
-  ++state_.written;
-  state_.inserted = taken.inserted;
-  state_.size = taken.size;
-  taken_at_ = taken_at;
+  if (on_written) on_written(taken.inserted);
   return absl::OkStatus();
+}
+
+void ReplayCheckpointer::SetOnWritten(std::function<void(int64_t inserted)> on_written) {
+  absl::MutexLock lock(&mu_);
+  on_written_ = std::move(on_written);
 }
 
 ReplayCheckpointState ReplayCheckpointer::state() const {

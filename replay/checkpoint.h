@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -50,6 +51,9 @@ class ReplayCheckpointer {
   void Stop();
   // Writes one now; the error says what failed where.
   absl::Status WriteNow();
+  // Called after each checkpoint reaches the disk with the inserted count it
+  // holds (on the writing thread).
+  void SetOnWritten(std::function<void(int64_t inserted)> on_written);
   ReplayCheckpointState state() const;
 
  private:
@@ -65,6 +69,7 @@ class ReplayCheckpointer {
   bool stopped_ ABSL_GUARDED_BY(mu_) = true;
   ReplayCheckpointState state_ ABSL_GUARDED_BY(mu_);
   Clock::time_point taken_at_ ABSL_GUARDED_BY(mu_);
+  std::function<void(int64_t)> on_written_ ABSL_GUARDED_BY(mu_);
   // One write at a time: the periodic one and Stop's never overlap.
   absl::Mutex write_mu_;
   std::thread thread_;

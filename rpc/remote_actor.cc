@@ -2,9 +2,13 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <charconv>
 #include <chrono>
+#include <deque>
+#include <random>
 #include <thread>
 #include <vector>
 
@@ -12,6 +16,7 @@
 #include "absl/synchronization/mutex.h"
 #include "actor/actor_loop.h"
 #include "common/env_spec.h"
+#include "common/random.h"
 #include "desac.grpc.pb.h"
 #include "env/registry.h"
 #include "fmt/format.h"
@@ -41,6 +46,16 @@ class Calls {
     absl::MutexLock lock(&mu_);
     return stopping_;
   }
+  // The run is to end after its current step, its calls still open (so the
+  // replay can acknowledge the last chunks); Halt() follows.
+  void Finishing() {
+    absl::MutexLock lock(&mu_);
+    finishing_ = true;
+  }
+  bool finishing() const {
+    absl::MutexLock lock(&mu_);
+    return finishing_ || stopping_;
+  }
   // Registers a call for cancellation; false (not registered) if stopping.
   bool Open(grpc::ClientContext* context) {
     absl::MutexLock lock(&mu_);
@@ -61,6 +76,7 @@ class Calls {
  private:
   mutable absl::Mutex mu_;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  bool finishing_ ABSL_GUARDED_BY(mu_) = false;
   std::vector<grpc::ClientContext*> open_ ABSL_GUARDED_BY(mu_);
 };
 
@@ -101,8 +117,18 @@ class RemotePolicySource final : public actor::PolicySource {
       if (done || unusable) context.TryCancel();
       const grpc::Status status = reader->Finish();
       calls_.Close(&context);
-      if (done) spdlog::info("actor {}: the learner is done; stopping", o_.core.id);
-      if (done || unusable) {
+      if (done) {
+        // The run ends after its step; a run held up longer (by a full replay) is halted.
+        spdlog::info("actor {}: the learner is done; stopping", o_.core.id);
+        if (counters_.policy_version.load() < 0) {  // never acted: nothing to acknowledge
+          calls_.Halt();
+          return;
+        }
+        calls_.Finishing();
+        if (calls_.Wait(std::chrono::milliseconds(o_.finish_wait_ms))) calls_.Halt();
+        return;
+      }
+      if (unusable) {
         calls_.Halt();
         return;
       }
@@ -140,7 +166,7 @@ class RemotePolicySource final : public actor::PolicySource {
   absl::StatusOr<std::optional<actor::Policy>> Newest(int64_t applied) override {
     absl::MutexLock lock(&mu_);
     if (!fatal_.ok()) return fatal_;
-    if (calls_.stopping()) return absl::CancelledError("stopping");
+    if (calls_.finishing()) return absl::CancelledError("stopping");
     if (latest_.serial == applied) return std::nullopt;
     counters_.policy_version.store(latest_.weights->version);
     if (latest_.env_parameters != applied_parameters_) {
@@ -200,7 +226,19 @@ class RemotePolicySource final : public actor::PolicySource {
   EnvParameters applied_parameters_ ABSL_GUARDED_BY(mu_);
 };
 
-// One long-lived Insert call, reopened with backoff. Not thread-safe.
+// A random id for this process's chunks (never 0).
+uint64_t NewWriterId() {
+  std::random_device device;
+  const uint64_t seed = (uint64_t{device()} << 32) ^ device() ^
+                        static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^ (uint64_t{getpid()} << 16);
+  const uint64_t id = common::Mix64(seed);
+  return id != 0 ? id : 1;
+}
+
+// One long-lived Insert call, reopened with backoff. Chunks stay here until
+// the replay acknowledges them stored and are resent, in order, on each new
+// call; the replay keeps none twice. Put and Finish run on the actor's
+// thread; a thread per call reads the acknowledgements.
 class RemoteTransitionSink final : public actor::TransitionSink {
  public:
   RemoteTransitionSink(const RemoteActorOptions& o, Calls& calls, RemoteActorCounters& counters)
@@ -208,25 +246,36 @@ class RemoteTransitionSink final : public actor::TransitionSink {
         calls_(calls),
         counters_(counters),
         stub_(v1::ReplayService::NewStub(Channel(o.replay, o.max_message_bytes))),
-        outage_(fmt::format("actor {}", o.core.id), "replay " + o.replay) {}
+        outage_(fmt::format("actor {}", o.core.id), "replay " + o.replay),
+        writer_(NewWriterId()) {}
+  ~RemoteTransitionSink() override {
+    if (call_ != nullptr) {
+      call_->context.TryCancel();
+      (void)Close();
+    }
+  }
 
   absl::Status Put(const replay::Transitions& chunk) override {
     ToProto(chunk, &message_);
     message_.set_actor_id(o_.core.id);
+    message_.set_writer(writer_);
+    message_.set_sequence(++sequence_);
+    {
+      absl::MutexLock lock(&mu_);
+      unacknowledged_.push_back({message_, chunk.size(), 0});
+      unacknowledged_bytes_ += static_cast<int64_t>(message_.ByteSizeLong());
+      counters_.transitions_unacknowledged.fetch_add(chunk.size());
+    }
     Backoff backoff(o_.first_backoff_ms, o_.max_backoff_ms);
     while (true) {
-      if (writer_ == nullptr) {
-        context_ = std::make_unique<grpc::ClientContext>();
-        if (!calls_.Open(context_.get())) return absl::CancelledError("stopping");
-        writer_ = stub_->Insert(context_.get(), &summary_);
-      }
-      if (writer_->Write(message_)) {
+      // A new call resends everything unacknowledged, this chunk included.
+      const bool written = call_ == nullptr ? Open() : call_->stream->Write(message_);
+      if (written && WaitForRoom()) {
         outage_.Succeeded();
-        counters_.chunks_sent.fetch_add(1);
         return absl::OkStatus();
       }
-      const grpc::Status status = writer_->Finish();
-      Drop();
+      const grpc::Status status = Close();
+      if (calls_.stopping()) return absl::CancelledError("stopping");
       if (!Retryable(status)) {
         const bool too_large = status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
         return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
@@ -234,24 +283,103 @@ class RemoteTransitionSink final : public actor::TransitionSink {
                                         chunk.size(), message_.ByteSizeLong(), status.error_message(),
                                         too_large ? "; lower --chunk below the replay's --max-message-bytes" : ""));
       }
-      if (calls_.stopping()) return absl::CancelledError("stopping");
       outage_.Failed(status, o_.max_backoff_ms);
       if (!calls_.Wait(backoff.Next())) return absl::CancelledError("stopping");
     }
   }
 
+  // Tells the replay this actor is done and gives it finish_wait_ms to
+  // acknowledge the rest; what it has not by then is not counted as sent.
   void Finish() override {
-    if (writer_ == nullptr) return;
-    writer_->WritesDone();
-    (void)writer_->Finish();
-    Drop();
+    if (call_ != nullptr) {
+      call_->stream->WritesDone();
+      bool ended;
+      {
+        absl::MutexLock lock(&mu_);
+        ended = mu_.AwaitWithTimeout(absl::Condition(&call_->ended), absl::Milliseconds(o_.finish_wait_ms));
+      }
+      if (!ended) call_->context.TryCancel();
+      (void)Close();
+    }
+    absl::MutexLock lock(&mu_);
+    if (!unacknowledged_.empty()) {
+      int64_t rows = 0;
+      for (const Unacknowledged& u : unacknowledged_) rows += u.rows - u.acknowledged;
+      spdlog::warn("actor {}: {} chunks ({} transitions) not acknowledged by replay {}; not counted as sent",
+                   o_.core.id, unacknowledged_.size(), rows, o_.replay);
+    }
   }
 
  private:
-  void Drop() {
-    calls_.Close(context_.get());
-    writer_.reset();
-    context_.reset();
+  struct Unacknowledged {
+    v1::TransitionChunk message;
+    int64_t rows = 0, acknowledged = 0;
+  };
+  struct Call {
+    grpc::ClientContext context;
+    std::unique_ptr<grpc::ClientReaderWriter<v1::TransitionChunk, v1::InsertAck>> stream;
+    std::thread reader;
+    bool ended = false;  // guarded by the sink's mu_: the reader saw the call end
+  };
+
+  // A new call, with everything unacknowledged written on it; false if a write failed.
+  bool Open() {
+    call_ = std::make_unique<Call>();
+    if (!calls_.Open(&call_->context)) {
+      call_->context.TryCancel();  // stopping: the call ends at once
+    }
+    call_->stream = stub_->Insert(&call_->context);
+    call_->reader = std::thread([this, call = call_.get()] {
+      v1::InsertAck ack;
+      while (call->stream->Read(&ack)) Acknowledge(ack);
+      absl::MutexLock lock(&mu_);
+      call->ended = true;
+    });
+    std::vector<v1::TransitionChunk> resend;
+    {
+      absl::MutexLock lock(&mu_);
+      for (const Unacknowledged& u : unacknowledged_) resend.push_back(u.message);
+    }
+    for (const v1::TransitionChunk& m : resend) {
+      if (!call_->stream->Write(m)) return false;
+    }
+    return true;
+  }
+
+  // The call's status, once its reader has seen it end.
+  grpc::Status Close() {
+    call_->reader.join();
+    const grpc::Status status = call_->stream->Finish();
+    calls_.Close(&call_->context);
+    call_.reset();
+    return status;
+  }
+
+  // Waits while more than max_unacknowledged_bytes are unacknowledged; false if the call ended.
+  bool WaitForRoom() {
+    absl::MutexLock lock(&mu_);
+    const auto room = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+      return call_->ended || unacknowledged_bytes_ <= o_.max_unacknowledged_bytes;
+    };
+    mu_.Await(absl::Condition(&room));
+    return !call_->ended;
+  }
+
+  void Acknowledge(const v1::InsertAck& ack) {
+    absl::MutexLock lock(&mu_);
+    while (!unacknowledged_.empty()) {
+      Unacknowledged& u = unacknowledged_.front();
+      const int64_t sequence = u.message.sequence();
+      if (sequence > ack.sequence()) break;
+      const int64_t rows = sequence < ack.sequence() ? u.rows : std::min(ack.rows(), u.rows);
+      counters_.transitions_sent.fetch_add(rows - u.acknowledged);
+      counters_.transitions_unacknowledged.fetch_sub(rows - u.acknowledged);
+      u.acknowledged = rows;
+      if (rows < u.rows) break;
+      counters_.chunks_sent.fetch_add(1);
+      unacknowledged_bytes_ -= static_cast<int64_t>(u.message.ByteSizeLong());
+      unacknowledged_.pop_front();
+    }
   }
 
   const RemoteActorOptions& o_;
@@ -259,10 +387,13 @@ class RemoteTransitionSink final : public actor::TransitionSink {
   RemoteActorCounters& counters_;
   const std::unique_ptr<v1::ReplayService::Stub> stub_;
   OutageLog outage_;
+  const uint64_t writer_;
+  int64_t sequence_ = 0;
   v1::TransitionChunk message_;
-  std::unique_ptr<grpc::ClientContext> context_;
-  std::unique_ptr<grpc::ClientWriter<v1::TransitionChunk>> writer_;
-  v1::InsertSummary summary_;
+  std::unique_ptr<Call> call_;  // the actor thread's; its `ended` under mu_
+  absl::Mutex mu_;
+  std::deque<Unacknowledged> unacknowledged_ ABSL_GUARDED_BY(mu_);
+  int64_t unacknowledged_bytes_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 // Episode reports every report_every_ms and a progress line every
@@ -318,11 +449,11 @@ class RemoteReporter final : public actor::EpisodeReporter {
 
   void Log(Clock::time_point now) {
     const int64_t steps = counters_.env_steps.load();
-    spdlog::info("actor {}: {} env steps ({:.0f}/s), {} chunks sent, {} episodes, weights version {}, "
-                 "environment {}",
+    spdlog::info("actor {}: {} env steps ({:.0f}/s), {} transitions stored by the replay ({} awaiting its "
+                 "acknowledgement), {} episodes, weights version {}, environment {}",
                  o_.core.id, steps, (steps - logged_steps_) / std::chrono::duration<double>(now - logged_at_).count(),
-                 counters_.chunks_sent.load(), counters_.episodes.load(), counters_.policy_version.load(),
-                 policies_.applied_parameters());
+                 counters_.transitions_sent.load(), counters_.transitions_unacknowledged.load(),
+                 counters_.episodes.load(), counters_.policy_version.load(), policies_.applied_parameters());
     logged_steps_ = steps;
     logged_at_ = now;
     next_log_ = now + std::chrono::milliseconds(o_.log_every_ms);
@@ -367,9 +498,11 @@ absl::Status RemoteActorOptions::Validate() const {
     }
   }
   if (chunk < 1 || report_every_ms < 1 || log_every_ms < 1 || first_backoff_ms < 1 ||
-      max_backoff_ms < first_backoff_ms || max_message_bytes < 1024) {
+      max_backoff_ms < first_backoff_ms || max_message_bytes < 1024 || max_unacknowledged_bytes < 1 ||
+      finish_wait_ms < 0) {
     return absl::InvalidArgumentError(
-        "actor: chunk, report_every_ms, log_every_ms and backoffs > 0 (max_backoff_ms >= first_backoff_ms)");
+        "actor: chunk, report_every_ms, log_every_ms, backoffs and max_unacknowledged_bytes > 0 (max_backoff_ms >= "
+        "first_backoff_ms), finish_wait_ms >= 0");
   }
   if (auto s = core.ValidateAllButNetwork(); !s.ok()) return s;
   // A message the replay would refuse as too large is an error now, not

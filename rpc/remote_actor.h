@@ -2,7 +2,9 @@
 // learner's SubscribeWeights stream; the newest applied between steps, never
 // waited for after the first), the remote sink (one long-lived Insert call to
 // the replay server) and the remote reporter (ReportEpisodes to the learner).
-// Reconnects with backoff when a server is unavailable, and logs it.
+// Reconnects with backoff when a server is unavailable, and logs it. A chunk
+// counts as sent once the replay acknowledges it stored; until then the actor
+// keeps it and resends it on a new call, so a replay restart loses none.
 //
 // Thread-safe: Stop() may be called from any thread while Run() runs.
 #pragma once
@@ -31,6 +33,12 @@ struct RemoteActorOptions {
   int log_every_ms = 10'000;  // progress lines
   int first_backoff_ms = 100, max_backoff_ms = 5'000;
   int max_message_bytes = 16 << 20;  // the replay's default cap
+  // Chunks kept for the replay to acknowledge (with a checkpoint folder it
+  // acknowledges at each checkpoint); beyond it the actor waits.
+  int64_t max_unacknowledged_bytes = int64_t{256} << 20;
+  // When the learner is done, how long the replay has to acknowledge the
+  // rest (a replay whose limiter holds a chunk never will: no one samples).
+  int finish_wait_ms = 2'000;
 
   // InvalidArgument also for a chunk whose message would exceed max_message_bytes.
   absl::Status Validate() const;
@@ -40,7 +48,11 @@ struct RemoteActorOptions {
 
 // Counters of a Run(), readable while it runs.
 struct RemoteActorCounters {
-  std::atomic<int64_t> env_steps{0}, chunks_sent{0}, episodes{0}, policy_version{-1};
+  std::atomic<int64_t> env_steps{0}, episodes{0}, policy_version{-1};
+  // Acknowledged by the replay as stored: whole chunks, and transitions.
+  std::atomic<int64_t> chunks_sent{0}, transitions_sent{0};
+  // Kept for resending, not yet acknowledged.
+  std::atomic<int64_t> transitions_unacknowledged{0};
 };
 
 // An actor id from a replica's hostname: a StatefulSet pod's ordinal

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <deque>
 #include <functional>
 #include <optional>
 #include <vector>
@@ -24,11 +25,14 @@ namespace {
 using Reaction = std::function<void()>;
 
 struct Attempt {
-  bool progressed = false;     // the buffer changed: others may go on now
-  std::optional<Reaction> go;  // the call stops waiting
+  bool progressed = false;       // the buffer changed: others may go on now
+  std::optional<Reaction> go;    // the call stops waiting
+  std::optional<Reaction> also;  // runs either way (an acknowledgement)
 };
 
 }  // namespace
+
+class InsertStream;
 
 // A call that waits on the buffer: the service retries it whenever the
 // buffer changed, in arrival order.
@@ -51,8 +55,8 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
                     const ReplayServerOptions& options)
       : buffer_(buffer), checkpointer_(checkpointer), options_(options) {}
 
-  grpc::ServerReadReactor<v1::TransitionChunk>* Insert(grpc::CallbackServerContext* context,
-                                                      v1::InsertSummary* summary) override;
+  grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>* Insert(
+      grpc::CallbackServerContext* context) override;
   grpc::ServerUnaryReactor* Sample(grpc::CallbackServerContext* context, const v1::SampleRequest* request,
                                    v1::TransitionChunk* batch) override;
   grpc::ServerWriteReactor<v1::TransitionChunk>* SampleStream(grpc::CallbackServerContext* context,
@@ -108,6 +112,20 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
     return true;
   }
 
+  // Insert streams, for the acknowledgements of a checkpoint.
+  void Opened(InsertStream* s) {
+    absl::MutexLock lock(&streams_mu_);
+    streams_.push_back(s);
+  }
+  void Closed(InsertStream* s) {
+    absl::MutexLock lock(&streams_mu_);
+    streams_.erase(std::find(streams_.begin(), streams_.end(), s));
+  }
+  // A checkpoint holding the first `inserted` transitions is on disk.
+  void Stored(int64_t inserted);
+  // Acknowledge rows once a checkpoint holds them, not once in memory.
+  bool durable() const { return checkpointer_ != nullptr; }
+
   grpc::Status CheckBatchSize(int32_t n) const {
     if (n >= 1 && n <= options_.max_batch_size) return grpc::Status::OK;
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -123,6 +141,7 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
       for (auto it = waiting_.begin(); it != waiting_.end();) {
         Attempt a = (*it)->Try(*buffer_);
         again |= a.progressed;
+        if (a.also) reactions->push_back(std::move(*a.also));
         if (a.go) {
           reactions->push_back(std::move(*a.go));
           it = waiting_.erase(it);
@@ -138,6 +157,8 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   const ReplayServerOptions options_;
   mutable absl::Mutex mu_;
   std::vector<Waiter*> waiting_ ABSL_GUARDED_BY(mu_);  // in arrival order
+  absl::Mutex streams_mu_;
+  std::vector<InsertStream*> streams_ ABSL_GUARDED_BY(streams_mu_);
 };
 
 namespace {
@@ -156,48 +177,156 @@ class WaitingCall : public Reactor, public Waiter {
   ReplayServiceImpl* const service_;
 };
 
+}  // namespace
+
 // One Insert stream: each chunk goes in whole (as the limiter allows) before
 // the next is read, so the stream's flow-control window holds the actor back.
-class InsertReader final : public WaitingCall<grpc::ServerReadReactor<v1::TransitionChunk>> {
+// Its progress is acknowledged once stored: at once, or with a checkpoint
+// folder once a checkpoint holds it. After the client's last chunk the call
+// ends when everything it inserted is acknowledged (or it is cancelled).
+class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>, public Waiter {
  public:
-  InsertReader(ReplayServiceImpl* service, v1::InsertSummary* summary) : WaitingCall(service), summary_(summary) {
+  explicit InsertStream(ReplayServiceImpl* service) : service_(service), durable_(service->durable()) {
+    service_->Opened(this);
     StartRead(&message_);
   }
 
   void OnReadDone(bool ok) override {
     if (!ok) {  // the client is done writing, or gone
-      Finish(grpc::Status::OK);
+      End(grpc::Status::OK, /*after_acks=*/true);
       return;
     }
     chunk_ = FromProto(message_);
+    ++chunks_;
+    // A chunk without a writer is acknowledged by its place in this stream.
+    id_ = {message_.writer(), message_.writer() != 0 ? message_.sequence() : chunks_};
     done_ = 0;
     service_->Wait(this);
   }
   Attempt Try(replay::ReplayBuffer& buffer) override {
     const int64_t before = done_;
-    const absl::Status s = buffer.TryInsert(chunk_, &done_);
-    Attempt a{done_ > before, std::nullopt};
+    const absl::Status s =
+        buffer.TryInsert(chunk_, &done_, message_.writer() != 0 ? id_ : replay::ChunkId{});
+    Attempt a{done_ > before, std::nullopt, std::nullopt};
+    if ((s.ok() || absl::IsUnavailable(s)) && (done_ > before || s.ok())) {
+      a.also = Progress({buffer.Info().inserted, id_.sequence, done_});
+    }
     if (s.ok()) {
-      summary_->set_chunks(summary_->chunks() + 1);
-      summary_->set_transitions(summary_->transitions() + chunk_.size());
       a.go = [this] { StartRead(&message_); };
     } else if (absl::IsInvalidArgument(s)) {
       const grpc::Status refused = ToGrpc(absl::InvalidArgumentError(fmt::format(
-          "chunk {} refused, nothing of it inserted: {}", summary_->chunks(), std::string(s.message()))));
-      a.go = [this, refused] { Finish(refused); };
+          "chunk {} refused, nothing of it inserted: {}", chunks_ - 1, std::string(s.message()))));
+      a.go = [this, refused] { End(refused, /*after_acks=*/false); };
     } else if (!absl::IsUnavailable(s)) {
-      a.go = [this, s] { Finish(ToGrpc(s)); };
+      a.go = [this, s] { End(ToGrpc(s), /*after_acks=*/false); };
     }
     return a;
   }
   bool inserts() const override { return true; }
 
+  // The checkpoint holding the first `inserted` transitions is on disk.
+  Reaction Stored(int64_t inserted) {
+    absl::MutexLock lock(&mu_);
+    while (!unstored_.empty() && unstored_.front().inserted <= inserted) {
+      ready_ = unstored_.front();
+      unstored_.pop_front();
+    }
+    return Pump();
+  }
+
+  void OnWriteDone(bool ok) override {
+    Reaction next;
+    {
+      absl::MutexLock lock(&mu_);
+      writing_ = false;
+      if (!ok && !end_) end_ = {grpc::Status::CANCELLED, false};
+      next = Pump();
+    }
+    next();
+  }
+  void OnCancel() override {
+    service_->Withdraw(this);
+    End(grpc::Status::CANCELLED, /*after_acks=*/false);
+  }
+  void OnDone() override {
+    service_->Closed(this);
+    delete this;
+  }
+
  private:
-  v1::InsertSummary* const summary_;
+  // Rows of chunk `sequence` stored once the buffer has inserted `inserted` in all.
+  struct Mark {
+    int64_t inserted = 0, sequence = 0, rows = 0;
+  };
+  struct Ending {
+    grpc::Status status;
+    bool after_acks;  // once every inserted row is acknowledged
+  };
+
+  Reaction Progress(const Mark& m) {
+    absl::MutexLock lock(&mu_);
+    if (!durable_) {
+      ready_ = m;
+    } else if (!unstored_.empty() && unstored_.back().sequence == m.sequence) {
+      unstored_.back() = m;
+    } else {
+      unstored_.push_back(m);
+    }
+    return Pump();
+  }
+  void End(const grpc::Status& status, bool after_acks) {
+    Reaction next;
+    {
+      absl::MutexLock lock(&mu_);
+      if (!end_) end_ = Ending{status, after_acks};
+      next = Pump();
+    }
+    next();
+  }
+  // The next write or the Finish, once the last write is done; what to run
+  // after the lock (a no-op if nothing).
+  Reaction Pump() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (finished_ || writing_) return [] {};
+    if (ready_.sequence > sent_.sequence || (ready_.sequence == sent_.sequence && ready_.rows > sent_.rows)) {
+      writing_ = true;
+      sent_ = ready_;
+      ack_.set_sequence(ready_.sequence);
+      ack_.set_rows(ready_.rows);
+      return [this] { StartWrite(&ack_); };
+    }
+    if (end_ && (!end_->after_acks || unstored_.empty())) {
+      finished_ = true;
+      return [this, status = end_->status] { Finish(status); };
+    }
+    return [] {};
+  }
+
+  ReplayServiceImpl* const service_;
+  const bool durable_;
   v1::TransitionChunk message_;
   replay::Transitions chunk_;
-  int64_t done_ = 0;  // of chunk_, inserted
+  replay::ChunkId id_;
+  int64_t chunks_ = 0;  // read so far
+  int64_t done_ = 0;    // of chunk_, held by the buffer
+  absl::Mutex mu_;
+  std::deque<Mark> unstored_ ABSL_GUARDED_BY(mu_);  // inserted, not yet in a checkpoint
+  Mark ready_ ABSL_GUARDED_BY(mu_), sent_ ABSL_GUARDED_BY(mu_);  // newest acknowledgeable, newest sent
+  v1::InsertAck ack_;  // the write in flight
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  std::optional<Ending> end_ ABSL_GUARDED_BY(mu_);
 };
+
+void ReplayServiceImpl::Stored(int64_t inserted) {
+  std::vector<Reaction> reactions;
+  {
+    absl::MutexLock lock(&streams_mu_);
+    for (InsertStream* s : streams_) reactions.push_back(s->Stored(inserted));
+  }
+  for (Reaction& r : reactions) r();
+}
+
+namespace {
 
 // One SampleStream: a batch, once the limiter allows it, after each write
 // completed (backpressure), until the client cancels.
@@ -250,9 +379,9 @@ class SampleOnce final : public WaitingCall<grpc::ServerUnaryReactor> {
 
 }  // namespace
 
-grpc::ServerReadReactor<v1::TransitionChunk>* ReplayServiceImpl::Insert(grpc::CallbackServerContext*,
-                                                                       v1::InsertSummary* summary) {
-  return new InsertReader(this, summary);
+grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>* ReplayServiceImpl::Insert(
+    grpc::CallbackServerContext*) {
+  return new InsertStream(this);
 }
 
 grpc::ServerUnaryReactor* ReplayServiceImpl::Sample(grpc::CallbackServerContext* context,
@@ -321,6 +450,9 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
                   options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);
+  if (checkpointer_ != nullptr) {
+    checkpointer_->SetOnWritten([service = service_.get()](int64_t inserted) { service->Stored(inserted); });
+  }
   return started->port;
 }
 

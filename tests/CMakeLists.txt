@@ -49,6 +49,13 @@ target_compile_definitions(desac_integration_test PRIVATE DESAC_BINARY="$<TARGET
                                                          DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(desac_integration_test desac)
 
+desac_test(desac_reliability_test reliability
+  SOURCES reliability_test.cc
+  DEPS desac_common desac_proto nlohmann_json::nlohmann_json fmt::fmt
+  TIMEOUT 400)
+target_compile_definitions(desac_reliability_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>")
+add_dependencies(desac_reliability_test desac)
+
 # Clang's thread-safety analysis of the annotated locks (skipped without clang++).
 add_test(NAME ThreadSafety.AnnotatedLocksAreHeld
          COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-thread-safety.sh ${CMAKE_BINARY_DIR}

@@ -21,6 +21,8 @@
 #include "nlohmann/json.hpp"
 #include "rpc/convert.h"
 #include "tests/support/child_process.h"
+#include "tests/support/insert_all.h"
+#include "tests/support/services.h"
 #include "tests/support/random_transitions.h"
 
 namespace desac {
@@ -28,83 +30,15 @@ namespace {
 
 using std::chrono::seconds;
 using testing::ChildProcess;
+using testing::Dir;
+using testing::FreePort;
+using testing::ListeningAddress;
+using testing::LoggedVersion;
 using testing::ReadFile;
+using testing::Status;
+using testing::StatusOutput;
+using testing::TinyConfig;
 using testing::WaitUntil;
-
-// A port nothing listens on now (bound to 0, then released), for a server
-// that must start after its clients.
-int FreePort() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  socklen_t size = sizeof(a);
-  EXPECT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&a), size), 0);
-  EXPECT_EQ(getsockname(fd, reinterpret_cast<sockaddr*>(&a), &size), 0);
-  close(fd);
-  return ntohs(a.sin_port);
-}
-
-std::string Dir(const std::string& name) {
-  const std::string dir = ::testing::TempDir() + "integration_" + name;
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  return dir;
-}
-
-// "127.0.0.1:PORT" from a server's "listening on 127.0.0.1:PORT" line.
-std::string ListeningAddress(const std::string& log) {
-  std::string address;
-  EXPECT_TRUE(WaitUntil(
-      [&] {
-        std::smatch m;
-        const std::string text = ReadFile(log);
-        if (!std::regex_search(text, m, std::regex("listening on (127\\.0\\.0\\.1:[0-9]+)"))) return false;
-        address = m[1];
-        return true;
-      },
-      seconds(30)))
-      << ReadFile(log);
-  return address;
-}
-
-// What `desac status <args>` printed on stdout (empty if it failed).
-std::string StatusOutput(const std::string& args) {
-  const std::string command = fmt::format("{} status {} --timeout-ms 5000 2>/dev/null", DESAC_BINARY, args);
-  FILE* pipe = popen(command.c_str(), "r");
-  std::string out;
-  char buffer[4096];
-  for (size_t n; (n = fread(buffer, 1, sizeof(buffer), pipe)) > 0;) out.append(buffer, n);
-  return pclose(pipe) == 0 ? out : std::string();
-}
-
-// The learner's status as `desac status --json` prints it (null if it failed).
-nlohmann::json Status(const std::string& learner) {
-  const std::string out = StatusOutput(fmt::format("--learner {} --json", learner));
-  return out.empty() ? nlohmann::json(nullptr) : nlohmann::json::parse(out, nullptr, false);
-}
-
-// The largest "weights version N" an actor has logged.
-int64_t LoggedVersion(const std::string& log) {
-  const std::string text = ReadFile(log);
-  std::regex re("weights version ([0-9]+)");
-  int64_t best = -1;
-  for (auto it = std::sregex_iterator(text.begin(), text.end(), re); it != std::sregex_iterator(); ++it) {
-    best = std::max<int64_t>(best, std::stoll((*it)[1]));
-  }
-  return best;
-}
-
-// A learner small enough to run beside the tests: a tiny DESAC, short warm-up,
-// a three-stage curriculum within the first 200 updates.
-std::string TinyConfig(const std::string& dir) {
-  const std::string path = dir + "/config.json";
-  std::ofstream(path) << R"({"updates": 100000000, "warmup_steps": 256, "log_every": 50, "push_every": 20,
-      "curriculum": "1@0,4@60,9@120",
-      "learner": {"batch_size": 32, "quantiles": 8, "target_quantiles": 8, "hidden": 16, "workers": 1}})";
-  return path;
-}
 
 TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanly) {
   const std::string dir = Dir("service");
@@ -246,14 +180,10 @@ TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
                       dir + "/replay.log");
   const std::string address = ListeningAddress(dir + "/replay.log");
   auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  std::vector<v1::InsertAck> acks;
   const auto insert = [&](const v1::TransitionChunk& chunk) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + seconds(10));
-    v1::InsertSummary summary;
-    auto writer = stub->Insert(&context, &summary);
-    writer->Write(chunk);
-    writer->WritesDone();
-    return writer->Finish();
+    acks.clear();
+    return testing::InsertAll(*stub, {chunk}, &acks);
   };
   const auto info = [&] {
     grpc::ClientContext context;
@@ -265,6 +195,9 @@ TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
   rpc::ToProto(testing::RandomTransitions(10, 1), &good);
   ASSERT_TRUE(insert(good).ok());
   ASSERT_EQ(info().size(), 10);
+  ASSERT_EQ(acks.size(), 1u);
+  EXPECT_EQ(acks[0].sequence(), 1);  // no writer id: the chunk's place in its call
+  EXPECT_EQ(acks[0].rows(), 10);
   v1::TransitionChunk size = good, nan = good, action = good;
   size.add_rewards(0.0f);
   nan.set_next_observations(12, NAN);

@@ -14,6 +14,7 @@
 #include "rpc/remote_actor.h"
 #include "rpc/remote_sampler.h"
 #include "rpc/replay_service.h"
+#include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
 
 namespace desac::rpc {
@@ -248,16 +249,11 @@ TEST(RemoteSampler, PrefetchesBatchesFromAReplayServerAndCloseWakesIt) {
   auto stub = v1::ReplayService::NewStub(
       grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials()));
   {
-    grpc::ClientContext context;
-    v1::InsertSummary summary;
-    auto writer = stub->Insert(&context, &summary);
     v1::TransitionChunk chunk;
     replay::Transitions t = testing::RandomTransitions(64, 7);
     for (int64_t i = 0; i < t.size(); ++i) t.rewards[i] = static_cast<float>(i);  // traceable rows
     ToProto(t, &chunk);
-    ASSERT_TRUE(writer->Write(chunk));
-    writer->WritesDone();
-    ASSERT_TRUE(writer->Finish().ok());
+    ASSERT_TRUE(testing::InsertAll(*stub, {chunk}).ok());
   }
   RemoteSamplerOptions so;
   so.replay = fmt::format("127.0.0.1:{}", port);

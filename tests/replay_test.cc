@@ -12,7 +12,7 @@
 #include "replay/checkpoint.h"
 #include "replay/rate_limiter.h"
 #include "replay/replay_buffer.h"
-#include "support/read_file.h"
+#include "tests/support/read_file.h"
 
 namespace desac::replay {
 namespace {

@@ -3,6 +3,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <future>
 #include <string>
@@ -15,10 +16,13 @@
 #include "nlohmann/json.hpp"
 #include "rpc/convert.h"
 #include "rpc/replay_service.h"
+#include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
 
 namespace desac::rpc {
 namespace {
+
+using testing::InsertAll;
 
 class ReplayServerTest : public ::testing::Test {
  protected:
@@ -41,15 +45,8 @@ class ReplayServerTest : public ::testing::Test {
   }
 
   // Streams the chunks on one Insert call and returns its final status.
-  grpc::Status InsertAll(const std::vector<v1::TransitionChunk>& chunks, v1::InsertSummary* summary) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-    auto writer = stub_->Insert(&context, summary);
-    for (const auto& c : chunks) {
-      if (!writer->Write(c)) break;
-    }
-    writer->WritesDone();
-    return writer->Finish();
+  grpc::Status InsertAll(const std::vector<v1::TransitionChunk>& chunks, std::vector<v1::InsertAck>* acks = nullptr) {
+    return testing::InsertAll(*stub_, chunks, acks);
   }
 
   v1::ReplayInfo Info() {
@@ -117,10 +114,11 @@ TEST(ReplayInfoConversion, EveryListedFieldIsTheProtoFieldOfThatNameAndRoundTrip
 }
 
 TEST_F(ReplayServerTest, InsertsChunksOnOneStreamAndSamplesThem) {
-  v1::InsertSummary summary;
-  ASSERT_TRUE(InsertAll({Chunk(64, 1), Chunk(64, 2)}, &summary).ok());
-  EXPECT_EQ(summary.chunks(), 2);
-  EXPECT_EQ(summary.transitions(), 128);
+  std::vector<v1::InsertAck> acks;
+  ASSERT_TRUE(InsertAll({Chunk(64, 1), Chunk(64, 2)}, &acks).ok());
+  ASSERT_FALSE(acks.empty());
+  EXPECT_EQ(acks.back().sequence(), 2);  // without a writer id: the chunks' places in the call
+  EXPECT_EQ(acks.back().rows(), 64);
   grpc::ClientContext context;
   v1::SampleRequest request;
   request.set_batch_size(32);
@@ -135,8 +133,7 @@ TEST_F(ReplayServerTest, InsertsChunksOnOneStreamAndSamplesThem) {
 }
 
 TEST_F(ReplayServerTest, MalformedChunksAreRefusedWholeWithInvalidArgument) {
-  v1::InsertSummary summary;
-  ASSERT_TRUE(InsertAll({Chunk(10, 1)}, &summary).ok());
+  ASSERT_TRUE(InsertAll({Chunk(10, 1)}).ok());
   v1::TransitionChunk action = Chunk(10, 2), nan = Chunk(10, 3), size = Chunk(10, 4);
   action.set_actions(3, 3.0f);
   nan.set_observations(7, NAN);
@@ -148,7 +145,7 @@ TEST_F(ReplayServerTest, MalformedChunksAreRefusedWholeWithInvalidArgument) {
                {nan, "transition 1: observation is not finite"},
                {size, "field sizes disagree"}};
   for (const auto& c : cases) {
-    const grpc::Status s = InsertAll({Chunk(5, 9), c.chunk, Chunk(5, 10)}, &summary);
+    const grpc::Status s = InsertAll({Chunk(5, 9), c.chunk, Chunk(5, 10)});
     EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << c.reason;
     EXPECT_NE(s.error_message().find("chunk 1 refused"), std::string::npos) << s.error_message();
     EXPECT_NE(s.error_message().find(c.reason), std::string::npos) << s.error_message();
@@ -156,6 +153,63 @@ TEST_F(ReplayServerTest, MalformedChunksAreRefusedWholeWithInvalidArgument) {
   const v1::ReplayInfo info = Info();
   EXPECT_EQ(info.size(), 10 + 3 * 5);  // the good chunk before each bad one stays
   EXPECT_EQ(info.rejected_chunks(), 3);
+}
+
+// With a checkpoint folder a chunk is acknowledged once a checkpoint on disk
+// holds it; a chunk resent on a new call (same writer and sequence) is
+// acknowledged without being stored twice, also by a server restarted from
+// the checkpoint.
+TEST(ReplayServerAcks, ComeWithTheCheckpointAndResendsAreStoredOnce) {
+  const std::string dir = ::testing::TempDir() + "/replay-acks";
+  std::filesystem::remove_all(dir);
+  ReplayServerOptions o;
+  o.buffer.spec = testing::TestSpec();
+  o.buffer.capacity = 1000;
+  o.buffer.limiter.samples_per_insert = 0;
+  o.buffer.limiter.min_size_to_sample = 8;
+  o.checkpoint = {dir, 0.05};
+  const auto chunk = [](int n, int64_t sequence) {
+    v1::TransitionChunk c;
+    ToProto(testing::RandomTransitions(n, sequence), &c);
+    c.set_writer(42);
+    c.set_sequence(sequence);
+    return c;
+  };
+  const auto info = [](v1::ReplayService::Stub& stub) {
+    grpc::ClientContext context;
+    v1::ReplayInfo i;
+    EXPECT_TRUE(stub.Info(&context, v1::InfoRequest{}, &i).ok());
+    return i;
+  };
+  {
+    ReplayServer server;
+    const int port = *server.Start(o);
+    auto stub = v1::ReplayService::NewStub(
+        grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials()));
+    std::vector<v1::InsertAck> acks;
+    ASSERT_TRUE(InsertAll(*stub, {chunk(10, 1), chunk(6, 2)}, &acks).ok());
+    ASSERT_FALSE(acks.empty());
+    EXPECT_EQ(acks.back().sequence(), 2);
+    EXPECT_EQ(acks.back().rows(), 6);
+    EXPECT_EQ(info(*stub).checkpoint_size(), 16);  // acknowledged after the checkpoint holding both
+    acks.clear();
+    ASSERT_TRUE(InsertAll(*stub, {chunk(6, 2), chunk(4, 3)}, &acks).ok());  // 2 resent
+    ASSERT_FALSE(acks.empty());
+    EXPECT_EQ(acks.back().sequence(), 3);
+    EXPECT_EQ(acks.back().rows(), 4);
+    EXPECT_EQ(info(*stub).inserted(), 20);
+  }
+  ReplayServer restarted;
+  const int port = *restarted.Start(o);
+  auto stub = v1::ReplayService::NewStub(
+      grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials()));
+  EXPECT_EQ(info(*stub).size(), 20);
+  std::vector<v1::InsertAck> acks;
+  ASSERT_TRUE(InsertAll(*stub, {chunk(4, 3), chunk(5, 4)}, &acks).ok());
+  ASSERT_FALSE(acks.empty());
+  EXPECT_EQ(acks.back().sequence(), 4);
+  EXPECT_EQ(info(*stub).inserted(), 25);
+  std::filesystem::remove_all(dir);
 }
 
 TEST_F(ReplayServerTest, SampleChecksItsBatchSizeAndHonoursDeadlines) {

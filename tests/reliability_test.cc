@@ -1,0 +1,183 @@
+// Crashes of real processes on 127.0.0.1 (label `reliability`): what survives
+// a kill -9 of the replay server or of the learner.
+#include <grpcpp/grpcpp.h>
+
+#include <fstream>
+#include <regex>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "desac.grpc.pb.h"
+#include "fmt/format.h"
+#include "gtest/gtest.h"
+#include "tests/support/services.h"
+
+namespace desac {
+namespace {
+
+using std::chrono::seconds;
+using testing::ChildProcess;
+using testing::ReadFile;
+using testing::WaitUntil;
+
+v1::ReplayInfo Info(v1::ReplayService::Stub& stub) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + seconds(5));
+  v1::ReplayInfo info;
+  if (!stub.Info(&context, v1::InfoRequest{}, &info).ok()) info.set_size(-1);
+  return info;
+}
+
+// The first integer captured by `pattern` in `text`, -1 if none.
+int64_t Captured(const std::string& text, const std::string& pattern) {
+  std::smatch m;
+  return std::regex_search(text, m, std::regex(pattern)) ? std::stoll(m[1]) : -1;
+}
+
+// The replay, checkpointing every 0.2 s, is killed (SIGKILL) mid-run and
+// restarted from its checkpoint: it holds at least what its last checkpoint
+// held, the actors resend what it had not acknowledged and go on, and in the
+// end what the actors count as stored is exactly what the replay inserted:
+// no transition lost, none stored twice.
+TEST(Reliability, AKilledReplayComesBackFromItsCheckpointAndTheActorsLoseNothing) {
+  const std::string dir = testing::Dir("reliability_replay");
+  const std::string replay_address = fmt::format("127.0.0.1:{}", testing::FreePort());
+  const std::string learner_address = fmt::format("127.0.0.1:{}", testing::FreePort());
+  // No rate limiter: every chunk goes in as it comes, so the last ones are
+  // acknowledged too when the learner is done.
+  const std::vector<std::string> replay_args = {"replay", "--listen", replay_address, "--min-size", "256",
+                                                "--capacity", "20000", "--samples-per-insert", "0",
+                                                "--checkpoint-dir",
+                                                dir + "/replay-checkpoint", "--checkpoint-every-s", "0.2"};
+  auto replay = std::make_unique<ChildProcess>(DESAC_BINARY, replay_args, dir + "/replay1.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", learner_address, "--replay", replay_address, "--config",
+                        testing::TinyConfig(dir, 3000), "--out", dir + "/run"},
+                       dir + "/learner.log");
+  testing::ListeningAddress(dir + "/learner.log");  // so that no actor waits in a backoff
+  std::vector<std::unique_ptr<ChildProcess>> actors;
+  for (int id = 0; id < 2; ++id) {
+    actors.push_back(std::make_unique<ChildProcess>(
+        DESAC_BINARY,
+        std::vector<std::string>{"actor", "--replay", replay_address, "--learner", learner_address, "--id",
+                                 std::to_string(id), "--envs", "8", "--chunk", "64", "--log-every-ms", "300",
+                                 // ~5,000 env steps/s each, not all a core can do
+                                 "--env-step-cost-us", "200", "--env-step-cost-mode", "sleep"},
+        fmt::format("{}/actor{}.log", dir, id)));
+  }
+  auto stub =
+      v1::ReplayService::NewStub(grpc::CreateChannel(replay_address, grpc::InsecureChannelCredentials()));
+  int64_t checkpointed = 0;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        checkpointed = Info(*stub).checkpoint_size();
+        return checkpointed >= 1024;
+      },
+      seconds(60)))
+      << ReadFile(dir + "/replay1.log") << ReadFile(dir + "/learner.log");
+  replay->Signal(SIGKILL);
+  EXPECT_EQ(replay->Wait(seconds(10)), 128 + SIGKILL);
+
+  replay = std::make_unique<ChildProcess>(DESAC_BINARY, replay_args, dir + "/replay2.log");
+  ASSERT_TRUE(WaitUntil([&] { return Info(*stub).size() >= 0; }, seconds(30))) << ReadFile(dir + "/replay2.log");
+  const std::string restarted = ReadFile(dir + "/replay2.log");
+  const int64_t restored = Captured(restarted, "restored ([0-9]+) transitions");
+  EXPECT_GE(restored, checkpointed) << restarted;
+
+  // The actors reconnect and the run goes on to the learner's budget.
+  EXPECT_EQ(learner.Wait(seconds(180)), 0) << ReadFile(dir + "/learner.log");
+  int64_t stored_by_actors = 0;
+  for (size_t id = 0; id < actors.size(); ++id) {
+    EXPECT_EQ(actors[id]->Wait(seconds(30)), 0);
+    const std::string log = ReadFile(fmt::format("{}/actor{}.log", dir, id));
+    const int64_t stored = Captured(log, "stopped; [0-9]+ env steps, ([0-9]+) transitions stored by the replay");
+    EXPECT_GT(stored, 0) << log;
+    EXPECT_EQ(Captured(log, "([0-9]+) not acknowledged, "), 0) << log;
+    stored_by_actors += stored;
+  }
+  const v1::ReplayInfo end = Info(*stub);
+  EXPECT_GT(end.inserted(), restored);  // it went on after the restart
+  EXPECT_EQ(end.inserted(), stored_by_actors);
+  replay->Signal(SIGTERM);
+  EXPECT_EQ(replay->Wait(seconds(30)), 0) << ReadFile(dir + "/replay2.log");
+}
+
+// The learner is killed (SIGKILL) between checkpoints and restarted on its
+// run folder, as compose and k8s restart it (--resume-if-exists): it goes on
+// from its checkpoint, publishes versions above every one it published
+// before (no actor sees one go back), and its metrics keep one row per update.
+TEST(Reliability, AKilledLearnerResumesWithNewerVersionsAndNoDuplicateRows) {
+  const std::string dir = testing::Dir("reliability_learner");
+  const std::string learner_address = fmt::format("127.0.0.1:{}", testing::FreePort());
+  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert", "0"},
+                      dir + "/replay.log");
+  const std::string replay_address = testing::ListeningAddress(dir + "/replay.log");
+  const std::string config = dir + "/config.json";
+  std::ofstream(config) << R"({"updates": 100000000, "warmup_steps": 256, "log_every": 50, "push_every": 10,
+      "checkpoint_every": 200, "eval_every": 0,
+      "learner": {"batch_size": 32, "quantiles": 8, "target_quantiles": 8, "hidden": 16, "workers": 1}})";
+  const std::vector<std::string> learner_args = {"learner", "--listen", learner_address, "--replay", replay_address,
+                                                 "--config", config, "--out", dir + "/run", "--resume-if-exists"};
+  auto learner = std::make_unique<ChildProcess>(DESAC_BINARY, learner_args, dir + "/learner1.log");
+  ChildProcess actor(DESAC_BINARY,
+                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8", "--chunk",
+                      "64", "--log-every-ms", "300", "--env-step-cost-us", "200", "--env-step-cost-mode", "sleep"},
+                     dir + "/actor.log");
+  int64_t before = -1;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        const nlohmann::json s = testing::Status(learner_address);
+        if (!s.is_object() || s["train_steps"].get<int64_t>() < 500) return false;
+        before = s["weights_version"].get<int64_t>();
+        return true;
+      },
+      seconds(120)))
+      << ReadFile(dir + "/learner1.log");
+  // Versions published after the status was read are newer still: wait for
+  // the actor to hold one, so that "never older than what it holds" is tested.
+  ASSERT_TRUE(WaitUntil([&] { return testing::LoggedVersion(dir + "/actor.log") >= before; }, seconds(30)));
+  learner->Signal(SIGKILL);
+  EXPECT_EQ(learner->Wait(seconds(10)), 128 + SIGKILL);
+  const int64_t held = testing::LoggedVersion(dir + "/actor.log");
+
+  learner = std::make_unique<ChildProcess>(DESAC_BINARY, learner_args, dir + "/learner2.log");
+  int64_t after = -1, steps_after = -1;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        const nlohmann::json s = testing::Status(learner_address);
+        if (!s.is_object()) return false;
+        after = s["weights_version"].get<int64_t>();
+        steps_after = s["train_steps"].get<int64_t>();
+        return true;
+      },
+      seconds(60)))
+      << ReadFile(dir + "/learner2.log");
+  EXPECT_GT(after, held);
+  EXPECT_GE(steps_after, 200);  // from its checkpoint, not from scratch
+  // The actor goes on with the new learner's versions, all above the old ones.
+  ASSERT_TRUE(WaitUntil([&] { return testing::LoggedVersion(dir + "/actor.log") > held; }, seconds(60)))
+      << ReadFile(dir + "/actor.log");
+  EXPECT_EQ(ReadFile(dir + "/actor.log").find("ignoring weights version"), std::string::npos);
+  EXPECT_NE(ReadFile(dir + "/learner2.log").find("(resumed)"), std::string::npos) << ReadFile(dir + "/learner2.log");
+
+  learner->Signal(SIGTERM);
+  EXPECT_EQ(learner->Wait(seconds(60)), 0) << ReadFile(dir + "/learner2.log");
+  actor.Signal(SIGTERM);
+  EXPECT_EQ(actor.Wait(seconds(30)), 0);
+  std::set<int64_t> updates;
+  std::ifstream metrics(dir + "/run/metrics.jsonl");
+  int rows = 0;
+  for (std::string line; std::getline(metrics, line);) {
+    const nlohmann::json row = nlohmann::json::parse(line);
+    if (!row.contains("critic_loss")) continue;
+    ++rows;
+    EXPECT_TRUE(updates.insert(row["update"].get<int64_t>()).second) << "update " << row["update"] << " twice";
+  }
+  EXPECT_GT(rows, 10);
+  replay.Signal(SIGTERM);
+  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
+}  // namespace
+}  // namespace desac
