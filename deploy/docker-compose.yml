@@ -7,7 +7,12 @@
 services:
   replay:
     image: desac
-    command: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast"]
+    # Checkpointed beside the learner's run, so a restarted replay (or a
+    # restarted stack) goes on with its contents.
+    command: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast",
+              "--checkpoint-dir", "/runs/replay", "--checkpoint-every-s", "30"]
+    volumes:
+      - ./runs:/runs
     stop_signal: SIGTERM
   learner:
     image: desac

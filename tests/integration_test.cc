@@ -258,6 +258,40 @@ TEST(Deploy, LocalShStartsReportsAndStopsEverything) {
   EXPECT_NE(ReadFile(dir + "/run/logs/learner.log").find("desac learner: stopped by signal"), std::string::npos);
 }
 
+// 16 actors (each sleeping 500 us per env step, as scripts/bench-actors.sh
+// runs them) stop within the grace period: `down` exits 0, sends no SIGKILL
+// and leaves no process.
+TEST(Deploy, LocalShStopsSixteenActorsCleanly) {
+  const std::string dir = Dir("local_sh_16");
+  const std::string prefix = fmt::format("DESAC={} {}/deploy/local.sh", DESAC_BINARY, DESAC_SOURCE_DIR);
+  const auto [up_rc, up] = Shell(fmt::format(
+      "{} up --actors 16 --envs 4 --run-dir {}/run --actor-arg --env-step-cost-us --actor-arg 500 --actor-arg "
+      "--env-step-cost-mode --actor-arg sleep -- --config {} --eval-episodes 0",
+      prefix, dir, TinyConfig(dir)));
+  ASSERT_EQ(up_rc, 0) << up;
+  std::vector<int> pids;
+  for (const auto& entry : std::filesystem::directory_iterator(dir + "/run/pids")) {
+    pids.push_back(std::stoi(ReadFile(entry.path().string())));
+  }
+  EXPECT_EQ(pids.size(), 18u);
+  nlohmann::json s;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        const auto [rc, out] = Shell(fmt::format("{} status --json --run-dir {}/run", prefix, dir));
+        s = nlohmann::json::parse(out, nullptr, false);
+        return rc == 0 && s.is_object() && s["actors_connected"] == 16 && s["train_steps"] > 0;
+      },
+      seconds(180)))
+      << s.dump() << ReadFile(dir + "/run/logs/learner.log");
+  const auto [down_rc, down] = Shell(fmt::format("{} down --run-dir {}/run 2>&1", prefix, dir));
+  EXPECT_EQ(down_rc, 0) << down;
+  EXPECT_EQ(down.find("SIGKILL"), std::string::npos) << down;
+  for (int pid : pids) {
+    const std::string stat = ReadFile(fmt::format("/proc/{}/stat", pid));
+    EXPECT_TRUE(stat.empty() || stat.find(") Z ") != std::string::npos) << "pid " << pid << " still runs: " << stat;
+  }
+}
+
 TEST(Deploy, ComposeAndKubernetesFilesParse) {
   const std::string deploy = std::string(DESAC_SOURCE_DIR) + "/deploy";
   bool checked = false;

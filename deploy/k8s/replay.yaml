@@ -1,4 +1,17 @@
-# The replay server: one pod (its buffer is in memory) behind a Service.
+# The replay server: one pod behind a Service. Its buffer is in memory and
+# checkpointed every 30 s (and at SIGTERM) to a PersistentVolumeClaim, so a
+# rescheduled pod goes on with its contents; actors resend what it had not
+# checkpointed.
+apiVersion: v1
+kind: PersistentVolumeClaim
+metadata:
+  name: desac-replay
+  labels: {app: desac}
+spec:
+  accessModes: [ReadWriteOnce]
+  resources:
+    requests: {storage: 1Gi}
+---
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -6,16 +19,19 @@ metadata:
   labels: {app: desac, role: replay}
 spec:
   replicas: 1
+  strategy: {type: Recreate}
   selector:
     matchLabels: {app: desac, role: replay}
   template:
     metadata:
       labels: {app: desac, role: replay}
     spec:
+      terminationGracePeriodSeconds: 30  # SIGTERM writes a final checkpoint
       containers:
         - name: replay
           image: desac:latest
-          args: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast"]
+          args: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast",
+                 "--checkpoint-dir", "/replay", "--checkpoint-every-s", "30"]
           ports:
             - {name: grpc, containerPort: 50051}
           readinessProbe:
@@ -27,6 +43,11 @@ spec:
             periodSeconds: 10
           resources:
             requests: {cpu: "1", memory: 1Gi}
+          volumeMounts:
+            - {name: checkpoint, mountPath: /replay}
+      volumes:
+        - name: checkpoint
+          persistentVolumeClaim: {claimName: desac-replay}
 ---
 apiVersion: v1
 kind: Service
