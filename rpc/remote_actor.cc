@@ -230,7 +230,7 @@ class RemotePolicySource final : public actor::PolicySource {
 uint64_t NewWriterId() {
   std::random_device device;
   const uint64_t seed = (uint64_t{device()} << 32) ^ device() ^
-                        static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^ (uint64_t{getpid()} << 16);
+                        static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^ (static_cast<uint64_t>(getpid()) << 16);
   const uint64_t id = common::Mix64(seed);
   return id != 0 ? id : 1;
 }
