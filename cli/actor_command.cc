@@ -7,6 +7,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
 #include "rpc/remote_actor.h"
@@ -18,6 +19,7 @@ struct ActorFlags {
   rpc::RemoteActorOptions actor;
   bool id_from_hostname = false;
   std::string cost_mode = "busy";
+  SecurityFlags security;
 };
 
 // Replicas of one container or pod spec share their flags; their hostnames
@@ -29,6 +31,9 @@ int IdFromHostname() {
 }
 
 int Run(ActorFlags& f) {
+  absl::StatusOr<std::string> token = rpc::LoadToken(f.security.token_file);
+  if (!token.ok()) return ReportError("actor", token.status());
+  f.actor.token = *token;
   if (f.id_from_hostname) f.actor.core.id = IdFromHostname();
   f.actor.core.env_step_cost_sleeps = f.cost_mode == "sleep";
   const rpc::RemoteActorOptions& options = f.actor;
@@ -99,6 +104,7 @@ Subcommand AddActorCommand(CLI::App& parent) {
   app->add_flag("--id-from-hostname", f->id_from_hostname,
                 "Derive the id from the hostname (for docker-compose --scale and Kubernetes replicas)")
       ->excludes("--id");
+  AddTokenFlag(app, &f->security);
   return {app, [f] { return Run(*f); }};
 }
 

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
@@ -22,9 +23,13 @@ struct LearnerFlags {
   rpc::LearnerServerOptions server;
   std::string replay = "127.0.0.1:50051";
   int prefetch = 4;
+  SecurityFlags security;
 };
 
-int Run(const LearnerFlags& f, const CLI::App& app) {
+int Run(LearnerFlags& f, const CLI::App& app) {
+  absl::StatusOr<rpc::ServerSecurity> security = ServerSecurityOf(f.security);
+  if (!security.ok()) return ReportError("learner", security.status());
+  f.server.security = *security;
   std::atomic<job::Trainer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
     if (job::Trainer* t = running.load()) t->Stop();
@@ -42,6 +47,7 @@ int Run(const LearnerFlags& f, const CLI::App& app) {
   if (auto s = f.server.Validate(); !s.ok()) return ReportError("learner", s);
   rpc::RemoteSamplerOptions sampler_options;
   sampler_options.replay = f.replay;
+  sampler_options.token = security->token;  // one token for the whole service
   sampler_options.prefetch = f.prefetch;
   sampler_options.batch_size = run->learner.batch_size;
   absl::StatusOr<std::unique_ptr<rpc::RemoteSampler>> sampler = rpc::RemoteSampler::Create(sampler_options);
@@ -87,6 +93,7 @@ Subcommand AddLearnerCommand(CLI::App& parent) {
   app->add_option("--prefetch", f->prefetch, "Batches sampled ahead of the update loop")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
+  AddServerSecurityFlags(app, &f->security);
   return {app, [f, app] { return Run(*f, *app); }};
 }
 

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
 #include "job/trainer.h"
@@ -16,6 +17,7 @@ namespace {
 struct ReplayFlags {
   rpc::ReplayServerOptions server;
   std::string preset;
+  SecurityFlags security;
 };
 
 // The buffer settings of a training preset, so that a distributed run's replay
@@ -32,6 +34,9 @@ absl::Status ApplyPreset(const std::string& name, const CLI::App& app, rpc::Repl
 }
 
 int Run(ReplayFlags& f, const CLI::App& app) {
+  absl::StatusOr<rpc::ServerSecurity> security = ServerSecurityOf(f.security);
+  if (!security.ok()) return ReportError("replay", security.status());
+  f.server.security = *security;
   if (!f.preset.empty()) {
     if (auto s = ApplyPreset(f.preset, app, &f.server); !s.ok()) return ReportError("replay", s);
   }
@@ -107,6 +112,7 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   app->add_option("--preset", f->preset,
                   "Take capacity, rate limiter and minimum size from this train preset")
       ->check(CLI::IsMember(job::PresetNames()));
+  AddServerSecurityFlags(app, &f->security);
   return {app, [f, app] { return Run(*f, *app); }};
 }
 

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "cli/command.h"
+#include "cli/security_flags.h"
 #include "fmt/format.h"
 #include "nlohmann/json.hpp"
 #include "rpc/clients.h"
@@ -24,6 +25,7 @@ struct StatusFlags {
   std::string replay;  // empty: the learner only
   bool json = false;
   int timeout_ms = 5000;
+  SecurityFlags security;
 };
 
 // One line per field, in the field list's order, so that a new status or
@@ -67,11 +69,13 @@ void PrintReplay(const std::string& address, const replay::ReplayInfo& i) {
 
 int Run(const StatusFlags& f) {
   const std::chrono::milliseconds timeout(f.timeout_ms);
-  const absl::StatusOr<job::TrainStatus> status = rpc::LearnerClient(f.learner).GetStatus(timeout);
+  const absl::StatusOr<std::string> token = rpc::LoadToken(f.security.token_file);
+  if (!token.ok()) return ReportError("status", token.status());
+  const absl::StatusOr<job::TrainStatus> status = rpc::LearnerClient(f.learner, *token).GetStatus(timeout);
   if (!status.ok()) return ReportError("status", status.status());
   std::optional<replay::ReplayInfo> info;
   if (!f.replay.empty()) {
-    absl::StatusOr<replay::ReplayInfo> answer = rpc::ReplayClient(f.replay).Info(timeout);
+    absl::StatusOr<replay::ReplayInfo> answer = rpc::ReplayClient(f.replay, *token).Info(timeout);
     if (!answer.ok()) return ReportError("status", answer.status());
     info = *answer;
   }
@@ -98,6 +102,7 @@ Subcommand AddStatusCommand(CLI::App& parent) {
   app->add_option("--timeout-ms", f->timeout_ms, "How long to wait for the answer")
       ->check(CLI::Range(1, 3'600'000))
       ->capture_default_str();
+  AddTokenFlag(app, &f->security);
   return {app, [f] { return Run(*f); }};
 }
 

@@ -13,6 +13,8 @@
 # runs/local); the learner's checkpoints and metrics go to DIR/learner/.
 # `down` sends SIGTERM to every process (actors first) and waits for each;
 # whatever is still there after 30 s gets SIGKILL. DESAC=path picks the binary.
+# Every call carries a shared token: `up` makes DIR/token (readable by you
+# only) unless it exists, and every process (and `status`) reads it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -36,6 +38,7 @@ while [ $# -gt 0 ]; do
     *) echo "local.sh: unknown argument '$1' (see the comment at the top of deploy/local.sh)" >&2; exit 2 ;;
   esac
 done
+token=$run_dir/token
 
 # Waits until a server's log names the address it bound; prints it.
 address_of() {  # log pid
@@ -68,15 +71,18 @@ case "$command" in
     fi
     rm -rf "$run_dir/pids" "$run_dir/logs"
     mkdir -p "$run_dir/pids" "$run_dir/logs"
-    start replay "$desac" replay --listen 127.0.0.1:0 --preset "$preset" --seed "$seed" \
+    if [ ! -s "$token" ]; then
+      (umask 077; od -An -N32 -tx1 /dev/urandom | tr -d ' \n' > "$token")
+    fi
+    start replay "$desac" replay --listen 127.0.0.1:0 --preset "$preset" --seed "$seed" --token-file "$token" \
       "${replay_extra[@]}"
     replay=$(address_of "$run_dir/logs/replay.log" "$(cat "$run_dir/pids/replay.pid")")
     start learner "$desac" learner --listen 127.0.0.1:0 --replay "$replay" --algo "$algo" --preset "$preset" \
-      --seed "$seed" --out "$run_dir/learner" "${learner_extra[@]}"
+      --seed "$seed" --out "$run_dir/learner" --token-file "$token" "${learner_extra[@]}"
     learner=$(address_of "$run_dir/logs/learner.log" "$(cat "$run_dir/pids/learner.pid")")
     for ((i = 0; i < actors; i++)); do
       start "actor$i" "$desac" actor --replay "$replay" --learner "$learner" --id "$i" --envs "$envs" --seed "$seed" \
-        "${actor_extra[@]}"
+        --token-file "$token" "${actor_extra[@]}"
     done
     echo "replay=$replay" > "$run_dir/addresses"
     echo "learner=$learner" >> "$run_dir/addresses"
@@ -92,7 +98,7 @@ case "$command" in
         printf '%-10s pid %-8s %s\n' "$(basename "$p" .pid)" "$(cat "$p")" "$(alive "$p" && echo running || echo stopped)"
       done
     fi
-    "$desac" status --learner "$learner" $json
+    "$desac" status --learner "$learner" --token-file "$token" $json
     ;;
   down)
     compgen -G "$run_dir/pids/*.pid" > /dev/null || { echo "local.sh: nothing started in $run_dir"; exit 0; }

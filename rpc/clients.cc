@@ -4,6 +4,7 @@
 
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
+#include "rpc/auth.h"
 #include "rpc/convert.h"
 #include "rpc/status.h"
 
@@ -26,9 +27,9 @@ struct LearnerClient::Stub {
   std::unique_ptr<v1::LearnerService::Stub> stub;
 };
 
-LearnerClient::LearnerClient(std::string address)
+LearnerClient::LearnerClient(std::string address, const std::string& token)
     : address_(std::move(address)),
-      stub_(new Stub{v1::LearnerService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()))}) {}
+      stub_(new Stub{v1::LearnerService::NewStub(MakeChannel(address_, token, grpc::ChannelArguments()))}) {}
 LearnerClient::~LearnerClient() = default;
 
 absl::StatusOr<job::TrainStatus> LearnerClient::GetStatus(std::chrono::milliseconds timeout) const {
@@ -44,9 +45,9 @@ struct ReplayClient::Stub {
   std::unique_ptr<v1::ReplayService::Stub> stub;
 };
 
-ReplayClient::ReplayClient(std::string address)
+ReplayClient::ReplayClient(std::string address, const std::string& token)
     : address_(std::move(address)),
-      stub_(new Stub{v1::ReplayService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()))}) {}
+      stub_(new Stub{v1::ReplayService::NewStub(MakeChannel(address_, token, grpc::ChannelArguments()))}) {}
 ReplayClient::~ReplayClient() = default;
 
 absl::StatusOr<replay::ReplayInfo> ReplayClient::Info(std::chrono::milliseconds timeout) const {

@@ -18,7 +18,8 @@ namespace desac::rpc {
 
 class LearnerClient {
  public:
-  explicit LearnerClient(std::string address);
+  // `token`: sent on every call ("": none).
+  LearnerClient(std::string address, const std::string& token);
   ~LearnerClient();
   // LearnerService.GetStatus.
   absl::StatusOr<job::TrainStatus> GetStatus(std::chrono::milliseconds timeout) const;
@@ -31,7 +32,7 @@ class LearnerClient {
 
 class ReplayClient {
  public:
-  explicit ReplayClient(std::string address);
+  ReplayClient(std::string address, const std::string& token);
   ~ReplayClient();
   // ReplayService.Info.
   absl::StatusOr<replay::ReplayInfo> Info(std::chrono::milliseconds timeout) const;

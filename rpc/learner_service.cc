@@ -14,6 +14,7 @@
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "rpc/convert.h"
+#include "rpc/refused_call.h"
 #include "rpc/server_start.h"
 #include "rpc/status.h"
 #include "spdlog/spdlog.h"
@@ -27,20 +28,23 @@ class WeightsWriter;
 // thread or a poll. Thread-safe.
 class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_SubscribeWeights<v1::LearnerService::Service> {
  public:
-  explicit LearnerServiceImpl(job::Trainer* trainer);
+  LearnerServiceImpl(job::Trainer* trainer, const ServerSecurity& security);
   ~LearnerServiceImpl() override;
 
   grpc::ServerWriteReactor<v1::Weights>* SubscribeWeights(grpc::CallbackServerContext* context,
                                                          const v1::WeightsRequest* request) override;
 
-  grpc::Status GetStatus(grpc::ServerContext*, const v1::StatusRequest*, v1::Status* out) override {
+  grpc::Status GetStatus(grpc::ServerContext* context, const v1::StatusRequest*, v1::Status* out) override {
+    if (grpc::Status a = gate_.Admit(*context); !a.ok()) return a;
     job::TrainStatus s = trainer_->Status();
     s.actors_connected = subscribers();
     ToProto(s, out);
     return grpc::Status::OK;
   }
 
-  grpc::Status ReportEpisodes(grpc::ServerContext*, const v1::EpisodeReport* report, v1::ReportSummary*) override {
+  grpc::Status ReportEpisodes(grpc::ServerContext* context, const v1::EpisodeReport* report,
+                              v1::ReportSummary*) override {
+    if (grpc::Status a = gate_.Admit(*context); !a.ok()) return a;
     absl::StatusOr<std::vector<env::EpisodeRecord>> episodes =
         EpisodesFromProto(*report, env::OutputBoundsOf(trainer_->options().env));
     if (!episodes.ok()) {
@@ -72,6 +76,7 @@ class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_S
   void WakeWriters();
 
   job::Trainer* const trainer_;
+  TokenGate gate_;
   std::atomic<bool> stopping_{false};
   int64_t listener_ = 0;
   mutable absl::Mutex mu_;
@@ -165,7 +170,8 @@ class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
   std::string why_ ABSL_GUARDED_BY(mu_);  // the stream ended because
 };
 
-LearnerServiceImpl::LearnerServiceImpl(job::Trainer* trainer) : trainer_(trainer) {
+LearnerServiceImpl::LearnerServiceImpl(job::Trainer* trainer, const ServerSecurity& security)
+    : trainer_(trainer), gate_(security.token, "learner") {
   listener_ = trainer_->board().AddListener([this] { WakeWriters(); });
 }
 
@@ -173,6 +179,9 @@ LearnerServiceImpl::~LearnerServiceImpl() { trainer_->board().RemoveListener(lis
 
 grpc::ServerWriteReactor<v1::Weights>* LearnerServiceImpl::SubscribeWeights(grpc::CallbackServerContext* context,
                                                                             const v1::WeightsRequest* request) {
+  if (grpc::Status s = gate_.Admit(*context); !s.ok()) {
+    return new RefusedCall<grpc::ServerWriteReactor<v1::Weights>>(s);
+  }
   spdlog::info("actor {} subscribed to the weights (has version {}, from {})", request->actor_id(),
                request->have_version(), context->peer());
   auto* writer = new WeightsWriter(this, request->actor_id());
@@ -215,9 +224,9 @@ absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, jo
   if (auto s = options.Validate(); !s.ok()) return s;
   absl::MutexLock lock(&mu_);
   if (server_ != nullptr) return absl::FailedPreconditionError("learner server already started");
-  service_ = std::make_unique<LearnerServiceImpl>(trainer);
+  service_ = std::make_unique<LearnerServiceImpl>(trainer, options.security);
   absl::StatusOr<StartedServer> started =
-      StartServer("learner", options.listen, options.max_message_bytes, service_.get());
+      StartServer("learner", options.listen, options.security, options.max_message_bytes, service_.get());
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);
   return started->port;

@@ -13,6 +13,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "job/trainer.h"
+#include "rpc/auth.h"
 
 namespace grpc {
 class Server;
@@ -25,6 +26,7 @@ struct LearnerServerOptions {
   std::string listen = "127.0.0.1:0";
   // Largest message accepted or sent (a policy of hidden 64 is ~20 KiB).
   int max_message_bytes = 64 << 20;
+  ServerSecurity security;
 
   absl::Status Validate() const;
 };

@@ -21,6 +21,7 @@
 #include "env/registry.h"
 #include "fmt/format.h"
 #include "model/agent.h"
+#include "rpc/auth.h"
 #include "rpc/convert.h"
 #include "rpc/reconnect.h"
 #include "spdlog/spdlog.h"
@@ -80,11 +81,11 @@ class Calls {
   std::vector<grpc::ClientContext*> open_ ABSL_GUARDED_BY(mu_);
 };
 
-std::shared_ptr<grpc::Channel> Channel(const std::string& address, int max_message_bytes) {
+std::shared_ptr<grpc::Channel> Channel(const std::string& address, const RemoteActorOptions& o) {
   grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(max_message_bytes);
-  args.SetMaxSendMessageSize(max_message_bytes);
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  args.SetMaxReceiveMessageSize(o.max_message_bytes);
+  args.SetMaxSendMessageSize(o.max_message_bytes);
+  return MakeChannel(address, o.token, args);
 }
 
 // The learner's publications, read by a thread of its own. Thread-safe.
@@ -245,7 +246,7 @@ class RemoteTransitionSink final : public actor::TransitionSink {
       : o_(o),
         calls_(calls),
         counters_(counters),
-        stub_(v1::ReplayService::NewStub(Channel(o.replay, o.max_message_bytes))),
+        stub_(v1::ReplayService::NewStub(Channel(o.replay, o))),
         outage_(fmt::format("actor {}", o.core.id), "replay " + o.replay),
         writer_(NewWriterId()) {}
   ~RemoteTransitionSink() override {
@@ -527,7 +528,7 @@ struct RemoteActor::Impl {
   RemoteReporter reporter;
 
   Impl(const RemoteActorOptions& o, RemoteActorCounters& counters)
-      : learner(Channel(o.learner, o.max_message_bytes)),
+      : learner(Channel(o.learner, o)),
         policies(o, calls, counters, learner),
         sink(o, calls, counters),
         reporter(o, counters, policies, learner) {}

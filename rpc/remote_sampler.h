@@ -24,6 +24,7 @@ namespace desac::rpc {
 
 struct RemoteSamplerOptions {
   std::string replay = "127.0.0.1:50051";
+  std::string token;  // sent on every call ("": none)
   int batch_size = 256;
   // Batches held ready; one more is in flight on the stream.
   int prefetch = 4;

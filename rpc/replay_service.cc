@@ -14,6 +14,7 @@
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "rpc/convert.h"
+#include "rpc/refused_call.h"
 #include "rpc/server_start.h"
 #include "rpc/status.h"
 
@@ -53,7 +54,7 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   // `checkpointer` (null: none) outlives it.
   ReplayServiceImpl(replay::ReplayBuffer* buffer, const replay::ReplayCheckpointer* checkpointer,
                     const ReplayServerOptions& options)
-      : buffer_(buffer), checkpointer_(checkpointer), options_(options) {}
+      : buffer_(buffer), checkpointer_(checkpointer), options_(options), gate_(options.security.token, "replay") {}
 
   grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>* Insert(
       grpc::CallbackServerContext* context) override;
@@ -63,9 +64,10 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
                                                               const v1::SampleRequest* request) override;
   grpc::ServerUnaryReactor* Info(grpc::CallbackServerContext* context, const v1::InfoRequest*,
                                  v1::ReplayInfo* out) override {
-    ToProto(Info(), out);
+    grpc::Status admitted = gate_.Admit(*context);
+    if (admitted.ok()) ToProto(Info(), out);
     grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-    reactor->Finish(grpc::Status::OK);
+    reactor->Finish(admitted);
     return reactor;
   }
 
@@ -126,6 +128,8 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   // Acknowledge rows once a checkpoint holds them, not once in memory.
   bool durable() const { return checkpointer_ != nullptr; }
 
+  grpc::Status Admit(const grpc::ServerContextBase& context) { return gate_.Admit(context); }
+
   grpc::Status CheckBatchSize(int32_t n) const {
     if (n >= 1 && n <= options_.max_batch_size) return grpc::Status::OK;
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -155,6 +159,7 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   replay::ReplayBuffer* const buffer_;
   const replay::ReplayCheckpointer* const checkpointer_;
   const ReplayServerOptions options_;
+  TokenGate gate_;
   mutable absl::Mutex mu_;
   std::vector<Waiter*> waiting_ ABSL_GUARDED_BY(mu_);  // in arrival order
   absl::Mutex streams_mu_;
@@ -380,13 +385,18 @@ class SampleOnce final : public WaitingCall<grpc::ServerUnaryReactor> {
 }  // namespace
 
 grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>* ReplayServiceImpl::Insert(
-    grpc::CallbackServerContext*) {
+    grpc::CallbackServerContext* context) {
+  if (grpc::Status s = Admit(*context); !s.ok()) {
+    return new RefusedCall<grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>>(s);
+  }
   return new InsertStream(this);
 }
 
 grpc::ServerUnaryReactor* ReplayServiceImpl::Sample(grpc::CallbackServerContext* context,
                                                     const v1::SampleRequest* request, v1::TransitionChunk* batch) {
-  if (grpc::Status s = CheckBatchSize(request->batch_size()); !s.ok()) {
+  grpc::Status s = Admit(*context);
+  if (s.ok()) s = CheckBatchSize(request->batch_size());
+  if (!s.ok()) {
     grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
     reactor->Finish(s);
     return reactor;
@@ -396,13 +406,12 @@ grpc::ServerUnaryReactor* ReplayServiceImpl::Sample(grpc::CallbackServerContext*
   return call;
 }
 
-grpc::ServerWriteReactor<v1::TransitionChunk>* ReplayServiceImpl::SampleStream(grpc::CallbackServerContext*,
+grpc::ServerWriteReactor<v1::TransitionChunk>* ReplayServiceImpl::SampleStream(grpc::CallbackServerContext* context,
                                                                               const v1::SampleRequest* request) {
+  grpc::Status s = Admit(*context);
+  if (s.ok()) s = CheckBatchSize(request->batch_size());
+  if (!s.ok()) return new RefusedCall<grpc::ServerWriteReactor<v1::TransitionChunk>>(s);
   auto* stream = new SampleWriter(this, request->batch_size());
-  if (grpc::Status s = CheckBatchSize(request->batch_size()); !s.ok()) {
-    stream->Finish(s);
-    return stream;
-  }
   Wait(stream);
   return stream;
 }
@@ -446,7 +455,7 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
     builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, bytes);
   };
   absl::StatusOr<StartedServer> started =
-      StartServer("replay", options.listen, options.max_message_bytes, service_.get(),
+      StartServer("replay", options.listen, options.security, options.max_message_bytes, service_.get(),
                   options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);

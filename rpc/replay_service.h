@@ -15,6 +15,7 @@
 #include "absl/synchronization/mutex.h"
 #include "replay/checkpoint.h"
 #include "replay/replay_buffer.h"
+#include "rpc/auth.h"
 
 namespace grpc {
 class Server;
@@ -39,6 +40,7 @@ struct ReplayServerOptions {
   int stream_window_bytes = 64 << 10;
   // Largest batch a Sample may ask for.
   int max_batch_size = 65'536;
+  ServerSecurity security;
 
   absl::Status Validate() const;
 };

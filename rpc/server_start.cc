@@ -9,8 +9,10 @@
 namespace desac::rpc {
 
 absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::string& listen,
-                                          int max_message_bytes, grpc::Service* service,
-                                          void (*configure)(grpc::ServerBuilder&, int), int configure_arg) {
+                                          const ServerSecurity& security, int max_message_bytes,
+                                          grpc::Service* service, void (*configure)(grpc::ServerBuilder&, int),
+                                          int configure_arg) {
+  if (auto s = CheckListenAllowed(name, listen, security); !s.ok()) return s;
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;

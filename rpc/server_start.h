@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "absl/status/statusor.h"
+#include "rpc/auth.h"
 
 namespace grpc {
 class Server;
@@ -23,9 +24,12 @@ struct StartedServer {
 };
 
 // `name` says whose server failed in the error. `configure`, if given, adds
-// channel arguments before the server starts. Unavailable if it cannot bind.
+// channel arguments before the server starts. FailedPrecondition if
+// `security` does not allow the address (CheckListenAllowed), Unavailable if
+// it cannot bind.
 absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::string& listen,
-                                          int max_message_bytes, grpc::Service* service,
+                                          const ServerSecurity& security, int max_message_bytes,
+                                          grpc::Service* service,
                                           void (*configure)(grpc::ServerBuilder&, int) = nullptr,
                                           int configure_arg = 0);
 

@@ -232,7 +232,16 @@ TEST(Deploy, LocalShStartsReportsAndStopsEverything) {
                                              prefix, dir, TinyConfig(dir)));
   ASSERT_EQ(up_rc, 0) << up;
   EXPECT_TRUE(std::regex_search(up, std::regex("replay  127\\.0\\.0\\.1:[0-9]+"))) << up;
-  EXPECT_TRUE(std::regex_search(up, std::regex("learner 127\\.0\\.0\\.1:[0-9]+"))) << up;
+  std::smatch learner;
+  ASSERT_TRUE(std::regex_search(up, learner, std::regex("learner (127\\.0\\.0\\.1:[0-9]+)"))) << up;
+  // Authenticated by default: a token only the user can read, and a status without it refused.
+  const auto permissions = std::filesystem::status(dir + "/run/token").permissions();
+  EXPECT_EQ(permissions & (std::filesystem::perms::group_all | std::filesystem::perms::others_all),
+            std::filesystem::perms::none);
+  const auto [anonymous_rc, anonymous] =
+      Shell(fmt::format("{} status --learner {} --timeout-ms 5000 2>&1", DESAC_BINARY, learner[1].str()));
+  EXPECT_EQ(anonymous_rc, 1) << anonymous;
+  EXPECT_NE(anonymous.find("missing or wrong token"), std::string::npos) << anonymous;
   std::vector<int> pids;
   for (const char* name : {"replay", "learner", "actor0", "actor1"}) {
     pids.push_back(std::stoi(ReadFile(fmt::format("{}/run/pids/{}.pid", dir, name))));

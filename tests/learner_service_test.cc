@@ -9,11 +9,13 @@
 #include "fmt/format.h"
 #include "gtest/gtest.h"
 #include "replay/replay_buffer.h"
+#include "rpc/auth.h"
 #include "rpc/convert.h"
 #include "rpc/learner_service.h"
 #include "rpc/remote_actor.h"
 #include "rpc/remote_sampler.h"
 #include "rpc/replay_service.h"
+#include "tests/support/health.h"
 #include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
 
@@ -134,6 +136,53 @@ TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionU
   EXPECT_EQ(s.train_steps(), 30);
   EXPECT_EQ(s.weights_version(), 30);
   EXPECT_TRUE(s.done());
+}
+
+// With a token, every LearnerService call without it or with another is
+// UNAUTHENTICATED and changes nothing; the health check needs none.
+TEST_F(LearnerServiceTest, WithATokenEveryCallNeedsItAndTheHealthCheckDoesNot) {
+  LearnerServer guarded;
+  LearnerServerOptions o;
+  o.security.token = "s3cret-token";
+  const std::string address = fmt::format("127.0.0.1:{}", *guarded.Start(o, trainer_.get()));
+  const auto deadline = [](grpc::ClientContext* c) {
+    c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  };
+  for (const std::string token : {"", "wrong-token"}) {
+    auto channel = MakeChannel(address, token, grpc::ChannelArguments());
+    auto stub = v1::LearnerService::NewStub(channel);
+    grpc::ClientContext status_context;
+    deadline(&status_context);
+    v1::Status status;
+    EXPECT_EQ(stub->GetStatus(&status_context, v1::StatusRequest{}, &status).error_code(),
+              grpc::StatusCode::UNAUTHENTICATED);
+    v1::EpisodeReport report;
+    ToProto(3, 100, {{101.0, 150, env::Outcome::kTarget}}, &report);
+    grpc::ClientContext report_context;
+    deadline(&report_context);
+    v1::ReportSummary summary;
+    EXPECT_EQ(stub->ReportEpisodes(&report_context, report, &summary).error_code(),
+              grpc::StatusCode::UNAUTHENTICATED);
+    grpc::ClientContext weights_context;
+    deadline(&weights_context);
+    v1::WeightsRequest request;
+    request.set_have_version(-1);
+    auto reader = stub->SubscribeWeights(&weights_context, request);
+    v1::Weights weights;
+    EXPECT_FALSE(reader->Read(&weights));
+    EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::UNAUTHENTICATED);
+    bool serving = false;
+    EXPECT_TRUE(testing::HealthCheck(channel, &serving).ok());
+    EXPECT_TRUE(serving);
+  }
+  EXPECT_EQ(GetStatus().episodes(), 0);  // the refused report changed nothing
+  EXPECT_EQ(GetStatus().env_steps(), 0);
+  EXPECT_EQ(guarded.actors_connected(), 0);
+  auto stub = v1::LearnerService::NewStub(MakeChannel(address, "s3cret-token", grpc::ChannelArguments()));
+  grpc::ClientContext context;
+  deadline(&context);
+  v1::Status status;
+  EXPECT_TRUE(stub->GetStatus(&context, v1::StatusRequest{}, &status).ok());
 }
 
 TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {

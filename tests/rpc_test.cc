@@ -14,8 +14,10 @@
 #include "fmt/format.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
+#include "rpc/auth.h"
 #include "rpc/convert.h"
 #include "rpc/replay_service.h"
+#include "tests/support/health.h"
 #include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
 
@@ -225,20 +227,90 @@ TEST_F(ReplayServerTest, SampleChecksItsBatchSizeAndHonoursDeadlines) {
 }
 
 TEST_F(ReplayServerTest, ServesTheStandardHealthService) {
-  grpc::GenericStub generic(channel_);
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-  grpc::Slice empty;  // HealthCheckRequest{service: ""} serialises to no bytes
-  grpc::ByteBuffer request(&empty, 1), response;
-  std::promise<grpc::Status> done;
-  generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request, &response,
-                    [&](grpc::Status s) { done.set_value(s); });
-  ASSERT_TRUE(done.get_future().get().ok());
-  std::vector<grpc::Slice> slices;
-  ASSERT_TRUE(response.Dump(&slices).ok());
-  std::string bytes;
-  for (const grpc::Slice& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
-  EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // status: SERVING
+  bool serving = false;
+  ASSERT_TRUE(testing::HealthCheck(channel_, &serving).ok());
+  EXPECT_TRUE(serving);
+}
+
+// With a token, every ReplayService call without it or with another is
+// UNAUTHENTICATED and changes nothing; the health check needs none.
+TEST(ReplayServerAuth, EveryCallNeedsTheTokenAndTheHealthCheckDoesNot) {
+  ReplayServerOptions o;
+  o.buffer.spec = testing::TestSpec();
+  o.buffer.capacity = 100;
+  o.buffer.limiter.samples_per_insert = 0;
+  o.buffer.limiter.min_size_to_sample = 1;
+  o.security.token = "s3cret-token";
+  ReplayServer server;
+  const std::string address = fmt::format("127.0.0.1:{}", *server.Start(o));
+  v1::TransitionChunk chunk;
+  ToProto(testing::RandomTransitions(4, 1), &chunk);
+  const auto deadline = [](grpc::ClientContext* c) {
+    c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  };
+  for (const std::string token : {"", "wrong-token", "s3cret-token "}) {
+    auto channel = MakeChannel(address, token, grpc::ChannelArguments());
+    auto stub = v1::ReplayService::NewStub(channel);
+    EXPECT_EQ(testing::InsertAll(*stub, {chunk}).error_code(), grpc::StatusCode::UNAUTHENTICATED) << token;
+    v1::SampleRequest request;
+    request.set_batch_size(1);
+    v1::TransitionChunk batch;
+    grpc::ClientContext sample;
+    deadline(&sample);
+    EXPECT_EQ(stub->Sample(&sample, request, &batch).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+    grpc::ClientContext stream_context;
+    deadline(&stream_context);
+    auto stream = stub->SampleStream(&stream_context, request);
+    EXPECT_FALSE(stream->Read(&batch));
+    EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::UNAUTHENTICATED);
+    grpc::ClientContext info;
+    deadline(&info);
+    v1::ReplayInfo i;
+    const grpc::Status refused = stub->Info(&info, v1::InfoRequest{}, &i);
+    EXPECT_EQ(refused.error_code(), grpc::StatusCode::UNAUTHENTICATED);
+    EXPECT_NE(refused.error_message().find("missing or wrong token"), std::string::npos) << refused.error_message();
+    bool serving = false;
+    EXPECT_TRUE(testing::HealthCheck(channel, &serving).ok());
+    EXPECT_TRUE(serving);
+  }
+  EXPECT_EQ(server.Info().inserted, 0);
+  auto stub = v1::ReplayService::NewStub(MakeChannel(address, "s3cret-token", grpc::ChannelArguments()));
+  EXPECT_TRUE(testing::InsertAll(*stub, {chunk}).ok());
+  EXPECT_EQ(server.Info().inserted, 4);
+}
+
+TEST(Auth, ABindBeyondLoopbackNeedsATokenOrInsecure) {
+  EXPECT_TRUE(CheckListenAllowed("replay", "127.0.0.1:0", {}).ok());
+  EXPECT_TRUE(CheckListenAllowed("replay", "localhost:50051", {}).ok());
+  EXPECT_TRUE(CheckListenAllowed("replay", "[::1]:50051", {}).ok());
+  const absl::Status refused = CheckListenAllowed("replay", "0.0.0.0:50051", {});
+  EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(refused.message().find("refusing to listen on 0.0.0.0:50051 without a token"), std::string::npos)
+      << refused.message();
+  EXPECT_TRUE(CheckListenAllowed("replay", "0.0.0.0:50051", {"t", false}).ok());
+  EXPECT_TRUE(CheckListenAllowed("replay", "0.0.0.0:50051", {"", true}).ok());
+  ReplayServerOptions o;
+  o.buffer.spec = testing::TestSpec();
+  o.listen = "0.0.0.0:0";
+  ReplayServer server;
+  EXPECT_EQ(server.Start(o).status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+TEST(Auth, TheTokenComesFromItsFileElseTheEnvironment) {
+  const std::string file = ::testing::TempDir() + "/desac-token";
+  std::ofstream(file) << "  abc123\n";
+  EXPECT_EQ(*LoadToken(file), "abc123");
+  std::ofstream(file) << "\n";
+  EXPECT_NE(LoadToken(file).status().message().find("is empty"), std::string::npos);
+  std::ofstream(file) << "two words\n";
+  EXPECT_NE(LoadToken(file).status().message().find("more than one word"), std::string::npos);
+  EXPECT_NE(LoadToken("/nonexistent/token").status().message().find("cannot read the token file '/nonexistent/token'"),
+            std::string::npos);
+  setenv(kTokenEnvironmentVariable, "from-env", 1);
+  EXPECT_EQ(*LoadToken(""), "from-env");
+  unsetenv(kTokenEnvironmentVariable);
+  EXPECT_EQ(*LoadToken(""), "");
+  std::filesystem::remove(file);
 }
 
 TEST_F(ReplayServerTest, StopWakesABlockedSamplerAndIsIdempotent) {

@@ -1,0 +1,124 @@
+#include "rpc/auth.h"
+
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/support/client_interceptor.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include "fmt/format.h"
+#include "spdlog/spdlog.h"
+
+namespace desac::rpc {
+namespace {
+
+constexpr char kAuthorization[] = "authorization";
+
+std::string Trimmed(const std::string& s) {
+  const size_t begin = s.find_first_not_of(" \t\r\n");
+  if (begin == std::string::npos) return "";
+  return s.substr(begin, s.find_last_not_of(" \t\r\n") - begin + 1);
+}
+
+// Equal strings, in a time that does not depend on where they differ.
+bool SameSecret(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
+}
+
+// Adds the authorization header to every call of a channel.
+class TokenInterceptor final : public grpc::experimental::Interceptor {
+ public:
+  explicit TokenInterceptor(const std::string& header) : header_(header) {}
+  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
+    if (methods->QueryInterceptionHookPoint(grpc::experimental::InterceptionHookPoints::PRE_SEND_INITIAL_METADATA)) {
+      methods->GetSendInitialMetadata()->insert({kAuthorization, header_});
+    }
+    methods->Proceed();
+  }
+
+ private:
+  const std::string& header_;
+};
+
+class TokenInterceptorFactory final : public grpc::experimental::ClientInterceptorFactoryInterface {
+ public:
+  explicit TokenInterceptorFactory(std::string token) : header_("Bearer " + std::move(token)) {}
+  grpc::experimental::Interceptor* CreateClientInterceptor(grpc::experimental::ClientRpcInfo*) override {
+    return new TokenInterceptor(header_);
+  }
+
+ private:
+  const std::string header_;
+};
+
+bool IsLoopback(const std::string& host) {
+  return host == "localhost" || host == "[::1]" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
+}  // namespace
+
+absl::StatusOr<std::string> LoadToken(const std::string& token_file) {
+  if (token_file.empty()) {
+    const char* value = std::getenv(kTokenEnvironmentVariable);
+    return value == nullptr ? std::string() : Trimmed(value);
+  }
+  std::ifstream in(token_file);
+  if (!in) return absl::InvalidArgumentError(fmt::format("cannot read the token file '{}'", token_file));
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string token = Trimmed(text.str());
+  if (token.empty()) return absl::InvalidArgumentError(fmt::format("the token file '{}' is empty", token_file));
+  if (token.find_first_of(" \t\r\n") != std::string::npos) {
+    return absl::InvalidArgumentError(fmt::format("the token file '{}' holds more than one word", token_file));
+  }
+  return token;
+}
+
+absl::Status CheckListenAllowed(const std::string& server, const std::string& listen,
+                                const ServerSecurity& security) {
+  const std::string host = listen.substr(0, listen.rfind(':'));
+  if (!security.token.empty() || security.insecure || IsLoopback(host)) return absl::OkStatus();
+  return absl::FailedPreconditionError(fmt::format(
+      "{}: refusing to listen on {} without a token: anyone who reaches it could steer training. Give --token-file "
+      "FILE (or set {}), or --insecure on a network you trust",
+      server, listen, kTokenEnvironmentVariable));
+}
+
+TokenGate::TokenGate(std::string token, std::string server)
+    : expected_(token.empty() ? "" : "Bearer " + token), server_(std::move(server)) {}
+
+grpc::Status TokenGate::Admit(const grpc::ServerContextBase& context) {
+  if (expected_.empty()) return grpc::Status::OK;
+  const auto& metadata = context.client_metadata();
+  const auto it = metadata.find(kAuthorization);
+  if (it != metadata.end() && SameSecret(std::string_view(it->second.data(), it->second.size()), expected_)) {
+    return grpc::Status::OK;
+  }
+  std::string peer = context.peer();
+  peer = peer.substr(0, peer.rfind(':'));  // the address without the client's port
+  {
+    absl::MutexLock lock(&mu_);
+    if (refused_peers_.insert(peer).second) {
+      spdlog::warn("{}: refused a call from {}: {} token", server_, peer,
+                   it == metadata.end() ? "no" : "a wrong");
+    }
+  }
+  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                      fmt::format("{}: missing or wrong token (--token-file or {})", server_, kTokenEnvironmentVariable));
+}
+
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const std::string& token,
+                                           const grpc::ChannelArguments& args) {
+  if (token.empty()) return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(std::make_unique<TokenInterceptorFactory>(token));
+  return grpc::experimental::CreateCustomChannelWithInterceptors(address, grpc::InsecureChannelCredentials(), args,
+                                                                 std::move(interceptors));
+}
+
+}  // namespace desac::rpc
