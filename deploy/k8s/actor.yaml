@@ -21,9 +21,15 @@ spec:
         - name: actor
           image: desac:latest
           args: ["actor", "--replay", "desac-replay:50051", "--learner", "desac-learner:50052",
-                 "--id-from-hostname", "--envs", "16"]
+                 "--id-from-hostname", "--envs", "16",
+                 "--token-file", "/etc/desac/token"]
           resources:
             requests: {cpu: "1", memory: 512Mi}
+          volumeMounts:
+            - {name: token, mountPath: /etc/desac, readOnly: true}
+      volumes:
+        - name: token
+          secret: {secretName: desac-token}
 ---
 # The StatefulSet's governing Service (headless; the actors serve nothing).
 apiVersion: v1

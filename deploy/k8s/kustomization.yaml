@@ -1,3 +1,4 @@
+# kubectl create secret generic desac-token --from-file=token=deploy/token   # once
 # kubectl apply -k deploy/k8s
 resources:
   - replay.yaml

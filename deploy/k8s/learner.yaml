@@ -31,7 +31,8 @@ spec:
         - name: learner
           image: desac:latest
           args: ["learner", "--listen", "0.0.0.0:50052", "--replay", "desac-replay:50051",
-                 "--preset", "fast", "--algo", "desac", "--out", "/runs/learner", "--resume-if-exists"]
+                 "--preset", "fast", "--algo", "desac", "--out", "/runs/learner", "--resume-if-exists",
+                 "--token-file", "/etc/desac/token"]
           ports:
             - {name: grpc, containerPort: 50052}
           readinessProbe:
@@ -44,8 +45,11 @@ spec:
           resources:
             requests: {cpu: "2", memory: 2Gi}
           volumeMounts:
+            - {name: token, mountPath: /etc/desac, readOnly: true}
             - {name: runs, mountPath: /runs}
       volumes:
+        - name: token
+          secret: {secretName: desac-token}
         - name: runs
           persistentVolumeClaim: {claimName: desac-runs}
 ---

@@ -31,7 +31,8 @@ spec:
         - name: replay
           image: desac:latest
           args: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast",
-                 "--checkpoint-dir", "/replay", "--checkpoint-every-s", "30"]
+                 "--checkpoint-dir", "/replay", "--checkpoint-every-s", "30",
+                 "--token-file", "/etc/desac/token"]
           ports:
             - {name: grpc, containerPort: 50051}
           readinessProbe:
@@ -44,8 +45,11 @@ spec:
           resources:
             requests: {cpu: "1", memory: 1Gi}
           volumeMounts:
+            - {name: token, mountPath: /etc/desac, readOnly: true}
             - {name: checkpoint, mountPath: /replay}
       volumes:
+        - name: token
+          secret: {secretName: desac-token}
         - name: checkpoint
           persistentVolumeClaim: {claimName: desac-replay}
 ---
