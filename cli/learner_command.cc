@@ -93,6 +93,10 @@ Subcommand AddLearnerCommand(CLI::App& parent) {
   app->add_option("--prefetch", f->prefetch, "Batches sampled ahead of the update loop")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
+  app->add_option("--max-calls", f->server.max_calls,
+                  "Weights streams held open at once (about one per actor); beyond it RESOURCE_EXHAUSTED")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
   AddServerSecurityFlags(app, &f->security);
   return {app, [f, app] { return Run(*f, *app); }};
 }

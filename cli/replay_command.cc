@@ -112,6 +112,11 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   app->add_option("--preset", f->preset,
                   "Take capacity, rate limiter and minimum size from this train preset")
       ->check(CLI::IsMember(job::PresetNames()));
+  app->add_option("--max-calls", o->max_calls,
+                  "Calls held open at once (Insert and SampleStream streams, waiting Samples); beyond it "
+                  "RESOURCE_EXHAUSTED")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
   AddServerSecurityFlags(app, &f->security);
   return {app, [f, app] { return Run(*f, *app); }};
 }

@@ -1,7 +1,8 @@
 # The distributed service in containers on one host:
 #   docker build -f deploy/Dockerfile -t desac .
 #   (umask 077; od -An -N32 -tx1 /dev/urandom | tr -d ' \n' > deploy/token)   # the shared token, once
-#   docker compose -f deploy/docker-compose.yml up --scale actor=4
+#   mkdir -p deploy/runs
+#   DESAC_UID=$(id -u) DESAC_GID=$(id -g) docker compose -f deploy/docker-compose.yml up --scale actor=4
 #   build/bin/desac status --learner 127.0.0.1:50052 --token-file deploy/token
 # Inside the containers the servers listen on all interfaces (the compose
 # network); only the learner's status port is published, on the host's loopback.
@@ -15,6 +16,7 @@ services:
               "--checkpoint-dir", "/runs/replay", "--checkpoint-every-s", "30",
               "--token-file", "/run/secrets/desac_token"]
     secrets: [desac_token]
+    user: "${DESAC_UID:-10001}:${DESAC_GID:-10001}"  # who owns what it writes to ./runs
     volumes:
       - ./runs:/runs
     stop_signal: SIGTERM
@@ -25,6 +27,7 @@ services:
               "--token-file", "/run/secrets/desac_token"]
     secrets: [desac_token]
     depends_on: [replay]
+    user: "${DESAC_UID:-10001}:${DESAC_GID:-10001}"  # who owns what it writes to ./runs
     volumes:
       - ./runs:/runs
     ports:

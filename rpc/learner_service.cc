@@ -13,6 +13,7 @@
 #include "common/deadline.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
+#include "rpc/call_limit.h"
 #include "rpc/convert.h"
 #include "rpc/refused_call.h"
 #include "rpc/server_start.h"
@@ -28,7 +29,7 @@ class WeightsWriter;
 // thread or a poll. Thread-safe.
 class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_SubscribeWeights<v1::LearnerService::Service> {
  public:
-  LearnerServiceImpl(job::Trainer* trainer, const ServerSecurity& security);
+  LearnerServiceImpl(job::Trainer* trainer, const LearnerServerOptions& options);
   ~LearnerServiceImpl() override;
 
   grpc::ServerWriteReactor<v1::Weights>* SubscribeWeights(grpc::CallbackServerContext* context,
@@ -77,6 +78,7 @@ class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_S
 
   job::Trainer* const trainer_;
   TokenGate gate_;
+  CallLimit streams_;  // of SubscribeWeights
   std::atomic<bool> stopping_{false};
   int64_t listener_ = 0;
   mutable absl::Mutex mu_;
@@ -170,8 +172,8 @@ class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
   std::string why_ ABSL_GUARDED_BY(mu_);  // the stream ended because
 };
 
-LearnerServiceImpl::LearnerServiceImpl(job::Trainer* trainer, const ServerSecurity& security)
-    : trainer_(trainer), gate_(security.token, "learner") {
+LearnerServiceImpl::LearnerServiceImpl(job::Trainer* trainer, const LearnerServerOptions& options)
+    : trainer_(trainer), gate_(options.security.token, "learner"), streams_("learner", options.max_calls) {
   listener_ = trainer_->board().AddListener([this] { WakeWriters(); });
 }
 
@@ -179,9 +181,9 @@ LearnerServiceImpl::~LearnerServiceImpl() { trainer_->board().RemoveListener(lis
 
 grpc::ServerWriteReactor<v1::Weights>* LearnerServiceImpl::SubscribeWeights(grpc::CallbackServerContext* context,
                                                                             const v1::WeightsRequest* request) {
-  if (grpc::Status s = gate_.Admit(*context); !s.ok()) {
-    return new RefusedCall<grpc::ServerWriteReactor<v1::Weights>>(s);
-  }
+  grpc::Status s = gate_.Admit(*context);
+  if (s.ok()) s = streams_.Take();
+  if (!s.ok()) return new RefusedCall<grpc::ServerWriteReactor<v1::Weights>>(s);
   spdlog::info("actor {} subscribed to the weights (has version {}, from {})", request->actor_id(),
                request->have_version(), context->peer());
   auto* writer = new WeightsWriter(this, request->actor_id());
@@ -194,8 +196,11 @@ grpc::ServerWriteReactor<v1::Weights>* LearnerServiceImpl::SubscribeWeights(grpc
 }
 
 void LearnerServiceImpl::Left(WeightsWriter* writer) {
-  absl::MutexLock lock(&mu_);
-  writers_.erase(writer);
+  {
+    absl::MutexLock lock(&mu_);
+    writers_.erase(writer);
+  }
+  streams_.Release();
 }
 
 void LearnerServiceImpl::WakeWriters() {
@@ -213,7 +218,9 @@ absl::Status LearnerServerOptions::Validate() const {
   if (listen.empty() || listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(fmt::format("listen address '{}' is not host:port", listen));
   }
-  if (max_message_bytes < 1024) return absl::InvalidArgumentError("max_message_bytes must be >= 1024");
+  if (max_message_bytes < 1024 || max_calls < 1) {
+    return absl::InvalidArgumentError("max_message_bytes (>= 1024) and max_calls (>= 1) must be positive");
+  }
   return absl::OkStatus();
 }
 
@@ -224,7 +231,7 @@ absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, jo
   if (auto s = options.Validate(); !s.ok()) return s;
   absl::MutexLock lock(&mu_);
   if (server_ != nullptr) return absl::FailedPreconditionError("learner server already started");
-  service_ = std::make_unique<LearnerServiceImpl>(trainer, options.security);
+  service_ = std::make_unique<LearnerServiceImpl>(trainer, options);
   absl::StatusOr<StartedServer> started =
       StartServer("learner", options.listen, options.security, options.max_message_bytes, service_.get());
   if (!started.ok()) return started.status();

@@ -27,6 +27,8 @@ struct LearnerServerOptions {
   // Largest message accepted or sent (a policy of hidden 64 is ~20 KiB).
   int max_message_bytes = 64 << 20;
   ServerSecurity security;
+  // Weights streams held open at once; beyond it RESOURCE_EXHAUSTED.
+  int max_calls = 256;
 
   absl::Status Validate() const;
 };

@@ -13,6 +13,7 @@
 #include "absl/synchronization/mutex.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
+#include "rpc/call_limit.h"
 #include "rpc/convert.h"
 #include "rpc/refused_call.h"
 #include "rpc/server_start.h"
@@ -54,7 +55,11 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   // `checkpointer` (null: none) outlives it.
   ReplayServiceImpl(replay::ReplayBuffer* buffer, const replay::ReplayCheckpointer* checkpointer,
                     const ReplayServerOptions& options)
-      : buffer_(buffer), checkpointer_(checkpointer), options_(options), gate_(options.security.token, "replay") {}
+      : buffer_(buffer),
+        checkpointer_(checkpointer),
+        options_(options),
+        gate_(options.security.token, "replay"),
+        calls_("replay", options.max_calls) {}
 
   grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>* Insert(
       grpc::CallbackServerContext* context) override;
@@ -128,7 +133,12 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   // Acknowledge rows once a checkpoint holds them, not once in memory.
   bool durable() const { return checkpointer_ != nullptr; }
 
-  grpc::Status Admit(const grpc::ServerContextBase& context) { return gate_.Admit(context); }
+  // The token, then a free slot among max_calls (Release it in OnDone).
+  grpc::Status Admit(const grpc::ServerContextBase& context) {
+    grpc::Status s = gate_.Admit(context);
+    return s.ok() ? calls_.Take() : s;
+  }
+  void Release() { calls_.Release(); }
 
   grpc::Status CheckBatchSize(int32_t n) const {
     if (n >= 1 && n <= options_.max_batch_size) return grpc::Status::OK;
@@ -160,6 +170,7 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   const replay::ReplayCheckpointer* const checkpointer_;
   const ReplayServerOptions options_;
   TokenGate gate_;
+  CallLimit calls_;
   mutable absl::Mutex mu_;
   std::vector<Waiter*> waiting_ ABSL_GUARDED_BY(mu_);  // in arrival order
   absl::Mutex streams_mu_;
@@ -176,7 +187,10 @@ class WaitingCall : public Reactor, public Waiter {
   void OnCancel() override {
     if (service_->Withdraw(this)) this->Finish(grpc::Status::CANCELLED);
   }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    service_->Release();
+    delete this;
+  }
 
  protected:
   ReplayServiceImpl* const service_;
@@ -255,6 +269,7 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
   }
   void OnDone() override {
     service_->Closed(this);
+    service_->Release();
     delete this;
   }
 
@@ -395,7 +410,7 @@ grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>* ReplayServiceImpl::
 grpc::ServerUnaryReactor* ReplayServiceImpl::Sample(grpc::CallbackServerContext* context,
                                                     const v1::SampleRequest* request, v1::TransitionChunk* batch) {
   grpc::Status s = Admit(*context);
-  if (s.ok()) s = CheckBatchSize(request->batch_size());
+  if (s.ok() && !(s = CheckBatchSize(request->batch_size())).ok()) Release();
   if (!s.ok()) {
     grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
     reactor->Finish(s);
@@ -409,7 +424,7 @@ grpc::ServerUnaryReactor* ReplayServiceImpl::Sample(grpc::CallbackServerContext*
 grpc::ServerWriteReactor<v1::TransitionChunk>* ReplayServiceImpl::SampleStream(grpc::CallbackServerContext* context,
                                                                               const v1::SampleRequest* request) {
   grpc::Status s = Admit(*context);
-  if (s.ok()) s = CheckBatchSize(request->batch_size());
+  if (s.ok() && !(s = CheckBatchSize(request->batch_size())).ok()) Release();
   if (!s.ok()) return new RefusedCall<grpc::ServerWriteReactor<v1::TransitionChunk>>(s);
   auto* stream = new SampleWriter(this, request->batch_size());
   Wait(stream);
@@ -424,9 +439,11 @@ absl::Status ReplayServerOptions::Validate() const {
   if (listen.empty() || listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(fmt::format("listen address '{}' is not host:port", listen));
   }
-  if (max_message_bytes < 1024 || max_batch_size < 1 || (stream_window_bytes != 0 && stream_window_bytes < 1024)) {
+  if (max_message_bytes < 1024 || max_batch_size < 1 || max_calls < 1 ||
+      (stream_window_bytes != 0 && stream_window_bytes < 1024)) {
     return absl::InvalidArgumentError(
-        "max_message_bytes (>= 1024), stream_window_bytes (0 or >= 1024) and max_batch_size must be positive");
+        "max_message_bytes (>= 1024), stream_window_bytes (0 or >= 1024), max_batch_size and max_calls must be "
+        "positive");
   }
   return absl::OkStatus();
 }

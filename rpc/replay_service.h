@@ -40,6 +40,9 @@ struct ReplayServerOptions {
   int stream_window_bytes = 64 << 10;
   // Largest batch a Sample may ask for.
   int max_batch_size = 65'536;
+  // Calls held open at once: Insert and SampleStream streams, and Sample
+  // calls the rate limiter holds back; beyond it RESOURCE_EXHAUSTED.
+  int max_calls = 256;
   ServerSecurity security;
 
   absl::Status Validate() const;

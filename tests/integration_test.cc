@@ -301,6 +301,36 @@ TEST(Deploy, LocalShStopsSixteenActorsCleanly) {
   }
 }
 
+// What the image and the manifests promise, checked in their text (no
+// container tools needed): a non-root user and no sudo; every pod non-root
+// with a read-only root filesystem, no privilege escalation and resource
+// limits; a NetworkPolicy per role; every process given the token.
+TEST(Deploy, ImageAndManifestsRunUnprivilegedAndAuthenticated) {
+  const std::string deploy = std::string(DESAC_SOURCE_DIR) + "/deploy";
+  const std::string dockerfile = ReadFile(deploy + "/Dockerfile");
+  EXPECT_NE(dockerfile.find("\nUSER 10001"), std::string::npos);
+  EXPECT_EQ(dockerfile.find("sudo"), std::string::npos);
+  for (const char* file : {"replay.yaml", "learner.yaml", "actor.yaml"}) {
+    const std::string text = ReadFile(deploy + "/k8s/" + file);
+    for (const char* must : {"runAsNonRoot: true", "readOnlyRootFilesystem: true", "allowPrivilegeEscalation: false",
+                             "limits:", "--token-file", "secretName: desac-token"}) {
+      EXPECT_NE(text.find(must), std::string::npos) << file << " lacks " << must;
+    }
+  }
+  const std::string policies = ReadFile(deploy + "/k8s/network-policy.yaml");
+  for (const char* name : {"name: desac-replay", "name: desac-learner", "name: desac-actor"}) {
+    EXPECT_NE(policies.find(name), std::string::npos) << name;
+  }
+  EXPECT_NE(ReadFile(deploy + "/k8s/kustomization.yaml").find("network-policy.yaml"), std::string::npos);
+  const std::string compose = ReadFile(deploy + "/docker-compose.yml");
+  const std::string token_flag = R"("--token-file", "/run/secrets/desac_token")";
+  size_t tokens = 0;
+  for (size_t at = compose.find(token_flag); at != std::string::npos; at = compose.find(token_flag, at + 1)) {
+    ++tokens;
+  }
+  EXPECT_EQ(tokens, 3u);  // replay, learner, actor
+}
+
 TEST(Deploy, ComposeAndKubernetesFilesParse) {
   const std::string deploy = std::string(DESAC_SOURCE_DIR) + "/deploy";
   bool checked = false;

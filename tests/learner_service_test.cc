@@ -185,6 +185,31 @@ TEST_F(LearnerServiceTest, WithATokenEveryCallNeedsItAndTheHealthCheckDoesNot) {
   EXPECT_TRUE(stub->GetStatus(&context, v1::StatusRequest{}, &status).ok());
 }
 
+// Weights streams beyond --max-calls are refused with RESOURCE_EXHAUSTED and
+// do not count as connected actors.
+TEST_F(LearnerServiceTest, WeightsStreamsBeyondTheCapAreRefused) {
+  LearnerServer capped;
+  LearnerServerOptions o;
+  o.max_calls = 1;
+  auto stub = v1::LearnerService::NewStub(grpc::CreateChannel(
+      fmt::format("127.0.0.1:{}", *capped.Start(o, trainer_.get())), grpc::InsecureChannelCredentials()));
+  v1::WeightsRequest request;
+  request.set_have_version(-1);
+  grpc::ClientContext first_context, second_context;
+  for (grpc::ClientContext* c : {&first_context, &second_context}) {
+    c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  }
+  auto first = stub->SubscribeWeights(&first_context, request);
+  v1::Weights weights;
+  ASSERT_TRUE(first->Read(&weights));  // the newest publication at once
+  auto second = stub->SubscribeWeights(&second_context, request);
+  EXPECT_FALSE(second->Read(&weights));
+  EXPECT_EQ(second->Finish().error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_EQ(capped.actors_connected(), 1);
+  first_context.TryCancel();
+  (void)first->Finish();
+}
+
 TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
   using env::Outcome;
   ASSERT_TRUE(Report({{100.0, 120, Outcome::kTarget}, {50.0, 80, Outcome::kDetected}, {0.0, 500, Outcome::kTimeout}},

@@ -17,6 +17,7 @@
 #include "rpc/auth.h"
 #include "rpc/convert.h"
 #include "rpc/replay_service.h"
+#include "tests/support/child_process.h"
 #include "tests/support/health.h"
 #include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
@@ -277,6 +278,51 @@ TEST(ReplayServerAuth, EveryCallNeedsTheTokenAndTheHealthCheckDoesNot) {
   auto stub = v1::ReplayService::NewStub(MakeChannel(address, "s3cret-token", grpc::ChannelArguments()));
   EXPECT_TRUE(testing::InsertAll(*stub, {chunk}).ok());
   EXPECT_EQ(server.Info().inserted, 4);
+}
+
+// Calls held open beyond --max-calls are refused with RESOURCE_EXHAUSTED; a
+// slot comes back when a call ends.
+TEST(ReplayServerLimits, CallsBeyondTheCapAreRefusedAndSlotsComeBack) {
+  ReplayServerOptions o;
+  o.buffer.spec = testing::TestSpec();
+  o.buffer.capacity = 100;
+  o.buffer.limiter.samples_per_insert = 0;
+  o.buffer.limiter.min_size_to_sample = 50;  // nothing to sample: streams wait
+  o.max_calls = 2;
+  ReplayServer server;
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)),
+                                                             grpc::InsecureChannelCredentials()));
+  v1::SampleRequest request;
+  request.set_batch_size(4);
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<grpc::ClientReader<v1::TransitionChunk>>> streams;
+  const auto open = [&] {
+    contexts.push_back(std::make_unique<grpc::ClientContext>());
+    contexts.back()->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    streams.push_back(stub->SampleStream(contexts.back().get(), request));
+  };
+  open();
+  open();
+  ASSERT_TRUE(testing::WaitUntil([&] { return server.Info().blocked_samples == 2; }, std::chrono::seconds(10)));
+  open();  // the third
+  v1::TransitionChunk batch;
+  EXPECT_FALSE(streams[2]->Read(&batch));
+  const grpc::Status refused = streams[2]->Finish();
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(refused.error_message().find("2 calls open, its limit (--max-calls)"), std::string::npos)
+      << refused.error_message();
+  contexts[0]->TryCancel();
+  EXPECT_EQ(streams[0]->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  // The slot is back once the server has seen the call end.
+  ASSERT_TRUE(testing::WaitUntil(
+      [&] {
+        v1::TransitionChunk chunk;
+        ToProto(testing::RandomTransitions(1, 1), &chunk);
+        return testing::InsertAll(*stub, {chunk}).ok();
+      },
+      std::chrono::seconds(10)));
+  contexts[1]->TryCancel();
+  (void)streams[1]->Finish();
 }
 
 TEST(Auth, ABindBeyondLoopbackNeedsATokenOrInsecure) {

@@ -17,14 +17,20 @@ spec:
     metadata:
       labels: {app: desac, role: actor}
     spec:
+      securityContext: {runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001}
       containers:
         - name: actor
           image: desac:latest
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities: {drop: [ALL]}
           args: ["actor", "--replay", "desac-replay:50051", "--learner", "desac-learner:50052",
                  "--id-from-hostname", "--envs", "16",
                  "--token-file", "/etc/desac/token"]
           resources:
             requests: {cpu: "1", memory: 512Mi}
+            limits: {cpu: "1", memory: 1Gi}
           volumeMounts:
             - {name: token, mountPath: /etc/desac, readOnly: true}
       volumes:

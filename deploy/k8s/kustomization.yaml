@@ -4,3 +4,4 @@ resources:
   - replay.yaml
   - learner.yaml
   - actor.yaml
+  - network-policy.yaml

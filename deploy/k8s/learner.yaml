@@ -27,9 +27,14 @@ spec:
       labels: {app: desac, role: learner}
     spec:
       terminationGracePeriodSeconds: 60  # SIGTERM writes a final checkpoint
+      securityContext: {runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001}
       containers:
         - name: learner
           image: desac:latest
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities: {drop: [ALL]}
           args: ["learner", "--listen", "0.0.0.0:50052", "--replay", "desac-replay:50051",
                  "--preset", "fast", "--algo", "desac", "--out", "/runs/learner", "--resume-if-exists",
                  "--token-file", "/etc/desac/token"]
@@ -44,6 +49,7 @@ spec:
             periodSeconds: 10
           resources:
             requests: {cpu: "2", memory: 2Gi}
+            limits: {cpu: "4", memory: 4Gi}
           volumeMounts:
             - {name: token, mountPath: /etc/desac, readOnly: true}
             - {name: runs, mountPath: /runs}

@@ -27,9 +27,14 @@ spec:
       labels: {app: desac, role: replay}
     spec:
       terminationGracePeriodSeconds: 30  # SIGTERM writes a final checkpoint
+      securityContext: {runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001}
       containers:
         - name: replay
           image: desac:latest
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities: {drop: [ALL]}
           args: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast",
                  "--checkpoint-dir", "/replay", "--checkpoint-every-s", "30",
                  "--token-file", "/etc/desac/token"]
@@ -44,6 +49,7 @@ spec:
             periodSeconds: 10
           resources:
             requests: {cpu: "1", memory: 1Gi}
+            limits: {cpu: "2", memory: 2Gi}
           volumeMounts:
             - {name: token, mountPath: /etc/desac, readOnly: true}
             - {name: checkpoint, mountPath: /replay}

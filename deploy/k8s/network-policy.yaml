@@ -1,0 +1,37 @@
+# Only the service's own pods reach the replay and the learner: actors and
+# the learner call the replay, actors call the learner. Nothing else gets in
+# (kubectl port-forward still works for `desac status`).
+apiVersion: networking.k8s.io/v1
+kind: NetworkPolicy
+metadata:
+  name: desac-replay
+spec:
+  podSelector: {matchLabels: {app: desac, role: replay}}
+  policyTypes: [Ingress]
+  ingress:
+    - from:
+        - podSelector: {matchExpressions: [{key: role, operator: In, values: [learner, actor]}]}
+      ports:
+        - {protocol: TCP, port: 50051}
+---
+apiVersion: networking.k8s.io/v1
+kind: NetworkPolicy
+metadata:
+  name: desac-learner
+spec:
+  podSelector: {matchLabels: {app: desac, role: learner}}
+  policyTypes: [Ingress]
+  ingress:
+    - from:
+        - podSelector: {matchLabels: {app: desac, role: actor}}
+      ports:
+        - {protocol: TCP, port: 50052}
+---
+apiVersion: networking.k8s.io/v1
+kind: NetworkPolicy
+metadata:
+  name: desac-actor
+spec:
+  podSelector: {matchLabels: {app: desac, role: actor}}
+  policyTypes: [Ingress]
+  ingress: []  # actors serve nothing
