@@ -202,7 +202,9 @@ class WaitingCall : public Reactor, public Waiter {
 // the next is read, so the stream's flow-control window holds the actor back.
 // Its progress is acknowledged once stored: at once, or with a checkpoint
 // folder once a checkpoint holds it. After the client's last chunk the call
-// ends when everything it inserted is acknowledged (or it is cancelled).
+// ends when everything it inserted is acknowledged (or it is cancelled). It
+// finishes only with no read, chunk or write of its outstanding, so that no
+// reaction runs on a finished call.
 class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>, public Waiter {
  public:
   explicit InsertStream(ReplayServiceImpl* service) : service_(service), durable_(service->durable()) {
@@ -212,6 +214,7 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
 
   void OnReadDone(bool ok) override {
     if (!ok) {  // the client is done writing, or gone
+      ReaderDone();
       End(grpc::Status::OK, /*after_acks=*/true);
       return;
     }
@@ -235,9 +238,15 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
     } else if (absl::IsInvalidArgument(s)) {
       const grpc::Status refused = ToGrpc(absl::InvalidArgumentError(fmt::format(
           "chunk {} refused, nothing of it inserted: {}", chunks_ - 1, std::string(s.message()))));
-      a.go = [this, refused] { End(refused, /*after_acks=*/false); };
+      a.go = [this, refused] {
+        ReaderDone();
+        End(refused, /*after_acks=*/false);
+      };
     } else if (!absl::IsUnavailable(s)) {
-      a.go = [this, s] { End(ToGrpc(s), /*after_acks=*/false); };
+      a.go = [this, s] {
+        ReaderDone();
+        End(ToGrpc(s), /*after_acks=*/false);
+      };
     }
     return a;
   }
@@ -263,9 +272,19 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
     }
     next();
   }
+  // Queued, the call ends here; otherwise a read, a write or a reaction of
+  // its is on its way, fails, and ends it (finishing now could run that
+  // reaction on a finished call).
   void OnCancel() override {
-    service_->Withdraw(this);
-    End(grpc::Status::CANCELLED, /*after_acks=*/false);
+    const bool queued = service_->Withdraw(this);
+    {
+      absl::MutexLock lock(&mu_);
+      cancelled_ = true;
+    }
+    if (queued) {
+      ReaderDone();
+      End(grpc::Status::CANCELLED, /*after_acks=*/false);
+    }
   }
   void OnDone() override {
     service_->Closed(this);
@@ -283,6 +302,11 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
     bool after_acks;  // once every inserted row is acknowledged
   };
 
+  // No read outstanding and no chunk in hand any more.
+  void ReaderDone() {
+    absl::MutexLock lock(&mu_);
+    reading_ = false;
+  }
   Reaction Progress(const Mark& m) {
     absl::MutexLock lock(&mu_);
     if (!durable_) {
@@ -298,7 +322,8 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
     Reaction next;
     {
       absl::MutexLock lock(&mu_);
-      if (!end_) end_ = Ending{status, after_acks};
+      // A cancelled client reads no more acknowledgements.
+      if (!end_) end_ = Ending{status, after_acks && !cancelled_};
       next = Pump();
     }
     next();
@@ -314,7 +339,7 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
       ack_.set_rows(ready_.rows);
       return [this] { StartWrite(&ack_); };
     }
-    if (end_ && (!end_->after_acks || unstored_.empty())) {
+    if (end_ && !reading_ && (!end_->after_acks || unstored_.empty())) {
       finished_ = true;
       return [this, status = end_->status] { Finish(status); };
     }
@@ -334,6 +359,8 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
   v1::InsertAck ack_;  // the write in flight
   bool writing_ ABSL_GUARDED_BY(mu_) = false;
   bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
+  bool reading_ ABSL_GUARDED_BY(mu_) = true;  // a read outstanding or its chunk in hand
   std::optional<Ending> end_ ABSL_GUARDED_BY(mu_);
 };
 
