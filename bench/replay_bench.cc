@@ -1,5 +1,5 @@
 // Replay throughput: in-process inserts and samples, and the same over
-// loopback gRPC (client-streaming Insert from T threads, unary Sample, and
+// loopback gRPC (streaming Insert from T threads, unary Sample, and
 // the learner's prefetching sampler), with sample latency percentiles.
 // Run: build/bin/desac_bench_replay (docs/BENCHMARKS.md has the numbers).
 #include <grpcpp/grpcpp.h>
