@@ -114,6 +114,9 @@ absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::Epis
   // Far more than an actor steps between two reports (seconds apart), far
   // less than what would wrap the learner's counter.
   constexpr int64_t kMaxEnvStepsPerReport = 1'000'000'000;
+  if (report.actor_id() < 0) {
+    return absl::InvalidArgumentError(fmt::format("actor_id must be >= 0, got {}", report.actor_id()));
+  }
   if (report.env_steps() < 0 || report.env_steps() > kMaxEnvStepsPerReport) {
     return absl::InvalidArgumentError(
         fmt::format("env_steps must be in [0, {}], got {}", kMaxEnvStepsPerReport, report.env_steps()));

@@ -182,6 +182,12 @@ LearnerServiceImpl::~LearnerServiceImpl() { trainer_->board().RemoveListener(lis
 grpc::ServerWriteReactor<v1::Weights>* LearnerServiceImpl::SubscribeWeights(grpc::CallbackServerContext* context,
                                                                             const v1::WeightsRequest* request) {
   grpc::Status s = gate_.Admit(*context);
+  if (s.ok() && (request->actor_id() < 0 || request->have_version() < -1)) {
+    s = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                     fmt::format("weights request refused: actor_id must be >= 0 (got {}) and have_version >= -1 "
+                                 "(got {})",
+                                 request->actor_id(), request->have_version()));
+  }
   if (s.ok()) s = streams_.Take();
   if (!s.ok()) return new RefusedCall<grpc::ServerWriteReactor<v1::Weights>>(s);
   spdlog::info("actor {} subscribed to the weights (has version {}, from {})", request->actor_id(),

@@ -218,8 +218,15 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
       End(grpc::Status::OK, /*after_acks=*/true);
       return;
     }
-    chunk_ = FromProto(message_);
     ++chunks_;
+    if (message_.actor_id() < 0) {
+      ReaderDone();
+      End(ToGrpc(absl::InvalidArgumentError(fmt::format("chunk {} refused, nothing of it inserted: actor_id must be "
+                                                        ">= 0, got {}", chunks_ - 1, message_.actor_id()))),
+          /*after_acks=*/false);
+      return;
+    }
+    chunk_ = FromProto(message_);
     // A chunk without a writer is acknowledged by its place in this stream.
     id_ = {message_.writer(), message_.writer() != 0 ? message_.sequence() : chunks_};
     done_ = 0;

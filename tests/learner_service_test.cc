@@ -208,6 +208,19 @@ TEST_F(LearnerServiceTest, WeightsStreamsBeyondTheCapAreRefused) {
   EXPECT_EQ(capped.actors_connected(), 1);
   first_context.TryCancel();
   (void)first->Finish();
+  // A request no actor sends is refused, not counted.
+  for (const auto& [actor_id, have_version] : {std::pair{-1, -1L}, std::pair{0, -7L}}) {
+    v1::WeightsRequest bad;
+    bad.set_actor_id(actor_id);
+    bad.set_have_version(have_version);
+    grpc::ClientContext c;
+    c.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    auto reader = stub->SubscribeWeights(&c, bad);
+    EXPECT_FALSE(reader->Read(&weights));
+    const grpc::Status s = reader->Finish();
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(s.error_message().find("actor_id must be >= 0"), std::string::npos) << s.error_message();
+  }
 }
 
 TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
@@ -230,6 +243,7 @@ TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
     std::vector<env::EpisodeRecord> episodes;
     int64_t env_steps;
     const char* named;
+    int actor_id = 3;
   } hostile[] = {
       {{}, INT64_MAX, "env_steps must be in"},
       {{}, -5, "env_steps must be in"},
@@ -237,10 +251,11 @@ TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
       {{{1e300, 120, Outcome::kTarget}}, 200, "return 1e+300 is outside"},
       {{{-3.0, 120, Outcome::kTarget}}, 200, "return -3 is outside"},
       {{{100.0, 501, Outcome::kTimeout}}, 600, "length 501 is outside [1, 500]"},
+      {{{100.0, 120, Outcome::kTarget}}, 200, "actor_id must be >= 0, got -1", -1},
   };
   for (const auto& h : hostile) {
     v1::EpisodeReport r;
-    ToProto(3, h.env_steps, h.episodes, &r);
+    ToProto(h.actor_id, h.env_steps, h.episodes, &r);
     grpc::ClientContext c;
     const grpc::Status st = stub_->ReportEpisodes(&c, r, &summary);
     EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << h.named;

@@ -153,6 +153,13 @@ TEST_F(ReplayServerTest, MalformedChunksAreRefusedWholeWithInvalidArgument) {
     EXPECT_NE(s.error_message().find("chunk 1 refused"), std::string::npos) << s.error_message();
     EXPECT_NE(s.error_message().find(c.reason), std::string::npos) << s.error_message();
   }
+  v1::TransitionChunk anonymous = Chunk(5, 11);
+  anonymous.set_actor_id(-1);
+  const grpc::Status refused = InsertAll({anonymous});
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(refused.error_message().find("chunk 0 refused, nothing of it inserted: actor_id must be >= 0, got -1"),
+            std::string::npos)
+      << refused.error_message();
   const v1::ReplayInfo info = Info();
   EXPECT_EQ(info.size(), 10 + 3 * 5);  // the good chunk before each bad one stays
   EXPECT_EQ(info.rejected_chunks(), 3);
