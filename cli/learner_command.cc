@@ -97,6 +97,10 @@ Subcommand AddLearnerCommand(CLI::App& parent) {
                   "Weights streams held open at once (about one per actor); beyond it RESOURCE_EXHAUSTED")
       ->check(CLI::Range(1, 1 << 20))
       ->capture_default_str();
+  app->add_option("--keepalive-ms", f->server.keepalive_ms,
+                  "Ping connections idle this long; drop one silent as long again (a vanished actor)")
+      ->check(CLI::Range(100, 3'600'000))
+      ->capture_default_str();
   AddServerSecurityFlags(app, &f->security);
   return {app, [f, app] { return Run(*f, *app); }};
 }

@@ -117,6 +117,10 @@ Subcommand AddReplayCommand(CLI::App& parent) {
                   "RESOURCE_EXHAUSTED")
       ->check(CLI::Range(1, 1 << 20))
       ->capture_default_str();
+  app->add_option("--keepalive-ms", o->keepalive_ms,
+                  "Ping connections idle this long; drop one silent as long again (a vanished client)")
+      ->check(CLI::Range(100, 3'600'000))
+      ->capture_default_str();
   AddServerSecurityFlags(app, &f->security);
   return {app, [f, app] { return Run(*f, *app); }};
 }

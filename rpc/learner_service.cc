@@ -224,8 +224,9 @@ absl::Status LearnerServerOptions::Validate() const {
   if (listen.empty() || listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(fmt::format("listen address '{}' is not host:port", listen));
   }
-  if (max_message_bytes < 1024 || max_calls < 1) {
-    return absl::InvalidArgumentError("max_message_bytes (>= 1024) and max_calls (>= 1) must be positive");
+  if (max_message_bytes < 1024 || max_calls < 1 || keepalive_ms < 100) {
+    return absl::InvalidArgumentError(
+        "max_message_bytes (>= 1024), max_calls (>= 1) and keepalive_ms (>= 100) must be positive");
   }
   return absl::OkStatus();
 }
@@ -239,7 +240,8 @@ absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, jo
   if (server_ != nullptr) return absl::FailedPreconditionError("learner server already started");
   service_ = std::make_unique<LearnerServiceImpl>(trainer, options);
   absl::StatusOr<StartedServer> started =
-      StartServer("learner", options.listen, options.security, options.max_message_bytes, service_.get());
+      StartServer("learner", options.listen, options.security, options.max_message_bytes, options.keepalive_ms,
+                  service_.get());
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);
   return started->port;

@@ -29,6 +29,8 @@ struct LearnerServerOptions {
   ServerSecurity security;
   // Weights streams held open at once; beyond it RESOURCE_EXHAUSTED.
   int max_calls = 256;
+  // Idle connections are pinged after this long and dropped if silent as long again (StartServer).
+  int keepalive_ms = 10'000;
 
   absl::Status Validate() const;
 };

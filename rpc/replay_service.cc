@@ -473,11 +473,11 @@ absl::Status ReplayServerOptions::Validate() const {
   if (listen.empty() || listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(fmt::format("listen address '{}' is not host:port", listen));
   }
-  if (max_message_bytes < 1024 || max_batch_size < 1 || max_calls < 1 ||
+  if (max_message_bytes < 1024 || max_batch_size < 1 || max_calls < 1 || keepalive_ms < 100 ||
       (stream_window_bytes != 0 && stream_window_bytes < 1024)) {
     return absl::InvalidArgumentError(
-        "max_message_bytes (>= 1024), stream_window_bytes (0 or >= 1024), max_batch_size and max_calls must be "
-        "positive");
+        "max_message_bytes (>= 1024), stream_window_bytes (0 or >= 1024), keepalive_ms (>= 100), max_batch_size "
+        "and max_calls must be positive");
   }
   return absl::OkStatus();
 }
@@ -506,7 +506,8 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
     builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, bytes);
   };
   absl::StatusOr<StartedServer> started =
-      StartServer("replay", options.listen, options.security, options.max_message_bytes, service_.get(),
+      StartServer("replay", options.listen, options.security, options.max_message_bytes, options.keepalive_ms,
+                  service_.get(),
                   options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);

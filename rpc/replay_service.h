@@ -43,6 +43,8 @@ struct ReplayServerOptions {
   // Calls held open at once: Insert and SampleStream streams, and Sample
   // calls the rate limiter holds back; beyond it RESOURCE_EXHAUSTED.
   int max_calls = 256;
+  // Idle connections are pinged after this long and dropped if silent as long again (StartServer).
+  int keepalive_ms = 10'000;
   ServerSecurity security;
 
   absl::Status Validate() const;

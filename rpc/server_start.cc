@@ -9,7 +9,7 @@
 namespace desac::rpc {
 
 absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::string& listen,
-                                          const ServerSecurity& security, int max_message_bytes,
+                                          const ServerSecurity& security, int max_message_bytes, int keepalive_ms,
                                           grpc::Service* service, void (*configure)(grpc::ServerBuilder&, int),
                                           int configure_arg) {
   if (auto s = CheckListenAllowed(name, listen, security); !s.ok()) return s;
@@ -20,6 +20,10 @@ absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::st
   builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &started.port);
   builder.SetMaxReceiveMessageSize(max_message_bytes);
   builder.SetMaxSendMessageSize(max_message_bytes);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, keepalive_ms);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, keepalive_ms);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
   if (configure != nullptr) configure(builder, configure_arg);
   builder.RegisterService(service);
   started.server = builder.BuildAndStart();

@@ -27,8 +27,11 @@ struct StartedServer {
 // channel arguments before the server starts. FailedPrecondition if
 // `security` does not allow the address (CheckListenAllowed), Unavailable if
 // it cannot bind.
+// The server pings every connection after `keepalive_ms` without traffic and
+// drops one whose peer does not answer within as long again, so a vanished
+// client (a partition, a frozen process) does not hold a stream open.
 absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::string& listen,
-                                          const ServerSecurity& security, int max_message_bytes,
+                                          const ServerSecurity& security, int max_message_bytes, int keepalive_ms,
                                           grpc::Service* service,
                                           void (*configure)(grpc::ServerBuilder&, int) = nullptr,
                                           int configure_arg = 0);

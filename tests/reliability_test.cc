@@ -179,5 +179,37 @@ TEST(Reliability, AKilledLearnerResumesWithNewerVersionsAndNoDuplicateRows) {
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
 }
 
+// An actor that goes silent (SIGSTOP: its connection stays open, nothing
+// answers) is dropped by the learner's keepalive, so actors_connected does not
+// go stale; resumed, the actor reconnects.
+TEST(Reliability, AFrozenActorIsDroppedByTheKeepaliveAndComesBack) {
+  const std::string dir = testing::Dir("reliability_keepalive");
+  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--samples-per-insert", "0"},
+                      dir + "/replay.log");
+  const std::string replay_address = testing::ListeningAddress(dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
+                        testing::TinyConfig(dir), "--out", dir + "/run", "--keepalive-ms", "500"},
+                       dir + "/learner.log");
+  const std::string learner_address = testing::ListeningAddress(dir + "/learner.log");
+  ChildProcess actor(DESAC_BINARY,
+                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "4",
+                      "--env-step-cost-us", "500", "--env-step-cost-mode", "sleep"},
+                     dir + "/actor.log");
+  const auto connected = [&](int n) {
+    const nlohmann::json s = testing::Status(learner_address);
+    return s.is_object() && s["actors_connected"] == n;
+  };
+  ASSERT_TRUE(WaitUntil([&] { return connected(1); }, seconds(60))) << ReadFile(dir + "/learner.log");
+  actor.Signal(SIGSTOP);
+  EXPECT_TRUE(WaitUntil([&] { return connected(0); }, seconds(30))) << ReadFile(dir + "/learner.log");
+  actor.Signal(SIGCONT);
+  EXPECT_TRUE(WaitUntil([&] { return connected(1); }, seconds(30))) << ReadFile(dir + "/actor.log");
+  for (ChildProcess* p : {&actor, &learner, &replay}) {
+    p->Signal(SIGTERM);
+    EXPECT_EQ(p->Wait(seconds(30)), 0);
+  }
+}
+
 }  // namespace
 }  // namespace desac
