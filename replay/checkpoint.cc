@@ -45,7 +45,6 @@ absl::StatusOr<std::unique_ptr<ReplayCheckpointer>> ReplayCheckpointer::Start(
     c->state_.size = info.size;
     c->state_.inserted = info.inserted;
     c->taken_at_ = Clock::now();
-    c->state_.age_seconds = 0;
   } else if (std::filesystem::exists(c->path_, ec)) {
     return absl::UnavailableError(fmt::format("replay checkpoint: {}", std::string(bytes.status().message())));
   }
@@ -90,14 +89,10 @@ absl::Status ReplayCheckpointer::WriteNow() {
   ReplayInfo taken;
   const Clock::time_point taken_at = Clock::now();
   const std::string bytes = buffer_->Snapshot(&taken);
-  absl::Status s = common::WriteFileDurably(path_, bytes);
+  if (absl::Status s = common::WriteFileDurably(path_, bytes); !s.ok()) return s;
   std::function<void(int64_t)> on_written;
   {
     absl::MutexLock lock(&mu_);
-    if (!s.ok()) {
-      ++state_.failed;
-      return s;
-    }
     ++state_.written;
     state_.inserted = taken.inserted;
     state_.size = taken.size;
@@ -116,9 +111,7 @@ void ReplayCheckpointer::SetOnWritten(std::function<void(int64_t inserted)> on_w
 ReplayCheckpointState ReplayCheckpointer::state() const {
   absl::MutexLock lock(&mu_);
   ReplayCheckpointState s = state_;
-  if (s.age_seconds >= 0 || s.written > 0) {
-    s.age_seconds = std::chrono::duration<double>(Clock::now() - taken_at_).count();
-  }
+  if (taken_at_) s.age_seconds = std::chrono::duration<double>(Clock::now() - *taken_at_).count();
   return s;
 }
 

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 
@@ -32,7 +33,6 @@ std::string ReplayCheckpointPath(const std::string& dir);
 struct ReplayCheckpointState {
   int64_t size = 0, inserted = 0;  // the buffer's, when it was taken
   int64_t written = 0;             // checkpoints written since Start
-  int64_t failed = 0;              // writes that failed since Start
   double age_seconds = -1;         // since it was taken; -1: none yet
 };
 
@@ -68,7 +68,7 @@ class ReplayCheckpointer {
   // Until Start succeeds: a failed Start must not overwrite the checkpoint it could not read.
   bool stopped_ ABSL_GUARDED_BY(mu_) = true;
   ReplayCheckpointState state_ ABSL_GUARDED_BY(mu_);
-  Clock::time_point taken_at_ ABSL_GUARDED_BY(mu_);
+  std::optional<Clock::time_point> taken_at_ ABSL_GUARDED_BY(mu_);  // of the newest checkpoint
   std::function<void(int64_t)> on_written_ ABSL_GUARDED_BY(mu_);
   // One write at a time: the periodic one and Stop's never overlap.
   absl::Mutex write_mu_;

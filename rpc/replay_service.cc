@@ -234,8 +234,7 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
   }
   Attempt Try(replay::ReplayBuffer& buffer) override {
     const int64_t before = done_;
-    const absl::Status s =
-        buffer.TryInsert(chunk_, &done_, message_.writer() != 0 ? id_ : replay::ChunkId{});
+    const absl::Status s = buffer.TryInsert(chunk_, &done_, id_);  // writer 0: no id, every call inserts
     Attempt a{done_ > before, std::nullopt, std::nullopt};
     if ((s.ok() || absl::IsUnavailable(s)) && (done_ > before || s.ok())) {
       a.also = Progress({buffer.Info().inserted, id_.sequence, done_});
