@@ -43,8 +43,8 @@ int Run(ActorFlags& f) {
   });
   if (auto s = options.Validate(); !s.ok()) return ReportError("actor", s);
   rpc::RemoteActor actor(options);
-  std::cout << fmt::format("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.core.id, options.core.envs,
-                           options.replay, options.learner, options.core.seed,
+  std::cout << fmt::format("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.core.id,
+                           options.core.envs, options.replay, options.learner, options.core.seed,
                            options.core.env_step_cost_us > 0
                                ? fmt::format(", {} us {} per env step", options.core.env_step_cost_us, f.cost_mode)
                                : std::string())
@@ -58,10 +58,11 @@ int Run(ActorFlags& f) {
     std::cerr << "desac actor " << options.core.id << ": error: " << status.message() << "\n";
     return kExitFailure;
   }
-  std::cout << fmt::format("desac actor {}: stopped; {} env steps, {} transitions stored by the replay ({} chunks), "
-                           "{} not acknowledged, {} episodes, last weights version {}",
-                           options.core.id, c.env_steps.load(), c.transitions_sent.load(), c.chunks_sent.load(),
-                           c.transitions_unacknowledged.load(), c.episodes.load(), c.policy_version.load())
+  std::cout << fmt::format(
+                   "desac actor {}: stopped; {} env steps, {} transitions stored by the replay ({} chunks), "
+                   "{} not acknowledged, {} episodes, last weights version {}",
+                   options.core.id, c.env_steps.load(), c.transitions_sent.load(), c.chunks_sent.load(),
+                   c.transitions_unacknowledged.load(), c.episodes.load(), c.policy_version.load())
             << std::endl;
   return kExitOk;
 }
@@ -78,7 +79,9 @@ Subcommand AddActorCommand(CLI::App& parent) {
   app->add_option("--id", o->core.id, "This actor's id (names its env and policy streams)")
       ->check(CLI::Range(0, 1'000'000))
       ->capture_default_str();
-  app->add_option("--envs", o->core.envs, "Environments stepped together, K")->check(CLI::Range(1, 65536))->capture_default_str();
+  app->add_option("--envs", o->core.envs, "Environments stepped together, K")
+      ->check(CLI::Range(1, 65536))
+      ->capture_default_str();
   app->add_option("--chunk", o->chunk, "Transitions per Insert message (rounded up to a multiple of K)")
       ->check(CLI::Range(1, 1 << 20))
       ->capture_default_str();
@@ -91,7 +94,8 @@ Subcommand AddActorCommand(CLI::App& parent) {
                   "actor waits")
       ->check(CLI::Range(int64_t{1} << 16, int64_t{1} << 40))
       ->capture_default_str();
-  app->add_option("--seed", o->core.seed, "The run's seed (the learner's, for results like desac train)")->capture_default_str();
+  app->add_option("--seed", o->core.seed, "The run's seed (the learner's, for results like desac train)")
+      ->capture_default_str();
   app->add_option("--env-step-cost-us", o->core.env_step_cost_us,
                   "Microseconds added per env step, to emulate a costly simulator (see --env-step-cost-mode)")
       ->check(CLI::Range(0.0, 1e7))
@@ -100,7 +104,9 @@ Subcommand AddActorCommand(CLI::App& parent) {
                   "busy: the cost takes a core (a simulator in this process); sleep: it does not")
       ->check(CLI::IsMember({"busy", "sleep"}))
       ->capture_default_str();
-  app->add_option("--log-every-ms", o->log_every_ms, "Progress line interval")->check(CLI::Range(1, 86'400'000))->capture_default_str();
+  app->add_option("--log-every-ms", o->log_every_ms, "Progress line interval")
+      ->check(CLI::Range(1, 86'400'000))
+      ->capture_default_str();
   app->add_flag("--id-from-hostname", f->id_from_hostname,
                 "Derive the id from the hostname (for docker-compose --scale and Kubernetes replicas)")
       ->excludes("--id");

@@ -59,11 +59,12 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   absl::StatusOr<int> port = server.Start(f.server, trainer->get());
   if (!port.ok()) return ReportError("learner", port.status());
   const job::TrainOptions& o = (*trainer)->options();
-  std::cout << fmt::format("desac learner: listening on {}:{}; {} preset {}, {} updates, {} critics, "
-                           "curriculum {}, seed {}, batches from replay {}, writing {}{}",
-                           f.server.listen.substr(0, f.server.listen.rfind(':')), *port,
-                           model::AlgoName(o.learner.network.algo), o.preset, o.updates, o.learner.network.critics,
-                           o.curriculum, o.learner.seed, f.replay, out, resume ? " (resumed)" : "")
+  std::cout << fmt::format(
+                   "desac learner: listening on {}:{}; {} preset {}, {} updates, {} critics, "
+                   "curriculum {}, seed {}, batches from replay {}, writing {}{}",
+                   f.server.listen.substr(0, f.server.listen.rfind(':')), *port,
+                   model::AlgoName(o.learner.network.algo), o.preset, o.updates, o.learner.network.critics,
+                   o.curriculum, o.learner.seed, f.replay, out, resume ? " (resumed)" : "")
             << std::endl;
   running.store(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();
@@ -75,7 +76,8 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   }
   server.Stop();
   if (!status.ok()) return ReportError("learner", status);
-  std::cout << fmt::format("desac learner: {}; {}/checkpoint.pt", stop_on_signal.signal() != 0 ? "stopped by signal" : "done", out)
+  std::cout << fmt::format("desac learner: {}; {}/checkpoint.pt",
+                           stop_on_signal.signal() != 0 ? "stopped by signal" : "done", out)
             << std::endl;
   return kExitOk;
 }

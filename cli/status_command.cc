@@ -53,8 +53,7 @@ void PrintFields(const std::string& heading, const Fields& fields) {
 }
 
 void PrintSummary(const std::string& address, const job::TrainStatus& s) {
-  PrintFields(fmt::format("learner {}", address),
-              [&](auto&& f) { job::ForEachStatusField(s, f); });
+  PrintFields(fmt::format("learner {}", address), [&](auto&& f) { job::ForEachStatusField(s, f); });
 }
 
 nlohmann::json ReplayJson(const replay::ReplayInfo& info) {

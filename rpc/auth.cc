@@ -79,8 +79,7 @@ absl::StatusOr<std::string> LoadToken(const std::string& token_file) {
   return token;
 }
 
-absl::Status CheckListenAllowed(const std::string& server, const std::string& listen,
-                                const ServerSecurity& security) {
+absl::Status CheckListenAllowed(const std::string& server, const std::string& listen, const ServerSecurity& security) {
   const std::string host = listen.substr(0, listen.rfind(':'));
   if (!security.token.empty() || security.insecure || IsLoopback(host)) return absl::OkStatus();
   return absl::FailedPreconditionError(fmt::format(
@@ -104,12 +103,11 @@ grpc::Status TokenGate::Admit(const grpc::ServerContextBase& context) {
   {
     absl::MutexLock lock(&mu_);
     if (refused_peers_.insert(peer).second) {
-      spdlog::warn("{}: refused a call from {}: {} token", server_, peer,
-                   it == metadata.end() ? "no" : "a wrong");
+      spdlog::warn("{}: refused a call from {}: {} token", server_, peer, it == metadata.end() ? "no" : "a wrong");
     }
   }
-  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
-                      fmt::format("{}: missing or wrong token (--token-file or {})", server_, kTokenEnvironmentVariable));
+  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED, fmt::format("{}: missing or wrong token (--token-file or {})",
+                                                                     server_, kTokenEnvironmentVariable));
 }
 
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const std::string& token,

@@ -39,8 +39,7 @@ struct ServerSecurity {
 
 // OK for a loopback address (127.0.0.0/8, [::1], localhost), or with a token,
 // or with `insecure`; else FailedPrecondition saying how to proceed.
-absl::Status CheckListenAllowed(const std::string& server, const std::string& listen,
-                                const ServerSecurity& security);
+absl::Status CheckListenAllowed(const std::string& server, const std::string& listen, const ServerSecurity& security);
 
 // The server's check. Thread-safe.
 class TokenGate {

@@ -1,7 +1,6 @@
 #include "rpc/remote_actor.h"
 
 #include <grpcpp/grpcpp.h>
-
 #include <unistd.h>
 
 #include <algorithm>
@@ -231,7 +230,8 @@ class RemotePolicySource final : public actor::PolicySource {
 uint64_t NewWriterId() {
   std::random_device device;
   const uint64_t seed = (uint64_t{device()} << 32) ^ device() ^
-                        static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^ (static_cast<uint64_t>(getpid()) << 16);
+                        static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^
+                        (static_cast<uint64_t>(getpid()) << 16);
   const uint64_t id = common::Mix64(seed);
   return id != 0 ? id : 1;
 }
@@ -450,11 +450,12 @@ class RemoteReporter final : public actor::EpisodeReporter {
 
   void Log(Clock::time_point now) {
     const int64_t steps = counters_.env_steps.load();
-    spdlog::info("actor {}: {} env steps ({:.0f}/s), {} transitions stored by the replay ({} awaiting its "
-                 "acknowledgement), {} episodes, weights version {}, environment {}",
-                 o_.core.id, steps, (steps - logged_steps_) / std::chrono::duration<double>(now - logged_at_).count(),
-                 counters_.transitions_sent.load(), counters_.transitions_unacknowledged.load(),
-                 counters_.episodes.load(), counters_.policy_version.load(), policies_.applied_parameters());
+    spdlog::info(
+        "actor {}: {} env steps ({:.0f}/s), {} transitions stored by the replay ({} awaiting its "
+        "acknowledgement), {} episodes, weights version {}, environment {}",
+        o_.core.id, steps, (steps - logged_steps_) / std::chrono::duration<double>(now - logged_at_).count(),
+        counters_.transitions_sent.load(), counters_.transitions_unacknowledged.load(), counters_.episodes.load(),
+        counters_.policy_version.load(), policies_.applied_parameters());
     logged_steps_ = steps;
     logged_at_ = now;
     next_log_ = now + std::chrono::milliseconds(o_.log_every_ms);
@@ -513,9 +514,10 @@ absl::Status RemoteActorOptions::Validate() const {
   const int64_t per_chunk = TransitionsPerChunk();
   const int64_t bytes = per_chunk * (4 * (2 * spec.observation_size + spec.action_size) + 4 + 1 + 10) + 64;
   if (bytes > max_message_bytes) {
-    return absl::InvalidArgumentError(fmt::format(
-        "--chunk {} ({} transitions, a multiple of --envs) makes messages of up to {} bytes, over "
-        "--max-message-bytes {}", chunk, per_chunk, bytes, max_message_bytes));
+    return absl::InvalidArgumentError(
+        fmt::format("--chunk {} ({} transitions, a multiple of --envs) makes messages of up to {} bytes, over "
+                    "--max-message-bytes {}",
+                    chunk, per_chunk, bytes, max_message_bytes));
   }
   return absl::OkStatus();
 }

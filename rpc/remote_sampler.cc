@@ -68,14 +68,12 @@ RemoteSampler::~RemoteSampler() {
 
 absl::Status RemoteSampler::Sample(int64_t n, replay::Transitions* out, replay::Clock::time_point deadline) {
   if (n != options_.batch_size) {
-    return absl::InvalidArgumentError(fmt::format("remote sampler serves batches of {}, asked for {}",
-                                                  options_.batch_size, n));
+    return absl::InvalidArgumentError(
+        fmt::format("remote sampler serves batches of {}, asked for {}", options_.batch_size, n));
   }
   const absl::Time until = common::AbslDeadline(deadline);
   absl::MutexLock lock(&mu_);
-  const auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    return closed_ || !fatal_.ok() || !ready_.empty();
-  };
+  const auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return closed_ || !fatal_.ok() || !ready_.empty(); };
   mu_.AwaitWithDeadline(absl::Condition(&ready), until);
   if (closed_) return absl::CancelledError("remote sampler closed");
   if (!fatal_.ok()) return fatal_;
@@ -113,8 +111,7 @@ void RemoteSampler::StreamLoop() {
       if (closed_) return;
       stream_context_ = &context;
     }
-    std::unique_ptr<grpc::ClientReader<v1::TransitionChunk>> reader =
-        channel_->stub->SampleStream(&context, request);
+    std::unique_ptr<grpc::ClientReader<v1::TransitionChunk>> reader = channel_->stub->SampleStream(&context, request);
     v1::TransitionChunk batch;
     while (reader->Read(&batch)) {
       outage.Succeeded();

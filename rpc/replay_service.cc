@@ -61,8 +61,7 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
         gate_(options.security.token, "replay"),
         calls_("replay", options.max_calls) {}
 
-  grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>* Insert(
-      grpc::CallbackServerContext* context) override;
+  grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>* Insert(grpc::CallbackServerContext* context) override;
   grpc::ServerUnaryReactor* Sample(grpc::CallbackServerContext* context, const v1::SampleRequest* request,
                                    v1::TransitionChunk* batch) override;
   grpc::ServerWriteReactor<v1::TransitionChunk>* SampleStream(grpc::CallbackServerContext* context,
@@ -222,7 +221,8 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
     if (message_.actor_id() < 0) {
       ReaderDone();
       End(ToGrpc(absl::InvalidArgumentError(fmt::format("chunk {} refused, nothing of it inserted: actor_id must be "
-                                                        ">= 0, got {}", chunks_ - 1, message_.actor_id()))),
+                                                        ">= 0, got {}",
+                                                        chunks_ - 1, message_.actor_id()))),
           /*after_acks=*/false);
       return;
     }
@@ -242,8 +242,8 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
     if (s.ok()) {
       a.go = [this] { StartRead(&message_); };
     } else if (absl::IsInvalidArgument(s)) {
-      const grpc::Status refused = ToGrpc(absl::InvalidArgumentError(fmt::format(
-          "chunk {} refused, nothing of it inserted: {}", chunks_ - 1, std::string(s.message()))));
+      const grpc::Status refused = ToGrpc(absl::InvalidArgumentError(
+          fmt::format("chunk {} refused, nothing of it inserted: {}", chunks_ - 1, std::string(s.message()))));
       a.go = [this, refused] {
         ReaderDone();
         End(refused, /*after_acks=*/false);
@@ -360,9 +360,9 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
   int64_t chunks_ = 0;  // read so far
   int64_t done_ = 0;    // of chunk_, held by the buffer
   absl::Mutex mu_;
-  std::deque<Mark> unstored_ ABSL_GUARDED_BY(mu_);  // inserted, not yet in a checkpoint
+  std::deque<Mark> unstored_ ABSL_GUARDED_BY(mu_);               // inserted, not yet in a checkpoint
   Mark ready_ ABSL_GUARDED_BY(mu_), sent_ ABSL_GUARDED_BY(mu_);  // newest acknowledgeable, newest sent
-  v1::InsertAck ack_;  // the write in flight
+  v1::InsertAck ack_;                                            // the write in flight
   bool writing_ ABSL_GUARDED_BY(mu_) = false;
   bool finished_ ABSL_GUARDED_BY(mu_) = false;
   bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
@@ -455,7 +455,7 @@ grpc::ServerUnaryReactor* ReplayServiceImpl::Sample(grpc::CallbackServerContext*
 }
 
 grpc::ServerWriteReactor<v1::TransitionChunk>* ReplayServiceImpl::SampleStream(grpc::CallbackServerContext* context,
-                                                                              const v1::SampleRequest* request) {
+                                                                               const v1::SampleRequest* request) {
   grpc::Status s = Admit(*context);
   if (s.ok() && !(s = CheckBatchSize(request->batch_size())).ok()) Release();
   if (!s.ok()) return new RefusedCall<grpc::ServerWriteReactor<v1::TransitionChunk>>(s);
@@ -506,8 +506,7 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
   };
   absl::StatusOr<StartedServer> started =
       StartServer("replay", options.listen, options.security, options.max_message_bytes, options.keepalive_ms,
-                  service_.get(),
-                  options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
+                  service_.get(), options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);
   if (checkpointer_ != nullptr) {
@@ -535,8 +534,6 @@ void ReplayServer::Wait() {
   if (server != nullptr) server->Wait();
 }
 
-replay::ReplayInfo ReplayServer::Info() const {
-  return service_ ? service_->Info() : replay::ReplayInfo{};
-}
+replay::ReplayInfo ReplayServer::Info() const { return service_ ? service_->Info() : replay::ReplayInfo{}; }
 
 }  // namespace desac::rpc

@@ -4,7 +4,6 @@
 #include <grpcpp/grpcpp.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
-
 #include <sys/wait.h>
 
 #include <cmath>
@@ -22,8 +21,8 @@
 #include "rpc/convert.h"
 #include "tests/support/child_process.h"
 #include "tests/support/insert_all.h"
-#include "tests/support/services.h"
 #include "tests/support/random_transitions.h"
+#include "tests/support/services.h"
 
 namespace desac {
 namespace {
@@ -47,23 +46,23 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
   const auto actor = [&](int id) {
     return std::make_unique<ChildProcess>(
         DESAC_BINARY,
-        std::vector<std::string>{"actor", "--replay", replay, "--learner", learner_address, "--id",
-                                 std::to_string(id), "--envs", "8", "--log-every-ms", "300"},
+        std::vector<std::string>{"actor", "--replay", replay, "--learner", learner_address, "--id", std::to_string(id),
+                                 "--envs", "8", "--log-every-ms", "300"},
         fmt::format("{}/actor{}.log", dir, id));
   };
   // Actor 0 starts before the servers exist: it waits and reconnects.
   std::unique_ptr<ChildProcess> actor0 = actor(0);
-  ASSERT_TRUE(WaitUntil([&] { return ReadFile(dir + "/actor0.log").find("unavailable") != std::string::npos; },
-                        seconds(30)))
+  ASSERT_TRUE(
+      WaitUntil([&] { return ReadFile(dir + "/actor0.log").find("unavailable") != std::string::npos; }, seconds(30)))
       << ReadFile(dir + "/actor0.log");
-  ChildProcess replay_process(DESAC_BINARY,
-                              {"replay", "--listen", replay, "--min-size", "256", "--samples-per-insert", "32",
-                               "--error-buffer", "2048"},
-                              dir + "/replay.log");
-  ChildProcess learner(DESAC_BINARY,
-                       {"learner", "--listen", learner_address, "--replay", replay, "--config", TinyConfig(dir),
-                        "--out", dir + "/run"},
-                       dir + "/learner.log");
+  ChildProcess replay_process(
+      DESAC_BINARY,
+      {"replay", "--listen", replay, "--min-size", "256", "--samples-per-insert", "32", "--error-buffer", "2048"},
+      dir + "/replay.log");
+  ChildProcess learner(
+      DESAC_BINARY,
+      {"learner", "--listen", learner_address, "--replay", replay, "--config", TinyConfig(dir), "--out", dir + "/run"},
+      dir + "/learner.log");
   std::unique_ptr<ChildProcess> actor1 = actor(1);
 
   nlohmann::json s;
@@ -76,7 +75,8 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
                LoggedVersion(dir + "/actor0.log") > 1 && LoggedVersion(dir + "/actor1.log") > 1;
       },
       seconds(120)))
-      << s.dump() << "\n" << ReadFile(dir + "/learner.log") << ReadFile(dir + "/actor1.log");
+      << s.dump() << "\n"
+      << ReadFile(dir + "/learner.log") << ReadFile(dir + "/actor1.log");
   EXPECT_EQ(s["algo"], "desac");
   EXPECT_GT(s["env_steps"].get<int64_t>(), 256);
   EXPECT_GT(s["weights_version"].get<int64_t>(), 1);
@@ -132,12 +132,11 @@ TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
                       dir + "/replay.log");
   const std::string replay_address = ListeningAddress(dir + "/replay.log");
   ChildProcess learner(DESAC_BINARY,
-                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
-                        TinyConfig(dir), "--updates", "200", "--eval-episodes", "20", "--out", dir + "/run"},
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
+                        "--updates", "200", "--eval-episodes", "20", "--out", dir + "/run"},
                        dir + "/learner.log");
   const std::string learner_address = ListeningAddress(dir + "/learner.log");
-  ChildProcess actor(DESAC_BINARY,
-                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8"},
+  ChildProcess actor(DESAC_BINARY, {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8"},
                      dir + "/actor.log");
   // The rate limiter holds the actor back once the learner stops sampling;
   // it must still notice that training is over.
@@ -157,8 +156,8 @@ TEST(Distributed, AnActorEndsOnAChunkOverTheReplaysCap) {
                       dir + "/replay.log");
   const std::string replay_address = ListeningAddress(dir + "/replay.log");
   ChildProcess learner(DESAC_BINARY,
-                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
-                        TinyConfig(dir), "--out", dir + "/run"},
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
+                        "--out", dir + "/run"},
                        dir + "/learner.log");
   const std::string learner_address = ListeningAddress(dir + "/learner.log");
   ChildProcess actor(DESAC_BINARY,
@@ -202,9 +201,9 @@ TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
   size.add_rewards(0.0f);
   nan.set_next_observations(12, NAN);
   action.set_actions(4, 3.0f);
-  for (const auto& [chunk, reason] : {std::pair{size, "field sizes disagree"},
-                                      std::pair{nan, "transition 2: next observation is not finite"},
-                                      std::pair{action, "transition 4: action is outside [-1, 1]"}}) {
+  for (const auto& [chunk, reason] :
+       {std::pair{size, "field sizes disagree"}, std::pair{nan, "transition 2: next observation is not finite"},
+        std::pair{action, "transition 4: action is outside [-1, 1]"}}) {
     const grpc::Status status = insert(chunk);
     EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << reason;
     EXPECT_NE(status.error_message().find(reason), std::string::npos) << status.error_message();
@@ -228,8 +227,8 @@ std::pair<int, std::string> Shell(const std::string& command) {
 TEST(Deploy, LocalShStartsReportsAndStopsEverything) {
   const std::string dir = Dir("local_sh");
   const std::string prefix = fmt::format("DESAC={} {}/deploy/local.sh", DESAC_BINARY, DESAC_SOURCE_DIR);
-  const auto [up_rc, up] = Shell(fmt::format("{} up --actors 2 --run-dir {}/run -- --config {} --eval-episodes 0",
-                                             prefix, dir, TinyConfig(dir)));
+  const auto [up_rc, up] = Shell(
+      fmt::format("{} up --actors 2 --run-dir {}/run -- --config {} --eval-episodes 0", prefix, dir, TinyConfig(dir)));
   ASSERT_EQ(up_rc, 0) << up;
   EXPECT_TRUE(std::regex_search(up, std::regex("replay  127\\.0\\.0\\.1:[0-9]+"))) << up;
   std::smatch learner;

@@ -1,5 +1,7 @@
 // The learner service and the remote sampler over real gRPC on 127.0.0.1, port
 // 0, with a Trainer whose "remote" replay is an in-process buffer.
+#include "rpc/learner_service.h"
+
 #include <grpcpp/grpcpp.h>
 
 #include <filesystem>
@@ -11,7 +13,6 @@
 #include "replay/replay_buffer.h"
 #include "rpc/auth.h"
 #include "rpc/convert.h"
-#include "rpc/learner_service.h"
 #include "rpc/remote_actor.h"
 #include "rpc/remote_sampler.h"
 #include "rpc/replay_service.h"
@@ -50,7 +51,8 @@ class LearnerServiceTest : public ::testing::Test {
     b.limiter.min_size_to_sample = 16;
     auto buffer = *replay::ReplayBuffer::Create(b);
     buffer_ = buffer.get();
-    dir_ = ::testing::TempDir() + "learner_service_test_" + ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    dir_ = ::testing::TempDir() + "learner_service_test_" +
+           ::testing::UnitTest::GetInstance()->current_test_info()->name();
     std::filesystem::remove_all(dir_);
     absl::StatusOr<std::unique_ptr<job::Trainer>> t = job::Trainer::Create(Tiny(), dir_, false, std::move(buffer));
     ASSERT_TRUE(t.ok()) << t.status();
@@ -161,8 +163,7 @@ TEST_F(LearnerServiceTest, WithATokenEveryCallNeedsItAndTheHealthCheckDoesNot) {
     grpc::ClientContext report_context;
     deadline(&report_context);
     v1::ReportSummary summary;
-    EXPECT_EQ(stub->ReportEpisodes(&report_context, report, &summary).error_code(),
-              grpc::StatusCode::UNAUTHENTICATED);
+    EXPECT_EQ(stub->ReportEpisodes(&report_context, report, &summary).error_code(), grpc::StatusCode::UNAUTHENTICATED);
     grpc::ClientContext weights_context;
     deadline(&weights_context);
     v1::WeightsRequest request;
@@ -225,9 +226,9 @@ TEST_F(LearnerServiceTest, WeightsStreamsBeyondTheCapAreRefused) {
 
 TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
   using env::Outcome;
-  ASSERT_TRUE(Report({{100.0, 120, Outcome::kTarget}, {50.0, 80, Outcome::kDetected}, {0.0, 500, Outcome::kTimeout}},
-                     700)
-                  .ok());
+  ASSERT_TRUE(
+      Report({{100.0, 120, Outcome::kTarget}, {50.0, 80, Outcome::kDetected}, {0.0, 500, Outcome::kTimeout}}, 700)
+          .ok());
   v1::EpisodeReport bad;
   ToProto(3, 10, {{1.0, 10, Outcome::kTarget}}, &bad);
   bad.mutable_episodes(0)->set_outcome(v1::OUTCOME_UNSPECIFIED);
@@ -277,11 +278,26 @@ TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
 
 TEST(StatusMessage, HasEveryFieldOfArchitectureMd) {
   const google::protobuf::Descriptor* d = v1::Status::descriptor();
-  for (const char* name : {"algo", "train_steps", "env_steps", "weights_version", "updates_per_second",
-                           "env_steps_per_second", "actors_connected", "replay_size", "replay_capacity",
-                           "detection_scale", "curriculum_stage", "alpha", "critic_loss", "actor_loss",
-                           "epistemic_mean", "aleatoric_mean", "episodes", "recent_return_mean",
-                           "recent_detection_rate", "uptime_seconds"}) {
+  for (const char* name : {"algo",
+                           "train_steps",
+                           "env_steps",
+                           "weights_version",
+                           "updates_per_second",
+                           "env_steps_per_second",
+                           "actors_connected",
+                           "replay_size",
+                           "replay_capacity",
+                           "detection_scale",
+                           "curriculum_stage",
+                           "alpha",
+                           "critic_loss",
+                           "actor_loss",
+                           "epistemic_mean",
+                           "aleatoric_mean",
+                           "episodes",
+                           "recent_return_mean",
+                           "recent_detection_rate",
+                           "uptime_seconds"}) {
     EXPECT_NE(d->FindFieldByName(name), nullptr) << name;
   }
 }

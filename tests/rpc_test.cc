@@ -76,18 +76,20 @@ Proto ExpectFieldListIsTheProto(ForEach&& for_each) {
     using T = std::decay_t<decltype(v)>;
     const FieldDescriptor* fd = Proto::descriptor()->FindFieldByName(name);
     ASSERT_NE(fd, nullptr) << name;
-    const FieldDescriptor::CppType expected =
-        std::is_same_v<T, std::string> ? FieldDescriptor::CPPTYPE_STRING
-        : std::is_same_v<T, bool>      ? FieldDescriptor::CPPTYPE_BOOL
-        : std::is_same_v<T, int>       ? FieldDescriptor::CPPTYPE_INT32
-        : std::is_same_v<T, int64_t>   ? FieldDescriptor::CPPTYPE_INT64
-        : std::is_same_v<T, float>     ? FieldDescriptor::CPPTYPE_FLOAT
-                                       : FieldDescriptor::CPPTYPE_DOUBLE;
+    const FieldDescriptor::CppType expected = std::is_same_v<T, std::string> ? FieldDescriptor::CPPTYPE_STRING
+                                              : std::is_same_v<T, bool>      ? FieldDescriptor::CPPTYPE_BOOL
+                                              : std::is_same_v<T, int>       ? FieldDescriptor::CPPTYPE_INT32
+                                              : std::is_same_v<T, int64_t>   ? FieldDescriptor::CPPTYPE_INT64
+                                              : std::is_same_v<T, float>     ? FieldDescriptor::CPPTYPE_FLOAT
+                                                                             : FieldDescriptor::CPPTYPE_DOUBLE;
     EXPECT_EQ(fd->cpp_type(), expected) << name;
     ++listed;
-    if constexpr (std::is_same_v<T, std::string>) v = "desac";
-    else if constexpr (std::is_same_v<T, bool>) v = true;
-    else v = static_cast<T>(listed) + static_cast<T>(std::is_floating_point_v<T> ? 0.25 : 0);
+    if constexpr (std::is_same_v<T, std::string>)
+      v = "desac";
+    else if constexpr (std::is_same_v<T, bool>)
+      v = true;
+    else
+      v = static_cast<T>(listed) + static_cast<T>(std::is_floating_point_v<T> ? 0.25 : 0);
   });
   EXPECT_EQ(listed, Proto::descriptor()->field_count());
   Proto wire;
@@ -101,8 +103,8 @@ Proto ExpectFieldListIsTheProto(ForEach&& for_each) {
 }
 
 TEST(StatusConversion, EveryListedFieldIsTheProtoFieldOfThatNameAndRoundTrips) {
-  const v1::Status wire = ExpectFieldListIsTheProto<job::TrainStatus, v1::Status>(
-      [](auto& s, auto&& f) { job::ForEachStatusField(s, f); });
+  const v1::Status wire =
+      ExpectFieldListIsTheProto<job::TrainStatus, v1::Status>([](auto& s, auto&& f) { job::ForEachStatusField(s, f); });
   EXPECT_EQ(wire.weights_version(), 5);  // the fifth listed field
   EXPECT_EQ(wire.algo(), "desac");
   EXPECT_TRUE(wire.done());
@@ -297,8 +299,8 @@ TEST(ReplayServerLimits, CallsBeyondTheCapAreRefusedAndSlotsComeBack) {
   o.buffer.limiter.min_size_to_sample = 50;  // nothing to sample: streams wait
   o.max_calls = 2;
   ReplayServer server;
-  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)),
-                                                             grpc::InsecureChannelCredentials()));
+  auto stub = v1::ReplayService::NewStub(
+      grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)), grpc::InsecureChannelCredentials()));
   v1::SampleRequest request;
   request.set_batch_size(4);
   std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
