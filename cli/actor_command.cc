@@ -31,9 +31,9 @@ int IdFromHostname() {
 }
 
 int Run(ActorFlags& f) {
-  absl::StatusOr<std::string> token = rpc::LoadToken(f.security.token_file);
-  if (!token.ok()) return ReportError("actor", token.status());
-  f.actor.token = *token;
+  absl::StatusOr<rpc::ClientSecurity> security = ClientSecurityOf(f.security);
+  if (!security.ok()) return ReportError("actor", security.status());
+  f.actor.security = *security;
   if (f.id_from_hostname) f.actor.core.id = IdFromHostname();
   f.actor.core.env_step_cost_sleeps = f.cost_mode == "sleep";
   const rpc::RemoteActorOptions& options = f.actor;
@@ -59,7 +59,8 @@ int Run(ActorFlags& f) {
     return kExitFailure;
   }
   std::cout << fmt::format(
-                   "desac actor {}: stopped; {} env steps, {} transitions stored by the replay ({} chunks), "
+                   "desac actor {}: stopped; {} env steps, {} transitions stored by the replay ({} "
+                   "chunks), "
                    "{} not acknowledged, {} episodes, last weights version {}",
                    options.core.id, c.env_steps.load(), c.transitions_sent.load(), c.chunks_sent.load(),
                    c.transitions_unacknowledged.load(), c.episodes.load(), c.policy_version.load())
@@ -72,8 +73,9 @@ int Run(ActorFlags& f) {
 Subcommand AddActorCommand(CLI::App& parent) {
   auto f = std::make_shared<ActorFlags>();
   rpc::RemoteActorOptions* o = &f->actor;
-  CLI::App* app = parent.add_subcommand(
-      "actor", "Step K radar envs with the learner's policy and stream the transitions to the replay server");
+  CLI::App* app = parent.add_subcommand("actor",
+                                        "Step K radar envs with the learner's policy and stream "
+                                        "the transitions to the replay server");
   app->add_option("--replay", o->replay, "host:port of the replay server")->capture_default_str();
   app->add_option("--learner", o->learner, "host:port of the learner")->capture_default_str();
   app->add_option("--id", o->core.id, "This actor's id (names its env and policy streams)")
@@ -90,14 +92,16 @@ Subcommand AddActorCommand(CLI::App& parent) {
       ->check(CLI::Range(1024, 1 << 30))
       ->capture_default_str();
   app->add_option("--max-unacknowledged-bytes", o->max_unacknowledged_bytes,
-                  "Chunks kept until the replay acknowledges them stored (resent after a reconnect); beyond it the "
+                  "Chunks kept until the replay acknowledges them stored (resent after a "
+                  "reconnect); beyond it the "
                   "actor waits")
       ->check(CLI::Range(int64_t{1} << 16, int64_t{1} << 40))
       ->capture_default_str();
   app->add_option("--seed", o->core.seed, "The run's seed (the learner's, for results like desac train)")
       ->capture_default_str();
   app->add_option("--env-step-cost-us", o->core.env_step_cost_us,
-                  "Microseconds added per env step, to emulate a costly simulator (see --env-step-cost-mode)")
+                  "Microseconds added per env step, to emulate a costly simulator (see "
+                  "--env-step-cost-mode)")
       ->check(CLI::Range(0.0, 1e7))
       ->capture_default_str();
   app->add_option("--env-step-cost-mode", f->cost_mode,
@@ -110,7 +114,7 @@ Subcommand AddActorCommand(CLI::App& parent) {
   app->add_flag("--id-from-hostname", f->id_from_hostname,
                 "Derive the id from the hostname (for docker-compose --scale and Kubernetes replicas)")
       ->excludes("--id");
-  AddTokenFlag(app, &f->security);
+  AddClientSecurityFlags(app, &f->security);
   return {app, [f] { return Run(*f); }};
 }
 

@@ -47,7 +47,7 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   if (auto s = f.server.Validate(); !s.ok()) return ReportError("learner", s);
   rpc::RemoteSamplerOptions sampler_options;
   sampler_options.replay = f.replay;
-  sampler_options.token = security->token;  // one token for the whole service
+  sampler_options.security = {security->token, security->tls};  // one identity for the whole service
   sampler_options.prefetch = f.prefetch;
   sampler_options.batch_size = run->learner.batch_size;
   absl::StatusOr<std::unique_ptr<rpc::RemoteSampler>> sampler = rpc::RemoteSampler::Create(sampler_options);
@@ -87,8 +87,9 @@ int Run(LearnerFlags& f, const CLI::App& app) {
 Subcommand AddLearnerCommand(CLI::App& parent) {
   auto f = std::make_shared<LearnerFlags>();
   f->server.listen = "127.0.0.1:50052";
-  CLI::App* app = parent.add_subcommand(
-      "learner", "Serve the learner (LearnerService): train on batches from a replay server, push weights to actors");
+  CLI::App* app = parent.add_subcommand("learner",
+                                        "Serve the learner (LearnerService): train on batches from "
+                                        "a replay server, push weights to actors");
   AddTrainingFlags(app, &f->training);
   app->add_option("--listen", f->server.listen, "host:port to bind (port 0 picks a free one)")->capture_default_str();
   app->add_option("--replay", f->replay, "host:port of the replay server")->capture_default_str();

@@ -68,13 +68,13 @@ void PrintReplay(const std::string& address, const replay::ReplayInfo& i) {
 
 int Run(const StatusFlags& f) {
   const std::chrono::milliseconds timeout(f.timeout_ms);
-  const absl::StatusOr<std::string> token = rpc::LoadToken(f.security.token_file);
-  if (!token.ok()) return ReportError("status", token.status());
-  const absl::StatusOr<job::TrainStatus> status = rpc::LearnerClient(f.learner, *token).GetStatus(timeout);
+  const absl::StatusOr<rpc::ClientSecurity> security = ClientSecurityOf(f.security);
+  if (!security.ok()) return ReportError("status", security.status());
+  const absl::StatusOr<job::TrainStatus> status = rpc::LearnerClient(f.learner, *security).GetStatus(timeout);
   if (!status.ok()) return ReportError("status", status.status());
   std::optional<replay::ReplayInfo> info;
   if (!f.replay.empty()) {
-    absl::StatusOr<replay::ReplayInfo> answer = rpc::ReplayClient(f.replay, *token).Info(timeout);
+    absl::StatusOr<replay::ReplayInfo> answer = rpc::ReplayClient(f.replay, *security).Info(timeout);
     if (!answer.ok()) return ReportError("status", answer.status());
     info = *answer;
   }
@@ -97,11 +97,12 @@ Subcommand AddStatusCommand(CLI::App& parent) {
   app->add_option("--learner", f->learner, "host:port of the learner")->capture_default_str();
   app->add_option("--replay", f->replay, "host:port of a replay server to ask too (ReplayService.Info)");
   app->add_flag("--json", f->json,
-                "The status as JSON (ARCHITECTURE.md's keys; with --replay, {\"learner\": ..., \"replay\": ...})");
+                "The status as JSON (ARCHITECTURE.md's keys; with --replay, {\"learner\": ..., "
+                "\"replay\": ...})");
   app->add_option("--timeout-ms", f->timeout_ms, "How long to wait for the answer")
       ->check(CLI::Range(1, 3'600'000))
       ->capture_default_str();
-  AddTokenFlag(app, &f->security);
+  AddClientSecurityFlags(app, &f->security);
   return {app, [f] { return Run(*f); }};
 }
 

@@ -2,7 +2,7 @@
 # Runs the distributed service on this host, on loopback: one replay server,
 # one learner and M actors, each its own process.
 #
-#   deploy/local.sh up [--actors M] [--algo desac|sac] [--preset fast|paper] [--seed S]
+#   deploy/local.sh up [--actors M] [--algo desac|sac] [--preset fast|paper] [--seed S] [--tls]
 #                      [--envs K] [--run-dir DIR] [--replay-arg ARG]... [--actor-arg ARG]...
 #                      [-- EXTRA LEARNER FLAGS...]
 #   deploy/local.sh status [--run-dir DIR] [--json]
@@ -14,14 +14,17 @@
 # `down` sends SIGTERM to every process (actors first) and waits for each;
 # whatever is still there after 30 s gets SIGKILL. DESAC=path picks the binary.
 # Every call carries a shared token: `up` makes DIR/token (readable by you
-# only) unless it exists, and every process (and `status`) reads it.
+# only) unless it exists, and every process (and `status`) reads it. With
+# --tls, every call is also encrypted and both ends show certificates (mTLS):
+# `up` makes a throwaway CA and one certificate under DIR/tls
+# (deploy/make-tls.sh) unless they exist.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 desac=${DESAC:-build/bin/desac}
 command=${1:-}
 [ $# -gt 0 ] && shift
-actors=2 algo=desac preset=fast seed=1 envs=16 run_dir=runs/local json=
+actors=2 algo=desac preset=fast seed=1 envs=16 run_dir=runs/local json= tls=0
 learner_extra=() replay_extra=() actor_extra=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -32,6 +35,7 @@ while [ $# -gt 0 ]; do
     --envs) envs=$2; shift 2 ;;
     --run-dir) run_dir=$2; shift 2 ;;
     --json) json=--json; shift ;;
+    --tls) tls=1; shift ;;
     --replay-arg) replay_extra+=("$2"); shift 2 ;;
     --actor-arg) actor_extra+=("$2"); shift 2 ;;
     --) shift; learner_extra=("$@"); break ;;
@@ -39,6 +43,14 @@ while [ $# -gt 0 ]; do
   esac
 done
 token=$run_dir/token
+# Sets flags=(...): a client's, or a server's, for this run's token and TLS files.
+security_flags() {  # client|server
+  flags=(--token-file "$token")
+  if [ -f "$run_dir/tls/enabled" ]; then
+    flags+=(--tls-ca "$run_dir/tls/ca.pem" --tls-cert "$run_dir/tls/cert.pem" --tls-key "$run_dir/tls/key.pem")
+    if [ "$1" = server ]; then flags+=(--mtls); fi
+  fi
+}
 
 # Waits until a server's log names the address it bound; prints it.
 address_of() {  # log pid
@@ -61,6 +73,27 @@ start() {  # name command...
 running() { [ -r "/proc/$1/stat" ] && [ "$(cut -d' ' -f3 "/proc/$1/stat" 2>/dev/null)" != Z ]; }
 alive() { [ -f "$1" ] && running "$(cat "$1")"; }
 
+# SIGTERM to every process of the run (actors first, so that nothing is left
+# writing to a stopped replay), SIGKILL to whatever is there 30 s later.
+stop_all() {
+  for group in "actor*" learner replay; do
+    pids=()
+    for p in "$run_dir"/pids/$group.pid; do
+      [ -f "$p" ] && alive "$p" && { pids+=("$(cat "$p")"); kill -TERM "$(cat "$p")"; }
+    done
+    # One 30 s grace period for the whole group; a process that is gone by
+    # the time SIGKILL would be sent (kill fails) did stop in time.
+    deadline=$((SECONDS + 30))
+    for pid in "${pids[@]}"; do
+      while running "$pid" && [ "$SECONDS" -lt "$deadline" ]; do sleep 0.1; done
+      if running "$pid" && kill -KILL "$pid" 2>/dev/null; then
+        echo "local.sh: pid $pid ignored SIGTERM for 30 s; SIGKILL" >&2
+      fi
+    done
+  done
+  rm -f "$run_dir"/pids/*.pid
+}
+
 case "$command" in
   up)
     [ -x "$desac" ] || { echo "local.sh: no binary at $desac (run scripts/build.sh)" >&2; exit 1; }
@@ -71,19 +104,29 @@ case "$command" in
     fi
     rm -rf "$run_dir/pids" "$run_dir/logs"
     mkdir -p "$run_dir/pids" "$run_dir/logs"
+    # A process that fails to start stops the ones started before it.
+    trap 'echo "local.sh: up failed; stopping what it started" >&2; stop_all' EXIT
     if [ ! -s "$token" ]; then
       (umask 077; od -An -N32 -tx1 /dev/urandom | tr -d ' \n' > "$token")
     fi
-    start replay "$desac" replay --listen 127.0.0.1:0 --preset "$preset" --seed "$seed" --token-file "$token" \
+    rm -f "$run_dir/tls/enabled"
+    if [ "$tls" = 1 ]; then
+      deploy/make-tls.sh "$run_dir/tls"
+      touch "$run_dir/tls/enabled"
+    fi
+    security_flags server; server_flags=("${flags[@]}")
+    security_flags client; client_flags=("${flags[@]}")
+    start replay "$desac" replay --listen 127.0.0.1:0 --preset "$preset" --seed "$seed" "${server_flags[@]}" \
       "${replay_extra[@]}"
     replay=$(address_of "$run_dir/logs/replay.log" "$(cat "$run_dir/pids/replay.pid")")
     start learner "$desac" learner --listen 127.0.0.1:0 --replay "$replay" --algo "$algo" --preset "$preset" \
-      --seed "$seed" --out "$run_dir/learner" --token-file "$token" "${learner_extra[@]}"
+      --seed "$seed" --out "$run_dir/learner" "${server_flags[@]}" "${learner_extra[@]}"
     learner=$(address_of "$run_dir/logs/learner.log" "$(cat "$run_dir/pids/learner.pid")")
     for ((i = 0; i < actors; i++)); do
       start "actor$i" "$desac" actor --replay "$replay" --learner "$learner" --id "$i" --envs "$envs" --seed "$seed" \
-        --token-file "$token" "${actor_extra[@]}"
+        "${client_flags[@]}" "${actor_extra[@]}"
     done
+    trap - EXIT
     echo "replay=$replay" > "$run_dir/addresses"
     echo "learner=$learner" >> "$run_dir/addresses"
     echo "replay  $replay"
@@ -98,27 +141,12 @@ case "$command" in
         printf '%-10s pid %-8s %s\n' "$(basename "$p" .pid)" "$(cat "$p")" "$(alive "$p" && echo running || echo stopped)"
       done
     fi
-    "$desac" status --learner "$learner" --token-file "$token" $json
+    security_flags client
+    "$desac" status --learner "$learner" "${flags[@]}" $json
     ;;
   down)
     compgen -G "$run_dir/pids/*.pid" > /dev/null || { echo "local.sh: nothing started in $run_dir"; exit 0; }
-    # Actors first, so that nothing is left writing to a stopped replay.
-    for group in "actor*" learner replay; do
-      pids=()
-      for p in "$run_dir"/pids/$group.pid; do
-        [ -f "$p" ] && alive "$p" && { pids+=("$(cat "$p")"); kill -TERM "$(cat "$p")"; }
-      done
-      # One 30 s grace period for the whole group; a process that is gone by
-      # the time SIGKILL would be sent (kill fails) did stop in time.
-      deadline=$((SECONDS + 30))
-      for pid in "${pids[@]}"; do
-        while running "$pid" && [ "$SECONDS" -lt "$deadline" ]; do sleep 0.1; done
-        if running "$pid" && kill -KILL "$pid" 2>/dev/null; then
-          echo "local.sh: pid $pid ignored SIGTERM for 30 s; SIGKILL" >&2
-        fi
-      done
-    done
-    rm -f "$run_dir"/pids/*.pid
+    stop_all
     echo "local.sh: stopped everything in $run_dir"
     ;;
   *)

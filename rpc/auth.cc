@@ -6,8 +6,10 @@
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <tuple>
 #include <vector>
 
+#include "common/durable_file.h"
 #include "fmt/format.h"
 #include "spdlog/spdlog.h"
 
@@ -60,7 +62,37 @@ bool IsLoopback(const std::string& host) {
   return host == "localhost" || host == "[::1]" || host == "::1" || host.rfind("127.", 0) == 0;
 }
 
+// The PEM text of `file` for `flag`, or "" when no file is given.
+absl::StatusOr<std::string> LoadPem(const std::string& file, const char* flag) {
+  if (file.empty()) return std::string();
+  absl::StatusOr<std::string> text = common::ReadWholeFile(file);
+  if (!text.ok()) return absl::InvalidArgumentError(fmt::format("cannot read {} '{}'", flag, file));
+  if (text->find("-----BEGIN ") == std::string::npos) {
+    return absl::InvalidArgumentError(fmt::format("{} '{}' holds no PEM block", flag, file));
+  }
+  return *text;
+}
+
 }  // namespace
+
+absl::StatusOr<Tls> LoadTls(const TlsFiles& files) {
+  if (files.cert.empty() != files.key.empty()) {
+    return absl::InvalidArgumentError("--tls-cert and --tls-key go together");
+  }
+  if (files.require_client_certificate && files.ca.empty()) {
+    return absl::InvalidArgumentError("--mtls needs --tls-ca, the CA that signed the clients' certificates");
+  }
+  Tls tls;
+  tls.require_client_certificate = files.require_client_certificate;
+  for (auto [file, flag, pem] :
+       {std::tuple{&files.cert, "--tls-cert", &tls.certificate}, std::tuple{&files.key, "--tls-key", &tls.private_key},
+        std::tuple{&files.ca, "--tls-ca", &tls.ca}}) {
+    absl::StatusOr<std::string> text = LoadPem(*file, flag);
+    if (!text.ok()) return text.status();
+    *pem = std::move(*text);
+  }
+  return tls;
+}
 
 absl::StatusOr<std::string> LoadToken(const std::string& token_file) {
   if (token_file.empty()) {
@@ -81,11 +113,17 @@ absl::StatusOr<std::string> LoadToken(const std::string& token_file) {
 
 absl::Status CheckListenAllowed(const std::string& server, const std::string& listen, const ServerSecurity& security) {
   const std::string host = listen.substr(0, listen.rfind(':'));
-  if (!security.token.empty() || security.insecure || IsLoopback(host)) return absl::OkStatus();
-  return absl::FailedPreconditionError(fmt::format(
-      "{}: refusing to listen on {} without a token: anyone who reaches it could steer training. Give --token-file "
-      "FILE (or set {}), or --insecure on a network you trust",
-      server, listen, kTokenEnvironmentVariable));
+  if (security.tls.require_client_certificate && !security.tls.ServerOn()) {
+    return absl::InvalidArgumentError(fmt::format("{}: --mtls needs --tls-cert and --tls-key", server));
+  }
+  if (!security.token.empty() || security.tls.require_client_certificate || security.insecure || IsLoopback(host)) {
+    return absl::OkStatus();
+  }
+  return absl::FailedPreconditionError(
+      fmt::format("{}: refusing to listen on {} without a token: anyone who reaches it could steer "
+                  "training. Give --token-file "
+                  "FILE (or set {}) or --mtls, or --insecure on a network you trust",
+                  server, listen, kTokenEnvironmentVariable));
 }
 
 TokenGate::TokenGate(std::string token, std::string server)
@@ -110,13 +148,31 @@ grpc::Status TokenGate::Admit(const grpc::ServerContextBase& context) {
                                                                      server_, kTokenEnvironmentVariable));
 }
 
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const std::string& token,
+std::shared_ptr<grpc::ServerCredentials> ServerCredentialsOf(const ServerSecurity& security) {
+  const Tls& tls = security.tls;
+  if (!tls.ServerOn()) return grpc::InsecureServerCredentials();
+  grpc::SslServerCredentialsOptions options(tls.require_client_certificate
+                                                ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
+                                                : GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
+  options.pem_root_certs = tls.ca;
+  options.pem_key_cert_pairs.push_back({tls.private_key, tls.certificate});
+  return grpc::SslServerCredentials(options);
+}
+
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const ClientSecurity& security,
                                            const grpc::ChannelArguments& args) {
-  if (token.empty()) return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
+  if (security.tls.ClientOn()) {
+    grpc::SslCredentialsOptions options;
+    options.pem_root_certs = security.tls.ca;
+    options.pem_private_key = security.tls.private_key;
+    options.pem_cert_chain = security.tls.certificate;
+    credentials = grpc::SslCredentials(options);
+  }
+  if (security.token.empty()) return grpc::CreateCustomChannel(address, credentials, args);
   std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
-  interceptors.push_back(std::make_unique<TokenInterceptorFactory>(token));
-  return grpc::experimental::CreateCustomChannelWithInterceptors(address, grpc::InsecureChannelCredentials(), args,
-                                                                 std::move(interceptors));
+  interceptors.push_back(std::make_unique<TokenInterceptorFactory>(security.token));
+  return grpc::experimental::CreateCustomChannelWithInterceptors(address, credentials, args, std::move(interceptors));
 }
 
 }  // namespace desac::rpc

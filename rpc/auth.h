@@ -1,9 +1,10 @@
-// Who may call a desac server: a shared token, sent by every client as
-// "authorization: Bearer TOKEN" and checked by both services on every call
-// (the standard health check and reflection stay open). The token comes from
-// a file (--token-file) or the environment (DESAC_TOKEN), never from a flag
-// that `ps` would show. A server without a token binds loopback only unless
-// told --insecure.
+// Who may call a desac server, and who can read the traffic: a shared token,
+// sent by every client as "authorization: Bearer TOKEN" and checked by both
+// services on every call (the standard health check and reflection stay open),
+// and TLS with a server certificate and, optionally, client certificates
+// (mTLS), all from files. The token comes from a file (--token-file) or the
+// environment (DESAC_TOKEN), never from a flag that `ps` would show. A server
+// with neither a token nor mTLS binds loopback only unless told --insecure.
 #pragma once
 
 #include <memory>
@@ -18,6 +19,7 @@ namespace grpc {
 class Channel;
 class ChannelArguments;
 class ServerContextBase;
+class ServerCredentials;
 class Status;
 }  // namespace grpc
 
@@ -31,14 +33,42 @@ inline constexpr char kTokenEnvironmentVariable[] = "DESAC_TOKEN";
 // it cannot be read or holds no token.
 absl::StatusOr<std::string> LoadToken(const std::string& token_file);
 
+// Where a process's TLS material is (PEM files; "": none).
+struct TlsFiles {
+  std::string cert;                         // this process's certificate chain: a server's, or a client's for mTLS
+  std::string key;                          // its private key
+  std::string ca;                           // the CA that signed the peers' certificates
+  bool require_client_certificate = false;  // servers: mTLS, clients checked against `ca`
+};
+
+// The PEM text of those files. A server speaks TLS when it has a certificate;
+// a client when it has a CA to check the server against.
+struct Tls {
+  std::string certificate, private_key, ca;
+  bool require_client_certificate = false;
+  bool ServerOn() const { return !certificate.empty(); }
+  bool ClientOn() const { return !ca.empty(); }
+};
+
+// InvalidArgument naming the file that cannot be read or holds no PEM block,
+// or the flag that is missing (a certificate without its key, mTLS without a CA).
+absl::StatusOr<Tls> LoadTls(const TlsFiles& files);
+
 // What a server admits.
 struct ServerSecurity {
   std::string token;      // "": every caller
-  bool insecure = false;  // may bind beyond loopback without a token
+  bool insecure = false;  // may bind beyond loopback without a token or mTLS
+  Tls tls;
+};
+
+// What a client presents.
+struct ClientSecurity {
+  std::string token;  // "": none
+  Tls tls;
 };
 
 // OK for a loopback address (127.0.0.0/8, [::1], localhost), or with a token,
-// or with `insecure`; else FailedPrecondition saying how to proceed.
+// or with mTLS, or with `insecure`; else FailedPrecondition saying how to proceed.
 absl::Status CheckListenAllowed(const std::string& server, const std::string& listen, const ServerSecurity& security);
 
 // The server's check. Thread-safe.
@@ -56,8 +86,12 @@ class TokenGate {
   absl::flat_hash_set<std::string> refused_peers_ ABSL_GUARDED_BY(mu_);
 };
 
-// A channel whose every call carries the token (none if it is "").
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const std::string& token,
+// TLS credentials when the server has a certificate, else plaintext ones.
+std::shared_ptr<grpc::ServerCredentials> ServerCredentialsOf(const ServerSecurity& security);
+
+// A channel whose every call carries the token (none if it is ""), over TLS
+// when the client has a CA.
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const ClientSecurity& security,
                                            const grpc::ChannelArguments& args);
 
 }  // namespace desac::rpc

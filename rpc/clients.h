@@ -13,13 +13,13 @@
 #include "absl/status/statusor.h"
 #include "job/train_status.h"
 #include "replay/batch_source.h"
+#include "rpc/auth.h"
 
 namespace desac::rpc {
 
 class LearnerClient {
  public:
-  // `token`: sent on every call ("": none).
-  LearnerClient(std::string address, const std::string& token);
+  LearnerClient(std::string address, const ClientSecurity& security);
   ~LearnerClient();
   // LearnerService.GetStatus.
   absl::StatusOr<job::TrainStatus> GetStatus(std::chrono::milliseconds timeout) const;
@@ -27,12 +27,13 @@ class LearnerClient {
  private:
   struct Stub;
   const std::string address_;
+  const bool tls_;
   std::unique_ptr<Stub> stub_;
 };
 
 class ReplayClient {
  public:
-  ReplayClient(std::string address, const std::string& token);
+  ReplayClient(std::string address, const ClientSecurity& security);
   ~ReplayClient();
   // ReplayService.Info.
   absl::StatusOr<replay::ReplayInfo> Info(std::chrono::milliseconds timeout) const;
@@ -40,6 +41,7 @@ class ReplayClient {
  private:
   struct Stub;
   const std::string address_;
+  const bool tls_;
   std::unique_ptr<Stub> stub_;
 };
 

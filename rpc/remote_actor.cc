@@ -84,7 +84,7 @@ std::shared_ptr<grpc::Channel> Channel(const std::string& address, const RemoteA
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(o.max_message_bytes);
   args.SetMaxSendMessageSize(o.max_message_bytes);
-  return MakeChannel(address, o.token, args);
+  return MakeChannel(address, o.security, args);
 }
 
 // The learner's publications, read by a thread of its own. Thread-safe.
@@ -503,7 +503,8 @@ absl::Status RemoteActorOptions::Validate() const {
       max_backoff_ms < first_backoff_ms || max_message_bytes < 1024 || max_unacknowledged_bytes < 1 ||
       finish_wait_ms < 0) {
     return absl::InvalidArgumentError(
-        "actor: chunk, report_every_ms, log_every_ms, backoffs and max_unacknowledged_bytes > 0 (max_backoff_ms >= "
+        "actor: chunk, report_every_ms, log_every_ms, backoffs and max_unacknowledged_bytes > 0 "
+        "(max_backoff_ms >= "
         "first_backoff_ms), finish_wait_ms >= 0");
   }
   if (auto s = core.ValidateAllButNetwork(); !s.ok()) return s;

@@ -17,13 +17,14 @@
 
 #include "absl/status/status.h"
 #include "actor/actor_core.h"
+#include "rpc/auth.h"
 
 namespace desac::rpc {
 
 struct RemoteActorOptions {
   std::string replay = "127.0.0.1:50051";
   std::string learner = "127.0.0.1:50052";
-  std::string token;  // sent on every call ("": none)
+  ClientSecurity security;  // token and TLS of every call
   // Id, K, seed (must equal the learner's for a run to match `desac train`),
   // environment and step cost; the network is the learner's.
   actor::ActorCoreOptions core;

@@ -56,7 +56,7 @@ RemoteSampler::RemoteSampler(const RemoteSamplerOptions& options)
   args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
   args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES,
               std::max(16 << 10, options.prefetch * options.batch_size * kBytesPerTransition));
-  channel_->channel = MakeChannel(options.replay, options.token, args);
+  channel_->channel = MakeChannel(options.replay, options.security, args);
   channel_->stub = v1::ReplayService::NewStub(channel_->channel);
 }
 

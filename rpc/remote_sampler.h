@@ -15,6 +15,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "replay/batch_source.h"
+#include "rpc/auth.h"
 
 namespace grpc {
 class ClientContext;
@@ -24,7 +25,7 @@ namespace desac::rpc {
 
 struct RemoteSamplerOptions {
   std::string replay = "127.0.0.1:50051";
-  std::string token;  // sent on every call ("": none)
+  ClientSecurity security;  // token and TLS of every call
   int batch_size = 256;
   // Batches held ready; one more is in flight on the stream.
   int prefetch = 4;

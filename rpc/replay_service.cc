@@ -390,9 +390,9 @@ class SampleWriter final : public WaitingCall<grpc::ServerWriteReactor<v1::Trans
   Attempt Try(replay::ReplayBuffer& buffer) override {
     const absl::Status s = buffer.TrySample(batch_size_, &batch_);
     if (absl::IsUnavailable(s)) return {};
-    if (!s.ok()) return {false, [this, s] { Finish(ToGrpc(s)); }};
+    if (!s.ok()) return {false, [this, s] { Finish(ToGrpc(s)); }, std::nullopt};
     ToProto(batch_, &message_);
-    return {true, [this] { StartWrite(&message_); }};
+    return {true, [this] { StartWrite(&message_); }, std::nullopt};
   }
   bool inserts() const override { return false; }
   void OnWriteDone(bool ok) override {
@@ -420,7 +420,7 @@ class SampleOnce final : public WaitingCall<grpc::ServerUnaryReactor> {
     const absl::Status s = buffer.TrySample(batch_size_, &batch_);
     if (absl::IsUnavailable(s)) return {};
     if (s.ok()) ToProto(batch_, out_);
-    return {s.ok(), [this, s] { Finish(ToGrpc(s)); }};
+    return {s.ok(), [this, s] { Finish(ToGrpc(s)); }, std::nullopt};
   }
   bool inserts() const override { return false; }
 
@@ -475,7 +475,8 @@ absl::Status ReplayServerOptions::Validate() const {
   if (max_message_bytes < 1024 || max_batch_size < 1 || max_calls < 1 || keepalive_ms < 100 ||
       (stream_window_bytes != 0 && stream_window_bytes < 1024)) {
     return absl::InvalidArgumentError(
-        "max_message_bytes (>= 1024), stream_window_bytes (0 or >= 1024), keepalive_ms (>= 100), max_batch_size "
+        "max_message_bytes (>= 1024), stream_window_bytes (0 or >= 1024), keepalive_ms (>= 100), "
+        "max_batch_size "
         "and max_calls must be positive");
   }
   return absl::OkStatus();

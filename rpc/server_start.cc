@@ -17,7 +17,7 @@ absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::st
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   StartedServer started;
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &started.port);
+  builder.AddListeningPort(listen, ServerCredentialsOf(security), &started.port);
   builder.SetMaxReceiveMessageSize(max_message_bytes);
   builder.SetMaxSendMessageSize(max_message_bytes);
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, keepalive_ms);

@@ -83,7 +83,8 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
   EXPECT_GT(s["replay_size"].get<int64_t>(), 256);
   EXPECT_EQ(s["curriculum_stage"], 2);
   EXPECT_EQ(s["detection_scale"], 9.0);
-  {  // the text form has a "  name  value" line for every JSON key, of the learner and of the replay
+  {  // the text form has a "  name  value" line for every JSON key, of the learner and of the
+     // replay
     const std::string both = fmt::format("--learner {} --replay {}", learner_address, replay);
     const nlohmann::json j = nlohmann::json::parse(StatusOutput(both + " --json"), nullptr, false);
     const std::string text = StatusOutput(both);
@@ -224,23 +225,40 @@ std::pair<int, std::string> Shell(const std::string& command) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 
+// `up --tls` (a throwaway CA; every process shows a certificate) to `down`:
+// the run trains and reports, and a call without the token, without a
+// certificate or in plaintext is refused.
 TEST(Deploy, LocalShStartsReportsAndStopsEverything) {
   const std::string dir = Dir("local_sh");
   const std::string prefix = fmt::format("DESAC={} {}/deploy/local.sh", DESAC_BINARY, DESAC_SOURCE_DIR);
-  const auto [up_rc, up] = Shell(
-      fmt::format("{} up --actors 2 --run-dir {}/run -- --config {} --eval-episodes 0", prefix, dir, TinyConfig(dir)));
+  const auto [up_rc, up] = Shell(fmt::format("{} up --actors 2 --tls --run-dir {}/run -- --config {} --eval-episodes 0",
+                                             prefix, dir, TinyConfig(dir)));
   ASSERT_EQ(up_rc, 0) << up;
   EXPECT_TRUE(std::regex_search(up, std::regex("replay  127\\.0\\.0\\.1:[0-9]+"))) << up;
   std::smatch learner;
   ASSERT_TRUE(std::regex_search(up, learner, std::regex("learner (127\\.0\\.0\\.1:[0-9]+)"))) << up;
-  // Authenticated by default: a token only the user can read, and a status without it refused.
-  const auto permissions = std::filesystem::status(dir + "/run/token").permissions();
-  EXPECT_EQ(permissions & (std::filesystem::perms::group_all | std::filesystem::perms::others_all),
-            std::filesystem::perms::none);
-  const auto [anonymous_rc, anonymous] =
-      Shell(fmt::format("{} status --learner {} --timeout-ms 5000 2>&1", DESAC_BINARY, learner[1].str()));
+  // A token and a private key only the user can read; a status without the
+  // token, without a certificate, or in plaintext is refused.
+  for (const char* secret : {"token", "tls/key.pem"}) {
+    const auto permissions = std::filesystem::status(fmt::format("{}/run/{}", dir, secret)).permissions();
+    EXPECT_EQ(permissions & (std::filesystem::perms::group_all | std::filesystem::perms::others_all),
+              std::filesystem::perms::none)
+        << secret;
+  }
+  const std::string status = fmt::format("{} status --learner {} --timeout-ms 5000", DESAC_BINARY, learner[1].str());
+  const std::string tls = fmt::format(
+      "--tls-ca {0}/run/tls/ca.pem --tls-cert {0}/run/tls/cert.pem "
+      "--tls-key {0}/run/tls/key.pem",
+      dir);
+  const auto [anonymous_rc, anonymous] = Shell(fmt::format("{} {} 2>&1", status, tls));
   EXPECT_EQ(anonymous_rc, 1) << anonymous;
   EXPECT_NE(anonymous.find("missing or wrong token"), std::string::npos) << anonymous;
+  for (const std::string& refused : {fmt::format("--token-file {}/run/token", dir),
+                                     fmt::format("--token-file {0}/run/token --tls-ca {0}/run/tls/ca.pem", dir)}) {
+    const auto [rc, out] = Shell(fmt::format("{} {} 2>&1", status, refused));
+    EXPECT_EQ(rc, 1) << refused << ": " << out;
+    EXPECT_NE(out.find("UNAVAILABLE"), std::string::npos) << refused << ": " << out;
+  }
   std::vector<int> pids;
   for (const char* name : {"replay", "learner", "actor0", "actor1"}) {
     pids.push_back(std::stoi(ReadFile(fmt::format("{}/run/pids/{}.pid", dir, name))));
@@ -272,10 +290,11 @@ TEST(Deploy, LocalShStartsReportsAndStopsEverything) {
 TEST(Deploy, LocalShStopsSixteenActorsCleanly) {
   const std::string dir = Dir("local_sh_16");
   const std::string prefix = fmt::format("DESAC={} {}/deploy/local.sh", DESAC_BINARY, DESAC_SOURCE_DIR);
-  const auto [up_rc, up] = Shell(fmt::format(
-      "{} up --actors 16 --envs 4 --run-dir {}/run --actor-arg --env-step-cost-us --actor-arg 500 --actor-arg "
-      "--env-step-cost-mode --actor-arg sleep -- --config {} --eval-episodes 0",
-      prefix, dir, TinyConfig(dir)));
+  const auto [up_rc, up] =
+      Shell(fmt::format("{} up --actors 16 --envs 4 --run-dir {}/run --actor-arg "
+                        "--env-step-cost-us --actor-arg 500 --actor-arg "
+                        "--env-step-cost-mode --actor-arg sleep -- --config {} --eval-episodes 0",
+                        prefix, dir, TinyConfig(dir)));
   ASSERT_EQ(up_rc, 0) << up;
   std::vector<int> pids;
   for (const auto& entry : std::filesystem::directory_iterator(dir + "/run/pids")) {
@@ -303,8 +322,9 @@ TEST(Deploy, LocalShStopsSixteenActorsCleanly) {
 // What the image and the manifests promise, checked in their text (no
 // container tools needed): a non-root user and no sudo; every pod non-root
 // with a read-only root filesystem, no privilege escalation and resource
-// limits; a NetworkPolicy per role; every process given the token.
-TEST(Deploy, ImageAndManifestsRunUnprivilegedAndAuthenticated) {
+// limits; a NetworkPolicy per role; every process given the token and TLS
+// files, every server requiring client certificates.
+TEST(Deploy, ImageAndManifestsRunUnprivilegedAuthenticatedAndEncrypted) {
   const std::string deploy = std::string(DESAC_SOURCE_DIR) + "/deploy";
   const std::string dockerfile = ReadFile(deploy + "/Dockerfile");
   EXPECT_NE(dockerfile.find("\nUSER 10001"), std::string::npos);
@@ -312,9 +332,11 @@ TEST(Deploy, ImageAndManifestsRunUnprivilegedAndAuthenticated) {
   for (const char* file : {"replay.yaml", "learner.yaml", "actor.yaml"}) {
     const std::string text = ReadFile(deploy + "/k8s/" + file);
     for (const char* must : {"runAsNonRoot: true", "readOnlyRootFilesystem: true", "allowPrivilegeEscalation: false",
-                             "limits:", "--token-file", "secretName: desac-token"}) {
+                             "limits:", "--token-file", "secretName: desac-token", "--tls-ca", "--tls-cert",
+                             "--tls-key", "secretName: desac-tls"}) {
       EXPECT_NE(text.find(must), std::string::npos) << file << " lacks " << must;
     }
+    EXPECT_EQ(text.find("--mtls") != std::string::npos, std::string(file) != "actor.yaml") << file;
   }
   const std::string policies = ReadFile(deploy + "/k8s/network-policy.yaml");
   for (const char* name : {"name: desac-replay", "name: desac-learner", "name: desac-actor"}) {
@@ -322,12 +344,14 @@ TEST(Deploy, ImageAndManifestsRunUnprivilegedAndAuthenticated) {
   }
   EXPECT_NE(ReadFile(deploy + "/k8s/kustomization.yaml").find("network-policy.yaml"), std::string::npos);
   const std::string compose = ReadFile(deploy + "/docker-compose.yml");
-  const std::string token_flag = R"("--token-file", "/run/secrets/desac_token")";
-  size_t tokens = 0;
-  for (size_t at = compose.find(token_flag); at != std::string::npos; at = compose.find(token_flag, at + 1)) {
-    ++tokens;
-  }
-  EXPECT_EQ(tokens, 3u);  // replay, learner, actor
+  const auto count = [&](const std::string& flag) {
+    size_t n = 0;
+    for (size_t at = compose.find(flag); at != std::string::npos; at = compose.find(flag, at + 1)) ++n;
+    return n;
+  };
+  EXPECT_EQ(count(R"("--token-file", "/run/secrets/desac_token")"), 3u);  // replay, learner, actor
+  EXPECT_EQ(count(R"("--tls-ca", "/run/secrets/desac_tls_ca")"), 3u);
+  EXPECT_EQ(count(R"("--mtls")"), 2u);  // the servers
 }
 
 TEST(Deploy, ComposeAndKubernetesFilesParse) {
@@ -344,7 +368,8 @@ TEST(Deploy, ComposeAndKubernetesFilesParse) {
   if (Shell("kubectl version --client >/dev/null 2>&1").first == 0) {
     const auto [rc, out] = Shell(fmt::format("kubectl kustomize {}/k8s 2>&1", deploy));
     EXPECT_EQ(rc, 0) << out;
-    for (const char* name : {"name: desac-replay", "name: desac-learner", "name: desac-actor", "grpc:"}) {
+    for (const char* name :
+         {"name: desac-replay", "name: desac-learner", "name: desac-actor", "tcpSocket:", "secretName: desac-tls"}) {
       EXPECT_NE(out.find(name), std::string::npos) << name;
     }
     checked = true;

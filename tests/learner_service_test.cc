@@ -129,7 +129,8 @@ TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionU
   for (const v1::Weights& w : seen) {
     EXPECT_GE(w.version(), previous);
     EXPECT_EQ(w.version() % 10, 0);
-    EXPECT_EQ(w.env_parameters().at("detection_scale"), w.version() >= 20 ? 9.0f : 1.0f);  // curriculum 1@0,9@20
+    EXPECT_EQ(w.env_parameters().at("detection_scale"),
+              w.version() >= 20 ? 9.0f : 1.0f);  // curriculum 1@0,9@20
     EXPECT_EQ(w.curriculum_stage(), w.version() >= 20 ? 1 : 0);
     previous = w.version();
   }
@@ -151,7 +152,7 @@ TEST_F(LearnerServiceTest, WithATokenEveryCallNeedsItAndTheHealthCheckDoesNot) {
     c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
   };
   for (const std::string token : {"", "wrong-token"}) {
-    auto channel = MakeChannel(address, token, grpc::ChannelArguments());
+    auto channel = MakeChannel(address, {token, {}}, grpc::ChannelArguments());
     auto stub = v1::LearnerService::NewStub(channel);
     grpc::ClientContext status_context;
     deadline(&status_context);
@@ -179,7 +180,7 @@ TEST_F(LearnerServiceTest, WithATokenEveryCallNeedsItAndTheHealthCheckDoesNot) {
   EXPECT_EQ(GetStatus().episodes(), 0);  // the refused report changed nothing
   EXPECT_EQ(GetStatus().env_steps(), 0);
   EXPECT_EQ(guarded.actors_connected(), 0);
-  auto stub = v1::LearnerService::NewStub(MakeChannel(address, "s3cret-token", grpc::ChannelArguments()));
+  auto stub = v1::LearnerService::NewStub(MakeChannel(address, {"s3cret-token", {}}, grpc::ChannelArguments()));
   grpc::ClientContext context;
   deadline(&context);
   v1::Status status;

@@ -3,6 +3,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <future>
@@ -259,7 +260,7 @@ TEST(ReplayServerAuth, EveryCallNeedsTheTokenAndTheHealthCheckDoesNot) {
     c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
   };
   for (const std::string token : {"", "wrong-token", "s3cret-token "}) {
-    auto channel = MakeChannel(address, token, grpc::ChannelArguments());
+    auto channel = MakeChannel(address, {token, {}}, grpc::ChannelArguments());
     auto stub = v1::ReplayService::NewStub(channel);
     EXPECT_EQ(testing::InsertAll(*stub, {chunk}).error_code(), grpc::StatusCode::UNAUTHENTICATED) << token;
     v1::SampleRequest request;
@@ -284,7 +285,7 @@ TEST(ReplayServerAuth, EveryCallNeedsTheTokenAndTheHealthCheckDoesNot) {
     EXPECT_TRUE(serving);
   }
   EXPECT_EQ(server.Info().inserted, 0);
-  auto stub = v1::ReplayService::NewStub(MakeChannel(address, "s3cret-token", grpc::ChannelArguments()));
+  auto stub = v1::ReplayService::NewStub(MakeChannel(address, {"s3cret-token", {}}, grpc::ChannelArguments()));
   EXPECT_TRUE(testing::InsertAll(*stub, {chunk}).ok());
   EXPECT_EQ(server.Info().inserted, 4);
 }
@@ -342,13 +343,114 @@ TEST(Auth, ABindBeyondLoopbackNeedsATokenOrInsecure) {
   EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(refused.message().find("refusing to listen on 0.0.0.0:50051 without a token"), std::string::npos)
       << refused.message();
-  EXPECT_TRUE(CheckListenAllowed("replay", "0.0.0.0:50051", {"t", false}).ok());
-  EXPECT_TRUE(CheckListenAllowed("replay", "0.0.0.0:50051", {"", true}).ok());
+  EXPECT_TRUE(CheckListenAllowed("replay", "0.0.0.0:50051", {"t", false, {}}).ok());
+  EXPECT_TRUE(CheckListenAllowed("replay", "0.0.0.0:50051", {"", true, {}}).ok());
   ReplayServerOptions o;
   o.buffer.spec = testing::TestSpec();
   o.listen = "0.0.0.0:0";
   ReplayServer server;
   EXPECT_EQ(server.Start(o).status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+// TLS material made by deploy/make-tls.sh, once per suite: the deployment's
+// CA and certificate, and a second CA that signed nothing of ours.
+class ReplayServerTls : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    for (const char* name : {"ours", "theirs"}) {
+      const std::string dir = fmt::format("{}/desac-tls-{}", ::testing::TempDir(), name);
+      std::filesystem::remove_all(dir);
+      ASSERT_EQ(std::system(fmt::format("{}/deploy/make-tls.sh {}", DESAC_SOURCE_DIR, dir).c_str()), 0);
+    }
+  }
+  static TlsFiles Files(const char* name) {
+    const std::string dir = fmt::format("{}/desac-tls-{}", ::testing::TempDir(), name);
+    return {dir + "/cert.pem", dir + "/key.pem", dir + "/ca.pem", false};
+  }
+  static Tls Load(const TlsFiles& files) {
+    absl::StatusOr<Tls> tls = LoadTls(files);
+    EXPECT_TRUE(tls.ok()) << tls.status();
+    return tls.ok() ? *tls : Tls{};
+  }
+  // A server with a token, our certificate and, if asked, mTLS; its address.
+  std::string Start(bool mtls) {
+    ReplayServerOptions o;
+    o.buffer.spec = testing::TestSpec();
+    o.buffer.capacity = 100;
+    o.buffer.limiter.samples_per_insert = 0;
+    o.buffer.limiter.min_size_to_sample = 1;
+    o.security.token = "s3cret-token";
+    TlsFiles files = Files("ours");
+    files.require_client_certificate = mtls;
+    o.security.tls = Load(files);
+    absl::StatusOr<int> port = server_.Start(o);
+    EXPECT_TRUE(port.ok()) << port.status();
+    return fmt::format("127.0.0.1:{}", port.value_or(0));
+  }
+  // Info as this client sees it.
+  static grpc::Status Info(const std::string& address, const ClientSecurity& client) {
+    auto stub = v1::ReplayService::NewStub(MakeChannel(address, client, grpc::ChannelArguments()));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::ReplayInfo info;
+    return stub->Info(&context, v1::InfoRequest{}, &info);
+  }
+
+  ReplayServer server_;
+};
+
+TEST_F(ReplayServerTls, APlaintextClientAndOneTrustingAnotherCaFailTheCaOfTheDeploymentGetsIn) {
+  const std::string address = Start(/*mtls=*/false);
+  EXPECT_EQ(Info(address, {"s3cret-token", {}}).error_code(), grpc::StatusCode::UNAVAILABLE);
+  Tls other_ca;
+  other_ca.ca = Load(Files("theirs")).ca;
+  EXPECT_EQ(Info(address, {"s3cret-token", other_ca}).error_code(), grpc::StatusCode::UNAVAILABLE);
+  Tls ours;
+  ours.ca = Load(Files("ours")).ca;  // no client certificate: this server asks for none
+  EXPECT_TRUE(Info(address, {"s3cret-token", ours}).ok());
+  // Encrypted, the token is still checked, and the health check still needs none.
+  EXPECT_EQ(Info(address, {"wrong-token", ours}).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  bool serving = false;
+  EXPECT_TRUE(testing::HealthCheck(MakeChannel(address, {"", ours}, grpc::ChannelArguments()), &serving).ok());
+  EXPECT_TRUE(serving);
+}
+
+TEST_F(ReplayServerTls, WithMtlsAClientNeedsACertificateOfTheDeploymentsCa) {
+  const std::string address = Start(/*mtls=*/true);
+  Tls no_certificate;
+  no_certificate.ca = Load(Files("ours")).ca;
+  EXPECT_EQ(Info(address, {"s3cret-token", no_certificate}).error_code(), grpc::StatusCode::UNAVAILABLE);
+  Tls foreign = Load(Files("theirs"));  // a certificate our CA did not sign
+  foreign.ca = no_certificate.ca;
+  EXPECT_EQ(Info(address, {"s3cret-token", foreign}).error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_TRUE(Info(address, {"s3cret-token", Load(Files("ours"))}).ok());
+}
+
+TEST_F(ReplayServerTls, MtlsAloneMayBindBeyondLoopbackAndBadFilesAreNamed) {
+  ServerSecurity mtls;
+  mtls.tls = Load(Files("ours"));
+  EXPECT_FALSE(CheckListenAllowed("replay", "0.0.0.0:50051", mtls).ok());  // TLS without mTLS admits anyone
+  mtls.tls.require_client_certificate = true;
+  EXPECT_TRUE(CheckListenAllowed("replay", "0.0.0.0:50051", mtls).ok());
+  mtls.tls.certificate.clear();
+  EXPECT_NE(CheckListenAllowed("replay", "127.0.0.1:0", mtls).message().find("--mtls needs --tls-cert"),
+            std::string::npos);
+
+  TlsFiles files = Files("ours");
+  files.key.clear();
+  EXPECT_EQ(LoadTls(files).status().message(), "--tls-cert and --tls-key go together");
+  files = Files("ours");
+  files.ca.clear();
+  files.require_client_certificate = true;
+  EXPECT_NE(LoadTls(files).status().message().find("--mtls needs --tls-ca"), std::string::npos);
+  files = Files("ours");
+  files.ca = "/nonexistent/ca.pem";
+  EXPECT_EQ(LoadTls(files).status().message(), "cannot read --tls-ca '/nonexistent/ca.pem'");
+  const std::string not_pem = ::testing::TempDir() + "/desac-not-pem";
+  std::ofstream(not_pem) << "s3cret-token\n";
+  files.ca = not_pem;
+  EXPECT_EQ(LoadTls(files).status().message(), fmt::format("--tls-ca '{}' holds no PEM block", not_pem));
+  std::filesystem::remove(not_pem);
 }
 
 TEST(Auth, TheTokenComesFromItsFileElseTheEnvironment) {

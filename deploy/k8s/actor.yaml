@@ -27,15 +27,19 @@ spec:
             capabilities: {drop: [ALL]}
           args: ["actor", "--replay", "desac-replay:50051", "--learner", "desac-learner:50052",
                  "--id-from-hostname", "--envs", "16",
-                 "--token-file", "/etc/desac/token"]
+                 "--token-file", "/etc/desac/token", "--tls-ca", "/etc/desac-tls/ca.pem",
+                 "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem"]
           resources:
             requests: {cpu: "1", memory: 512Mi}
             limits: {cpu: "1", memory: 1Gi}
           volumeMounts:
             - {name: token, mountPath: /etc/desac, readOnly: true}
+            - {name: tls, mountPath: /etc/desac-tls, readOnly: true}
       volumes:
         - name: token
           secret: {secretName: desac-token}
+        - name: tls
+          secret: {secretName: desac-tls}
 ---
 # The StatefulSet's governing Service (headless; the actors serve nothing).
 apiVersion: v1

@@ -37,14 +37,16 @@ spec:
             capabilities: {drop: [ALL]}
           args: ["learner", "--listen", "0.0.0.0:50052", "--replay", "desac-replay:50051",
                  "--preset", "fast", "--algo", "desac", "--out", "/runs/learner", "--resume-if-exists",
-                 "--token-file", "/etc/desac/token"]
+                 "--token-file", "/etc/desac/token", "--tls-ca", "/etc/desac-tls/ca.pem",
+                 "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem", "--mtls"]
           ports:
             - {name: grpc, containerPort: 50052}
+          # kubelet's gRPC probe cannot speak TLS: the port answering is the check.
           readinessProbe:
-            grpc: {port: 50052}
+            tcpSocket: {port: 50052}
             periodSeconds: 5
           livenessProbe:
-            grpc: {port: 50052}
+            tcpSocket: {port: 50052}
             initialDelaySeconds: 10
             periodSeconds: 10
           resources:
@@ -52,10 +54,13 @@ spec:
             limits: {cpu: "4", memory: 4Gi}
           volumeMounts:
             - {name: token, mountPath: /etc/desac, readOnly: true}
+            - {name: tls, mountPath: /etc/desac-tls, readOnly: true}
             - {name: runs, mountPath: /runs}
       volumes:
         - name: token
           secret: {secretName: desac-token}
+        - name: tls
+          secret: {secretName: desac-tls}
         - name: runs
           persistentVolumeClaim: {claimName: desac-runs}
 ---

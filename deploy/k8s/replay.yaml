@@ -37,14 +37,16 @@ spec:
             capabilities: {drop: [ALL]}
           args: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast",
                  "--checkpoint-dir", "/replay", "--checkpoint-every-s", "30",
-                 "--token-file", "/etc/desac/token"]
+                 "--token-file", "/etc/desac/token", "--tls-ca", "/etc/desac-tls/ca.pem",
+                 "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem", "--mtls"]
           ports:
             - {name: grpc, containerPort: 50051}
+          # kubelet's gRPC probe cannot speak TLS: the port answering is the check.
           readinessProbe:
-            grpc: {port: 50051}
+            tcpSocket: {port: 50051}
             periodSeconds: 5
           livenessProbe:
-            grpc: {port: 50051}
+            tcpSocket: {port: 50051}
             initialDelaySeconds: 10
             periodSeconds: 10
           resources:
@@ -52,10 +54,13 @@ spec:
             limits: {cpu: "2", memory: 2Gi}
           volumeMounts:
             - {name: token, mountPath: /etc/desac, readOnly: true}
+            - {name: tls, mountPath: /etc/desac-tls, readOnly: true}
             - {name: checkpoint, mountPath: /replay}
       volumes:
         - name: token
           secret: {secretName: desac-token}
+        - name: tls
+          secret: {secretName: desac-tls}
         - name: checkpoint
           persistentVolumeClaim: {claimName: desac-replay}
 ---
