@@ -96,6 +96,10 @@ Subcommand AddLearnerCommand(CLI::App& parent) {
   app->add_option("--prefetch", f->prefetch, "Batches sampled ahead of the update loop")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
+  app->add_option("--max-message-bytes", f->server.max_message_bytes,
+                  "Largest gRPC message (weights, episode reports); at least twice the policy's weights")
+      ->check(CLI::Range(1024, 1 << 30))
+      ->capture_default_str();
   app->add_option("--max-calls", f->server.max_calls,
                   "Weights streams held open at once (about one per actor); beyond it RESOURCE_EXHAUSTED")
       ->check(CLI::Range(1, 1 << 20))

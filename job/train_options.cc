@@ -27,6 +27,7 @@ void ForEachTrainField(TrainOptions& o, F&& f) {
   f("push_every", o.push_every);
   f("log_every", o.log_every);
   f("checkpoint_every", o.checkpoint_every);
+  f("max_skipped_in_a_row", o.max_skipped_in_a_row);
   f("eval_episodes", o.eval_episodes);
   f("eval_threads", o.eval_threads);
   f("eval_every", o.eval_every);
@@ -76,6 +77,7 @@ absl::Status TrainOptions::Validate() const {
       {push_every >= 1, "push_every must be >= 1"},
       {log_every >= 1, "log_every must be >= 1"},
       {checkpoint_every >= 1, "checkpoint_every must be >= 1"},
+      {max_skipped_in_a_row >= 1, "max_skipped_in_a_row must be >= 1"},
       {eval_episodes >= 0, "eval_episodes must be >= 0"},
       {eval_threads >= 0, "eval_threads must be >= 0 (0 = cores)"},
       {eval_every >= 0, "eval_every must be >= 0 (0 = no periodic evaluation)"},

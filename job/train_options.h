@@ -44,6 +44,9 @@ struct TrainOptions {
   int64_t push_every = 100;
   int64_t log_every = 1'000;
   int64_t checkpoint_every = 10'000;
+  // Updates skipped one after the other (a batch with values the environment
+  // cannot produce, or a non-finite loss) before the run stops with an error.
+  int64_t max_skipped_in_a_row = 100;
   // Final evaluation at the last curriculum stage's detection scale, of the
   // last checkpoint and of best.pt.
   int64_t eval_episodes = 1'000;

@@ -70,6 +70,9 @@ struct TrainStatus {
   // Updates between the policy that chose a trained-on transition and the
   // learner, averaged over the last batch: how stale the data is.
   double policy_lag = 0;
+  // Updates skipped for a non-finite value; batches refused (values the
+  // environment cannot produce, versions newer than the learner's).
+  int64_t skipped_updates = 0, refused_batches = 0;
   bool done = false;
 };
 
@@ -101,6 +104,8 @@ void ForEachStatusField(Status& s, F&& f) {
   f("uptime_seconds", s.uptime_seconds);
   f("data_wait_share", s.data_wait_share);
   f("policy_lag", s.policy_lag);
+  f("skipped_updates", s.skipped_updates);
+  f("refused_batches", s.refused_batches);
   f("done", s.done);
 }
 

@@ -74,6 +74,10 @@ struct Trainer::Impl {
   std::atomic<bool> stop{false};
   std::atomic<int64_t> env_steps{0};
   std::atomic<int64_t> updates{0};  // a copy of learner->updates() for Status()
+  // Updates skipped for a non-finite value, batches refused; how many of
+  // either came one after the other (learner thread only).
+  std::atomic<int64_t> skipped_updates{0}, refused_batches{0};
+  int64_t skipped_in_a_row = 0;
   int64_t first_version = 0;        // learner->policy_version() when this session began
   double previous_seconds = 0;      // of earlier sessions of a resumed run
   const Clock::time_point created = Clock::now();
@@ -92,6 +96,9 @@ struct Trainer::Impl {
   absl::StatusOr<PeriodicEval> EvaluatePeriodically(double seconds);
   absl::Status FinalEvaluation();
   absl::Status NextBatch(replay::Transitions* batch);
+  // Counts a refused batch or a skipped update and logs why; FailedPrecondition
+  // once options.max_skipped_in_a_row came one after the other.
+  absl::Status Skip(const absl::Status& why, bool refused_batch);
   TrainProgress Progress(const Interval& interval, const learner::UpdateReport& last, double seconds);
 };
 
@@ -102,10 +109,13 @@ void Trainer::Impl::Publish(bool finished) {
   p.env_parameters = curriculum.ParametersAt(learner->updates());
   p.random_actions = InWarmup();
   p.done = finished;
-  const int64_t version = p.weights->version;
+  // Recorded before anyone can see it, so that a restart from an older
+  // checkpoint publishes above it and replayed transitions never carry a
+  // version above the learner's.
+  if (auto s = files.RecordPublishedVersion(p.weights->version); !s.ok()) {
+    spdlog::warn("{}", std::string(s.message()));
+  }
   board.Publish(std::move(p));
-  // Kept so that a restart from an older checkpoint publishes above it.
-  if (auto s = files.RecordPublishedVersion(version); !s.ok()) spdlog::warn("{}", std::string(s.message()));
 }
 
 void Trainer::Impl::CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended) {
@@ -185,16 +195,32 @@ absl::Status Trainer::Impl::FinalEvaluation() {
                                     best_result ? &*best_result : nullptr);
 }
 
-// A valid batch, waiting as long as the source needs; Cancelled once closed.
+// A batch, waiting as long as the source needs; Cancelled once closed;
+// DataLoss for one whose values the environment cannot produce or whose
+// versions are newer than any policy the learner published.
 absl::Status Trainer::Impl::NextBatch(replay::Transitions* batch) {
   loop->WaitStarted(Clock::now());
   const absl::Status sampled = source->Sample(options.learner.batch_size, batch, replay::kNoDeadline);
   loop->WaitEnded(Clock::now());
   if (!sampled.ok()) return sampled;
-  if (auto valid = replay::ValidateTransitions(*batch, bounds); !valid.ok()) {
+  replay::TransitionBounds b = bounds;
+  b.max_version = learner->policy_version();
+  if (auto valid = replay::ValidateTransitions(*batch, b); !valid.ok()) {
     return absl::DataLossError(fmt::format("batch from the replay refused: {}", std::string(valid.message())));
   }
   return absl::OkStatus();
+}
+
+absl::Status Trainer::Impl::Skip(const absl::Status& why, bool refused_batch) {
+  (refused_batch ? refused_batches : skipped_updates).fetch_add(1);
+  ++skipped_in_a_row;
+  spdlog::error("{}; {} skipped ({} in a row, the run stops at {})", std::string(why.message()),
+                refused_batch ? "the batch is" : "the update is", skipped_in_a_row, options.max_skipped_in_a_row);
+  if (skipped_in_a_row < options.max_skipped_in_a_row) return absl::OkStatus();
+  return absl::FailedPreconditionError(fmt::format(
+      "stopping after {} updates in a row skipped for a refused batch or a non-finite value (max_skipped_in_a_row); "
+      "the last: {}",
+      skipped_in_a_row, std::string(why.message())));
 }
 
 TrainProgress Trainer::Impl::Progress(const Interval& interval, const learner::UpdateReport& last, double seconds) {
@@ -324,6 +350,8 @@ TrainStatus Trainer::Status() const {
   const auto now = Clock::now();
   s.uptime_seconds = Seconds(now - m.created);
   m.loop->Fill(now, s.train_steps, s.env_steps, &s);
+  s.skipped_updates = m.skipped_updates.load();
+  s.refused_batches = m.refused_batches.load();
   return s;
 }
 
@@ -359,13 +387,19 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   absl::Status status;
   while (m.learner->updates() < o.updates && !m.stop.load()) {
     m.loop->Tick(Clock::now(), m.updates.load(), m.env_steps.load());
-    if (status = m.NextBatch(&batch); !status.ok()) break;
+    status = m.NextBatch(&batch);
     const auto update_start = Clock::now();
-    absl::StatusOr<learner::UpdateReport> report = m.learner->Update(batch);
+    absl::StatusOr<learner::UpdateReport> report =
+        status.ok() ? m.learner->Update(batch) : absl::StatusOr<learner::UpdateReport>(status);
+    if (absl::IsDataLoss(report.status())) {  // a refused batch or a non-finite value
+      if (status = m.Skip(report.status(), /*refused_batch=*/!status.ok()); !status.ok()) break;
+      continue;
+    }
     if (!report.ok()) {
       status = report.status();
       break;
     }
+    m.skipped_in_a_row = 0;
     const double lag = PolicyLag(batch, m.learner->policy_version());
     m.updates.store(report->update);
     m.loop->Updated(*report, lag, Seconds(Clock::now() - update_start));

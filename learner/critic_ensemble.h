@@ -11,6 +11,7 @@
 #include <functional>
 #include <initializer_list>
 #include <memory>
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -48,8 +49,9 @@ class CriticEnsemble {
   virtual CriticTargets Targets(const BatchTensors& b, model::internal::Actor& actor,
                                 at::Generator& generator, double alpha, UpdateProbe* probe) = 0;
   // Step 5: one Adam step of each critic against y, critic i drawing from
-  // its own stream for update `update`; returns the mean loss over critics.
-  virtual double Step(const BatchTensors& b, const torch::Tensor& y, uint64_t update) = 0;
+  // its own stream for update `update`; returns the mean loss over critics,
+  // or nullopt, with no critic changed, if a loss or a gradient is not finite.
+  virtual std::optional<double> Step(const BatchTensors& b, const torch::Tensor& y, uint64_t update) = 0;
   // Step 6's critic part at the actor's sample a^, the critics frozen; draws
   // what it needs (DESAC: the CVaR taus) from `generator`.
   virtual ActorTerm AtAction(const BatchTensors& b, const torch::Tensor& action, at::Generator& generator,
@@ -69,8 +71,10 @@ class CriticEnsemble {
   void Add(std::shared_ptr<torch::nn::Module> online, std::shared_ptr<torch::nn::Module> target);
   // job(i) for every critic, each on the worker that owns it.
   void ForEachCritic(const std::function<void(int)>& job);
-  // One Adam step per critic on loss_of(i); the mean loss, summed in a fixed order.
-  double StepEach(const std::function<torch::Tensor(int)>& loss_of);
+  // One Adam step per critic on loss_of(i); the mean loss, summed in a fixed
+  // order. Every loss and gradient is computed before any critic steps, so
+  // that a non-finite one (nullopt) leaves them all as they were.
+  std::optional<double> StepEach(const std::function<torch::Tensor(int)>& loss_of);
   // Each critic's q_of(i, leaf) at a detached leaf = action and its gradient
   // there, so the critics' weights get no gradient from the actor's loss.
   std::pair<std::vector<torch::Tensor>, std::vector<torch::Tensor>> GradientsAt(
@@ -90,6 +94,10 @@ std::unique_ptr<CriticEnsemble> MakeQuantileEnsemble(const LearnerOptions& optio
 std::unique_ptr<CriticEnsemble> MakeSacEnsemble(const LearnerOptions& options, ShardPool& pool);
 
 std::vector<float> ToVector(const torch::Tensor& t);
+// Whether every value of every defined tensor is finite.
+bool AllFinite(const std::vector<torch::Tensor>& tensors);
+// The gradients of a module's parameters (undefined where there is none).
+std::vector<torch::Tensor> Gradients(const torch::nn::Module& module);
 // A generator seeded from the coordinates of its stream (ALGORITHM.md "Sharding").
 at::Generator StreamGenerator(std::initializer_list<uint64_t> coordinates);
 

@@ -93,32 +93,59 @@ struct Learner::Impl {
   int64_t version_base = 0;
 
   // ALGORITHM.md's steps in order, from this update's learner stream.
-  UpdateReport Run(const BatchTensors& b, bool update_critics, at::Generator& generator, double alpha,
-                   UpdateProbe* probe);
-  // Steps 6 (the actor's part) and 7, given the critics' term at a^.
-  double UpdateActorAndAlpha(const model::internal::PolicySample& sample, const internal::ActorTerm& term,
-                             double alpha, UpdateProbe* probe, UpdateReport* report);
+  // Fills `report`; "" if the update ran, else what was not finite (see Learner::Update).
+  std::string Run(const BatchTensors& b, bool update_critics, at::Generator& generator, double alpha,
+                  UpdateProbe* probe, UpdateReport* report);
+  // Steps 6 (the actor's part) and 7, given the critics' term at a^; false,
+  // with nothing changed, if the actor's gradient is not finite.
+  bool UpdateActorAndAlpha(const model::internal::PolicySample& sample, const internal::ActorTerm& term,
+                           double alpha, UpdateProbe* probe, UpdateReport* report);
+  // "" if every weight is finite, else the first module that is not.
+  std::string FirstNonFiniteModule() const;
 };
 
-UpdateReport Learner::Impl::Run(const BatchTensors& b, bool update_critics, at::Generator& generator,
-                                double alpha, UpdateProbe* probe) {
-  UpdateReport report;
+std::string Learner::Impl::Run(const BatchTensors& b, bool update_critics, at::Generator& generator, double alpha,
+                               UpdateProbe* probe, UpdateReport* report) {
+  using internal::AllFinite;
   if (update_critics) {
     const internal::CriticTargets t = critics->Targets(b, actor, generator, alpha, probe);  // steps 1-4
-    report.epistemic_mean = t.epistemic_mean;
-    report.aleatoric_mean = t.aleatoric_mean;
-    report.critic_loss = critics->Step(b, t.y, static_cast<uint64_t>(updates));  // step 5
+    if (!AllFinite({t.y})) return "the target y (step 4); nothing changed";
+    report->epistemic_mean = t.epistemic_mean;
+    report->aleatoric_mean = t.aleatoric_mean;
+    const std::optional<double> critic_loss = critics->Step(b, t.y, static_cast<uint64_t>(updates));  // step 5
+    if (!critic_loss) return "a critic's loss or gradient (step 5); nothing changed";
+    report->critic_loss = *critic_loss;
   }
+  // The critics' step (finite) stays if the actor's part fails: undoing it
+  // would mean copying every critic on every update.
+  const char* kept = update_critics ? "; the critics' step was kept, the actor's, alpha's and the targets' skipped"
+                                    : "; nothing changed";
   const model::internal::PolicySample sample = SamplePolicy(actor, b.obs, generator);
   const internal::ActorTerm term = critics->AtAction(b, sample.action, generator, probe);
-  report.actor_loss = UpdateActorAndAlpha(sample, term, alpha, probe, &report);
+  if (!AllFinite({sample.log_prob, term.q, term.dq_da})) return fmt::format("the actor's loss (step 6){}", kept);
+  if (!UpdateActorAndAlpha(sample, term, alpha, probe, report)) {
+    return fmt::format("the actor's gradient (step 6){}", kept);
+  }
   if (update_critics) critics->SoftUpdateTargets();  // step 8
-  return report;
+  return "";
 }
 
-double Learner::Impl::UpdateActorAndAlpha(const model::internal::PolicySample& sample,
-                                          const internal::ActorTerm& term, double alpha, UpdateProbe* probe,
-                                          UpdateReport* report) {
+std::string Learner::Impl::FirstNonFiniteModule() const {
+  if (!internal::AllFinite(actor->parameters())) return "the actor";
+  if (!internal::AllFinite({log_alpha})) return "log alpha";
+  for (int i = 0; i < critics->size(); ++i) {
+    for (bool target : {false, true}) {
+      if (!internal::AllFinite(critics->critic(i, target).parameters())) {
+        return fmt::format("{} {}", target ? "target critic" : "critic", i);
+      }
+    }
+  }
+  return "";
+}
+
+bool Learner::Impl::UpdateActorAndAlpha(const model::internal::PolicySample& sample,
+                                        const internal::ActorTerm& term, double alpha, UpdateProbe* probe,
+                                        UpdateReport* report) {
   const int batch = options.batch_size;
   // L_actor = mean_b (alpha log pi^ - Q(s, a^)): the Q part enters through its
   // gradient at a^, computed by the critics' workers.
@@ -134,6 +161,7 @@ double Learner::Impl::UpdateActorAndAlpha(const model::internal::PolicySample& s
       probe->actor_gradient.insert(probe->actor_gradient.end(), g.begin(), g.end());
     }
   }
+  if (!internal::AllFinite(internal::Gradients(*actor))) return false;
   actor_optimizer->step();
 
   const Tensor log_pi = sample.log_prob.detach();
@@ -145,7 +173,8 @@ double Learner::Impl::UpdateActorAndAlpha(const model::internal::PolicySample& s
   report->q_mean = term.q.mean().item<double>();
   report->log_pi_mean = log_pi.mean().item<double>();
   report->alpha = log_alpha.exp().item<double>();
-  return (alpha * log_pi.squeeze(1) - term.q).mean().item<double>();
+  report->actor_loss = (alpha * log_pi.squeeze(1) - term.q).mean().item<double>();
+  return true;
 }
 
 Learner::Learner(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -207,7 +236,11 @@ absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, U
       *probe = UpdateProbe();
       probe->alpha = alpha;
     }
-    UpdateReport report = impl_->Run(b, scope == UpdateScope::kFull, generator, alpha, probe);
+    UpdateReport report;
+    const std::string non_finite = impl_->Run(b, scope == UpdateScope::kFull, generator, alpha, probe, &report);
+    if (!non_finite.empty()) {
+      return absl::DataLossError(fmt::format("learner update {}: not finite: {}", impl_->updates + 1, non_finite));
+    }
     report.update = ++impl_->updates;
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return report;
@@ -243,6 +276,10 @@ void ReadInto(torch::serialize::InputArchive& root, const std::string& key, T& t
 
 absl::Status Learner::Save(const std::string& path, const std::string& extra_json) const {
   const Impl& m = *impl_;
+  if (const std::string bad = m.FirstNonFiniteModule(); !bad.empty()) {
+    return absl::FailedPreconditionError(
+        fmt::format("not writing {}: {} has non-finite weights (the previous checkpoint stays)", path, bad));
+  }
   std::ostringstream bytes;
   try {
     torch::serialize::OutputArchive root;
@@ -345,6 +382,9 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path,
       ReadInto(*archive, checkpoint::CriticKey(i), m.critics->critic(i, false));
       ReadInto(*archive, checkpoint::TargetKey(i), m.critics->critic(i, true));
       ReadInto(*archive, checkpoint::CriticOptimizerKey(i), m.critics->optimizer(i));
+    }
+    if (const std::string bad = m.FirstNonFiniteModule(); !bad.empty()) {
+      return absl::InvalidArgumentError(fmt::format("checkpoint '{}': {} has non-finite weights", path, bad));
     }
     return learner;
   } catch (const std::exception& e) {

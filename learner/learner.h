@@ -54,13 +54,18 @@ class Learner {
   // Restores everything a checkpoint holds (weights, targets, optimisers,
   // alpha, update count). The file's options win, except the thread counts,
   // which come from `threads` (its workers field), and the critic's implementation
-  // (reference_critic).
+  // (reference_critic). InvalidArgument for a file that is not a checkpoint
+  // or holds a non-finite weight.
   static absl::StatusOr<std::unique_ptr<Learner>> Load(const std::string& path,
                                                        const LearnerOptions& threads);
 
   // One update from batch_size transitions. InvalidArgument for a batch of the
   // wrong size or shape, or one that fails replay::ValidateTransitions;
-  // Internal if torch fails.
+  // Internal if torch fails. DataLoss, naming what, if a value the update
+  // computes is not finite: a target, a critic's loss or gradient (no weight
+  // changes), or the actor's loss or gradient (the critics' step stays, the
+  // rest is skipped). updates() counts only updates that ran, so no weight
+  // ever becomes non-finite through an update.
   absl::StatusOr<UpdateReport> Update(const replay::Transitions& batch,
                                       UpdateScope scope = UpdateScope::kFull,
                                       UpdateProbe* probe = nullptr);
@@ -68,7 +73,8 @@ class Learner {
   // Writes a checkpoint durably (common::WriteFileDurably: the old file stays
   // whole until the new one is on the device), with `extra_json` (the
   // caller's counters and options) stored beside it. Unavailable if the file
-  // cannot be written (a full disk), the old one untouched.
+  // cannot be written (a full disk), FailedPrecondition if a weight is not
+  // finite; either way the old file is untouched.
   absl::Status Save(const std::string& path, const std::string& extra_json) const;
   // The extra JSON of a checkpoint file, without loading the networks.
   static absl::StatusOr<std::string> ReadExtra(const std::string& path);

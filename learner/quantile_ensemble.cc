@@ -54,7 +54,7 @@ class QuantileEnsemble : public CriticEnsemble {
     return t;
   }
 
-  double Step(const BatchTensors& b, const Tensor& y, uint64_t update) override {
+  std::optional<double> Step(const BatchTensors& b, const Tensor& y, uint64_t update) override {
     const LearnerOptions& o = options_;
     return StepEach([&](int i) {
       at::Generator g = StreamGenerator({o.seed, kCriticStream, static_cast<uint64_t>(i), update});

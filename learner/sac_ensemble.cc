@@ -39,7 +39,7 @@ class SacEnsemble : public CriticEnsemble {
     return t;
   }
 
-  double Step(const BatchTensors& b, const Tensor& y, uint64_t /*update*/) override {
+  std::optional<double> Step(const BatchTensors& b, const Tensor& y, uint64_t /*update*/) override {
     return StepEach([&](int i) { return torch::mse_loss(critics_[i]->forward(b.obs, b.act), y); });
   }
 

@@ -111,6 +111,9 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
       problem = "terminated is neither 0 nor 1";
     } else if (t.versions[i] < 0) {
       problem = "weights version is negative";
+    } else if (t.versions[i] > bounds.max_version) {
+      return absl::InvalidArgumentError(fmt::format("transition {}: weights version {} is newer than the learner's {}",
+                                                    i, t.versions[i], bounds.max_version));
     }
     if (problem != nullptr) {
       return absl::InvalidArgumentError(

@@ -18,6 +18,7 @@
 #include "rpc/refused_call.h"
 #include "rpc/server_start.h"
 #include "rpc/status.h"
+#include "rpc/step_budget.h"
 #include "spdlog/spdlog.h"
 
 namespace desac::rpc {
@@ -48,9 +49,14 @@ class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_S
     if (grpc::Status a = gate_.Admit(*context); !a.ok()) return a;
     absl::StatusOr<std::vector<env::EpisodeRecord>> episodes =
         EpisodesFromProto(*report, env::OutputBoundsOf(trainer_->options().env));
-    if (!episodes.ok()) {
-      return ToGrpc(absl::InvalidArgumentError(fmt::format("episode report of actor {} refused: {}",
-                                                           report->actor_id(), std::string(episodes.status().message()))));
+    absl::Status valid = episodes.status();
+    if (valid.ok()) {
+      absl::MutexLock lock(&budget_mu_);
+      valid = budget_.Charge(report->actor_id(), report->env_steps(), StepBudget::Clock::now());
+    }
+    if (!valid.ok()) {
+      return ToGrpc(absl::InvalidArgumentError(
+          fmt::format("episode report of actor {} refused: {}", report->actor_id(), std::string(valid.message()))));
     }
     trainer_->ReportEpisodes(report->env_steps(), *episodes);
     return grpc::Status::OK;
@@ -83,6 +89,8 @@ class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_S
   int64_t listener_ = 0;
   mutable absl::Mutex mu_;
   std::set<WeightsWriter*> writers_ ABSL_GUARDED_BY(mu_);
+  absl::Mutex budget_mu_;
+  StepBudget budget_ ABSL_GUARDED_BY(budget_mu_);  // of ReportEpisodes
 };
 
 // One SubscribeWeights stream: the newest publication at once, then each
@@ -238,6 +246,16 @@ absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, jo
   if (auto s = options.Validate(); !s.ok()) return s;
   absl::MutexLock lock(&mu_);
   if (server_ != nullptr) return absl::FailedPreconditionError("learner server already started");
+  // The weights message is the largest the learner sends; it must fit the cap.
+  if (const actor::Policy latest = trainer->board().Latest(); latest.weights) {
+    v1::Weights message;
+    ToProto(latest, trainer->options().learner.network, &message);
+    if (message.ByteSizeLong() > static_cast<size_t>(options.max_message_bytes) / 2) {
+      return absl::InvalidArgumentError(
+          fmt::format("the policy's weights message is {} bytes, more than half of --max-message-bytes {}",
+                      message.ByteSizeLong(), options.max_message_bytes));
+    }
+  }
   service_ = std::make_unique<LearnerServiceImpl>(trainer, options);
   absl::StatusOr<StartedServer> started =
       StartServer("learner", options.listen, options.security, options.max_message_bytes, options.keepalive_ms,

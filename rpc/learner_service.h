@@ -24,8 +24,10 @@ namespace desac::rpc {
 struct LearnerServerOptions {
   // host:port; port 0 picks a free one. Loopback unless told otherwise.
   std::string listen = "127.0.0.1:0";
-  // Largest message accepted or sent (a policy of hidden 64 is ~20 KiB).
-  int max_message_bytes = 64 << 20;
+  // Largest message accepted or sent: weights (a policy of hidden 64 is
+  // ~20 KiB; Start refuses a cap below twice the policy's) and episode reports
+  // (an actor sends at most 100,000 episodes, ~1.2 MB, at once).
+  int max_message_bytes = 4 << 20;
   ServerSecurity security;
   // Weights streams held open at once; beyond it RESOURCE_EXHAUSTED.
   int max_calls = 256;

@@ -87,6 +87,39 @@ class LearnerServiceTest : public ::testing::Test {
   std::unique_ptr<v1::LearnerService::Stub> stub_;
 };
 
+// A report of more env steps than an actor can have taken since its last
+// is refused and counts nothing (rpc/step_budget.h has the arithmetic).
+TEST_F(LearnerServiceTest, AReportOfMoreStepsThanAnActorCanTakeIsRefusedAndCountsNothing) {
+  ASSERT_TRUE(Report({}, 600'000'000).ok());  // a full bucket: a first report, or one after an outage
+  const v1::Status before = GetStatus();
+  const grpc::Status refused = Report({{50.0, 10, env::Outcome::kTarget}}, 600'000'000);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(refused.error_message().find("env_steps 600000000 is more than actor 3 can have taken since its last report"),
+            std::string::npos)
+      << refused.error_message();
+  const v1::Status after = GetStatus();
+  EXPECT_EQ(after.env_steps(), 600'000'000);
+  EXPECT_EQ(after.episodes(), before.episodes());
+}
+
+// The message cap must hold the policy's weights twice over.
+TEST_F(LearnerServiceTest, AMessageCapBelowTwiceTheWeightsIsRefusedAtStart) {
+  v1::Weights message;
+  ToProto(trainer_->board().Latest(), trainer_->options().learner.network, &message);
+  const int weights_bytes = static_cast<int>(message.ByteSizeLong());
+  LearnerServerOptions o;
+  o.max_message_bytes = std::max(1024, 2 * weights_bytes - 1);
+  ASSERT_GT(2 * weights_bytes, o.max_message_bytes) << "a policy of " << weights_bytes << " bytes";
+  LearnerServer small;
+  const absl::Status s = small.Start(o, trainer_.get()).status();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(s.message(), fmt::format("the policy's weights message is {} bytes, more than half of "
+                                     "--max-message-bytes {}",
+                                     weights_bytes, o.max_message_bytes));
+  o.max_message_bytes = 2 * weights_bytes + 1024;
+  EXPECT_TRUE(small.Start(o, trainer_.get()).ok());
+}
+
 TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionUntilDone) {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));

@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "fmt/format.h"
 #include "gtest/gtest.h"
 #include "common/stats.h"
 #include "eval/evaluation.h"
@@ -247,6 +248,38 @@ TEST(Learner, RefusesABatchOfOtherSizesOrNonFiniteValuesAndStaysPut) {
   EXPECT_EQ(l->Update(short_rows).status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(l->updates(), 0);
   EXPECT_EQ(l->ActorParameters(), before);
+}
+
+// Learning rates of 1e36 throw the weights to ~1e37 in one Adam step;
+// the next forward pass overflows. Such an update is refused (DataLoss) and
+// not counted; one refused before its first step changes no weight; no
+// weight ever becomes non-finite, so the checkpoint is written and loads.
+TEST(Learner, ANonFiniteUpdateIsRefusedAndNoWeightBecomesNonFinite) {
+  for (model::Algo algo : {model::Algo::kDesac, model::Algo::kSac}) {
+    LearnerOptions o = Small(algo, 2);
+    o.actor_lr = o.critic_lr = 1e36;
+    std::unique_ptr<Learner> l = Make(o);
+    bool refused_whole = false;
+    for (int u = 0; u < 4 && !refused_whole; ++u) {
+      const std::vector<float> before = AllParameters(*l);
+      const int64_t updates = l->updates();
+      const absl::StatusOr<UpdateReport> r = l->Update(testing::RandomTransitions(32, 10 + u));
+      const std::vector<float> after = AllParameters(*l);
+      for (float w : after) ASSERT_TRUE(std::isfinite(w)) << model::AlgoName(algo) << " update " << u;
+      if (r.ok()) continue;
+      EXPECT_EQ(r.status().code(), absl::StatusCode::kDataLoss) << r.status();
+      EXPECT_NE(r.status().message().find("not finite: "), std::string::npos) << r.status();
+      EXPECT_EQ(l->updates(), updates);
+      if (r.status().message().find("nothing changed") != std::string::npos) {
+        EXPECT_EQ(after, before) << r.status();
+        refused_whole = true;
+      }
+    }
+    EXPECT_TRUE(refused_whole) << model::AlgoName(algo);
+    const std::string path = TempPath(fmt::format("non_finite_{}.pt", model::AlgoName(algo)));
+    ASSERT_TRUE(l->Save(path, "{}").ok());
+    EXPECT_TRUE(Learner::Load(path, {}).ok());
+  }
 }
 
 TEST(Learner, LoadSaysWhatIsWrong) {

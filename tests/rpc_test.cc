@@ -18,6 +18,7 @@
 #include "rpc/auth.h"
 #include "rpc/convert.h"
 #include "rpc/replay_service.h"
+#include "rpc/step_budget.h"
 #include "tests/support/child_process.h"
 #include "tests/support/health.h"
 #include "tests/support/insert_all.h"
@@ -451,6 +452,29 @@ TEST_F(ReplayServerTls, MtlsAloneMayBindBeyondLoopbackAndBadFilesAreNamed) {
   files.ca = not_pem;
   EXPECT_EQ(LoadTls(files).status().message(), fmt::format("--tls-ca '{}' holds no PEM block", not_pem));
   std::filesystem::remove(not_pem);
+}
+
+// An actor may report what it can have stepped since its last report: a
+// full bucket at first, refilled at the rate up to the burst; a refused
+// report takes nothing; actors have buckets of their own.
+TEST(StepBudget, AReportMayHoldWhatTheActorCanHaveSteppedSinceItsLast) {
+  StepBudget budget;
+  const StepBudget::Clock::time_point t0{};
+  const auto at = [&](double seconds) {
+    return t0 + std::chrono::duration_cast<StepBudget::Clock::duration>(std::chrono::duration<double>(seconds));
+  };
+  ASSERT_EQ(StepBudget::kBurst, 6e8);
+  EXPECT_TRUE(budget.Charge(1, 600'000'000, at(0)).ok());
+  const absl::Status refused = budget.Charge(1, 1, at(0));
+  EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.message().find("env_steps 1 is more than actor 1 can have taken since its last report (at most 0"),
+            std::string::npos)
+      << refused;
+  EXPECT_FALSE(budget.Charge(1, 20'000'001, at(2)).ok());  // 2 s refill 2e7
+  EXPECT_TRUE(budget.Charge(1, 20'000'000, at(2)).ok());   // the refusal took nothing
+  EXPECT_TRUE(budget.Charge(2, 600'000'000, at(2)).ok());  // another actor's bucket
+  EXPECT_FALSE(budget.Charge(1, 600'000'001, at(1000)).ok());  // refilled to the burst, no more
+  EXPECT_TRUE(budget.Charge(1, 600'000'000, at(1000)).ok());
 }
 
 TEST(Auth, TheTokenComesFromItsFileElseTheEnvironment) {

@@ -1,4 +1,6 @@
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <filesystem>
 #include <thread>
 #include <fstream>
@@ -361,6 +363,77 @@ TEST(Trainer, PublishedVersionsOnlyGrowAcrossAResume) {
 }
 
 // A crash mid-write leaves a temporary; the next start removes it.
+// Batches of a script: row values all 0 (what the environment can produce),
+// with versions from `versions` in turn, the last one repeated.
+class ScriptedSource final : public replay::BatchSource {
+ public:
+  ScriptedSource(const EnvSpec& spec, std::vector<int64_t> versions) : spec_(spec), versions_(std::move(versions)) {}
+  absl::Status Sample(int64_t n, replay::Transitions* out, replay::Clock::time_point) override {
+    *out = replay::Transitions(spec_);
+    const std::vector<float> zeros(spec_.observation_size + spec_.action_size, 0.0f);
+    const int64_t version = versions_[std::min(next_++, versions_.size() - 1)];
+    for (int64_t i = 0; i < n; ++i) {
+      out->Append(zeros.data(), zeros.data() + spec_.observation_size, 0.0f, zeros.data(), false, version);
+    }
+    return absl::OkStatus();
+  }
+  void Close() override {}
+  replay::ReplayInfo Info() const override { return {}; }
+
+ private:
+  const EnvSpec spec_;
+  const std::vector<int64_t> versions_;
+  size_t next_ = 0;
+};
+
+// A batch whose versions are newer than any the learner published is
+// refused, counted and skipped; the run stops with an error once
+// max_skipped_in_a_row come one after the other, with a checkpoint of what it
+// learned.
+TEST(Trainer, RefusedBatchesAreSkippedAndTooManyInARowStopTheRun) {
+  const std::string dir = ::testing::TempDir() + "trainer_refused_batches";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.actor_threads = 0;
+  o.eval_every = 0;
+  o.max_skipped_in_a_row = 4;
+  const int64_t future = 1'000'000;  // good, good, good, refused, good, good, then refused for ever
+  auto source = std::make_unique<ScriptedSource>(o.Spec(), std::vector<int64_t>{0, 0, 0, future, 1, 2, future});
+  std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false, std::move(source));
+  const absl::Status s = t->Run(nullptr);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
+  EXPECT_NE(s.message().find("stopping after 4 updates in a row skipped"), std::string::npos) << s;
+  EXPECT_NE(s.message().find("weights version 1000000 is newer than the learner's 5"), std::string::npos) << s;
+  const TrainStatus status = t->Status();
+  EXPECT_EQ(status.train_steps, 5);
+  EXPECT_EQ(status.refused_batches, 5);
+  EXPECT_EQ(status.skipped_updates, 0);
+  EXPECT_TRUE(Learner::Load(dir + "/checkpoint.pt", {}).ok());
+}
+
+// Updates that meet a non-finite value are skipped without a weight becoming
+// non-finite; too many in a row stop the run, whose checkpoint still loads.
+TEST(Trainer, NonFiniteUpdatesAreSkippedAndTooManyInARowStopTheRun) {
+  const std::string dir = ::testing::TempDir() + "trainer_non_finite";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.learner.actor_lr = o.learner.critic_lr = 1e36;  // ~1e37 weights after one step: the next pass overflows
+  o.eval_every = 0;
+  o.max_skipped_in_a_row = 3;
+  std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false);
+  const absl::Status s = t->Run(nullptr);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
+  EXPECT_NE(s.message().find("stopping after 3 updates in a row skipped"), std::string::npos) << s;
+  EXPECT_NE(s.message().find("not finite: "), std::string::npos) << s;
+  const TrainStatus status = t->Status();
+  EXPECT_GE(status.skipped_updates, 3);
+  EXPECT_EQ(status.refused_batches, 0);
+  EXPECT_LT(status.train_steps, 3);
+  absl::StatusOr<std::unique_ptr<Learner>> saved = Learner::Load(dir + "/checkpoint.pt", {});
+  ASSERT_TRUE(saved.ok()) << saved.status();
+  for (float w : (*saved)->ActorParameters()) ASSERT_TRUE(std::isfinite(w));
+}
+
 TEST(Trainer, RemovesTheTemporariesACrashLeft) {
   const std::string dir = ::testing::TempDir() + "trainer_stale_tmp";
   std::filesystem::remove_all(dir);
