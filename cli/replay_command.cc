@@ -112,6 +112,11 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   app->add_option("--preset", f->preset,
                   "Take capacity, rate limiter and minimum size from this train preset")
       ->check(CLI::IsMember(job::PresetNames()));
+  app->add_option("--max-in-flight-bytes", o->max_in_flight_bytes,
+                  "Bytes of chunks held waiting to go in (the rate limiter holds them back), over every stream; "
+                  "a chunk beyond it is refused with RESOURCE_EXHAUSTED")
+      ->check(CLI::Range(int64_t{1024}, int64_t{1} << 40))
+      ->capture_default_str();
   app->add_option("--max-calls", o->max_calls,
                   "Calls held open at once (Insert and SampleStream streams, waiting Samples); beyond it "
                   "RESOURCE_EXHAUSTED")

@@ -3,6 +3,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <deque>
 #include <functional>
@@ -139,6 +140,19 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   }
   void Release() { calls_.Release(); }
 
+  // Chunk bytes in hand over every Insert stream: OK and counted, or
+  // RESOURCE_EXHAUSTED and nothing counted beyond max_in_flight_bytes.
+  grpc::Status ChargeInFlight(int64_t bytes, int64_t chunk) {
+    const int64_t held = in_flight_bytes_.fetch_add(bytes) + bytes;
+    if (held <= options_.max_in_flight_bytes) return grpc::Status::OK;
+    in_flight_bytes_.fetch_sub(bytes);
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        fmt::format("chunk {} refused, nothing of it inserted: with its {} bytes the replay would hold "
+                                    "{} bytes of chunks waiting to go in, above its limit (--max-in-flight-bytes {})",
+                                    chunk, bytes, held, options_.max_in_flight_bytes));
+  }
+  void ReleaseInFlight(int64_t bytes) { in_flight_bytes_.fetch_sub(bytes); }
+
   grpc::Status CheckBatchSize(int32_t n) const {
     if (n >= 1 && n <= options_.max_batch_size) return grpc::Status::OK;
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -168,6 +182,7 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   replay::ReplayBuffer* const buffer_;
   const replay::ReplayCheckpointer* const checkpointer_;
   const ReplayServerOptions options_;
+  std::atomic<int64_t> in_flight_bytes_{0};
   TokenGate gate_;
   CallLimit calls_;
   mutable absl::Mutex mu_;
@@ -226,6 +241,13 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
           /*after_acks=*/false);
       return;
     }
+    const int64_t bytes = static_cast<int64_t>(message_.ByteSizeLong());
+    if (const grpc::Status charged = service_->ChargeInFlight(bytes, chunks_ - 1); !charged.ok()) {
+      ReaderDone();
+      End(charged, /*after_acks=*/false);
+      return;
+    }
+    held_bytes_.store(bytes);
     chunk_ = FromProto(message_);
     // A chunk without a writer is acknowledged by its place in this stream.
     id_ = {message_.writer(), message_.writer() != 0 ? message_.sequence() : chunks_};
@@ -240,7 +262,10 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
       a.also = Progress({buffer.Info().inserted, id_.sequence, done_});
     }
     if (s.ok()) {
-      a.go = [this] { StartRead(&message_); };
+      a.go = [this] {
+        ReleaseHeld();
+        StartRead(&message_);
+      };
     } else if (absl::IsInvalidArgument(s)) {
       const grpc::Status refused = ToGrpc(absl::InvalidArgumentError(
           fmt::format("chunk {} refused, nothing of it inserted: {}", chunks_ - 1, std::string(s.message()))));
@@ -310,9 +335,11 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
 
   // No read outstanding and no chunk in hand any more.
   void ReaderDone() {
+    ReleaseHeld();
     absl::MutexLock lock(&mu_);
     reading_ = false;
   }
+  void ReleaseHeld() { service_->ReleaseInFlight(held_bytes_.exchange(0)); }
   Reaction Progress(const Mark& m) {
     absl::MutexLock lock(&mu_);
     if (!durable_) {
@@ -358,6 +385,7 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
   replay::Transitions chunk_;
   replay::ChunkId id_;
   int64_t chunks_ = 0;  // read so far
+  std::atomic<int64_t> held_bytes_{0};  // of the chunk in hand, charged to the service
   int64_t done_ = 0;    // of chunk_, held by the buffer
   absl::Mutex mu_;
   std::deque<Mark> unstored_ ABSL_GUARDED_BY(mu_);               // inserted, not yet in a checkpoint
@@ -471,6 +499,10 @@ absl::Status ReplayServerOptions::Validate() const {
   }
   if (listen.empty() || listen.find(':') == std::string::npos) {
     return absl::InvalidArgumentError(fmt::format("listen address '{}' is not host:port", listen));
+  }
+  if (max_in_flight_bytes < max_message_bytes) {
+    return absl::InvalidArgumentError(fmt::format("max_in_flight_bytes ({}) must be at least max_message_bytes ({})",
+                                                  max_in_flight_bytes, max_message_bytes));
   }
   if (max_message_bytes < 1024 || max_batch_size < 1 || max_calls < 1 || keepalive_ms < 100 ||
       (stream_window_bytes != 0 && stream_window_bytes < 1024)) {

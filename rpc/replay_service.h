@@ -31,6 +31,10 @@ struct ReplayServerOptions {
   replay::ReplayCheckpointOptions checkpoint;
   // Largest message accepted or sent (a 1,024-transition chunk is ~50 KiB).
   int max_message_bytes = 16 << 20;
+  // Bytes of chunks read and not yet inserted (those the rate limiter holds
+  // back), over every Insert stream; a chunk beyond it is refused with
+  // RESOURCE_EXHAUSTED. Actors' chunks are ~15 KiB, one per stream at a time.
+  int64_t max_in_flight_bytes = int64_t{256} << 20;
   // HTTP/2 flow-control window of each Insert stream: what an actor may have
   // in flight beyond the chunk being inserted (~1,100 transitions). Bounded,
   // so that a rate-limited replay holds actors back within seconds; gRPC's

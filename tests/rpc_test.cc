@@ -336,6 +336,62 @@ TEST(ReplayServerLimits, CallsBeyondTheCapAreRefusedAndSlotsComeBack) {
   (void)streams[1]->Finish();
 }
 
+// Chunks the rate limiter holds back count against --max-in-flight-bytes
+// over every stream: one more is refused with RESOURCE_EXHAUSTED, inserting
+// nothing; a held chunk's bytes come back when its stream ends.
+TEST(ReplayServerLimits, ChunksBeyondTheInFlightBytesAreRefusedAndTheirBytesComeBack) {
+  v1::TransitionChunk chunk;
+  ToProto(testing::RandomTransitions(4000, 1), &chunk);
+  const int64_t bytes = static_cast<int64_t>(chunk.ByteSizeLong());
+  ReplayServerOptions o;
+  o.buffer.spec = testing::TestSpec();
+  o.buffer.capacity = 100'000;
+  o.buffer.limiter.samples_per_insert = 1;  // nothing samples: every chunk is held back after the first row
+  o.buffer.limiter.min_size_to_sample = 1;
+  o.max_message_bytes = static_cast<int>(bytes) + 1024;
+  o.max_in_flight_bytes = 2 * bytes + bytes / 2;  // room for two held chunks
+  ReplayServer server;
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)),
+                                                             grpc::InsecureChannelCredentials()));
+  struct Call {
+    grpc::ClientContext context;
+    std::unique_ptr<grpc::ClientReaderWriter<v1::TransitionChunk, v1::InsertAck>> stream;
+  };
+  std::vector<std::unique_ptr<Call>> calls;
+  const auto send = [&] {
+    calls.push_back(std::make_unique<Call>());
+    calls.back()->context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    calls.back()->stream = stub->Insert(&calls.back()->context);
+    EXPECT_TRUE(calls.back()->stream->Write(chunk));
+  };
+  const auto blocked = [&](int64_t n) {
+    return testing::WaitUntil([&] { return server.Info().blocked_inserts == n; }, std::chrono::seconds(10));
+  };
+  send();
+  send();
+  ASSERT_TRUE(blocked(2));
+  const int64_t inserted = server.Info().inserted;
+  send();  // the third: 3 x bytes > the limit
+  const grpc::Status refused = calls[2]->stream->Finish();
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(refused.error_message().find(fmt::format("chunk 0 refused, nothing of it inserted: with its {} bytes the "
+                                                     "replay would hold {} bytes",
+                                                     bytes, 3 * bytes)),
+            std::string::npos)
+      << refused.error_message();
+  EXPECT_EQ(server.Info().inserted, inserted);
+  EXPECT_EQ(server.Info().blocked_inserts, 2);
+  calls[0]->context.TryCancel();
+  (void)calls[0]->stream->Finish();
+  ASSERT_TRUE(blocked(1));
+  send();  // fits again
+  EXPECT_TRUE(blocked(2));
+  for (size_t i : {size_t{1}, size_t{3}}) {
+    calls[i]->context.TryCancel();
+    (void)calls[i]->stream->Finish();
+  }
+}
+
 TEST(Auth, ABindBeyondLoopbackNeedsATokenOrInsecure) {
   EXPECT_TRUE(CheckListenAllowed("replay", "127.0.0.1:0", {}).ok());
   EXPECT_TRUE(CheckListenAllowed("replay", "localhost:50051", {}).ok());
@@ -359,13 +415,20 @@ class ReplayServerTls : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     for (const char* name : {"ours", "theirs"}) {
-      const std::string dir = fmt::format("{}/desac-tls-{}", ::testing::TempDir(), name);
+      const std::string dir = Dir(name);
       std::filesystem::remove_all(dir);
       ASSERT_EQ(std::system(fmt::format("{}/deploy/make-tls.sh {}", DESAC_SOURCE_DIR, dir).c_str()), 0);
     }
   }
+  static void TearDownTestSuite() {
+    for (const char* name : {"ours", "theirs"}) std::filesystem::remove_all(Dir(name));
+  }
+  // One per process: ctest runs each test in a process of its own, in parallel.
+  static std::string Dir(const char* name) {
+    return fmt::format("{}/desac-tls-{}-{}", ::testing::TempDir(), name, getpid());
+  }
   static TlsFiles Files(const char* name) {
-    const std::string dir = fmt::format("{}/desac-tls-{}", ::testing::TempDir(), name);
+    const std::string dir = Dir(name);
     return {dir + "/cert.pem", dir + "/key.pem", dir + "/ca.pem", false};
   }
   static Tls Load(const TlsFiles& files) {
