@@ -4,6 +4,7 @@
 // Sampling waits for `min_size_to_sample` inserted items.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 
 #include "absl/status/status.h"
@@ -32,6 +33,7 @@ class RateLimiter {
   bool CanSample(int64_t items) const;
   void Inserted(int64_t items) { inserted_ += items; }
   void Sampled(int64_t items) { sampled_ += items; }
+  void Unsampled(int64_t items) { sampled_ -= std::min(items, sampled_); }
   // The counts of a saved limiter.
   void Restore(int64_t inserted, int64_t sampled) {
     inserted_ = inserted;

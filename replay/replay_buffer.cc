@@ -256,6 +256,11 @@ void ReplayBuffer::Draw(int64_t n, Transitions* out) {
   limiter_.Sampled(n);
 }
 
+void ReplayBuffer::ReturnSamples(int64_t n) {
+  absl::MutexLock lock(&mu_);
+  limiter_.Unsampled(n);
+}
+
 void ReplayBuffer::Close() {
   absl::MutexLock lock(&mu_);
   closed_ = true;

@@ -78,6 +78,9 @@ class ReplayBuffer final : public BatchSource {
   // a chunk older than its writer's newest is held whole.
   absl::Status TryInsert(const Transitions& chunk, int64_t* done, const ChunkId& id = {});
   absl::Status TrySample(int64_t n, Transitions* out);
+  // Takes back n sampled transitions that never reached their caller (a
+  // stream whose write failed): the rate limiter counts them as not sampled.
+  void ReturnSamples(int64_t n);
   // Wakes every waiter; later Insert and Sample calls return Cancelled. Idempotent.
   void Close() override;
 

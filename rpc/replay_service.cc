@@ -99,6 +99,12 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
     }
     for (Reaction& r : reactions) r();
   }
+  // Samples that never reached their caller, back to the limiter; a waiting
+  // sampler may go now.
+  void ReturnSamples(int64_t n) {
+    buffer_->ReturnSamples(n);
+    RetryAll();
+  }
   // Retries every waiting call (after Close).
   void RetryAll() {
     std::vector<Reaction> reactions;
@@ -424,7 +430,8 @@ class SampleWriter final : public WaitingCall<grpc::ServerWriteReactor<v1::Trans
   }
   bool inserts() const override { return false; }
   void OnWriteDone(bool ok) override {
-    if (!ok) {
+    if (!ok) {  // the client is gone: its batch was never delivered
+      service_->ReturnSamples(batch_size_);
       Finish(grpc::Status::CANCELLED);
       return;
     }

@@ -67,6 +67,21 @@ TEST(RateLimiter, HandComputedBand) {
   EXPECT_TRUE(r.CanInsert(4));   // 10
 }
 
+// Samples a stream could not deliver go back: the band of the hand-computed
+// case above opens again for them, and `sampled` counts only delivered ones.
+TEST(ReplayBuffer, ReturnedSamplesAreNotCountedAndMayBeSampledAgain) {
+  std::unique_ptr<ReplayBuffer> b = Make(100, 2.0, 3, 4.0);
+  int64_t done = 0;
+  ASSERT_TRUE(b->TryInsert(Numbered(0, 3), &done).ok());  // diff 6
+  Transitions batch;
+  ASSERT_TRUE(b->TrySample(4, &batch).ok());                    // diff 2
+  EXPECT_TRUE(absl::IsUnavailable(b->TrySample(1, &batch)));  // 1 < 2
+  b->ReturnSamples(4);                                          // the stream's write failed: diff 6
+  EXPECT_EQ(b->Info().sampled, 0);
+  EXPECT_TRUE(b->TrySample(4, &batch).ok());
+  EXPECT_EQ(b->Info().sampled, 4);
+}
+
 TEST(RateLimiter, ValidateRefusesABandTooNarrowToProgress) {
   EXPECT_FALSE((RateLimiterOptions{8.0, 10, 4.0}).Validate().ok());
   EXPECT_FALSE((RateLimiterOptions{-1.0, 10, 4.0}).Validate().ok());
