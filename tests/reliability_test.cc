@@ -3,6 +3,8 @@
 #include <grpcpp/grpcpp.h>
 
 #include <fstream>
+#include <thread>
+#include <iostream>
 #include <regex>
 #include <set>
 #include <string>
@@ -209,6 +211,129 @@ TEST(Reliability, AFrozenActorIsDroppedByTheKeepaliveAndComesBack) {
     p->Signal(SIGTERM);
     EXPECT_EQ(p->Wait(seconds(30)), 0);
   }
+}
+
+// A number from /proc/PID/status ("Threads", "VmRSS" in kB), -1 if absent.
+int64_t ProcStatus(pid_t pid, const std::string& field) {
+  return Captured(ReadFile(fmt::format("/proc/{}/status", pid)), field + ":\\s+([0-9]+)");
+}
+
+// A chunk of n zero transitions of the radar's sizes.
+v1::TransitionChunk ZeroChunk(int n) {
+  v1::TransitionChunk c;
+  c.set_observation_size(5);
+  c.set_action_size(1);
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < 5; ++k) {
+      c.add_observations(0.0f);
+      c.add_next_observations(0.0f);
+    }
+    c.add_actions(0.0f);
+    c.add_rewards(0.0f);
+    c.add_terminated(false);
+    c.add_versions(0);
+  }
+  return c;
+}
+
+// More held-open calls than the caps allow, as the security review tried:
+// inserts the rate limiter holds back (nothing samples) and sample streams
+// that never get a batch. The replay holds what fits --max-in-flight-bytes
+// and --max-calls and refuses the rest; its threads and memory stay within
+// the stated bounds (threads +16, RSS + 3 x the in-flight cap + 64 MB), and
+// everything it held goes when the callers do.
+TEST(Reliability, CallsBeyondTheCapsAreRefusedAndThreadsAndMemoryStayBounded) {
+  const std::string dir = testing::Dir("reliability_caps");
+  const std::string address = fmt::format("127.0.0.1:{}", testing::FreePort());
+  constexpr int64_t kInFlight = 32 << 20;
+  constexpr int kMaxCalls = 48;
+  ChildProcess replay(DESAC_BINARY,
+                      // The limiter's band is [-3, 5] sampled-minus-inserted: a chunk waits after 5 rows,
+                      // a batch of 1,000 never comes.
+                      {"replay", "--listen", address, "--capacity", "100000", "--samples-per-insert", "1", "--min-size",
+                       "1", "--error-buffer", "4", "--max-calls", std::to_string(kMaxCalls), "--max-in-flight-bytes", std::to_string(kInFlight),
+                       "--max-message-bytes", std::to_string(4 << 20)},
+                      dir + "/replay.log");
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  ASSERT_TRUE(WaitUntil([&] { return Info(*stub).size() >= 0; }, seconds(30))) << ReadFile(dir + "/replay.log");
+  const int64_t threads_before = ProcStatus(replay.pid(), "Threads");
+  const int64_t rss_before_kb = ProcStatus(replay.pid(), "VmRSS");
+  ASSERT_GT(threads_before, 0);
+
+  const v1::TransitionChunk chunk = ZeroChunk(40'000);
+  const int64_t bytes = static_cast<int64_t>(chunk.ByteSizeLong());
+  const int64_t fit = kInFlight / bytes;  // chunks the cap admits
+  ASSERT_GE(fit, 4);
+  ASSERT_LT(fit, kMaxCalls);
+  // Each call on a thread of its own; all cancelled and joined on the way out.
+  struct Callers {
+    std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+    std::vector<std::thread> threads;
+    void CancelAndJoin() {
+      for (auto& c : contexts) c->TryCancel();
+      for (std::thread& t : threads) t.join();
+      threads.clear();
+    }
+    ~Callers() { CancelAndJoin(); }
+  } callers;
+  const auto open = [&](bool insert) {
+    callers.contexts.push_back(std::make_unique<grpc::ClientContext>());
+    grpc::ClientContext* context = callers.contexts.back().get();
+    context->set_deadline(std::chrono::system_clock::now() + seconds(120));
+    callers.threads.emplace_back([&stub, &chunk, context, insert] {
+      if (insert) {
+        auto stream = stub->Insert(context);
+        stream->Write(chunk);
+        (void)stream->Finish();
+      } else {
+        v1::SampleRequest request;
+        request.set_batch_size(1000);
+        auto stream = stub->SampleStream(context, request);
+        v1::TransitionChunk batch;
+        while (stream->Read(&batch)) {
+        }
+        (void)stream->Finish();
+      }
+    });
+  };
+  for (int i = 0; i < 2 * fit; ++i) open(/*insert=*/true);
+  v1::ReplayInfo info;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        info = Info(*stub);
+        return info.blocked_inserts() == fit;
+      },
+      seconds(60)))
+      << info.ShortDebugString();
+  for (int i = 0; i < kMaxCalls; ++i) open(/*insert=*/false);
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        info = Info(*stub);
+        return info.blocked_inserts() + info.blocked_samples() == kMaxCalls;
+      },
+      seconds(60)))
+      << info.ShortDebugString();
+  // Beyond the caps nothing more is held, however long the callers wait.
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  info = Info(*stub);
+  EXPECT_EQ(info.blocked_inserts(), fit);
+  EXPECT_EQ(info.blocked_samples(), kMaxCalls - fit);
+  const int64_t threads = ProcStatus(replay.pid(), "Threads");
+  const int64_t rss_growth_mb = (ProcStatus(replay.pid(), "VmRSS") - rss_before_kb) / 1024;
+  EXPECT_LT(threads - threads_before, 16) << threads_before << " threads before, " << threads << " held";
+  EXPECT_LT(rss_growth_mb, 3 * (kInFlight >> 20) + 64) << fit << " chunks of " << bytes << " bytes held";
+  std::cout << fmt::format("held {} chunks of {} bytes and {} sample streams: threads {} -> {}, RSS +{} MB\n", fit,
+                           bytes, kMaxCalls - fit, threads_before, threads, rss_growth_mb);
+
+  callers.CancelAndJoin();
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        info = Info(*stub);
+        return info.blocked_inserts() == 0 && info.blocked_samples() == 0;
+      },
+      seconds(30)));
+  replay.Signal(SIGTERM);
+  EXPECT_EQ(replay.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
 }
 
 }  // namespace
