@@ -94,8 +94,9 @@ TEST_F(LearnerServiceTest, AReportOfMoreStepsThanAnActorCanTakeIsRefusedAndCount
   const v1::Status before = GetStatus();
   const grpc::Status refused = Report({{50.0, 10, env::Outcome::kTarget}}, 600'000'000);
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_NE(refused.error_message().find("env_steps 600000000 is more than actor 3 can have taken since its last report"),
-            std::string::npos)
+  EXPECT_NE(
+      refused.error_message().find("env_steps 600000000 is more than actor 3 can have taken since its last report"),
+      std::string::npos)
       << refused.error_message();
   const v1::Status after = GetStatus();
   EXPECT_EQ(after.env_steps(), 600'000'000);
@@ -287,14 +288,26 @@ TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
       {{{-3.0, 120, Outcome::kTarget}}, 200, "return -3 is outside"},
       {{{100.0, 501, Outcome::kTimeout}}, 600, "length 501 is outside [1, 500]"},
       {{{100.0, 120, Outcome::kTarget}}, 200, "actor_id must be >= 0, got -1", -1},
+      {{{100.0, 120, Outcome::kTarget}}, 600'000'001, "more than actor 3 can have taken since its last report"},
+  };
+  // Every status field but the clock's, exactly as before each refusal.
+  const auto counters = [&] {
+    v1::Status status = GetStatus();
+    status.clear_uptime_seconds();
+    status.clear_updates_per_second();
+    status.clear_env_steps_per_second();
+    status.clear_data_wait_share();
+    return status.ShortDebugString();
   };
   for (const auto& h : hostile) {
+    const std::string before = counters();
     v1::EpisodeReport r;
     ToProto(h.actor_id, h.env_steps, h.episodes, &r);
     grpc::ClientContext c;
     const grpc::Status st = stub_->ReportEpisodes(&c, r, &summary);
     EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << h.named;
     EXPECT_NE(st.error_message().find(h.named), std::string::npos) << st.error_message();
+    EXPECT_EQ(counters(), before) << h.named;
   }
   const v1::Status s = GetStatus();
   EXPECT_EQ(s.episodes(), 3);

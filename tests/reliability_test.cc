@@ -3,11 +3,11 @@
 #include <grpcpp/grpcpp.h>
 
 #include <fstream>
-#include <thread>
 #include <iostream>
 #include <regex>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "desac.grpc.pb.h"
@@ -48,10 +48,19 @@ TEST(Reliability, AKilledReplayComesBackFromItsCheckpointAndTheActorsLoseNothing
   const std::string learner_address = fmt::format("127.0.0.1:{}", testing::FreePort());
   // No rate limiter: every chunk goes in as it comes, so the last ones are
   // acknowledged too when the learner is done.
-  const std::vector<std::string> replay_args = {"replay", "--listen", replay_address, "--min-size", "256",
-                                                "--capacity", "20000", "--samples-per-insert", "0",
+  const std::vector<std::string> replay_args = {"replay",
+                                                "--listen",
+                                                replay_address,
+                                                "--min-size",
+                                                "256",
+                                                "--capacity",
+                                                "20000",
+                                                "--samples-per-insert",
+                                                "0",
                                                 "--checkpoint-dir",
-                                                dir + "/replay-checkpoint", "--checkpoint-every-s", "0.2"};
+                                                dir + "/replay-checkpoint",
+                                                "--checkpoint-every-s",
+                                                "0.2"};
   auto replay = std::make_unique<ChildProcess>(DESAC_BINARY, replay_args, dir + "/replay1.log");
   ChildProcess learner(DESAC_BINARY,
                        {"learner", "--listen", learner_address, "--replay", replay_address, "--config",
@@ -68,8 +77,7 @@ TEST(Reliability, AKilledReplayComesBackFromItsCheckpointAndTheActorsLoseNothing
                                  "--env-step-cost-us", "200", "--env-step-cost-mode", "sleep"},
         fmt::format("{}/actor{}.log", dir, id)));
   }
-  auto stub =
-      v1::ReplayService::NewStub(grpc::CreateChannel(replay_address, grpc::InsecureChannelCredentials()));
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(replay_address, grpc::InsecureChannelCredentials()));
   int64_t checkpointed = 0;
   ASSERT_TRUE(WaitUntil(
       [&] {
@@ -112,19 +120,21 @@ TEST(Reliability, AKilledReplayComesBackFromItsCheckpointAndTheActorsLoseNothing
 TEST(Reliability, AKilledLearnerResumesWithNewerVersionsAndNoDuplicateRows) {
   const std::string dir = testing::Dir("reliability_learner");
   const std::string learner_address = fmt::format("127.0.0.1:{}", testing::FreePort());
-  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert", "0"},
+  ChildProcess replay(DESAC_BINARY,
+                      {"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert", "0"},
                       dir + "/replay.log");
   const std::string replay_address = testing::ListeningAddress(dir + "/replay.log");
   const std::string config = dir + "/config.json";
   std::ofstream(config) << R"({"updates": 100000000, "warmup_steps": 256, "log_every": 50, "push_every": 10,
       "checkpoint_every": 200, "eval_every": 0,
       "learner": {"batch_size": 32, "quantiles": 8, "target_quantiles": 8, "hidden": 16, "workers": 1}})";
-  const std::vector<std::string> learner_args = {"learner", "--listen", learner_address, "--replay", replay_address,
-                                                 "--config", config, "--out", dir + "/run", "--resume-if-exists"};
+  const std::vector<std::string> learner_args = {"learner",      "--listen",          learner_address, "--replay",
+                                                 replay_address, "--config",          config,          "--out",
+                                                 dir + "/run",   "--resume-if-exists"};
   auto learner = std::make_unique<ChildProcess>(DESAC_BINARY, learner_args, dir + "/learner1.log");
   ChildProcess actor(DESAC_BINARY,
-                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8", "--chunk",
-                      "64", "--log-every-ms", "300", "--env-step-cost-us", "200", "--env-step-cost-mode", "sleep"},
+                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8", "--chunk", "64",
+                      "--log-every-ms", "300", "--env-step-cost-us", "200", "--env-step-cost-mode", "sleep"},
                      dir + "/actor.log");
   int64_t before = -1;
   ASSERT_TRUE(WaitUntil(
@@ -251,8 +261,8 @@ TEST(Reliability, CallsBeyondTheCapsAreRefusedAndThreadsAndMemoryStayBounded) {
                       // The limiter's band is [-3, 5] sampled-minus-inserted: a chunk waits after 5 rows,
                       // a batch of 1,000 never comes.
                       {"replay", "--listen", address, "--capacity", "100000", "--samples-per-insert", "1", "--min-size",
-                       "1", "--error-buffer", "4", "--max-calls", std::to_string(kMaxCalls), "--max-in-flight-bytes", std::to_string(kInFlight),
-                       "--max-message-bytes", std::to_string(4 << 20)},
+                       "1", "--error-buffer", "4", "--max-calls", std::to_string(kMaxCalls), "--max-in-flight-bytes",
+                       std::to_string(kInFlight), "--max-message-bytes", std::to_string(4 << 20)},
                       dir + "/replay.log");
   auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
   ASSERT_TRUE(WaitUntil([&] { return Info(*stub).size() >= 0; }, seconds(30))) << ReadFile(dir + "/replay.log");

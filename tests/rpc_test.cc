@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <future>
 #include <string>
 #include <thread>
@@ -14,6 +15,7 @@
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
+#include "job/train_options.h"
 #include "nlohmann/json.hpp"
 #include "rpc/auth.h"
 #include "rpc/convert.h"
@@ -167,6 +169,62 @@ TEST_F(ReplayServerTest, MalformedChunksAreRefusedWholeWithInvalidArgument) {
   const v1::ReplayInfo info = Info();
   EXPECT_EQ(info.size(), 10 + 3 * 5);  // the good chunk before each bad one stays
   EXPECT_EQ(info.rejected_chunks(), 3);
+}
+
+// One hostile value per field of a chunk, against the radar's bounds (what
+// ENV.md's environment can produce, plus 0.1%): each chunk is refused with
+// INVALID_ARGUMENT naming its transition and field, and every Info field but
+// the refusal count is exactly as before.
+TEST(ReplayServerHostileInput, EveryFieldOutOfRangeIsRefusedNamingItAndChangesNothing) {
+  ReplayServerOptions o;
+  o.buffer.spec = testing::TestSpec();
+  o.buffer.capacity = 1000;
+  o.buffer.limiter.samples_per_insert = 0;
+  o.buffer.limiter.min_size_to_sample = 1;
+  o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().env);
+  ReplayServer server;
+  auto stub = v1::ReplayService::NewStub(
+      grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)), grpc::InsecureChannelCredentials()));
+  replay::Transitions zeros(testing::TestSpec());
+  const std::vector<float> obs(5, 0.0f), action(1, 0.0f);
+  for (int i = 0; i < 4; ++i) zeros.Append(obs.data(), action.data(), 0.0f, obs.data(), false, 0);
+  v1::TransitionChunk good;
+  ToProto(zeros, &good);
+  ASSERT_TRUE(InsertAll(*stub, {good}).ok());
+  const float huge = 1e30f;
+  const struct {
+    std::function<void(v1::TransitionChunk&)> spoil;
+    const char* named;
+  } hostile[] = {
+      {[](auto& c) { c.set_observations(6, NAN); }, "transition 1: observation is not finite"},
+      {[&](auto& c) { c.set_observations(6, huge); }, "transition 1: observation is outside what the environment"},
+      {[&](auto& c) { c.set_next_observations(11, -huge); }, "transition 2: next observation is outside"},
+      {[](auto& c) { c.set_rewards(3, 3e38f); }, "transition 3: reward is outside what the environment can give"},
+      {[](auto& c) { c.set_rewards(0, -1.0f); }, "transition 0: reward is outside"},
+      {[](auto& c) { c.set_rewards(0, INFINITY); }, "transition 0: reward is not finite"},
+      {[](auto& c) { c.set_actions(2, 1.5f); }, "transition 2: action is outside [-1, 1]"},
+      {[](auto& c) { c.set_actions(2, NAN); }, "transition 2: action is outside [-1, 1]"},
+      {[](auto& c) { c.set_versions(1, -1); }, "transition 1: weights version is negative"},
+      {[](auto& c) { c.set_actor_id(-1); }, "actor_id must be >= 0, got -1"},
+      {[](auto& c) { c.set_observation_size(7); },
+       "chunk has observations of 7 and actions of 1 values; this replay stores 'radar' (5 and 1)"},
+      {[](auto& c) { c.add_rewards(0.0f); }, "field sizes disagree"},
+  };
+  for (const auto& h : hostile) {
+    v1::ReplayInfo before;
+    ToProto(server.Info(), &before);
+    v1::TransitionChunk chunk = good;
+    h.spoil(chunk);
+    const grpc::Status s = InsertAll(*stub, {chunk});
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << h.named;
+    EXPECT_NE(s.error_message().find(h.named), std::string::npos) << s.error_message();
+    v1::ReplayInfo after;
+    ToProto(server.Info(), &after);
+    EXPECT_LE(after.rejected_chunks() - before.rejected_chunks(), 1) << h.named;
+    after.set_rejected_chunks(before.rejected_chunks());
+    EXPECT_EQ(after.ShortDebugString(), before.ShortDebugString()) << h.named;
+  }
+  EXPECT_EQ(server.Info().size, 4);
 }
 
 // With a checkpoint folder a chunk is acknowledged once a checkpoint on disk
@@ -351,8 +409,8 @@ TEST(ReplayServerLimits, ChunksBeyondTheInFlightBytesAreRefusedAndTheirBytesCome
   o.max_message_bytes = static_cast<int>(bytes) + 1024;
   o.max_in_flight_bytes = 2 * bytes + bytes / 2;  // room for two held chunks
   ReplayServer server;
-  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)),
-                                                             grpc::InsecureChannelCredentials()));
+  auto stub = v1::ReplayService::NewStub(
+      grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)), grpc::InsecureChannelCredentials()));
   struct Call {
     grpc::ClientContext context;
     std::unique_ptr<grpc::ClientReaderWriter<v1::TransitionChunk, v1::InsertAck>> stream;
@@ -533,9 +591,9 @@ TEST(StepBudget, AReportMayHoldWhatTheActorCanHaveSteppedSinceItsLast) {
   EXPECT_NE(refused.message().find("env_steps 1 is more than actor 1 can have taken since its last report (at most 0"),
             std::string::npos)
       << refused;
-  EXPECT_FALSE(budget.Charge(1, 20'000'001, at(2)).ok());  // 2 s refill 2e7
-  EXPECT_TRUE(budget.Charge(1, 20'000'000, at(2)).ok());   // the refusal took nothing
-  EXPECT_TRUE(budget.Charge(2, 600'000'000, at(2)).ok());  // another actor's bucket
+  EXPECT_FALSE(budget.Charge(1, 20'000'001, at(2)).ok());      // 2 s refill 2e7
+  EXPECT_TRUE(budget.Charge(1, 20'000'000, at(2)).ok());       // the refusal took nothing
+  EXPECT_TRUE(budget.Charge(2, 600'000'000, at(2)).ok());      // another actor's bucket
   EXPECT_FALSE(budget.Charge(1, 600'000'001, at(1000)).ok());  // refilled to the burst, no more
   EXPECT_TRUE(budget.Charge(1, 600'000'000, at(1000)).ok());
 }
