@@ -448,5 +448,48 @@ TEST(ActorIdFromHostname, TakesAStatefulSetOrdinalElseAStableHash) {
   EXPECT_EQ(ActorIdFromHostname("desac-actor-1234567890"), 734336123);  // too long for an ordinal
 }
 
+// A replay that answers every sample with a batch one reward short.
+class MismatchedReplay final : public v1::ReplayService::Service {
+ public:
+  grpc::Status SampleStream(grpc::ServerContext* context, const v1::SampleRequest* request,
+                            grpc::ServerWriter<v1::TransitionChunk>* writer) override {
+    v1::TransitionChunk batch;
+    ToProto(testing::RandomTransitions(request->batch_size(), 1), &batch);
+    batch.mutable_rewards()->RemoveLast();
+    while (!context->IsCancelled() && writer->Write(batch)) {
+    }
+    return grpc::Status::OK;
+  }
+  grpc::Status Info(grpc::ServerContext*, const v1::InfoRequest*, v1::ReplayInfo*) override { return grpc::Status::OK; }
+};
+
+// A learner fed by a fake replay whose batches' fields disagree refuses each
+// before it becomes a tensor and ends with an error saying so, not a crash.
+TEST(RemoteLearner, AFakeReplaySendingMismatchedFieldsGetsAnErrorNotACrash) {
+  MismatchedReplay fake;
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&fake);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  ASSERT_GT(port, 0);
+  job::TrainOptions o = Tiny();
+  o.max_skipped_in_a_row = 3;
+  RemoteSamplerOptions s;
+  s.replay = fmt::format("127.0.0.1:{}", port);
+  s.batch_size = o.learner.batch_size;
+  absl::StatusOr<std::unique_ptr<RemoteSampler>> sampler = RemoteSampler::Create(s);
+  ASSERT_TRUE(sampler.ok()) << sampler.status();
+  const std::string dir = ::testing::TempDir() + "learner_service_test_mismatched";
+  std::filesystem::remove_all(dir);
+  std::unique_ptr<job::Trainer> trainer = *job::Trainer::Create(o, dir, false, std::move(*sampler));
+  const absl::Status run = trainer->Run(nullptr);
+  EXPECT_EQ(run.code(), absl::StatusCode::kFailedPrecondition) << run;
+  EXPECT_NE(run.message().find("batch from the replay refused: field sizes disagree"), std::string::npos) << run;
+  EXPECT_EQ(trainer->Status().refused_batches, 3);
+  EXPECT_EQ(trainer->Status().train_steps, 0);
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+}
+
 }  // namespace
 }  // namespace desac::rpc
