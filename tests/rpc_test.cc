@@ -31,6 +31,17 @@ namespace {
 
 using testing::InsertAll;
 
+// A replay of the test spec without a rate limiter: every chunk goes in at
+// once, one row suffices to sample.
+ReplayServerOptions Unlimited(int64_t capacity) {
+  ReplayServerOptions o;
+  o.buffer.spec = testing::TestSpec();
+  o.buffer.capacity = capacity;
+  o.buffer.limiter.samples_per_insert = 0;
+  o.buffer.limiter.min_size_to_sample = 1;
+  return o;
+}
+
 class ReplayServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -176,11 +187,7 @@ TEST_F(ReplayServerTest, MalformedChunksAreRefusedWholeWithInvalidArgument) {
 // INVALID_ARGUMENT naming its transition and field, and every Info field but
 // the refusal count is exactly as before.
 TEST(ReplayServerHostileInput, EveryFieldOutOfRangeIsRefusedNamingItAndChangesNothing) {
-  ReplayServerOptions o;
-  o.buffer.spec = testing::TestSpec();
-  o.buffer.capacity = 1000;
-  o.buffer.limiter.samples_per_insert = 0;
-  o.buffer.limiter.min_size_to_sample = 1;
+  ReplayServerOptions o = Unlimited(1000);
   o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().env);
   ReplayServer server;
   auto stub = v1::ReplayService::NewStub(
@@ -305,11 +312,7 @@ TEST_F(ReplayServerTest, ServesTheStandardHealthService) {
 // With a token, every ReplayService call without it or with another is
 // UNAUTHENTICATED and changes nothing; the health check needs none.
 TEST(ReplayServerAuth, EveryCallNeedsTheTokenAndTheHealthCheckDoesNot) {
-  ReplayServerOptions o;
-  o.buffer.spec = testing::TestSpec();
-  o.buffer.capacity = 100;
-  o.buffer.limiter.samples_per_insert = 0;
-  o.buffer.limiter.min_size_to_sample = 1;
+  ReplayServerOptions o = Unlimited(100);
   o.security.token = "s3cret-token";
   ReplayServer server;
   const std::string address = fmt::format("127.0.0.1:{}", *server.Start(o));
@@ -496,11 +499,7 @@ class ReplayServerTls : public ::testing::Test {
   }
   // A server with a token, our certificate and, if asked, mTLS; its address.
   std::string Start(bool mtls) {
-    ReplayServerOptions o;
-    o.buffer.spec = testing::TestSpec();
-    o.buffer.capacity = 100;
-    o.buffer.limiter.samples_per_insert = 0;
-    o.buffer.limiter.min_size_to_sample = 1;
+    ReplayServerOptions o = Unlimited(100);
     o.security.token = "s3cret-token";
     TlsFiles files = Files("ours");
     files.require_client_certificate = mtls;
