@@ -172,6 +172,14 @@ TEST(Reliability, AKilledLearnerResumesWithNewerVersionsAndNoDuplicateRows) {
       << ReadFile(dir + "/actor.log");
   EXPECT_EQ(ReadFile(dir + "/actor.log").find("ignoring weights version"), std::string::npos);
   EXPECT_NE(ReadFile(dir + "/learner2.log").find("(resumed)"), std::string::npos) << ReadFile(dir + "/learner2.log");
+  // Two metrics rows past the restart, however loaded the machine is.
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        const nlohmann::json s = testing::Status(learner_address);
+        return s.is_object() && s["train_steps"].get<int64_t>() >= steps_after + 100;
+      },
+      seconds(120)))
+      << ReadFile(dir + "/learner2.log");
 
   learner->Signal(SIGTERM);
   EXPECT_EQ(learner->Wait(seconds(60)), 0) << ReadFile(dir + "/learner2.log");
@@ -186,7 +194,12 @@ TEST(Reliability, AKilledLearnerResumesWithNewerVersionsAndNoDuplicateRows) {
     ++rows;
     EXPECT_TRUE(updates.insert(row["update"].get<int64_t>()).second) << "update " << row["update"] << " twice";
   }
-  EXPECT_GT(rows, 10);
+  // One row every log_every = 50 updates from the first to the last: none
+  // twice (above), none missing across the restart.
+  ASSERT_FALSE(updates.empty());
+  EXPECT_EQ(*updates.begin(), 50);
+  EXPECT_GE(*updates.rbegin(), steps_after + 100);
+  EXPECT_EQ(rows, *updates.rbegin() / 50);
   replay.Signal(SIGTERM);
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
 }
