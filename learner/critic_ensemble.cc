@@ -87,12 +87,18 @@ std::optional<double> CriticEnsemble::StepEach(const std::function<Tensor(int)>&
   // (a second costs a thread hand-off per update, measurable on SAC's 2 ms).
   std::atomic<int> arriving{pool_.workers()};
   pool_.Run([&](int w) {
-    for (int i = w; i < n; i += pool_.workers()) {  // ShardPool::Owns
-      const Tensor loss = loss_of(i);
-      optimizers_[i]->zero_grad();
-      loss.backward();
-      losses[i] = loss.item<double>();
-      if (!std::isfinite(losses[i]) || !AllFinite(Gradients(*online_[i]))) all_finite.store(false);
+    try {
+      for (int i = w; i < n; i += pool_.workers()) {  // ShardPool::Owns
+        const Tensor loss = loss_of(i);
+        optimizers_[i]->zero_grad();
+        loss.backward();
+        losses[i] = loss.item<double>();
+        if (!std::isfinite(losses[i]) || !AllFinite(Gradients(*online_[i]))) all_finite.store(false);
+      }
+    } catch (...) {  // torch failed: nobody steps, nobody waits for this worker
+      all_finite.store(false);
+      arriving.fetch_sub(1);
+      throw;
     }
     arriving.fetch_sub(1);
     while (arriving.load() > 0) std::this_thread::yield();
