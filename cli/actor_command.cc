@@ -7,6 +7,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "cli/metrics_flag.h"
 #include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
@@ -19,6 +20,7 @@ struct ActorFlags {
   rpc::RemoteActorOptions actor;
   bool id_from_hostname = false;
   std::string cost_mode = "busy";
+  std::string metrics_listen;
   SecurityFlags security;
 };
 
@@ -43,6 +45,9 @@ int Run(ActorFlags& f) {
   });
   if (auto s = options.Validate(); !s.ok()) return ReportError("actor", s);
   rpc::RemoteActor actor(options);
+  absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("actor", f.metrics_listen);
+  if (!metrics.ok()) return ReportError("actor", metrics.status());
+  if (*metrics != nullptr) (*metrics)->ExposeActor(&actor.counters());
   std::cout << fmt::format("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.core.id,
                            options.core.envs, options.replay, options.learner, options.core.seed,
                            options.core.env_step_cost_us > 0
@@ -115,6 +120,7 @@ Subcommand AddActorCommand(CLI::App& parent) {
                 "Derive the id from the hostname (for docker-compose --scale and Kubernetes replicas)")
       ->excludes("--id");
   AddClientSecurityFlags(app, &f->security);
+  AddMetricsFlag(app, &f->metrics_listen);
   return {app, [f] { return Run(*f); }};
 }
 

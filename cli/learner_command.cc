@@ -7,6 +7,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "cli/metrics_flag.h"
 #include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "cli/training_flags.h"
@@ -23,6 +24,8 @@ struct LearnerFlags {
   rpc::LearnerServerOptions server;
   std::string replay = "127.0.0.1:50051";
   int prefetch = 4;
+  std::string metrics_listen;
+  int stopped_exit_code = kExitOk;
   SecurityFlags security;
 };
 
@@ -44,6 +47,10 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   // What the trainer will run with: the checkpoint's options when resuming.
   absl::StatusOr<job::TrainOptions> run = job::Trainer::RunOptions(*built, out, resume, /*remote=*/true);
   if (!run.ok()) return ReportError("learner", run.status());
+  if (training.print_config) {
+    PrintConfig(*run);
+    return kExitOk;
+  }
   if (auto s = f.server.Validate(); !s.ok()) return ReportError("learner", s);
   rpc::RemoteSamplerOptions sampler_options;
   sampler_options.replay = f.replay;
@@ -56,8 +63,13 @@ int Run(LearnerFlags& f, const CLI::App& app) {
       job::Trainer::Create(*built, out, resume, std::move(*sampler));
   if (!trainer.ok()) return ReportError("learner", trainer.status());
   rpc::LearnerServer server;
+  // After the server, so that it stops serving scrapes before the server goes.
+  absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("learner", f.metrics_listen);
+  if (!metrics.ok()) return ReportError("learner", metrics.status());
+  if (*metrics != nullptr) f.server.metrics = (*metrics)->server_metrics();
   absl::StatusOr<int> port = server.Start(f.server, trainer->get());
   if (!port.ok()) return ReportError("learner", port.status());
+  if (*metrics != nullptr) (*metrics)->ExposeLearner([&server] { return server.Status(); });
   const job::TrainOptions& o = (*trainer)->options();
   std::cout << fmt::format(
                    "desac learner: listening on {}:{}; {} preset {}, {} updates, {} critics, "
@@ -79,7 +91,7 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   std::cout << fmt::format("desac learner: {}; {}/checkpoint.pt",
                            stop_on_signal.signal() != 0 ? "stopped by signal" : "done", out)
             << std::endl;
-  return kExitOk;
+  return stop_on_signal.signal() != 0 ? f.stopped_exit_code : kExitOk;
 }
 
 }  // namespace
@@ -109,6 +121,12 @@ Subcommand AddLearnerCommand(CLI::App& parent) {
       ->check(CLI::Range(100, 3'600'000))
       ->capture_default_str();
   AddServerSecurityFlags(app, &f->security);
+  AddMetricsFlag(app, &f->metrics_listen);
+  app->add_option("--stopped-exit-code", f->stopped_exit_code,
+                  "Exit code when a signal stops the run before it is done (after the final checkpoint); the "
+                  "Kubernetes Job sets 75 so that a learner evicted mid-run is started again, and resumes")
+      ->check(CLI::Range(0, 125))
+      ->capture_default_str();
   return {app, [f, app] { return Run(*f, *app); }};
 }
 

@@ -1,10 +1,12 @@
 // `desac replay`: the replay server of the distributed service.
 #include <atomic>
+#include <functional>
 #include <iostream>
 #include <memory>
 #include <string>
 
 #include "cli/command.h"
+#include "cli/metrics_flag.h"
 #include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
@@ -16,20 +18,22 @@ namespace {
 
 struct ReplayFlags {
   rpc::ReplayServerOptions server;
-  std::string preset;
+  std::string preset = "fast";
+  std::string metrics_listen;
   SecurityFlags security;
 };
 
 // The buffer settings of a training preset, so that a distributed run's replay
-// matches `desac train`'s; flags given explicitly still win.
-absl::Status ApplyPreset(const std::string& name, const CLI::App& app, rpc::ReplayServerOptions* o) {
+// matches `desac train`'s; flags given explicitly (`given`) still win.
+absl::Status ApplyPreset(const std::string& name, const std::function<bool(const char*)>& given,
+                         rpc::ReplayServerOptions* o) {
   absl::StatusOr<job::TrainOptions> preset = job::PresetOptions(name);
   if (!preset.ok()) return preset.status();
   const replay::ReplayBufferOptions r = preset->ReplayOptions();
-  if (!app.count("--capacity")) o->buffer.capacity = r.capacity;
-  if (!app.count("--samples-per-insert")) o->buffer.limiter.samples_per_insert = r.limiter.samples_per_insert;
-  if (!app.count("--min-size")) o->buffer.limiter.min_size_to_sample = r.limiter.min_size_to_sample;
-  if (!app.count("--error-buffer")) o->buffer.limiter.error_buffer = r.limiter.error_buffer;
+  if (!given("--capacity")) o->buffer.capacity = r.capacity;
+  if (!given("--samples-per-insert")) o->buffer.limiter.samples_per_insert = r.limiter.samples_per_insert;
+  if (!given("--min-size")) o->buffer.limiter.min_size_to_sample = r.limiter.min_size_to_sample;
+  if (!given("--error-buffer")) o->buffer.limiter.error_buffer = r.limiter.error_buffer;
   return absl::OkStatus();
 }
 
@@ -37,19 +41,25 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   absl::StatusOr<rpc::ServerSecurity> security = ServerSecurityOf(f.security);
   if (!security.ok()) return ReportError("replay", security.status());
   f.server.security = *security;
-  if (!f.preset.empty()) {
-    if (auto s = ApplyPreset(f.preset, app, &f.server); !s.ok()) return ReportError("replay", s);
-  }
+  const auto given = [&app](const char* flag) { return app.count(flag) > 0; };
+  if (auto s = ApplyPreset(f.preset, given, &f.server); !s.ok()) return ReportError("replay", s);
   // Inserts must have the training environment's sizes and hold what it can produce.
   const job::TrainOptions job;
   f.server.buffer.spec = job.Spec();
   f.server.buffer.bounds = job::TransitionBoundsFor(job.env);
-  const rpc::ReplayServerOptions& options = f.server;
   std::atomic<rpc::ReplayServer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
     if (rpc::ReplayServer* s = running.load()) s->Stop();
   });
   rpc::ReplayServer server;
+  // After the server, so that it stops serving scrapes before the server goes.
+  absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("replay", f.metrics_listen);
+  if (!metrics.ok()) return ReportError("replay", metrics.status());
+  if (*metrics != nullptr) {
+    f.server.metrics = (*metrics)->server_metrics();
+    (*metrics)->ExposeReplay([&server] { return server.Info(); });
+  }
+  const rpc::ReplayServerOptions& options = f.server;
   absl::StatusOr<int> port = server.Start(options);
   if (!port.ok()) return ReportError("replay", port.status());
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
@@ -84,6 +94,9 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   auto f = std::make_shared<ReplayFlags>();
   rpc::ReplayServerOptions* o = &f->server;
   CLI::App* app = parent.add_subcommand("replay", "Serve the replay buffer over gRPC (ReplayService)");
+  o->listen = "127.0.0.1:50051";  // where learner and actor look for it
+  // The help shows the default preset's values.
+  (void)ApplyPreset(f->preset, [](const char*) { return false; }, o);
   app->add_option("--listen", o->listen, "host:port to bind (port 0 picks a free one)")->capture_default_str();
   app->add_option("--capacity", o->buffer.capacity, "Transitions kept")
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
@@ -110,8 +123,10 @@ Subcommand AddReplayCommand(CLI::App& parent) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   app->add_option("--preset", f->preset,
-                  "Take capacity, rate limiter and minimum size from this train preset")
-      ->check(CLI::IsMember(job::PresetNames()));
+                  "Take capacity, rate limiter and minimum size from this train preset (the learner's --preset); "
+                  "the flags above override it")
+      ->check(CLI::IsMember(job::PresetNames()))
+      ->capture_default_str();
   app->add_option("--max-in-flight-bytes", o->max_in_flight_bytes,
                   "Bytes of chunks held waiting to go in (the rate limiter holds them back), over every stream; "
                   "a chunk beyond it is refused with RESOURCE_EXHAUSTED")
@@ -127,6 +142,7 @@ Subcommand AddReplayCommand(CLI::App& parent) {
       ->check(CLI::Range(100, 3'600'000))
       ->capture_default_str();
   AddServerSecurityFlags(app, &f->security);
+  AddMetricsFlag(app, &f->metrics_listen);
   return {app, [f, app] { return Run(*f, *app); }};
 }
 

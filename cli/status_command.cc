@@ -66,12 +66,17 @@ void PrintReplay(const std::string& address, const replay::ReplayInfo& i) {
   PrintFields(fmt::format("replay {}", address), [&](auto&& f) { replay::ForEachReplayInfoField(i, f); });
 }
 
-int Run(const StatusFlags& f) {
+// `ask_learner`: --learner was given, or --replay was not.
+int Run(const StatusFlags& f, bool ask_learner) {
   const std::chrono::milliseconds timeout(f.timeout_ms);
   const absl::StatusOr<rpc::ClientSecurity> security = ClientSecurityOf(f.security);
   if (!security.ok()) return ReportError("status", security.status());
-  const absl::StatusOr<job::TrainStatus> status = rpc::LearnerClient(f.learner, *security).GetStatus(timeout);
-  if (!status.ok()) return ReportError("status", status.status());
+  std::optional<job::TrainStatus> status;
+  if (ask_learner) {
+    absl::StatusOr<job::TrainStatus> answer = rpc::LearnerClient(f.learner, *security).GetStatus(timeout);
+    if (!answer.ok()) return ReportError("status", answer.status());
+    status = *answer;
+  }
   std::optional<replay::ReplayInfo> info;
   if (!f.replay.empty()) {
     absl::StatusOr<replay::ReplayInfo> answer = rpc::ReplayClient(f.replay, *security).Info(timeout);
@@ -79,12 +84,16 @@ int Run(const StatusFlags& f) {
     info = *answer;
   }
   if (f.json) {
-    nlohmann::json j = *status;
-    if (info) j = {{"learner", j}, {"replay", ReplayJson(*info)}};
+    nlohmann::json j;
+    if (status && info) {
+      j = {{"learner", *status}, {"replay", ReplayJson(*info)}};
+    } else {
+      j = status ? nlohmann::json(*status) : ReplayJson(*info);
+    }
     std::cout << j.dump(2) << "\n";
     return kExitOk;
   }
-  PrintSummary(f.learner, *status);
+  if (status) PrintSummary(f.learner, *status);
   if (info) PrintReplay(f.replay, *info);
   return kExitOk;
 }
@@ -93,17 +102,19 @@ int Run(const StatusFlags& f) {
 
 Subcommand AddStatusCommand(CLI::App& parent) {
   auto f = std::make_shared<StatusFlags>();
-  CLI::App* app = parent.add_subcommand("status", "Ask a learner what it is doing (LearnerService.GetStatus)");
-  app->add_option("--learner", f->learner, "host:port of the learner")->capture_default_str();
-  app->add_option("--replay", f->replay, "host:port of a replay server to ask too (ReplayService.Info)");
+  CLI::App* app = parent.add_subcommand(
+      "status", "Ask a learner (LearnerService.GetStatus) and/or a replay server (ReplayService.Info) what it is doing");
+  app->add_option("--learner", f->learner, "host:port of the learner (not asked when only --replay is given)")
+      ->capture_default_str();
+  app->add_option("--replay", f->replay, "host:port of a replay server to ask (ReplayService.Info)");
   app->add_flag("--json", f->json,
-                "The status as JSON (ARCHITECTURE.md's keys; with --replay, {\"learner\": ..., "
+                "The status as JSON (the status fields as keys; with --learner and --replay, {\"learner\": ..., "
                 "\"replay\": ...})");
   app->add_option("--timeout-ms", f->timeout_ms, "How long to wait for the answer")
       ->check(CLI::Range(1, 3'600'000))
       ->capture_default_str();
   AddClientSecurityFlags(app, &f->security);
-  return {app, [f] { return Run(*f); }};
+  return {app, [f, app] { return Run(*f, app->count("--learner") > 0 || f->replay.empty()); }};
 }
 
 }  // namespace desac::cli

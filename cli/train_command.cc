@@ -5,6 +5,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "cli/metrics_flag.h"
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
@@ -17,6 +18,7 @@ struct TrainFlags {
   TrainingFlags training;
   int actors = 1;
   int envs = 16;
+  std::string metrics_listen;
 };
 
 int Run(const TrainFlags& f, const CLI::App& app) {
@@ -33,8 +35,17 @@ int Run(const TrainFlags& f, const CLI::App& app) {
   });
   if (!options.ok()) return ReportError("train", options.status());
   const std::string out = OutputDirectory(training, *options);
+  if (training.print_config) {
+    absl::StatusOr<job::TrainOptions> run = job::Trainer::RunOptions(*options, out, resume, /*remote=*/false);
+    if (!run.ok()) return ReportError("train", run.status());
+    PrintConfig(*run);
+    return kExitOk;
+  }
   absl::StatusOr<std::unique_ptr<job::Trainer>> trainer = job::Trainer::Create(*options, out, resume);
   if (!trainer.ok()) return ReportError("train", trainer.status());
+  absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("train", f.metrics_listen);
+  if (!metrics.ok()) return ReportError("train", metrics.status());
+  if (*metrics != nullptr) (*metrics)->ExposeLearner([t = trainer->get()] { return t->Status(); });
   const job::TrainOptions& o = (*trainer)->options();
   std::cout << fmt::format("desac train: {} preset {}, {} updates, {} critics, curriculum {}, seed {}, "
                            "{} actor thread(s) x {} envs, writing {}{}",
@@ -68,6 +79,7 @@ Subcommand AddTrainCommand(CLI::App& parent) {
   AddTrainingFlags(app, &f->training);
   app->add_option("--actors", f->actors, "Actor threads")->check(CLI::Range(1, 256))->capture_default_str()->excludes("--resume");
   app->add_option("--envs", f->envs, "Environments per actor thread")->check(CLI::Range(1, 65536))->capture_default_str()->excludes("--resume");
+  AddMetricsFlag(app, &f->metrics_listen);
   return {app, [f, app] { return Run(*f, *app); }};
 }
 

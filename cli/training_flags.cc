@@ -35,6 +35,9 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
                "Continue the run in --out if it holds a checkpoint, else start it (for restarted containers)")
       ->needs("--out")
       ->excludes("--resume");
+  app->add_flag("--print-config", f->print_config,
+                "Print the options the run would train with (preset, --config and flags resolved; a resumed run's "
+                "own), as a --config file, and exit");
   app->add_option("--seed", f->seed, "Seed of networks, actors and replay")->capture_default_str();
   app->add_option("--updates", f->updates, "Learner updates (default: the preset's)")
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}));
@@ -58,6 +61,8 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
     app->get_option(flag)->excludes("--resume");
   }
 }
+
+void PrintConfig(const job::TrainOptions& options) { std::cout << nlohmann::json(options).dump(2) << std::endl; }
 
 TrainingFlags ResolveResume(const TrainingFlags& flags) {
   TrainingFlags f = flags;

@@ -19,6 +19,7 @@ struct TrainingFlags {
   std::string out;
   std::string resume;
   bool resume_if_exists = false;
+  bool print_config = false;
   std::string curriculum;
   uint64_t seed = 1;
   int64_t updates = 0;
@@ -45,6 +46,8 @@ absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& flags, const C
                                                  const std::function<void(job::TrainOptions*)>& customize);
 // runs/ALGO-PRESET-seedS unless --out or --resume says otherwise.
 std::string OutputDirectory(const TrainingFlags& flags, const job::TrainOptions& options);
+// --print-config: `options` as a --config file on stdout.
+void PrintConfig(const job::TrainOptions& options);
 // One progress line on stdout.
 void PrintProgress(const job::TrainProgress& progress);
 // One line per periodic evaluation on stdout.

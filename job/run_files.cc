@@ -66,6 +66,10 @@ absl::StatusOr<std::ofstream> RunFiles::OpenMetrics() const {
   return metrics;
 }
 
+absl::Status RunFiles::WriteConfig(const TrainOptions& options) const {
+  return common::WriteFileDurably(Config(), nlohmann::json(options).dump(2) + "\n");
+}
+
 absl::Status RunFiles::CopyCheckpointToBest() const { return common::CopyFileDurably(Checkpoint(), Best()); }
 
 absl::Status RunFiles::WriteFinalEvaluation(const eval::EvalOptions& options, int64_t update,

@@ -23,6 +23,8 @@ class RunFiles {
   std::string Checkpoint() const { return dir_ + "/checkpoint.pt"; }
   std::string Best() const { return dir_ + "/best.pt"; }
   std::string Metrics() const { return dir_ + "/metrics.jsonl"; }
+  // The options the run trains with, as a --config file.
+  std::string Config() const { return dir_ + "/config.json"; }
   // The newest weights version published, kept outside the checkpoint.
   std::string PublishedVersionFile() const { return dir_ + "/published_version"; }
 
@@ -44,6 +46,8 @@ class RunFiles {
   std::optional<int64_t> PublishedVersion() const;
   // What a crash left half-written here (*.tmp), removed; how many.
   int RemoveStaleTemporaries() const;
+  // config.json := `options` (with `desac train --config`, it trains the same run).
+  absl::Status WriteConfig(const TrainOptions& options) const;
   // best.pt := checkpoint.pt, durably.
   absl::Status CopyCheckpointToBest() const;
   // eval.json and eval.md: the last checkpoint (at `update`) and, when there

@@ -299,6 +299,7 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     if (!learner.ok()) return learner.status();
     impl->learner = std::move(*learner);
   }
+  if (auto s = impl->files.WriteConfig(impl->options); !s.ok()) return s;
   impl->updates = impl->learner->updates();
   impl->first_version = impl->learner->policy_version();
   impl->loop = std::make_unique<LoopStats>(impl->learner->alpha());

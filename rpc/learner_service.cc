@@ -38,10 +38,14 @@ class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_S
 
   grpc::Status GetStatus(grpc::ServerContext* context, const v1::StatusRequest*, v1::Status* out) override {
     if (grpc::Status a = gate_.Admit(*context); !a.ok()) return a;
+    ToProto(Status(), out);
+    return grpc::Status::OK;
+  }
+
+  job::TrainStatus Status() const {
     job::TrainStatus s = trainer_->Status();
     s.actors_connected = subscribers();
-    ToProto(s, out);
-    return grpc::Status::OK;
+    return s;
   }
 
   grpc::Status ReportEpisodes(grpc::ServerContext* context, const v1::EpisodeReport* report,
@@ -259,7 +263,7 @@ absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, jo
   service_ = std::make_unique<LearnerServiceImpl>(trainer, options);
   absl::StatusOr<StartedServer> started =
       StartServer("learner", options.listen, options.security, options.max_message_bytes, options.keepalive_ms,
-                  service_.get());
+                  service_.get(), options.metrics.get());
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);
   return started->port;
@@ -274,6 +278,8 @@ void LearnerServer::Stop() {
 }
 
 int LearnerServer::actors_connected() const { return service_ ? service_->subscribers() : 0; }
+
+job::TrainStatus LearnerServer::Status() const { return service_->Status(); }
 
 bool LearnerServer::WaitUntilNoSubscribers(std::chrono::steady_clock::time_point deadline) const {
   return service_ == nullptr || service_->WaitUntilNoSubscribers(deadline);

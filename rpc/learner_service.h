@@ -21,6 +21,8 @@ class Server;
 
 namespace desac::rpc {
 
+class ServerMetrics;
+
 struct LearnerServerOptions {
   // host:port; port 0 picks a free one. Loopback unless told otherwise.
   std::string listen = "127.0.0.1:0";
@@ -29,6 +31,8 @@ struct LearnerServerOptions {
   // (an actor sends at most 100,000 episodes, ~1.2 MB, at once).
   int max_message_bytes = 4 << 20;
   ServerSecurity security;
+  // Where the server records its calls (and the replay its refused chunks); none if null.
+  std::shared_ptr<ServerMetrics> metrics;
   // Weights streams held open at once; beyond it RESOURCE_EXHAUSTED.
   int max_calls = 256;
   // Idle connections are pinged after this long and dropped if silent as long again (StartServer).
@@ -55,6 +59,8 @@ class LearnerServer {
 
   // Actors subscribed to the weights now.
   int actors_connected() const;
+  // What GetStatus answers (after Start).
+  job::TrainStatus Status() const;
   // Waits until every subscriber has left (after the final publication) or
   // the deadline passes; whether they left.
   bool WaitUntilNoSubscribers(std::chrono::steady_clock::time_point deadline) const;

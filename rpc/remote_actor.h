@@ -57,6 +57,17 @@ struct RemoteActorCounters {
   std::atomic<int64_t> transitions_unacknowledged{0};
 };
 
+// Every counter once: f(name, counter).
+template <typename Counters, typename F>
+void ForEachActorCounter(Counters& c, F&& f) {
+  f("env_steps", c.env_steps);
+  f("episodes", c.episodes);
+  f("policy_version", c.policy_version);
+  f("chunks_sent", c.chunks_sent);
+  f("transitions_sent", c.transitions_sent);
+  f("transitions_unacknowledged", c.transitions_unacknowledged);
+}
+
 // An actor id from a replica's hostname: a StatefulSet pod's ordinal
 // ("desac-actor-7" -> 7), so that its replicas never share one; otherwise a
 // 31-bit FNV-1a hash of the name (compose replicas, named by container id),

@@ -16,6 +16,7 @@
 #include "fmt/format.h"
 #include "rpc/call_limit.h"
 #include "rpc/convert.h"
+#include "rpc/metrics.h"
 #include "rpc/refused_call.h"
 #include "rpc/server_start.h"
 #include "rpc/status.h"
@@ -152,12 +153,17 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
     const int64_t held = in_flight_bytes_.fetch_add(bytes) + bytes;
     if (held <= options_.max_in_flight_bytes) return grpc::Status::OK;
     in_flight_bytes_.fetch_sub(bytes);
+    Refused(RefusedChunk::kInFlightBytes);
     return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                         fmt::format("chunk {} refused, nothing of it inserted: with its {} bytes the replay would hold "
                                     "{} bytes of chunks waiting to go in, above its limit (--max-in-flight-bytes {})",
                                     chunk, bytes, held, options_.max_in_flight_bytes));
   }
   void ReleaseInFlight(int64_t bytes) { in_flight_bytes_.fetch_sub(bytes); }
+
+  void Refused(RefusedChunk reason) {
+    if (options_.metrics != nullptr) options_.metrics->CountRefusedChunk(reason);
+  }
 
   grpc::Status CheckBatchSize(int32_t n) const {
     if (n >= 1 && n <= options_.max_batch_size) return grpc::Status::OK;
@@ -240,6 +246,7 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
     }
     ++chunks_;
     if (message_.actor_id() < 0) {
+      service_->Refused(RefusedChunk::kBadActorId);
       ReaderDone();
       End(ToGrpc(absl::InvalidArgumentError(fmt::format("chunk {} refused, nothing of it inserted: actor_id must be "
                                                         ">= 0, got {}",
@@ -273,6 +280,7 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
         StartRead(&message_);
       };
     } else if (absl::IsInvalidArgument(s)) {
+      service_->Refused(RefusedChunk::kInvalid);
       const grpc::Status refused = ToGrpc(absl::InvalidArgumentError(
           fmt::format("chunk {} refused, nothing of it inserted: {}", chunks_ - 1, std::string(s.message()))));
       a.go = [this, refused] {
@@ -546,7 +554,7 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
   };
   absl::StatusOr<StartedServer> started =
       StartServer("replay", options.listen, options.security, options.max_message_bytes, options.keepalive_ms,
-                  service_.get(), options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
+                  service_.get(), options.metrics.get(), options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);
   if (checkpointer_ != nullptr) {

@@ -23,6 +23,8 @@ class Server;
 
 namespace desac::rpc {
 
+class ServerMetrics;
+
 struct ReplayServerOptions {
   // host:port; port 0 picks a free one. Loopback unless told otherwise.
   std::string listen = "127.0.0.1:0";
@@ -50,6 +52,8 @@ struct ReplayServerOptions {
   // Idle connections are pinged after this long and dropped if silent as long again (StartServer).
   int keepalive_ms = 10'000;
   ServerSecurity security;
+  // Where the server records its calls (and the replay its refused chunks); none if null.
+  std::shared_ptr<ServerMetrics> metrics;
 
   absl::Status Validate() const;
 };

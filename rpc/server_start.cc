@@ -5,12 +5,13 @@
 #include <grpcpp/health_check_service_interface.h>
 
 #include "fmt/format.h"
+#include "rpc/metrics.h"
 
 namespace desac::rpc {
 
 absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::string& listen,
                                           const ServerSecurity& security, int max_message_bytes, int keepalive_ms,
-                                          grpc::Service* service, void (*configure)(grpc::ServerBuilder&, int),
+                                          grpc::Service* service, ServerMetrics* metrics, void (*configure)(grpc::ServerBuilder&, int),
                                           int configure_arg) {
   if (auto s = CheckListenAllowed(name, listen, security); !s.ok()) return s;
   grpc::EnableDefaultHealthCheckService(true);
@@ -24,7 +25,10 @@ absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::st
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, keepalive_ms);
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+  // gRPC's default SO_REUSEPORT lets a second server bind a busy port and share its calls.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   if (configure != nullptr) configure(builder, configure_arg);
+  if (metrics != nullptr) metrics->Instrument(builder);
   builder.RegisterService(service);
   started.server = builder.BuildAndStart();
   if (started.server == nullptr || started.port == 0) {

@@ -18,6 +18,8 @@ class Service;
 
 namespace desac::rpc {
 
+class ServerMetrics;
+
 struct StartedServer {
   std::unique_ptr<grpc::Server> server;
   int port = 0;
@@ -30,9 +32,10 @@ struct StartedServer {
 // The server pings every connection after `keepalive_ms` without traffic and
 // drops one whose peer does not answer within as long again, so a vanished
 // client (a partition, a frozen process) does not hold a stream open.
+// `metrics`, if given, times every call.
 absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::string& listen,
                                           const ServerSecurity& security, int max_message_bytes, int keepalive_ms,
-                                          grpc::Service* service,
+                                          grpc::Service* service, ServerMetrics* metrics,
                                           void (*configure)(grpc::ServerBuilder&, int) = nullptr,
                                           int configure_arg = 0);
 

@@ -2,6 +2,11 @@
 # Installs every Debian 12 package this project needs to build, test, benchmark
 # and plot, and points BLAS at the OpenMP OpenBLAS. Idempotent: when everything
 # is present it changes nothing. Needs root (or sudo) only when it installs.
+#
+#   scripts/install-deps.sh [--test-tools]
+#
+# --test-tools adds what only the tests use: docker-compose and kubectl, which
+# validate deploy/ without a container engine or a cluster.
 set -euo pipefail
 
 PACKAGES=(
@@ -10,9 +15,19 @@ PACKAGES=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev zlib1g-dev
   libeigen3-dev libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  prometheus-cpp-dev libcpp-httplib-dev
   gnuplot-nox jq openssl
   clang  # the thread-safety analysis (scripts/check-thread-safety.sh)
 )
+
+if [ "${1:-}" = --test-tools ]; then
+  PACKAGES+=(docker-compose)
+  # Any kubectl will do (kustomize is built in); Debian's is kubernetes-client.
+  command -v kubectl >/dev/null 2>&1 || PACKAGES+=(kubernetes-client)
+elif [ $# -gt 0 ]; then
+  echo "install-deps: unknown argument '$1' (only --test-tools)" >&2
+  exit 2
+fi
 
 as_root() {
   if [ "$(id -u)" -eq 0 ]; then

@@ -3,7 +3,7 @@
 # whole test suite with ctest. Arguments go to ctest, e.g. -L unit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/install-deps.sh
+scripts/install-deps.sh --test-tools
 scripts/build.sh
 cd build
 ctest --output-on-failure -j "${DESAC_JOBS:-$(nproc)}" "$@"

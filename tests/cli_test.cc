@@ -152,6 +152,62 @@ bool WaitForRows(const std::string& path, int rows, std::chrono::seconds limit) 
   return testing::WaitUntil([&] { return MetricsRows(path) >= rows; }, limit);
 }
 
+// Everything but wall-clock and where the run lives, recursively.
+nlohmann::json WithoutTimesAndPaths(nlohmann::json j) {
+  if (j.is_object()) {
+    for (const char* key : {"seconds", "updates_per_second", "env_steps_per_second", "update_ms", "eta_seconds",
+                            "checkpoint"}) {
+      j.erase(key);
+    }
+    for (auto& [key, value] : j.items()) value = WithoutTimesAndPaths(value);
+  } else if (j.is_array()) {
+    for (auto& value : j) value = WithoutTimesAndPaths(value);
+  }
+  return j;
+}
+
+std::vector<nlohmann::json> ComparableRows(const std::string& path) {
+  std::vector<nlohmann::json> rows;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);) rows.push_back(WithoutTimesAndPaths(nlohmann::json::parse(line)));
+  return rows;
+}
+
+TEST(DesacCli, PrintConfigIsAConfigThatTrainsTheSameRun) {
+  const std::string dir = ::testing::TempDir() + "desac_cli_print_config";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string flags =
+      "--algo desac --critics 3 --beta 0.5 --epistemic-weight 0.001 --seed 7 --updates 200 "
+      "--curriculum 1@0,9@100 --eval-episodes 20 --eval-every 100 --threads 1";
+  const Result printed = RunDesac("train " + flags + " --print-config");
+  ASSERT_EQ(printed.exit_code, 0) << printed.err;
+  const nlohmann::json config = nlohmann::json::parse(printed.out);
+  EXPECT_EQ(config["learner"]["critics"], 3);
+  EXPECT_EQ(config["learner"]["beta"], 0.5);
+  EXPECT_EQ(config["updates"], 200);
+  EXPECT_EQ(config["curriculum"], "1@0,9@100");
+  EXPECT_FALSE(std::filesystem::exists("runs/desac-fast-seed7")) << "--print-config must not start a run";
+  std::ofstream(dir + "/config.json") << printed.out;
+  const Result again = RunDesac("train --config " + dir + "/config.json --print-config");
+  ASSERT_EQ(again.exit_code, 0) << again.err;
+  EXPECT_EQ(nlohmann::json::parse(again.out), config);
+
+  const Result by_flags = RunDesac("train " + flags + " --out " + dir + "/flags");
+  ASSERT_EQ(by_flags.exit_code, 0) << by_flags.err;
+  const Result by_config = RunDesac("train --config " + dir + "/config.json --threads 1 --out " + dir + "/config");
+  ASSERT_EQ(by_config.exit_code, 0) << by_config.err;
+  for (const char* run : {"flags", "config"}) {  // each run says what it trained with
+    std::ifstream in(dir + "/" + run + "/config.json");
+    EXPECT_EQ(nlohmann::json::parse(in), config) << run;
+  }
+  const std::vector<nlohmann::json> rows = ComparableRows(dir + "/flags/metrics.jsonl");
+  EXPECT_GE(rows.size(), 2u);
+  EXPECT_EQ(rows, ComparableRows(dir + "/config/metrics.jsonl"));
+  std::ifstream a(dir + "/flags/eval.json"), b(dir + "/config/eval.json");
+  EXPECT_EQ(WithoutTimesAndPaths(nlohmann::json::parse(a)), WithoutTimesAndPaths(nlohmann::json::parse(b)));
+}
+
 TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   const std::string dir = ::testing::TempDir() + "cli_train_signal";
   std::filesystem::remove_all(dir);

@@ -6,6 +6,7 @@
 #include <sys/socket.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -13,15 +14,19 @@
 #include <memory>
 #include <regex>
 #include <string>
+#include <type_traits>
+#include <vector>
 
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "rpc/convert.h"
+#include "rpc/metrics.h"
 #include "tests/support/child_process.h"
 #include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
+#include "tests/support/scrape.h"
 #include "tests/support/services.h"
 
 namespace desac {
@@ -32,11 +37,13 @@ using testing::ChildProcess;
 using testing::Dir;
 using testing::FreePort;
 using testing::ListeningAddress;
+using testing::MetricsPort;
 using testing::LoggedVersion;
 using testing::ReadFile;
 using testing::Status;
 using testing::StatusOutput;
 using testing::TinyConfig;
+using testing::Value;
 using testing::WaitUntil;
 
 TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanly) {
@@ -123,6 +130,87 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
   EXPECT_EQ(replay_process.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
   EXPECT_TRUE(std::filesystem::exists(dir + "/run/checkpoint.pt"));
   EXPECT_TRUE(std::filesystem::exists(dir + "/run/metrics.jsonl"));
+}
+
+// What an operator's Prometheus sees: every process's /metrics, the status
+// fields under their metric names, moving while training runs.
+TEST(Distributed, EveryProcessServesPrometheusMetricsThatMove) {
+  const std::string dir = Dir("metrics");
+  const std::vector<std::string> metrics = {"--metrics-listen", "127.0.0.1:0"};
+  const auto with_metrics = [&](std::vector<std::string> args) {
+    args.insert(args.end(), metrics.begin(), metrics.end());
+    return args;
+  };
+  ChildProcess replay(DESAC_BINARY,
+                      with_metrics({"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert",
+                                    "32", "--error-buffer", "2048", "--capacity", "50000"}),
+                      dir + "/replay.log");
+  const std::string replay_address = ListeningAddress(dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       with_metrics({"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
+                                     TinyConfig(dir), "--out", dir + "/run", "--stopped-exit-code", "75"}),
+                       dir + "/learner.log");
+  const std::string learner_address = ListeningAddress(dir + "/learner.log");
+  ChildProcess actor(DESAC_BINARY,
+                     with_metrics({"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8"}),
+                     dir + "/actor.log");
+  const int ports[] = {MetricsPort(dir + "/replay.log"), MetricsPort(dir + "/learner.log"),
+                       MetricsPort(dir + "/actor.log")};
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        const testing::Series s = testing::Scrape(ports[1]);
+        return s.count("desac_learner_updates_total") > 0 && s.at("desac_learner_updates_total") >= 60;
+      },
+      seconds(120)))
+      << ReadFile(dir + "/learner.log");
+  testing::Series first[3], second[3];
+  for (int i = 0; i < 3; ++i) first[i] = testing::Scrape(ports[i]);
+  const std::vector<std::pair<int, const char*>> counters = {
+      {0, "desac_replay_inserted_transitions_total"}, {0, "desac_replay_sampled_transitions_total"},
+      {1, "desac_learner_updates_total"},             {1, "desac_learner_env_steps_total"},
+      {1, "desac_learner_episodes_total"},            {2, "desac_actor_env_steps_total"},
+      {2, "desac_actor_transitions_sent_total"},      {2, "desac_actor_episodes_total"}};
+  const auto moved = [&](int i, const char* name) {
+    return second[i].count(name) > 0 && first[i].count(name) > 0 && second[i].at(name) > first[i].at(name);
+  };
+  EXPECT_TRUE(WaitUntil(
+      [&] {
+        for (int i = 0; i < 3; ++i) second[i] = testing::Scrape(ports[i]);
+        return std::all_of(counters.begin(), counters.end(), [&](const auto& c) { return moved(c.first, c.second); });
+      },
+      seconds(120)));
+  for (const auto& [i, name] : counters) EXPECT_TRUE(moved(i, name)) << name;
+  EXPECT_EQ(Value(second[0], "desac_replay_capacity"), 50000);
+  EXPECT_EQ(Value(second[0], "desac_replay_samples_per_insert"), 32);
+  EXPECT_EQ(Value(second[1], "desac_learner_info", {{"algo", "desac"}}), 1);
+  EXPECT_EQ(Value(second[1], "desac_learner_planned_updates"), 1e8);
+  EXPECT_EQ(Value(second[1], "desac_learner_actors_connected"), 1);
+  EXPECT_EQ(Value(second[1], "desac_learner_replay_capacity_transitions"), 50000);
+  job::TrainStatus fields;
+  job::ForEachStatusField(fields, [&](const char* field, const auto& value) {
+    if constexpr (!std::is_same_v<std::decay_t<decltype(value)>, std::string>) {
+      EXPECT_EQ(second[1].count(rpc::LearnerMetricName(field).name), 1u) << field;
+    }
+  });
+  // The actor's episode reports, timed by the learner.
+  EXPECT_GT(Value(second[1], "desac_grpc_server_handled_total",
+                  {{"grpc_service", "desac.v1.LearnerService"}, {"grpc_method", "ReportEpisodes"}, {"grpc_code", "OK"}}),
+            0);
+  EXPECT_EQ(Value(second[0], "desac_replay_refused_chunks_total", {{"reason", "invalid"}}), 0);
+  // `desac status --replay` alone asks the replay only: its Info, the scrape's fields.
+  const nlohmann::json info =
+      nlohmann::json::parse(StatusOutput(fmt::format("--replay {} --json", replay_address)), nullptr, false);
+  ASSERT_TRUE(info.is_object()) << info.dump();
+  EXPECT_EQ(info.size(), 15u) << info.dump();
+  EXPECT_EQ(info["capacity"], 50000);
+  EXPECT_EQ(info["samples_per_insert"], 32.0);
+  EXPECT_GE(info["inserted"].get<double>(), Value(second[0], "desac_replay_inserted_transitions_total"));
+
+  for (ChildProcess* p : {&actor, &learner, &replay}) p->Signal(SIGTERM);
+  EXPECT_EQ(actor.Wait(seconds(30)), 0) << ReadFile(dir + "/actor.log");
+  // Stopped before its budget was spent: the code a Kubernetes Job restarts on.
+  EXPECT_EQ(learner.Wait(seconds(30)), 75) << ReadFile(dir + "/learner.log");
+  EXPECT_EQ(replay.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
 }
 
 TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
@@ -354,27 +442,44 @@ TEST(Deploy, ImageAndManifestsRunUnprivilegedAuthenticatedAndEncrypted) {
   EXPECT_EQ(count(R"("--mtls")"), 2u);  // the servers
 }
 
-TEST(Deploy, ComposeAndKubernetesFilesParse) {
-  const std::string deploy = std::string(DESAC_SOURCE_DIR) + "/deploy";
-  bool checked = false;
-  for (const char* compose : {"docker compose", "docker-compose"}) {
-    if (Shell(fmt::format("{} version >/dev/null 2>&1", compose)).first != 0) continue;
-    const auto [rc, out] = Shell(fmt::format("{} -f {}/docker-compose.yml config 2>&1", compose, deploy));
+// Validated by the tools themselves, without an engine or a cluster
+// (scripts/install-deps.sh --test-tools installs them).
+TEST(Deploy, ComposeAndKubernetesFilesAreValid) {
+  const std::string root = DESAC_SOURCE_DIR;
+  const std::string deploy = root + "/deploy";
+  const auto count = [](const std::string& text, const std::string& what) {
+    size_t n = 0;
+    for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+    return n;
+  };
+  ASSERT_EQ(Shell("docker-compose version >/dev/null 2>&1").first, 0)
+      << "docker-compose is missing: scripts/install-deps.sh --test-tools";
+  {
+    const auto [rc, out] = Shell(fmt::format("docker-compose -f {}/docker-compose.yml config 2>&1", deploy));
     EXPECT_EQ(rc, 0) << out;
     for (const char* service : {"replay:", "learner:", "actor:"}) EXPECT_NE(out.find(service), std::string::npos);
-    checked = true;
-    break;
+    // Output lands in the repository's ignored runs/, not in deploy/.
+    EXPECT_EQ(count(out, root + "/runs/compose:/runs"), 2u) << out;
+    EXPECT_EQ(count(out, "- --metrics-listen"), 3u) << out;
   }
-  if (Shell("kubectl version --client >/dev/null 2>&1").first == 0) {
-    const auto [rc, out] = Shell(fmt::format("kubectl kustomize {}/k8s 2>&1", deploy));
-    EXPECT_EQ(rc, 0) << out;
-    for (const char* name :
-         {"name: desac-replay", "name: desac-learner", "name: desac-actor", "tcpSocket:", "secretName: desac-tls"}) {
-      EXPECT_NE(out.find(name), std::string::npos) << name;
-    }
-    checked = true;
+  ASSERT_EQ(Shell("kubectl version --client >/dev/null 2>&1").first, 0)
+      << "kubectl is missing: scripts/install-deps.sh --test-tools";
+  const auto [rc, out] = Shell(fmt::format("kubectl kustomize {}/k8s 2>&1", deploy));
+  EXPECT_EQ(rc, 0) << out;
+  for (const char* name :
+       {"name: desac-replay", "name: desac-learner", "name: desac-actor", "tcpSocket:", "secretName: desac-tls"}) {
+    EXPECT_NE(out.find(name), std::string::npos) << name;
   }
-  if (!checked) GTEST_SKIP() << "neither docker compose, docker-compose nor kubectl is installed";
+  // The learner ends when training does, and is run again if stopped mid-run.
+  EXPECT_EQ(count(out, "kind: Job"), 1u);
+  EXPECT_EQ(count(out, "kind: Deployment"), 1u);  // the replay
+  EXPECT_NE(out.find("restartPolicy: OnFailure"), std::string::npos);
+  EXPECT_NE(out.find("- --stopped-exit-code\n        - \"75\""), std::string::npos) << out;
+  // A loaded image, scraped metrics.
+  EXPECT_EQ(count(out, "imagePullPolicy: IfNotPresent"), 3u);
+  EXPECT_EQ(count(out, "prometheus.io/scrape: \"true\""), 3u);
+  EXPECT_EQ(count(out, "containerPort: 9100"), 3u);
+  EXPECT_EQ(count(out, "- port: 9100"), 3u);  // a NetworkPolicy rule per role
 }
 
 }  // namespace

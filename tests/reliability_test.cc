@@ -2,6 +2,7 @@
 // a kill -9 of the replay server or of the learner.
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
 #include <fstream>
 #include <iostream>
 #include <regex>
@@ -292,6 +293,7 @@ TEST(Reliability, CallsBeyondTheCapsAreRefusedAndThreadsAndMemoryStayBounded) {
   struct Callers {
     std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
     std::vector<std::thread> threads;
+    std::atomic<int> inserts_ended{0};
     void CancelAndJoin() {
       for (auto& c : contexts) c->TryCancel();
       for (std::thread& t : threads) t.join();
@@ -303,11 +305,12 @@ TEST(Reliability, CallsBeyondTheCapsAreRefusedAndThreadsAndMemoryStayBounded) {
     callers.contexts.push_back(std::make_unique<grpc::ClientContext>());
     grpc::ClientContext* context = callers.contexts.back().get();
     context->set_deadline(std::chrono::system_clock::now() + seconds(120));
-    callers.threads.emplace_back([&stub, &chunk, context, insert] {
+    callers.threads.emplace_back([&stub, &chunk, &callers, context, insert] {
       if (insert) {
         auto stream = stub->Insert(context);
         stream->Write(chunk);
         (void)stream->Finish();
+        ++callers.inserts_ended;
       } else {
         v1::SampleRequest request;
         request.set_batch_size(1000);
@@ -328,6 +331,8 @@ TEST(Reliability, CallsBeyondTheCapsAreRefusedAndThreadsAndMemoryStayBounded) {
       },
       seconds(60)))
       << info.ShortDebugString();
+  // The refused inserts give their call slots back as they end.
+  ASSERT_TRUE(WaitUntil([&] { return callers.inserts_ended == fit; }, seconds(60))) << callers.inserts_ended;
   for (int i = 0; i < kMaxCalls; ++i) open(/*insert=*/false);
   ASSERT_TRUE(WaitUntil(
       [&] {

@@ -10,6 +10,8 @@
 #include <future>
 #include <string>
 #include <thread>
+#include <map>
+#include <set>
 #include <type_traits>
 
 #include "desac.grpc.pb.h"
@@ -19,17 +21,20 @@
 #include "nlohmann/json.hpp"
 #include "rpc/auth.h"
 #include "rpc/convert.h"
+#include "rpc/metrics.h"
 #include "rpc/replay_service.h"
 #include "rpc/step_budget.h"
 #include "tests/support/child_process.h"
 #include "tests/support/health.h"
 #include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
+#include "tests/support/scrape.h"
 
 namespace desac::rpc {
 namespace {
 
 using testing::InsertAll;
+using testing::Value;
 
 // A replay of the test spec without a rate limiter: every chunk goes in at
 // once, one row suffices to sample.
@@ -186,6 +191,135 @@ TEST_F(ReplayServerTest, MalformedChunksAreRefusedWholeWithInvalidArgument) {
 // ENV.md's environment can produce, plus 0.1%): each chunk is refused with
 // INVALID_ARGUMENT naming its transition and field, and every Info field but
 // the refusal count is exactly as before.
+TEST(Metrics, EveryStatusFieldHasItsOwnNameAndOnlyCountersEndInTotal) {
+  EXPECT_EQ(LearnerMetricName("train_steps").name, "desac_learner_updates_total");
+  EXPECT_EQ(ReplayMetricName("size").name, "desac_replay_size");
+  EXPECT_EQ(ReplayMetricName("inserted").name, "desac_replay_inserted_transitions_total");
+  EXPECT_EQ(ActorMetricName("env_steps").name, "desac_actor_env_steps_total");
+  const auto check = [](const char* prefix, MetricName (*name_of)(std::string_view), const auto& for_each) {
+    std::set<std::string> names;
+    for_each([&](const char* field, const auto& value) {
+      if constexpr (std::is_same_v<std::decay_t<decltype(value)>, std::string>) return;  // a label of desac_*_info
+      const MetricName m = name_of(field);
+      EXPECT_EQ(m.name.rfind(prefix, 0), 0u) << m.name;
+      const bool total = m.name.size() > 6 && m.name.compare(m.name.size() - 6, 6, "_total") == 0;
+      EXPECT_EQ(total, m.counter) << m.name;
+      EXPECT_TRUE(names.insert(m.name).second) << m.name << " twice";
+    });
+    return names.size();
+  };
+  job::TrainStatus status;
+  replay::ReplayInfo info;
+  RemoteActorCounters counters;
+  EXPECT_EQ(check("desac_learner_", LearnerMetricName, [&](auto&& f) { job::ForEachStatusField(status, f); }), 25u);
+  EXPECT_EQ(check("desac_replay_", ReplayMetricName, [&](auto&& f) { replay::ForEachReplayInfoField(info, f); }),
+            15u);
+  EXPECT_EQ(check("desac_actor_", ActorMetricName, [&](auto&& f) { ForEachActorCounter(counters, f); }), 6u);
+}
+
+TEST(Metrics, DocsListEveryName) {
+  const std::string docs = testing::ReadFile(std::string(DESAC_SOURCE_DIR) + "/docs/METRICS.md");
+  ASSERT_FALSE(docs.empty());
+  const auto listed = [&](const std::string& name) {
+    return docs.find("`" + name + "`") != std::string::npos || docs.find("`" + name + "{") != std::string::npos;
+  };
+  const auto check = [&](MetricName (*name_of)(std::string_view), const auto& for_each) {
+    for_each([&](const char* field, const auto& value) {
+      if constexpr (!std::is_same_v<std::decay_t<decltype(value)>, std::string>) {
+        EXPECT_TRUE(listed(name_of(field).name)) << name_of(field).name << " (" << field << ")";
+      }
+    });
+  };
+  job::TrainStatus status;
+  replay::ReplayInfo info;
+  RemoteActorCounters counters;
+  check(LearnerMetricName, [&](auto&& f) { job::ForEachStatusField(status, f); });
+  check(ReplayMetricName, [&](auto&& f) { replay::ForEachReplayInfoField(info, f); });
+  check(ActorMetricName, [&](auto&& f) { ForEachActorCounter(counters, f); });
+  for (const char* name : {"desac_learner_info", "desac_replay_refused_chunks_total",
+                           "desac_grpc_server_handling_seconds", "desac_grpc_server_handled_total"}) {
+    EXPECT_TRUE(listed(name)) << name;
+  }
+}
+
+TEST(Metrics, AReplaysCallsAndRefusedChunksAreCountedByMethodCodeAndReason) {
+  absl::StatusOr<std::unique_ptr<Metrics>> metrics = Metrics::Start("127.0.0.1:0");
+  ASSERT_TRUE(metrics.ok()) << metrics.status();
+  ReplayServerOptions o = Unlimited(1000);
+  o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().env);
+  o.metrics = (*metrics)->server_metrics();
+  ReplayServer server;
+  const absl::StatusOr<int> port = server.Start(o);
+  ASSERT_TRUE(port.ok()) << port.status();
+  (*metrics)->ExposeReplay([&server] { return server.Info(); });
+  auto stub = v1::ReplayService::NewStub(
+      grpc::CreateChannel(fmt::format("127.0.0.1:{}", *port), grpc::InsecureChannelCredentials()));
+  replay::Transitions zeros(testing::TestSpec());
+  const std::vector<float> obs(5, 0.0f), action(1, 0.0f);
+  for (int i = 0; i < 4; ++i) zeros.Append(obs.data(), action.data(), 0.0f, obs.data(), false, 0);
+  v1::TransitionChunk good, not_finite, bad_id;
+  ToProto(zeros, &good);
+  not_finite = bad_id = good;
+  not_finite.set_rewards(1, NAN);
+  bad_id.set_actor_id(-1);
+  ASSERT_TRUE(InsertAll(*stub, {good}).ok());
+  ASSERT_EQ(InsertAll(*stub, {not_finite}).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  ASSERT_EQ(InsertAll(*stub, {bad_id}).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  grpc::ClientContext context;
+  v1::InfoRequest request;
+  v1::ReplayInfo answer;
+  ASSERT_TRUE(stub->Info(&context, request, &answer).ok());
+
+  const testing::Series s = testing::Scrape((*metrics)->port());
+  EXPECT_EQ(Value(s, "desac_replay_inserted_transitions_total"), 4);
+  EXPECT_EQ(Value(s, "desac_replay_size"), 4);
+  EXPECT_EQ(Value(s, "desac_replay_capacity"), 1000);
+  EXPECT_EQ(Value(s, "desac_replay_rejected_chunks_total"), 1);  // the buffer's validation; the id is the service's
+  EXPECT_EQ(Value(s, "desac_replay_refused_chunks_total", {{"reason", "invalid"}}), 1);
+  EXPECT_EQ(Value(s, "desac_replay_refused_chunks_total", {{"reason", "bad_actor_id"}}), 1);
+  EXPECT_EQ(Value(s, "desac_replay_refused_chunks_total", {{"reason", "in_flight_bytes"}}), 0);
+  const auto call = [](const char* method, const char* code) {
+    return std::map<std::string, std::string>{
+        {"grpc_service", "desac.v1.ReplayService"}, {"grpc_method", method}, {"grpc_code", code}};
+  };
+  EXPECT_EQ(Value(s, "desac_grpc_server_handled_total", call("Insert", "OK")), 1);
+  EXPECT_EQ(Value(s, "desac_grpc_server_handled_total", call("Insert", "INVALID_ARGUMENT")), 2);
+  EXPECT_EQ(Value(s, "desac_grpc_server_handled_total", call("Info", "OK")), 1);
+  const std::map<std::string, std::string> insert = {{"grpc_service", "desac.v1.ReplayService"},
+                                                     {"grpc_method", "Insert"}};
+  EXPECT_EQ(Value(s, "desac_grpc_server_handling_seconds_count", insert), 3);
+  std::map<std::string, std::string> everything = insert;
+  everything["le"] = "+Inf";
+  EXPECT_EQ(Value(s, "desac_grpc_server_handling_seconds_bucket", everything), 3);
+  EXPECT_GT(Value(s, "desac_grpc_server_handling_seconds_sum", insert), 0);
+  server.Stop();
+}
+
+TEST(Metrics, ABadOrBusyAddressIsAOneLineErrorNamingIt) {
+  for (const char* wrong : {"9100", "127.0.0.1:", "127.0.0.1:port", "127.0.0.1:70000"}) {
+    const absl::StatusOr<std::unique_ptr<Metrics>> m = Metrics::Start(wrong);
+    EXPECT_EQ(m.status().code(), absl::StatusCode::kInvalidArgument) << wrong;
+    EXPECT_NE(m.status().message().find(wrong), std::string::npos) << m.status();
+  }
+  absl::StatusOr<std::unique_ptr<Metrics>> first = Metrics::Start("127.0.0.1:0");
+  ASSERT_TRUE(first.ok()) << first.status();
+  const std::string taken = fmt::format("127.0.0.1:{}", (*first)->port());
+  const absl::StatusOr<std::unique_ptr<Metrics>> second = Metrics::Start(taken);
+  EXPECT_EQ(second.status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ(second.status().message(), fmt::format("metrics: cannot listen on {}", taken));
+}
+
+TEST(ReplayServerStart, ASecondServerOnABusyPortFailsInsteadOfSharingIt) {
+  ReplayServer first, second;
+  const absl::StatusOr<int> port = first.Start(Unlimited(10));
+  ASSERT_TRUE(port.ok()) << port.status();
+  ReplayServerOptions o = Unlimited(10);
+  o.listen = fmt::format("127.0.0.1:{}", *port);
+  const absl::StatusOr<int> again = second.Start(o);
+  EXPECT_EQ(again.status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ(again.status().message(), fmt::format("replay server: cannot listen on 127.0.0.1:{}", *port));
+}
+
 TEST(ReplayServerHostileInput, EveryFieldOutOfRangeIsRefusedNamingItAndChangesNothing) {
   ReplayServerOptions o = Unlimited(1000);
   o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().env);

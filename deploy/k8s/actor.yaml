@@ -1,7 +1,7 @@
 # The actors: scale with `kubectl scale statefulset/desac-actor --replicas=M`.
 # A StatefulSet, so that pod i is desac-actor-i and takes id i (and with it
 # its env and policy streams) from its hostname: replicas never share an id.
-# Actors serve no port; they reconnect with backoff while the servers start.
+# Actors serve only their metrics; they reconnect with backoff while the servers start.
 apiVersion: apps/v1
 kind: StatefulSet
 metadata:
@@ -16,11 +16,13 @@ spec:
   template:
     metadata:
       labels: {app: desac, role: actor}
+      annotations: {prometheus.io/scrape: "true", prometheus.io/port: "9100", prometheus.io/path: /metrics}
     spec:
       securityContext: {runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001}
       containers:
         - name: actor
           image: desac:latest
+          imagePullPolicy: IfNotPresent  # an image loaded into the cluster (README, "On Kubernetes")
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
@@ -28,7 +30,10 @@ spec:
           args: ["actor", "--replay", "desac-replay:50051", "--learner", "desac-learner:50052",
                  "--id-from-hostname", "--envs", "16",
                  "--token-file", "/etc/desac/token", "--tls-ca", "/etc/desac-tls/ca.pem",
-                 "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem"]
+                 "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem",
+                 "--metrics-listen", "0.0.0.0:9100"]
+          ports:
+            - {name: metrics, containerPort: 9100}
           resources:
             requests: {cpu: "1", memory: 512Mi}
             limits: {cpu: "1", memory: 1Gi}
@@ -41,7 +46,7 @@ spec:
         - name: tls
           secret: {secretName: desac-tls}
 ---
-# The StatefulSet's governing Service (headless; the actors serve nothing).
+# The StatefulSet's governing Service (headless; only metrics are served).
 apiVersion: v1
 kind: Service
 metadata:

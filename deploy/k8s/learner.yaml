@@ -1,7 +1,11 @@
-# The learner: one pod behind a Service (actors subscribe to its weights;
+# The learner: a Job, since training ends (exit 0 once its updates are done,
+# and the Job is complete), behind a Service (actors subscribe to its weights;
 # `desac status --learner desac-learner:50052` asks what it does). Checkpoints
-# and metrics go to a PersistentVolumeClaim, so a rescheduled pod resumes the
-# run (--resume-if-exists) instead of starting over.
+# and metrics go to a PersistentVolumeClaim, so a restarted or rescheduled pod
+# resumes the run (--resume-if-exists) instead of starting over; stopped by
+# SIGTERM mid-run (a drain, an eviction) it exits 75, so that the Job runs it
+# again rather than counting the run done. To train again, delete the Job and
+# the claim's run folder (or pick another --out).
 apiVersion: v1
 kind: PersistentVolumeClaim
 metadata:
@@ -12,25 +16,27 @@ spec:
   resources:
     requests: {storage: 2Gi}
 ---
-apiVersion: apps/v1
-kind: Deployment
+apiVersion: batch/v1
+kind: Job
 metadata:
   name: desac-learner
   labels: {app: desac, role: learner}
 spec:
-  replicas: 1
-  strategy: {type: Recreate}
-  selector:
-    matchLabels: {app: desac, role: learner}
+  completions: 1
+  parallelism: 1
+  backoffLimit: 20  # failed attempts (each resumes from the last checkpoint) before the Job gives up
   template:
     metadata:
       labels: {app: desac, role: learner}
+      annotations: {prometheus.io/scrape: "true", prometheus.io/port: "9100", prometheus.io/path: /metrics}
     spec:
+      restartPolicy: OnFailure
       terminationGracePeriodSeconds: 60  # SIGTERM writes a final checkpoint
       securityContext: {runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001}
       containers:
         - name: learner
           image: desac:latest
+          imagePullPolicy: IfNotPresent  # an image loaded into the cluster (README, "On Kubernetes")
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
@@ -38,9 +44,11 @@ spec:
           args: ["learner", "--listen", "0.0.0.0:50052", "--replay", "desac-replay:50051",
                  "--preset", "fast", "--algo", "desac", "--out", "/runs/learner", "--resume-if-exists",
                  "--token-file", "/etc/desac/token", "--tls-ca", "/etc/desac-tls/ca.pem",
-                 "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem", "--mtls"]
+                 "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem", "--mtls",
+                 "--metrics-listen", "0.0.0.0:9100", "--stopped-exit-code", "75"]
           ports:
             - {name: grpc, containerPort: 50052}
+            - {name: metrics, containerPort: 9100}
           # kubelet's gRPC probe cannot speak TLS: the port answering is the check.
           readinessProbe:
             tcpSocket: {port: 50052}

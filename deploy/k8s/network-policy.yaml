@@ -1,6 +1,8 @@
 # Only the service's own pods reach the replay and the learner: actors and
 # the learner call the replay, actors call the learner. Nothing else gets in
-# (kubectl port-forward still works for `desac status`).
+# (kubectl port-forward still works for `desac status`) but scrapes of the
+# metrics port, 9100, from anywhere (Prometheus usually runs in another
+# namespace; narrow the rule to its namespace where you know it).
 apiVersion: networking.k8s.io/v1
 kind: NetworkPolicy
 metadata:
@@ -13,6 +15,8 @@ spec:
         - podSelector: {matchExpressions: [{key: role, operator: In, values: [learner, actor]}]}
       ports:
         - {protocol: TCP, port: 50051}
+    - ports:
+        - {protocol: TCP, port: 9100}
 ---
 apiVersion: networking.k8s.io/v1
 kind: NetworkPolicy
@@ -26,6 +30,8 @@ spec:
         - podSelector: {matchLabels: {app: desac, role: actor}}
       ports:
         - {protocol: TCP, port: 50052}
+    - ports:
+        - {protocol: TCP, port: 9100}
 ---
 apiVersion: networking.k8s.io/v1
 kind: NetworkPolicy
@@ -34,4 +40,6 @@ metadata:
 spec:
   podSelector: {matchLabels: {app: desac, role: actor}}
   policyTypes: [Ingress]
-  ingress: []  # actors serve nothing
+  ingress:  # actors serve only their metrics
+    - ports:
+        - {protocol: TCP, port: 9100}

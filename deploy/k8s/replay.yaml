@@ -25,12 +25,14 @@ spec:
   template:
     metadata:
       labels: {app: desac, role: replay}
+      annotations: {prometheus.io/scrape: "true", prometheus.io/port: "9100", prometheus.io/path: /metrics}
     spec:
       terminationGracePeriodSeconds: 30  # SIGTERM writes a final checkpoint
       securityContext: {runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001}
       containers:
         - name: replay
           image: desac:latest
+          imagePullPolicy: IfNotPresent  # an image loaded into the cluster (README, "On Kubernetes")
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
@@ -38,9 +40,11 @@ spec:
           args: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast",
                  "--checkpoint-dir", "/replay", "--checkpoint-every-s", "30",
                  "--token-file", "/etc/desac/token", "--tls-ca", "/etc/desac-tls/ca.pem",
-                 "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem", "--mtls"]
+                 "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem", "--mtls",
+                 "--metrics-listen", "0.0.0.0:9100"]
           ports:
             - {name: grpc, containerPort: 50051}
+            - {name: metrics, containerPort: 9100}
           # kubelet's gRPC probe cannot speak TLS: the port answering is the check.
           readinessProbe:
             tcpSocket: {port: 50051}

@@ -88,6 +88,22 @@ inline int64_t LoggedVersion(const std::string& log) {
   return best;
 }
 
+// PORT from a process's "metrics on http://127.0.0.1:PORT/metrics" line.
+inline int MetricsPort(const std::string& log) {
+  int port = 0;
+  EXPECT_TRUE(WaitUntil(
+      [&] {
+        std::smatch m;
+        const std::string text = ReadFile(log);
+        if (!std::regex_search(text, m, std::regex("metrics on http://127\\.0\\.0\\.1:([0-9]+)/metrics"))) return false;
+        port = std::stoi(m[1]);
+        return true;
+      },
+      std::chrono::seconds(30)))
+      << ReadFile(log);
+  return port;
+}
+
 // A learner small enough to run beside the tests: a tiny DESAC, short warm-up,
 // a three-stage curriculum within the first 200 updates.
 inline std::string TinyConfig(const std::string& dir, int64_t updates = 100000000) {
