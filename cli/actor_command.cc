@@ -11,6 +11,7 @@
 #include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
+#include "spdlog/spdlog.h"
 #include "rpc/remote_actor.h"
 
 namespace desac::cli {
@@ -48,12 +49,11 @@ int Run(ActorFlags& f) {
   absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("actor", f.metrics_listen);
   if (!metrics.ok()) return ReportError("actor", metrics.status());
   if (*metrics != nullptr) (*metrics)->ExposeActor(&actor.counters());
-  std::cout << fmt::format("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.core.id,
+  spdlog::info("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.core.id,
                            options.core.envs, options.replay, options.learner, options.core.seed,
                            options.core.env_step_cost_us > 0
                                ? fmt::format(", {} us {} per env step", options.core.env_step_cost_us, f.cost_mode)
-                               : std::string())
-            << std::endl;
+                               : std::string());
   running.store(&actor);
   if (stop_on_signal.signal() != 0) actor.Stop();
   const absl::Status status = actor.Run();
@@ -63,13 +63,12 @@ int Run(ActorFlags& f) {
     std::cerr << "desac actor " << options.core.id << ": error: " << status.message() << "\n";
     return kExitFailure;
   }
-  std::cout << fmt::format(
+  spdlog::info(
                    "desac actor {}: stopped; {} env steps, {} transitions stored by the replay ({} "
                    "chunks), "
                    "{} not acknowledged, {} episodes, last weights version {}",
                    options.core.id, c.env_steps.load(), c.transitions_sent.load(), c.chunks_sent.load(),
-                   c.transitions_unacknowledged.load(), c.episodes.load(), c.policy_version.load())
-            << std::endl;
+                   c.transitions_unacknowledged.load(), c.episodes.load(), c.policy_version.load());
   return kExitOk;
 }
 

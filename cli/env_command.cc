@@ -28,9 +28,13 @@ void PrintTable(const env::ScriptedRolloutOptions& options, const env::EpisodeSt
   const auto [lo, hi] = common::WilsonInterval(stats.detected, stats.episodes);
   std::cout << fmt::format(
       "{} episodes, detection scale {}, seed {}\n"
+      "\n"
       "| detection rate | 95% interval | target rate | timeout rate |\n"
+      "| --- | --- | --- | --- |\n"
       "| {:.4f} | [{:.4f}, {:.4f}] | {:.4f} | {:.4f} |\n"
-      "| return min | mean | max | variance | length mean |\n"
+      "\n"
+      "| return min | return mean | return max | return variance | length mean |\n"
+      "| --- | --- | --- | --- | --- |\n"
       "| {:.4f} | {:.4f} | {:.4f} | {:.4f} | {:.2f} |\n",
       stats.episodes, options.env.detection_scale, options.seed, stats.detection_rate(), lo, hi,
       stats.target_rate(), stats.timeout_rate(), stats.returns.min, stats.returns.mean,

@@ -1,4 +1,4 @@
-// `desac eval`: the deterministic policy of one or more checkpoints, with the
+// `desac eval`: the deterministic (or, with --stochastic, the sampled) policy of one or more checkpoints, with the
 // paper's Table 1 statistics.
 #include <iostream>
 #include <memory>
@@ -21,6 +21,7 @@ struct EvalFlags {
   double throttle = -1.0;
   bool json = false;
   bool pool = false;
+  bool stochastic = false;
 };
 
 int Run(const EvalFlags& f, const CLI::App& app) {
@@ -28,6 +29,7 @@ int Run(const EvalFlags& f, const CLI::App& app) {
   ApplyEpisodeFlags(f.episodes, &options);
   options.env.start_x = f.start_x;
   options.env.start_y = f.start_y;
+  options.stochastic = f.stochastic;
   const bool throttled = app.count("--throttle") > 0;
   if (throttled) options.throttle_u_max = f.throttle;
   std::vector<std::pair<std::string, eval::EvalResult>> results;
@@ -42,21 +44,26 @@ int Run(const EvalFlags& f, const CLI::App& app) {
     results.emplace_back("pooled", eval::PoolResults(all));
   }
   if (f.json) {
+    const auto json = [&](const eval::EvalResult& r) {
+      nlohmann::json j = eval::EvalResultToJson(r, throttled);
+      if (f.stochastic) j["stochastic"] = true;
+      return j;
+    };
     if (results.size() == 1) {
-      std::cout << eval::EvalResultToJson(results[0].second, throttled).dump() << "\n";
+      std::cout << json(results[0].second).dump() << "\n";
     } else {
       nlohmann::json all = nlohmann::json::array();
       for (const auto& [path, r] : results) {
-        nlohmann::json j = eval::EvalResultToJson(r, throttled);
+        nlohmann::json j = json(r);
         j["checkpoint"] = path;
         all.push_back(j);
       }
       std::cout << all.dump() << "\n";
     }
   } else {
-    std::cout << fmt::format("{} episodes per checkpoint, detection scale {}, start ({}, {}), seed {}{}\n\n",
-                             f.episodes.episodes, f.episodes.detection_scale, f.start_x, f.start_y,
-                             f.episodes.seed,
+    std::cout << fmt::format("{} episodes per checkpoint, {} policy, detection scale {}, start ({}, {}), seed {}{}\n\n",
+                             f.episodes.episodes, f.stochastic ? "stochastic" : "deterministic",
+                             f.episodes.detection_scale, f.start_x, f.start_y, f.episodes.seed,
                              throttled ? fmt::format(", throttle u_e > {}", f.throttle) : "")
               << eval::EvalResultToMarkdown(results, throttled);
   }
@@ -88,7 +95,7 @@ void ApplyEpisodeFlags(const EpisodeFlags& f, eval::EvalOptions* options) {
 Subcommand AddEvalCommand(CLI::App& parent) {
   auto f = std::make_shared<EvalFlags>();
   CLI::App* app = parent.add_subcommand(
-      "eval", "Evaluate checkpoints' deterministic policies: Table 1 statistics");
+      "eval", "Evaluate checkpoints' policies (deterministic unless --stochastic): Table 1 statistics");
   app->add_option("--checkpoint", f->checkpoints, "Checkpoint file (repeat to compare side by side)")
       ->required()
       ->check(CLI::ExistingFile);
@@ -99,7 +106,11 @@ Subcommand AddEvalCommand(CLI::App& parent) {
                   "Take the fallback action (hold heading) where u_e(s, pi(s)) exceeds this")
       ->check(CLI::NonNegativeNumber);
   app->add_flag("--pool", f->pool, "Add a column over the episodes of all checkpoints (e.g. seeds)");
-  app->add_flag("--json", f->json, "Print JSON instead of a Markdown table");
+  app->add_flag("--json", f->json,
+                "Print JSON instead of a Markdown table: one object for one checkpoint, an array of objects with "
+                "a \"checkpoint\" key (\"pooled\" for --pool) for several");
+  app->add_flag("--stochastic", f->stochastic,
+                "Sample actions from the tanh-Gaussian policy, as the actors do in training, instead of tanh(mu)");
   return {app, [f, app] { return Run(*f, *app); }};
 }
 

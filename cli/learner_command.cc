@@ -12,6 +12,7 @@
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
+#include "spdlog/spdlog.h"
 #include "job/trainer.h"
 #include "rpc/learner_service.h"
 #include "rpc/remote_sampler.h"
@@ -71,13 +72,12 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   if (!port.ok()) return ReportError("learner", port.status());
   if (*metrics != nullptr) (*metrics)->ExposeLearner([&server] { return server.Status(); });
   const job::TrainOptions& o = (*trainer)->options();
-  std::cout << fmt::format(
+  spdlog::info(
                    "desac learner: listening on {}:{}; {} preset {}, {} updates, {} critics, "
                    "curriculum {}, seed {}, batches from replay {}, writing {}{}",
                    f.server.listen.substr(0, f.server.listen.rfind(':')), *port,
                    model::AlgoName(o.learner.network.algo), o.preset, o.updates, o.learner.network.critics,
-                   o.curriculum, o.learner.seed, f.replay, out, resume ? " (resumed)" : "")
-            << std::endl;
+                   o.curriculum, o.learner.seed, f.replay, out, resume ? " (resumed)" : "");
   running.store(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();
   const absl::Status status = (*trainer)->Run(PrintProgress, PrintEvaluation);
@@ -88,9 +88,8 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   }
   server.Stop();
   if (!status.ok()) return ReportError("learner", status);
-  std::cout << fmt::format("desac learner: {}; {}/checkpoint.pt",
-                           stop_on_signal.signal() != 0 ? "stopped by signal" : "done", out)
-            << std::endl;
+  spdlog::info("desac learner: {}; {}/checkpoint.pt",
+                           stop_on_signal.signal() != 0 ? "stopped by signal" : "done", out);
   return stop_on_signal.signal() != 0 ? f.stopped_exit_code : kExitOk;
 }
 

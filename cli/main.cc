@@ -5,7 +5,7 @@
 
 #include "CLI/CLI.hpp"
 #include "cli/command.h"
-#include "spdlog/spdlog.h"
+#include "cli/logging.h"
 
 namespace desac::cli {
 
@@ -19,10 +19,10 @@ namespace {
 int Main(int argc, char** argv) {
   CLI::App app{"DESAC: distributional ensemble soft actor-critic for the radar-avoidance task",
                "desac"};
-  // Service logs: one timestamped line each, written at once (they go to files).
-  spdlog::set_pattern("[%Y-%m-%d %H:%M:%S.%e] [%l] %v");
-  spdlog::flush_on(spdlog::level::info);
   app.set_version_flag("--version", "desac 0.1.0");
+  LogFlags log;
+  AddLogFlags(&app, &log);
+  app.fallthrough();  // --log-* after the subcommand too
   app.require_subcommand(1);
   const std::vector<Subcommand> commands = {AddTrainCommand(app), AddEvalCommand(app),
                                             AddEnvCommand(app), AddPlotCommand(app),
@@ -43,6 +43,7 @@ int Main(int argc, char** argv) {
     std::cerr << where << ": error: " << e.what() << " (see " << where << " --help)\n";
     return kExitUsage;
   }
+  ConfigureLogging(log);
   for (const Subcommand& command : commands) {
     if (command.app->parsed()) return command.run();
   }

@@ -9,6 +9,7 @@
 #include "CLI/CLI.hpp"
 #include "absl/status/statusor.h"
 #include "fmt/format.h"
+#include "spdlog/spdlog.h"
 #include "rpc/metrics.h"
 
 namespace desac::cli {
@@ -25,9 +26,8 @@ inline absl::StatusOr<std::unique_ptr<rpc::Metrics>> StartMetrics(const std::str
   if (listen.empty()) return std::unique_ptr<rpc::Metrics>();
   absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = rpc::Metrics::Start(listen);
   if (metrics.ok()) {
-    std::cout << fmt::format("desac {}: metrics on http://{}:{}/metrics", command, listen.substr(0, listen.rfind(':')),
-                             (*metrics)->port())
-              << std::endl;
+    spdlog::info("desac {}: metrics on http://{}:{}/metrics", command, listen.substr(0, listen.rfind(':')),
+                             (*metrics)->port());
   }
   return metrics;
 }

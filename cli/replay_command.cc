@@ -10,6 +10,7 @@
 #include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
+#include "spdlog/spdlog.h"
 #include "job/trainer.h"
 #include "rpc/replay_service.h"
 
@@ -63,28 +64,25 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   absl::StatusOr<int> port = server.Start(options);
   if (!port.ok()) return ReportError("replay", port.status());
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
-  std::cout << fmt::format("desac replay: listening on {}:{} (environment {}, capacity {}, samples per insert {}, "
+  spdlog::info("desac replay: listening on {}:{} (environment {}, capacity {}, samples per insert {}, "
                            "min size {})",
                            host, *port, options.buffer.spec.name, options.buffer.capacity,
                            options.buffer.limiter.samples_per_insert,
-                           options.buffer.limiter.min_size_to_sample)
-            << std::endl;
+                           options.buffer.limiter.min_size_to_sample);
   if (!options.checkpoint.dir.empty()) {
     const replay::ReplayInfo info = server.Info();
-    std::cout << fmt::format("desac replay: checkpoints to {} every {} s; {}", options.checkpoint.dir,
+    spdlog::info("desac replay: checkpoints to {} every {} s; {}", options.checkpoint.dir,
                              options.checkpoint.every_seconds,
                              info.checkpoint_age_seconds >= 0
                                  ? fmt::format("restored {} transitions ({} inserted in all)", info.size, info.inserted)
-                                 : std::string("none yet, starting empty"))
-              << std::endl;
+                                 : std::string("none yet, starting empty"));
   }
   running.store(&server);
   if (stop_on_signal.signal() != 0) server.Stop();
   server.Wait();
   const replay::ReplayInfo info = server.Info();
-  std::cout << fmt::format("desac replay: stopped; {} inserted, {} sampled, {} chunks refused",
-                           info.inserted, info.sampled, info.rejected_chunks)
-            << std::endl;
+  spdlog::info("desac replay: stopped; {} inserted, {} sampled, {} chunks refused",
+                           info.inserted, info.sampled, info.rejected_chunks);
   return kExitOk;
 }
 

@@ -9,6 +9,7 @@
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
+#include "spdlog/spdlog.h"
 #include "job/trainer.h"
 
 namespace desac::cli {
@@ -47,25 +48,22 @@ int Run(const TrainFlags& f, const CLI::App& app) {
   if (!metrics.ok()) return ReportError("train", metrics.status());
   if (*metrics != nullptr) (*metrics)->ExposeLearner([t = trainer->get()] { return t->Status(); });
   const job::TrainOptions& o = (*trainer)->options();
-  std::cout << fmt::format("desac train: {} preset {}, {} updates, {} critics, curriculum {}, seed {}, "
+  spdlog::info("desac train: {} preset {}, {} updates, {} critics, curriculum {}, seed {}, "
                            "{} actor thread(s) x {} envs, writing {}{}",
                            model::AlgoName(o.learner.network.algo), o.preset, o.updates,
                            o.learner.network.critics, o.curriculum, o.learner.seed, o.actor_threads,
-                           o.envs_per_actor, out, resume ? " (resumed)" : "")
-            << std::endl;
+                           o.envs_per_actor, out, resume ? " (resumed)" : "");
   running.store(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();  // arrived while setting up
   const absl::Status status = (*trainer)->Run(PrintProgress, PrintEvaluation);
   running.store(nullptr);
   if (!status.ok()) return ReportError("train", status);
   if (stop_on_signal.signal() != 0) {
-    std::cout << fmt::format("desac train: stopped by signal {}; checkpoint in {}/checkpoint.pt, "
+    spdlog::info("desac train: stopped by signal {}; checkpoint in {}/checkpoint.pt, "
                              "continue with --resume {}",
-                             stop_on_signal.signal(), out, out)
-              << std::endl;
+                             stop_on_signal.signal(), out, out);
   } else {
-    std::cout << fmt::format("desac train: done; {}/checkpoint.pt, metrics.jsonl, eval.json", out)
-              << std::endl;
+    spdlog::info("desac train: done; {}/checkpoint.pt, metrics.jsonl, eval.json", out);
   }
   return kExitOk;
 }

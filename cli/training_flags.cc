@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "fmt/format.h"
+#include "spdlog/spdlog.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::cli {
@@ -121,24 +122,22 @@ std::string OutputDirectory(const TrainingFlags& f, const job::TrainOptions& o) 
 }
 
 void PrintProgress(const job::TrainProgress& p) {
-  std::cout << fmt::format(
+  spdlog::info(
                    "{:>8}/{} updates {:5.1f}%  env {:>9}  {:6.1f} upd/s  {:7.0f} env/s  ETA {:>7}"
                    "  return {:6.2f}  detect {:.2f}  alpha {:.4f}  u_e {:.3g}  u_a {:.3g}"
                    "  critic {:.3g}  scale {}",
                    p.updates, p.total_updates, 100.0 * p.updates / p.total_updates, p.env_steps,
                    p.updates_per_second, p.env_steps_per_second, Duration(p.eta_seconds),
                    p.recent_return, p.recent_detection_rate, p.last.alpha, p.last.epistemic_mean,
-                   p.last.aleatoric_mean, p.last.critic_loss, p.detection_scale)
-            << std::endl;
+                   p.last.aleatoric_mean, p.last.critic_loss, p.detection_scale);
 }
 
 void PrintEvaluation(const job::PeriodicEval& e) {
-  std::cout << fmt::format("{:>8} updates  eval {} episodes at scale {}: detection {:.3f} (upper 95% {:.3f})"
+  spdlog::info("{:>8} updates  eval {} episodes at scale {}: detection {:.3f} (upper 95% {:.3f})"
                            "  return {:6.2f}  target {:.3f}  timeout {:.3f}  {:.1f} s{}",
                            e.update, e.episodes, e.detection_scale, e.detection_rate, e.detection_upper95,
                            e.return_mean, e.target_rate, e.timeout_rate, e.seconds,
-                           e.best ? "  -> best.pt" : "")
-            << std::endl;
+                           e.best ? "  -> best.pt" : "");
 }
 
 }  // namespace desac::cli

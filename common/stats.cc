@@ -30,7 +30,8 @@ std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, doub
   const double z2 = z * z;
   const double centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
   const double half = z * std::sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n)) / (1.0 + z2 / n);
-  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+  // At none or all the bound is the edge itself; computed, it rounds to ~1e-18 off it.
+  return {successes == 0 ? 0.0 : std::max(0.0, centre - half), successes == trials ? 1.0 : std::min(1.0, centre + half)};
 }
 
 BootstrapInterval BootstrapMeanDifference(const std::vector<double>& a, const std::vector<double>& b,

@@ -1,4 +1,4 @@
-// The radar-avoidance environment of the paper, exactly as docs/spec/ENV.md:
+// The radar-avoidance environment of the paper, exactly as docs/ENV.md:
 // an aircraft at constant speed turns by at most 6 degrees a step, is rewarded
 // for closing on x = 0 and is detected by a radar with a Gaussian probability.
 //

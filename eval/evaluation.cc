@@ -4,6 +4,7 @@
 #include <mutex>
 #include <thread>
 
+#include "common/random.h"
 #include "common/stats.h"
 #include "fmt/format.h"
 #include "model/agent.h"
@@ -14,6 +15,8 @@ namespace {
 
 // Episodes run in lockstep groups so the policy sees one batch per step.
 constexpr int64_t kGroup = 64;
+// The stream of a group's stochastic actions: DeriveSeed({seed, this, first episode}).
+constexpr uint64_t kStochasticActions = 0x5ac7;
 
 struct BlockResult {
   double epistemic_sum = 0, aleatoric_sum = 0;
@@ -25,6 +28,7 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
   const bool uncertainty = agent.has_uncertainty() && (o.uncertainty || o.throttle_u_max);
   for (int64_t g = begin; g < end; g += kGroup) {
     const int64_t n = std::min(kGroup, end - g);
+    if (o.stochastic) agent.Reseed(common::DeriveSeed({o.seed, kStochasticActions, static_cast<uint64_t>(g)}));
     std::vector<env::RadarEnv> envs;
     std::vector<float> obs(n * env::kRadarObservationSize), actions(n), ue(n), ua(n);
     std::vector<int64_t> live(n);
@@ -37,7 +41,7 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
     }
     while (!live.empty()) {
       const int64_t m = static_cast<int64_t>(live.size());
-      agent.Act(obs.data(), m, /*deterministic=*/true, actions.data());
+      agent.Act(obs.data(), m, /*deterministic=*/!o.stochastic, actions.data());
       if (uncertainty) {
         if (auto s = agent.Uncertainty(obs.data(), actions.data(), m, ue.data(), ua.data());
             !s.ok()) {

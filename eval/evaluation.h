@@ -26,6 +26,10 @@ struct EvalOptions {
   float fallback_action = 0.0f;  // hold heading
   // Whether to compute u_e and u_a at every step (DESAC); throttling needs them.
   bool uncertainty = true;
+  // Actions sampled from the tanh-Gaussian policy, as the actors do, instead
+  // of tanh(mu); each group of episodes draws from its own seeded stream, so
+  // results still do not depend on the thread count.
+  bool stochastic = false;
 
   absl::Status Validate() const;
 };

@@ -109,6 +109,8 @@ void Agent::Act(const float* observations, int64_t n, bool deterministic, float*
   std::copy_n(a.data_ptr<float>(), n * impl_->options.action_size, actions);
 }
 
+void Agent::Reseed(uint64_t seed) { impl_->generator = at::detail::createCPUGenerator(seed); }
+
 bool Agent::has_uncertainty() const { return !impl_->critics.empty(); }
 
 absl::Status Agent::Uncertainty(const float* observations, const float* actions, int64_t n,

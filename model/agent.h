@@ -38,6 +38,8 @@ class Agent {
   // actions [n, action_size] for observations [n, observation_size]: tanh(mu) when deterministic, else a
   // sample from the tanh-Gaussian policy.
   void Act(const float* observations, int64_t n, bool deterministic, float* actions);
+  // Restarts the stream of stochastic actions at `seed`.
+  void Reseed(uint64_t seed);
 
   // Whether Uncertainty() works: a DESAC agent loaded from a checkpoint.
   bool has_uncertainty() const;

@@ -262,6 +262,7 @@ struct Metrics::Impl {
   std::shared_ptr<StatusCollector> status = std::make_shared<StatusCollector>();
   httplib::Server http;
   std::thread serving;
+  std::atomic<bool> ended{false};  // the serving loop returned
   int port = 0;
 
   std::string Scrape() const {
@@ -301,7 +302,12 @@ absl::StatusOr<std::unique_ptr<Metrics>> Metrics::Start(const std::string& liste
   });
   impl->port = port == 0 ? impl->http.bind_to_any_port(host) : (impl->http.bind_to_port(host, port) ? port : -1);
   if (impl->port <= 0) return absl::UnavailableError(fmt::format("metrics: cannot listen on {}", listen));
-  impl->serving = std::thread([self] { self->http.listen_after_bind(); });
+  impl->serving = std::thread([self] {
+    self->http.listen_after_bind();
+    self->ended = true;
+  });
+  // httplib's stop() does nothing before the loop runs: wait for it, so that the destructor's stop() ends it.
+  while (!impl->http.is_running() && !impl->ended) std::this_thread::yield();
   return std::unique_ptr<Metrics>(new Metrics(std::move(impl)));
 }
 

@@ -2,6 +2,7 @@
 #include <signal.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -9,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -80,6 +82,35 @@ TEST(DesacCli, EnvJsonHasExactlyTheDocumentedKeys) {
   EXPECT_NEAR(j["detection_probability"].get<double>() + j["target_rate"].get<double>() +
                   j["timeout_rate"].get<double>(),
               1.0, 1e-12);
+}
+
+// Two Markdown tables a renderer shows: header, separator, one row each, as
+// many cells in each line as in its header.
+TEST(DesacCli, EnvTableIsMarkdown) {
+  const Result r = RunDesac("env --episodes 50 --seed 3");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::vector<std::vector<std::string>> tables;
+  std::istringstream lines(r.out);
+  std::string heading;
+  std::getline(lines, heading);
+  EXPECT_EQ(heading, "50 episodes, detection scale 9, seed 3");
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty()) {
+      tables.emplace_back();
+    } else {
+      ASSERT_FALSE(tables.empty()) << r.out;
+      tables.back().push_back(line);
+    }
+  }
+  ASSERT_EQ(tables.size(), 2u) << r.out;
+  for (const auto& t : tables) {
+    ASSERT_EQ(t.size(), 3u) << r.out;
+    const auto cells = [](const std::string& line) { return std::count(line.begin(), line.end(), '|'); };
+    EXPECT_EQ(t[0].front(), '|');
+    EXPECT_EQ(cells(t[1]), cells(t[0])) << t[1];
+    EXPECT_EQ(cells(t[2]), cells(t[0])) << t[2];
+    EXPECT_EQ(t[1].find_first_not_of("|- "), std::string::npos) << t[1];
+  }
 }
 
 TEST(DesacCli, IssueAcceptanceCommandMatchesTheExactDetectionProbability) {
@@ -206,6 +237,21 @@ TEST(DesacCli, PrintConfigIsAConfigThatTrainsTheSameRun) {
   EXPECT_EQ(rows, ComparableRows(dir + "/config/metrics.jsonl"));
   std::ifstream a(dir + "/flags/eval.json"), b(dir + "/config/eval.json");
   EXPECT_EQ(WithoutTimesAndPaths(nlohmann::json::parse(a)), WithoutTimesAndPaths(nlohmann::json::parse(b)));
+
+  // --stochastic samples the actors' policy: other actions than tanh(mu), the
+  // same for any thread count (each group of 64 episodes has its own stream).
+  const std::string eval = "eval --checkpoint " + dir + "/flags/checkpoint.pt --episodes 70 --seed 5 --json";
+  const Result deterministic = RunDesac(eval);
+  const Result one = RunDesac(eval + " --stochastic --threads 1");
+  const Result two = RunDesac(eval + " --stochastic --threads 2");
+  ASSERT_EQ(deterministic.exit_code, 0) << deterministic.err;
+  ASSERT_EQ(one.exit_code, 0) << one.err;
+  ASSERT_EQ(two.exit_code, 0) << two.err;
+  const nlohmann::json j1 = nlohmann::json::parse(one.out);
+  EXPECT_EQ(j1, nlohmann::json::parse(two.out));
+  EXPECT_EQ(j1["stochastic"], true);
+  EXPECT_NE(j1["return_mean"], nlohmann::json::parse(deterministic.out)["return_mean"]);
+  EXPECT_FALSE(nlohmann::json::parse(deterministic.out).contains("stochastic"));
 }
 
 TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {

@@ -79,6 +79,20 @@ TEST(WilsonInterval, PublishedValues) {
   EXPECT_EQ(hi, 1.0);
 }
 
+// None or all: the bound at the edge is exactly 0 or 1 (not 1.7e-18 from
+// rounding), the other z^2 / (n + z^2) from it.
+TEST(WilsonInterval, NoneAndAllTouchTheEdgeExactly) {
+  const double z2 = 1.959963984540054 * 1.959963984540054;
+  for (int64_t n : {1, 7, 100, 1000, 2000, 123457}) {
+    const auto [lo0, hi0] = WilsonInterval(0, n);
+    EXPECT_EQ(lo0, 0.0) << n;
+    EXPECT_NEAR(hi0, z2 / (n + z2), 1e-15) << n;
+    const auto [lo1, hi1] = WilsonInterval(n, n);
+    EXPECT_EQ(hi1, 1.0) << n;
+    EXPECT_NEAR(lo1, n / (n + z2), 1e-15) << n;
+  }
+}
+
 TEST(BootstrapMeanDifference, ConstantArmsHaveNoSpread) {
   const BootstrapInterval i = BootstrapMeanDifference({1, 1, 1}, {0.25, 0.25});
   EXPECT_DOUBLE_EQ(i.estimate, 0.75);
