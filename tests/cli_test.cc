@@ -183,6 +183,36 @@ bool WaitForRows(const std::string& path, int rows, std::chrono::seconds limit) 
   return testing::WaitUntil([&] { return MetricsRows(path) >= rows; }, limit);
 }
 
+// --log-format json: every line one object a log collector parses, however
+// odd the message (a quote in the run's path); --log-level warn: no info lines.
+TEST(DesacCli, LogsAreJsonLinesOrFilteredByLevelOnRequest) {
+  const std::string dir = ::testing::TempDir() + "desac_cli_logs";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string train = "train --updates 10 --eval-episodes 5 --eval-every 0 --threads 1 --out ";
+  const Result json = RunDesac("--log-format json " + train + "'" + dir + "/a\"b'");
+  ASSERT_EQ(json.exit_code, 0) << json.err;
+  std::istringstream lines(json.out);
+  int n = 0;
+  bool quoted = false;
+  for (std::string line; std::getline(lines, line); ++n) {
+    const nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
+    ASSERT_TRUE(j.is_object()) << line;
+    EXPECT_EQ(j.size(), 3u) << line;
+    EXPECT_EQ(j["level"], "info") << line;
+    EXPECT_EQ(j["time"].get<std::string>().back(), 'Z') << line;
+    quoted = quoted || j["message"].get<std::string>().find(dir + "/a\"b") != std::string::npos;
+  }
+  EXPECT_GE(n, 3);  // the start, a progress line, the end
+  EXPECT_TRUE(quoted) << json.out;
+  const Result quiet = RunDesac(train + dir + "/quiet --log-level warn");
+  ASSERT_EQ(quiet.exit_code, 0) << quiet.err;
+  EXPECT_EQ(quiet.out, "");
+  const Result wrong = RunDesac("--log-format xml env --episodes 1");
+  EXPECT_EQ(wrong.exit_code, 2);
+  EXPECT_EQ(CountLines(wrong.err), 1) << wrong.err;
+}
+
 // Everything but wall-clock and where the run lives, recursively.
 nlohmann::json WithoutTimesAndPaths(nlohmann::json j) {
   if (j.is_object()) {
