@@ -10,3 +10,7 @@ target_link_libraries(desac_bench_replay PRIVATE desac_rpc benchmark::benchmark 
 add_executable(desac_bench_peak peak_bench.cc)
 target_link_libraries(desac_bench_peak PRIVATE benchmark::benchmark desac_warnings)
 target_include_directories(desac_bench_peak PRIVATE ${PROJECT_SOURCE_DIR})
+
+add_executable(desac_bench_policy policy_bench.cc)
+target_link_libraries(desac_bench_policy PRIVATE desac_learner desac_eigen_policy benchmark::benchmark desac_warnings)
+target_include_directories(desac_bench_policy PRIVATE ${PROJECT_SOURCE_DIR})

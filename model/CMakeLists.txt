@@ -7,3 +7,8 @@ target_link_libraries(desac_model PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nloh
 # The fused critic head: built per instruction set (target_clones) and relies
 # on FMA contraction in the products; it includes no torch.
 set_source_files_properties(iqn_head.cc PROPERTIES COMPILE_OPTIONS "-O3;-ffp-contract=fast")
+
+# The policy's forward pass without LibTorch (Eigen), for actors.
+desac_library(desac_eigen_policy
+  SOURCES eigen_policy.cc
+  DEPS desac_common Eigen3::Eigen absl::status absl::statusor fmt::fmt)

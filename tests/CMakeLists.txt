@@ -21,8 +21,8 @@ desac_test(desac_actor_test unit
   DEPS desac_actor)
 
 desac_test(desac_learner_math_test unit
-  SOURCES learner_math_test.cc iqn_head_test.cc
-  DEPS desac_learner ${TORCH_LIBRARIES})
+  SOURCES learner_math_test.cc iqn_head_test.cc eigen_policy_test.cc
+  DEPS desac_learner desac_eigen_policy ${TORCH_LIBRARIES})
 
 desac_test(desac_learner_test unit
   SOURCES learner_test.cc
