@@ -80,15 +80,15 @@ void EigenPolicy::Forward(const float* observations, int64_t n, float* mu, float
 }
 
 void EigenPolicy::ActDeterministic(const float* observations, int64_t n, float* actions) {
-  std::vector<float> log_std(static_cast<size_t>(n) * action_size_);
-  Forward(observations, n, actions, log_std.data());
+  log_std_.resize(static_cast<size_t>(n) * action_size_);
+  Forward(observations, n, actions, log_std_.data());
   for (int64_t i = 0; i < n * action_size_; ++i) actions[i] = std::tanh(actions[i]);
 }
 
 void EigenPolicy::ActWithNoise(const float* observations, const float* noise, int64_t n, float* actions) {
-  std::vector<float> log_std(static_cast<size_t>(n) * action_size_);
-  Forward(observations, n, actions, log_std.data());
-  for (int64_t i = 0; i < n * action_size_; ++i) actions[i] = std::tanh(actions[i] + std::exp(log_std[i]) * noise[i]);
+  log_std_.resize(static_cast<size_t>(n) * action_size_);
+  Forward(observations, n, actions, log_std_.data());
+  for (int64_t i = 0; i < n * action_size_; ++i) actions[i] = std::tanh(actions[i] + std::exp(log_std_[i]) * noise[i]);
 }
 
 }  // namespace desac::model

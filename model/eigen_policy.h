@@ -41,7 +41,8 @@ class EigenPolicy {
   Layer head_;  // [2A, H]: mu, then log_std
   int action_size_ = 0, observation_size_ = 0;
   int64_t version_ = 0;
-  Matrix hidden_, out_;  // scratch
+  Matrix hidden_, out_;         // scratch
+  std::vector<float> log_std_;  // scratch of the Act* calls
 };
 
 }  // namespace desac::model
