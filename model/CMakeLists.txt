@@ -5,8 +5,10 @@ desac_library(desac_model
   DEPS desac_common absl::status absl::statusor fmt::fmt)
 target_link_libraries(desac_model PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
 # The fused critic head: built per instruction set (target_clones) and relies
-# on FMA contraction in the products; it includes no torch.
-set_source_files_properties(iqn_head.cc PROPERTIES COMPILE_OPTIONS "-O3;-ffp-contract=fast")
+# on FMA contraction in the products; it includes no torch. -Wno-psabi: GCC
+# warns that its 512-bit vector helpers would pass differently across an ABI
+# boundary, and they never cross one (internal, inlined).
+set_source_files_properties(iqn_head.cc PROPERTIES COMPILE_OPTIONS "-O3;-ffp-contract=fast;-Wno-psabi")
 
 # The policy's forward pass without LibTorch (Eigen), for actors.
 desac_library(desac_eigen_policy
