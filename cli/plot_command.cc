@@ -4,10 +4,12 @@
 #include <sys/wait.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <iostream>
 #include <iterator>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -193,22 +195,55 @@ double TickStep(double span) {
   return step;
 }
 
+// One run's rows: training values by update (kCurveColumns' order) and its
+// periodic evaluations (detection rate, its upper 95% bound, mean return).
+struct RunRows {
+  std::map<int64_t, std::vector<double>> train;
+  std::map<int64_t, std::array<double, 3>> eval;
+  bool has_uncertainty = false;  // SAC's rows carry zeros
+};
+
+// Runs sharing a --label are seeds of one method: drawn as their mean with a
+// min-max band, over the updates every one of them logged.
+struct Group {
+  std::string label;
+  std::vector<size_t> runs;
+};
+
+// Per update that every run has: update, then mean, min and max of each value.
+template <typename Rows>
+void WriteBand(const std::vector<const Rows*>& members, std::ostream& out) {
+  for (const auto& [update, first] : *members.front()) {
+    std::vector<const typename Rows::mapped_type*> at;
+    for (const Rows* m : members) {
+      const auto it = m->find(update);
+      if (it == m->end()) break;
+      at.push_back(&it->second);
+    }
+    if (at.size() != members.size()) continue;
+    out << update;
+    for (size_t c = 0; c < first.size(); ++c) {
+      double sum = 0, lo = (*at[0])[c], hi = lo;
+      for (const auto* v : at) {
+        sum += (*v)[c];
+        lo = std::min(lo, (*v)[c]);
+        hi = std::max(hi, (*v)[c]);
+      }
+      out << " " << sum / static_cast<double>(at.size()) << " " << lo << " " << hi;
+    }
+    out << "\n";
+  }
+}
+
 int Curves(const PlotFlags& f) {
   std::string arrows;
   int64_t last_update = 1;
-  std::vector<int> eval_points;  // per run
-  std::vector<std::string> data, evals;  // training rows; periodic evaluations
+  std::vector<RunRows> runs(f.metrics.size());
   bool any_eval = false;
-  std::vector<bool> has_uncertainty;  // per run: SAC's rows carry zeros
   for (size_t m = 0; m < f.metrics.size(); ++m) {
     std::ifstream in(f.metrics[m]);
     if (!in) return ReportError("plot", absl::NotFoundError(fmt::format("cannot read '{}'", f.metrics[m])));
-    data.push_back(fmt::format("{}.{}.dat", f.out, m));
-    evals.push_back(fmt::format("{}.{}.eval.dat", f.out, m));
-    std::ofstream dat(data.back()), eval_dat(evals.back());
     double last_scale = -1;
-    has_uncertainty.push_back(false);
-    eval_points.push_back(0);
     for (std::string line; std::getline(in, line);) {
       const nlohmann::json row = nlohmann::json::parse(line, nullptr, false);
       if (row.is_discarded()) continue;
@@ -216,17 +251,15 @@ int Curves(const PlotFlags& f) {
         absl::StatusOr<job::PeriodicEval> e = job::PeriodicEvalFromJson(row);
         if (!e.ok()) continue;
         any_eval = true;
-        ++eval_points.back();
-        eval_dat << e->update << " " << e->detection_rate << " " << e->detection_upper95 << " " << e->return_mean
-                 << "\n";
+        runs[m].eval[e->update] = {e->detection_rate, e->detection_upper95, e->return_mean};
         continue;
       }
       const job::TrainProgress p = job::ProgressFromMetricsRow(row);
       last_update = std::max(last_update, p.updates);
-      dat << p.updates;
-      for (const CurveColumn& c : kCurveColumns) dat << " " << c.value(p);
-      if (p.last.epistemic_mean > 0) has_uncertainty.back() = true;
-      dat << "\n";
+      std::vector<double>& values = runs[m].train[p.updates];
+      values.clear();
+      for (const CurveColumn& c : kCurveColumns) values.push_back(c.value(p));
+      if (p.last.epistemic_mean > 0) runs[m].has_uncertainty = true;
       if (m == 0 && last_scale >= 0 && p.detection_scale != last_scale) {
         arrows += fmt::format("set arrow from {},graph 0 to {},graph 1 nohead dt 2 lc rgb 'gray50'\n", p.updates,
                               p.updates);
@@ -234,6 +267,47 @@ int Curves(const PlotFlags& f) {
       last_scale = p.detection_scale;
     }
   }
+  std::vector<Group> groups;
+  for (size_t m = 0; m < f.metrics.size(); ++m) {
+    const std::string label = m < f.labels.size() ? f.labels[m] : f.metrics[m];
+    auto it = std::find_if(groups.begin(), groups.end(), [&](const Group& g) { return g.label == label; });
+    if (it == groups.end()) it = groups.insert(groups.end(), Group{label, {}});
+    it->runs.push_back(m);
+  }
+  // A single run is a band of one: mean = min = max.
+  std::vector<std::string> data, evals;
+  std::vector<bool> has_uncertainty;
+  for (size_t g = 0; g < groups.size(); ++g) {
+    std::vector<const std::map<int64_t, std::vector<double>>*> train;
+    std::vector<const std::map<int64_t, std::array<double, 3>>*> eval;
+    bool uncertainty = true;
+    for (size_t m : groups[g].runs) {
+      train.push_back(&runs[m].train);
+      eval.push_back(&runs[m].eval);
+      uncertainty = uncertainty && runs[m].has_uncertainty;
+    }
+    data.push_back(fmt::format("{}.{}.dat", f.out, g));
+    evals.push_back(fmt::format("{}.{}.eval.dat", f.out, g));
+    std::ofstream dat(data.back()), eval_dat(evals.back());
+    if (!train.front()->empty()) WriteBand(train, dat);
+    if (!eval.front()->empty()) WriteBand(eval, eval_dat);
+    has_uncertainty.push_back(uncertainty);
+  }
+  const auto title = [&](size_t g) {
+    const size_t n = groups[g].runs.size();
+    return n == 1 ? groups[g].label : fmt::format("{} (mean of {}; band: min-max)", groups[g].label, n);
+  };
+  // Band and mean of value column `c` (0-based) of a group's file.
+  const auto band = [&](const std::string& file, int c, size_t g, bool with_title) {
+    const int mean = 2 + 3 * c;
+    std::string out;
+    if (groups[g].runs.size() > 1) {
+      out += fmt::format("'{}' using 1:{}:{} with filledcurves fs transparent solid 0.2 noborder lc {} notitle, ",
+                         file, mean + 1, mean + 2, g + 1);
+    }
+    return out + fmt::format("'{}' using 1:{} with lines lw 1.5 lc {} {}", file, mean, g + 1,
+                             with_title ? fmt::format("title '{}'", title(g)) : std::string("notitle"));
+  };
   std::string body = "set multiplot layout 3,3 title 'Training curves (dashed: curriculum switches)'\n"
                      "set grid\nset key top left font ',8'\nset xlabel 'updates'\n"
                      "set format x '%.0s%c'\n" +
@@ -243,11 +317,9 @@ int Curves(const PlotFlags& f) {
     body += fmt::format("set title '{}'\n{}plot ", kCurveColumns[c].title,
                         log_y ? "set logscale y\nset format y '%g'\n" : "unset logscale y\nset format y '% h'\n");
     std::string lines;
-    for (size_t m = 0; m < data.size(); ++m) {
-      if (c >= 5 && !has_uncertainty[m]) continue;  // u_e, u_a: only runs with quantile critics
-      const std::string label = m < f.labels.size() ? f.labels[m] : f.metrics[m];
-      lines += fmt::format("{}'{}' using 1:{} with lines lw 1.5 lc {} title '{}'", lines.empty() ? "" : ", ",
-                           data[m], c + 2, m + 1, label);
+    for (size_t g = 0; g < groups.size(); ++g) {
+      if (c >= 5 && !has_uncertainty[g]) continue;  // u_e, u_a: only runs with quantile critics
+      lines += (lines.empty() ? "" : ", ") + band(data[g], c, g, true);
     }
     body += (lines.empty() ? "NaN title 'no quantile critics'" : lines) + "\n";
   }
@@ -255,12 +327,9 @@ int Curves(const PlotFlags& f) {
   static const char* kEvalTitles[] = {"eval detection (deterministic; dashed: upper 95%)", "eval mean return"};
   for (int c = 0; any_eval && c < 2; ++c) {
     body += fmt::format("set title '{}'\nunset logscale y\nplot ", kEvalTitles[c]);
-    for (size_t m = 0; m < evals.size(); ++m) {
-      const std::string label = m < f.labels.size() ? f.labels[m] : f.metrics[m];
-      // About 20 marks per run, however many evaluations it made.
-      body += fmt::format("{}'{}' using 1:{} with linespoints lw 1.5 lc {} pi {} title '{}'", m ? ", " : "",
-                          evals[m], c == 0 ? 2 : 4, m + 1, std::max(1, eval_points[m] / 20), label);
-      if (c == 0) body += fmt::format(", '{}' using 1:3 with lines dt 2 lc {} notitle", evals[m], m + 1);
+    for (size_t g = 0; g < groups.size(); ++g) {
+      body += (g ? ", " : "") + band(evals[g], c == 0 ? 0 : 2, g, true);
+      if (c == 0) body += fmt::format(", '{}' using 1:5 with lines dt 2 lc {} notitle", evals[g], g + 1);
     }
     body += "\n";
   }
@@ -296,7 +365,9 @@ Subcommand AddPlotCommand(CLI::App& parent) {
   }
   CLI::App* curves = app->add_subcommand("curves", "Training curves from metrics.jsonl files");
   curves->add_option("--metrics", f->metrics, "metrics.jsonl of a run (repeat)")->required()->check(CLI::ExistingFile);
-  curves->add_option("--label", f->labels, "Legend label per run");
+  curves->add_option("--label", f->labels,
+                     "Legend label per run; runs with the same label are seeds of one method, drawn as their mean "
+                     "with a min-max band");
   for (CLI::App* sub : {paths, maps, curves}) {
     sub->add_option("--out", f->out, "PNG file to write")->required();
   }

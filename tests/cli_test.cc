@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <set>
 #include <sstream>
 #include <string>
@@ -211,6 +212,52 @@ TEST(DesacCli, LogsAreJsonLinesOrFilteredByLevelOnRequest) {
   const Result wrong = RunDesac("--log-format xml env --episodes 1");
   EXPECT_EQ(wrong.exit_code, 2);
   EXPECT_EQ(CountLines(wrong.err), 1) << wrong.err;
+}
+
+// Runs with one label are seeds of one method: their mean and min-max band,
+// over the updates all of them logged; a run alone is its own band.
+TEST(DesacCli, PlotCurvesDrawsSeedsOfOneLabelAsMeanAndBand) {
+  const std::string dir = ::testing::TempDir() + "desac_cli_curves";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto run = [&](const std::string& name, double return_mean, bool extra_row) {
+    std::ofstream out(dir + "/" + name);
+    for (int64_t update : {100, 200}) {
+      out << nlohmann::json({{"update", update}, {"recent_return_mean", return_mean + update / 100},
+                             {"recent_detection_rate", 0.1}, {"alpha", 0.5}, {"critic_loss", 1.0},
+                             {"actor_loss", -1.0}, {"epistemic_mean", 0.2}, {"aleatoric_mean", 3.0},
+                             {"detection_scale", 1.0}})
+                 .dump()
+          << "\n";
+    }
+    if (extra_row) out << nlohmann::json({{"update", 300}, {"recent_return_mean", 99.0}}).dump() << "\n";
+    return dir + "/" + name;
+  };
+  const Result r = RunDesac("plot curves --metrics " + run("a.jsonl", 10, true) + " --metrics " +
+                            run("b.jsonl", 30, false) + " --metrics " + run("c.jsonl", 50, false) +
+                            " --label seeds --label seeds --label alone --out " + dir + "/curves.png");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(std::filesystem::file_size(dir + "/curves.png") > 10000);
+  std::ifstream seeds(dir + "/curves.png.0.dat"), alone(dir + "/curves.png.1.dat");
+  std::vector<std::vector<double>> rows;
+  for (std::string line; std::getline(seeds, line);) {
+    std::istringstream in(line);
+    rows.emplace_back(std::istream_iterator<double>(in), std::istream_iterator<double>());
+  }
+  ASSERT_EQ(rows.size(), 2u);  // update 300 is a's alone
+  EXPECT_EQ(rows[0].size(), 1u + 3 * 7);
+  EXPECT_EQ(std::vector<double>(rows[0].begin(), rows[0].begin() + 4), (std::vector<double>{100, 21, 11, 31}));
+  EXPECT_EQ(std::vector<double>(rows[1].begin(), rows[1].begin() + 4), (std::vector<double>{200, 22, 12, 32}));
+  EXPECT_EQ(std::vector<double>(rows[1].begin() + 4, rows[1].begin() + 7), (std::vector<double>{0.1, 0.1, 0.1}));
+  std::string first;
+  std::getline(alone, first);
+  EXPECT_EQ(first.substr(0, 13), "100 51 51 51 ");
+  const std::string script = [&] {
+    std::ifstream in(dir + "/curves.png.gp");
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }();
+  EXPECT_NE(script.find("title 'seeds (mean of 2; band: min-max)'"), std::string::npos) << script;
+  EXPECT_NE(script.find("title 'alone'"), std::string::npos);
 }
 
 // Everything but wall-clock and where the run lives, recursively.
