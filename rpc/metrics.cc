@@ -3,14 +3,12 @@
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/support/server_interceptor.h>
 #include <httplib.h>
-#include <prometheus/collectable.h>
 #include <prometheus/counter.h>
 #include <prometheus/histogram.h>
 #include <prometheus/registry.h>
 #include <prometheus/text_serializer.h>
 #include <sys/socket.h>
 
-#include <array>
 #include <atomic>
 #include <chrono>
 #include <exception>
@@ -111,7 +109,7 @@ void AppendFields(std::string_view info_name, MetricName (*name_of)(std::string_
 }
 
 // The status sources, read at each scrape.
-class StatusCollector final : public prometheus::Collectable {
+class StatusCollector {
  public:
   using Source = std::function<void(std::vector<prometheus::MetricFamily>*)>;
 
@@ -120,7 +118,7 @@ class StatusCollector final : public prometheus::Collectable {
     sources_.push_back(std::move(source));
   }
 
-  std::vector<prometheus::MetricFamily> Collect() const override {
+  std::vector<prometheus::MetricFamily> Collect() const {
     std::vector<prometheus::MetricFamily> out;
     std::lock_guard<std::mutex> lock(mu_);
     for (const Source& s : sources_) s(&out);
@@ -259,7 +257,7 @@ void Recorder::Instrument(grpc::ServerBuilder& builder) {
 // are served by cpp-httplib, whose threads have the default stack.
 struct Metrics::Impl {
   std::shared_ptr<Recorder> recorder = std::make_shared<Recorder>();
-  std::shared_ptr<StatusCollector> status = std::make_shared<StatusCollector>();
+  StatusCollector status;
   httplib::Server http;
   std::thread serving;
   std::atomic<bool> ended{false};  // the serving loop returned
@@ -267,7 +265,7 @@ struct Metrics::Impl {
 
   std::string Scrape() const {
     std::vector<prometheus::MetricFamily> families = recorder->registry()->Collect();
-    for (prometheus::MetricFamily& f : status->Collect()) families.push_back(std::move(f));
+    for (prometheus::MetricFamily& f : status.Collect()) families.push_back(std::move(f));
     return prometheus::TextSerializer().Serialize(families);
   }
 };
@@ -322,7 +320,7 @@ Metrics::~Metrics() {
 int Metrics::port() const { return impl_->port; }
 
 void Metrics::ExposeLearner(std::function<job::TrainStatus()> status) {
-  impl_->status->Add([status = std::move(status)](std::vector<prometheus::MetricFamily>* out) {
+  impl_->status.Add([status = std::move(status)](std::vector<prometheus::MetricFamily>* out) {
     const job::TrainStatus s = status();
     AppendFields(
         "desac_learner_info", LearnerMetricName, "LearnerService.GetStatus",
@@ -331,7 +329,7 @@ void Metrics::ExposeLearner(std::function<job::TrainStatus()> status) {
 }
 
 void Metrics::ExposeReplay(std::function<replay::ReplayInfo()> info) {
-  impl_->status->Add([info = std::move(info)](std::vector<prometheus::MetricFamily>* out) {
+  impl_->status.Add([info = std::move(info)](std::vector<prometheus::MetricFamily>* out) {
     const replay::ReplayInfo i = info();
     AppendFields(
         "desac_replay_info", ReplayMetricName, "ReplayService.Info",
@@ -340,7 +338,7 @@ void Metrics::ExposeReplay(std::function<replay::ReplayInfo()> info) {
 }
 
 void Metrics::ExposeActor(const RemoteActorCounters* counters) {
-  impl_->status->Add([counters](std::vector<prometheus::MetricFamily>* out) {
+  impl_->status.Add([counters](std::vector<prometheus::MetricFamily>* out) {
     AppendFields(
         "desac_actor_info", ActorMetricName, "The actor", [&](auto&& f) { ForEachActorCounter(*counters, f); }, out);
   });
