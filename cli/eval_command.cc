@@ -7,8 +7,8 @@
 
 #include "cli/command.h"
 #include "cli/episode_flags.h"
-#include "fmt/format.h"
 #include "eval/evaluation.h"
+#include "fmt/format.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::cli {
@@ -19,6 +19,7 @@ struct EvalFlags {
   EpisodeFlags episodes;
   float start_x = 45.0f, start_y = 0.0f;
   double throttle = -1.0;
+  std::string fallback = "hold";
   bool json = false;
   bool pool = false;
   bool stochastic = false;
@@ -32,6 +33,7 @@ int Run(const EvalFlags& f, const CLI::App& app) {
   options.stochastic = f.stochastic;
   const bool throttled = app.count("--throttle") > 0;
   if (throttled) options.throttle_u_max = f.throttle;
+  options.fallback = *eval::ParseFallback(f.fallback);
   std::vector<std::pair<std::string, eval::EvalResult>> results;
   for (const std::string& path : f.checkpoints) {
     absl::StatusOr<eval::EvalResult> r = eval::EvaluateCheckpoint(path, options);
@@ -64,7 +66,7 @@ int Run(const EvalFlags& f, const CLI::App& app) {
     std::cout << fmt::format("{} episodes per checkpoint, {} policy, detection scale {}, start ({}, {}), seed {}{}\n\n",
                              f.episodes.episodes, f.stochastic ? "stochastic" : "deterministic",
                              f.episodes.detection_scale, f.start_x, f.start_y, f.episodes.seed,
-                             throttled ? fmt::format(", throttle u_e > {}", f.throttle) : "")
+                             throttled ? fmt::format(", throttle u_e > {} ({})", f.throttle, f.fallback) : "")
               << eval::EvalResultToMarkdown(results, throttled);
   }
   return kExitOk;
@@ -102,9 +104,14 @@ Subcommand AddEvalCommand(CLI::App& parent) {
   AddEpisodeFlags(app, &f->episodes);
   app->add_option("--start-x", f->start_x, "Start x in nmi (training uses 45)")->capture_default_str();
   app->add_option("--start-y", f->start_y, "Start y in nmi (training uses 0)")->capture_default_str();
-  app->add_option("--throttle", f->throttle,
-                  "Take the fallback action (hold heading) where u_e(s, pi(s)) exceeds this")
-      ->check(CLI::NonNegativeNumber);
+  CLI::Option* throttle =
+      app->add_option("--throttle", f->throttle, "Take the --fallback action where u_e(s, pi(s)) exceeds this")
+          ->check(CLI::NonNegativeNumber);
+  app->add_option("--fallback", f->fallback,
+                  "What a throttled step does: hold (the heading) or turn-away (from the radar, at full rate)")
+      ->check(CLI::IsMember({"hold", "turn-away"}))
+      ->needs(throttle)
+      ->capture_default_str();
   app->add_flag("--pool", f->pool, "Add a column over the episodes of all checkpoints (e.g. seeds)");
   app->add_flag("--json", f->json,
                 "Print JSON instead of a Markdown table: one object for one checkpoint, an array of objects with "

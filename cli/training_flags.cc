@@ -5,8 +5,8 @@
 #include <iostream>
 
 #include "fmt/format.h"
-#include "spdlog/spdlog.h"
 #include "nlohmann/json.hpp"
+#include "spdlog/spdlog.h"
 
 namespace desac::cli {
 namespace {
@@ -33,7 +33,7 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
       ->check(CLI::ExistingDirectory)
       ->excludes("--config");
   app->add_flag("--resume-if-exists", f->resume_if_exists,
-               "Continue the run in --out if it holds a checkpoint, else start it (for restarted containers)")
+                "Continue the run in --out if it holds a checkpoint, else start it (for restarted containers)")
       ->needs("--out")
       ->excludes("--resume");
   app->add_flag("--print-config", f->print_config,
@@ -42,8 +42,11 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
   app->add_option("--seed", f->seed, "Seed of networks, actors and replay")->capture_default_str();
   app->add_option("--updates", f->updates, "Learner updates (default: the preset's)")
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}));
-  app->add_option("--critics", f->critics, "Critics in the ensemble, N")->check(CLI::Range(1, 64))->capture_default_str();
-  app->add_option("--threads", f->threads, "Learner worker threads W (default min(N, cores))")->check(CLI::Range(1, 256));
+  app->add_option("--critics", f->critics, "Critics in the ensemble, N")
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
+  app->add_option("--threads", f->threads, "Learner worker threads W (default min(N, cores))")
+      ->check(CLI::Range(1, 256));
   app->add_option("--curriculum", f->curriculum, "Detection scale by update, e.g. 1@0,4@200000,9@400000");
   app->add_option("--eval-episodes", f->eval_episodes, "Episodes of the final evaluation")
       ->check(CLI::Range(int64_t{0}, int64_t{100'000'000}))
@@ -57,8 +60,16 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
   app->add_option("--beta", f->beta, "CVaR level beta (DESAC)")->check(CLI::Range(1e-6, 1.0));
   app->add_option("--epistemic-weight", f->epistemic_weight, "Intrinsic reward weight w_e (DESAC)");
   app->add_option("--aleatoric-weight", f->aleatoric_weight, "Intrinsic reward weight w_a (DESAC)");
+  app->add_option("--intrinsic-at", f->intrinsic_at,
+                  "Where u_e, u_a are computed (DESAC): next = (s', a') from the target critics, current = (s, a) "
+                  "from the online critics, as the paper writes them")
+      ->check(CLI::IsMember({"next", "current"}))
+      ->capture_default_str();
+  app->add_flag("--mask-intrinsic-on-terminal", f->mask_intrinsic_on_terminal,
+                "No intrinsic terms on terminal transitions (DESAC)");
   for (const char* flag : {"--algo", "--preset", "--out", "--seed", "--updates", "--critics", "--curriculum",
-                           "--eval-episodes", "--eval-every", "--push-every", "--beta", "--epistemic-weight", "--aleatoric-weight"}) {
+                           "--eval-episodes", "--eval-every", "--push-every", "--beta", "--epistemic-weight",
+                           "--aleatoric-weight", "--intrinsic-at", "--mask-intrinsic-on-terminal"}) {
     app->get_option(flag)->excludes("--resume");
   }
 }
@@ -98,11 +109,13 @@ absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f, cons
   if (app.count("--beta")) o.learner.beta = f.beta;
   if (app.count("--epistemic-weight")) o.learner.epistemic_weight = f.epistemic_weight;
   if (app.count("--aleatoric-weight")) o.learner.aleatoric_weight = f.aleatoric_weight;
+  if (app.count("--intrinsic-at")) o.learner.intrinsic_at = *learner::ParseIntrinsicAt(f.intrinsic_at);
+  if (app.count("--mask-intrinsic-on-terminal")) o.learner.mask_intrinsic_on_terminal = true;
   return options;
 }
 
 absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& f, const CLI::App& app,
-                                                 const std::function<void(job::TrainOptions*)>& customize) {
+                                             const std::function<void(job::TrainOptions*)>& customize) {
   job::TrainOptions options;
   if (!f.resume.empty()) {
     if (app.count("--threads")) options.learner.workers = f.threads;
@@ -123,21 +136,20 @@ std::string OutputDirectory(const TrainingFlags& f, const job::TrainOptions& o) 
 
 void PrintProgress(const job::TrainProgress& p) {
   spdlog::info(
-                   "{:>8}/{} updates {:5.1f}%  env {:>9}  {:6.1f} upd/s  {:7.0f} env/s  ETA {:>7}"
-                   "  return {:6.2f}  detect {:.2f}  alpha {:.4f}  u_e {:.3g}  u_a {:.3g}"
-                   "  critic {:.3g}  scale {}",
-                   p.updates, p.total_updates, 100.0 * p.updates / p.total_updates, p.env_steps,
-                   p.updates_per_second, p.env_steps_per_second, Duration(p.eta_seconds),
-                   p.recent_return, p.recent_detection_rate, p.last.alpha, p.last.epistemic_mean,
-                   p.last.aleatoric_mean, p.last.critic_loss, p.detection_scale);
+      "{:>8}/{} updates {:5.1f}%  env {:>9}  {:6.1f} upd/s  {:7.0f} env/s  ETA {:>7}"
+      "  return {:6.2f}  detect {:.2f}  alpha {:.4f}  u_e {:.3g}  u_a {:.3g}"
+      "  critic {:.3g}  scale {}",
+      p.updates, p.total_updates, 100.0 * p.updates / p.total_updates, p.env_steps, p.updates_per_second,
+      p.env_steps_per_second, Duration(p.eta_seconds), p.recent_return, p.recent_detection_rate, p.last.alpha,
+      p.last.epistemic_mean, p.last.aleatoric_mean, p.last.critic_loss, p.detection_scale);
 }
 
 void PrintEvaluation(const job::PeriodicEval& e) {
-  spdlog::info("{:>8} updates  eval {} episodes at scale {}: detection {:.3f} (upper 95% {:.3f})"
-                           "  return {:6.2f}  target {:.3f}  timeout {:.3f}  {:.1f} s{}",
-                           e.update, e.episodes, e.detection_scale, e.detection_rate, e.detection_upper95,
-                           e.return_mean, e.target_rate, e.timeout_rate, e.seconds,
-                           e.best ? "  -> best.pt" : "");
+  spdlog::info(
+      "{:>8} updates  eval {} episodes at scale {}: detection {:.3f} (upper 95% {:.3f})"
+      "  return {:6.2f}  target {:.3f}  timeout {:.3f}  {:.1f} s{}",
+      e.update, e.episodes, e.detection_scale, e.detection_rate, e.detection_upper95, e.return_mean, e.target_rate,
+      e.timeout_rate, e.seconds, e.best ? "  -> best.pt" : "");
 }
 
 }  // namespace desac::cli

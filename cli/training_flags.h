@@ -6,8 +6,8 @@
 #include <functional>
 #include <string>
 
-#include "absl/status/statusor.h"
 #include "CLI/CLI.hpp"
+#include "absl/status/statusor.h"
 #include "job/trainer.h"
 
 namespace desac::cli {
@@ -29,6 +29,8 @@ struct TrainingFlags {
   int64_t eval_every = 0;
   int64_t push_every = 100;
   double beta = 0.7, epistemic_weight = 0, aleatoric_weight = 0;
+  std::string intrinsic_at = "next";
+  bool mask_intrinsic_on_terminal = false;
 };
 
 // Registers the shared flags on `app`; every one but --threads excludes --resume.
@@ -43,7 +45,7 @@ absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& flags, 
 // `customize` applied, validated; with --resume only the thread count (the
 // checkpoint's options win).
 absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& flags, const CLI::App& app,
-                                                 const std::function<void(job::TrainOptions*)>& customize);
+                                             const std::function<void(job::TrainOptions*)>& customize);
 // runs/ALGO-PRESET-seedS unless --out or --resume says otherwise.
 std::string OutputDirectory(const TrainingFlags& flags, const job::TrainOptions& options);
 // --print-config: `options` as a --config file on stdout.

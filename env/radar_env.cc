@@ -1,5 +1,6 @@
 #include "env/radar_env.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string_view>
 
@@ -13,14 +14,12 @@ namespace {
 
 absl::Status RequirePositive(std::string_view name, double value) {
   if (std::isfinite(value) && value > 0.0) return absl::OkStatus();
-  return absl::InvalidArgumentError(
-      fmt::format("RadarEnvOptions.{} must be a finite number > 0, got {}", name, value));
+  return absl::InvalidArgumentError(fmt::format("RadarEnvOptions.{} must be a finite number > 0, got {}", name, value));
 }
 
 absl::Status RequireFinite(std::string_view name, double value) {
   if (std::isfinite(value)) return absl::OkStatus();
-  return absl::InvalidArgumentError(
-      fmt::format("RadarEnvOptions.{} must be finite, got {}", name, value));
+  return absl::InvalidArgumentError(fmt::format("RadarEnvOptions.{} must be finite, got {}", name, value));
 }
 
 }  // namespace
@@ -36,25 +35,22 @@ absl::Status RadarEnvOptions::Validate() const {
   if (start_heading) {
     if (auto s = RequireFinite("start_heading", *start_heading); !s.ok()) return s;
   }
-  for (const auto& [name, value] :
-       {std::pair<std::string_view, double>{"speed", speed},
-        {"max_turn", max_turn},
-        {"detection_scale", detection_scale},
-        {"distance_reward_width", distance_reward_width},
-        {"observation_scale", observation_scale}}) {
+  for (const auto& [name, value] : {std::pair<std::string_view, double>{"speed", speed},
+                                    {"max_turn", max_turn},
+                                    {"detection_scale", detection_scale},
+                                    {"distance_reward_width", distance_reward_width},
+                                    {"observation_scale", observation_scale}}) {
     if (auto s = RequirePositive(name, value); !s.ok()) return s;
   }
   if (!std::isfinite(distance_reward_scale) || distance_reward_scale < 0.0f) {
-    return absl::InvalidArgumentError(fmt::format(
-        "RadarEnvOptions.distance_reward_scale must be finite and >= 0, got {}", distance_reward_scale));
+    return absl::InvalidArgumentError(
+        fmt::format("RadarEnvOptions.distance_reward_scale must be finite and >= 0, got {}", distance_reward_scale));
   }
   if (max_turn >= internal::kPi) {
-    return absl::InvalidArgumentError(
-        fmt::format("RadarEnvOptions.max_turn must be below pi, got {}", max_turn));
+    return absl::InvalidArgumentError(fmt::format("RadarEnvOptions.max_turn must be below pi, got {}", max_turn));
   }
   if (time_limit < 1) {
-    return absl::InvalidArgumentError(
-        fmt::format("RadarEnvOptions.time_limit must be >= 1, got {}", time_limit));
+    return absl::InvalidArgumentError(fmt::format("RadarEnvOptions.time_limit must be >= 1, got {}", time_limit));
   }
   if (start_x <= 0.0f) {
     return absl::InvalidArgumentError(
@@ -88,13 +84,22 @@ float WrapAngle(double angle) {
   return wrapped >= internal::kPi ? wrapped - internal::kTwoPi : wrapped;
 }
 
+float TurnAwayFromRadar(const RadarEnvOptions& o, const float* observation) {
+  const double away_x = observation[0] * o.observation_scale - o.radar_x;
+  const double away_y = observation[1] * o.observation_scale - o.radar_y;
+  const double sin_psi = observation[2], cos_psi = observation[3];  // velocity (sin psi, cos psi)
+  // Counter-clockwise angle from the velocity to the away direction; positive
+  // actions turn clockwise.
+  const double angle = std::atan2(sin_psi * away_y - cos_psi * away_x, sin_psi * away_x + cos_psi * away_y);
+  return static_cast<float>(std::clamp(-angle / o.max_turn, -1.0, 1.0));
+}
+
 absl::StatusOr<RadarEnv> RadarEnv::Create(const RadarEnvOptions& options, uint64_t seed) {
   if (auto s = options.Validate(); !s.ok()) return s;
   return RadarEnv(options, seed);
 }
 
-RadarEnv::RadarEnv(const RadarEnvOptions& options, uint64_t seed)
-    : options_(options), params_(options) {
+RadarEnv::RadarEnv(const RadarEnvOptions& options, uint64_t seed) : options_(options), params_(options) {
   const common::Xoshiro128State s = common::SeedXoshiro128(seed);
   s0_ = s.s0;
   s1_ = s.s1;
@@ -112,8 +117,7 @@ Observation RadarEnv::Reset() {
 StepResult RadarEnv::Step(float action) {
   const internal::Lanes lanes{&x_, &y_, &heading_, &t_, &s0_, &s1_, &s2_, &s3_};
   StepResult result;
-  internal::StepLanes(params_, lanes, &action, result.observation.data(), &result.reward,
-                      &result.outcome, 1);
+  internal::StepLanes(params_, lanes, &action, result.observation.data(), &result.reward, &result.outcome, 1);
   return result;
 }
 

@@ -86,6 +86,11 @@ uint64_t EnvSeed(uint64_t run_seed, uint64_t actor_id, uint64_t env_index);
 // Wraps an angle to [-pi, pi).
 float WrapAngle(double angle);
 
+// The action, in [-1, 1], that turns toward flying straight away from the
+// radar as fast as the turn rate allows, read from an observation's position
+// and heading: the throttling fallback that leaves the radar behind.
+float TurnAwayFromRadar(const RadarEnvOptions& options, const float* observation);
+
 struct StepResult {
   Observation observation;  // after the move, also on the last step
   float reward = 0.0f;

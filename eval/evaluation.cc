@@ -43,8 +43,7 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
       const int64_t m = static_cast<int64_t>(live.size());
       agent.Act(obs.data(), m, /*deterministic=*/!o.stochastic, actions.data());
       if (uncertainty) {
-        if (auto s = agent.Uncertainty(obs.data(), actions.data(), m, ue.data(), ua.data());
-            !s.ok()) {
+        if (auto s = agent.Uncertainty(obs.data(), actions.data(), m, ue.data(), ua.data()); !s.ok()) {
           return s;
         }
         for (int64_t j = 0; j < m; ++j) {
@@ -58,7 +57,8 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
         const int64_t i = live[j];
         float a = actions[j];
         if (o.throttle_u_max && ue[j] > *o.throttle_u_max) {
-          a = o.fallback_action;
+          a = o.fallback == Fallback::kHold ? 0.0f
+                                            : env::TurnAwayFromRadar(o.env, &obs[j * env::kRadarObservationSize]);
           ++out->throttled;
         }
         const env::StepResult r = envs[i].Step(a);
@@ -82,15 +82,20 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
 
 }  // namespace
 
+std::string_view FallbackName(Fallback fallback) { return fallback == Fallback::kHold ? "hold" : "turn-away"; }
+
+absl::StatusOr<Fallback> ParseFallback(std::string_view name) {
+  if (name == "hold") return Fallback::kHold;
+  if (name == "turn-away") return Fallback::kTurnAway;
+  return absl::InvalidArgumentError(fmt::format("unknown fallback '{}': expected hold or turn-away", name));
+}
+
 absl::Status EvalOptions::Validate() const {
   if (auto s = env.Validate(); !s.ok()) return s;
   if (episodes < 1) return absl::InvalidArgumentError(fmt::format("episodes must be >= 1, got {}", episodes));
   if (threads < 1) return absl::InvalidArgumentError(fmt::format("threads must be >= 1, got {}", threads));
   if (throttle_u_max && !(*throttle_u_max >= 0.0)) {
     return absl::InvalidArgumentError(fmt::format("throttle threshold must be >= 0, got {}", *throttle_u_max));
-  }
-  if (!(fallback_action >= -1.0f && fallback_action <= 1.0f)) {
-    return absl::InvalidArgumentError(fmt::format("fallback action must be in [-1, 1], got {}", fallback_action));
   }
   return absl::OkStatus();
 }
@@ -192,9 +197,7 @@ nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& s) {
 }
 
 nlohmann::json EvalResultToJson(const EvalResult& r, bool throttled) {
-  auto optional = [](const std::optional<double>& v) {
-    return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
-  };
+  auto optional = [](const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
   nlohmann::json j = EpisodeStatsToJson(r.stats);
   j["epistemic_mean"] = optional(r.epistemic_mean);
   j["aleatoric_mean"] = optional(r.aleatoric_mean);
@@ -202,8 +205,7 @@ nlohmann::json EvalResultToJson(const EvalResult& r, bool throttled) {
   return j;
 }
 
-std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalResult>>& results,
-                                 bool throttled) {
+std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalResult>>& results, bool throttled) {
   std::string out = "| |";
   std::string rule = "| --- |";
   for (const auto& [label, r] : results) {

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -16,6 +17,14 @@
 
 namespace desac::eval {
 
+// What a throttled step does instead of the policy's action.
+enum class Fallback {
+  kHold,      // action 0: hold the heading
+  kTurnAway,  // env::TurnAwayFromRadar
+};
+std::string_view FallbackName(Fallback fallback);
+absl::StatusOr<Fallback> ParseFallback(std::string_view name);
+
 struct EvalOptions {
   env::RadarEnvOptions env;  // its detection_scale is the evaluation's
   int64_t episodes = 1000;
@@ -23,7 +32,7 @@ struct EvalOptions {
   int threads = 1;  // episodes split in fixed blocks: results do not depend on it
   // Throttling: where u_e(s, pi(s)) > u_max the fallback action is taken.
   std::optional<double> throttle_u_max;
-  float fallback_action = 0.0f;  // hold heading
+  Fallback fallback = Fallback::kHold;
   // Whether to compute u_e and u_a at every step (DESAC); throttling needs them.
   bool uncertainty = true;
   // Actions sampled from the tanh-Gaussian policy, as the actors do, instead
@@ -52,8 +61,7 @@ EvalResult PoolResults(const std::vector<EvalResult>& results);
 // Episode e starts in the environment seeded EnvSeed(seed, 0, e). NotFound /
 // InvalidArgument for a bad checkpoint; FailedPrecondition when throttling a
 // checkpoint without quantile critics.
-absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& checkpoint_path,
-                                              const EvalOptions& options);
+absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& checkpoint_path, const EvalOptions& options);
 
 // The JSON object of `desac eval --json`: episodes, return_min, return_mean,
 // return_max, return_variance, detection_probability, detection_ci95,

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <thread>
 
-#include "fmt/format.h"
 #include "common/json_fields.h"
+#include "fmt/format.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::learner {
@@ -49,6 +49,14 @@ absl::Status Check(bool ok, std::string_view what, double value) {
 
 }  // namespace
 
+std::string_view IntrinsicAtName(IntrinsicAt at) { return at == IntrinsicAt::kCurrent ? "current" : "next"; }
+
+absl::StatusOr<IntrinsicAt> ParseIntrinsicAt(std::string_view name) {
+  if (name == "next") return IntrinsicAt::kNext;
+  if (name == "current") return IntrinsicAt::kCurrent;
+  return absl::InvalidArgumentError(fmt::format("unknown intrinsic_at '{}': expected next or current", name));
+}
+
 absl::Status LearnerOptions::Validate() const {
   if (auto s = network.Validate(); !s.ok()) return s;
   const std::pair<bool, std::pair<std::string_view, double>> checks[] = {
@@ -75,15 +83,15 @@ absl::Status LearnerOptions::Validate() const {
   return absl::OkStatus();
 }
 
-int LearnerOptions::ResolvedWorkers() const {
-  return workers > 0 ? workers : std::min(network.critics, Cores());
-}
+int LearnerOptions::ResolvedWorkers() const { return workers > 0 ? workers : std::min(network.critics, Cores()); }
 
 void to_json(nlohmann::json& j, const LearnerOptions& options) {
   LearnerOptions o = options;
   j = nlohmann::json::object();
   j["algo"] = model::AlgoName(o.network.algo);
   ForEachNumber(o, [&](const char* name, auto& field) { j[name] = field; });
+  j["intrinsic_at"] = IntrinsicAtName(o.intrinsic_at);
+  j["mask_intrinsic_on_terminal"] = o.mask_intrinsic_on_terminal;
 }
 
 absl::Status FromJson(const nlohmann::json& j, LearnerOptions* o) {
@@ -96,9 +104,22 @@ absl::Status FromJson(const nlohmann::json& j, LearnerOptions* o) {
       o->network.algo = *algo;
       continue;
     }
+    if (key == "intrinsic_at") {
+      if (!value.is_string()) return absl::InvalidArgumentError("learner option intrinsic_at must be a string");
+      absl::StatusOr<IntrinsicAt> at = ParseIntrinsicAt(value.get<std::string>());
+      if (!at.ok()) return at.status();
+      o->intrinsic_at = *at;
+      continue;
+    }
+    if (key == "mask_intrinsic_on_terminal") {
+      if (!value.is_boolean()) {
+        return absl::InvalidArgumentError("learner option mask_intrinsic_on_terminal must be true or false");
+      }
+      o->mask_intrinsic_on_terminal = value.get<bool>();
+      continue;
+    }
     if (key == kRetiredIntraOpThreads) continue;
-    const absl::Status s = common::AssignJsonNumber(
-        [&](auto&& f) { ForEachNumber(*o, f); }, key, value, "learner");
+    const absl::Status s = common::AssignJsonNumber([&](auto&& f) { ForEachNumber(*o, f); }, key, value, "learner");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }
   return o->Validate();

@@ -4,12 +4,21 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 
 #include "absl/status/statusor.h"
 #include "model/model_options.h"
 #include "nlohmann/json_fwd.hpp"
 
 namespace desac::learner {
+
+// Where DESAC's intrinsic terms u_e, u_a are computed: at (s', a') from the
+// target critics' Zt, which the target needs anyway (next), or at (s, a) from
+// the online critics at the same target taus, as the paper writes them
+// (current; one more forward pass per critic).
+enum class IntrinsicAt { kNext, kCurrent };
+std::string_view IntrinsicAtName(IntrinsicAt at);
+absl::StatusOr<IntrinsicAt> ParseIntrinsicAt(std::string_view name);
 
 struct LearnerOptions {
   model::NetworkOptions network;
@@ -33,6 +42,9 @@ struct LearnerOptions {
   // Intrinsic reward weights on u_e and u_a in the target (DESAC).
   double epistemic_weight = 1e-3;
   double aleatoric_weight = -1e-3;
+  IntrinsicAt intrinsic_at = IntrinsicAt::kNext;
+  // Drop the intrinsic terms on terminal transitions (a timeout is not one).
+  bool mask_intrinsic_on_terminal = false;
   // Quantile loss: 0 = pinball, > 0 = Huber with this kappa, divided by kappa.
   double huber_kappa = 0.0;
   int batch_size = 256;

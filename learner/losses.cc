@@ -19,8 +19,8 @@ namespace {
 // computes the same inside its kernel.
 class QuantileLossFunction : public torch::autograd::Function<QuantileLossFunction> {
  public:
-  static Tensor forward(torch::autograd::AutogradContext* ctx, const Tensor& z, const Tensor& taus,
-                        const Tensor& y, double kappa) {
+  static Tensor forward(torch::autograd::AutogradContext* ctx, const Tensor& z, const Tensor& taus, const Tensor& y,
+                        double kappa) {
     const Tensor zc = z.detach().contiguous(), tc = taus.contiguous(), yc = y.contiguous();
     const int64_t b = zc.size(0), k = zc.size(1), kt = yc.size(1);
     Tensor grad = torch::empty_like(zc);
@@ -56,17 +56,14 @@ Tensor QuantileLoss(const Tensor& z, const Tensor& taus, const Tensor& y, double
   return QuantileLossFunction::apply(z, taus.detach(), y.detach(), kappa);
 }
 
-Tensor DistributionalTarget(const Tensor& reward, const Tensor& not_done, const Tensor& zt,
-                            const Tensor& next_log_pi, double alpha, double gamma,
-                            double epistemic_weight, double aleatoric_weight) {
-  const Tensor ue = model::internal::EpistemicUncertainty(zt).unsqueeze(1);
-  const Tensor ua = model::internal::AleatoricUncertainty(zt).unsqueeze(1);
-  return reward + epistemic_weight * ue + aleatoric_weight * ua +
-         gamma * not_done * (zt.mean(0) - alpha * next_log_pi);
+Tensor DistributionalTarget(const Tensor& reward, const Tensor& not_done, const Tensor& zt, const Tensor& next_log_pi,
+                            double alpha, double gamma, const Tensor& ue, const Tensor& ua, double epistemic_weight,
+                            double aleatoric_weight) {
+  return reward + epistemic_weight * ue + aleatoric_weight * ua + gamma * not_done * (zt.mean(0) - alpha * next_log_pi);
 }
 
-Tensor SacTarget(const Tensor& reward, const Tensor& not_done, const Tensor& qt,
-                 const Tensor& next_log_pi, double alpha, double gamma) {
+Tensor SacTarget(const Tensor& reward, const Tensor& not_done, const Tensor& qt, const Tensor& next_log_pi,
+                 double alpha, double gamma) {
   return reward + gamma * not_done * (std::get<0>(qt.min(0)) - alpha * next_log_pi);
 }
 

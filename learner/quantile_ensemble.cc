@@ -25,26 +25,35 @@ class QuantileEnsemble : public CriticEnsemble {
     heads_.resize(options.network.critics);
   }
 
-  CriticTargets Targets(const BatchTensors& b, model::internal::Actor& actor, at::Generator& generator,
-                        double alpha, UpdateProbe* probe) override {
+  CriticTargets Targets(const BatchTensors& b, model::internal::Actor& actor, at::Generator& generator, double alpha,
+                        UpdateProbe* probe) override {
     torch::NoGradGuard no_grad;
     const LearnerOptions& o = options_;
     const model::internal::PolicySample next = SamplePolicy(actor, b.next_obs, generator);
     // The same target taus for every critic, so their spread compares like levels.
     const Tensor taus = at::rand({o.batch_size, o.target_quantiles}, generator);
     const Tensor features = fused() ? Tensor() : model::internal::CosineFeatures(taus, o.network.embedding);
-    std::vector<Tensor> zt(size());
+    const bool at_current = o.intrinsic_at == IntrinsicAt::kCurrent;
+    std::vector<Tensor> zt(size()), z_current(at_current ? size() : 0);
     ForEachCritic([&](int i) {
       torch::NoGradGuard worker_no_grad;
       zt[i] = fused() ? targets_[i]->FusedForward(b.next_obs, next.action, taus, heads_[i])
                       : targets_[i]->forward(b.next_obs, next.action, features);
+      if (at_current) {
+        z_current[i] = fused() ? critics_[i]->FusedForward(b.obs, b.act, taus, heads_[i])
+                               : critics_[i]->forward(b.obs, b.act, features);
+      }
     });
     const Tensor stacked = torch::stack(zt);  // [N, B, K']
+    const Tensor uncertain = at_current ? torch::stack(z_current) : stacked;
+    const Tensor ue = model::internal::EpistemicUncertainty(uncertain).unsqueeze(1);  // [B, 1]
+    const Tensor ua = model::internal::AleatoricUncertainty(uncertain).unsqueeze(1);
+    const Tensor keep = o.mask_intrinsic_on_terminal ? b.not_done : torch::ones_like(b.not_done);
     CriticTargets t;
-    t.y = DistributionalTarget(b.reward, b.not_done, stacked, next.log_prob, alpha, o.gamma, o.epistemic_weight,
-                               o.aleatoric_weight);
-    t.epistemic_mean = model::internal::EpistemicUncertainty(stacked).mean().item<double>();
-    t.aleatoric_mean = model::internal::AleatoricUncertainty(stacked).mean().item<double>();
+    t.y = DistributionalTarget(b.reward, b.not_done, stacked, next.log_prob, alpha, o.gamma, ue * keep, ua * keep,
+                               o.epistemic_weight, o.aleatoric_weight);
+    t.epistemic_mean = ue.mean().item<double>();
+    t.aleatoric_mean = ua.mean().item<double>();
     if (probe) {
       probe->next_actions = ToVector(next.action);
       probe->next_log_pi = ToVector(next.log_prob);

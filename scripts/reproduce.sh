@@ -8,7 +8,8 @@
 # Writes docs/results/reproduction.md (or --out) and docs/figures/*.png.
 #
 #   scripts/reproduce.sh [--seeds "1 2 3"] [--preset fast|fast-paper-lr|paper] [--scale 9]
-#                        [--episodes 1000] [--ablations] [--critics-study] [--jobs 2] [--train-only]
+#                        [--episodes 1000] [--ablations] [--critics-study] [--intrinsic-study] [--jobs 2]
+#                        [--train-only]
 #                        [--out docs/results/reproduction.md]
 #
 # --scale S trains with the preset's curriculum ending at detection scale S
@@ -24,14 +25,16 @@
 # interrupted one continues from its checkpoint). --jobs single-threaded runs at a time
 # (default: one per core). --ablations adds DESAC with beta 1.0 and 0.4, with w_e = w_a = 0,
 # and with N = 5, for every seed. --critics-study adds DESAC with N = 1, 3, 5 and 10 critics
-# (the preset's N = 2 is the desac arm; N = 1 has no epistemic term).
+# (the preset's N = 2 is the desac arm; N = 1 has no epistemic term). --intrinsic-study adds DESAC
+# with u_e, u_a at (s, a) from the online critics (desac-sa) and with them masked on terminal
+# transitions (desac-mask).
 # The body is one block, read whole before it runs, so editing this file
 # while a reproduction runs cannot change what it does.
 {
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-seeds="1 2 3" preset=fast scale=9 episodes=1000 ablations=0 critics_study=0 jobs=$(nproc) out=docs/results/reproduction.md train_only=0
+seeds="1 2 3" preset=fast scale=9 episodes=1000 ablations=0 critics_study=0 intrinsic_study=0 jobs=$(nproc) out=docs/results/reproduction.md train_only=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --seeds) seeds=$2; shift 2 ;;
@@ -40,6 +43,7 @@ while [ $# -gt 0 ]; do
     --episodes) episodes=$2; shift 2 ;;
     --ablations) ablations=1; shift ;;
     --critics-study) critics_study=1; shift ;;
+    --intrinsic-study) intrinsic_study=1; shift ;;
     --jobs) jobs=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
     --train-only) train_only=1; shift ;;
@@ -86,6 +90,12 @@ desac-n$n|--algo desac --critics $n"
   done
 fi
 
+if [ "$intrinsic_study" = 1 ]; then
+  variants="$variants
+desac-sa|--algo desac --intrinsic-at current
+desac-mask|--algo desac --mask-intrinsic-on-terminal"
+fi
+
 train() {  # name flags seed
   local dir
   dir=$(run_dir "$1" "$3")
@@ -113,7 +123,7 @@ fi
 {
   echo "# Reproduction: preset $preset, seeds $seeds, $episodes evaluation episodes at detection scale $scale"
   echo
-  echo "Made by \`scripts/reproduce.sh --seeds \"$seeds\" --preset $preset --scale $scale --episodes $episodes$( [ "$ablations" = 1 ] && echo ' --ablations')$( [ "$critics_study" = 1 ] && echo ' --critics-study') --out $out\`"
+  echo "Made by \`scripts/reproduce.sh --seeds \"$seeds\" --preset $preset --scale $scale --episodes $episodes$( [ "$ablations" = 1 ] && echo ' --ablations')$( [ "$critics_study" = 1 ] && echo ' --critics-study')$( [ "$intrinsic_study" = 1 ] && echo ' --intrinsic-study') --out $out\`"
   echo "on $(nproc) cores ($(lscpu | sed -n 's/^Model name: *//p')), $(date -u +%F)."
   echo "Evaluation episodes: seed $eval_seed, unseen by training and by the periodic evaluations."
   echo

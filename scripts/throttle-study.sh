@@ -1,21 +1,24 @@
 #!/usr/bin/env bash
 # Uncertainty throttling (ALGORITHM.md): sweeps the threshold U on u_e(s, pi(s))
-# above which the fallback action (hold heading) replaces the policy's, from
-# the training start (45, 0) and from starts the agent never trained on.
-# Writes docs/results/throttle.md.
+# above which the fallback replaces the policy's action (hold: the heading;
+# turn-away: from the radar at full rate), from the training start (45, 0) and
+# from starts the agent never trained on.
+# Writes docs/results/throttle.md (hold) or docs/results/throttle-turn-away.md.
 #
-#   scripts/throttle-study.sh [CHECKPOINT] [EPISODES]
+#   scripts/throttle-study.sh [CHECKPOINT] [EPISODES] [hold|turn-away]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 checkpoint=${1:-models/desac-fast-seed1.pt}
 episodes=${2:-1000}
+fallback=${3:-hold}
 desac=build/bin/desac
 [ -x "$desac" ] || scripts/build.sh
 out=docs/results/throttle.md
+[ "$fallback" = hold ] || out=docs/results/throttle-$fallback.md
 {
-  echo "# Throttling study: $checkpoint, $episodes episodes per cell, detection scale 9"
+  echo "# Throttling study: $checkpoint, fallback $fallback, $episodes episodes per cell, detection scale 9"
   echo
-  echo "Made by \`scripts/throttle-study.sh $checkpoint $episodes\`, $(date -u +%F)."
+  echo "Made by \`scripts/throttle-study.sh $checkpoint $episodes $fallback\`, $(date -u +%F)."
   echo "Each cell: detection probability / mean return / share of steps throttled."
   echo
   echo "| start (x, y) | no throttle | U = 1 | U = 0.3 | U = 0.1 | U = 0.03 |"
@@ -26,7 +29,7 @@ out=docs/results/throttle.md
     for u in none 1 0.3 0.1 0.03; do
       args=(eval --checkpoint "$checkpoint" --episodes "$episodes" --detection-scale 9 --threads "$(nproc)"
             --start-x "$x" --start-y "$y" --json)
-      [ "$u" = none ] || args+=(--throttle "$u")
+      [ "$u" = none ] || args+=(--throttle "$u" --fallback "$fallback")
       json=$("$desac" "${args[@]}")
       row+=$(jq -r '" \(.detection_probability | . * 1000 | round / 1000) / \(.return_mean | . * 10 | round / 10) / \((.throttled_share // 0) | . * 1000 | round / 1000) |"' <<< "$json")
     done

@@ -1,5 +1,5 @@
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -112,6 +112,32 @@ TEST(RadarEnv, TurnRightThenMove) {
   EXPECT_NEAR(r.observation[3], std::cos(kTurn), 1e-7);
   const double d = std::hypot(45.0 + kV * std::sin(kTurn) - 20.0, kV * std::cos(kTurn));
   EXPECT_NEAR(r.observation[4], d / 45.0, 1e-6);
+}
+
+// At (30, 0), 10 nmi east of the radar, "away" is due east (psi = pi/2).
+TEST(TurnAwayFromRadar, TurnsTowardDueAwayAtFullRateAndHoldsIt) {
+  const RadarEnvOptions o;
+  const auto action = [&](float x, float y, double psi) {
+    const float obs[5] = {x / 45.0f, y / 45.0f, static_cast<float>(std::sin(psi)), static_cast<float>(std::cos(psi)),
+                          0.0f};
+    return TurnAwayFromRadar(o, obs);
+  };
+  EXPECT_EQ(action(30, 0, 0.0), 1.0f);              // north: east is 90 degrees to the right
+  EXPECT_EQ(action(30, 0, kPi), -1.0f);             // south: east is 90 degrees to the left
+  EXPECT_NEAR(action(30, 0, kPi / 2), 0.0f, 1e-6);  // already flying away
+  // 0.05 rad left of away: a right turn of 0.05 / (6 degrees) that ends on it.
+  EXPECT_NEAR(action(30, 0, kPi / 2 - 0.05), 0.05 / kTurn, 1e-5);
+  EXPECT_NEAR(action(30, 0, kPi / 2 + 0.05), -0.05 / kTurn, 1e-5);
+  // North of the radar at (20, 10), away is due north: from east, turn left.
+  EXPECT_EQ(action(20, 10, kPi / 2), -1.0f);
+  EXPECT_NEAR(action(20, 10, 0.0), 0.0f, 1e-6);
+  // Flown from (45, 0) heading north, the heading reaches the away bearing
+  // (compass: atan2(east, north) of the offset from the radar) and tracks it.
+  RadarEnv env = MakeEnv(WithHeading(0.0));
+  Observation obs = env.Reset();
+  for (int t = 0; t < 40; ++t) obs = env.Step(TurnAwayFromRadar(o, obs.data())).observation;
+  EXPECT_NEAR(env.heading(), std::atan2(env.x() - 20.0, env.y()), 1e-3);
+  EXPECT_GT(env.heading(), kPi / 2 - 0.2);  // about east, bent north by the turn's offset
 }
 
 TEST(RadarEnv, ActionsAreClippedToPlusMinusOne) {
@@ -257,8 +283,7 @@ class DetectionProbability : public ::testing::TestWithParam<DetectionCase> {};
 
 TEST_P(DetectionProbability, MatchesTheExactProductFormula) {
   const DetectionCase c = GetParam();
-  const double exact = testing::ExactConstantFlight(c.heading_degrees * kDeg, c.action, c.sigma2)
-                           .detection_probability;
+  const double exact = testing::ExactConstantFlight(c.heading_degrees * kDeg, c.action, c.sigma2).detection_probability;
   ScriptedRolloutOptions o;
   o.env.start_heading = static_cast<float>(c.heading_degrees * kDeg);
   o.env.detection_scale = static_cast<float>(c.sigma2);
@@ -273,12 +298,9 @@ TEST_P(DetectionProbability, MatchesTheExactProductFormula) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Flights, DetectionProbability,
-                         ::testing::Values(DetectionCase{-76.1, 0.0, 9.0},
-                                           DetectionCase{-80.0, 0.0, 4.0},
-                                           DetectionCase{-105.0, 0.0, 9.0},
-                                           DetectionCase{-60.0, -0.08, 9.0},
-                                           DetectionCase{-50.0, -0.1, 9.0},
-                                           DetectionCase{-100.0, 0.03, 1.0}),
+                         ::testing::Values(DetectionCase{-76.1, 0.0, 9.0}, DetectionCase{-80.0, 0.0, 4.0},
+                                           DetectionCase{-105.0, 0.0, 9.0}, DetectionCase{-60.0, -0.08, 9.0},
+                                           DetectionCase{-50.0, -0.1, 9.0}, DetectionCase{-100.0, 0.03, 1.0}),
                          [](const ::testing::TestParamInfo<DetectionCase>& info) {
                            return "case" + std::to_string(info.index);
                          });
@@ -385,9 +407,11 @@ TEST(VecEnv, RefusesUnknownOrOutOfRangeParametersAndKeepsItsOwn) {
   RadarEnvOptions options;
   options.start_heading = 0.0f;
   VecEnv vec = *VecEnv::Create(options, 4, 1);
-  for (const EnvParameters& bad : std::vector<EnvParameters>{
-           {{"detection_scale", 1e30f}, {"wind", 3.0f}}, {{"detection_scale", 0.0f}},
-           {{"detection_scale", -1.0f}}, {{"detection_scale", INFINITY}}, {{"detection_scale", NAN}}}) {
+  for (const EnvParameters& bad : std::vector<EnvParameters>{{{"detection_scale", 1e30f}, {"wind", 3.0f}},
+                                                             {{"detection_scale", 0.0f}},
+                                                             {{"detection_scale", -1.0f}},
+                                                             {{"detection_scale", INFINITY}},
+                                                             {{"detection_scale", NAN}}}) {
     const absl::Status s = vec.SetParameters(bad);
     EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << EnvParametersText(bad);
     EXPECT_EQ(s.code(), vec.CheckParameters(bad).code());

@@ -4,6 +4,7 @@
 
 #include <cmath>
 
+#include "fmt/format.h"
 #include "gtest/gtest.h"
 #include "learner/critic_ensemble.h"
 #include "learner/learner.h"
@@ -52,8 +53,8 @@ TEST(QuantileLoss, GradientMatchesAutogradOfTheTensorFormula) {
     Tensor zr = z0.clone().requires_grad_(true);
     const Tensor d = y.unsqueeze(1) - zr.unsqueeze(2);
     const Tensor w = (taus.unsqueeze(2) - (d.detach() < 0).to(torch::kFloat)).abs();
-    const Tensor l = kappa == 0.0 ? d.abs()
-                                  : torch::where(d.abs() <= kappa, 0.5 * d * d / kappa, d.abs() - 0.5 * kappa);
+    const Tensor l =
+        kappa == 0.0 ? d.abs() : torch::where(d.abs() <= kappa, 0.5 * d * d / kappa, d.abs() - 0.5 * kappa);
     const Tensor reference = (w * l).mean(2).sum(1).mean(0);
     reference.backward();
     EXPECT_NEAR(QuantileLoss(z0, taus, y, kappa).item<double>(), reference.item<double>(), 1e-5);
@@ -74,16 +75,17 @@ TEST(Uncertainty, ConstructedEnsemble) {
 }
 
 TEST(Targets, TerminalDoesNotBootstrapAndTimeoutDoes) {
-  // Same ensemble as above, r = 1, log pi' = -1, alpha = 0.5, gamma = 0.9,
-  // w_e = 0.1, w_a = -0.3: r + w_e u_e + w_a u_a = 1 + 0.1 - 0.2 = 0.9.
+  // The ensemble above (u_e = 1, u_a = 2/3), r = 1, log pi' = -1, alpha = 0.5,
+  // gamma = 0.9, w_e = 0.1, w_a = -0.3: r + w_e u_e + w_a u_a = 1 + 0.1 - 0.2 = 0.9.
   const Tensor zt = torch::tensor({1.0f, 2.0f, 3.0f, 3.0f, 4.0f, 5.0f}).reshape({2, 1, 3});
   const Tensor r = torch::ones({1, 1}), log_pi = -torch::ones({1, 1});
-  const Tensor terminal = DistributionalTarget(r, torch::zeros({1, 1}), zt, log_pi, 0.5, 0.9, 0.1, -0.3);
+  const Tensor ue = torch::ones({1, 1}), ua = torch::full({1, 1}, 2.0f / 3.0f);
+  const Tensor terminal = DistributionalTarget(r, torch::zeros({1, 1}), zt, log_pi, 0.5, 0.9, ue, ua, 0.1, -0.3);
   EXPECT_TRUE(torch::allclose(terminal, torch::full({1, 3}, 0.9f)));
   // Timeout: bootstraps from mean_i Zt = [2, 3, 4] plus the entropy bonus 0.5.
-  const Tensor timeout = DistributionalTarget(r, torch::ones({1, 1}), zt, log_pi, 0.5, 0.9, 0.1, -0.3);
-  EXPECT_TRUE(torch::allclose(timeout, torch::tensor({0.9f + 0.9f * 2.5f, 0.9f + 0.9f * 3.5f,
-                                                     0.9f + 0.9f * 4.5f}).unsqueeze(0)));
+  const Tensor timeout = DistributionalTarget(r, torch::ones({1, 1}), zt, log_pi, 0.5, 0.9, ue, ua, 0.1, -0.3);
+  EXPECT_TRUE(torch::allclose(
+      timeout, torch::tensor({0.9f + 0.9f * 2.5f, 0.9f + 0.9f * 3.5f, 0.9f + 0.9f * 4.5f}).unsqueeze(0)));
   // SAC: the minimum of the critics, 2 < 5.
   const Tensor qt = torch::tensor({5.0f, 2.0f}).reshape({2, 1, 1});
   EXPECT_NEAR(SacTarget(r, torch::ones({1, 1}), qt, log_pi, 0.5, 0.9).item<double>(), 1 + 0.9 * 2.5, 1e-6);
@@ -113,8 +115,7 @@ TEST(TanhGaussian, StableLogProbEqualsTheNaiveFormulaWhereBothAreFinite) {
   EXPECT_TRUE(torch::allclose(stable, naive, 1e-3, 1e-4));
   // Far out the naive form divides by 1 - tanh^2 = 0; the stable one stays finite.
   const Tensor far = torch::full({1, 1}, 20.0f);
-  EXPECT_TRUE(std::isinf(
-      (-torch::log(1 - torch::tanh(far).pow(2))).item<float>()));
+  EXPECT_TRUE(std::isinf((-torch::log(1 - torch::tanh(far).pow(2))).item<float>()));
   EXPECT_TRUE(std::isfinite(model::internal::TanhGaussianLogProb(far, far, torch::zeros({1, 1})).item<float>()));
 }
 
@@ -208,9 +209,7 @@ Networks LoadNetworks(const std::string& path, const LearnerOptions& o, bool tar
   return n;
 }
 
-Tensor FromVector(const std::vector<float>& v, std::vector<int64_t> shape) {
-  return torch::tensor(v).reshape(shape);
-}
+Tensor FromVector(const std::vector<float>& v, std::vector<int64_t> shape) { return torch::tensor(v).reshape(shape); }
 
 Tensor Obs(const std::vector<float>& v) { return FromVector(v, {-1, testing::TestSpec().observation_size}); }
 
@@ -286,10 +285,17 @@ std::vector<float> ActorGradient(const Tensor& loss, model::internal::Actor& act
   return flat;
 }
 
-// Step 4 by hand, in double, from the target critics of the checkpoint before
-// the update and the update's own draws (a', log pi', tau').
-TEST(Update, DesacTargetIsTheFormulaOnTheTargetCritics) {
-  const LearnerOptions o = UpdateTestOptions(model::Algo::kDesac, 3);
+// Step 4 by hand, in double, from the checkpoint before the update and the
+// update's own draws (a', log pi', tau'): the bootstrap from the target critics
+// at (s', a'); u_e, u_a from the same Zt (kNext) or from the online critics at
+// (s, a) and the same taus (kCurrent), dropped on terminal rows when masked.
+void ExpectDesacTargetIsTheFormula(IntrinsicAt at, bool mask_terminal) {
+  SCOPED_TRACE(fmt::format("intrinsic at {}, masked {}", IntrinsicAtName(at), mask_terminal));
+  LearnerOptions o = UpdateTestOptions(model::Algo::kDesac, 3);
+  o.intrinsic_at = at;
+  o.mask_intrinsic_on_terminal = mask_terminal;
+  o.epistemic_weight = 0.5;  // large enough that a wrong u_e moves y beyond the tolerance
+  o.aleatoric_weight = -0.25;
   std::unique_ptr<Learner> l = *Learner::Create(o);
   ASSERT_TRUE(l->Update(desac::testing::RandomTransitions(32, 1)).ok());  // targets != online, alpha moved
   const replay::Transitions batch = BatchWithTerminalAndTimeout(2);
@@ -299,33 +305,43 @@ TEST(Update, DesacTargetIsTheFormulaOnTheTargetCritics) {
 
   const int n = 3, bsz = 32, kt = 6;
   Networks targets = LoadNetworks(u.before, o, /*target=*/true);
+  Networks online = LoadNetworks(u.before, o, /*target=*/false);
   const Tensor next_obs = Obs(batch.next_observations), next_act = FromVector(probe.next_actions, {bsz, 1});
-  const Tensor features = model::internal::CosineFeatures(FromVector(probe.target_taus, {bsz, kt}), o.network.embedding);
-  std::vector<Tensor> zt;
-  for (int i = 0; i < n; ++i) zt.push_back(targets.quantile[i]->forward(next_obs, next_act, features));
+  const Tensor features =
+      model::internal::CosineFeatures(FromVector(probe.target_taus, {bsz, kt}), o.network.embedding);
+  const Tensor obs = Obs(batch.observations), act = FromVector(batch.actions, {bsz, 1});
+  std::vector<Tensor> zt, zc;
+  for (int i = 0; i < n; ++i) {
+    zt.push_back(targets.quantile[i]->forward(next_obs, next_act, features));
+    zc.push_back(online.quantile[i]->forward(obs, act, features));
+  }
   const Tensor z = torch::stack(zt).to(torch::kFloat64);  // [N, B, K']
+  const Tensor zu = at == IntrinsicAt::kCurrent ? torch::stack(zc).to(torch::kFloat64) : z;
   auto zv = z.accessor<double, 3>();
+  auto uv = zu.accessor<double, 3>();
   double ue_sum = 0, ua_sum = 0;
   for (int b = 0; b < bsz; ++b) {
     double ue = 0, ua = 0, mean_over_critics[6];
     for (int k = 0; k < kt; ++k) {
-      double m = 0, m2 = 0;
+      double m = 0, u_mean = 0, u_var = 0;
       for (int i = 0; i < n; ++i) m += zv[i][b][k] / n;
-      for (int i = 0; i < n; ++i) m2 += (zv[i][b][k] - m) * (zv[i][b][k] - m) / n;
-      ue += m2 / kt;  // mean over k of the variance across critics
+      for (int i = 0; i < n; ++i) u_mean += uv[i][b][k] / n;
+      for (int i = 0; i < n; ++i) u_var += (uv[i][b][k] - u_mean) * (uv[i][b][k] - u_mean) / n;
+      ue += u_var / kt;  // mean over k of the variance across critics
       mean_over_critics[k] = m;
     }
     for (int i = 0; i < n; ++i) {
       double m = 0, m2 = 0;
-      for (int k = 0; k < kt; ++k) m += zv[i][b][k] / kt;
-      for (int k = 0; k < kt; ++k) m2 += (zv[i][b][k] - m) * (zv[i][b][k] - m) / kt;
+      for (int k = 0; k < kt; ++k) m += uv[i][b][k] / kt;
+      for (int k = 0; k < kt; ++k) m2 += (uv[i][b][k] - m) * (uv[i][b][k] - m) / kt;
       ua += m2 / n;  // mean over critics of the variance across k
     }
     ue_sum += ue;
     ua_sum += ua;
     const double not_done = 1.0 - batch.terminated[b];
+    const double intrinsic = (mask_terminal ? not_done : 1.0) * (o.epistemic_weight * ue + o.aleatoric_weight * ua);
     for (int k = 0; k < kt; ++k) {
-      const double y = batch.rewards[b] + o.epistemic_weight * ue + o.aleatoric_weight * ua +
+      const double y = batch.rewards[b] + intrinsic +
                        o.gamma * not_done * (mean_over_critics[k] - probe.alpha * probe.next_log_pi[b]);
       EXPECT_NEAR(probe.target[b * kt + k], y, 1e-5 * std::max(1.0, std::fabs(y))) << "row " << b << ", k " << k;
     }
@@ -334,8 +350,22 @@ TEST(Update, DesacTargetIsTheFormulaOnTheTargetCritics) {
   // same for every k; the timeout row varies with k.
   for (int k = 1; k < kt; ++k) EXPECT_EQ(probe.target[k], probe.target[0]);
   EXPECT_NE(probe.target[kt + 1], probe.target[kt]);
+  if (mask_terminal) {
+    EXPECT_NEAR(probe.target[0], batch.rewards[0], 1e-6);  // r alone
+  }
   EXPECT_NEAR(report.epistemic_mean, ue_sum / bsz, 1e-4 * ue_sum / bsz);
   EXPECT_NEAR(report.aleatoric_mean, ua_sum / bsz, 1e-5 * ua_sum / bsz);
+}
+
+TEST(Update, DesacTargetIsTheFormulaOnTheTargetCritics) { ExpectDesacTargetIsTheFormula(IntrinsicAt::kNext, false); }
+
+TEST(Update, DesacIntrinsicTermsAtTheCurrentPairComeFromTheOnlineCritics) {
+  ExpectDesacTargetIsTheFormula(IntrinsicAt::kCurrent, false);
+  ExpectDesacTargetIsTheFormula(IntrinsicAt::kCurrent, true);
+}
+
+TEST(Update, DesacMaskedIntrinsicTermsAreZeroOnTerminalTransitions) {
+  ExpectDesacTargetIsTheFormula(IntrinsicAt::kNext, true);
 }
 
 // Step 6: the actor's gradient, as the update splits it (entropy term by
@@ -394,8 +424,8 @@ TEST(Update, SacActorFollowsEachSamplesLowestCriticAndTargetsTakeTheMin) {
     for (int b = 0; b < 32; ++b) {
       double lowest = qt[0][b];
       for (int i = 1; i < n; ++i) lowest = std::min<double>(lowest, qt[i][b]);
-      const double y = batch.rewards[b] + o.gamma * (1.0 - batch.terminated[b]) *
-                                              (lowest - probe.alpha * probe.next_log_pi[b]);
+      const double y =
+          batch.rewards[b] + o.gamma * (1.0 - batch.terminated[b]) * (lowest - probe.alpha * probe.next_log_pi[b]);
       EXPECT_NEAR(probe.target[b], y, 1e-5 * std::max(1.0, std::fabs(y))) << "N = " << n << ", row " << b;
     }
 

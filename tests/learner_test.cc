@@ -1,14 +1,16 @@
+#include "learner/learner.h"
+
 #include <ATen/Parallel.h>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 
-#include "fmt/format.h"
-#include "gtest/gtest.h"
 #include "common/stats.h"
 #include "eval/evaluation.h"
-#include "learner/learner.h"
+#include "fmt/format.h"
+#include "gtest/gtest.h"
 #include "learner/shard_pool.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
@@ -19,7 +21,6 @@ namespace desac::learner {
 namespace {
 
 using testing::RadarSized;
-
 
 LearnerOptions Small(model::Algo algo, int critics) {
   LearnerOptions o = RadarSized();
@@ -108,15 +109,13 @@ TEST_P(Sharding, UpdatesAreBitIdenticalForAnyWorkerAndThreadCount) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Algos, Sharding,
-                         ::testing::Values(ShardingCase{model::Algo::kDesac, false},
-                                           ShardingCase{model::Algo::kDesac, true},
-                                           ShardingCase{model::Algo::kSac, false},
-                                           ShardingCase{model::Algo::kSac, true}),
-                         [](const auto& info) {
-                           return std::string(model::AlgoName(info.param.algo)) +
-                                  (info.param.default_sizes ? "_default_sizes" : "_small");
-                         });
+INSTANTIATE_TEST_SUITE_P(
+    Algos, Sharding,
+    ::testing::Values(ShardingCase{model::Algo::kDesac, false}, ShardingCase{model::Algo::kDesac, true},
+                      ShardingCase{model::Algo::kSac, false}, ShardingCase{model::Algo::kSac, true}),
+    [](const auto& info) {
+      return std::string(model::AlgoName(info.param.algo)) + (info.param.default_sizes ? "_default_sizes" : "_small");
+    });
 
 // The fused critic (the default) and the LibTorch graph it replaced make the
 // same update from the same state: every parameter within 1e-5 of its
@@ -334,8 +333,12 @@ TEST(LearnerOptions, DefaultsAreAlgorithmMdAndJsonRoundTrips) {
   EXPECT_EQ(d.initial_alpha, 0.1);
   EXPECT_EQ(d.target_entropy, -1.0);
   EXPECT_EQ(d.batch_size, 256);
+  EXPECT_EQ(d.intrinsic_at, IntrinsicAt::kNext);
+  EXPECT_FALSE(d.mask_intrinsic_on_terminal);
   LearnerOptions o = Small(model::Algo::kSac, 5);
   o.beta = 0.4;
+  o.intrinsic_at = IntrinsicAt::kCurrent;
+  o.mask_intrinsic_on_terminal = true;
   LearnerOptions back = RadarSized();  // the sizes are the environment's, not options
   ASSERT_TRUE(FromJson(nlohmann::json(o), &back).ok());
   EXPECT_EQ(nlohmann::json(back), nlohmann::json(o));
@@ -344,6 +347,9 @@ TEST(LearnerOptions, DefaultsAreAlgorithmMdAndJsonRoundTrips) {
   EXPECT_NE(s.message().find("unknown learner option 'critcs'"), std::string::npos) << s;
   EXPECT_FALSE(FromJson(nlohmann::json{{"beta", 1.5}}, &back).ok());
   EXPECT_FALSE(FromJson(nlohmann::json{{"algo", "ppo"}}, &back).ok());
+  s = FromJson(nlohmann::json{{"intrinsic_at", "later"}}, &back);
+  EXPECT_EQ(s.message(), "unknown intrinsic_at 'later': expected next or current") << s;
+  EXPECT_FALSE(FromJson(nlohmann::json{{"mask_intrinsic_on_terminal", 1}}, &back).ok());
 }
 
 TEST(PoolResults, PoolsEpisodesAndWeightsUncertaintyBySteps) {
@@ -370,6 +376,80 @@ TEST(PoolResults, PoolsEpisodesAndWeightsUncertaintyBySteps) {
   EXPECT_FALSE(eval::PoolResults({a, b}).epistemic_mean.has_value());
 }
 
+// Episode e of the evaluation flown by `action_of(observation)` alone, as
+// EvaluateCheckpoint seeds it.
+std::vector<env::EpisodeRecord> FlyScripted(const eval::EvalOptions& o,
+                                            const std::function<float(const env::Observation&)>& action_of) {
+  std::vector<env::EpisodeRecord> records;
+  for (int64_t e = 0; e < o.episodes; ++e) {
+    env::RadarEnv env = *env::RadarEnv::Create(o.env, env::EnvSeed(o.seed, 0, e));
+    env::Observation obs = env.Reset();
+    env::EpisodeRecord rec;
+    for (;;) {
+      const env::StepResult r = env.Step(action_of(obs));
+      rec.episode_return += r.reward;
+      if (r.done()) {
+        rec.length = env.steps();
+        rec.outcome = r.outcome;
+        break;
+      }
+      obs = r.observation;
+    }
+    records.push_back(rec);
+  }
+  return records;
+}
+
+void ExpectSameEpisodes(const std::vector<env::EpisodeRecord>& a, const std::vector<env::EpisodeRecord>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t e = 0; e < a.size(); ++e) {
+    EXPECT_EQ(a[e].outcome, b[e].outcome) << "episode " << e;
+    EXPECT_EQ(a[e].length, b[e].length) << "episode " << e;
+    EXPECT_NEAR(a[e].episode_return, b[e].episode_return, 1e-9 * std::max(1.0, b[e].episode_return)) << e;
+  }
+}
+
+// Two untrained critics disagree everywhere (u_e > 0), so a threshold of 0
+// throttles every step: the episodes are the fallback's own flight.
+TEST(Throttle, AtThresholdZeroEveryStepFliesTheFallback) {
+  std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
+  const std::string path = TempPath("throttle.pt");
+  ASSERT_TRUE(l->Save(path, "{}").ok());
+  eval::EvalOptions o;
+  o.episodes = 24;
+  o.seed = 31;
+  o.threads = 2;
+  const eval::EvalResult free = *eval::EvaluateCheckpoint(path, o);
+  EXPECT_EQ(free.throttled_share, 0.0);
+
+  o.throttle_u_max = 0.0;
+  const eval::EvalResult hold = *eval::EvaluateCheckpoint(path, o);
+  EXPECT_EQ(hold.throttled_share, 1.0);
+  ExpectSameEpisodes(hold.episodes, FlyScripted(o, [](const env::Observation&) { return 0.0f; }));
+
+  o.fallback = eval::Fallback::kTurnAway;
+  const eval::EvalResult away = *eval::EvaluateCheckpoint(path, o);
+  EXPECT_EQ(away.throttled_share, 1.0);
+  ExpectSameEpisodes(away.episodes, FlyScripted(o, [&](const env::Observation& obs) {
+                       return env::TurnAwayFromRadar(o.env, obs.data());
+                     }));
+  // From (45, 0) no path turning away gets within 21 nmi of the radar
+  // (p_d < exp(-21^2 / 9) = 5e-22 a step) or west of x = 41: every episode times out.
+  EXPECT_EQ(away.stats.timeout, o.episodes);
+
+  o.throttle_u_max = 1e30;  // never exceeded: the policy's own flight
+  const eval::EvalResult never = *eval::EvaluateCheckpoint(path, o);
+  EXPECT_EQ(never.throttled_share, 0.0);
+  ExpectSameEpisodes(never.episodes, free.episodes);
+
+  std::unique_ptr<Learner> sac = Make(Small(model::Algo::kSac, 2));
+  const std::string sac_path = TempPath("throttle_sac.pt");
+  ASSERT_TRUE(sac->Save(sac_path, "{}").ok());
+  EXPECT_EQ(eval::EvaluateCheckpoint(sac_path, o).status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(eval::ParseFallback("turn-away").value(), eval::Fallback::kTurnAway);
+  EXPECT_EQ(eval::ParseFallback("left").status().message(), "unknown fallback 'left': expected hold or turn-away");
+}
+
 TEST(ShardPool, RunsTheJobOnEveryWorkerAndPropagatesErrors) {
   ShardPool pool(3, nullptr);
   std::vector<int> ran(3, 0);
@@ -377,8 +457,8 @@ TEST(ShardPool, RunsTheJobOnEveryWorkerAndPropagatesErrors) {
   pool.Run([&](int w) { ran[w]++; });
   EXPECT_EQ(ran, (std::vector<int>{2, 2, 2}));
   EXPECT_THROW(pool.Run([](int w) {
-                 if (w == 1) throw std::runtime_error("boom");
-               }),
+    if (w == 1) throw std::runtime_error("boom");
+  }),
                std::runtime_error);
   EXPECT_TRUE(ShardPool::Owns(1, 3, 4));
   EXPECT_FALSE(ShardPool::Owns(0, 3, 4));
