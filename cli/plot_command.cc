@@ -15,8 +15,8 @@
 #include <vector>
 
 #include "cli/command.h"
-#include "fmt/format.h"
 #include "eval/figures.h"
+#include "fmt/format.h"
 #include "job/periodic_eval.h"
 #include "job/train_status.h"
 #include "model/agent.h"
@@ -76,8 +76,8 @@ absl::Status RunGnuplot(const std::string& script) {
 // Writes the script beside the figure and draws it.
 absl::Status Draw(const std::string& out, const std::string& body, int width = 1200, int height = 900) {
   const std::string script = out + ".gp";
-  std::ofstream(script) << fmt::format("set terminal pngcairo size {},{} font 'Sans,11'\nset output '{}'\n",
-                                       width, height, out)
+  std::ofstream(script) << fmt::format("set terminal pngcairo size {},{} font 'Sans,11'\nset output '{}'\n", width,
+                                       height, out)
                         << body;
   if (auto s = RunGnuplot(script); !s.ok()) return s;
   std::cout << "wrote " << out << " (data and script beside it)\n";
@@ -102,10 +102,11 @@ int Trajectories(const PlotFlags& f) {
     if (!paths.ok()) return ReportError("plot", paths.status());
     WritePaths(*paths, dat);
     const size_t first = c * f.headings.size();
-    plots += fmt::format("{}for [i={}:{}] '{}' index i using 1:2 with lines lw 1.5 lc rgb '{}' notitle, "
-                         "NaN with lines lw 2 lc rgb '{}' title '{}'",
-                         plots.empty() ? "" : ", ", first, first + f.headings.size() - 1, data,
-                         sac ? "#ff7f0e" : "#1f77b4", sac ? "#ff7f0e" : "#1f77b4", label);
+    plots += fmt::format(
+        "{}for [i={}:{}] '{}' index i using 1:2 with lines lw 1.5 lc rgb '{}' notitle, "
+        "NaN with lines lw 2 lc rgb '{}' title '{}'",
+        plots.empty() ? "" : ", ", first, first + f.headings.size() - 1, data, sac ? "#ff7f0e" : "#1f77b4",
+        sac ? "#ff7f0e" : "#1f77b4", label);
   }
   dat.close();
   const std::string radar_note =
@@ -120,16 +121,16 @@ int Trajectories(const PlotFlags& f) {
       "set arrow from first 0,graph 0 to first 0,graph 1 nohead dt 2 lc rgb 'gray40'\n"
       "set label 3 'x = 0 (the goal)' at first 0,graph 0.97 left offset 0.5,0 tc rgb 'gray30' font ',9'\n"
       "plot {}\n",
-      env.start_x, env.start_y, f.headings.size(), radar_note, RadarObjects(env, f.contour_scale, "red"),
-      env.start_x, env.start_y, env.start_x, env.start_y, plots);
+      env.start_x, env.start_y, f.headings.size(), radar_note, RadarObjects(env, f.contour_scale, "red"), env.start_x,
+      env.start_y, env.start_x, env.start_y, plots);
   if (auto s = Draw(f.out, body); !s.ok()) return ReportError("plot", s);
   return kExitOk;
 }
 
 int Uncertainty(const PlotFlags& f) {
   env::RadarEnvOptions env;
-  absl::StatusOr<eval::UncertaintyGrid> grid = eval::UncertaintyMap(
-      f.checkpoints.front(), 0.0f, 45.0f, f.nx, -20.0f, 20.0f, f.ny, static_cast<float>(-M_PI / 2), env);
+  absl::StatusOr<eval::UncertaintyGrid> grid = eval::UncertaintyMap(f.checkpoints.front(), 0.0f, 45.0f, f.nx, -20.0f,
+                                                                    20.0f, f.ny, static_cast<float>(-M_PI / 2), env);
   if (!grid.ok()) return ReportError("plot", grid.status());
   const std::string data = f.out + ".dat", paths_data = f.out + ".paths.dat";
   std::ofstream dat(data);
@@ -261,8 +262,8 @@ int Curves(const PlotFlags& f) {
       for (const CurveColumn& c : kCurveColumns) values.push_back(c.value(p));
       if (p.last.epistemic_mean > 0) runs[m].has_uncertainty = true;
       if (m == 0 && last_scale >= 0 && p.detection_scale != last_scale) {
-        arrows += fmt::format("set arrow from {},graph 0 to {},graph 1 nohead dt 2 lc rgb 'gray50'\n", p.updates,
-                              p.updates);
+        arrows +=
+            fmt::format("set arrow from {},graph 0 to {},graph 1 nohead dt 2 lc rgb 'gray50'\n", p.updates, p.updates);
       }
       last_scale = p.detection_scale;
     }
@@ -298,30 +299,41 @@ int Curves(const PlotFlags& f) {
     return n == 1 ? groups[g].label : fmt::format("{} (mean of {}; band: min-max)", groups[g].label, n);
   };
   // Band and mean of value column `c` (0-based) of a group's file.
-  const auto band = [&](const std::string& file, int c, size_t g, bool with_title) {
+  const auto band = [&](const std::string& file, int c, size_t g, bool with_title, const char* axes = "x1y1") {
     const int mean = 2 + 3 * c;
     std::string out;
     if (groups[g].runs.size() > 1) {
-      out += fmt::format("'{}' using 1:{}:{} with filledcurves fs transparent solid 0.2 noborder lc {} notitle, ",
-                         file, mean + 1, mean + 2, g + 1);
+      out +=
+          fmt::format("'{}' using 1:{}:{} axes {} with filledcurves fs transparent solid 0.2 noborder lc {} notitle, ",
+                      file, mean + 1, mean + 2, axes, g + 1);
     }
-    return out + fmt::format("'{}' using 1:{} with lines lw 1.5 lc {} {}", file, mean, g + 1,
+    return out + fmt::format("'{}' using 1:{} axes {} with lines lw 1.5 lc {} {}", file, mean, axes, g + 1,
                              with_title ? fmt::format("title '{}'", title(g)) : std::string("notitle"));
   };
-  std::string body = "set multiplot layout 3,3 title 'Training curves (dashed: curriculum switches)'\n"
-                     "set grid\nset key top left font ',8'\nset xlabel 'updates'\n"
-                     "set format x '%.0s%c'\n" +
-                     fmt::format("set xtics {}\n", TickStep(static_cast<double>(last_update))) + arrows;
+  // SAC's critic loss is a squared error, DESAC's a quantile loss: with both,
+  // DESAC's goes on the right-hand axis.
+  const bool split_critic_loss = std::count(has_uncertainty.begin(), has_uncertainty.end(), true) > 0 &&
+                                 std::count(has_uncertainty.begin(), has_uncertainty.end(), false) > 0;
+  constexpr int kCriticLoss = 3;
+  std::string body =
+      "set multiplot layout 3,3 title 'Training curves (dashed: curriculum switches)'\n"
+      "set grid\nset key top left font ',8'\nset xlabel 'updates'\n"
+      "set format x '%.0s%c'\n" +
+      fmt::format("set xtics {}\n", TickStep(static_cast<double>(last_update))) + arrows;
   for (int c = 0; c < static_cast<int>(std::size(kCurveColumns)); ++c) {
     const bool log_y = c == 2 || c >= 5;
-    body += fmt::format("set title '{}'\n{}plot ", kCurveColumns[c].title,
-                        log_y ? "set logscale y\nset format y '%g'\n" : "unset logscale y\nset format y '% h'\n");
+    const bool split = c == kCriticLoss && split_critic_loss;
+    body += fmt::format("set title '{}'\n{}{}plot ",
+                        split ? "critic loss (SAC: left axis, DESAC: right)" : kCurveColumns[c].title,
+                        log_y ? "set logscale y\nset format y '%g'\n" : "unset logscale y\nset format y '% h'\n",
+                        split ? "set ytics nomirror\nset y2tics\nset format y2 '% h'\n" : "");
     std::string lines;
     for (size_t g = 0; g < groups.size(); ++g) {
       if (c >= 5 && !has_uncertainty[g]) continue;  // u_e, u_a: only runs with quantile critics
-      lines += (lines.empty() ? "" : ", ") + band(data[g], c, g, true);
+      lines += (lines.empty() ? "" : ", ") + band(data[g], c, g, true, split && has_uncertainty[g] ? "x1y2" : "x1y1");
     }
     body += (lines.empty() ? "NaN title 'no quantile critics'" : lines) + "\n";
+    if (split) body += "unset y2tics\nset ytics mirror\n";
   }
   // Periodic evaluations of the deterministic policy at the final radar, where the run made them.
   static const char* kEvalTitles[] = {"eval detection (deterministic; dashed: upper 95%)", "eval mean return"};
@@ -349,12 +361,16 @@ Subcommand AddPlotCommand(CLI::App& parent) {
   paths->add_option("--checkpoint", f->checkpoints, "Checkpoint (repeat)")->required()->check(CLI::ExistingFile);
   paths->add_option("--label", f->labels, "Legend label per checkpoint (default SAC / DESAC)");
 
-  paths->add_option("--detection-scale", f->detection_scale,
-                    "Radar scale while flying (default tiny: whole paths, no detection)")
+  paths
+      ->add_option("--detection-scale", f->detection_scale,
+                   "Radar scale while flying (default tiny: whole paths, no detection)")
       ->check(CLI::PositiveNumber);
   CLI::App* maps = app->add_subcommand(
       "uncertainty", "Figure 2: epistemic and aleatoric uncertainty over x in [0, 45], y in [-20, 20]");
-  maps->add_option("--checkpoint", f->checkpoints, "DESAC checkpoint")->required()->check(CLI::ExistingFile)->expected(1);
+  maps->add_option("--checkpoint", f->checkpoints, "DESAC checkpoint")
+      ->required()
+      ->check(CLI::ExistingFile)
+      ->expected(1);
   maps->add_option("--nx", f->nx, "Grid points in x")->check(CLI::Range(2, 2000));
   maps->add_option("--ny", f->ny, "Grid points in y")->check(CLI::Range(2, 2000));
   for (CLI::App* sub : {paths, maps}) {

@@ -1,6 +1,7 @@
 // The `desac` binary as a user runs it: exit codes, one-line errors, JSON keys.
 #include <signal.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -15,8 +16,6 @@
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <unistd.h>
 
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
@@ -76,13 +75,13 @@ TEST(DesacCli, EnvJsonHasExactlyTheDocumentedKeys) {
   std::set<std::string> keys;
   for (const auto& [key, value] : j.items()) keys.insert(key);
   EXPECT_EQ(keys, (std::set<std::string>{"episodes", "detected", "detection_probability", "detection_ci95",
-                                         "target_rate", "timeout_rate", "return_mean", "return_variance",
-                                         "return_min", "return_max", "length_mean"}));
+                                         "target_rate", "timeout_rate", "return_mean", "return_variance", "return_min",
+                                         "return_max", "length_mean"}));
   EXPECT_EQ(j["episodes"], 50);
   EXPECT_DOUBLE_EQ(j["detection_probability"].get<double>(), j["detected"].get<double>() / 50.0);
-  EXPECT_NEAR(j["detection_probability"].get<double>() + j["target_rate"].get<double>() +
-                  j["timeout_rate"].get<double>(),
-              1.0, 1e-12);
+  EXPECT_NEAR(
+      j["detection_probability"].get<double>() + j["target_rate"].get<double>() + j["timeout_rate"].get<double>(), 1.0,
+      1e-12);
 }
 
 // Two Markdown tables a renderer shows: header, separator, one row each, as
@@ -119,8 +118,7 @@ TEST(DesacCli, IssueAcceptanceCommandMatchesTheExactDetectionProbability) {
       "env --policy constant --action 0 --heading -76.1 --episodes 20000 --seed 1 "
       "--detection-scale 9 --threads 2 --json");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  const double exact =
-      testing::ExactConstantFlight(-76.1 * M_PI / 180.0, 0.0, 9.0).detection_probability;
+  const double exact = testing::ExactConstantFlight(-76.1 * M_PI / 180.0, 0.0, 9.0).detection_probability;
   EXPECT_NEAR(nlohmann::json::parse(r.out)["detection_probability"].get<double>(), exact,
               testing::FourSigma(exact, 20000));
 }
@@ -129,9 +127,9 @@ TEST(DesacCli, WrongFlagsAndValuesGiveOneLineAndExitTwo) {
   for (const char* args :
        {"", "env --episodes 0", "env --episodes many", "env --action 3", "env --policy spiral",
         "env --detection-scale -1", "env --threads 0", "env --bogus", "nosuchcommand",
-        "env --policy random --action 0.5", "actor --envs 0", "actor --replay nocolon",
-        "learner --listen nocolon", "learner --prefetch 0", "status --timeout-ms 0",
-        "replay --capacity 0", "actor --chunk 1048576", "actor --chunk 4096 --max-message-bytes 4096"}) {
+        "env --policy random --action 0.5", "actor --envs 0", "actor --replay nocolon", "learner --listen nocolon",
+        "learner --prefetch 0", "status --timeout-ms 0", "replay --capacity 0", "actor --chunk 1048576",
+        "actor --chunk 4096 --max-message-bytes 4096"}) {
     const Result r = RunDesac(args);
     EXPECT_EQ(r.exit_code, 2) << "'" << args << "'";
     EXPECT_EQ(CountLines(r.err), 1) << "'" << args << "': " << r.err;
@@ -155,9 +153,8 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
   for (const std::string& args :
        {std::string("train --preset nope"), std::string("train --config /no/such/file.json"),
         std::string("train --algo ppo"), "train --config " + bad_config,
-        std::string("eval --checkpoint /no/such/checkpoint.pt"), "eval --checkpoint " + junk,
-        std::string("eval"), std::string("compare --a /no/such/checkpoint.pt --b /no/such/checkpoint.pt"),
-        "compare --a " + junk}) {
+        std::string("eval --checkpoint /no/such/checkpoint.pt"), "eval --checkpoint " + junk, std::string("eval"),
+        std::string("compare --a /no/such/checkpoint.pt --b /no/such/checkpoint.pt"), "compare --a " + junk}) {
     const Result r = RunDesac(args);
     EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
     EXPECT_EQ(CountLines(r.err), 1) << args << ": " << r.err;
@@ -220,12 +217,19 @@ TEST(DesacCli, PlotCurvesDrawsSeedsOfOneLabelAsMeanAndBand) {
   const std::string dir = ::testing::TempDir() + "desac_cli_curves";
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
+  // Two DESAC seeds ("seeds") and one SAC run ("alone": no uncertainty).
   const auto run = [&](const std::string& name, double return_mean, bool extra_row) {
+    const bool desac = name != "c.jsonl";
     std::ofstream out(dir + "/" + name);
     for (int64_t update : {100, 200}) {
-      out << nlohmann::json({{"update", update}, {"recent_return_mean", return_mean + update / 100},
-                             {"recent_detection_rate", 0.1}, {"alpha", 0.5}, {"critic_loss", 1.0},
-                             {"actor_loss", -1.0}, {"epistemic_mean", 0.2}, {"aleatoric_mean", 3.0},
+      out << nlohmann::json({{"update", update},
+                             {"recent_return_mean", return_mean + update / 100},
+                             {"recent_detection_rate", 0.1},
+                             {"alpha", 0.5},
+                             {"critic_loss", 1.0},
+                             {"actor_loss", -1.0},
+                             {"epistemic_mean", desac ? 0.2 : 0.0},
+                             {"aleatoric_mean", desac ? 3.0 : 0.0},
                              {"detection_scale", 1.0}})
                  .dump()
           << "\n";
@@ -258,13 +262,21 @@ TEST(DesacCli, PlotCurvesDrawsSeedsOfOneLabelAsMeanAndBand) {
   }();
   EXPECT_NE(script.find("title 'seeds (mean of 2; band: min-max)'"), std::string::npos) << script;
   EXPECT_NE(script.find("title 'alone'"), std::string::npos);
+  // Critic losses (value column 4: mean in file column 11): DESAC's quantile
+  // loss on the right-hand axis, SAC's squared error on the left.
+  EXPECT_NE(script.find("curves.png.0.dat' using 1:11 axes x1y2"), std::string::npos) << script;
+  EXPECT_NE(script.find("curves.png.1.dat' using 1:11 axes x1y1"), std::string::npos) << script;
+  // u_e and u_a (file columns 17 and 20) only for the runs that have them.
+  EXPECT_NE(script.find("curves.png.0.dat' using 1:17 "), std::string::npos);
+  EXPECT_EQ(script.find("curves.png.1.dat' using 1:17 "), std::string::npos);
+  EXPECT_EQ(script.find("curves.png.1.dat' using 1:20 "), std::string::npos);
 }
 
 // Everything but wall-clock and where the run lives, recursively.
 nlohmann::json WithoutTimesAndPaths(nlohmann::json j) {
   if (j.is_object()) {
-    for (const char* key : {"seconds", "updates_per_second", "env_steps_per_second", "update_ms", "eta_seconds",
-                            "checkpoint"}) {
+    for (const char* key :
+         {"seconds", "updates_per_second", "env_steps_per_second", "update_ms", "eta_seconds", "checkpoint"}) {
       j.erase(key);
     }
     for (auto& [key, value] : j.items()) value = WithoutTimesAndPaths(value);
@@ -374,9 +386,8 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   std::set<std::string> keys;
   for (const auto& [key, value] : j.items()) keys.insert(key);
   EXPECT_EQ(keys, (std::set<std::string>{"episodes", "detected", "return_min", "return_mean", "return_max",
-                                         "return_variance", "detection_probability",
-                                         "detection_ci95", "target_rate", "timeout_rate",
-                                         "length_mean", "epistemic_mean", "aleatoric_mean"}));
+                                         "return_variance", "detection_probability", "detection_ci95", "target_rate",
+                                         "timeout_rate", "length_mean", "epistemic_mean", "aleatoric_mean"}));
   EXPECT_EQ(j["detection_ci95"].size(), 2u);
   EXPECT_TRUE(j["epistemic_mean"].is_number());
 
