@@ -11,6 +11,8 @@ set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# The Python module (python/) links the project's static libraries into a shared object.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 option(DESAC_BUILD_TESTS "Build the GoogleTest suites" ON)
@@ -40,3 +42,4 @@ endif()
 if(DESAC_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+add_subdirectory(python)  # after enable_testing(), which its test needs

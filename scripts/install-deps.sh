@@ -17,6 +17,7 @@ PACKAGES=(
   libgtest-dev libbenchmark-dev
   prometheus-cpp-dev libcpp-httplib-dev
   gnuplot-nox jq openssl
+  python3-dev pybind11-dev python3-numpy  # the Python package (python/)
   clang  # the thread-safety analysis (scripts/check-thread-safety.sh)
 )
 

@@ -1,0 +1,171 @@
+"""DESAC from Python: the radar environment, trained policies and status clients.
+
+    import desac
+    env = desac.RadarVecEnv(num_envs=1024, seed=1)
+    obs, info = env.reset()
+    obs, reward, terminated, truncated, info = env.step(actions)
+    policy = desac.Policy.load("models/desac-fast-seed1.pt")
+    actions = policy.act(obs)
+    u_e, u_a = policy.uncertainty(obs, actions)
+    desac.status("127.0.0.1:50052")
+
+The environment is the project's C++ kernel (docs/ENV.md), stepped in place:
+the arrays `reset` and `step` return are read-only views of its buffers, valid
+until the next call (copy what you keep).
+"""
+
+import json
+
+import numpy as np
+
+from . import _core
+
+__all__ = ["Box", "Policy", "RadarVecEnv", "OUTCOMES", "status", "replay_info"]
+
+# Codes of info["outcome"]: how each environment's last step ended.
+OUTCOMES = {0: "running", 1: "target", 2: "detected", 3: "timeout"}
+
+
+class Box:
+    """A box of float32 values (gymnasium.spaces.Box's fields, without gymnasium)."""
+
+    def __init__(self, low, high, shape):
+        self.shape = tuple(shape)
+        self.dtype = np.dtype(np.float32)
+        self.low = np.full(self.shape, low, dtype=np.float32)
+        self.high = np.full(self.shape, high, dtype=np.float32)
+
+    def contains(self, x):
+        x = np.asarray(x)
+        return x.shape == self.shape and bool(np.all(x >= self.low) and np.all(x <= self.high))
+
+    def __repr__(self):
+        return f"Box({self.low.min()}, {self.high.max()}, {self.shape}, float32)"
+
+
+def _box(low, high, shape):
+    try:
+        import gymnasium
+
+        return gymnasium.spaces.Box(low, high, shape, np.float32)
+    except ImportError:
+        return Box(low, high, shape)
+
+
+class RadarVecEnv:
+    """num_envs radar environments stepped together, with Gymnasium's vector API.
+
+    Environment i is seeded (seed, 0, i) as in `desac env` and `desac eval`, so
+    its first episode is their episode i. An environment whose episode ends is
+    reset in the same step ("same-step" autoreset, as Gymnasium 0.29's vector
+    envs): `step` returns its new first observation, and info holds
+    final_observation / _final_observation (Gymnasium's keys) and, for every
+    environment, episode_return, episode_length and outcome (OUTCOMES), valid
+    where _final_observation is True.
+    """
+
+    metadata = {"autoreset_mode": "same-step"}
+
+    def __init__(self, num_envs, seed=0, detection_scale=9.0, start_x=45.0, start_y=0.0, start_heading=None,
+                 time_limit=500):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self._core = _core.RadarVecEnvCore(num_envs, seed, detection_scale, start_x, start_y, start_heading,
+                                           time_limit)
+        self.num_envs = num_envs
+        bound = self._core.max_abs_observation
+        self.single_observation_space = _box(-bound, bound, (5,))
+        self.single_action_space = _box(-1.0, 1.0, (1,))
+        self.observation_space = _box(-bound, bound, (num_envs, 5))
+        self.action_space = _box(-1.0, 1.0, (num_envs, 1))
+        # The environment's buffers never move, so these views are made once.
+        core = self._core
+        self._views = (core.observations, core.rewards, core.terminated.view(np.bool_),
+                       core.truncated.view(np.bool_))
+        self._outcome, self._final = core.outcomes, (core.final_observations, core.final_returns, core.final_lengths)
+
+    def reset(self, seed=None, options=None):
+        """Restarts every environment (with seed: as a new env of that seed would)."""
+        if options:
+            raise ValueError(f"RadarVecEnv.reset takes no options, got {options!r}")
+        if seed is not None:
+            self._core.reseed(seed)
+        else:
+            self._core.reset()
+        return self._views[0], {}
+
+    def step(self, actions):
+        """actions: (num_envs,) or (num_envs, 1) in [-1, 1] (clipped)."""
+        self._core.step(actions)
+        info = {}
+        if self._core.episodes_ended:
+            ended = self._outcome != 0
+            rows, returns, lengths = self._final
+            final = np.empty(self.num_envs, dtype=object)
+            for i in np.flatnonzero(ended):
+                final[i] = rows[i]
+            info = {
+                "final_observation": final,
+                "_final_observation": ended,
+                "episode_return": returns,
+                "episode_length": lengths,
+                "outcome": self._outcome,
+            }
+        return (*self._views, info)
+
+    def close(self):
+        pass
+
+
+class Policy:
+    """A trained agent from a `desac train` checkpoint: its policy and, for DESAC, its critics."""
+
+    def __init__(self, core):
+        self._core = core
+
+    @classmethod
+    def load(cls, checkpoint, seed=1):
+        """seed names the stream of stochastic actions. FileNotFoundError, ValueError if not a checkpoint."""
+        return cls(_core.AgentCore(str(checkpoint), seed))
+
+    @property
+    def algo(self):
+        return self._core.algo
+
+    @property
+    def critics(self):
+        return self._core.critics
+
+    @property
+    def has_uncertainty(self):
+        """Whether uncertainty() works: DESAC's quantile critics."""
+        return self._core.has_uncertainty
+
+    def act(self, observations, deterministic=True):
+        """(n, 5) observations -> (n, 1) actions: tanh(mu), or sampled when not deterministic."""
+        return self._core.act(observations, deterministic)
+
+    def uncertainty(self, observations, actions):
+        """(u_e, u_a), each (n,), of the online critics at (observations, actions)."""
+        return self._core.uncertainty(observations, actions)
+
+    def reseed(self, seed):
+        self._core.reseed(seed)
+
+
+def _security(token_file, tls_ca, tls_cert, tls_key):
+    return [str(x) if x else "" for x in (token_file, tls_ca, tls_cert, tls_key)]
+
+
+def status(learner="127.0.0.1:50052", timeout=5.0, token_file=None, tls_ca=None, tls_cert=None, tls_key=None):
+    """LearnerService.GetStatus as a dict (the fields of `desac status --json`).
+
+    ConnectionError when the learner does not answer within timeout seconds,
+    PermissionError when it refuses the token.
+    """
+    return json.loads(_core.learner_status_json(learner, timeout, *_security(token_file, tls_ca, tls_cert, tls_key)))
+
+
+def replay_info(replay="127.0.0.1:50051", timeout=5.0, token_file=None, tls_ca=None, tls_cert=None, tls_key=None):
+    """ReplayService.Info as a dict (the fields of `desac status --replay ADDR --json`)."""
+    return json.loads(_core.replay_info_json(replay, timeout, *_security(token_file, tls_ca, tls_cert, tls_key)))
