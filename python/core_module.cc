@@ -160,6 +160,20 @@ std::chrono::milliseconds Milliseconds(double seconds) {
   return std::chrono::milliseconds(static_cast<int64_t>(std::ceil(seconds * 1000)));
 }
 
+// One call of a status client, the GIL released while it waits; the answer as JSON text.
+template <typename Client, typename Answer, typename ToJson>
+std::string AskJson(const std::string& address, double timeout, const rpc::ClientSecurity& security,
+                    absl::StatusOr<Answer> (Client::*call)(std::chrono::milliseconds) const, ToJson to_json) {
+  const Client client(address, security);
+  const std::chrono::milliseconds deadline = Milliseconds(timeout);
+  absl::StatusOr<Answer> answer;
+  {
+    py::gil_scoped_release release;
+    answer = (client.*call)(deadline);
+  }
+  return to_json(ValueOr(std::move(answer))).dump();
+}
+
 }  // namespace
 }  // namespace desac::python
 
@@ -168,7 +182,8 @@ PYBIND11_MODULE(_core, m) {
   using namespace desac::python;
   m.doc() = "DESAC's C++ core: the radar environment, trained agents, status clients";
 
-  py::class_<RadarVecEnvCore>(m, "RadarVecEnvCore")
+  py::class_<RadarVecEnvCore> env_class(m, "RadarVecEnvCore");
+  env_class
       .def(py::init([](int64_t num_envs, uint64_t seed, float detection_scale, float start_x, float start_y,
                        std::optional<float> start_heading, int32_t time_limit) {
              env::RadarEnvOptions o;
@@ -186,48 +201,34 @@ PYBIND11_MODULE(_core, m) {
       .def("step", &RadarVecEnvCore::Step, py::arg("actions"))
       .def_property_readonly("num_envs", &RadarVecEnvCore::size)
       .def_property_readonly("episodes_ended", [](const RadarVecEnvCore& e) { return e.env().episodes_ended(); })
-      .def_property_readonly(
-          "max_abs_observation",
-          [](const RadarVecEnvCore& e) { return env::OutputBoundsOf(e.options()).max_abs_observation; })
-      .def_property_readonly("observations",
-                             [](py::object self) {
-                               const auto& e = self.cast<const RadarVecEnvCore&>();
-                               return View(e.env().observations(), {e.size(), env::kRadarObservationSize}, self);
-                             })
-      .def_property_readonly("rewards",
-                             [](py::object self) {
-                               const auto& e = self.cast<const RadarVecEnvCore&>();
-                               return View(e.env().rewards(), {e.size()}, self);
-                             })
-      .def_property_readonly("terminated",
-                             [](py::object self) {
-                               const auto& e = self.cast<const RadarVecEnvCore&>();
-                               return View(e.env().terminated(), {e.size()}, self);
-                             })
-      .def_property_readonly("truncated",
-                             [](py::object self) {
-                               const auto& e = self.cast<const RadarVecEnvCore&>();
-                               return View(e.env().truncated(), {e.size()}, self);
-                             })
-      .def_property_readonly("outcomes",
-                             [](py::object self) {
-                               const auto& e = self.cast<const RadarVecEnvCore&>();
-                               return View(reinterpret_cast<const uint8_t*>(e.env().outcomes()), {e.size()}, self);
-                             })
-      .def_property_readonly("final_observations",
-                             [](py::object self) {
-                               const auto& e = self.cast<const RadarVecEnvCore&>();
-                               return View(e.env().final_observations(), {e.size(), env::kRadarObservationSize}, self);
-                             })
-      .def_property_readonly("final_returns",
-                             [](py::object self) {
-                               const auto& e = self.cast<const RadarVecEnvCore&>();
-                               return View(e.env().final_returns(), {e.size()}, self);
-                             })
-      .def_property_readonly("final_lengths", [](py::object self) {
-        const auto& e = self.cast<const RadarVecEnvCore&>();
-        return View(e.env().final_lengths(), {e.size()}, self);
+      .def_property_readonly("max_abs_observation", [](const RadarVecEnvCore& e) {
+        return env::OutputBoundsOf(e.options()).max_abs_observation;
       });
+  // Read-only views of the environment's output buffers: one value, or one observation row, per environment.
+  const auto view = [&](const char* name, auto buffer, bool rows) {
+    env_class.def_property_readonly(name, [buffer, rows](py::object self) {
+      const auto& e = self.cast<const RadarVecEnvCore&>();
+      std::vector<py::ssize_t> shape{e.size()};
+      if (rows) shape.push_back(env::kRadarObservationSize);
+      return View(buffer(e.env()), std::move(shape), self);
+    });
+  };
+  view(
+      "observations", [](const env::VecEnv& e) { return e.observations(); }, true);
+  view(
+      "final_observations", [](const env::VecEnv& e) { return e.final_observations(); }, true);
+  view(
+      "rewards", [](const env::VecEnv& e) { return e.rewards(); }, false);
+  view(
+      "terminated", [](const env::VecEnv& e) { return e.terminated(); }, false);
+  view(
+      "truncated", [](const env::VecEnv& e) { return e.truncated(); }, false);
+  view(
+      "outcomes", [](const env::VecEnv& e) { return reinterpret_cast<const uint8_t*>(e.outcomes()); }, false);
+  view(
+      "final_returns", [](const env::VecEnv& e) { return e.final_returns(); }, false);
+  view(
+      "final_lengths", [](const env::VecEnv& e) { return e.final_lengths(); }, false);
 
   py::class_<AgentCore>(m, "AgentCore")
       .def(py::init<const std::string&, uint64_t>(), py::arg("path"), py::arg("seed"))
@@ -244,29 +245,20 @@ PYBIND11_MODULE(_core, m) {
       "learner_status_json",
       [](const std::string& address, double timeout, const std::string& token_file, const std::string& ca,
          const std::string& cert, const std::string& key) {
-        const rpc::LearnerClient client(address, Security(token_file, ca, cert, key));
-        absl::StatusOr<job::TrainStatus> s;
-        {
-          py::gil_scoped_release release;
-          s = client.GetStatus(Milliseconds(timeout));
-        }
-        return nlohmann::json(ValueOr(std::move(s))).dump();
+        return AskJson(address, timeout, Security(token_file, ca, cert, key), &rpc::LearnerClient::GetStatus,
+                       [](const job::TrainStatus& s) { return nlohmann::json(s); });
       },
       py::arg("address"), py::arg("timeout"), py::arg("token_file"), py::arg("ca"), py::arg("cert"), py::arg("key"));
   m.def(
       "replay_info_json",
       [](const std::string& address, double timeout, const std::string& token_file, const std::string& ca,
          const std::string& cert, const std::string& key) {
-        const rpc::ReplayClient client(address, Security(token_file, ca, cert, key));
-        absl::StatusOr<replay::ReplayInfo> s;
-        {
-          py::gil_scoped_release release;
-          s = client.Info(Milliseconds(timeout));
-        }
-        const replay::ReplayInfo info = ValueOr(std::move(s));
-        nlohmann::json j = nlohmann::json::object();
-        replay::ForEachReplayInfoField(info, [&](const char* name, const auto& field) { j[name] = field; });
-        return j.dump();
+        return AskJson(address, timeout, Security(token_file, ca, cert, key), &rpc::ReplayClient::Info,
+                       [](const replay::ReplayInfo& info) {
+                         nlohmann::json j = nlohmann::json::object();
+                         replay::ForEachReplayInfoField(info, [&](const char* name, const auto& v) { j[name] = v; });
+                         return j;
+                       });
       },
       py::arg("address"), py::arg("timeout"), py::arg("token_file"), py::arg("ca"), py::arg("cert"), py::arg("key"));
 }
