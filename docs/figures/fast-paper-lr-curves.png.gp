@@ -5,33 +5,46 @@ set grid
 set key top left font ',8'
 set xlabel 'updates'
 set format x '%.0s%c'
+set xtics 10000
 set arrow from 12500,graph 0 to 12500,graph 1 nohead dt 2 lc rgb 'gray50'
 set arrow from 25000,graph 0 to 25000,graph 1 nohead dt 2 lc rgb 'gray50'
 set title 'return (last 100 episodes)'
 unset logscale y
-plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:2 with lines lw 1.5 lc 1 title 'SAC', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:2 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:2 with lines lw 1.5 lc 3 title 'DESAC'
+set format y '% h'
+plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:2 axes x1y1 with lines lw 1.5 lc 1 title 'SAC, twin critics', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:2 axes x1y1 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:2 axes x1y1 with lines lw 1.5 lc 3 title 'DESAC'
 set title 'detection rate (last 100)'
 unset logscale y
-plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:3 with lines lw 1.5 lc 1 title 'SAC', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:3 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:3 with lines lw 1.5 lc 3 title 'DESAC'
+set format y '% h'
+plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:5 axes x1y1 with lines lw 1.5 lc 1 title 'SAC, twin critics', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:5 axes x1y1 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:5 axes x1y1 with lines lw 1.5 lc 3 title 'DESAC'
 set title 'alpha'
 set logscale y
-plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:4 with lines lw 1.5 lc 1 title 'SAC', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:4 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:4 with lines lw 1.5 lc 3 title 'DESAC'
-set title 'critic loss'
+set format y '%g'
+plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:8 axes x1y1 with lines lw 1.5 lc 1 title 'SAC, twin critics', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:8 axes x1y1 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:8 axes x1y1 with lines lw 1.5 lc 3 title 'DESAC'
+set title 'critic loss (SAC: left axis, DESAC: right)'
 unset logscale y
-plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:5 with lines lw 1.5 lc 1 title 'SAC', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:5 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:5 with lines lw 1.5 lc 3 title 'DESAC'
+set format y '% h'
+set ytics nomirror
+set y2tics
+set format y2 '% h'
+plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:11 axes x1y1 with lines lw 1.5 lc 1 title 'SAC, twin critics', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:11 axes x1y1 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:11 axes x1y2 with lines lw 1.5 lc 3 title 'DESAC'
+unset y2tics
+set ytics mirror
 set title 'actor loss'
 unset logscale y
-plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:6 with lines lw 1.5 lc 1 title 'SAC', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:6 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:6 with lines lw 1.5 lc 3 title 'DESAC'
+set format y '% h'
+plot 'docs/figures/fast-paper-lr-curves.png.0.dat' using 1:14 axes x1y1 with lines lw 1.5 lc 1 title 'SAC, twin critics', 'docs/figures/fast-paper-lr-curves.png.1.dat' using 1:14 axes x1y1 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:14 axes x1y1 with lines lw 1.5 lc 3 title 'DESAC'
 set title 'epistemic u_e'
 set logscale y
-plot 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:7 with lines lw 1.5 lc 3 title 'DESAC'
+set format y '%g'
+plot 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:17 axes x1y1 with lines lw 1.5 lc 3 title 'DESAC'
 set title 'aleatoric u_a'
 set logscale y
-plot 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:8 with lines lw 1.5 lc 3 title 'DESAC'
+set format y '%g'
+plot 'docs/figures/fast-paper-lr-curves.png.2.dat' using 1:20 axes x1y1 with lines lw 1.5 lc 3 title 'DESAC'
 set title 'eval detection (deterministic; dashed: upper 95%)'
 unset logscale y
-plot 'docs/figures/fast-paper-lr-curves.png.0.eval.dat' using 1:2 with linespoints lw 1.5 lc 1 title 'SAC', 'docs/figures/fast-paper-lr-curves.png.0.eval.dat' using 1:3 with lines dt 2 lc 1 notitle, 'docs/figures/fast-paper-lr-curves.png.1.eval.dat' using 1:2 with linespoints lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.1.eval.dat' using 1:3 with lines dt 2 lc 2 notitle, 'docs/figures/fast-paper-lr-curves.png.2.eval.dat' using 1:2 with linespoints lw 1.5 lc 3 title 'DESAC', 'docs/figures/fast-paper-lr-curves.png.2.eval.dat' using 1:3 with lines dt 2 lc 3 notitle
+plot 'docs/figures/fast-paper-lr-curves.png.0.eval.dat' using 1:2 axes x1y1 with lines lw 1.5 lc 1 title 'SAC, twin critics', 'docs/figures/fast-paper-lr-curves.png.0.eval.dat' using 1:5 with lines dt 2 lc 1 notitle, 'docs/figures/fast-paper-lr-curves.png.1.eval.dat' using 1:2 axes x1y1 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.1.eval.dat' using 1:5 with lines dt 2 lc 2 notitle, 'docs/figures/fast-paper-lr-curves.png.2.eval.dat' using 1:2 axes x1y1 with lines lw 1.5 lc 3 title 'DESAC', 'docs/figures/fast-paper-lr-curves.png.2.eval.dat' using 1:5 with lines dt 2 lc 3 notitle
 set title 'eval mean return'
 unset logscale y
-plot 'docs/figures/fast-paper-lr-curves.png.0.eval.dat' using 1:4 with linespoints lw 1.5 lc 1 title 'SAC', 'docs/figures/fast-paper-lr-curves.png.1.eval.dat' using 1:4 with linespoints lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.eval.dat' using 1:4 with linespoints lw 1.5 lc 3 title 'DESAC'
+plot 'docs/figures/fast-paper-lr-curves.png.0.eval.dat' using 1:8 axes x1y1 with lines lw 1.5 lc 1 title 'SAC, twin critics', 'docs/figures/fast-paper-lr-curves.png.1.eval.dat' using 1:8 axes x1y1 with lines lw 1.5 lc 2 title 'SAC, one critic', 'docs/figures/fast-paper-lr-curves.png.2.eval.dat' using 1:8 axes x1y1 with lines lw 1.5 lc 3 title 'DESAC'
 unset multiplot
