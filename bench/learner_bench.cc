@@ -6,6 +6,7 @@
 // head replaced) in the same run; K = 16 rows are the fast preset's.
 // Run: build/bin/desac_bench_learner (docs/BENCHMARKS.md has the numbers).
 #include <algorithm>
+#include <string>
 
 #include "bench/peak.h"
 #include "benchmark/benchmark.h"
@@ -28,8 +29,8 @@ double UpdateGflops(const LearnerOptions& o) {
     const double rows = b * quantiles;
     return 2.0 * (trunk + rows * (o.network.embedding * h + h * h + h));
   };
-  const double per_critic = critic_forward(o.target_quantiles) + 2.5 * critic_forward(o.quantiles) +
-                            1.5 * critic_forward(o.quantiles);
+  const double per_critic =
+      critic_forward(o.target_quantiles) + 2.5 * critic_forward(o.quantiles) + 1.5 * critic_forward(o.quantiles);
   const double actor = 2.0 * b * (o.network.observation_size * h + (o.network.layers - 1) * h * h + 2 * h);
   return (o.network.critics * per_critic + 5.0 * actor) / 1e9;
 }
@@ -65,9 +66,32 @@ void BM_Update(benchmark::State& state) {
 }
 BENCHMARK(BM_Update)
     ->ArgNames({"desac", "N", "W", "K", "ref"})
-    ->ArgsProduct({{0}, {2, 5, 10}, {1, 2}, {32}, {0}})      // SAC
-    ->ArgsProduct({{1}, {2, 5, 10}, {1, 2}, {32}, {0, 1}})   // DESAC: fused, reference
-    ->ArgsProduct({{1}, {2}, {1, 2}, {16}, {0, 1}})          // the fast preset's K = K' = 16
+    ->ArgsProduct({{0}, {2, 5, 10}, {1, 2}, {32}, {0}})     // SAC
+    ->ArgsProduct({{1}, {2, 5, 10}, {1, 2}, {32}, {0, 1}})  // DESAC: fused, reference
+    ->ArgsProduct({{1}, {2}, {1, 2}, {16}, {0, 1}})         // the fast preset's K = K' = 16
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// DESAC's intrinsic terms at (s', a') from the target critics (sa = 0, the
+// default) against (s, a) from the online critics (sa = 1: one more forward
+// pass per critic), W = 1, in the same run.
+void BM_UpdateIntrinsicAt(benchmark::State& state) {
+  LearnerOptions o;
+  o.network.observation_size = testing::TestSpec().observation_size;
+  o.network.action_size = testing::TestSpec().action_size;
+  o.network.critics = static_cast<int>(state.range(0));
+  o.workers = 1;
+  o.quantiles = o.target_quantiles = static_cast<int>(state.range(1));
+  o.intrinsic_at = state.range(2) == 1 ? IntrinsicAt::kCurrent : IntrinsicAt::kNext;
+  std::unique_ptr<Learner> learner = *Learner::Create(o);
+  const replay::Transitions batch = testing::RandomTransitions(o.batch_size, 7);
+  for (int i = 0; i < 3; ++i) (void)learner->Update(batch);
+  for (auto _ : state) benchmark::DoNotOptimize(learner->Update(batch));
+  state.SetLabel(std::string("intrinsic at ") + std::string(IntrinsicAtName(o.intrinsic_at)));
+}
+BENCHMARK(BM_UpdateIntrinsicAt)
+    ->ArgNames({"N", "K", "sa"})
+    ->ArgsProduct({{2}, {16, 32}, {0, 1}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
