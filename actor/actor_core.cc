@@ -13,9 +13,8 @@ namespace {
 constexpr uint64_t kActorStream = 0x6163746f72ULL;
 
 void Wait(double microseconds, bool sleep) {
-  const auto until = std::chrono::steady_clock::now() +
-                     std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                         std::chrono::duration<double, std::micro>(microseconds));
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                                            std::chrono::duration<double, std::micro>(microseconds));
   if (sleep) {
     std::this_thread::sleep_until(until);
     return;
@@ -44,53 +43,53 @@ absl::Status ActorCoreOptions::ValidateAllButNetwork() const {
 absl::StatusOr<std::unique_ptr<ActorCore>> ActorCore::Create(const ActorCoreOptions& options) {
   if (auto s = options.Validate(); !s.ok()) return s;
   const uint64_t id = static_cast<uint64_t>(options.id);
-  absl::StatusOr<std::unique_ptr<env::BatchEnv>> envs =
-      env::MakeBatchEnv(options.env, options.envs, options.seed, id);
+  absl::StatusOr<std::unique_ptr<env::BatchEnv>> envs = env::MakeBatchEnv(options.env, options.envs, options.seed, id);
   if (!envs.ok()) return envs.status();
   const EnvSpec& spec = (*envs)->spec();
   if (auto s = spec.CheckSameShape({"the networks", options.network.observation_size, options.network.action_size});
       !s.ok()) {
     return s;
   }
-  absl::StatusOr<std::unique_ptr<model::Agent>> agent =
-      model::Agent::Create(options.network, common::DeriveSeed({options.seed, kActorStream, id}));
-  if (!agent.ok()) return agent.status();
-  return std::unique_ptr<ActorCore>(new ActorCore(options, std::move(*agent), std::move(*envs)));
+  return std::unique_ptr<ActorCore>(new ActorCore(options, std::move(*envs)));
 }
 
-ActorCore::ActorCore(const ActorCoreOptions& options, std::unique_ptr<model::Agent> agent,
-                     std::unique_ptr<env::BatchEnv> envs)
+ActorCore::ActorCore(const ActorCoreOptions& options, std::unique_ptr<env::BatchEnv> envs)
     : options_(options),
-      agent_(std::move(agent)),
       envs_(std::move(envs)),
       warmup_random_(common::DeriveSeed({options.seed, kActorStream, static_cast<uint64_t>(options.id), 1})),
+      noise_random_(common::DeriveSeed({options.seed, kActorStream, static_cast<uint64_t>(options.id), 2})),
       actions_(options.envs * envs_->spec().action_size),
-      observations_(options.envs * envs_->spec().observation_size) {}
+      observations_(options.envs * envs_->spec().observation_size),
+      noise_(actions_.size()) {}
 
 absl::Status ActorCore::SetPolicy(const model::WeightsSnapshot& weights, const EnvParameters& parameters) {
   if (auto s = envs_->CheckParameters(parameters); !s.ok()) return s;
-  if (auto s = agent_->SetPolicyWeights(weights); !s.ok()) return s;
-  return envs_->SetParameters(parameters);
+  absl::StatusOr<model::EigenPolicy> policy = model::EigenPolicy::FromWeights(options_.network, weights);
+  if (!policy.ok()) return policy.status();
+  if (auto s = envs_->SetParameters(parameters); !s.ok()) return s;
+  policy_ = std::move(*policy);
+  return absl::OkStatus();
 }
 
 void ActorCore::Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended) {
   const int k = options_.envs;
   const int d = spec().observation_size, a = spec().action_size;
   std::copy_n(envs_->observations(), k * d, observations_.begin());
-  if (random_actions) {
+  if (random_actions || !policy_) {
     for (float& u : actions_) u = warmup_random_.Uniform(-1.0f, 1.0f);
   } else {
-    agent_->Act(observations_.data(), k, /*deterministic=*/false, actions_.data());
+    for (float& z : noise_) z = noise_random_.Normal();
+    policy_->ActWithNoise(observations_.data(), noise_.data(), k, actions_.data());
   }
   envs_->Step(actions_.data());
   if (options_.env_step_cost_us > 0) Wait(options_.env_step_cost_us * k, options_.env_step_cost_sleeps);
-  const int64_t version = agent_->policy_version();
+  const int64_t version = policy_version();
   for (int i = 0; i < k; ++i) {
     const env::Outcome outcome = envs_->outcomes()[i];
     const float* next =
         (outcome != env::Outcome::kRunning ? envs_->final_observations() : envs_->observations()) + i * d;
-    chunk->Append(&observations_[i * d], &actions_[i * a], envs_->rewards()[i], next,
-                  envs_->terminated()[i] != 0, version);
+    chunk->Append(&observations_[i * d], &actions_[i * a], envs_->rewards()[i], next, envs_->terminated()[i] != 0,
+                  version);
     if (outcome != env::Outcome::kRunning) {
       ended->push_back({envs_->final_returns()[i], envs_->final_lengths()[i], outcome});
     }

@@ -2,13 +2,15 @@
 // one batched policy pass per step, each transition stamped with the weights
 // version that chose it. The actor threads of `desac train` and the `desac
 // actor` process both drive one, so both produce the same streams for the
-// same seed and id.
+// same seed and id. The policy runs in Eigen (model::EigenPolicy) with its
+// own noise stream: an actor never touches LibTorch.
 //
 // Not thread-safe: one thread drives an ActorCore.
 #pragma once
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -16,7 +18,7 @@
 #include "env/batch_env.h"
 #include "env/registry.h"
 #include "env/rollout.h"
-#include "model/agent.h"
+#include "model/eigen_policy.h"
 #include "model/weights.h"
 #include "replay/transitions.h"
 
@@ -25,7 +27,7 @@ namespace desac::actor {
 struct ActorCoreOptions {
   model::NetworkOptions network;  // sized as the environment's spec
   env::EnvOptions env;            // its parameters come with each policy
-  int envs = 16;             // K
+  int envs = 16;                  // K
   // The run's seed and this actor's id name the env, policy and warm-up streams.
   uint64_t seed = 1;
   int id = 0;
@@ -52,24 +54,24 @@ class ActorCore {
   absl::Status SetPolicy(const model::WeightsSnapshot& weights, const EnvParameters& parameters);
 
   // Steps every env once: uniform random actions when random_actions (the
-  // warm-up), else samples of the policy. Appends K transitions to *chunk
-  // (versioned with the policy's version) and the episodes that ended to
-  // *ended.
+  // warm-up) or before the first SetPolicy, else samples of the policy,
+  // tanh(mu + exp(log_std) z) with z from the actor's own normal stream.
+  // Appends K transitions to *chunk (versioned with the policy's version, 0
+  // before any) and the episodes that ended to *ended.
   void Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended);
 
-  int64_t policy_version() const { return agent_->policy_version(); }
+  int64_t policy_version() const { return policy_ ? policy_->version() : 0; }
   const EnvSpec& spec() const { return envs_->spec(); }
   int envs() const { return options_.envs; }
 
  private:
-  ActorCore(const ActorCoreOptions& options, std::unique_ptr<model::Agent> agent,
-            std::unique_ptr<env::BatchEnv> envs);
+  ActorCore(const ActorCoreOptions& options, std::unique_ptr<env::BatchEnv> envs);
 
   const ActorCoreOptions options_;
-  std::unique_ptr<model::Agent> agent_;
+  std::optional<model::EigenPolicy> policy_;
   std::unique_ptr<env::BatchEnv> envs_;
-  common::Random warmup_random_;
-  std::vector<float> actions_, observations_;
+  common::Random warmup_random_, noise_random_;
+  std::vector<float> actions_, observations_, noise_;
 };
 
 }  // namespace desac::actor

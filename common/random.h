@@ -5,6 +5,7 @@
 // 64-bit seed, so streams never depend on thread or process counts.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <initializer_list>
 
@@ -35,8 +36,8 @@ struct Xoshiro128State {
 constexpr Xoshiro128State SeedXoshiro128(uint64_t seed) {
   const uint64_t a = Mix64(seed);
   const uint64_t b = Mix64(seed ^ 0xd1b54a32d192ed03ULL);
-  Xoshiro128State s{static_cast<uint32_t>(a), static_cast<uint32_t>(a >> 32),
-                    static_cast<uint32_t>(b), static_cast<uint32_t>(b >> 32)};
+  Xoshiro128State s{static_cast<uint32_t>(a), static_cast<uint32_t>(a >> 32), static_cast<uint32_t>(b),
+                    static_cast<uint32_t>(b >> 32)};
   if ((s.s0 | s.s1 | s.s2 | s.s3) == 0) s.s0 = 1;
   return s;
 }
@@ -55,9 +56,7 @@ inline uint32_t Xoshiro128Next(uint32_t& s0, uint32_t& s1, uint32_t& s2, uint32_
 }
 
 // A uniform float in [0, 1) from the top 24 bits of one output.
-inline float UniformFromBits(uint32_t bits) {
-  return static_cast<float>(static_cast<int32_t>(bits >> 8)) * 0x1p-24f;
-}
+inline float UniformFromBits(uint32_t bits) { return static_cast<float>(static_cast<int32_t>(bits >> 8)) * 0x1p-24f; }
 
 // One generator as an object, for scalar code. Not thread-safe.
 class Random {
@@ -69,6 +68,12 @@ class Random {
   float Uniform() { return UniformFromBits(NextU32()); }
   // Uniform in [lo, hi).
   float Uniform(float lo, float hi) { return lo + (hi - lo) * Uniform(); }
+  // Standard normal (Box-Muller on two outputs; the pair's second value is dropped).
+  float Normal() {
+    const double u1 = 1.0 - static_cast<double>(Uniform());  // (0, 1]: log stays finite
+    const double u2 = Uniform();
+    return static_cast<float>(std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2));
+  }
 
   // Where the stream is, so that a saved one goes on where it stopped.
   Xoshiro128State state() const { return state_; }

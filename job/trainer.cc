@@ -14,7 +14,7 @@
 #include "job/run_counters.h"
 #include "job/run_files.h"
 #include "learner/learner.h"
-#include "model/agent.h"
+#include "model/model_options.h"
 #include "nlohmann/json.hpp"
 #include "spdlog/spdlog.h"
 
@@ -126,7 +126,6 @@ void Trainer::Impl::CountSteps(int64_t steps, const std::vector<env::EpisodeReco
 }
 
 void Trainer::Impl::ActorThread(int actor_id) {
-  model::SetTorchThreads(1);
   std::unique_ptr<actor::ActorCore> core =
       *actor::ActorCore::Create(options.ActorOptions(actor_id));  // validated with the options
   ReplayBufferSink sink(*local_replay);

@@ -1,8 +1,13 @@
 # The only library besides learner/ that compiles against torch; torch is
 # linked privately, so nothing that uses Agent parses torch headers.
-desac_library(desac_model
-  SOURCES model_options.cc networks.cc agent.cc iqn_head.cc
+# The networks' options and the algorithm registry, without torch.
+desac_library(desac_model_options
+  SOURCES model_options.cc
   DEPS desac_common absl::status absl::statusor fmt::fmt)
+
+desac_library(desac_model
+  SOURCES networks.cc agent.cc iqn_head.cc
+  DEPS desac_model_options desac_common absl::status absl::statusor fmt::fmt)
 target_link_libraries(desac_model PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
 # The fused critic head: built per instruction set (target_clones) and relies
 # on FMA contraction in the products; it includes no torch. -Wno-psabi: GCC
@@ -13,4 +18,4 @@ set_source_files_properties(iqn_head.cc PROPERTIES COMPILE_OPTIONS "-O3;-ffp-con
 # The policy's forward pass without LibTorch (Eigen), for actors.
 desac_library(desac_eigen_policy
   SOURCES eigen_policy.cc
-  DEPS desac_common Eigen3::Eigen absl::status absl::statusor fmt::fmt)
+  DEPS desac_model_options desac_common Eigen3::Eigen absl::status absl::statusor fmt::fmt)

@@ -19,7 +19,7 @@
 #include "desac.grpc.pb.h"
 #include "env/registry.h"
 #include "fmt/format.h"
-#include "model/agent.h"
+#include "model/model_options.h"
 #include "rpc/auth.h"
 #include "rpc/convert.h"
 #include "rpc/reconnect.h"
@@ -549,7 +549,6 @@ void RemoteActor::Stop() {
 
 absl::Status RemoteActor::Run() {
   if (auto s = options_.Validate(); !s.ok()) return s;
-  model::SetTorchThreads(1);
   std::thread subscriber([this] {
     impl_->policies.Subscribe();
     impl_->policies.Halted();

@@ -2,8 +2,11 @@
 // produce, so equal seeds and ids must give equal streams.
 #include <algorithm>
 #include <cmath>
+#include <string>
+#include <vector>
 
 #include "actor/actor_core.h"
+#include "common/random.h"
 #include "gtest/gtest.h"
 
 namespace desac::actor {
@@ -18,6 +21,27 @@ ActorCoreOptions Options(int id) {
   o.seed = 7;
   o.id = id;
   return o;
+}
+
+// The actor network of Options() (5 -> 8 -> 8 -> 2) with weights from `seed`.
+model::WeightsSnapshot PolicyWeights(uint64_t seed, int64_t version) {
+  common::Random random(seed);
+  model::WeightsSnapshot w;
+  w.version = version;
+  const auto add = [&](const std::string& name, std::vector<int64_t> shape) {
+    int64_t count = 1;
+    for (int64_t d : shape) count *= d;
+    std::vector<float> values(count);
+    for (float& v : values) v = random.Uniform(-0.5f, 0.5f);
+    w.tensors.push_back({name, std::move(shape), std::move(values)});
+  };
+  add("trunk.0.weight", {8, 5});
+  add("trunk.0.bias", {8});
+  add("trunk.2.weight", {8, 8});
+  add("trunk.2.bias", {8});
+  add("head.weight", {2, 8});
+  add("head.bias", {2});
+  return w;
 }
 
 // Steps `steps` times with random actions; the transitions and episodes.
@@ -121,6 +145,44 @@ TEST(ActorCore, RefusesWeightsOrParametersThatDoNotFitAndKeepsItsPolicy) {
   bad = Options(0);
   bad.env.name = "cartpole";
   EXPECT_EQ(ActorCore::Create(bad).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// The policy's samples are tanh(mu + exp(log_std) z): with mu and log_std
+// recomputed from the same weights (EigenPolicy), z = (atanh(a) - mu) /
+// exp(log_std) must be standard normal (mean 0, variance 1 within 5 standard
+// errors of 16,000 draws), and every stored transition carries the version.
+TEST(ActorCore, SamplesThePolicyWithStandardNormalNoiseAndStampsItsVersion) {
+  ActorCoreOptions o = Options(0);
+  o.envs = 16;
+  std::unique_ptr<ActorCore> core = *ActorCore::Create(o);
+  const model::WeightsSnapshot weights = PolicyWeights(3, 42);
+  ASSERT_TRUE(core->SetPolicy(weights, {{"detection_scale", 9.0f}}).ok());
+  EXPECT_EQ(core->policy_version(), 42);
+  model::EigenPolicy policy = *model::EigenPolicy::FromWeights(o.network, weights);
+  replay::Transitions chunk(core->spec());
+  std::vector<env::EpisodeRecord> ended;
+  for (int step = 0; step < 1000; ++step) core->Step(/*random_actions=*/false, &chunk, &ended);
+  const int64_t n = chunk.size();
+  ASSERT_EQ(n, 16000);
+  std::vector<float> mu(n), log_std(n);
+  policy.Forward(chunk.observations.data(), n, mu.data(), log_std.data());
+  double sum = 0, squares = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double a = std::clamp<double>(chunk.actions[i], -1 + 1e-7, 1 - 1e-7);
+    const double z = (std::atanh(a) - mu[i]) / std::exp(log_std[i]);
+    sum += z;
+    squares += z * z;
+    ASSERT_EQ(chunk.versions[i], 42);
+  }
+  EXPECT_NEAR(sum / n, 0.0, 5.0 / std::sqrt(double(n)));
+  EXPECT_NEAR(squares / n, 1.0, 5.0 * std::sqrt(2.0 / n));
+  // The same seed and id give the same samples; before any policy the actor acts uniformly at random.
+  std::unique_ptr<ActorCore> again = *ActorCore::Create(o);
+  ASSERT_TRUE(again->SetPolicy(weights, {{"detection_scale", 9.0f}}).ok());
+  replay::Transitions first(again->spec());
+  again->Step(false, &first, &ended);
+  EXPECT_TRUE(std::equal(first.actions.begin(), first.actions.end(), chunk.actions.begin()));
+  EXPECT_EQ((*ActorCore::Create(o))->policy_version(), 0);
 }
 
 }  // namespace

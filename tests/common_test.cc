@@ -52,6 +52,25 @@ TEST(Random, UniformStaysInItsIntervalAndHasTheRightMean) {
   EXPECT_EQ(UniformFromBits(0u), 0.0f);
 }
 
+// Standard normal: mean 0, variance 1 and P(|z| > 1.96) = 0.05, each within
+// 5 standard errors of 200,000 draws.
+TEST(Random, NormalHasMeanZeroVarianceOneAndNormalTails) {
+  Random random(7);
+  constexpr int kDraws = 200'000;
+  double sum = 0.0, squares = 0.0;
+  int beyond = 0;
+  for (int i = 0; i < kDraws; ++i) {
+    const double z = random.Normal();
+    ASSERT_TRUE(std::isfinite(z));
+    sum += z;
+    squares += z * z;
+    beyond += std::fabs(z) > 1.959964;
+  }
+  EXPECT_NEAR(sum / kDraws, 0.0, 5.0 / std::sqrt(kDraws));
+  EXPECT_NEAR(squares / kDraws, 1.0, 5.0 * std::sqrt(2.0 / kDraws));  // Var(z^2) = 2
+  EXPECT_NEAR(beyond / double(kDraws), 0.05, 5.0 * std::sqrt(0.05 * 0.95 / kDraws));
+}
+
 TEST(Summarize, HandComputedSample) {
   const SampleSummary s = Summarize({1.0, 2.0, 3.0, 4.0});
   EXPECT_EQ(s.count, 4);
