@@ -1,7 +1,19 @@
-add_executable(desac main.cc signals.cc env_command.cc train_command.cc eval_command.cc
+# What every desac binary shares: the root app, logging, signals, and the
+# actor subcommand (also the whole of desac-actor).
+add_library(desac_cli_app STATIC app.cc logging.cc signals.cc actor_command.cc)
+target_include_directories(desac_cli_app PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(desac_cli_app PUBLIC desac_rpc_actor spdlog::spdlog CLI11::CLI11 fmt::fmt PRIVATE desac_warnings)
+
+add_executable(desac main.cc env_command.cc train_command.cc eval_command.cc
                      plot_command.cc export_command.cc compare_command.cc
-                     replay_command.cc learner_command.cc actor_command.cc status_command.cc
-                     training_flags.cc logging.cc)
-target_link_libraries(desac PRIVATE desac_job desac_eval desac_learner desac_rpc desac_env desac_proto spdlog::spdlog CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt
-                                    desac_warnings)
+                     replay_command.cc learner_command.cc status_command.cc
+                     training_flags.cc)
+target_link_libraries(desac PRIVATE desac_cli_app desac_job desac_eval desac_learner desac_rpc desac_env desac_proto
+                                    spdlog::spdlog CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt desac_warnings)
 target_include_directories(desac PRIVATE ${PROJECT_SOURCE_DIR})
+
+# The actor without LibTorch: --as-needed drops the shared libraries (LibTorch's
+# among them) that no object it uses refers to; tests check that it loads none.
+add_executable(desac-actor actor_main.cc)
+target_link_libraries(desac-actor PRIVATE desac_cli_app desac_warnings)
+target_link_options(desac-actor PRIVATE LINKER:--as-needed)

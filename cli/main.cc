@@ -1,56 +1,9 @@
-// desac: the one binary of the project; see `desac --help`.
-#include <iostream>
-#include <string>
-#include <vector>
+// desac: the project's binary with every subcommand; see `desac --help`.
+#include "cli/app.h"
 
-#include "CLI/CLI.hpp"
-#include "cli/command.h"
-#include "cli/logging.h"
-
-namespace desac::cli {
-
-int ReportError(std::string_view command, const absl::Status& status) {
-  std::cerr << "desac " << command << ": error: " << status.message() << "\n";
-  return status.code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+int main(int argc, char** argv) {
+  using namespace desac::cli;
+  return RunApp(argc, argv,
+                {AddTrainCommand, AddEvalCommand, AddEnvCommand, AddPlotCommand, AddExportCommand, AddReplayCommand,
+                 AddLearnerCommand, AddActorCommand, AddStatusCommand, AddCompareCommand});
 }
-
-namespace {
-
-int Main(int argc, char** argv) {
-  CLI::App app{"DESAC: distributional ensemble soft actor-critic for the radar-avoidance task",
-               "desac"};
-  app.set_version_flag("--version", "desac 0.1.0");
-  LogFlags log;
-  AddLogFlags(&app, &log);
-  app.fallthrough();  // --log-* after the subcommand too
-  app.require_subcommand(1);
-  const std::vector<Subcommand> commands = {AddTrainCommand(app), AddEvalCommand(app),
-                                            AddEnvCommand(app), AddPlotCommand(app),
-                                            AddExportCommand(app), AddReplayCommand(app),
-                                            AddLearnerCommand(app), AddActorCommand(app),
-                                            AddStatusCommand(app), AddCompareCommand(app)};
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForAllHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    std::string where = "desac";
-    for (const CLI::App* sub : app.get_subcommands()) where += " " + sub->get_name();
-    std::cerr << where << ": error: " << e.what() << " (see " << where << " --help)\n";
-    return kExitUsage;
-  }
-  ConfigureLogging(log);
-  for (const Subcommand& command : commands) {
-    if (command.app->parsed()) return command.run();
-  }
-  return kExitUsage;  // unreachable: require_subcommand(1)
-}
-
-}  // namespace
-}  // namespace desac::cli
-
-int main(int argc, char** argv) { return desac::cli::Main(argc, argv); }

@@ -48,7 +48,8 @@ services:
     stop_signal: SIGTERM
   actor:
     image: desac
-    command: ["actor", "--replay", "replay:50051", "--learner", "learner:50052", "--id-from-hostname",
+    entrypoint: ["/opt/desac/bin/desac-actor"]  # `desac actor` without LibTorch: a ninth of the memory
+    command: ["--replay", "replay:50051", "--learner", "learner:50052", "--id-from-hostname",
               "--envs", "16", "--token-file", "/run/secrets/desac_token", "--tls-ca", "/run/secrets/desac_tls_ca", "--tls-cert", "/run/secrets/desac_tls_cert",
               "--tls-key", "/run/secrets/desac_tls_key", "--metrics-listen", "0.0.0.0:9100"]
     secrets: [desac_token, desac_tls_ca, desac_tls_cert, desac_tls_key]

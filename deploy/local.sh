@@ -22,6 +22,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 desac=${DESAC:-build/bin/desac}
+actor_binary=$(dirname "$desac")/desac-actor  # `desac actor` without LibTorch
 command=${1:-}
 [ $# -gt 0 ] && shift
 actors=2 algo=desac preset=fast seed=1 envs=16 run_dir=runs/local json= tls=0
@@ -123,7 +124,7 @@ case "$command" in
       --seed "$seed" --out "$run_dir/learner" "${server_flags[@]}" "${learner_extra[@]}"
     learner=$(address_of "$run_dir/logs/learner.log" "$(cat "$run_dir/pids/learner.pid")")
     for ((i = 0; i < actors; i++)); do
-      start "actor$i" "$desac" actor --replay "$replay" --learner "$learner" --id "$i" --envs "$envs" --seed "$seed" \
+      start "actor$i" "$actor_binary" --replay "$replay" --learner "$learner" --id "$i" --envs "$envs" --seed "$seed" \
         "${client_flags[@]}" "${actor_extra[@]}"
     done
     trap - EXIT

@@ -31,7 +31,7 @@ replay=$!
 desac learner --listen 127.0.0.1:50052 --replay 127.0.0.1:50051 --updates 300 --eval-episodes 10 \
   --out /tmp/run > learner.log 2>&1 &
 learner=$!
-desac actor --replay 127.0.0.1:50051 --learner 127.0.0.1:50052 --envs 8 > actor.log 2>&1 &
+desac-actor --replay 127.0.0.1:50051 --learner 127.0.0.1:50052 --envs 8 > actor.log 2>&1 &
 actor=$!
 if ! wait "$learner"; then cat replay.log learner.log actor.log; exit 1; fi
 wait "$actor"

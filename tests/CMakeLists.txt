@@ -47,8 +47,9 @@ desac_test(desac_integration_test integration
   DEPS desac_rpc nlohmann_json::nlohmann_json
   TIMEOUT 400)
 target_compile_definitions(desac_integration_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>"
+                                                         DESAC_ACTOR_BINARY="$<TARGET_FILE:desac-actor>"
                                                          DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(desac_integration_test desac)
+add_dependencies(desac_integration_test desac desac-actor)
 
 desac_test(desac_reliability_test reliability
   SOURCES reliability_test.cc

@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -14,6 +15,7 @@
 #include <memory>
 #include <regex>
 #include <string>
+#include <thread>
 #include <type_traits>
 #include <vector>
 
@@ -37,8 +39,8 @@ using testing::ChildProcess;
 using testing::Dir;
 using testing::FreePort;
 using testing::ListeningAddress;
-using testing::MetricsPort;
 using testing::LoggedVersion;
+using testing::MetricsPort;
 using testing::ReadFile;
 using testing::Status;
 using testing::StatusOutput;
@@ -165,11 +167,14 @@ TEST(Distributed, EveryProcessServesPrometheusMetricsThatMove) {
       << ReadFile(dir + "/learner.log");
   testing::Series first[3], second[3];
   for (int i = 0; i < 3; ++i) first[i] = testing::Scrape(ports[i]);
-  const std::vector<std::pair<int, const char*>> counters = {
-      {0, "desac_replay_inserted_transitions_total"}, {0, "desac_replay_sampled_transitions_total"},
-      {1, "desac_learner_updates_total"},             {1, "desac_learner_env_steps_total"},
-      {1, "desac_learner_episodes_total"},            {2, "desac_actor_env_steps_total"},
-      {2, "desac_actor_transitions_sent_total"},      {2, "desac_actor_episodes_total"}};
+  const std::vector<std::pair<int, const char*>> counters = {{0, "desac_replay_inserted_transitions_total"},
+                                                             {0, "desac_replay_sampled_transitions_total"},
+                                                             {1, "desac_learner_updates_total"},
+                                                             {1, "desac_learner_env_steps_total"},
+                                                             {1, "desac_learner_episodes_total"},
+                                                             {2, "desac_actor_env_steps_total"},
+                                                             {2, "desac_actor_transitions_sent_total"},
+                                                             {2, "desac_actor_episodes_total"}};
   const auto moved = [&](int i, const char* name) {
     return second[i].count(name) > 0 && first[i].count(name) > 0 && second[i].at(name) > first[i].at(name);
   };
@@ -193,9 +198,10 @@ TEST(Distributed, EveryProcessServesPrometheusMetricsThatMove) {
     }
   });
   // The actor's episode reports, timed by the learner.
-  EXPECT_GT(Value(second[1], "desac_grpc_server_handled_total",
-                  {{"grpc_service", "desac.v1.LearnerService"}, {"grpc_method", "ReportEpisodes"}, {"grpc_code", "OK"}}),
-            0);
+  EXPECT_GT(
+      Value(second[1], "desac_grpc_server_handled_total",
+            {{"grpc_service", "desac.v1.LearnerService"}, {"grpc_method", "ReportEpisodes"}, {"grpc_code", "OK"}}),
+      0);
   EXPECT_EQ(Value(second[0], "desac_replay_refused_chunks_total", {{"reason", "invalid"}}), 0);
   // `desac status --replay` alone asks the replay only: its Info, the scrape's fields.
   const nlohmann::json info =
@@ -229,6 +235,39 @@ TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
                      dir + "/actor.log");
   // The rate limiter holds the actor back once the learner stops sampling;
   // it must still notice that training is over.
+  EXPECT_EQ(actor.Wait(seconds(120)), 0) << ReadFile(dir + "/actor.log");
+  EXPECT_NE(ReadFile(dir + "/actor.log").find("the learner is done"), std::string::npos);
+  EXPECT_EQ(learner.Wait(seconds(60)), 0) << ReadFile(dir + "/learner.log");
+  EXPECT_TRUE(std::filesystem::exists(dir + "/run/eval.json"));
+  replay.Signal(SIGTERM);
+  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
+// desac-actor is `desac actor` without LibTorch: the same flags (no
+// subcommand), the same service, and no LibTorch library in its memory map.
+TEST(Distributed, TheTorchFreeActorBinaryServesTheLearnerAndLoadsNoLibTorch) {
+  const std::string dir = Dir("torch_free_actor");
+  ChildProcess replay(DESAC_BINARY,
+                      {"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert", "32",
+                       "--error-buffer", "2048"},
+                      dir + "/replay.log");
+  const std::string replay_address = ListeningAddress(dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
+                        "--updates", "200", "--eval-episodes", "20", "--out", dir + "/run"},
+                       dir + "/learner.log");
+  const std::string learner_address = ListeningAddress(dir + "/learner.log");
+  ChildProcess actor(DESAC_ACTOR_BINARY, {"--replay", replay_address, "--learner", learner_address, "--envs", "8"},
+                     dir + "/actor.log");
+  const auto deadline = std::chrono::steady_clock::now() + seconds(60);
+  while (ReadFile(dir + "/actor.log").find("desac actor 0: 8 envs") == std::string::npos &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const std::string maps = ReadFile(fmt::format("/proc/{}/maps", actor.pid()));
+  EXPECT_NE(maps.find("libgrpc"), std::string::npos) << "the map was not read: " << ReadFile(dir + "/actor.log");
+  EXPECT_EQ(maps.find("libtorch"), std::string::npos);
+  EXPECT_EQ(maps.find("libc10"), std::string::npos);
   EXPECT_EQ(actor.Wait(seconds(120)), 0) << ReadFile(dir + "/actor.log");
   EXPECT_NE(ReadFile(dir + "/actor.log").find("the learner is done"), std::string::npos);
   EXPECT_EQ(learner.Wait(seconds(60)), 0) << ReadFile(dir + "/learner.log");
@@ -417,6 +456,11 @@ TEST(Deploy, ImageAndManifestsRunUnprivilegedAuthenticatedAndEncrypted) {
   const std::string dockerfile = ReadFile(deploy + "/Dockerfile");
   EXPECT_NE(dockerfile.find("\nUSER 10001"), std::string::npos);
   EXPECT_EQ(dockerfile.find("sudo"), std::string::npos);
+  // Actors run the binary without LibTorch, in the image and in both manifests.
+  EXPECT_NE(dockerfile.find("cp build/bin/desac build/bin/desac-actor /opt/desac/bin/"), std::string::npos);
+  EXPECT_NE(ReadFile(deploy + "/k8s/actor.yaml").find(R"(command: ["/opt/desac/bin/desac-actor"])"), std::string::npos);
+  EXPECT_NE(ReadFile(deploy + "/docker-compose.yml").find(R"(entrypoint: ["/opt/desac/bin/desac-actor"])"),
+            std::string::npos);
   for (const char* file : {"replay.yaml", "learner.yaml", "actor.yaml"}) {
     const std::string text = ReadFile(deploy + "/k8s/" + file);
     for (const char* must : {"runAsNonRoot: true", "readOnlyRootFilesystem: true", "allowPrivilegeEscalation: false",

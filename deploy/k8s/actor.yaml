@@ -27,7 +27,8 @@ spec:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
             capabilities: {drop: [ALL]}
-          args: ["actor", "--replay", "desac-replay:50051", "--learner", "desac-learner:50052",
+          command: ["/opt/desac/bin/desac-actor"]  # `desac actor` without LibTorch: a ninth of the memory
+          args: ["--replay", "desac-replay:50051", "--learner", "desac-learner:50052",
                  "--id-from-hostname", "--envs", "16",
                  "--token-file", "/etc/desac/token", "--tls-ca", "/etc/desac-tls/ca.pem",
                  "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem",
