@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <memory>
 #include <regex>
 #include <string>
@@ -219,8 +220,14 @@ TEST(Distributed, EveryProcessServesPrometheusMetricsThatMove) {
   EXPECT_EQ(replay.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
 }
 
-TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
-  const std::string dir = Dir("budget");
+// A replay, a learner with a budget of 200 updates and one actor (8 envs) run
+// by `actor_binary` with `actor_args` first; `while_running` sees the actor
+// once its log says it started. The rate limiter holds the actor back once the
+// learner stops sampling; it must still notice that training is over, and
+// every process must end cleanly.
+void RunOneActorToTheLearnersEnd(const std::string& dir, const std::string& actor_binary,
+                                 std::vector<std::string> actor_args,
+                                 const std::function<void(const ChildProcess&)>& while_running) {
   ChildProcess replay(DESAC_BINARY,
                       {"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert", "32",
                        "--error-buffer", "2048"},
@@ -231,10 +238,16 @@ TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
                         "--updates", "200", "--eval-episodes", "20", "--out", dir + "/run"},
                        dir + "/learner.log");
   const std::string learner_address = ListeningAddress(dir + "/learner.log");
-  ChildProcess actor(DESAC_BINARY, {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8"},
-                     dir + "/actor.log");
-  // The rate limiter holds the actor back once the learner stops sampling;
-  // it must still notice that training is over.
+  for (const char* a : {"--replay", replay_address.c_str(), "--learner", learner_address.c_str(), "--envs", "8"}) {
+    actor_args.push_back(a);
+  }
+  ChildProcess actor(actor_binary, actor_args, dir + "/actor.log");
+  const auto deadline = std::chrono::steady_clock::now() + seconds(60);
+  while (ReadFile(dir + "/actor.log").find("desac actor 0: 8 envs") == std::string::npos &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  while_running(actor);
   EXPECT_EQ(actor.Wait(seconds(120)), 0) << ReadFile(dir + "/actor.log");
   EXPECT_NE(ReadFile(dir + "/actor.log").find("the learner is done"), std::string::npos);
   EXPECT_EQ(learner.Wait(seconds(60)), 0) << ReadFile(dir + "/learner.log");
@@ -243,37 +256,20 @@ TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
 }
 
+TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
+  RunOneActorToTheLearnersEnd(Dir("budget"), DESAC_BINARY, {"actor"}, [](const ChildProcess&) {});
+}
+
 // desac-actor is `desac actor` without LibTorch: the same flags (no
 // subcommand), the same service, and no LibTorch library in its memory map.
 TEST(Distributed, TheTorchFreeActorBinaryServesTheLearnerAndLoadsNoLibTorch) {
   const std::string dir = Dir("torch_free_actor");
-  ChildProcess replay(DESAC_BINARY,
-                      {"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert", "32",
-                       "--error-buffer", "2048"},
-                      dir + "/replay.log");
-  const std::string replay_address = ListeningAddress(dir + "/replay.log");
-  ChildProcess learner(DESAC_BINARY,
-                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
-                        "--updates", "200", "--eval-episodes", "20", "--out", dir + "/run"},
-                       dir + "/learner.log");
-  const std::string learner_address = ListeningAddress(dir + "/learner.log");
-  ChildProcess actor(DESAC_ACTOR_BINARY, {"--replay", replay_address, "--learner", learner_address, "--envs", "8"},
-                     dir + "/actor.log");
-  const auto deadline = std::chrono::steady_clock::now() + seconds(60);
-  while (ReadFile(dir + "/actor.log").find("desac actor 0: 8 envs") == std::string::npos &&
-         std::chrono::steady_clock::now() < deadline) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  const std::string maps = ReadFile(fmt::format("/proc/{}/maps", actor.pid()));
-  EXPECT_NE(maps.find("libgrpc"), std::string::npos) << "the map was not read: " << ReadFile(dir + "/actor.log");
-  EXPECT_EQ(maps.find("libtorch"), std::string::npos);
-  EXPECT_EQ(maps.find("libc10"), std::string::npos);
-  EXPECT_EQ(actor.Wait(seconds(120)), 0) << ReadFile(dir + "/actor.log");
-  EXPECT_NE(ReadFile(dir + "/actor.log").find("the learner is done"), std::string::npos);
-  EXPECT_EQ(learner.Wait(seconds(60)), 0) << ReadFile(dir + "/learner.log");
-  EXPECT_TRUE(std::filesystem::exists(dir + "/run/eval.json"));
-  replay.Signal(SIGTERM);
-  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+  RunOneActorToTheLearnersEnd(dir, DESAC_ACTOR_BINARY, {}, [&](const ChildProcess& actor) {
+    const std::string maps = ReadFile(fmt::format("/proc/{}/maps", actor.pid()));
+    EXPECT_NE(maps.find("libgrpc"), std::string::npos) << "the map was not read: " << ReadFile(dir + "/actor.log");
+    EXPECT_EQ(maps.find("libtorch"), std::string::npos);
+    EXPECT_EQ(maps.find("libc10"), std::string::npos);
+  });
 }
 
 // A refusal that no retry can change ends the actor at once, saying what to
