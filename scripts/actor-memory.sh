@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 seconds=${1:-20}
 bin=build/bin
 dir=$(mktemp -d)
-trap 'kill $(jobs -p) 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$dir"' EXIT
+trap 'jobs -p | xargs -r kill 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$dir"' EXIT
 address() {  # log: the HOST:PORT its "listening on" line names
   for _ in $(seq 100); do
     grep -o "listening on 127.0.0.1:[0-9]*" "$1" 2>/dev/null | head -1 | cut -d' ' -f3 && return
@@ -32,6 +32,6 @@ for actor in "$bin/desac actor" "$bin/desac-actor"; do
   rss=$(awk '/VmRSS/ {printf "%.0f MB", $2 / 1024}' "/proc/$pid/status")
   rate=$(grep -o "env steps ([0-9]*/s)" "$dir/actor.log" | tail -1 | grep -o "[0-9]*/s")
   echo "| \`${actor#"$bin/"}\` | $rss | ${rate:-?} |"
-  kill $(jobs -p); wait 2>/dev/null || true
+  jobs -p | xargs -r kill; wait 2>/dev/null || true
   rm -rf "$dir/run"
 done
