@@ -30,8 +30,8 @@ for actor in "$bin/desac actor" "$bin/desac-actor"; do
   pid=$!
   sleep "$seconds"
   rss=$(awk '/VmRSS/ {printf "%.0f MB", $2 / 1024}' "/proc/$pid/status")
-  rate=$(grep -o "env steps ([0-9]*/s)" "$dir/actor.log" | tail -1 | grep -o "[0-9]*/s")
+  rate=$(grep -o "env steps ([0-9]*/s)" "$dir/actor.log" | tail -1 | grep -o "[0-9]*/s" || true)  # none before its first report
   echo "| \`${actor#"$bin/"}\` | $rss | ${rate:-?} |"
-  jobs -p | xargs -r kill; wait 2>/dev/null || true
+  jobs -p | xargs -r kill 2>/dev/null; wait 2>/dev/null || true
   rm -rf "$dir/run"
 done
