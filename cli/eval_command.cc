@@ -109,7 +109,7 @@ Subcommand AddEvalCommand(CLI::App& parent) {
           ->check(CLI::NonNegativeNumber);
   app->add_option("--fallback", f->fallback,
                   "What a throttled step does: hold (the heading) or turn-away (from the radar, at full rate)")
-      ->check(CLI::IsMember({"hold", "turn-away"}))
+      ->check(CLI::IsMember(eval::FallbackNames()))
       ->needs(throttle)
       ->capture_default_str();
   app->add_flag("--pool", f->pool, "Add a column over the episodes of all checkpoints (e.g. seeds)");

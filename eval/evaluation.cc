@@ -82,11 +82,16 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
 
 }  // namespace
 
-std::string_view FallbackName(Fallback fallback) { return fallback == Fallback::kHold ? "hold" : "turn-away"; }
+const std::vector<std::string>& FallbackNames() {
+  static const std::vector<std::string> kNames = {"hold", "turn-away"};
+  return kNames;
+}
 
 absl::StatusOr<Fallback> ParseFallback(std::string_view name) {
-  if (name == "hold") return Fallback::kHold;
-  if (name == "turn-away") return Fallback::kTurnAway;
+  const std::vector<std::string>& names = FallbackNames();
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (name == names[i]) return static_cast<Fallback>(i);
+  }
   return absl::InvalidArgumentError(fmt::format("unknown fallback '{}': expected hold or turn-away", name));
 }
 

@@ -22,7 +22,8 @@ enum class Fallback {
   kHold,      // action 0: hold the heading
   kTurnAway,  // env::TurnAwayFromRadar
 };
-std::string_view FallbackName(Fallback fallback);
+// "hold", "turn-away": the names of the Fallback values, in their order.
+const std::vector<std::string>& FallbackNames();
 absl::StatusOr<Fallback> ParseFallback(std::string_view name);
 
 struct EvalOptions {

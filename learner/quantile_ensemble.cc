@@ -48,10 +48,11 @@ class QuantileEnsemble : public CriticEnsemble {
     const Tensor uncertain = at_current ? torch::stack(z_current) : stacked;
     const Tensor ue = model::internal::EpistemicUncertainty(uncertain).unsqueeze(1);  // [B, 1]
     const Tensor ua = model::internal::AleatoricUncertainty(uncertain).unsqueeze(1);
-    const Tensor keep = o.mask_intrinsic_on_terminal ? b.not_done : torch::ones_like(b.not_done);
+    const bool mask = o.mask_intrinsic_on_terminal;
     CriticTargets t;
-    t.y = DistributionalTarget(b.reward, b.not_done, stacked, next.log_prob, alpha, o.gamma, ue * keep, ua * keep,
-                               o.epistemic_weight, o.aleatoric_weight);
+    t.y =
+        DistributionalTarget(b.reward, b.not_done, stacked, next.log_prob, alpha, o.gamma, mask ? ue * b.not_done : ue,
+                             mask ? ua * b.not_done : ua, o.epistemic_weight, o.aleatoric_weight);
     t.epistemic_mean = ue.mean().item<double>();
     t.aleatoric_mean = ua.mean().item<double>();
     if (probe) {
