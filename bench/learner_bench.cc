@@ -11,6 +11,7 @@
 #include "bench/peak.h"
 #include "benchmark/benchmark.h"
 #include "learner/learner.h"
+#include "model/iqn_head.h"
 #include "tests/support/random_transitions.h"
 
 namespace desac::learner {
@@ -54,7 +55,9 @@ void BM_Update(benchmark::State& state) {
   const replay::Transitions batch = testing::RandomTransitions(o.batch_size, 7);
   for (int i = 0; i < 3; ++i) (void)learner->Update(batch);  // warm-up: allocations, Adam state
   for (auto _ : state) benchmark::DoNotOptimize(learner->Update(batch));
-  state.SetLabel(state.range(0) == 0 ? "sac" : (o.reference_critic ? "desac reference" : "desac fused"));
+  state.SetLabel(state.range(0) == 0  ? "sac"
+                 : o.reference_critic ? "desac reference"
+                                      : std::string("desac fused, ") + model::KernelIsaName(model::BestKernelIsa()));
   const double gflops = UpdateGflops(o);
   state.counters["GFLOP"] = gflops;
   state.counters["GFLOP/s"] = benchmark::Counter(gflops * state.iterations(), benchmark::Counter::kIsRate);

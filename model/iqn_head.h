@@ -44,8 +44,8 @@ struct IqnHeadGradients {
 // against the K' targets of its row: adds sum_k |tau - 1{d_k < 0}| L(d_k), d_k =
 // y_k - z, to *loss and its derivative in z to *slope (negated: d loss / dz =
 // -slope). L(d) = |d| for kappa = 0, else the Huber loss divided by kappa.
-inline void QuantileRowLoss(float z, float tau, const float* y, int target_quantiles, float kappa,
-                            float* loss, float* slope) {
+inline void QuantileRowLoss(float z, float tau, const float* y, int target_quantiles, float kappa, float* loss,
+                            float* slope) {
   float l_sum = 0.0f, s_sum = 0.0f;
   for (int m = 0; m < target_quantiles; ++m) {
     const float d = y[m] - z;
@@ -76,29 +76,36 @@ void CosineFeatureRow(float tau, int embedding, float* out);
 // vector width), E >= 1.
 bool IqnHeadSupports(int embedding, int hidden);
 
-// The instruction set the kernels were dispatched to on this CPU:
+// The kernels' versions, one per instruction set (x86-64-v4, v3, baseline).
+enum class KernelIsa { kAvx512, kAvx2, kBaseline };
+bool KernelIsaSupported(KernelIsa isa);
+// The fastest version this CPU runs; what a default IqnHead uses.
+KernelIsa BestKernelIsa();
 // "avx512", "avx2" or "baseline".
-const char* IqnHeadKernelTarget();
+const char* KernelIsaName(KernelIsa isa);
 
 class IqnHead {
  public:
+  // isa: a version this CPU supports (tests run every one).
+  explicit IqnHead(KernelIsa isa = BestKernelIsa()) : isa_(isa) {}
+
   // z [B, K] = Z(phi, taus) for phi [B, H] and taus [B, K].
-  void Forward(const IqnHeadWeights& w, const float* phi, const float* taus, int batch,
-               int quantiles, float* z);
+  void Forward(const IqnHeadWeights& w, const float* phi, const float* taus, int batch, int quantiles, float* z);
 
   // The critic's step (ALGORITHM.md step 5): the quantile loss of Z(phi, taus)
   // against y [B, K'], mean_b sum_j mean_k rho, returned; its gradients are
   // added to `grads` and written to dphi [B, H] (d loss / d phi).
-  double QuantileLossBackward(const IqnHeadWeights& w, const float* phi, const float* taus,
-                              int batch, int quantiles, const float* y, int target_quantiles,
-                              float kappa, const IqnHeadGradients& grads, float* dphi);
+  double QuantileLossBackward(const IqnHeadWeights& w, const float* phi, const float* taus, int batch, int quantiles,
+                              const float* y, int target_quantiles, float kappa, const IqnHeadGradients& grads,
+                              float* dphi);
 
   // The actor's step through this critic: q [B] = mean_k Z(phi, taus) and
   // dphi [B, H] = d (sum_b q_b) / d phi; no weight gradients.
-  void MeanInputGradient(const IqnHeadWeights& w, const float* phi, const float* taus, int batch,
-                         int quantiles, float* q, float* dphi);
+  void MeanInputGradient(const IqnHeadWeights& w, const float* phi, const float* taus, int batch, int quantiles,
+                         float* q, float* dphi);
 
  private:
+  KernelIsa isa_;
   std::vector<float> scratch_;
 };
 

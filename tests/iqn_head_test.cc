@@ -1,6 +1,8 @@
 // The fused IQN head (model/iqn_head.h) against the LibTorch graph it replaces:
 // values and every gradient on random inputs, within 1e-5 of the largest
 // reference entry, and its cosine features against double-precision cos.
+#include "model/iqn_head.h"
+
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -8,7 +10,6 @@
 
 #include "gtest/gtest.h"
 #include "learner/losses.h"
-#include "model/iqn_head.h"
 #include "model/networks.h"
 
 namespace desac::model {
@@ -45,11 +46,21 @@ struct Sizes {
   double kappa;
 };
 
-class FusedHead : public ::testing::TestWithParam<Sizes> {
+// Every test runs each kernel version this CPU supports: the one it
+// dispatches to and the narrower ones, which other machines run.
+std::vector<KernelIsa> SupportedIsas() {
+  std::vector<KernelIsa> isas;
+  for (KernelIsa isa : {KernelIsa::kAvx512, KernelIsa::kAvx2, KernelIsa::kBaseline}) {
+    if (KernelIsaSupported(isa)) isas.push_back(isa);
+  }
+  return isas;
+}
+
+class FusedHead : public ::testing::TestWithParam<std::tuple<Sizes, KernelIsa>> {
  protected:
   void SetUp() override {
     torch::manual_seed(17);
-    const Sizes& s = GetParam();
+    const Sizes& s = GetSizes();
     NetworkOptions o;
     o.observation_size = 5;
     o.action_size = 1;
@@ -72,22 +83,23 @@ class FusedHead : public ::testing::TestWithParam<Sizes> {
     return torch::autograd::grad({objective}, inputs);
   }
 
+  const Sizes& GetSizes() const { return std::get<0>(GetParam()); }
+
   internal::QuantileCritic critic_{nullptr};
-  IqnHead head_;
+  IqnHead head_{std::get<1>(GetParam())};
   Tensor obs_, act_, taus_, y_;
 };
 
 TEST_P(FusedHead, ForwardEqualsTheGraph) {
   torch::NoGradGuard no_grad;
-  const Tensor reference =
-      critic_->forward(obs_, act_, internal::CosineFeatures(taus_, GetParam().embedding));
+  const Tensor reference = critic_->forward(obs_, act_, internal::CosineFeatures(taus_, GetSizes().embedding));
   const Tensor fused = critic_->FusedForward(obs_, act_, taus_, head_);
   ASSERT_EQ(fused.sizes(), reference.sizes());
   EXPECT_LT(RelativeError(fused, reference), kTolerance);
 }
 
 TEST_P(FusedHead, QuantileLossAndEveryGradientEqualTheGraph) {
-  const Sizes& s = GetParam();
+  const Sizes& s = GetSizes();
   const Tensor leaf_ref = act_.clone().requires_grad_(true), leaf = act_.clone().requires_grad_(true);
   const Tensor z = critic_->forward(obs_, leaf_ref, internal::CosineFeatures(taus_, s.embedding));
   const Tensor reference = learner::internal::QuantileLoss(z, taus_, y_, s.kappa);
@@ -104,12 +116,11 @@ TEST_P(FusedHead, QuantileLossAndEveryGradientEqualTheGraph) {
 }
 
 TEST_P(FusedHead, MeanQAndItsActionGradientEqualTheGraph) {
-  const Sizes& s = GetParam();
+  const Sizes& s = GetSizes();
   const Tensor leaf_ref = act_.clone().requires_grad_(true), leaf = act_.clone().requires_grad_(true);
   // Different weights per sample, so a row mix-up in the backward would show.
   const Tensor weights = torch::rand({s.batch});
-  const Tensor q_ref =
-      critic_->forward(obs_, leaf_ref, internal::CosineFeatures(taus_, s.embedding)).mean(1);
+  const Tensor q_ref = critic_->forward(obs_, leaf_ref, internal::CosineFeatures(taus_, s.embedding)).mean(1);
   const Tensor q = critic_->FusedMeanQ(obs_, leaf, taus_, head_);
   EXPECT_LT(RelativeError(q.detach(), q_ref.detach()), kTolerance);
   const Tensor dq_ref = torch::autograd::grad({(q_ref * weights).sum()}, {leaf_ref})[0];
@@ -120,32 +131,33 @@ TEST_P(FusedHead, MeanQAndItsActionGradientEqualTheGraph) {
 TEST_P(FusedHead, GivesTheSameBitsOnEveryCall) {
   torch::NoGradGuard no_grad;
   const Tensor first = critic_->FusedForward(obs_, act_, taus_, head_);
-  IqnHead other;  // fresh scratch
+  IqnHead other(std::get<1>(GetParam()));  // fresh scratch
   EXPECT_TRUE(torch::equal(critic_->FusedForward(obs_, act_, taus_, other), first));
 }
 
 // Default sizes (ALGORITHM.md), the fast preset's K = 16 with the Huber loss,
 // and odd sizes: K not a multiple of the 8-row feature groups, K' not of the
 // 16-lane loss, H = 32, E = 8, a batch that leaves a partial block.
-INSTANTIATE_TEST_SUITE_P(Sizes, FusedHead,
-                         ::testing::Values(Sizes{256, 32, 32, 64, 64, 0.0},
-                                           Sizes{64, 16, 16, 64, 64, 1.0},
-                                           Sizes{37, 7, 5, 8, 32, 0.0},
-                                           Sizes{9, 3, 48, 64, 48, 0.5}),
-                         [](const auto& info) {
-                           const Sizes& s = info.param;
-                           return "B" + std::to_string(s.batch) + "K" + std::to_string(s.quantiles) +
-                                  "Kt" + std::to_string(s.target_quantiles) + "E" +
-                                  std::to_string(s.embedding) + "H" + std::to_string(s.hidden);
-                         });
+INSTANTIATE_TEST_SUITE_P(
+    Sizes, FusedHead,
+    ::testing::Combine(::testing::Values(Sizes{256, 32, 32, 64, 64, 0.0}, Sizes{64, 16, 16, 64, 64, 1.0},
+                                         Sizes{37, 7, 5, 8, 32, 0.0}, Sizes{9, 3, 48, 64, 48, 0.5}),
+                       ::testing::ValuesIn(SupportedIsas())),
+    [](const auto& info) {
+      const Sizes& s = std::get<0>(info.param);
+      return "B" + std::to_string(s.batch) + "K" + std::to_string(s.quantiles) + "Kt" +
+             std::to_string(s.target_quantiles) + "E" + std::to_string(s.embedding) + "H" + std::to_string(s.hidden) +
+             "_" + KernelIsaName(std::get<1>(info.param));
+    });
 
 TEST(FusedHeadSupport, NeedsAHiddenWidthOfWholeVectors) {
   EXPECT_TRUE(IqnHeadSupports(64, 64));
   EXPECT_TRUE(IqnHeadSupports(1, 16));
   EXPECT_FALSE(IqnHeadSupports(64, 24));
   EXPECT_FALSE(IqnHeadSupports(0, 64));
-  const std::string target = IqnHeadKernelTarget();
-  EXPECT_TRUE(target == "avx512" || target == "avx2" || target == "baseline") << target;
+  EXPECT_TRUE(KernelIsaSupported(BestKernelIsa()));
+  EXPECT_TRUE(KernelIsaSupported(KernelIsa::kBaseline));
+  EXPECT_STREQ(KernelIsaName(KernelIsa::kAvx2), "avx2");
 }
 
 }  // namespace
