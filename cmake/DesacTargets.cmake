@@ -13,7 +13,8 @@ function(desac_library name)
   target_link_libraries(${name} PUBLIC ${ARG_DEPS} PRIVATE desac_warnings)
 endfunction()
 
-# desac_test(NAME LABEL SOURCES... [DEPS targets...]): one GoogleTest binary,
+# desac_test(NAME LABEL SOURCES... [DEPS targets...]): one GoogleTest binary
+# (main: tests/support/test_main.cc, a temporary directory per process),
 # each of its tests a ctest entry carrying LABEL (unit, integration, learning).
 function(desac_test name label)
   cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;DEPS" ${ARGN})
@@ -21,8 +22,7 @@ function(desac_test name label)
     set(ARG_TIMEOUT 300)
   endif()
   add_executable(${name} ${ARG_SOURCES})
-  target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main
-                                        desac_warnings)
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} desac_test_main desac_warnings)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST
                        PROPERTIES LABELS ${label} TIMEOUT ${ARG_TIMEOUT})

@@ -1,3 +1,7 @@
+# The main of every test binary (a temporary directory per test process).
+add_library(desac_test_main STATIC support/test_main.cc)
+target_link_libraries(desac_test_main PUBLIC GTest::gtest PRIVATE desac_warnings)
+
 desac_test(desac_common_test unit
   SOURCES common_test.cc
   DEPS desac_common)

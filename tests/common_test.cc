@@ -177,5 +177,13 @@ TEST(EnvSpec, ValidatesSizesAndComparesShapes) {
   EXPECT_EQ(EnvParametersText({}), "none");
 }
 
+// tests/support/test_main.cc: TempDir() is this process's own, fresh directory.
+TEST(TestMain, EachTestProcessHasItsOwnTemporaryDirectory) {
+  const std::filesystem::path dir = ::testing::TempDir();
+  EXPECT_EQ(dir.parent_path().parent_path(), std::filesystem::temp_directory_path()) << dir;  // TMP/desac-test-X/
+  EXPECT_EQ(dir.parent_path().filename().string().rfind("desac-test-", 0), 0u) << dir;
+  EXPECT_TRUE(std::filesystem::is_directory(dir));
+}
+
 }  // namespace
 }  // namespace desac::common

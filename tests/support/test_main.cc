@@ -1,0 +1,26 @@
+// The main of every test binary: each test process gets its own temporary
+// directory (TEST_TMPDIR, which ::testing::TempDir() returns), so the tests
+// that ctest runs side by side, or two checkouts testing at once, never share
+// a file; it is removed when the tests end.
+#include <stdlib.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <system_error>
+
+#include "gtest/gtest.h"
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  std::string dir = (std::filesystem::temp_directory_path() / "desac-test-XXXXXX").string();
+  if (mkdtemp(dir.data()) == nullptr) {
+    std::perror(("test main: cannot create " + dir).c_str());
+    return 1;
+  }
+  setenv("TEST_TMPDIR", dir.c_str(), 1);
+  const int failed = RUN_ALL_TESTS();
+  std::error_code ignored;
+  std::filesystem::remove_all(dir, ignored);
+  return failed;
+}
