@@ -44,10 +44,6 @@ void ApplyFast(TrainOptions* o) {
   o->learner.tau = 0.02;        // the terminal reward propagates 4x faster
   o->learner.quantiles = 16;    // half the cost of K = 32
   o->learner.target_quantiles = 16;
-  // u_a reaches ~1,000 here: at -1e-3 the penalty (-1 a step) outweighs the
-  // distance reward 20x and the agent learns to loiter.
-  o->learner.epistemic_weight = 1e-4;
-  o->learner.aleatoric_weight = -1e-5;
   o->updates = 50'000;
   o->curriculum = "1@0,4@12500,9@25000";
   o->samples_per_insert = 64.0;  // 4 env steps per update

@@ -39,9 +39,11 @@ struct LearnerOptions {
   // CVaR level: the actor maximises the mean of the lowest beta of the return
   // distribution (1 = the mean).
   double beta = 0.7;
-  // Intrinsic reward weights on u_e and u_a in the target (DESAC).
-  double epistemic_weight = 1e-3;
-  double aleatoric_weight = -1e-3;
+  // Intrinsic reward weights on u_e and u_a in the target (DESAC). u_a, a
+  // variance of returns of scale 100, reaches ~1,000: at w_a = -1e-3 the penalty
+  // (-1 a step) outweighs the distance reward 20x and the agent learns to loiter.
+  double epistemic_weight = 1e-4;
+  double aleatoric_weight = -1e-5;
   IntrinsicAt intrinsic_at = IntrinsicAt::kNext;
   // Drop the intrinsic terms on terminal transitions (a timeout is not one).
   bool mask_intrinsic_on_terminal = false;

@@ -52,6 +52,20 @@ TEST(TrainOptions, PresetsAndJson) {
   EXPECT_EQ(paper.learner.actor_lr, 2e-5);
   EXPECT_EQ(paper.replay_capacity, 150'000);
   EXPECT_EQ(paper.warmup_steps, 5'000);
+  // Table 2 and docs/ALGORITHM.md's defaults.
+  EXPECT_EQ(paper.learner.critic_lr, 1e-4);
+  EXPECT_EQ(paper.learner.alpha_lr, 1e-5);
+  EXPECT_EQ(paper.learner.tau, 0.005);
+  EXPECT_EQ(paper.learner.quantiles, 32);
+  EXPECT_EQ(paper.learner.network.critics, 2);
+  EXPECT_EQ(paper.learner.batch_size, 256);
+  // Every preset's intrinsic weights are the documented defaults: the paper
+  // preset once ran DESAC at w_e = 1e-3, w_a = -1e-3, where it loiters.
+  for (const char* preset : {"paper", "fast", "fast-paper-lr"}) {
+    const TrainOptions p = *PresetOptions(preset);
+    EXPECT_EQ(p.learner.epistemic_weight, 1e-4) << preset;
+    EXPECT_EQ(p.learner.aleatoric_weight, -1e-5) << preset;
+  }
   EXPECT_EQ(PresetOptions("slow").status().code(), absl::StatusCode::kInvalidArgument);
   // fast-paper-lr: the fast preset's budget and curriculum with Table 2's rates and tau.
   const TrainOptions fast = *PresetOptions("fast"), slow_lr = *PresetOptions("fast-paper-lr");
