@@ -9,7 +9,7 @@
 #
 #   scripts/reproduce.sh [--seeds "1 2 3"] [--preset fast|fast-paper-lr|paper] [--scale 9]
 #                        [--episodes 1000] [--ablations] [--critics-study] [--intrinsic-study] [--jobs 2]
-#                        [--train-only]
+#                        [--train-only] [--only "desac sac1"] [--threads 1]
 #                        [--out docs/results/reproduction.md]
 #
 # --scale S trains with the preset's curriculum ending at detection scale S
@@ -22,9 +22,11 @@
 # --train-only trains (or reuses) the runs and writes nothing else.
 #
 # Runs go to runs/NAME (a run whose eval.json exists is reused, and an
-# interrupted one continues from its checkpoint). --jobs single-threaded runs at a time
-# (default: one per core). --ablations adds DESAC with beta 1.0 and 0.4, with w_e = w_a = 0,
-# and with N = 5, for every seed. --critics-study adds DESAC with N = 1, 3, 5 and 10 critics
+# interrupted one continues from its checkpoint). --jobs runs at a time (default: one per
+# core), each with --threads learner threads (default 1; --jobs 1 --threads 2 gives one
+# run both cores). --only, with --train-only, trains only the named arms (sac, sac1, desac, ...).
+# --ablations adds DESAC with beta 1.0 and 0.4, with w_e = w_a = 0, and with N = 5, for
+# every seed. --critics-study adds DESAC with N = 1, 3, 5 and 10 critics
 # (the preset's N = 2 is the desac arm; N = 1 has no epistemic term). --intrinsic-study adds DESAC
 # with u_e, u_a at (s, a) from the online critics (desac-sa) and with them masked on terminal
 # transitions (desac-mask).
@@ -35,6 +37,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 seeds="1 2 3" preset=fast scale=9 episodes=1000 ablations=0 critics_study=0 intrinsic_study=0 jobs=$(nproc) out=docs/results/reproduction.md train_only=0
+only="" threads=1
 while [ $# -gt 0 ]; do
   case "$1" in
     --seeds) seeds=$2; shift 2 ;;
@@ -47,6 +50,8 @@ while [ $# -gt 0 ]; do
     --jobs) jobs=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
     --train-only) train_only=1; shift ;;
+    --only) only=$2; shift 2 ;;
+    --threads) threads=$2; shift 2 ;;
     *) echo "reproduce.sh: unknown argument '$1' (see the comment at the top)" >&2; exit 2 ;;
   esac
 done
@@ -104,10 +109,18 @@ train() {  # name flags seed
   rm -f "$dir.failed"
   # shellcheck disable=SC2086
   /usr/bin/time -f "%e" -o "$dir.seconds" "$desac" train $2 --preset "$preset" --seed "$3" \
-    "${curriculum_flags[@]}" --threads 1 --out "$dir" --resume-if-exists >> "$dir.log" 2>&1 || { touch "$dir.failed"; echo "reproduce: $dir failed, see $dir.log" >&2; }
+    "${curriculum_flags[@]}" --threads "$threads" --out "$dir" --resume-if-exists >> "$dir.log" 2>&1 || { touch "$dir.failed"; echo "reproduce: $dir failed, see $dir.log" >&2; }
 }
 
+if [ -n "$only" ]; then
+  [ "$train_only" = 1 ] || { echo "reproduce.sh: --only needs --train-only (the report compares every arm)" >&2; exit 2; }
+  for name in $only; do
+    grep -q "^$name|" <<< "$variants" || { echo "reproduce.sh: --only: no arm '$name' (arms: $(cut -d'|' -f1 <<< "$variants" | tr '\n' ' '))" >&2; exit 2; }
+  done
+fi
+
 while IFS='|' read -r name flags; do
+  [ -z "$only" ] || [[ " $only " == *" $name "* ]] || continue
   for seed in $seeds; do
     train "$name" "$flags" "$seed" &
     while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n || true; done
