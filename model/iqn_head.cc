@@ -9,7 +9,7 @@ namespace {
 // The kernels work on groups of 16 floats (the hidden width is a multiple of
 // 16) held as 16 / L native vectors of L lanes: one AVX-512 register, two AVX2
 // ones, four SSE ones. GCC lowers a 16-float vector type well only to AVX-512
-// (for AVX2 it splits it through the stack: the update ran 6x slower on a Zen 1
+// (for AVX2 it splits it through the stack: the update ran 8.6x slower on a Zen 1
 // EPYC), so each instruction set's version of the kernels uses its own width.
 // Reductions add the 16 lanes of a group in lane order, so every version sums
 // in the same order.
