@@ -72,12 +72,9 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   if (!port.ok()) return ReportError("learner", port.status());
   if (*metrics != nullptr) (*metrics)->ExposeLearner([&server] { return server.Status(); });
   const job::TrainOptions& o = (*trainer)->options();
-  spdlog::info(
-                   "desac learner: listening on {}:{}; {} preset {}, {} updates, {} critics, "
-                   "curriculum {}, seed {}, batches from replay {}, writing {}{}",
-                   f.server.listen.substr(0, f.server.listen.rfind(':')), *port,
-                   model::AlgoName(o.learner.network.algo), o.preset, o.updates, o.learner.network.critics,
-                   o.curriculum, o.learner.seed, f.replay, out, resume ? " (resumed)" : "");
+  spdlog::info("desac learner: listening on {}:{}; {}, batches from replay {}, writing {}{}",
+               f.server.listen.substr(0, f.server.listen.rfind(':')), *port, RunSummary(o), f.replay, out,
+               resume ? " (resumed)" : "");
   running.store(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();
   const absl::Status status = (*trainer)->Run(PrintProgress, PrintEvaluation);

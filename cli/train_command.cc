@@ -48,11 +48,8 @@ int Run(const TrainFlags& f, const CLI::App& app) {
   if (!metrics.ok()) return ReportError("train", metrics.status());
   if (*metrics != nullptr) (*metrics)->ExposeLearner([t = trainer->get()] { return t->Status(); });
   const job::TrainOptions& o = (*trainer)->options();
-  spdlog::info("desac train: {} preset {}, {} updates, {} critics, curriculum {}, seed {}, "
-                           "{} actor thread(s) x {} envs, writing {}{}",
-                           model::AlgoName(o.learner.network.algo), o.preset, o.updates,
-                           o.learner.network.critics, o.curriculum, o.learner.seed, o.actor_threads,
-                           o.envs_per_actor, out, resume ? " (resumed)" : "");
+  spdlog::info("desac train: {}, {} actor thread(s) x {} envs, writing {}{}", RunSummary(o), o.actor_threads,
+               o.envs_per_actor, out, resume ? " (resumed)" : "");
   running.store(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();  // arrived while setting up
   const absl::Status status = (*trainer)->Run(PrintProgress, PrintEvaluation);

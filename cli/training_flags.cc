@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "fmt/format.h"
+#include "model/iqn_head.h"
 #include "nlohmann/json.hpp"
 #include "spdlog/spdlog.h"
 
@@ -132,6 +133,17 @@ std::string OutputDirectory(const TrainingFlags& f, const job::TrainOptions& o) 
   if (!f.resume.empty()) return f.resume;
   if (!f.out.empty()) return f.out;
   return fmt::format("runs/{}-{}-seed{}", model::AlgoName(o.learner.network.algo), o.preset, o.learner.seed);
+}
+
+std::string RunSummary(const job::TrainOptions& o) {
+  const learner::LearnerOptions& l = o.learner;
+  std::string critics = fmt::format("{} critics", l.network.critics);
+  if (model::Info(l.network.algo).quantile_critics) {
+    critics += l.reference_critic ? " (LibTorch graph)"
+                                  : fmt::format(" (fused kernels {})", model::KernelIsaName(model::BestKernelIsa()));
+  }
+  return fmt::format("{} preset {}, {} updates, {}, curriculum {}, seed {}", model::AlgoName(l.network.algo), o.preset,
+                     o.updates, critics, o.curriculum, l.seed);
 }
 
 void PrintProgress(const job::TrainProgress& p) {

@@ -48,6 +48,9 @@ absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& flags, const C
                                              const std::function<void(job::TrainOptions*)>& customize);
 // runs/ALGO-PRESET-seedS unless --out or --resume says otherwise.
 std::string OutputDirectory(const TrainingFlags& flags, const job::TrainOptions& options);
+// What a run trains, for its first log line: "desac preset paper, 1000000
+// updates, 2 critics (fused kernels avx2), curriculum ..., seed 1".
+std::string RunSummary(const job::TrainOptions& options);
 // --print-config: `options` as a --config file on stdout.
 void PrintConfig(const job::TrainOptions& options);
 // One progress line on stdout.
