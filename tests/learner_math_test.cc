@@ -353,11 +353,9 @@ void ExpectDesacTargetIsTheFormula(IntrinsicAt at, bool mask_terminal) {
   if (mask_terminal) {
     EXPECT_NEAR(probe.target[0], batch.rewards[0], 1e-6);  // r alone
   }
-  // A variance v of values that carry float rounding d (~1e-5, fused kernel against the LibTorch graph) is off
-  // by about 2 sqrt(v) d: at (s, a) the online critics agree closely and v is small, so that term dominates.
-  const auto tolerance = [](double v) { return 1e-4 * v + 4e-5 * std::sqrt(v); };
-  EXPECT_NEAR(report.epistemic_mean, ue_sum / bsz, tolerance(ue_sum / bsz));
-  EXPECT_NEAR(report.aleatoric_mean, ua_sum / bsz, tolerance(ua_sum / bsz));
+  // Measured off by 3e-9 to 5e-8 relative; a 3.7e-4 once was another test's checkpoint (shared temp files, fixed).
+  EXPECT_NEAR(report.epistemic_mean, ue_sum / bsz, 1e-5 * ue_sum / bsz);
+  EXPECT_NEAR(report.aleatoric_mean, ua_sum / bsz, 1e-5 * ua_sum / bsz);
 }
 
 TEST(Update, DesacTargetIsTheFormulaOnTheTargetCritics) { ExpectDesacTargetIsTheFormula(IntrinsicAt::kNext, false); }
