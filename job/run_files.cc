@@ -8,8 +8,26 @@
 #include "fmt/format.h"
 #include "learner/learner.h"
 #include "nlohmann/json.hpp"
+#include "replay/checkpoint.h"
 
 namespace desac::job {
+
+std::string RunFiles::ReplaySnapshot() const { return replay::ReplayCheckpointPath(dir_); }
+
+absl::Status RunFiles::SaveReplay(const replay::ReplayBuffer& buffer) const {
+  return common::WriteFileDurably(ReplaySnapshot(), buffer.Snapshot());
+}
+
+absl::StatusOr<bool> RunFiles::RestoreReplay(replay::ReplayBuffer* buffer) const {
+  if (!std::filesystem::exists(ReplaySnapshot())) return false;
+  absl::StatusOr<std::string> bytes = common::ReadWholeFile(ReplaySnapshot());
+  if (!bytes.ok()) return bytes.status();
+  if (auto s = buffer->Restore(*bytes); !s.ok()) {
+    return absl::InvalidArgumentError(fmt::format("replay snapshot '{}': {}; remove it to resume with an empty replay",
+                                                  ReplaySnapshot(), std::string(s.message())));
+  }
+  return true;
+}
 
 absl::Status RunFiles::CreateForNewRun() const {
   if (std::filesystem::exists(Checkpoint())) {

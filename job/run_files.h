@@ -1,5 +1,6 @@
-// The files of a run directory: checkpoint.pt, best.pt, metrics.jsonl and
-// the final eval.json / eval.md. Paths and their rules in one place.
+// The files of a run directory: checkpoint.pt, best.pt, metrics.jsonl, the
+// embedded replay's replay.snapshot and the final eval.json / eval.md. Paths
+// and their rules in one place.
 #pragma once
 
 #include <cstdint>
@@ -12,6 +13,7 @@
 #include "job/periodic_eval.h"
 #include "job/train_options.h"
 #include "nlohmann/json_fwd.hpp"
+#include "replay/replay_buffer.h"
 
 namespace desac::job {
 
@@ -27,6 +29,8 @@ class RunFiles {
   std::string Config() const { return dir_ + "/config.json"; }
   // The newest weights version published, kept outside the checkpoint.
   std::string PublishedVersionFile() const { return dir_ + "/published_version"; }
+  // The in-process replay buffer as it was at the last checkpoint.
+  std::string ReplaySnapshot() const;
 
   // Creates the directory; FailedPrecondition if it holds a checkpoint
   // already (a run is never overwritten).
@@ -48,6 +52,12 @@ class RunFiles {
   int RemoveStaleTemporaries() const;
   // config.json := `options` (with `desac train --config`, it trains the same run).
   absl::Status WriteConfig(const TrainOptions& options) const;
+  // replay.snapshot := `buffer`'s Snapshot, durably.
+  absl::Status SaveReplay(const replay::ReplayBuffer& buffer) const;
+  // Restores `buffer` from replay.snapshot: false if there is none (a run of
+  // an older version); InvalidArgument naming the file, the buffer unchanged,
+  // if it cannot be restored.
+  absl::StatusOr<bool> RestoreReplay(replay::ReplayBuffer* buffer) const;
   // best.pt := checkpoint.pt, durably.
   absl::Status CopyCheckpointToBest() const;
   // eval.json and eval.md: the last checkpoint (at `update`) and, when there

@@ -91,7 +91,8 @@ struct Trainer::Impl {
   void Publish(bool finished);
   void CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended);
   void ActorThread(int actor_id);
-  absl::Status SaveCheckpoint(double seconds);
+  // The learner's checkpoint and, with_replay, the in-process replay beside it.
+  absl::Status SaveCheckpoint(double seconds, bool with_replay = true);
   eval::EvalOptions EvaluationOptions(int64_t episode_count, uint64_t seed_offset) const;
   absl::StatusOr<PeriodicEval> EvaluatePeriodically(double seconds);
   absl::Status FinalEvaluation();
@@ -136,13 +137,15 @@ void Trainer::Impl::ActorThread(int actor_id) {
   (void)actor::Run(*core, policies, sink, reporter, core->envs());
 }
 
-absl::Status Trainer::Impl::SaveCheckpoint(double seconds) {
+absl::Status Trainer::Impl::SaveCheckpoint(double seconds, bool with_replay) {
   nlohmann::json extra = {{"train_options", options},
                           {"env_steps", env_steps.load()},
                           {"episodes", episodes.Summary().episodes},
                           {"seconds", seconds}};
   if (best) extra["best_eval"] = PeriodicEvalToJson(*best);
-  return learner->Save(files.Checkpoint(), extra.dump());
+  if (auto s = learner->Save(files.Checkpoint(), extra.dump()); !s.ok()) return s;
+  // Only beside a checkpoint that was written: the pair stays of one update.
+  return local_replay && with_replay ? files.SaveReplay(*local_replay) : absl::OkStatus();
 }
 
 eval::EvalOptions Trainer::Impl::EvaluationOptions(int64_t episode_count, uint64_t seed_offset) const {
@@ -170,7 +173,8 @@ absl::StatusOr<PeriodicEval> Trainer::Impl::EvaluatePeriodically(double seconds)
     if (auto s = files.CopyCheckpointToBest(); !s.ok()) return s;
     p.best = true;
     best = p;
-    if (auto s = SaveCheckpoint(seconds); !s.ok()) return s;  // records the new best
+    // Records the new best; the replay written above is of this update still.
+    if (auto s = SaveCheckpoint(seconds, /*with_replay=*/false); !s.ok()) return s;
   }
   p.seconds = Seconds(Clock::now() - start);
   if (p.best) best->seconds = p.seconds;
@@ -313,6 +317,17 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     if (!replay.ok()) return replay.status();
     impl->local_replay = std::move(*replay);
     impl->source = impl->local_replay;
+    if (resume) {
+      absl::StatusOr<bool> restored = impl->files.RestoreReplay(impl->local_replay.get());
+      if (!restored.ok()) return restored.status();
+      const replay::ReplayInfo info = impl->local_replay->Info();
+      if (*restored) {
+        spdlog::info("{}: replay restored, {} transitions", impl->files.ReplaySnapshot(), info.size);
+      } else {
+        spdlog::warn("{}: no replay snapshot (a run of an older version); the replay refills from empty",
+                     impl->files.ReplaySnapshot());
+      }
+    }
   }
   impl->Publish(/*finished=*/false);
   return std::unique_ptr<Trainer>(new Trainer(std::move(impl)));

@@ -276,6 +276,44 @@ TEST(Trainer, StopEndsTheRunWithACheckpointThatResumes) {
   EXPECT_GE(first_env_steps, env_steps);
 }
 
+// The in-process replay is saved beside each checkpoint and restored on
+// resume: a run resumed from its last checkpoint samples what that run held,
+// not a buffer refilled from the resumed policy.
+TEST(Trainer, AResumedRunGoesOnWithTheReplayItsCheckpointHeld) {
+  const std::string dir = ::testing::TempDir() + "trainer_replay_resume";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.eval_episodes = 0;
+  o.eval_every = 0;
+  int64_t held = 0;
+  {
+    std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false);
+    ASSERT_TRUE(t->Run(nullptr).ok());
+    held = t->Status().replay_size;
+  }
+  ASSERT_GE(held, o.min_replay_size);
+  const std::string snapshot = dir + "/replay.snapshot";
+  std::unique_ptr<replay::ReplayBuffer> saved = *replay::ReplayBuffer::Create(o.ReplayOptions());
+  ASSERT_TRUE(saved->Restore(testing::ReadFile(snapshot)).ok());
+  EXPECT_EQ(saved->Info().size, held);
+  EXPECT_EQ(saved->Info().inserted, held);  // the capacity (150,000) evicted nothing
+  EXPECT_EQ(saved->Info().sampled, 120 * 32);  // one batch of 32 per update
+
+  EXPECT_EQ((*Trainer::Create(o, dir, true))->Status().replay_size, held);
+
+  // A damaged snapshot stops the resume, says where and what to do, and stays.
+  std::ofstream(snapshot, std::ios::trunc) << "not a snapshot";
+  const absl::StatusOr<std::unique_ptr<Trainer>> damaged = Trainer::Create(o, dir, true);
+  EXPECT_EQ(damaged.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(damaged.status().message().find(snapshot), std::string::npos) << damaged.status();
+  EXPECT_NE(damaged.status().message().find("remove it"), std::string::npos) << damaged.status();
+  EXPECT_EQ(testing::ReadFile(snapshot), "not a snapshot");
+
+  // A run written before snapshots existed resumes with an empty replay.
+  std::filesystem::remove(snapshot);
+  EXPECT_EQ((*Trainer::Create(o, dir, true))->Status().replay_size, 0);
+}
+
 // A second run started on an existing one's directory is refused and leaves
 // its checkpoint as it was; resuming drops the metrics rows written after the
 // checkpoint (as after a crash), since they will come again.
