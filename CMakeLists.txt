@@ -2,7 +2,7 @@ cmake_minimum_required(VERSION 3.22)
 project(desac VERSION 0.1.0 LANGUAGES CXX)
 
 # DESAC: a distributed risk-aware RL training service. One library per folder,
-# one executable (build/bin/desac); see README.md and docs/spec/ARCHITECTURE.md.
+# one executable (build/bin/desac); see README.md and docs/ARCHITECTURE.md.
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)

@@ -67,3 +67,14 @@ add_test(NAME ThreadSafety.AnnotatedLocksAreHeld
          COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-thread-safety.sh ${CMAKE_BINARY_DIR}
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(ThreadSafety.AnnotatedLocksAreHeld PROPERTIES LABELS static SKIP_RETURN_CODE 77 TIMEOUT 300)
+
+# The paths and test names the README and docs quote exist (scripts/check-docs.py), and the checker's own tests.
+find_program(DESAC_PYTHON3 python3)
+if(DESAC_PYTHON3)
+  add_test(NAME Docs.QuotedPathsAndTestsExist
+           COMMAND ${DESAC_PYTHON3} ${PROJECT_SOURCE_DIR}/scripts/check-docs.py ${PROJECT_SOURCE_DIR})
+  add_test(NAME Docs.CheckerReportsDanglingReferences
+           COMMAND ${DESAC_PYTHON3} -m unittest discover -s ${CMAKE_CURRENT_SOURCE_DIR}/scripts)
+  set_tests_properties(Docs.QuotedPathsAndTestsExist Docs.CheckerReportsDanglingReferences
+                       PROPERTIES LABELS static TIMEOUT 60)
+endif()
