@@ -29,6 +29,11 @@ inline void AddClientSecurityFlags(CLI::App* app, SecurityFlags* f) {
   app->add_option("--tls-cert", f->tls.cert,
                   "PEM file of this process's certificate chain (a server's; a client's for mTLS)");
   app->add_option("--tls-key", f->tls.key, "PEM file of the private key of --tls-cert");
+  app->add_option("--tls-reload-s", f->tls.reload_seconds,
+                  "Seconds between looks at the --tls-* files for a rotated certificate, key or CA, which new "
+                  "connections then use; 0: read them once, at start")
+      ->check(CLI::Range(0, 86'400))
+      ->capture_default_str();
 }
 
 inline void AddServerSecurityFlags(CLI::App* app, SecurityFlags* f) {

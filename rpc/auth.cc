@@ -1,6 +1,8 @@
 #include "rpc/auth.h"
 
 #include <grpcpp/grpcpp.h>
+#include <grpcpp/security/tls_certificate_provider.h>
+#include <grpcpp/security/tls_credentials_options.h>
 #include <grpcpp/support/client_interceptor.h>
 
 #include <cstdlib>
@@ -73,6 +75,31 @@ absl::StatusOr<std::string> LoadPem(const std::string& file, const char* flag) {
   return *text;
 }
 
+// The files of `tls`, read now and again every reload_seconds (gRPC's file
+// watcher); null when the material is text in memory or is read once.
+std::shared_ptr<grpc::experimental::CertificateProviderInterface> WatchedFiles(const Tls& tls) {
+  const TlsFiles& f = tls.files;
+  if (f.reload_seconds <= 0 || (f.cert.empty() && f.ca.empty())) return nullptr;
+  return std::make_shared<grpc::experimental::FileWatcherCertificateProvider>(f.key, f.cert, f.ca,
+                                                                              f.reload_seconds);
+}
+
+std::shared_ptr<grpc::ChannelCredentials> ChannelCredentialsOf(const Tls& tls) {
+  if (!tls.ClientOn()) return grpc::InsecureChannelCredentials();
+  if (auto provider = WatchedFiles(tls)) {
+    grpc::experimental::TlsChannelCredentialsOptions options;
+    options.set_certificate_provider(provider);
+    options.watch_root_certs();
+    if (!tls.files.cert.empty()) options.watch_identity_key_cert_pairs();
+    return grpc::experimental::TlsCredentials(options);
+  }
+  grpc::SslCredentialsOptions options;
+  options.pem_root_certs = tls.ca;
+  options.pem_private_key = tls.private_key;
+  options.pem_cert_chain = tls.certificate;
+  return grpc::SslCredentials(options);
+}
+
 }  // namespace
 
 absl::StatusOr<Tls> LoadTls(const TlsFiles& files) {
@@ -82,8 +109,12 @@ absl::StatusOr<Tls> LoadTls(const TlsFiles& files) {
   if (files.require_client_certificate && files.ca.empty()) {
     return absl::InvalidArgumentError("--mtls needs --tls-ca, the CA that signed the clients' certificates");
   }
+  if (files.reload_seconds < 0) {
+    return absl::InvalidArgumentError(fmt::format("--tls-reload-s must be >= 0, got {}", files.reload_seconds));
+  }
   Tls tls;
   tls.require_client_certificate = files.require_client_certificate;
+  tls.files = files;
   for (auto [file, flag, pem] :
        {std::tuple{&files.cert, "--tls-cert", &tls.certificate}, std::tuple{&files.key, "--tls-key", &tls.private_key},
         std::tuple{&files.ca, "--tls-ca", &tls.ca}}) {
@@ -151,9 +182,17 @@ grpc::Status TokenGate::Admit(const grpc::ServerContextBase& context) {
 std::shared_ptr<grpc::ServerCredentials> ServerCredentialsOf(const ServerSecurity& security) {
   const Tls& tls = security.tls;
   if (!tls.ServerOn()) return grpc::InsecureServerCredentials();
-  grpc::SslServerCredentialsOptions options(tls.require_client_certificate
-                                                ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
-                                                : GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
+  const grpc_ssl_client_certificate_request_type request = tls.require_client_certificate
+                                                               ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
+                                                               : GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE;
+  if (auto provider = WatchedFiles(tls)) {
+    grpc::experimental::TlsServerCredentialsOptions options(provider);
+    options.watch_identity_key_cert_pairs();
+    if (!tls.files.ca.empty()) options.watch_root_certs();
+    options.set_cert_request_type(request);
+    return grpc::experimental::TlsServerCredentials(options);
+  }
+  grpc::SslServerCredentialsOptions options(request);
   options.pem_root_certs = tls.ca;
   options.pem_key_cert_pairs.push_back({tls.private_key, tls.certificate});
   return grpc::SslServerCredentials(options);
@@ -161,14 +200,7 @@ std::shared_ptr<grpc::ServerCredentials> ServerCredentialsOf(const ServerSecurit
 
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const ClientSecurity& security,
                                            const grpc::ChannelArguments& args) {
-  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
-  if (security.tls.ClientOn()) {
-    grpc::SslCredentialsOptions options;
-    options.pem_root_certs = security.tls.ca;
-    options.pem_private_key = security.tls.private_key;
-    options.pem_cert_chain = security.tls.certificate;
-    credentials = grpc::SslCredentials(options);
-  }
+  const std::shared_ptr<grpc::ChannelCredentials> credentials = ChannelCredentialsOf(security.tls);
   if (security.token.empty()) return grpc::CreateCustomChannel(address, credentials, args);
   std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(std::make_unique<TokenInterceptorFactory>(security.token));

@@ -39,6 +39,9 @@ struct TlsFiles {
   std::string key;                          // its private key
   std::string ca;                           // the CA that signed the peers' certificates
   bool require_client_certificate = false;  // servers: mTLS, clients checked against `ca`
+  // Seconds between looks at the files for a rotated certificate, key or CA,
+  // which new connections then use; 0: read once, at start.
+  int reload_seconds = 60;
 };
 
 // The PEM text of those files. A server speaks TLS when it has a certificate;
@@ -46,6 +49,10 @@ struct TlsFiles {
 struct Tls {
   std::string certificate, private_key, ca;
   bool require_client_certificate = false;
+  // Where the text came from (LoadTls). With reload_seconds > 0 credentials
+  // read and watch these files; without files (text set in memory) they use
+  // the text.
+  TlsFiles files;
   bool ServerOn() const { return !certificate.empty(); }
   bool ClientOn() const { return !ca.empty(); }
 };

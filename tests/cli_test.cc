@@ -129,7 +129,7 @@ TEST(DesacCli, WrongFlagsAndValuesGiveOneLineAndExitTwo) {
         "env --detection-scale -1", "env --threads 0", "env --bogus", "nosuchcommand",
         "env --policy random --action 0.5", "actor --envs 0", "actor --replay nocolon", "learner --listen nocolon",
         "learner --prefetch 0", "status --timeout-ms 0", "replay --capacity 0", "actor --chunk 1048576",
-        "actor --chunk 4096 --max-message-bytes 4096"}) {
+        "actor --chunk 4096 --max-message-bytes 4096", "replay --tls-reload-s -1", "status --tls-reload-s soon"}) {
     const Result r = RunDesac(args);
     EXPECT_EQ(r.exit_code, 2) << "'" << args << "'";
     EXPECT_EQ(CountLines(r.err), 1) << "'" << args << "': " << r.err;

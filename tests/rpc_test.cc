@@ -677,8 +677,113 @@ TEST_F(ReplayServerTls, WithMtlsAClientNeedsACertificateOfTheDeploymentsCa) {
   EXPECT_EQ(Info(address, {"s3cret-token", no_certificate}).error_code(), grpc::StatusCode::UNAVAILABLE);
   Tls foreign = Load(Files("theirs"));  // a certificate our CA did not sign
   foreign.ca = no_certificate.ca;
+  foreign.files = {};  // the text above, not the files it came from
   EXPECT_EQ(Info(address, {"s3cret-token", foreign}).error_code(), grpc::StatusCode::UNAVAILABLE);
   EXPECT_TRUE(Info(address, {"s3cret-token", Load(Files("ours"))}).ok());
+}
+
+// Puts the certificate, key and CA of `from_dir` into `dir`, each by a rename, as an
+// operator replacing them would.
+void InstallTls(const std::string& from_dir, const std::string& dir) {
+  std::filesystem::create_directories(dir);
+  for (const char* file : {"cert.pem", "key.pem", "ca.pem"}) {
+    std::filesystem::copy_file(from_dir + "/" + file, dir + "/" + file + ".new",
+                               std::filesystem::copy_options::overwrite_existing);
+    std::filesystem::rename(dir + "/" + file + ".new", dir + "/" + file);
+  }
+}
+
+// Info on `channel`, or its error, every 100 ms until it succeeds or 30 s pass.
+grpc::Status InfoUntilOk(const std::shared_ptr<grpc::Channel>& channel) {
+  auto stub = v1::ReplayService::NewStub(channel);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (true) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    v1::ReplayInfo info;
+    const grpc::Status status = stub->Info(&context, v1::InfoRequest{}, &info);
+    if (status.ok() || std::chrono::steady_clock::now() > deadline) return status;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+}
+
+// A server watching its files serves a replaced certificate and CA to new
+// connections without a restart: clients that trust only the new CA get in,
+// those that trust only the old one no longer do.
+TEST_F(ReplayServerTls, ARotatedCertificateReachesNewConnectionsWithoutARestart) {
+  const std::string dir = Dir("rotating");
+  InstallTls(Dir("ours"), dir);
+  ReplayServerOptions o = Unlimited(100);
+  o.security.token = "s3cret-token";
+  o.security.tls = Load({dir + "/cert.pem", dir + "/key.pem", dir + "/ca.pem", false, /*reload_seconds=*/1});
+  const absl::StatusOr<int> port = server_.Start(o);
+  ASSERT_TRUE(port.ok()) << port.status();
+  const std::string address = fmt::format("127.0.0.1:{}", *port);
+  Tls old_ca, new_ca;
+  old_ca.ca = Load(Files("ours")).ca;
+  new_ca.ca = Load(Files("theirs")).ca;
+  EXPECT_TRUE(Info(address, {"s3cret-token", old_ca}).ok());
+  EXPECT_EQ(Info(address, {"s3cret-token", new_ca}).error_code(), grpc::StatusCode::UNAVAILABLE);
+
+  InstallTls(Dir("theirs"), dir);
+  const grpc::Status rotated = InfoUntilOk(MakeChannel(address, {"s3cret-token", new_ca}, grpc::ChannelArguments()));
+  EXPECT_TRUE(rotated.ok()) << rotated.error_message();
+  EXPECT_EQ(Info(address, {"s3cret-token", old_ca}).error_code(), grpc::StatusCode::UNAVAILABLE);
+  std::filesystem::remove_all(dir);
+}
+
+// A client watching its CA file reconnects to a server that came back with a
+// new certificate once the file holds the new CA, on the same channel; a
+// client that read its CA once cannot.
+TEST_F(ReplayServerTls, AClientWatchingItsCaFileReconnectsToARotatedServer) {
+  const std::string client_dir = Dir("client");
+  InstallTls(Dir("ours"), client_dir);
+  ClientSecurity watching{"s3cret-token", Load({"", "", client_dir + "/ca.pem", false, /*reload_seconds=*/1})};
+  ClientSecurity read_once = watching;
+  read_once.tls.files.reload_seconds = 0;
+  const std::string address = Start(/*mtls=*/false);
+  const auto watching_channel = MakeChannel(address, watching, grpc::ChannelArguments());
+  const auto read_once_channel = MakeChannel(address, read_once, grpc::ChannelArguments());
+  ASSERT_TRUE(InfoUntilOk(watching_channel).ok());
+  ASSERT_TRUE(InfoUntilOk(read_once_channel).ok());
+
+  // The server comes back on its port with the new material; the client's CA file is replaced.
+  server_.Stop();
+  server_.Wait();
+  ReplayServerOptions o = Unlimited(100);
+  o.listen = address;
+  o.security.token = "s3cret-token";
+  o.security.tls = Load(Files("theirs"));
+  ReplayServer rotated;
+  ASSERT_TRUE(rotated.Start(o).ok());
+  InstallTls(Dir("theirs"), client_dir);
+  const grpc::Status reconnected = InfoUntilOk(watching_channel);
+  EXPECT_TRUE(reconnected.ok()) << reconnected.error_message();
+  auto stub = v1::ReplayService::NewStub(read_once_channel);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  v1::ReplayInfo info;
+  EXPECT_FALSE(stub->Info(&context, v1::InfoRequest{}, &info).ok());  // its handshakes fail
+  rotated.Stop();
+  std::filesystem::remove_all(client_dir);
+}
+
+// Watching its files, a client still checks that the certificate names the
+// server it meant to reach (the name is forced here, as a DNS answer could).
+TEST_F(ReplayServerTls, AWatchingClientStillChecksTheServersName) {
+  const std::string address = Start(/*mtls=*/false);
+  const ClientSecurity watching{"s3cret-token", Load({"", "", Files("ours").ca, false, /*reload_seconds=*/1})};
+  for (const auto& [name, expected] : {std::pair{"localhost", grpc::StatusCode::OK},
+                                       std::pair{"replay", grpc::StatusCode::OK},
+                                       std::pair{"not-desac.example", grpc::StatusCode::UNAVAILABLE}}) {
+    grpc::ChannelArguments args;
+    args.SetSslTargetNameOverride(name);
+    auto stub = v1::ReplayService::NewStub(MakeChannel(address, watching, args));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::ReplayInfo info;
+    EXPECT_EQ(stub->Info(&context, v1::InfoRequest{}, &info).error_code(), expected) << name;
+  }
 }
 
 TEST_F(ReplayServerTls, MtlsAloneMayBindBeyondLoopbackAndBadFilesAreNamed) {
