@@ -1,5 +1,7 @@
 #include "job/run_counters.h"
 
+#include <algorithm>
+
 namespace desac::job {
 namespace {
 
@@ -7,9 +9,16 @@ constexpr auto kRateWindow = std::chrono::seconds(10);  // of the status' rates
 
 }  // namespace
 
-void EpisodeWindow::set_count(int64_t episodes) {
+void EpisodeWindow::Restore(int64_t episodes, const std::vector<env::EpisodeRecord>& window) {
   absl::MutexLock lock(&mu_);
   episodes_ = episodes;
+  const size_t keep = std::min(window.size(), kRecent);
+  recent_.assign(window.end() - static_cast<ptrdiff_t>(keep), window.end());
+}
+
+std::vector<env::EpisodeRecord> EpisodeWindow::Window() const {
+  absl::MutexLock lock(&mu_);
+  return {recent_.begin(), recent_.end()};
 }
 
 void EpisodeWindow::Add(const std::vector<env::EpisodeRecord>& ended) {

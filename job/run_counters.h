@@ -28,9 +28,11 @@ class EpisodeWindow {
  public:
   static constexpr size_t kRecent = 100;
 
-  // A resumed run starts from its checkpoint's count.
-  void set_count(int64_t episodes);
+  // A resumed run starts from its checkpoint's count and window.
+  void Restore(int64_t episodes, const std::vector<env::EpisodeRecord>& window);
   void Add(const std::vector<env::EpisodeRecord>& ended);
+  // The last kRecent episodes, oldest first.
+  std::vector<env::EpisodeRecord> Window() const;
 
   struct Recent {
     int64_t episodes = 0;  // all of them, since the run began

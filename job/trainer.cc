@@ -51,6 +51,21 @@ struct Interval {
   }
 };
 
+// The episode window as the checkpoint keeps it: [return, length, outcome] each.
+nlohmann::json WindowToJson(const std::vector<env::EpisodeRecord>& window) {
+  nlohmann::json rows = nlohmann::json::array();
+  for (const env::EpisodeRecord& e : window) rows.push_back({e.episode_return, e.length, static_cast<int>(e.outcome)});
+  return rows;
+}
+
+std::vector<env::EpisodeRecord> WindowFromJson(const nlohmann::json& rows) {
+  std::vector<env::EpisodeRecord> window;
+  for (const nlohmann::json& row : rows) {
+    window.push_back({row.at(0).get<double>(), row.at(1).get<int32_t>(), static_cast<env::Outcome>(row.at(2).get<int>())});
+  }
+  return window;
+}
+
 // Updates between the policy that chose each transition and the learner
 // (whose version is `version` after the update).
 double PolicyLag(const replay::Transitions& batch, int64_t version) {
@@ -141,6 +156,7 @@ absl::Status Trainer::Impl::SaveCheckpoint(double seconds, bool with_replay) {
   nlohmann::json extra = {{"train_options", options},
                           {"env_steps", env_steps.load()},
                           {"episodes", episodes.Summary().episodes},
+                          {"recent_episodes", WindowToJson(episodes.Window())},
                           {"seconds", seconds}};
   if (best) extra["best_eval"] = PeriodicEvalToJson(*best);
   if (auto s = learner->Save(files.Checkpoint(), extra.dump()); !s.ok()) return s;
@@ -277,7 +293,10 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     nlohmann::json j;
     if (auto s = impl->files.ReadCheckpointExtra(&j).status(); !s.ok()) return s;
     impl->env_steps = j.at("env_steps").get<int64_t>();
-    impl->episodes.set_count(j.at("episodes").get<int64_t>());
+    // Checkpoints from before the window was kept resume with an empty one.
+    impl->episodes.Restore(j.at("episodes").get<int64_t>(),
+                           j.contains("recent_episodes") ? WindowFromJson(j.at("recent_episodes"))
+                                                         : std::vector<env::EpisodeRecord>{});
     impl->previous_seconds = j.at("seconds").get<double>();
     if (j.contains("best_eval")) {
       absl::StatusOr<PeriodicEval> best = PeriodicEvalFromJson(j.at("best_eval"));

@@ -30,10 +30,10 @@ class Trainer {
 
   // A new run writing into out_dir (created; FailedPrecondition if it holds a
   // checkpoint already, which is never overwritten), or, with resume, the run
-  // whose checkpoint is out_dir/checkpoint.pt, continued with its options and
-  // counters, and the in-process replay buffer from the snapshot written with
-  // that checkpoint (metrics rows after the checkpoint's update are dropped,
-  // as they will come again). With
+  // whose checkpoint is out_dir/checkpoint.pt, continued with its options,
+  // counters and window of recent episodes, and the in-process replay buffer
+  // from the snapshot written with that checkpoint (metrics rows after the
+  // checkpoint's update are dropped, as they will come again). With
   // `remote`, batches come from it and no actor thread or local buffer is made.
   static absl::StatusOr<std::unique_ptr<Trainer>> Create(
       const TrainOptions& options, const std::string& out_dir, bool resume,

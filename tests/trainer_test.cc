@@ -251,6 +251,7 @@ TEST(Trainer, StopEndsTheRunWithACheckpointThatResumes) {
   TrainOptions o = Tiny();
   o.updates = 1'000'000;
   o.log_every = 20;
+  o.samples_per_insert = 1;  // 32 env steps an update, so that episodes end before the stop
   std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false);
   int64_t stopped_at = 0;
   ASSERT_TRUE(t->Run([&](const TrainProgress& p) {
@@ -263,7 +264,17 @@ TEST(Trainer, StopEndsTheRunWithACheckpointThatResumes) {
   EXPECT_FALSE(std::filesystem::exists(dir + "/eval.json"));  // no evaluation when stopped
   nlohmann::json extra = nlohmann::json::parse(*Learner::ReadExtra(dir + "/checkpoint.pt"));
   const int64_t env_steps = extra["env_steps"];
+  const TrainStatus at_stop = t->Status();
+  ASSERT_GT(at_stop.episodes, 0);
   std::unique_ptr<Trainer> resumed = *Trainer::Create(o, dir, true);
+  // The recent-episode window comes back with the counters: the same return
+  // and detection rate, not an empty window's zeros.
+  const TrainStatus at_resume = resumed->Status();
+  EXPECT_EQ(at_resume.episodes, at_stop.episodes);
+  EXPECT_EQ(at_resume.recent_return_mean, at_stop.recent_return_mean);
+  EXPECT_EQ(at_resume.recent_detection_rate, at_stop.recent_detection_rate);
+  EXPECT_NE(at_resume.recent_return_mean, 0.0);
+  EXPECT_EQ(extra["recent_episodes"].size(), std::min<size_t>(at_stop.episodes, 100));
   int64_t first_update = -1, first_env_steps = -1;
   ASSERT_TRUE(resumed->Run([&](const TrainProgress& p) {
                        if (first_update < 0) {
