@@ -61,7 +61,8 @@ nlohmann::json WindowToJson(const std::vector<env::EpisodeRecord>& window) {
 std::vector<env::EpisodeRecord> WindowFromJson(const nlohmann::json& rows) {
   std::vector<env::EpisodeRecord> window;
   for (const nlohmann::json& row : rows) {
-    window.push_back({row.at(0).get<double>(), row.at(1).get<int32_t>(), static_cast<env::Outcome>(row.at(2).get<int>())});
+    window.push_back(
+        {row.at(0).get<double>(), row.at(1).get<int32_t>(), static_cast<env::Outcome>(row.at(2).get<int>())});
   }
   return window;
 }
@@ -294,9 +295,9 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     if (auto s = impl->files.ReadCheckpointExtra(&j).status(); !s.ok()) return s;
     impl->env_steps = j.at("env_steps").get<int64_t>();
     // Checkpoints from before the window was kept resume with an empty one.
-    impl->episodes.Restore(j.at("episodes").get<int64_t>(),
-                           j.contains("recent_episodes") ? WindowFromJson(j.at("recent_episodes"))
-                                                         : std::vector<env::EpisodeRecord>{});
+    impl->episodes.Restore(j.at("episodes").get<int64_t>(), j.contains("recent_episodes")
+                                                                ? WindowFromJson(j.at("recent_episodes"))
+                                                                : std::vector<env::EpisodeRecord>{});
     impl->previous_seconds = j.at("seconds").get<double>();
     if (j.contains("best_eval")) {
       absl::StatusOr<PeriodicEval> best = PeriodicEvalFromJson(j.at("best_eval"));

@@ -80,8 +80,7 @@ absl::StatusOr<std::string> LoadPem(const std::string& file, const char* flag) {
 std::shared_ptr<grpc::experimental::CertificateProviderInterface> WatchedFiles(const Tls& tls) {
   const TlsFiles& f = tls.files;
   if (f.reload_seconds <= 0 || (f.cert.empty() && f.ca.empty())) return nullptr;
-  return std::make_shared<grpc::experimental::FileWatcherCertificateProvider>(f.key, f.cert, f.ca,
-                                                                              f.reload_seconds);
+  return std::make_shared<grpc::experimental::FileWatcherCertificateProvider>(f.key, f.cert, f.ca, f.reload_seconds);
 }
 
 std::shared_ptr<grpc::ChannelCredentials> ChannelCredentialsOf(const Tls& tls) {
@@ -182,9 +181,9 @@ grpc::Status TokenGate::Admit(const grpc::ServerContextBase& context) {
 std::shared_ptr<grpc::ServerCredentials> ServerCredentialsOf(const ServerSecurity& security) {
   const Tls& tls = security.tls;
   if (!tls.ServerOn()) return grpc::InsecureServerCredentials();
-  const grpc_ssl_client_certificate_request_type request = tls.require_client_certificate
-                                                               ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
-                                                               : GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE;
+  const grpc_ssl_client_certificate_request_type request =
+      tls.require_client_certificate ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
+                                     : GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE;
   if (auto provider = WatchedFiles(tls)) {
     grpc::experimental::TlsServerCredentialsOptions options(provider);
     options.watch_identity_key_cert_pairs();

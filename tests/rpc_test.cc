@@ -773,9 +773,9 @@ TEST_F(ReplayServerTls, AClientWatchingItsCaFileReconnectsToARotatedServer) {
 TEST_F(ReplayServerTls, AWatchingClientStillChecksTheServersName) {
   const std::string address = Start(/*mtls=*/false);
   const ClientSecurity watching{"s3cret-token", Load({"", "", Files("ours").ca, false, /*reload_seconds=*/1})};
-  for (const auto& [name, expected] : {std::pair{"localhost", grpc::StatusCode::OK},
-                                       std::pair{"replay", grpc::StatusCode::OK},
-                                       std::pair{"not-desac.example", grpc::StatusCode::UNAVAILABLE}}) {
+  for (const auto& [name, expected] :
+       {std::pair{"localhost", grpc::StatusCode::OK}, std::pair{"replay", grpc::StatusCode::OK},
+        std::pair{"not-desac.example", grpc::StatusCode::UNAVAILABLE}}) {
     grpc::ChannelArguments args;
     args.SetSslTargetNameOverride(name);
     auto stub = v1::ReplayService::NewStub(MakeChannel(address, watching, args));

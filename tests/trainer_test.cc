@@ -307,7 +307,7 @@ TEST(Trainer, AResumedRunGoesOnWithTheReplayItsCheckpointHeld) {
   std::unique_ptr<replay::ReplayBuffer> saved = *replay::ReplayBuffer::Create(o.ReplayOptions());
   ASSERT_TRUE(saved->Restore(testing::ReadFile(snapshot)).ok());
   EXPECT_EQ(saved->Info().size, held);
-  EXPECT_EQ(saved->Info().inserted, held);  // the capacity (150,000) evicted nothing
+  EXPECT_EQ(saved->Info().inserted, held);     // the capacity (150,000) evicted nothing
   EXPECT_EQ(saved->Info().sampled, 120 * 32);  // one batch of 32 per update
 
   EXPECT_EQ((*Trainer::Create(o, dir, true))->Status().replay_size, held);
