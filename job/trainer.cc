@@ -344,7 +344,7 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
       if (*restored) {
         spdlog::info("{}: replay restored, {} transitions", impl->files.ReplaySnapshot(), info.size);
       } else {
-        spdlog::warn("{}: no replay snapshot (a run of an older version); the replay refills from empty",
+        spdlog::warn("{}: no replay snapshot beside the checkpoint; the replay refills from empty",
                      impl->files.ReplaySnapshot());
       }
     }
