@@ -4,11 +4,15 @@ add_library(desac_cli_app STATIC app.cc logging.cc signals.cc actor_command.cc)
 target_include_directories(desac_cli_app PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(desac_cli_app PUBLIC desac_rpc_actor spdlog::spdlog CLI11::CLI11 fmt::fmt PRIVATE desac_warnings)
 
+# The flags, options and progress lines of `desac train` and `desac learner`.
+desac_library(desac_training_flags
+  SOURCES training_flags.cc
+  DEPS desac_job CLI11::CLI11 spdlog::spdlog nlohmann_json::nlohmann_json fmt::fmt)
+
 add_executable(desac main.cc env_command.cc train_command.cc eval_command.cc
                      plot_command.cc export_command.cc compare_command.cc
-                     replay_command.cc learner_command.cc status_command.cc
-                     training_flags.cc)
-target_link_libraries(desac PRIVATE desac_cli_app desac_job desac_eval desac_learner desac_rpc desac_env desac_proto
+                     replay_command.cc learner_command.cc status_command.cc)
+target_link_libraries(desac PRIVATE desac_cli_app desac_training_flags desac_job desac_eval desac_learner desac_rpc desac_env desac_proto
                                     spdlog::spdlog CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt desac_warnings)
 target_include_directories(desac PRIVATE ${PROJECT_SOURCE_DIR})
 

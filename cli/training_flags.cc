@@ -146,15 +146,22 @@ std::string RunSummary(const job::TrainOptions& o) {
                      o.updates, critics, o.curriculum, l.seed);
 }
 
-void PrintProgress(const job::TrainProgress& p) {
-  spdlog::info(
+std::string ProgressLine(const job::TrainProgress& p) {
+  // Before the first episode ends there is no mean to show, and 0.00 would
+  // read as a measured return and a measured detection rate.
+  const bool any = p.episodes > 0;
+  const std::string recent_return = any ? fmt::format("{:6.2f}", p.recent_return) : "     -";
+  const std::string recent_detection = any ? fmt::format("{:.2f}", p.recent_detection_rate) : "   -";
+  return fmt::format(
       "{:>8}/{} updates {:5.1f}%  env {:>9}  {:6.1f} upd/s  {:7.0f} env/s  ETA {:>7}"
-      "  return {:6.2f}  detect {:.2f}  alpha {:.4f}  u_e {:.3g}  u_a {:.3g}"
+      "  return {}  detect {}  alpha {:.4f}  u_e {:.3g}  u_a {:.3g}"
       "  critic {:.3g}  scale {}",
       p.updates, p.total_updates, 100.0 * p.updates / p.total_updates, p.env_steps, p.updates_per_second,
-      p.env_steps_per_second, Duration(p.eta_seconds), p.recent_return, p.recent_detection_rate, p.last.alpha,
+      p.env_steps_per_second, Duration(p.eta_seconds), recent_return, recent_detection, p.last.alpha,
       p.last.epistemic_mean, p.last.aleatoric_mean, p.last.critic_loss, p.detection_scale);
 }
+
+void PrintProgress(const job::TrainProgress& p) { spdlog::info("{}", ProgressLine(p)); }
 
 void PrintEvaluation(const job::PeriodicEval& e) {
   spdlog::info(

@@ -53,7 +53,11 @@ std::string OutputDirectory(const TrainingFlags& flags, const job::TrainOptions&
 std::string RunSummary(const job::TrainOptions& options);
 // --print-config: `options` as a --config file on stdout.
 void PrintConfig(const job::TrainOptions& options);
-// One progress line on stdout.
+// The progress line's text: updates, rates, ETA, the last 100 episodes' mean
+// return and detection rate ("-" before any episode has ended), the update's
+// statistics and the detection scale.
+std::string ProgressLine(const job::TrainProgress& progress);
+// ProgressLine on stdout.
 void PrintProgress(const job::TrainProgress& progress);
 // One line per periodic evaluation on stdout.
 void PrintEvaluation(const job::PeriodicEval& eval);

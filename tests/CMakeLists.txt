@@ -33,8 +33,8 @@ desac_test(desac_learner_test unit
   DEPS desac_learner desac_eval ${TORCH_LIBRARIES})
 
 desac_test(desac_trainer_test unit
-  SOURCES trainer_test.cc
-  DEPS desac_job)
+  SOURCES trainer_test.cc training_flags_test.cc
+  DEPS desac_job desac_training_flags)
 
 desac_test(desac_learning_test learning
   SOURCES learning_test.cc
