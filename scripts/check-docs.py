@@ -10,6 +10,11 @@ Usage: scripts/check-docs.py [REPO_ROOT]
 - Every test named as `Suite.Name` is defined by a TEST, TEST_F or TEST_P in
   tests/ or by an add_test in a CMakeLists.txt (`Service.Method` of
   proto/desac.proto is an RPC, not a test).
+- Every relative Markdown link, [text](target) or ![image](target), names a
+  file that exists (relative to the linking file), and its #anchor, if any, is
+  a heading of that file as GitHub names it (lower case, punctuation dropped,
+  spaces to hyphens, -1, -2 after repeats; headings in code blocks are not
+  headings).
 
 Prints one line per dangling reference (file:line: what) and exits 1 if there
 is any, 0 otherwise.
@@ -31,6 +36,9 @@ PARAMETRIZED_SUITE = re.compile(r"INSTANTIATE_TEST_SUITE_P\(\s*(\w+)\s*,\s*(\w+)
 ADD_TEST = re.compile(r"add_test\(NAME\s+([\w.]+)")
 SERVICE = re.compile(r"service\s+(\w+)\s*\{(.*?)^\}", re.S | re.M)
 RPC = re.compile(r"\brpc\s+(\w+)\s*\(")
+LINK = re.compile(r"\]\(([^()\s]+)\)")
+HEADING = re.compile(r"^#{1,6}\s+(.*?)\s*#*\s*$")
+FENCE = re.compile(r"^\s*(```|~~~)")
 
 
 def expand_braces(text):
@@ -74,9 +82,41 @@ def ignored_by_git(root, path):
     return result.returncode != 1
 
 
+def anchors(markdown):
+    """The #anchors GitHub gives the headings of `markdown`."""
+    seen, result, fenced = {}, set(), False
+    for line in markdown.read_text(errors="replace").splitlines():
+        if FENCE.match(line):
+            fenced = not fenced
+            continue
+        heading = None if fenced else HEADING.match(line)
+        if not heading:
+            continue
+        slug = re.sub(r"[^\w\- ]", "", heading.group(1).lower()).replace(" ", "-")
+        repeat = seen.get(slug, 0)
+        seen[slug] = repeat + 1
+        result.add(slug if repeat == 0 else f"{slug}-{repeat}")
+    return result
+
+
+def dangling_links(root, doc, number, line):
+    problems = []
+    for target in LINK.findall(line):
+        if re.match(r"^[a-z][a-z0-9+.\-]*:", target):  # http:, https:, mailto:
+            continue
+        file, _, anchor = target.partition("#")
+        linked = (doc.parent / file).resolve() if file else doc
+        if not linked.exists():
+            problems.append(f"{doc.relative_to(root)}:{number}: link to a missing file {file}")
+        elif anchor and linked.suffix == ".md" and anchor not in anchors(linked):
+            problems.append(f"{doc.relative_to(root)}:{number}: no heading #{anchor} in {linked.relative_to(root)}")
+    return problems
+
+
 def dangling(root, doc, tests):
     problems = []
     for number, line in enumerate(doc.read_text(errors="replace").splitlines(), 1):
+        problems += dangling_links(root, doc, number, line)
         for quoted in QUOTED.findall(line):
             token = quoted.strip()
             test = TEST_NAME.match(token)

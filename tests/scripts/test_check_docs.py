@@ -55,6 +55,25 @@ class CheckDocsTest(unittest.TestCase):
             "4 dangling reference(s) in the docs",
         ])
 
+    def test_links_name_existing_files_and_headings(self):
+        (self.root / "docs" / "ENV.md").write_text(
+            "# The radar: exp(-d^2 / sigma2), scale 9\n## Notes\n## Notes\n```\n# not a heading\n```\n")
+        result = self.check(
+            "# Top\n"
+            "[ok](docs/ENV.md) [ok](docs/ENV.md#the-radar-exp-d2--sigma2-scale-9) [ok](#top)\n"
+            "[ok](docs/ENV.md#notes-1) [ok](https://example.com/x#y) [ok](scripts/train.sh)\n"
+            "[bad](docs/GONE.md) ![bad](docs/figures/gone.png)\n"
+            "[bad](docs/ENV.md#notes-2) [bad](docs/ENV.md#not-a-heading) [bad](#bottom)\n")
+        self.assertEqual(result.returncode, 1)
+        self.assertEqual(result.stdout.splitlines(), [
+            "README.md:4: link to a missing file docs/GONE.md",
+            "README.md:4: link to a missing file docs/figures/gone.png",
+            "README.md:5: no heading #notes-2 in docs/ENV.md",
+            "README.md:5: no heading #not-a-heading in docs/ENV.md",
+            "README.md:5: no heading #bottom in README.md",
+            "5 dangling reference(s) in the docs",
+        ])
+
 
 if __name__ == "__main__":
     unittest.main()
