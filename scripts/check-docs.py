@@ -106,7 +106,9 @@ def dangling_links(root, doc, number, line):
             continue
         file, _, anchor = target.partition("#")
         linked = (doc.parent / file).resolve() if file else doc
-        if not linked.exists():
+        if root not in linked.parents and linked != root:
+            problems.append(f"{doc.relative_to(root)}:{number}: link outside the repository {file}")
+        elif not linked.exists():
             problems.append(f"{doc.relative_to(root)}:{number}: link to a missing file {file}")
         elif anchor and linked.suffix == ".md" and anchor not in anchors(linked):
             problems.append(f"{doc.relative_to(root)}:{number}: no heading #{anchor} in {linked.relative_to(root)}")

@@ -63,7 +63,8 @@ class CheckDocsTest(unittest.TestCase):
             "[ok](docs/ENV.md) [ok](docs/ENV.md#the-radar-exp-d2--sigma2-scale-9) [ok](#top)\n"
             "[ok](docs/ENV.md#notes-1) [ok](https://example.com/x#y) [ok](scripts/train.sh)\n"
             "[bad](docs/GONE.md) ![bad](docs/figures/gone.png)\n"
-            "[bad](docs/ENV.md#notes-2) [bad](docs/ENV.md#not-a-heading) [bad](#bottom)\n")
+            "[bad](docs/ENV.md#notes-2) [bad](docs/ENV.md#not-a-heading) [bad](#bottom)\n"
+            "[bad](../shared/spec/ENV.md)\n")
         self.assertEqual(result.returncode, 1)
         self.assertEqual(result.stdout.splitlines(), [
             "README.md:4: link to a missing file docs/GONE.md",
@@ -71,7 +72,8 @@ class CheckDocsTest(unittest.TestCase):
             "README.md:5: no heading #notes-2 in docs/ENV.md",
             "README.md:5: no heading #not-a-heading in docs/ENV.md",
             "README.md:5: no heading #bottom in README.md",
-            "5 dangling reference(s) in the docs",
+            "README.md:6: link outside the repository ../shared/spec/ENV.md",
+            "6 dangling reference(s) in the docs",
         ])
 
 
