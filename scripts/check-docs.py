@@ -19,6 +19,7 @@ Usage: scripts/check-docs.py [REPO_ROOT]
 Prints one line per dangling reference (file:line: what) and exits 1 if there
 is any, 0 otherwise.
 """
+import functools
 import itertools
 import pathlib
 import re
@@ -82,8 +83,9 @@ def ignored_by_git(root, path):
     return result.returncode != 1
 
 
+@functools.lru_cache(maxsize=None)
 def anchors(markdown):
-    """The #anchors GitHub gives the headings of `markdown`."""
+    """The #anchors GitHub gives the headings of `markdown` (read once per file)."""
     seen, result, fenced = {}, set(), False
     for line in markdown.read_text(errors="replace").splitlines():
         if FENCE.match(line):
