@@ -19,14 +19,12 @@ absl::Status RunFiles::SaveReplay(const replay::ReplayBuffer& buffer) const {
 }
 
 absl::StatusOr<bool> RunFiles::RestoreReplay(replay::ReplayBuffer* buffer) const {
-  if (!std::filesystem::exists(ReplaySnapshot())) return false;
-  absl::StatusOr<std::string> bytes = common::ReadWholeFile(ReplaySnapshot());
-  if (!bytes.ok()) return bytes.status();
-  if (auto s = buffer->Restore(*bytes); !s.ok()) {
-    return absl::InvalidArgumentError(fmt::format("replay snapshot '{}': {}; remove it to resume with an empty replay",
-                                                  ReplaySnapshot(), std::string(s.message())));
+  absl::StatusOr<bool> restored = replay::RestoreFromFile(buffer, ReplaySnapshot());
+  if (restored.status().code() == absl::StatusCode::kInvalidArgument) {
+    return absl::InvalidArgumentError(
+        fmt::format("{}; remove it to resume with an empty replay", std::string(restored.status().message())));
   }
-  return true;
+  return restored;
 }
 
 absl::Status RunFiles::CreateForNewRun() const {

@@ -19,6 +19,19 @@ absl::Status ReplayCheckpointOptions::Validate() const {
 
 std::string ReplayCheckpointPath(const std::string& dir) { return (std::filesystem::path(dir) / "replay.snapshot").string(); }
 
+absl::StatusOr<bool> RestoreFromFile(ReplayBuffer* buffer, const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return false;
+  absl::StatusOr<std::string> bytes = common::ReadWholeFile(path);
+  if (!bytes.ok()) {
+    return absl::UnavailableError(fmt::format("replay snapshot: {}", std::string(bytes.status().message())));
+  }
+  if (auto s = buffer->Restore(*bytes); !s.ok()) {
+    return absl::InvalidArgumentError(fmt::format("replay snapshot '{}': {}", path, std::string(s.message())));
+  }
+  return true;
+}
+
 ReplayCheckpointer::ReplayCheckpointer(ReplayBuffer* buffer, const ReplayCheckpointOptions& options)
     : buffer_(buffer), options_(options), path_(ReplayCheckpointPath(options.dir)) {}
 
@@ -33,11 +46,9 @@ absl::StatusOr<std::unique_ptr<ReplayCheckpointer>> ReplayCheckpointer::Start(
   }
   common::RemoveStaleTemporaries(options.dir);
   std::unique_ptr<ReplayCheckpointer> c(new ReplayCheckpointer(buffer, options));
-  absl::StatusOr<std::string> bytes = common::ReadWholeFile(c->path_);
-  if (bytes.ok()) {
-    if (auto s = buffer->Restore(*bytes); !s.ok()) {
-      return absl::InvalidArgumentError(fmt::format("replay checkpoint '{}': {}", c->path_, std::string(s.message())));
-    }
+  absl::StatusOr<bool> restored = RestoreFromFile(buffer, c->path_);
+  if (!restored.ok()) return restored.status();
+  if (*restored) {
     const ReplayInfo info = buffer->Info();
     spdlog::info("replay: restored {} transitions ({} inserted, {} sampled since the run began) from {}", info.size,
                  info.inserted, info.sampled, c->path_);
@@ -45,8 +56,6 @@ absl::StatusOr<std::unique_ptr<ReplayCheckpointer>> ReplayCheckpointer::Start(
     c->state_.size = info.size;
     c->state_.inserted = info.inserted;
     c->taken_at_ = Clock::now();
-  } else if (std::filesystem::exists(c->path_, ec)) {
-    return absl::UnavailableError(fmt::format("replay checkpoint: {}", std::string(bytes.status().message())));
   }
   {
     absl::MutexLock lock(&c->mu_);

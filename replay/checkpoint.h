@@ -29,6 +29,11 @@ struct ReplayCheckpointOptions {
 // The checkpoint file in `dir`.
 std::string ReplayCheckpointPath(const std::string& dir);
 
+// Restores `buffer` from the snapshot file at `path`; false if there is none.
+// Unavailable if it exists but cannot be read; InvalidArgument naming `path`
+// if it does not restore (the buffer and the file unchanged).
+absl::StatusOr<bool> RestoreFromFile(ReplayBuffer* buffer, const std::string& path);
+
 // What the newest checkpoint (written or restored) holds. Thread-safe.
 struct ReplayCheckpointState {
   int64_t size = 0, inserted = 0;  // the buffer's, when it was taken

@@ -492,6 +492,20 @@ TEST_F(ReplayCheckpointerTest, RestoresAtStartWritesPeriodicallyAndAtStop) {
   EXPECT_FALSE(std::filesystem::exists(common::TemporaryOf(ReplayCheckpointPath(dir_))));
 }
 
+TEST_F(ReplayCheckpointerTest, RestoreFromFileSaysWhetherThereWasASnapshot) {
+  auto a = Make(64, 0.0, 1, 0.0);
+  int64_t done = 0;
+  ASSERT_TRUE(a->TryInsert(Numbered(0, 3), &done).ok());
+  const std::string path = ReplayCheckpointPath(dir_);
+  auto b = Make(64, 0.0, 1, 0.0);
+  EXPECT_EQ(RestoreFromFile(b.get(), path).value(), false);  // none: the buffer stays empty
+  EXPECT_EQ(b->Info().size, 0);
+  std::filesystem::create_directories(dir_);
+  ASSERT_TRUE(common::WriteFileAtomically(path, a->Snapshot()).ok());
+  EXPECT_EQ(RestoreFromFile(b.get(), path).value(), true);
+  EXPECT_EQ(b->Snapshot(), a->Snapshot());
+}
+
 TEST_F(ReplayCheckpointerTest, ADamagedCheckpointStopsTheStartAndChangesNothing) {
   std::filesystem::create_directories(dir_);
   std::ofstream(ReplayCheckpointPath(dir_)) << "DESACRPL but then nothing usable";
