@@ -55,11 +55,21 @@ std::string Values(const std::vector<double>& v, int digits) {
 
 double Mean(const std::vector<double>& v) { return common::Summarize(v).mean; }
 
-// What the interval of (b - a) says, in words.
-std::string Verdict(const common::BootstrapInterval& d, const std::string& more, const std::string& less,
-                    const CompareFlags& f) {
-  if (d.low > 0) return fmt::format("{} {} than {}", f.label_b, more, f.label_a);
-  if (d.high < 0) return fmt::format("{} {} than {}", f.label_b, less, f.label_a);
+std::string Seeds(size_t n) { return fmt::format("{} seed{}", n, n == 1 ? "" : "s"); }
+
+// What the interval of (b - a) says, in words. A bootstrap over one seed has
+// no spread, so with one seed on a side the interval holds only the other
+// side's variation over seeds and carries no verdict.
+std::string Verdict(const common::BootstrapInterval& d, const std::string& more, const std::string& less, const Arm& a,
+                    const Arm& b) {
+  if (a.seeds.size() < 2 || b.seeds.size() < 2) {
+    const std::string which = a.seeds.size() < 2 && b.seeds.size() < 2 ? "either method"
+                              : a.seeds.size() < 2                     ? a.label
+                                                                       : b.label;
+    return fmt::format("no seed-level verdict: one seed of {} (the interval holds no spread over its seeds)", which);
+  }
+  if (d.low > 0) return fmt::format("{} {} than {}", b.label, more, a.label);
+  if (d.high < 0) return fmt::format("{} {} than {}", b.label, less, a.label);
   return "no difference at the seed level (the interval contains 0)";
 }
 
@@ -75,8 +85,8 @@ int Run(const CompareFlags& f) {
       common::BootstrapMeanDifference(b->detection, a->detection, f.resamples);
   const common::BootstrapInterval returns =
       common::BootstrapMeanDifference(b->mean_return, a->mean_return, f.resamples);
-  const std::string detection_verdict = Verdict(detection, "is detected more often", "is detected less often", f);
-  const std::string return_verdict = Verdict(returns, "has a higher mean return", "has a lower mean return", f);
+  const std::string detection_verdict = Verdict(detection, "is detected more often", "is detected less often", *a, *b);
+  const std::string return_verdict = Verdict(returns, "has a higher mean return", "has a lower mean return", *a, *b);
   if (f.json) {
     auto arm_json = [](const Arm& arm) {
       return nlohmann::json{{"label", arm.label},
@@ -106,7 +116,7 @@ int Run(const CompareFlags& f) {
                        arm.pooled.stats.detected, arm.pooled.stats.episodes);
   };
   std::cout << fmt::format(
-      "{} episodes per checkpoint, detection scale {}, evaluation seed {}; {} seeds of {}, {} of {}\n\n"
+      "{} episodes per checkpoint, detection scale {}, evaluation seed {}; {} of {}, {} of {}\n\n"
       "| | {} | {} |\n| --- | --- | --- |\n"
       "| detection per seed | {} | {} |\n"
       "| mean over seeds | {:.3f} | {:.3f} |\n"
@@ -116,11 +126,12 @@ int Run(const CompareFlags& f) {
       "{} - {}, seed level (95% bootstrap over seeds, {} resamples):\n"
       "- detection: {:+.3f} [{:+.3f}, {:+.3f}]: {}\n"
       "- mean return: {:+.2f} [{:+.2f}, {:+.2f}]: {}\n",
-      f.episodes.episodes, f.episodes.detection_scale, f.episodes.seed, a->seeds.size(), f.label_a, b->seeds.size(), f.label_b, f.label_a,
-      f.label_b, Values(a->detection, 3), Values(b->detection, 3), Mean(a->detection), Mean(b->detection),
-      pooled(*a), pooled(*b), Values(a->mean_return, 2), Values(b->mean_return, 2), Mean(a->mean_return),
-      Mean(b->mean_return), f.label_b, f.label_a, f.resamples, detection.estimate, detection.low, detection.high,
-      detection_verdict, returns.estimate, returns.low, returns.high, return_verdict);
+      f.episodes.episodes, f.episodes.detection_scale, f.episodes.seed, Seeds(a->seeds.size()), f.label_a,
+      Seeds(b->seeds.size()), f.label_b, f.label_a, f.label_b, Values(a->detection, 3), Values(b->detection, 3),
+      Mean(a->detection), Mean(b->detection), pooled(*a), pooled(*b), Values(a->mean_return, 2),
+      Values(b->mean_return, 2), Mean(a->mean_return), Mean(b->mean_return), f.label_b, f.label_a, f.resamples,
+      detection.estimate, detection.low, detection.high, detection_verdict, returns.estimate, returns.low, returns.high,
+      return_verdict);
   return kExitOk;
 }
 

@@ -394,7 +394,7 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   // The same checkpoint as both methods, on the same episodes: per-seed values
   // are eval's, and the seed-level difference is exactly 0.
   const std::string ckpt = dir + "/checkpoint.pt";
-  const Result c = RunDesac("compare --a " + ckpt + " " + ckpt + " --b " + ckpt + " --episodes 20 --json");
+  const Result c = RunDesac("compare --a " + ckpt + " " + ckpt + " --b " + ckpt + " " + ckpt + " --episodes 20 --json");
   ASSERT_EQ(c.exit_code, 0) << c.err;
   const nlohmann::json cj = nlohmann::json::parse(c.out);
   EXPECT_EQ(cj["a"]["detection_per_seed"][0].get<double>(), j["detection_probability"].get<double>());
@@ -403,6 +403,14 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   EXPECT_EQ(cj["detection_difference_b_minus_a"]["estimate"], 0.0);
   EXPECT_EQ(cj["detection_difference_b_minus_a"]["ci95"], nlohmann::json::array({0.0, 0.0}));
   EXPECT_NE(cj["detection_verdict"].get<std::string>().find("no difference"), std::string::npos);
+
+  // One seed of B: a bootstrap over it has no spread, so no verdict is drawn.
+  const Result one = RunDesac("compare --a " + ckpt + " " + ckpt + " --b " + ckpt + " --label-b X --episodes 20");
+  ASSERT_EQ(one.exit_code, 0) << one.err;
+  EXPECT_NE(one.out.find("2 seeds of A, 1 seed of X"), std::string::npos) << one.out;
+  EXPECT_NE(one.out.find("- detection: +0.000 [+0.000, +0.000]: no seed-level verdict: one seed of X"),
+            std::string::npos)
+      << one.out;
 }
 
 }  // namespace
