@@ -10,8 +10,9 @@
 #include "cli/command.h"
 #include "cli/episode_flags.h"
 #include "common/stats.h"
-#include "fmt/format.h"
 #include "eval/evaluation.h"
+#include "fmt/format.h"
+#include "fmt/ranges.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::cli {
@@ -62,11 +63,13 @@ std::string Seeds(size_t n) { return fmt::format("{} seed{}", n, n == 1 ? "" : "
 // side's variation over seeds and carries no verdict.
 std::string Verdict(const common::BootstrapInterval& d, const std::string& more, const std::string& less, const Arm& a,
                     const Arm& b) {
-  if (a.seeds.size() < 2 || b.seeds.size() < 2) {
-    const std::string which = a.seeds.size() < 2 && b.seeds.size() < 2 ? "either method"
-                              : a.seeds.size() < 2                     ? a.label
-                                                                       : b.label;
-    return fmt::format("no seed-level verdict: one seed of {} (the interval holds no spread over its seeds)", which);
+  std::vector<std::string> one_seed;
+  for (const Arm* arm : {&a, &b}) {
+    if (arm->seeds.size() < 2) one_seed.push_back(arm->label);
+  }
+  if (!one_seed.empty()) {
+    return fmt::format("no seed-level verdict: one seed of {} (the interval holds no spread over its seeds)",
+                       fmt::join(one_seed, " and "));
   }
   if (d.low > 0) return fmt::format("{} {} than {}", b.label, more, a.label);
   if (d.high < 0) return fmt::format("{} {} than {}", b.label, less, a.label);
