@@ -8,6 +8,7 @@
 
 #include "cli/command.h"
 #include "cli/metrics_flag.h"
+#include "cli/radar_flags.h"
 #include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
@@ -23,6 +24,7 @@ struct ActorFlags {
   std::string cost_mode = "busy";
   std::string metrics_listen;
   SecurityFlags security;
+  RadarFlags radar;
 };
 
 // Replicas of one container or pod spec share their flags; their hostnames
@@ -33,7 +35,8 @@ int IdFromHostname() {
   return rpc::ActorIdFromHostname(name);
 }
 
-int Run(ActorFlags& f) {
+int Run(ActorFlags& f, const CLI::App& app) {
+  ApplyRadarFlags(f.radar, app, &f.actor.core.env.radar);
   absl::StatusOr<rpc::ClientSecurity> security = ClientSecurityOf(f.security);
   if (!security.ok()) return ReportError("actor", security.status());
   f.actor.security = *security;
@@ -118,9 +121,10 @@ Subcommand AddActorCommand(CLI::App& parent) {
   app->add_flag("--id-from-hostname", f->id_from_hostname,
                 "Derive the id from the hostname (for docker-compose --scale and Kubernetes replicas)")
       ->excludes("--id");
+  AddRadarFlags(app, &f->radar);
   AddClientSecurityFlags(app, &f->security);
   AddMetricsFlag(app, &f->metrics_listen);
-  return {app, [f] { return Run(*f); }};
+  return {app, [f, app] { return Run(*f, *app); }};
 }
 
 }  // namespace desac::cli

@@ -1,9 +1,11 @@
-// `desac compare`: two methods, one checkpoint per seed each, on the same
-// evaluation episodes; per-seed values, pooled Wilson intervals, and the
-// seed-level difference with a bootstrap interval, so that "B is safer than
-// A" is said only where that interval excludes zero.
+// `desac compare`: methods ("arms"), one checkpoint per seed each, on the same
+// evaluation episodes; per-seed values, pooled Wilson intervals, and for each
+// pair of arms the seed-level difference with an exact permutation test
+// (Holm-adjusted over the pairs of the call), Welch's and the bootstrap's
+// intervals, the interquartile means and the probability of improvement.
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -13,40 +15,71 @@
 #include "eval/evaluation.h"
 #include "fmt/format.h"
 #include "fmt/ranges.h"
+#include "job/run_files.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::cli {
 namespace {
 
 struct CompareFlags {
-  std::vector<std::string> a, b;
-  std::string label_a = "A", label_b = "B";
+  std::vector<std::vector<std::string>> arms;  // each: label, checkpoints...
+  std::string against;
   EpisodeFlags episodes;
   int resamples = 10'000;
+  double alpha = 0.05;
   bool json = false;
 };
 
+// A per-seed measure: what it is called, how it is printed, and which way is better.
+struct Measure {
+  const char* key;
+  const char* name;
+  int digits;
+  bool lower_is_better;
+  double (*of)(const eval::EvalResult&);
+};
+
+const Measure kMeasures[] = {
+    {"detection", "detection", 3, true, [](const eval::EvalResult& r) { return r.stats.detection_rate(); }},
+    {"mean_return", "mean return", 2, false, [](const eval::EvalResult& r) { return r.stats.returns.mean; }},
+    {"closest_approach_mean", "mean closest approach (nmi)", 2, false,
+     [](const eval::EvalResult& r) { return r.stats.closest.mean; }},
+};
+constexpr size_t kMeasureCount = std::size(kMeasures);
+
 struct Arm {
   std::string label;
+  std::vector<std::string> paths;
   std::vector<eval::EvalResult> seeds;
-  std::vector<double> detection, mean_return;  // per seed
+  std::vector<double> values[kMeasureCount];  // per measure, per seed
   eval::EvalResult pooled;
 };
 
-absl::StatusOr<Arm> EvaluateArm(const std::string& label, const std::vector<std::string>& paths,
-                                const eval::EvalOptions& options) {
-  Arm arm;
-  arm.label = label;
-  for (const std::string& path : paths) {
+// Evaluates every checkpoint of `arm` in the environment it was trained in;
+// every checkpoint of a call must share one (*environment, set by the first).
+absl::Status EvaluateArm(const eval::EvalOptions& base, std::optional<env::RadarEnvOptions>* environment, Arm* arm) {
+  for (const std::string& path : arm->paths) {
+    absl::StatusOr<env::RadarEnvOptions> trained = job::TrainedEnvOptions(path);
+    if (!trained.ok()) return trained.status();
+    if (!environment->has_value()) *environment = *trained;
+    if (job::EnvJson(*trained) != job::EnvJson(**environment)) {
+      return absl::InvalidArgumentError(
+          fmt::format("'{}' was trained in {}, the first checkpoint in {}: compare arms of one environment", path,
+                      job::EnvJson(*trained).dump(), job::EnvJson(**environment).dump()));
+    }
+    eval::EvalOptions options = base;
+    options.env = *trained;
+    options.env.detection_scale = base.env.detection_scale;
     absl::StatusOr<eval::EvalResult> r = eval::EvaluateCheckpoint(path, options);
     if (!r.ok()) return r.status();
-    arm.detection.push_back(r->stats.detection_rate());
-    arm.mean_return.push_back(r->stats.returns.mean);
-    arm.seeds.push_back(std::move(*r));
+    for (size_t m = 0; m < kMeasureCount; ++m) arm->values[m].push_back(kMeasures[m].of(*r));
+    arm->seeds.push_back(std::move(*r));
   }
-  arm.pooled = eval::PoolResults(arm.seeds);
-  return arm;
+  arm->pooled = eval::PoolResults(arm->seeds);
+  return absl::OkStatus();
 }
+
+absl::Status Usage(const std::string& message) { return absl::InvalidArgumentError(message); }
 
 std::string Values(const std::vector<double>& v, int digits) {
   std::string out;
@@ -54,87 +87,215 @@ std::string Values(const std::vector<double>& v, int digits) {
   return out;
 }
 
-double Mean(const std::vector<double>& v) { return common::Summarize(v).mean; }
-
 std::string Seeds(size_t n) { return fmt::format("{} seed{}", n, n == 1 ? "" : "s"); }
 
-// What the interval of (b - a) says, in words. A bootstrap over one seed has
-// no spread, so with one seed on a side the interval holds only the other
-// side's variation over seeds and carries no verdict.
-std::string Verdict(const common::BootstrapInterval& d, const std::string& more, const std::string& less, const Arm& a,
-                    const Arm& b) {
+// One measure of one pair: first - second.
+struct Difference {
+  common::PermutationTest permutation;
+  double holm_p = 1.0;
+  common::BootstrapInterval bootstrap;
+  std::optional<common::WelchInterval> welch;  // two seeds or more on each side
+  double iqm_first = 0, iqm_second = 0;
+  double p_improvement = 0.5;  // P(first's seed better than second's)
+};
+
+struct Pair {
+  const Arm* first;
+  const Arm* second;
+  Difference measures[kMeasureCount];
+  double bootstrap_null_coverage = 0;  // of the 95% bootstrap interval, at these seed counts
+};
+
+Difference Compare(const Measure& m, const std::vector<double>& first, const std::vector<double>& second,
+                   int resamples) {
+  Difference d;
+  d.permutation = common::PermutationTestMeanDifference(first, second);
+  d.bootstrap = common::BootstrapMeanDifference(first, second, resamples);
+  if (first.size() >= 2 && second.size() >= 2) d.welch = common::WelchMeanDifference(first, second);
+  d.iqm_first = common::InterquartileMean(first);
+  d.iqm_second = common::InterquartileMean(second);
+  d.p_improvement = m.lower_is_better ? common::ProbabilityLess(first, second) : common::ProbabilityLess(second, first);
+  return d;
+}
+
+// What the Holm-adjusted permutation p says, in words. One seed on a side
+// carries no spread over seeds, so no verdict.
+std::string Verdict(const Pair& p, size_t m, double alpha) {
   std::vector<std::string> one_seed;
-  for (const Arm* arm : {&a, &b}) {
+  for (const Arm* arm : {p.first, p.second}) {
     if (arm->seeds.size() < 2) one_seed.push_back(arm->label);
   }
   if (!one_seed.empty()) {
-    return fmt::format("no seed-level verdict: one seed of {} (the interval holds no spread over its seeds)",
-                       fmt::join(one_seed, " and "));
+    return fmt::format("no seed-level verdict: one seed of {} (no spread over its seeds)", fmt::join(one_seed, " and "));
   }
-  if (d.low > 0) return fmt::format("{} {} than {}", b.label, more, a.label);
-  if (d.high < 0) return fmt::format("{} {} than {}", b.label, less, a.label);
-  return "no difference at the seed level (the interval contains 0)";
+  const Difference& d = p.measures[m];
+  if (d.holm_p >= alpha) return fmt::format("no difference at the seed level (Holm p >= {:g})", alpha);
+  const bool higher = d.permutation.estimate > 0;
+  return fmt::format("{} {} than {}", p.first->label,
+                     m == 0 ? (higher ? "is detected more often" : "is detected less often")
+                            : (higher ? "is higher" : "is lower"),
+                     p.second->label);
+}
+
+nlohmann::json DifferenceJson(const Difference& d) {
+  nlohmann::json j = {{"estimate", d.permutation.estimate},
+                      {"permutation_p", d.permutation.p_value},
+                      {"permutation_exact", d.permutation.exact},
+                      {"permutation_splits", d.permutation.splits},
+                      {"holm_p", d.holm_p},
+                      {"bootstrap_ci95", {d.bootstrap.low, d.bootstrap.high}},
+                      {"iqm", {d.iqm_first, d.iqm_second}},
+                      {"probability_of_improvement", d.p_improvement}};
+  j["welch_ci95"] = d.welch ? nlohmann::json{d.welch->low, d.welch->high} : nlohmann::json(nullptr);
+  j["welch_df"] = d.welch ? nlohmann::json(d.welch->df) : nlohmann::json(nullptr);
+  return j;
 }
 
 int Run(const CompareFlags& f) {
+  std::vector<Arm> arms;
+  for (const std::vector<std::string>& a : f.arms) {
+    for (const Arm& other : arms) {
+      if (other.label == a[0]) return ReportError("compare", Usage(fmt::format("--arm {} is given twice", a[0])));
+    }
+    arms.push_back({a[0], {a.begin() + 1, a.end()}, {}, {}, {}});
+  }
+  if (arms.size() < 2) return ReportError("compare", Usage("needs two --arm or more"));
+  const Arm* against = nullptr;
+  if (!f.against.empty()) {
+    for (const Arm& arm : arms) {
+      if (arm.label == f.against) against = &arm;
+    }
+    if (against == nullptr) {
+      return ReportError("compare", Usage(fmt::format("--against {}: no --arm has that label", f.against)));
+    }
+  }
   eval::EvalOptions options;
   ApplyEpisodeFlags(f.episodes, &options);
   options.uncertainty = false;
-  absl::StatusOr<Arm> a = EvaluateArm(f.label_a, f.a, options);
-  if (!a.ok()) return ReportError("compare", a.status());
-  absl::StatusOr<Arm> b = EvaluateArm(f.label_b, f.b, options);
-  if (!b.ok()) return ReportError("compare", b.status());
-  const common::BootstrapInterval detection =
-      common::BootstrapMeanDifference(b->detection, a->detection, f.resamples);
-  const common::BootstrapInterval returns =
-      common::BootstrapMeanDifference(b->mean_return, a->mean_return, f.resamples);
-  const std::string detection_verdict = Verdict(detection, "is detected more often", "is detected less often", *a, *b);
-  const std::string return_verdict = Verdict(returns, "has a higher mean return", "has a lower mean return", *a, *b);
+  std::optional<env::RadarEnvOptions> environment;
+  for (Arm& arm : arms) {
+    if (auto s = EvaluateArm(options, &environment, &arm); !s.ok()) return ReportError("compare", s);
+  }
+  // The pairs: each arm against --against, or every pair (the later arm first).
+  std::vector<Pair> pairs;
+  for (size_t i = 0; i < arms.size(); ++i) {
+    for (size_t j = i + 1; j < arms.size(); ++j) {
+      if (against == nullptr) {
+        pairs.push_back({&arms[j], &arms[i], {}, 0});
+      } else if (&arms[i] == against || &arms[j] == against) {
+        pairs.push_back({against, &arms[i] == against ? &arms[j] : &arms[i], {}, 0});
+      }
+    }
+  }
+  for (Pair& p : pairs) {
+    for (size_t m = 0; m < kMeasureCount; ++m) {
+      p.measures[m] = Compare(kMeasures[m], p.first->values[m], p.second->values[m], f.resamples);
+    }
+    p.bootstrap_null_coverage = common::SimulatedNullCoverage(
+        common::IntervalMethod::kBootstrap, static_cast<int>(p.first->seeds.size()),
+        static_cast<int>(p.second->seeds.size()));
+  }
+  for (size_t m = 0; m < kMeasureCount; ++m) {
+    std::vector<double> raw;
+    for (const Pair& p : pairs) raw.push_back(p.measures[m].permutation.p_value);
+    const std::vector<double> holm = common::HolmAdjust(raw);
+    for (size_t k = 0; k < pairs.size(); ++k) pairs[k].measures[m].holm_p = holm[k];
+  }
+
   if (f.json) {
-    auto arm_json = [](const Arm& arm) {
-      return nlohmann::json{{"label", arm.label},
-                            {"detection_per_seed", arm.detection},
-                            {"mean_return_per_seed", arm.mean_return},
-                            {"pooled", eval::EvalResultToJson(arm.pooled)}};
-    };
-    auto interval_json = [](const common::BootstrapInterval& d) {
-      return nlohmann::json{{"estimate", d.estimate}, {"ci95", {d.low, d.high}}};
-    };
-    std::cout << nlohmann::json{{"a", arm_json(*a)},
-                                {"b", arm_json(*b)},
+    nlohmann::json arms_json = nlohmann::json::array();
+    for (const Arm& arm : arms) {
+      nlohmann::json j = {{"label", arm.label}, {"checkpoints", arm.paths}};
+      for (size_t m = 0; m < kMeasureCount; ++m) {
+        j[std::string(kMeasures[m].key) + "_per_seed"] = arm.values[m];
+        j[std::string(kMeasures[m].key) + "_iqm"] = common::InterquartileMean(arm.values[m]);
+      }
+      j["pooled"] = eval::EvalResultToJson(arm.pooled);
+      arms_json.push_back(j);
+    }
+    nlohmann::json pairs_json = nlohmann::json::array();
+    for (const Pair& p : pairs) {
+      nlohmann::json j = {{"first", p.first->label},
+                          {"second", p.second->label},
+                          {"bootstrap_null_coverage", p.bootstrap_null_coverage}};
+      for (size_t m = 0; m < kMeasureCount; ++m) {
+        nlohmann::json d = DifferenceJson(p.measures[m]);
+        d["verdict"] = Verdict(p, m, f.alpha);
+        j[kMeasures[m].key] = d;
+      }
+      pairs_json.push_back(j);
+    }
+    std::cout << nlohmann::json{{"arms", arms_json},
+                                {"pairs", pairs_json},
                                 {"episodes", f.episodes.episodes},
                                 {"seed", f.episodes.seed},
                                 {"detection_scale", f.episodes.detection_scale},
-                                {"detection_difference_b_minus_a", interval_json(detection)},
-                                {"mean_return_difference_b_minus_a", interval_json(returns)},
-                                {"detection_verdict", detection_verdict},
-                                {"return_verdict", return_verdict}}
+                                {"alpha", f.alpha},
+                                {"environment", job::EnvJson(*environment)}}
                      .dump()
               << "\n";
     return kExitOk;
   }
-  auto pooled = [](const Arm& arm) {
-    return fmt::format("{:.3f} [{:.3f}, {:.3f}] ({} of {})", arm.pooled.stats.detection_rate(),
-                       arm.pooled.detection_ci95.first, arm.pooled.detection_ci95.second,
-                       arm.pooled.stats.detected, arm.pooled.stats.episodes);
+
+  std::string out = fmt::format("{} episodes per checkpoint, detection scale {}, evaluation seed {}; environment {}\n\n",
+                                f.episodes.episodes, f.episodes.detection_scale, f.episodes.seed,
+                                job::EnvJson(*environment).dump());
+  out += "| |";
+  std::string rule = "| --- |";
+  for (const Arm& arm : arms) {
+    out += fmt::format(" {} ({}) |", arm.label, Seeds(arm.seeds.size()));
+    rule += " --- |";
+  }
+  out += "\n" + rule + "\n";
+  auto row = [&](const std::string& name, auto cell) {
+    out += fmt::format("| {} |", name);
+    for (const Arm& arm : arms) out += fmt::format(" {} |", cell(arm));
+    out += "\n";
   };
-  std::cout << fmt::format(
-      "{} episodes per checkpoint, detection scale {}, evaluation seed {}; {} of {}, {} of {}\n\n"
-      "| | {} | {} |\n| --- | --- | --- |\n"
-      "| detection per seed | {} | {} |\n"
-      "| mean over seeds | {:.3f} | {:.3f} |\n"
-      "| pooled [95% Wilson] | {} | {} |\n"
-      "| mean return per seed | {} | {} |\n"
-      "| mean over seeds | {:.2f} | {:.2f} |\n\n"
-      "{} - {}, seed level (95% bootstrap over seeds, {} resamples):\n"
-      "- detection: {:+.3f} [{:+.3f}, {:+.3f}]: {}\n"
-      "- mean return: {:+.2f} [{:+.2f}, {:+.2f}]: {}\n",
-      f.episodes.episodes, f.episodes.detection_scale, f.episodes.seed, Seeds(a->seeds.size()), f.label_a,
-      Seeds(b->seeds.size()), f.label_b, f.label_a, f.label_b, Values(a->detection, 3), Values(b->detection, 3),
-      Mean(a->detection), Mean(b->detection), pooled(*a), pooled(*b), Values(a->mean_return, 2),
-      Values(b->mean_return, 2), Mean(a->mean_return), Mean(b->mean_return), f.label_b, f.label_a, f.resamples,
-      detection.estimate, detection.low, detection.high, detection_verdict, returns.estimate, returns.low, returns.high,
-      return_verdict);
+  for (size_t m = 0; m < kMeasureCount; ++m) {
+    const Measure& ms = kMeasures[m];
+    row(fmt::format("{} per seed", ms.name), [&](const Arm& a) { return Values(a.values[m], ms.digits); });
+    row(fmt::format("{}, mean over seeds", ms.name),
+        [&](const Arm& a) { return fmt::format("{:.{}f}", common::Summarize(a.values[m]).mean, ms.digits); });
+    row(fmt::format("{}, IQM over seeds", ms.name),
+        [&](const Arm& a) { return fmt::format("{:.{}f}", common::InterquartileMean(a.values[m]), ms.digits); });
+    if (m == 0) {
+      row("detection pooled [95% Wilson]", [](const Arm& a) {
+        return fmt::format("{:.3f} [{:.3f}, {:.3f}] ({} of {})", a.pooled.stats.detection_rate(),
+                           a.pooled.detection_ci95.first, a.pooled.detection_ci95.second, a.pooled.stats.detected,
+                           a.pooled.stats.episodes);
+      });
+    }
+  }
+  row("closest approach below 6 / 6.5 / 7 nmi, pooled", [](const Arm& a) {
+    const env::ClosestApproach& c = a.pooled.stats.closest;
+    return fmt::format("{:.3f} / {:.3f} / {:.3f}", c.below[0], c.below[1], c.below[2]);
+  });
+  out += fmt::format(
+      "\nSeed-level differences (first minus second) of the mean per-seed value: the exact permutation test "
+      "(two-sided; every split up to 10,000, else 100,000 random ones), Holm-adjusted over the {} pair{} of this "
+      "call at alpha {:g}; Welch's 95% interval; the 95% percentile bootstrap over seeds ({} resamples) with how often "
+      "it contains 0 in simulated null cases at the same seed counts (normal data; nominal 0.95); P(better) is the "
+      "probability that a seed of the first arm does better than one of the second (ties count half).\n",
+      pairs.size(), pairs.size() == 1 ? "" : "s", f.alpha, f.resamples);
+  for (size_t m = 0; m < kMeasureCount; ++m) {
+    const Measure& ms = kMeasures[m];
+    out += fmt::format(
+        "\n{}:\n\n| first - second | difference | permutation p | Holm p | Welch 95% | bootstrap 95% (null coverage) "
+        "| P(better) | verdict |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        ms.name);
+    for (const Pair& p : pairs) {
+      const Difference& d = p.measures[m];
+      const std::string welch =
+          d.welch ? fmt::format("[{:+.{}f}, {:+.{}f}]", d.welch->low, ms.digits, d.welch->high, ms.digits) : "-";
+      out += fmt::format("| {} - {} | {:+.{}f} | {:.4f}{} | {:.4f} | {} | [{:+.{}f}, {:+.{}f}] ({:.2f}) | {:.2f} | {} |\n",
+                         p.first->label, p.second->label, d.permutation.estimate, ms.digits, d.permutation.p_value,
+                         d.permutation.exact ? "" : " (random splits)", d.holm_p, welch, d.bootstrap.low, ms.digits,
+                         d.bootstrap.high, ms.digits, p.bootstrap_null_coverage, d.p_improvement,
+                         Verdict(p, m, f.alpha));
+    }
+  }
+  std::cout << out;
   return kExitOk;
 }
 
@@ -143,14 +304,19 @@ int Run(const CompareFlags& f) {
 Subcommand AddCompareCommand(CLI::App& parent) {
   auto f = std::make_shared<CompareFlags>();
   CLI::App* app = parent.add_subcommand(
-      "compare", "Two methods over seeds: per-seed detection and return, pooled, and the seed-level difference");
-  app->add_option("--a", f->a, "Checkpoints of method A, one per seed")->required()->check(CLI::ExistingFile);
-  app->add_option("--b", f->b, "Checkpoints of method B, one per seed")->required()->check(CLI::ExistingFile);
-  app->add_option("--label-a", f->label_a, "Name of method A")->capture_default_str();
-  app->add_option("--label-b", f->label_b, "Name of method B")->capture_default_str();
+      "compare",
+      "Methods over seeds: per-seed detection, return and closest approach, pooled, and seed-level tests per pair");
+  app->add_option("--arm", f->arms, "LABEL CHECKPOINT... : one method, one checkpoint per seed (repeat, two or more)")
+      ->expected(2, CLI::detail::expected_max_vector_size)
+      ->required();
+  app->add_option("--against", f->against,
+                  "Compare every other arm with the arm of this label only (default: every pair)");
   AddEpisodeFlags(app, &f->episodes);
   app->add_option("--resamples", f->resamples, "Bootstrap resamples")
       ->check(CLI::Range(100, 10'000'000))
+      ->capture_default_str();
+  app->add_option("--alpha", f->alpha, "Family-wise level of the Holm-adjusted verdicts")
+      ->check(CLI::Range(1e-6, 0.5))
       ->capture_default_str();
   app->add_flag("--json", f->json, "Print JSON instead of Markdown");
   return {app, [f] { return Run(*f); }};

@@ -8,6 +8,7 @@
 #include "cli/command.h"
 #include "cli/episode_flags.h"
 #include "eval/evaluation.h"
+#include "job/run_files.h"
 #include "fmt/format.h"
 #include "nlohmann/json.hpp"
 
@@ -26,16 +27,19 @@ struct EvalFlags {
 };
 
 int Run(const EvalFlags& f, const CLI::App& app) {
-  eval::EvalOptions options;
-  ApplyEpisodeFlags(f.episodes, &options);
-  options.env.start_x = f.start_x;
-  options.env.start_y = f.start_y;
-  options.stochastic = f.stochastic;
   const bool throttled = app.count("--throttle") > 0;
-  if (throttled) options.throttle_u_max = f.throttle;
-  options.fallback = *eval::ParseFallback(f.fallback);
   std::vector<std::pair<std::string, eval::EvalResult>> results;
   for (const std::string& path : f.checkpoints) {
+    eval::EvalOptions options;
+    absl::StatusOr<env::RadarEnvOptions> trained = job::TrainedEnvOptions(path);
+    if (!trained.ok()) return ReportError("eval", trained.status());
+    options.env = *trained;
+    ApplyEpisodeFlags(f.episodes, &options);
+    options.env.start_x = f.start_x;
+    options.env.start_y = f.start_y;
+    options.stochastic = f.stochastic;
+    if (throttled) options.throttle_u_max = f.throttle;
+    options.fallback = *eval::ParseFallback(f.fallback);
     absl::StatusOr<eval::EvalResult> r = eval::EvaluateCheckpoint(path, options);
     if (!r.ok()) return ReportError("eval", r.status());
     results.emplace_back(path, std::move(*r));

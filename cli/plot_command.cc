@@ -18,6 +18,7 @@
 #include "eval/figures.h"
 #include "fmt/format.h"
 #include "job/periodic_eval.h"
+#include "job/run_files.h"
 #include "job/train_status.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
@@ -86,13 +87,16 @@ absl::Status Draw(const std::string& out, const std::string& body, int width = 1
 
 int Trajectories(const PlotFlags& f) {
   env::RadarEnvOptions env;
-  env.detection_scale = f.detection_scale;
   const std::string data = f.out + ".dat";
   std::ofstream dat(data);
   std::string plots;
   for (size_t c = 0; c < f.checkpoints.size(); ++c) {
     absl::StatusOr<std::unique_ptr<model::Agent>> agent = model::Agent::Load(f.checkpoints[c], 1);
     if (!agent.ok()) return ReportError("plot", agent.status());
+    absl::StatusOr<env::RadarEnvOptions> trained = job::TrainedEnvOptions(f.checkpoints[c]);
+    if (!trained.ok()) return ReportError("plot", trained.status());
+    env = *trained;
+    env.detection_scale = f.detection_scale;
     const model::AlgoInfo& algo = model::Info((*agent)->options().algo);
     const bool sac = !algo.quantile_critics;
     std::string label = c < f.labels.size() ? f.labels[c] : std::string(algo.name);
@@ -128,7 +132,9 @@ int Trajectories(const PlotFlags& f) {
 }
 
 int Uncertainty(const PlotFlags& f) {
-  env::RadarEnvOptions env;
+  absl::StatusOr<env::RadarEnvOptions> trained = job::TrainedEnvOptions(f.checkpoints.front());
+  if (!trained.ok()) return ReportError("plot", trained.status());
+  const env::RadarEnvOptions env = *trained;
   absl::StatusOr<eval::UncertaintyGrid> grid = eval::UncertaintyMap(f.checkpoints.front(), 0.0f, 45.0f, f.nx, -20.0f,
                                                                     20.0f, f.ny, static_cast<float>(-M_PI / 2), env);
   if (!grid.ok()) return ReportError("plot", grid.status());

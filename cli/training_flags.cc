@@ -68,6 +68,8 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
       ->capture_default_str();
   app->add_flag("--mask-intrinsic-on-terminal", f->mask_intrinsic_on_terminal,
                 "No intrinsic terms on terminal transitions (DESAC)");
+  AddRadarFlags(app, &f->radar);
+  for (const char* flag : kRadarFlagNames) app->get_option(flag)->excludes("--resume");
   for (const char* flag : {"--algo", "--preset", "--out", "--seed", "--updates", "--critics", "--curriculum",
                            "--eval-episodes", "--eval-every", "--push-every", "--beta", "--epistemic-weight",
                            "--aleatoric-weight", "--intrinsic-at", "--mask-intrinsic-on-terminal"}) {
@@ -112,6 +114,7 @@ absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f, cons
   if (app.count("--aleatoric-weight")) o.learner.aleatoric_weight = f.aleatoric_weight;
   if (app.count("--intrinsic-at")) o.learner.intrinsic_at = *learner::ParseIntrinsicAt(f.intrinsic_at);
   if (app.count("--mask-intrinsic-on-terminal")) o.learner.mask_intrinsic_on_terminal = true;
+  ApplyRadarFlags(f.radar, app, &o.env);
   return options;
 }
 

@@ -8,6 +8,7 @@
 
 #include "CLI/CLI.hpp"
 #include "absl/status/statusor.h"
+#include "cli/radar_flags.h"
 #include "job/trainer.h"
 
 namespace desac::cli {
@@ -31,6 +32,7 @@ struct TrainingFlags {
   double beta = 0.7, epistemic_weight = 0, aleatoric_weight = 0;
   std::string intrinsic_at = "next";
   bool mask_intrinsic_on_terminal = false;
+  RadarFlags radar;
 };
 
 // Registers the shared flags on `app`; every one but --threads excludes --resume.

@@ -18,6 +18,8 @@ struct KernelParams {
   float neg_inv_detection_scale;
   float distance_reward_scale, neg_inv_distance_width, target_reward;
   float inv_observation_scale;
+  // inv_observation_scale, or 0 where the radar distance is not observed.
+  float distance_observation_factor;
   int32_t time_limit;
 };
 

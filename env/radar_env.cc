@@ -75,6 +75,10 @@ uint64_t EnvSeed(uint64_t run_seed, uint64_t actor_id, uint64_t env_index) {
   return common::DeriveSeed({run_seed, actor_id, env_index});
 }
 
+void WriteRadarObservation(const RadarEnvOptions& options, float x, float y, float heading, float* observation) {
+  internal::WriteObservation(internal::KernelParams(options), x, y, heading, observation);
+}
+
 float WrapAngle(double angle) {
   constexpr double kPiD = 3.14159265358979323846;
   double w = std::fmod(angle + kPiD, 2.0 * kPiD);
@@ -119,6 +123,10 @@ StepResult RadarEnv::Step(float action) {
   StepResult result;
   internal::StepLanes(params_, lanes, &action, result.observation.data(), &result.reward, &result.outcome, 1);
   return result;
+}
+
+double RadarEnv::radar_distance() const {
+  return std::hypot(double(x_) - options_.radar_x, double(y_) - options_.radar_y);
 }
 
 EnvSpec RadarSpec() { return {"radar", kRadarObservationSize, kRadarActionSize}; }

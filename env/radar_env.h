@@ -55,6 +55,9 @@ struct RadarEnvOptions {
   int32_t time_limit = 500;
   // Positions and the radar distance are divided by this in the observation.
   float observation_scale = 45.0f;
+  // Whether observation[4] holds the distance to the radar; false writes 0
+  // there, so the agent must infer the radar from its position alone.
+  bool observe_radar_distance = true;
 
   // OK, or InvalidArgument naming the first field out of range.
   absl::Status Validate() const;
@@ -82,6 +85,10 @@ inline bool IsTruncated(Outcome o) { return o == Outcome::kTimeout; }
 // The seed of environment `env_index` of actor `actor_id` in a run: ENV.md's
 // (run seed, actor id, env index) coordinates.
 uint64_t EnvSeed(uint64_t run_seed, uint64_t actor_id, uint64_t env_index);
+
+// The observation of an aircraft at (x, y) with `heading`, as the environment
+// writes it (for maps over states the environment never visited).
+void WriteRadarObservation(const RadarEnvOptions& options, float x, float y, float heading, float* observation);
 
 // Wraps an angle to [-pi, pi).
 float WrapAngle(double angle);
@@ -120,6 +127,8 @@ class RadarEnv {
   float y() const { return y_; }
   float heading() const { return heading_; }
   int32_t steps() const { return t_; }
+  // Distance from the aircraft to the radar, nmi.
+  double radar_distance() const;
   const RadarEnvOptions& options() const { return options_; }
 
  private:

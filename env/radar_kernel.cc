@@ -17,6 +17,7 @@ KernelParams::KernelParams(const RadarEnvOptions& o)
       neg_inv_distance_width(-1.0f / o.distance_reward_width),
       target_reward(o.target_reward),
       inv_observation_scale(1.0f / o.observation_scale),
+      distance_observation_factor(o.observe_radar_distance ? inv_observation_scale : 0.0f),
       time_limit(o.time_limit) {}
 
 // One clone per instruction set, picked at load time. Every clone does the same
@@ -101,7 +102,7 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void StepLanes(
       obs[1] = ys[i] * p.inv_observation_scale;
       obs[2] = sines[j];
       obs[3] = cosines[j];
-      obs[4] = std::sqrt(radar_d2[j]) * p.inv_observation_scale;
+      obs[4] = std::sqrt(radar_d2[j]) * p.distance_observation_factor;
     }
   }
 }
@@ -114,7 +115,7 @@ void WriteObservation(const KernelParams& p, float x, float y, float heading, fl
   observation[1] = y * p.inv_observation_scale;
   observation[2] = sc.sin;
   observation[3] = sc.cos;
-  observation[4] = std::sqrt(dx * dx + dy * dy) * p.inv_observation_scale;
+  observation[4] = std::sqrt(dx * dx + dy * dy) * p.distance_observation_factor;
 }
 
 void ResetLane(const RadarEnvOptions& options, const KernelParams& params, const Lanes& lanes,

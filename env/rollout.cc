@@ -21,16 +21,15 @@ void RunBlock(const ScriptedRolloutOptions& options, int64_t begin, int64_t end,
     common::Random policy_random(common::DeriveSeed({options.seed, kPolicyStream, static_cast<uint64_t>(e)}));
     env.Reset();
     EpisodeRecord record;
+    RecordStart(env, &record);
     StepResult step;
     do {
       const float action = options.policy == ScriptedPolicy::kConstant
                                ? options.action
                                : policy_random.Uniform(-1.0f, 1.0f);
       step = env.Step(action);
-      record.episode_return += step.reward;
+      RecordStep(env, step, &record);
     } while (!step.done());
-    record.length = env.steps();
-    record.outcome = step.outcome;
     records[e] = record;
   }
 }
@@ -65,18 +64,32 @@ absl::StatusOr<std::vector<EpisodeRecord>> RunScriptedEpisodes(
 EpisodeStats SummarizeEpisodes(const std::vector<EpisodeRecord>& episodes) {
   EpisodeStats stats;
   stats.episodes = static_cast<int64_t>(episodes.size());
-  std::vector<double> returns;
+  std::vector<double> returns, closest;
   returns.reserve(episodes.size());
+  closest.reserve(episodes.size());
   double length_sum = 0.0;
   for (const EpisodeRecord& e : episodes) {
     returns.push_back(e.episode_return);
+    closest.push_back(e.closest_radar_distance);
     length_sum += e.length;
     stats.detected += e.outcome == Outcome::kDetected;
     stats.target += e.outcome == Outcome::kTarget;
     stats.timeout += e.outcome == Outcome::kTimeout;
   }
   stats.returns = common::Summarize(returns);
-  if (!episodes.empty()) stats.length_mean = length_sum / static_cast<double>(episodes.size());
+  if (!episodes.empty()) {
+    stats.length_mean = length_sum / static_cast<double>(episodes.size());
+    std::sort(closest.begin(), closest.end());
+    ClosestApproach& c = stats.closest;
+    c.mean = common::Summarize(closest).mean;
+    c.p10 = common::SortedQuantile(closest, 0.1);
+    c.median = common::SortedQuantile(closest, 0.5);
+    c.p90 = common::SortedQuantile(closest, 0.9);
+    for (size_t k = 0; k < std::size(kClosestApproachThresholds); ++k) {
+      const auto below = std::lower_bound(closest.begin(), closest.end(), kClosestApproachThresholds[k]);
+      c.below[k] = static_cast<double>(below - closest.begin()) / static_cast<double>(closest.size());
+    }
+  }
   return stats;
 }
 

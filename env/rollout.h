@@ -2,7 +2,9 @@
 // statistics of ENV.md that every evaluation reports.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
+#include <iterator>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -16,6 +18,18 @@ struct EpisodeRecord {
   double episode_return = 0.0;  // undiscounted sum of rewards
   int32_t length = 0;           // steps
   Outcome outcome = Outcome::kRunning;
+  // The smallest distance to the radar over the start and every step, nmi.
+  double closest_radar_distance = 0.0;
+};
+
+// The closest approach to the radar over a set of episodes: a continuous
+// measure of risk that needs fewer episodes than the rare detection. The
+// paper's two detection rates correspond to passing at about 6.0 and 6.5 nmi.
+inline constexpr double kClosestApproachThresholds[] = {6.0, 6.5, 7.0};
+struct ClosestApproach {
+  double mean = 0.0, p10 = 0.0, median = 0.0, p90 = 0.0;
+  // Share of episodes whose closest approach is below each of kClosestApproachThresholds.
+  double below[std::size(kClosestApproachThresholds)] = {};
 };
 
 // ENV.md's "outcomes an evaluation reports", over a set of episodes.
@@ -24,6 +38,7 @@ struct EpisodeStats {
   int64_t detected = 0, target = 0, timeout = 0;
   common::SampleSummary returns;
   double length_mean = 0.0;
+  ClosestApproach closest;
 
   double detection_rate() const { return Rate(detected); }
   double target_rate() const { return Rate(target); }
@@ -36,6 +51,20 @@ struct EpisodeStats {
 };
 
 EpisodeStats SummarizeEpisodes(const std::vector<EpisodeRecord>& episodes);
+
+// Starts the closest approach of an episode in `env` just reset, and keeps it
+// after each step.
+inline void RecordStart(const RadarEnv& env, EpisodeRecord* record) {
+  record->closest_radar_distance = env.radar_distance();
+}
+inline void RecordStep(const RadarEnv& env, const StepResult& step, EpisodeRecord* record) {
+  record->episode_return += step.reward;
+  record->closest_radar_distance = std::min(record->closest_radar_distance, env.radar_distance());
+  if (step.done()) {
+    record->length = env.steps();
+    record->outcome = step.outcome;
+  }
+}
 
 enum class ScriptedPolicy { kConstant, kRandom };
 

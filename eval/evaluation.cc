@@ -38,6 +38,7 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
       std::copy(first.begin(), first.end(), &obs[i * env::kRadarObservationSize]);
       live[i] = i;
       records[g + i] = {};
+      env::RecordStart(envs.back(), &records[g + i]);
     }
     while (!live.empty()) {
       const int64_t m = static_cast<int64_t>(live.size());
@@ -63,12 +64,8 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
         }
         const env::StepResult r = envs[i].Step(a);
         ++out->steps;
-        env::EpisodeRecord& rec = records[g + i];
-        rec.episode_return += r.reward;
-        if (r.done()) {
-          rec.length = envs[i].steps();
-          rec.outcome = r.outcome;
-        } else {
+        env::RecordStep(envs[i], r, &records[g + i]);
+        if (!r.done()) {
           still.push_back(i);
           next_obs.insert(next_obs.end(), r.observation.begin(), r.observation.end());
         }
@@ -186,6 +183,14 @@ EvalResult PoolResults(const std::vector<EvalResult>& results) {
   return pooled;
 }
 
+nlohmann::json ClosestApproachToJson(const env::ClosestApproach& c) {
+  nlohmann::json below = nlohmann::json::object();
+  for (size_t k = 0; k < std::size(env::kClosestApproachThresholds); ++k) {
+    below[fmt::format("{:g}", env::kClosestApproachThresholds[k])] = c.below[k];
+  }
+  return {{"mean", c.mean}, {"p10", c.p10}, {"median", c.median}, {"p90", c.p90}, {"share_below", below}};
+}
+
 nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& s) {
   const std::pair<double, double> ci = common::WilsonInterval(s.detected, s.episodes);
   return {{"episodes", s.episodes},
@@ -198,7 +203,8 @@ nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& s) {
           {"detection_ci95", {ci.first, ci.second}},
           {"target_rate", s.target_rate()},
           {"timeout_rate", s.timeout_rate()},
-          {"length_mean", s.length_mean}};
+          {"length_mean", s.length_mean},
+          {"closest_approach", ClosestApproachToJson(s.closest)}};
 }
 
 nlohmann::json EvalResultToJson(const EvalResult& r, bool throttled) {
@@ -236,6 +242,15 @@ std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalRe
   row("Target rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.target_rate()); });
   row("Timeout rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.timeout_rate()); });
   row("Mean length", [](const EvalResult& r) { return fmt::format("{:.1f}", r.stats.length_mean); });
+  row("Closest approach, mean [p10, median, p90] (nmi)", [](const EvalResult& r) {
+    const env::ClosestApproach& c = r.stats.closest;
+    return fmt::format("{:.2f} [{:.2f}, {:.2f}, {:.2f}]", c.mean, c.p10, c.median, c.p90);
+  });
+  static_assert(std::size(env::kClosestApproachThresholds) == 3, "the row below names them");
+  row("Closest approach below 6 / 6.5 / 7 nmi", [](const EvalResult& r) {
+    const env::ClosestApproach& c = r.stats.closest;
+    return fmt::format("{:.3f} / {:.3f} / {:.3f}", c.below[0], c.below[1], c.below[2]);
+  });
   row("Mean u_e", [&](const EvalResult& r) { return opt(r.epistemic_mean); });
   row("Mean u_a", [&](const EvalResult& r) { return opt(r.aleatoric_mean); });
   if (throttled) {

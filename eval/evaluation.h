@@ -73,6 +73,8 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& checkpoint_path
 // with its 95% Wilson interval (detection_ci95), target_rate, timeout_rate,
 // length_mean.
 nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& stats);
+// {"mean", "p10", "median", "p90", "share_below": {"6": ..., "6.5": ..., "7": ...}} (nmi).
+nlohmann::json ClosestApproachToJson(const env::ClosestApproach& closest);
 nlohmann::json EvalResultToJson(const EvalResult& result, bool throttled = false);
 // A Markdown table with one column per labelled result.
 std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalResult>>& results,

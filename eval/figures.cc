@@ -49,16 +49,10 @@ absl::StatusOr<UncertaintyGrid> UncertaintyMap(const std::string& checkpoint, fl
   for (int j = 0; j < ny; ++j) grid.ys.push_back(y_min + (y_max - y_min) * j / (ny - 1));
   const int64_t n = static_cast<int64_t>(nx) * ny;
   std::vector<float> obs(n * env::kRadarObservationSize), actions(n);
-  const float s = std::sin(heading), c = std::cos(heading), scale = 1.0f / env.observation_scale;
   for (int j = 0; j < ny; ++j) {
     for (int i = 0; i < nx; ++i) {
-      float* o = &obs[(static_cast<int64_t>(j) * nx + i) * env::kRadarObservationSize];
-      const float x = grid.xs[i], y = grid.ys[j];
-      o[0] = x * scale;
-      o[1] = y * scale;
-      o[2] = s;
-      o[3] = c;
-      o[4] = std::hypot(x - env.radar_x, y - env.radar_y) * scale;
+      env::WriteRadarObservation(env, grid.xs[i], grid.ys[j], heading,
+                                 &obs[(static_cast<int64_t>(j) * nx + i) * env::kRadarObservationSize]);
     }
   }
   (*agent)->Act(obs.data(), n, /*deterministic=*/true, actions.data());

@@ -40,16 +40,26 @@ absl::Status RunFiles::CreateForNewRun() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<TrainOptions> RunFiles::ReadCheckpointExtra(nlohmann::json* extra) const {
-  absl::StatusOr<std::string> text = learner::Learner::ReadExtra(Checkpoint());
+absl::StatusOr<TrainOptions> ReadCheckpointExtra(const std::string& checkpoint, nlohmann::json* extra) {
+  absl::StatusOr<std::string> text = learner::Learner::ReadExtra(checkpoint);
   if (!text.ok()) return text.status();
   *extra = nlohmann::json::parse(*text, nullptr, /*allow_exceptions=*/false);
   if (!extra->is_object() || !extra->contains("train_options")) {
-    return absl::InvalidArgumentError(fmt::format("'{}' holds no train options", Checkpoint()));
+    return absl::InvalidArgumentError(fmt::format("'{}' holds no train options", checkpoint));
   }
   TrainOptions saved;
-  if (auto s = FromJson(extra->at("train_options"), &saved); !s.ok()) return s;
+  if (auto s = FromJson(extra->at("train_options"), &saved); !s.ok()) {
+    return absl::InvalidArgumentError(fmt::format("'{}': {}", checkpoint, std::string(s.message())));
+  }
   return saved;
+}
+
+absl::StatusOr<env::RadarEnvOptions> TrainedEnvOptions(const std::string& checkpoint) {
+  nlohmann::json extra;
+  absl::StatusOr<TrainOptions> options = ReadCheckpointExtra(checkpoint, &extra);
+  if (options.ok()) return options->env;
+  if (extra.is_object() && !extra.contains("train_options")) return env::RadarEnvOptions{};
+  return options.status();
 }
 
 absl::Status RunFiles::TruncateMetrics(int64_t updates) const {

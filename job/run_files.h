@@ -17,6 +17,14 @@
 
 namespace desac::job {
 
+// The train options stored in a checkpoint, and (*extra) every counter beside
+// them. NotFound / InvalidArgument naming the file if it holds none.
+absl::StatusOr<TrainOptions> ReadCheckpointExtra(const std::string& checkpoint, nlohmann::json* extra);
+// The environment a checkpoint was trained in, for evaluating it there: its
+// train options' radar (ENV.md's defaults for a bare learner checkpoint, which
+// has none). NotFound / InvalidArgument for a file that is not a checkpoint.
+absl::StatusOr<env::RadarEnvOptions> TrainedEnvOptions(const std::string& checkpoint);
+
 class RunFiles {
  public:
   RunFiles() = default;
@@ -35,9 +43,10 @@ class RunFiles {
   // Creates the directory; FailedPrecondition if it holds a checkpoint
   // already (a run is never overwritten).
   absl::Status CreateForNewRun() const;
-  // The train options stored in the checkpoint, and (*extra) every counter
-  // beside them.
-  absl::StatusOr<TrainOptions> ReadCheckpointExtra(nlohmann::json* extra) const;
+  // ReadCheckpointExtra of Checkpoint().
+  absl::StatusOr<TrainOptions> ReadCheckpointExtra(nlohmann::json* extra) const {
+    return job::ReadCheckpointExtra(Checkpoint(), extra);
+  }
   // Keeps the metrics rows of updates <= `updates`: after a crash, the rows
   // written since the last checkpoint come again when the run resumes.
   absl::Status TruncateMetrics(int64_t updates) const;

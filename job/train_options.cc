@@ -14,6 +14,14 @@ namespace {
 
 constexpr uint64_t kReplayStream = 0x7265706c6179ULL;
 
+// The radar's knobs that the paper leaves open (docs/ENV.md).
+template <typename F>
+void ForEachEnvField(env::RadarEnvOptions& e, F&& f) {
+  f("time_limit", e.time_limit);
+  f("max_turn", e.max_turn);
+  f("observe_radar_distance", e.observe_radar_distance);
+}
+
 template <typename F>
 void ForEachTrainField(TrainOptions& o, F&& f) {
   f("updates", o.updates);
@@ -32,7 +40,7 @@ void ForEachTrainField(TrainOptions& o, F&& f) {
   f("eval_threads", o.eval_threads);
   f("eval_every", o.eval_every);
   f("eval_episodes_periodic", o.eval_episodes_periodic);
-  f("time_limit", o.env.time_limit);
+  ForEachEnvField(o.env, f);
 }
 
 // Chosen by measurement for a DESAC run of about 15 minutes on 2 cores;
@@ -163,6 +171,13 @@ absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
       fmt::format("unknown preset '{}': expected fast, fast-paper-lr or paper", name));
 }
 
+nlohmann::json EnvJson(const env::RadarEnvOptions& options) {
+  env::RadarEnvOptions o = options;
+  nlohmann::json j = nlohmann::json::object();
+  ForEachEnvField(o, [&](const char* name, auto& field) { j[name] = field; });
+  return j;
+}
+
 void to_json(nlohmann::json& j, const TrainOptions& options) {
   TrainOptions o = options;
   j = nlohmann::json::object();
@@ -184,7 +199,7 @@ absl::Status FromJson(const nlohmann::json& j, TrainOptions* o) {
       (key == "preset" ? o->preset : o->curriculum) = value.get<std::string>();
       continue;
     }
-    const absl::Status s = common::AssignJsonNumber(
+    const absl::Status s = common::AssignJsonField(
         [&](auto&& f) { ForEachTrainField(*o, f); }, key, value, "train");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }

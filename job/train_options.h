@@ -80,6 +80,10 @@ const std::vector<std::string>& PresetNames();
 // "fast-paper-lr" (see docs/RESULTS.md for why). InvalidArgument for another name.
 absl::StatusOr<TrainOptions> PresetOptions(std::string_view name);
 
+// The environment's fields of the train options (time_limit, max_turn,
+// observe_radar_distance): what tells two trained environments apart.
+nlohmann::json EnvJson(const env::RadarEnvOptions& options);
+
 void to_json(nlohmann::json& j, const TrainOptions& o);
 // Overrides the fields present in `j` (a --config file or a checkpoint); unknown
 // keys are an error.

@@ -13,9 +13,9 @@ namespace {
 
 int Cores() { return std::max(1u, std::thread::hardware_concurrency()); }
 
-// One table of the numeric fields drives both JSON directions.
+// One table of the plain fields drives both JSON directions.
 template <typename F>
-void ForEachNumber(LearnerOptions& o, F&& f) {
+void ForEachField(LearnerOptions& o, F&& f) {
   f("critics", o.network.critics);
   f("hidden", o.network.hidden);
   f("layers", o.network.layers);
@@ -37,6 +37,7 @@ void ForEachNumber(LearnerOptions& o, F&& f) {
   f("batch_size", o.batch_size);
   f("seed", o.seed);
   f("workers", o.workers);
+  f("mask_intrinsic_on_terminal", o.mask_intrinsic_on_terminal);
 }
 
 // Written by builds whose workers ran several torch threads each; read and ignored.
@@ -89,9 +90,8 @@ void to_json(nlohmann::json& j, const LearnerOptions& options) {
   LearnerOptions o = options;
   j = nlohmann::json::object();
   j["algo"] = model::AlgoName(o.network.algo);
-  ForEachNumber(o, [&](const char* name, auto& field) { j[name] = field; });
+  ForEachField(o, [&](const char* name, auto& field) { j[name] = field; });
   j["intrinsic_at"] = IntrinsicAtName(o.intrinsic_at);
-  j["mask_intrinsic_on_terminal"] = o.mask_intrinsic_on_terminal;
 }
 
 absl::Status FromJson(const nlohmann::json& j, LearnerOptions* o) {
@@ -111,15 +111,8 @@ absl::Status FromJson(const nlohmann::json& j, LearnerOptions* o) {
       o->intrinsic_at = *at;
       continue;
     }
-    if (key == "mask_intrinsic_on_terminal") {
-      if (!value.is_boolean()) {
-        return absl::InvalidArgumentError("learner option mask_intrinsic_on_terminal must be true or false");
-      }
-      o->mask_intrinsic_on_terminal = value.get<bool>();
-      continue;
-    }
     if (key == kRetiredIntraOpThreads) continue;
-    const absl::Status s = common::AssignJsonNumber([&](auto&& f) { ForEachNumber(*o, f); }, key, value, "learner");
+    const absl::Status s = common::AssignJsonField([&](auto&& f) { ForEachField(*o, f); }, key, value, "learner");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }
   return o->Validate();

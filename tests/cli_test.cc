@@ -154,7 +154,9 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
        {std::string("train --preset nope"), std::string("train --config /no/such/file.json"),
         std::string("train --algo ppo"), "train --config " + bad_config,
         std::string("eval --checkpoint /no/such/checkpoint.pt"), "eval --checkpoint " + junk, std::string("eval"),
-        std::string("compare --a /no/such/checkpoint.pt --b /no/such/checkpoint.pt"), "compare --a " + junk}) {
+        std::string("compare --arm A /no/such/checkpoint.pt --arm B /no/such/checkpoint.pt"),
+        "compare --arm A " + junk + " --arm B " + junk, "compare --arm A " + junk,
+        "compare --arm A " + junk + " --arm A " + junk, "compare --arm A " + junk + " --arm B " + junk + " --against C"}) {
     const Result r = RunDesac(args);
     EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
     EXPECT_EQ(CountLines(r.err), 1) << args << ": " << r.err;
@@ -387,30 +389,46 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   for (const auto& [key, value] : j.items()) keys.insert(key);
   EXPECT_EQ(keys, (std::set<std::string>{"episodes", "detected", "return_min", "return_mean", "return_max",
                                          "return_variance", "detection_probability", "detection_ci95", "target_rate",
-                                         "timeout_rate", "length_mean", "epistemic_mean", "aleatoric_mean"}));
+                                         "timeout_rate", "length_mean", "closest_approach", "epistemic_mean",
+                                         "aleatoric_mean"}));
   EXPECT_EQ(j["detection_ci95"].size(), 2u);
   EXPECT_TRUE(j["epistemic_mean"].is_number());
 
   // The same checkpoint as both methods, on the same episodes: per-seed values
-  // are eval's, and the seed-level difference is exactly 0.
+  // are eval's, and the seed-level difference is exactly 0 (every split of
+  // four equal values is as extreme: p = 1).
   const std::string ckpt = dir + "/checkpoint.pt";
-  const Result c = RunDesac("compare --a " + ckpt + " " + ckpt + " --b " + ckpt + " " + ckpt + " --episodes 20 --json");
+  const Result c =
+      RunDesac("compare --arm A " + ckpt + " " + ckpt + " --arm B " + ckpt + " " + ckpt + " --episodes 20 --json");
   ASSERT_EQ(c.exit_code, 0) << c.err;
   const nlohmann::json cj = nlohmann::json::parse(c.out);
-  EXPECT_EQ(cj["a"]["detection_per_seed"][0].get<double>(), j["detection_probability"].get<double>());
-  EXPECT_EQ(cj["a"]["detection_per_seed"].size(), 2u);
-  EXPECT_EQ(cj["b"]["mean_return_per_seed"][0].get<double>(), j["return_mean"].get<double>());
-  EXPECT_EQ(cj["detection_difference_b_minus_a"]["estimate"], 0.0);
-  EXPECT_EQ(cj["detection_difference_b_minus_a"]["ci95"], nlohmann::json::array({0.0, 0.0}));
-  EXPECT_NE(cj["detection_verdict"].get<std::string>().find("no difference"), std::string::npos);
+  ASSERT_EQ(cj["arms"].size(), 2u);
+  EXPECT_EQ(cj["arms"][0]["detection_per_seed"][0].get<double>(), j["detection_probability"].get<double>());
+  EXPECT_EQ(cj["arms"][0]["detection_per_seed"].size(), 2u);
+  EXPECT_EQ(cj["arms"][1]["mean_return_per_seed"][0].get<double>(), j["return_mean"].get<double>());
+  EXPECT_EQ(cj["arms"][1]["closest_approach_mean_per_seed"][0].get<double>(),
+            j["closest_approach"]["mean"].get<double>());
+  ASSERT_EQ(cj["pairs"].size(), 1u);
+  const nlohmann::json& d = cj["pairs"][0]["detection"];
+  EXPECT_EQ(cj["pairs"][0]["first"], "B");
+  EXPECT_EQ(d["estimate"], 0.0);
+  EXPECT_EQ(d["bootstrap_ci95"], nlohmann::json::array({0.0, 0.0}));
+  EXPECT_EQ(d["permutation_p"], 1.0);
+  EXPECT_EQ(d["permutation_splits"], 6);
+  EXPECT_EQ(d["holm_p"], 1.0);
+  EXPECT_EQ(d["probability_of_improvement"], 0.5);
+  EXPECT_NE(d["verdict"].get<std::string>().find("no difference"), std::string::npos);
+  EXPECT_EQ(cj["environment"]["time_limit"], 500);
 
-  // One seed of B: a bootstrap over it has no spread, so no verdict is drawn.
-  const Result one = RunDesac("compare --a " + ckpt + " " + ckpt + " --b " + ckpt + " --label-b X --episodes 20");
+  // Three arms against one: two pairs, Holm over two; one seed of X: no verdict.
+  const Result one = RunDesac("compare --arm A " + ckpt + " " + ckpt + " --arm X " + ckpt + " --arm C " + ckpt + " " +
+                              ckpt + " --against A --episodes 20");
   ASSERT_EQ(one.exit_code, 0) << one.err;
-  EXPECT_NE(one.out.find("2 seeds of A, 1 seed of X"), std::string::npos) << one.out;
-  EXPECT_NE(one.out.find("- detection: +0.000 [+0.000, +0.000]: no seed-level verdict: one seed of X"),
-            std::string::npos)
-      << one.out;
+  EXPECT_NE(one.out.find("| A (2 seeds) | X (1 seed) | C (2 seeds) |"), std::string::npos) << one.out;
+  EXPECT_NE(one.out.find("the 2 pairs of this call"), std::string::npos) << one.out;
+  EXPECT_NE(one.out.find("| A - X | +0.000 |"), std::string::npos) << one.out;
+  EXPECT_NE(one.out.find("no seed-level verdict: one seed of X"), std::string::npos) << one.out;
+  EXPECT_EQ(one.out.find("| X - C |"), std::string::npos) << one.out;
 }
 
 }  // namespace

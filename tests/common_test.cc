@@ -142,6 +142,123 @@ TEST(BootstrapMeanDifference, PercentilesOfTheResampledMean) {
   EXPECT_GT(i.high, 0.0);
 }
 
+TEST(PermutationTest, CountsEverySplitOfHandEnumeratedCases) {
+  // {1, 2} against {3, 4}: the six splits of {1, 2, 3, 4} into two pairs have
+  // differences -2, -1, 0, 0, +1, +2, so |d| >= 2 in two of six.
+  PermutationTest t = PermutationTestMeanDifference({1, 2}, {3, 4});
+  EXPECT_DOUBLE_EQ(t.estimate, -2.0);
+  EXPECT_TRUE(t.exact);
+  EXPECT_EQ(t.splits, 6);
+  EXPECT_DOUBLE_EQ(t.p_value, 2.0 / 6.0);
+  // {0, 0, 0} against {1, 1, 1}: of the 20 splits only the observed one and
+  // its mirror reach |d| = 1.
+  t = PermutationTestMeanDifference({0, 0, 0}, {1, 1, 1});
+  EXPECT_EQ(t.splits, 20);
+  EXPECT_DOUBLE_EQ(t.p_value, 0.1);
+  // {1, 2, 3} against {4, 5}: the 10 splits' first groups sum to 6..12
+  // (sums 6, 7, 8, 8, 9, 9, 10, 10, 11, 12 with a total of 15), d = s/3 -
+  // (15 - s)/2; observed s = 6 gives d = -2.5, and only s = 6 and s = 12
+  // (d = +2.5) reach |d| >= 2.5: p = 2/10.
+  t = PermutationTestMeanDifference({1, 2, 3}, {4, 5});
+  EXPECT_DOUBLE_EQ(t.estimate, -2.5);
+  EXPECT_EQ(t.splits, 10);
+  EXPECT_DOUBLE_EQ(t.p_value, 0.2);
+  // Identical samples: every split is at least as extreme as d = 0.
+  EXPECT_DOUBLE_EQ(PermutationTestMeanDifference({0.1, 0.2}, {0.2, 0.1}).p_value, 1.0);
+  // One value a side: two splits, both |d| = |a - b|.
+  EXPECT_DOUBLE_EQ(PermutationTestMeanDifference({0.3}, {0.1}).p_value, 1.0);
+}
+
+TEST(PermutationTest, RandomSplitsAgreeWithTheExactCountWithinMonteCarloError) {
+  // Ten against ten has 184,756 splits: over the default 10,000 it samples,
+  // and its p must agree with the full count within 4 standard errors.
+  std::vector<double> a, b;
+  Random random(5);
+  for (int i = 0; i < 10; ++i) {
+    a.push_back(random.Normal());
+    b.push_back(random.Normal() + 0.8);
+  }
+  const PermutationTest sampled = PermutationTestMeanDifference(a, b);
+  const PermutationTest exact = PermutationTestMeanDifference(a, b, /*max_exact=*/200'000);
+  EXPECT_FALSE(sampled.exact);
+  EXPECT_EQ(sampled.splits, 100'000);
+  EXPECT_TRUE(exact.exact);
+  EXPECT_EQ(exact.splits, 184'756);
+  const double se = std::sqrt(exact.p_value * (1 - exact.p_value) / sampled.splits);
+  EXPECT_NEAR(sampled.p_value, exact.p_value, 4 * se + 1e-5) << exact.p_value;
+  EXPECT_GT(exact.p_value, 0.0);
+  EXPECT_LT(exact.p_value, 1.0);
+}
+
+TEST(StudentT, QuantilesMatchTheTables) {
+  // Two-sided 95% critical values of Student's t (any statistics table).
+  const std::pair<double, double> table[] = {{1, 12.706205}, {2, 4.302653}, {4, 2.776445}, {5, 2.570582},
+                                             {8, 2.306004},  {10, 2.228139}, {30, 2.042272}};
+  for (const auto& [df, t] : table) EXPECT_NEAR(StudentTQuantile(0.975, df), t, 1e-5) << df;
+  EXPECT_NEAR(StudentTQuantile(0.995, 10), 3.169273, 1e-5);
+  EXPECT_NEAR(StudentTQuantile(0.025, 4), -2.776445, 1e-5);
+  EXPECT_NEAR(StudentTCdf(0.0, 3.5), 0.5, 1e-15);
+  // df = 1 is the Cauchy distribution: F(t) = 1/2 + atan(t) / pi.
+  EXPECT_NEAR(StudentTCdf(2.0, 1), 0.5 + std::atan(2.0) / M_PI, 1e-12);
+}
+
+TEST(WelchMeanDifference, HandComputedInterval) {
+  // {1, 2, 3} against {4, 5, 6}: variances 1 and 1, se^2 = 1/3 + 1/3, and
+  // Welch-Satterthwaite df = (2/3)^2 / (2 (1/3)^2 / 2) = 4: -3 +- 2.776445 sqrt(2/3).
+  const WelchInterval w = WelchMeanDifference({1, 2, 3}, {4, 5, 6});
+  EXPECT_DOUBLE_EQ(w.estimate, -3.0);
+  EXPECT_NEAR(w.df, 4.0, 1e-12);
+  EXPECT_NEAR(w.low, -3.0 - 2.776445 * std::sqrt(2.0 / 3.0), 1e-5);
+  EXPECT_NEAR(w.high, -3.0 + 2.776445 * std::sqrt(2.0 / 3.0), 1e-5);
+  // Unequal variances: {0, 2} (var 2) against {0, 0, 3} (var 3): se^2 = 1 + 1,
+  // df = 4 / (1/1 + 1/2) = 8/3.
+  EXPECT_NEAR(WelchMeanDifference({0, 2}, {0, 0, 3}).df, 8.0 / 3.0, 1e-12);
+  const WelchInterval flat = WelchMeanDifference({1, 1}, {0.5, 0.5});
+  EXPECT_DOUBLE_EQ(flat.low, 0.5);
+  EXPECT_DOUBLE_EQ(flat.high, 0.5);
+}
+
+TEST(SeedStatistics, InterquartileMeanProbabilityOfImprovementAndHolm) {
+  // Ten values: two cut from each end, the mean of 3..8.
+  EXPECT_DOUBLE_EQ(InterquartileMean({10, 1, 9, 2, 8, 3, 7, 4, 6, 5}), 5.5);
+  EXPECT_DOUBLE_EQ(InterquartileMean({100, 0, 1, 2, 3}), 2.0);  // one cut from each end
+  EXPECT_DOUBLE_EQ(InterquartileMean({4, 2, 3}), 3.0);          // none cut
+  // x = {0, 1}, y = {1, 2}: pairs (0,1) (0,2) (1,2) win, (1,1) ties: 3.5 / 4.
+  EXPECT_DOUBLE_EQ(ProbabilityLess({0, 1}, {1, 2}), 0.875);
+  EXPECT_DOUBLE_EQ(ProbabilityLess({1, 2}, {0, 1}), 0.125);
+  // Holm: sorted 0.01, 0.03, 0.04 times 3, 2, 1 -> 0.03, 0.06, 0.06 (monotone).
+  const std::vector<double> holm = HolmAdjust({0.04, 0.01, 0.03});
+  EXPECT_NEAR(holm[0], 0.06, 1e-15);
+  EXPECT_NEAR(holm[1], 0.03, 1e-15);
+  EXPECT_NEAR(holm[2], 0.06, 1e-15);
+  EXPECT_EQ(HolmAdjust({0.6, 0.7}), (std::vector<double>{1.0, 1.0}));
+}
+
+TEST(SimulatedNullCoverage, MatchesTheoryWithinMonteCarloError) {
+  constexpr int kTrials = 2000;
+  const double se = std::sqrt(0.95 * 0.05 / kTrials);
+  // Welch's interval is (nearly) exact for normal data at any size.
+  EXPECT_NEAR(SimulatedNullCoverage(IntervalMethod::kWelch, 5, 5, kTrials), 0.95, 4 * se + 0.005);
+  // The percentile bootstrap of a difference of means is about the normal
+  // interval with the plug-in variance (divisor n): at 5 against 5 it covers
+  // P(|t_8| < 1.96 sqrt(4/5)) = 0.882, short of 0.95; the small-sample
+  // discreteness of the bootstrap adds up to ~0.02.
+  const double expected = 2 * StudentTCdf(1.959964 * std::sqrt(0.8), 8) - 1;
+  EXPECT_NEAR(expected, 0.882, 0.002);
+  EXPECT_NEAR(SimulatedNullCoverage(IntervalMethod::kBootstrap, 5, 5, kTrials, 1000), expected, 4 * se + 0.02);
+  // One value a side: the bootstrap interval is the difference itself, never 0.
+  EXPECT_EQ(SimulatedNullCoverage(IntervalMethod::kBootstrap, 1, 1, 200, 100), 0.0);
+}
+
+TEST(SortedQuantile, InterpolatesBetweenOrderStatistics) {
+  const std::vector<double> v = {1, 2, 3, 4, 5};
+  EXPECT_DOUBLE_EQ(SortedQuantile(v, 0.5), 3.0);
+  EXPECT_DOUBLE_EQ(SortedQuantile(v, 0.1), 1.4);  // h = 0.4
+  EXPECT_DOUBLE_EQ(SortedQuantile(v, 0.9), 4.6);
+  EXPECT_DOUBLE_EQ(SortedQuantile(v, 1.0), 5.0);
+  EXPECT_DOUBLE_EQ(SortedQuantile({7}, 0.3), 7.0);
+}
+
 TEST(DurableFile, WritesCopiesAndCleansUpAndSaysWhatFailed) {
   const std::string dir = ::testing::TempDir() + "durable_file_test";
   std::filesystem::remove_all(dir);

@@ -114,6 +114,71 @@ TEST(RadarEnv, TurnRightThenMove) {
   EXPECT_NEAR(r.observation[4], d / 45.0, 1e-6);
 }
 
+TEST(RadarEnv, TurnRateAndHiddenDistanceAreOptions) {
+  RadarEnvOptions o = WithHeading(0.0);  // due north
+  o.max_turn = static_cast<float>(2.0 * kDeg);
+  o.observe_radar_distance = false;
+  RadarEnv env = MakeEnv(o);
+  EXPECT_EQ(env.Reset()[4], 0.0f);
+  const StepResult r = env.Step(1.0f);
+  EXPECT_NEAR(env.heading(), 2.0 * kDeg, 1e-7);
+  EXPECT_NEAR(env.x(), 45.0 + kV * std::sin(2.0 * kDeg), 1e-5);
+  EXPECT_EQ(r.observation[4], 0.0f);
+  EXPECT_NEAR(r.observation[0], (45.0 + kV * std::sin(2.0 * kDeg)) / 45.0, 1e-6);  // the position stays
+  // VecEnv writes the same.
+  VecEnv vec = *VecEnv::Create(o, 3, 1);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(vec.observations()[i * kRadarObservationSize + 4], 0.0f);
+  float obs[kRadarObservationSize];
+  WriteRadarObservation(o, 30.0f, 0.0f, 0.0f, obs);
+  EXPECT_EQ(obs[4], 0.0f);
+  WriteRadarObservation(RadarEnvOptions{}, 30.0f, 0.0f, 0.0f, obs);
+  EXPECT_FLOAT_EQ(obs[4], 10.0f / 45.0f);
+}
+
+TEST(ClosestApproach, OfHandComputedFlights) {
+  // Due west from (45, 10) at 1/3 nmi a step passes over x = 20 after 75
+  // steps, 10 nmi north of the radar: the closest approach is 10.
+  RadarEnvOptions o = WithHeading(-kPi / 2);
+  o.start_y = 10.0f;
+  o.detection_scale = 1e-30f;
+  RadarEnv env = MakeEnv(o);
+  env.Reset();
+  EpisodeRecord rec;
+  RecordStart(env, &rec);
+  EXPECT_NEAR(rec.closest_radar_distance, std::hypot(25.0, 10.0), 1e-5);
+  StepResult r;
+  do {
+    r = env.Step(0.0f);
+    RecordStep(env, r, &rec);
+  } while (!r.done());
+  EXPECT_EQ(rec.outcome, Outcome::kTarget);
+  EXPECT_NEAR(rec.length, 135, 1);  // 45 nmi at 1/3 a step, give or take float rounding
+  EXPECT_NEAR(rec.closest_radar_distance, 10.0, 1e-4);
+  // Cut after 30 steps at x = 35: the closest is where it stopped.
+  o.time_limit = 30;
+  env = MakeEnv(o);
+  env.Reset();
+  rec = EpisodeRecord{};
+  RecordStart(env, &rec);
+  do {
+    r = env.Step(0.0f);
+    RecordStep(env, r, &rec);
+  } while (!r.done());
+  EXPECT_EQ(rec.outcome, Outcome::kTimeout);
+  EXPECT_NEAR(rec.closest_radar_distance, std::hypot(15.0, 10.0), 1e-4);
+  // Statistics over five episodes passing at 5, 6, 6.5, 7 and 10 nmi.
+  std::vector<EpisodeRecord> records;
+  for (double d : {10.0, 6.5, 5.0, 7.0, 6.0}) records.push_back({0.0, 1, Outcome::kTarget, d});
+  const EpisodeStats stats = SummarizeEpisodes(records);
+  EXPECT_DOUBLE_EQ(stats.closest.mean, 6.9);
+  EXPECT_DOUBLE_EQ(stats.closest.median, 6.5);
+  EXPECT_DOUBLE_EQ(stats.closest.p10, 5.4);   // 5 + 0.4 (6 - 5)
+  EXPECT_DOUBLE_EQ(stats.closest.p90, 8.8);   // 7 + 0.6 (10 - 7)
+  EXPECT_DOUBLE_EQ(stats.closest.below[0], 0.2);  // 5 < 6
+  EXPECT_DOUBLE_EQ(stats.closest.below[1], 0.4);  // 5, 6 < 6.5
+  EXPECT_DOUBLE_EQ(stats.closest.below[2], 0.6);  // 5, 6, 6.5 < 7
+}
+
 // At (30, 0), 10 nmi east of the radar, "away" is due east (psi = pi/2).
 TEST(TurnAwayFromRadar, TurnsTowardDueAwayAtFullRateAndHoldsIt) {
   const RadarEnvOptions o;

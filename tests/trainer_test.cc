@@ -86,6 +86,36 @@ TEST(TrainOptions, PresetsAndJson) {
   EXPECT_FALSE(FromJson(nlohmann::json{{"curriculum", "9@5"}}, &back).ok());
 }
 
+TEST(TrainOptions, EnvironmentKnobsAndWholeNumbersInJson) {
+  TrainOptions o = *PresetOptions("fast");
+  ASSERT_TRUE(FromJson(nlohmann::json{{"time_limit", 160}, {"max_turn", 0.05}, {"observe_radar_distance", false}}, &o)
+                  .ok());
+  EXPECT_EQ(o.env.time_limit, 160);
+  EXPECT_EQ(o.env.max_turn, 0.05f);
+  EXPECT_FALSE(o.env.observe_radar_distance);
+  EXPECT_EQ(EnvJson(o.env), (nlohmann::json{{"time_limit", 160}, {"max_turn", 0.05f}, {"observe_radar_distance", false}}));
+  // Defaults: ENV.md's.
+  EXPECT_EQ(EnvJson(TrainOptions().env),
+            (nlohmann::json{{"time_limit", 500}, {"max_turn", 0.10471975511965977f}, {"observe_radar_distance", true}}));
+  // A fraction for a whole-number option is refused, naming it; 256.0 is 256.
+  ASSERT_TRUE(FromJson(nlohmann::json{{"learner", {{"batch_size", 128.0}}}}, &o).ok());
+  EXPECT_EQ(o.learner.batch_size, 128);
+  for (const auto& [j, name] : {std::pair{nlohmann::json{{"updates", 1.5}}, "updates"},
+                                {nlohmann::json{{"learner", {{"batch_size", 256.7}}}}, "batch_size"},
+                                {nlohmann::json{{"time_limit", -3.0e30}}, "time_limit"},
+                                {nlohmann::json{{"learner", {{"seed", -1}}}}, "seed"},
+                                {nlohmann::json{{"eval_threads", 3e9}}, "eval_threads"},
+                                {nlohmann::json{{"observe_radar_distance", 1}}, "observe_radar_distance"},
+                                {nlohmann::json{{"max_turn", "fast"}}, "max_turn"}}) {
+    TrainOptions t = *PresetOptions("fast");
+    const absl::Status st = FromJson(j, &t);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << j;
+    EXPECT_NE(st.message().find(std::string("option ") + name + " must be"), std::string::npos) << st;
+  }
+  // Out-of-range knobs are refused by the environment's own check.
+  EXPECT_NE(FromJson(nlohmann::json{{"max_turn", 4.0}}, &o).message().find("max_turn"), std::string::npos);
+}
+
 // The in-process buffer samples only once the actor has filled the rate
 // limiter's window, so the batches, and every row, do not depend on how the
 // threads were scheduled: two runs of one seed agree in every value but the
