@@ -3,6 +3,7 @@
 // pair of arms the seed-level difference with an exact permutation test
 // (Holm-adjusted over the pairs of the call), Welch's and the bootstrap's
 // intervals, the interquartile means and the probability of improvement.
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <optional>
@@ -158,6 +159,11 @@ int Run(const CompareFlags& f) {
       if (other.label == a[0]) return ReportError("compare", Usage(fmt::format("--arm {} is given twice", a[0])));
     }
     arms.push_back({a[0], {a.begin() + 1, a.end()}, {}, {}, {}});
+    for (const std::string& path : arms.back().paths) {
+      if (!std::filesystem::is_regular_file(path)) {
+        return ReportError("compare", Usage(fmt::format("--arm {}: '{}' is not a file", a[0], path)));
+      }
+    }
   }
   if (arms.size() < 2) return ReportError("compare", Usage("needs two --arm or more"));
   const Arm* against = nullptr;

@@ -76,7 +76,7 @@ TEST(DesacCli, EnvJsonHasExactlyTheDocumentedKeys) {
   for (const auto& [key, value] : j.items()) keys.insert(key);
   EXPECT_EQ(keys, (std::set<std::string>{"episodes", "detected", "detection_probability", "detection_ci95",
                                          "target_rate", "timeout_rate", "return_mean", "return_variance", "return_min",
-                                         "return_max", "length_mean"}));
+                                         "return_max", "length_mean", "closest_approach"}));
   EXPECT_EQ(j["episodes"], 50);
   EXPECT_DOUBLE_EQ(j["detection_probability"].get<double>(), j["detected"].get<double>() / 50.0);
   EXPECT_NEAR(
