@@ -20,11 +20,18 @@ struct EvalFlags {
   EpisodeFlags episodes;
   float start_x = 45.0f, start_y = 0.0f;
   double throttle = -1.0;
+  std::string trigger = "uncertainty";
   std::string fallback = "hold";
   bool json = false;
   bool pool = false;
   bool stochastic = false;
 };
+
+std::string ThrottleText(const EvalFlags& f) {
+  if (f.trigger == "random") return fmt::format("at random, probability {} a step", f.throttle);
+  if (f.trigger == "distance") return fmt::format("radar nearer than {} nmi", f.throttle);
+  return fmt::format("u_e > {}", f.throttle);
+}
 
 int Run(const EvalFlags& f, const CLI::App& app) {
   const bool throttled = app.count("--throttle") > 0;
@@ -38,8 +45,9 @@ int Run(const EvalFlags& f, const CLI::App& app) {
     options.env.start_x = f.start_x;
     options.env.start_y = f.start_y;
     options.stochastic = f.stochastic;
-    if (throttled) options.throttle_u_max = f.throttle;
-    options.fallback = *eval::ParseFallback(f.fallback);
+    if (throttled) {
+      options.throttle = eval::ThrottleOptions{*eval::ParseTrigger(f.trigger), f.throttle, *eval::ParseFallback(f.fallback)};
+    }
     absl::StatusOr<eval::EvalResult> r = eval::EvaluateCheckpoint(path, options);
     if (!r.ok()) return ReportError("eval", r.status());
     results.emplace_back(path, std::move(*r));
@@ -70,7 +78,7 @@ int Run(const EvalFlags& f, const CLI::App& app) {
     std::cout << fmt::format("{} episodes per checkpoint, {} policy, detection scale {}, start ({}, {}), seed {}{}\n\n",
                              f.episodes.episodes, f.stochastic ? "stochastic" : "deterministic",
                              f.episodes.detection_scale, f.start_x, f.start_y, f.episodes.seed,
-                             throttled ? fmt::format(", throttle u_e > {} ({})", f.throttle, f.fallback) : "")
+                             throttled ? fmt::format(", throttle: {} ({})", ThrottleText(f), f.fallback) : "")
               << eval::EvalResultToMarkdown(results, throttled);
   }
   return kExitOk;
@@ -109,10 +117,19 @@ Subcommand AddEvalCommand(CLI::App& parent) {
   app->add_option("--start-x", f->start_x, "Start x in nmi (training uses 45)")->capture_default_str();
   app->add_option("--start-y", f->start_y, "Start y in nmi (training uses 0)")->capture_default_str();
   CLI::Option* throttle =
-      app->add_option("--throttle", f->throttle, "Take the --fallback action where u_e(s, pi(s)) exceeds this")
+      app->add_option("--throttle", f->throttle,
+                      "Take the --fallback action where the --throttle-trigger fires: u_e(s, pi(s)) above this "
+                      "(uncertainty), with this probability a step (random), or the radar nearer than this many nmi "
+                      "(distance)")
           ->check(CLI::NonNegativeNumber);
+  app->add_option("--throttle-trigger", f->trigger, "uncertainty, random (a matched-rate control) or distance")
+      ->check(CLI::IsMember(eval::TriggerNames()))
+      ->needs(throttle)
+      ->capture_default_str();
   app->add_option("--fallback", f->fallback,
-                  "What a throttled step does: hold (the heading) or turn-away (from the radar, at full rate)")
+                  "What a throttled step does: hold (the heading), turn-away (from the radar, at full rate: an oracle "
+                  "that knows where the radar is) or least-uncertain (of nine actions, the one of lowest u_e: only "
+                  "what the agent observes)")
       ->check(CLI::IsMember(eval::FallbackNames()))
       ->needs(throttle)
       ->capture_default_str();

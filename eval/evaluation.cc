@@ -1,12 +1,14 @@
 #include "eval/evaluation.h"
 
 #include <algorithm>
+#include <cmath>
 #include <mutex>
 #include <thread>
 
 #include "common/random.h"
 #include "common/stats.h"
 #include "fmt/format.h"
+#include "fmt/ranges.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
 
@@ -17,6 +19,27 @@ namespace {
 constexpr int64_t kGroup = 64;
 // The stream of a group's stochastic actions: DeriveSeed({seed, this, first episode}).
 constexpr uint64_t kStochasticActions = 0x5ac7;
+// The stream of a group's random throttling: DeriveSeed({seed, this, first episode}).
+constexpr uint64_t kRandomTrigger = 0x7417;
+// The least-uncertain fallback's candidate actions: -1, -0.75, ..., 1.
+constexpr int kCandidates = 9;
+
+// Whether throttling needs u_e at (s, pi(s)) or at candidate actions.
+bool ThrottleNeedsUncertainty(const EvalOptions& o) {
+  return o.throttle && (o.throttle->trigger == Trigger::kUncertainty || o.throttle->fallback == Fallback::kLeastUncertain);
+}
+
+// The least-uncertain fallback's action at one observation.
+absl::StatusOr<float> LeastUncertainAction(model::Agent& agent, const float* observation) {
+  std::vector<float> obs(kCandidates * env::kRadarObservationSize), actions(kCandidates), ue(kCandidates),
+      ua(kCandidates);
+  for (int c = 0; c < kCandidates; ++c) {
+    std::copy(observation, observation + env::kRadarObservationSize, &obs[c * env::kRadarObservationSize]);
+    actions[c] = -1.0f + 2.0f * c / (kCandidates - 1);
+  }
+  if (auto s = agent.Uncertainty(obs.data(), actions.data(), kCandidates, ue.data(), ua.data()); !s.ok()) return s;
+  return actions[std::min_element(ue.begin(), ue.end()) - ue.begin()];
+}
 
 struct BlockResult {
   double epistemic_sum = 0, aleatoric_sum = 0;
@@ -25,10 +48,11 @@ struct BlockResult {
 
 absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, int64_t end,
                       std::vector<env::EpisodeRecord>& records, BlockResult* out) {
-  const bool uncertainty = agent.has_uncertainty() && (o.uncertainty || o.throttle_u_max);
+  const bool uncertainty = agent.has_uncertainty() && (o.uncertainty || ThrottleNeedsUncertainty(o));
   for (int64_t g = begin; g < end; g += kGroup) {
     const int64_t n = std::min(kGroup, end - g);
     if (o.stochastic) agent.Reseed(common::DeriveSeed({o.seed, kStochasticActions, static_cast<uint64_t>(g)}));
+    common::Random trigger_random(common::DeriveSeed({o.seed, kRandomTrigger, static_cast<uint64_t>(g)}));
     std::vector<env::RadarEnv> envs;
     std::vector<float> obs(n * env::kRadarObservationSize), actions(n), ue(n), ua(n);
     std::vector<int64_t> live(n);
@@ -57,10 +81,27 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
       for (int64_t j = 0; j < m; ++j) {
         const int64_t i = live[j];
         float a = actions[j];
-        if (o.throttle_u_max && ue[j] > *o.throttle_u_max) {
-          a = o.fallback == Fallback::kHold ? 0.0f
-                                            : env::TurnAwayFromRadar(o.env, &obs[j * env::kRadarObservationSize]);
-          ++out->throttled;
+        if (o.throttle) {
+          const float* observation = &obs[j * env::kRadarObservationSize];
+          bool fire = false;
+          switch (o.throttle->trigger) {
+            case Trigger::kUncertainty: fire = ue[j] > o.throttle->threshold; break;
+            case Trigger::kRandom: fire = trigger_random.Uniform() < o.throttle->threshold; break;
+            case Trigger::kDistance: fire = envs[i].radar_distance() < o.throttle->threshold; break;
+          }
+          if (fire) {
+            switch (o.throttle->fallback) {
+              case Fallback::kHold: a = 0.0f; break;
+              case Fallback::kTurnAway: a = env::TurnAwayFromRadar(o.env, observation); break;
+              case Fallback::kLeastUncertain: {
+                absl::StatusOr<float> least = LeastUncertainAction(agent, observation);
+                if (!least.ok()) return least.status();
+                a = *least;
+                break;
+              }
+            }
+            ++out->throttled;
+          }
         }
         const env::StepResult r = envs[i].Step(a);
         ++out->steps;
@@ -79,25 +120,44 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
 
 }  // namespace
 
+namespace {
+
+template <typename Enum>
+absl::StatusOr<Enum> ParseName(std::string_view what, std::string_view name, const std::vector<std::string>& names) {
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (name == names[i]) return static_cast<Enum>(i);
+  }
+  return absl::InvalidArgumentError(fmt::format("unknown {} '{}': expected {}", what, name, fmt::join(names, ", ")));
+}
+
+}  // namespace
+
 const std::vector<std::string>& FallbackNames() {
-  static const std::vector<std::string> kNames = {"hold", "turn-away"};
+  static const std::vector<std::string> kNames = {"hold", "turn-away", "least-uncertain"};
   return kNames;
 }
 
 absl::StatusOr<Fallback> ParseFallback(std::string_view name) {
-  const std::vector<std::string>& names = FallbackNames();
-  for (size_t i = 0; i < names.size(); ++i) {
-    if (name == names[i]) return static_cast<Fallback>(i);
-  }
-  return absl::InvalidArgumentError(fmt::format("unknown fallback '{}': expected hold or turn-away", name));
+  return ParseName<Fallback>("fallback", name, FallbackNames());
 }
+
+const std::vector<std::string>& TriggerNames() {
+  static const std::vector<std::string> kNames = {"uncertainty", "random", "distance"};
+  return kNames;
+}
+
+absl::StatusOr<Trigger> ParseTrigger(std::string_view name) { return ParseName<Trigger>("trigger", name, TriggerNames()); }
 
 absl::Status EvalOptions::Validate() const {
   if (auto s = env.Validate(); !s.ok()) return s;
   if (episodes < 1) return absl::InvalidArgumentError(fmt::format("episodes must be >= 1, got {}", episodes));
   if (threads < 1) return absl::InvalidArgumentError(fmt::format("threads must be >= 1, got {}", threads));
-  if (throttle_u_max && !(*throttle_u_max >= 0.0)) {
-    return absl::InvalidArgumentError(fmt::format("throttle threshold must be >= 0, got {}", *throttle_u_max));
+  if (throttle && !(throttle->threshold >= 0.0 && std::isfinite(throttle->threshold))) {
+    return absl::InvalidArgumentError(fmt::format("throttle threshold must be finite and >= 0, got {}", throttle->threshold));
+  }
+  if (throttle && throttle->trigger == Trigger::kRandom && throttle->threshold > 1.0) {
+    return absl::InvalidArgumentError(
+        fmt::format("the random trigger's threshold is a probability, in [0, 1], got {}", throttle->threshold));
   }
   return absl::OkStatus();
 }
@@ -106,11 +166,11 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
   if (auto s = o.Validate(); !s.ok()) return s;
   absl::StatusOr<std::unique_ptr<model::Agent>> probe = model::Agent::Load(path, o.seed);
   if (!probe.ok()) return probe.status();
-  if (o.throttle_u_max && !(*probe)->has_uncertainty()) {
-    return absl::FailedPreconditionError(
-        fmt::format("throttling needs u_e, and '{}' has no quantile critics (a SAC checkpoint?)", path));
+  if (ThrottleNeedsUncertainty(o) && !(*probe)->has_uncertainty()) {
+    return absl::FailedPreconditionError(fmt::format(
+        "this throttling needs u_e, and '{}' has no quantile critics (a SAC checkpoint?)", path));
   }
-  const bool uncertainty = (*probe)->has_uncertainty() && (o.uncertainty || o.throttle_u_max);
+  const bool uncertainty = (*probe)->has_uncertainty() && (o.uncertainty || ThrottleNeedsUncertainty(o));
   std::vector<env::EpisodeRecord> records(o.episodes);
   const int threads = static_cast<int>(std::min<int64_t>(o.threads, (o.episodes + kGroup - 1) / kGroup));
   std::vector<BlockResult> blocks(threads);

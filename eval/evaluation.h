@@ -19,22 +19,40 @@ namespace desac::eval {
 
 // What a throttled step does instead of the policy's action.
 enum class Fallback {
-  kHold,      // action 0: hold the heading
-  kTurnAway,  // env::TurnAwayFromRadar
+  kHold,           // action 0: hold the heading
+  kTurnAway,       // env::TurnAwayFromRadar: an oracle, it steers by where the radar is
+  kLeastUncertain, // of nine actions evenly spaced in [-1, 1], the one of lowest u_e(s, a):
+                   // only what the agent observes and its own critics
 };
-// "hold", "turn-away": the names of the Fallback values, in their order.
+// "hold", "turn-away", "least-uncertain": the names of the Fallback values, in their order.
 const std::vector<std::string>& FallbackNames();
 absl::StatusOr<Fallback> ParseFallback(std::string_view name);
+
+// When a step is throttled.
+enum class Trigger {
+  kUncertainty,  // u_e(s, pi(s)) > threshold
+  kRandom,       // with probability threshold, from a seeded stream: a control at a matched rate
+  kDistance,     // the radar is nearer than threshold nmi: a control that knows where the radar is
+};
+// "uncertainty", "random", "distance", in their order.
+const std::vector<std::string>& TriggerNames();
+absl::StatusOr<Trigger> ParseTrigger(std::string_view name);
+
+struct ThrottleOptions {
+  Trigger trigger = Trigger::kUncertainty;
+  double threshold = 0.0;  // u_e, a probability in [0, 1], or nmi, as the trigger reads it
+  Fallback fallback = Fallback::kHold;
+};
 
 struct EvalOptions {
   env::RadarEnvOptions env;  // its detection_scale is the evaluation's
   int64_t episodes = 1000;
   uint64_t seed = 1;
   int threads = 1;  // episodes split in fixed blocks: results do not depend on it
-  // Throttling: where u_e(s, pi(s)) > u_max the fallback action is taken.
-  std::optional<double> throttle_u_max;
-  Fallback fallback = Fallback::kHold;
-  // Whether to compute u_e and u_a at every step (DESAC); throttling needs them.
+  // Throttling: where the trigger fires the fallback's action is taken.
+  std::optional<ThrottleOptions> throttle;
+  // Whether to compute u_e and u_a at every step (DESAC); the uncertainty
+  // trigger and the least-uncertain fallback compute u_e whatever this says.
   bool uncertainty = true;
   // Actions sampled from the tanh-Gaussian policy, as the actors do, instead
   // of tanh(mu); each group of episodes draws from its own seeded stream, so
@@ -60,8 +78,8 @@ struct EvalResult {
 EvalResult PoolResults(const std::vector<EvalResult>& results);
 
 // Episode e starts in the environment seeded EnvSeed(seed, 0, e). NotFound /
-// InvalidArgument for a bad checkpoint; FailedPrecondition when throttling a
-// checkpoint without quantile critics.
+// InvalidArgument for a bad checkpoint; FailedPrecondition when throttling
+// needs u_e and the checkpoint has no quantile critics.
 absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& checkpoint_path, const EvalOptions& options);
 
 // The JSON object of `desac eval --json`: episodes, return_min, return_mean,

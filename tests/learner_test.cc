@@ -422,12 +422,12 @@ TEST(Throttle, AtThresholdZeroEveryStepFliesTheFallback) {
   const eval::EvalResult free = *eval::EvaluateCheckpoint(path, o);
   EXPECT_EQ(free.throttled_share, 0.0);
 
-  o.throttle_u_max = 0.0;
+  o.throttle = eval::ThrottleOptions{eval::Trigger::kUncertainty, 0.0, eval::Fallback::kHold};
   const eval::EvalResult hold = *eval::EvaluateCheckpoint(path, o);
   EXPECT_EQ(hold.throttled_share, 1.0);
   ExpectSameEpisodes(hold.episodes, FlyScripted(o, [](const env::Observation&) { return 0.0f; }));
 
-  o.fallback = eval::Fallback::kTurnAway;
+  o.throttle->fallback = eval::Fallback::kTurnAway;
   const eval::EvalResult away = *eval::EvaluateCheckpoint(path, o);
   EXPECT_EQ(away.throttled_share, 1.0);
   ExpectSameEpisodes(away.episodes, FlyScripted(o, [&](const env::Observation& obs) {
@@ -437,7 +437,7 @@ TEST(Throttle, AtThresholdZeroEveryStepFliesTheFallback) {
   // (p_d < exp(-21^2 / 9) = 5e-22 a step) or west of x = 41: every episode times out.
   EXPECT_EQ(away.stats.timeout, o.episodes);
 
-  o.throttle_u_max = 1e30;  // never exceeded: the policy's own flight
+  o.throttle->threshold = 1e30;  // never exceeded: the policy's own flight
   const eval::EvalResult never = *eval::EvaluateCheckpoint(path, o);
   EXPECT_EQ(never.throttled_share, 0.0);
   ExpectSameEpisodes(never.episodes, free.episodes);
@@ -447,7 +447,53 @@ TEST(Throttle, AtThresholdZeroEveryStepFliesTheFallback) {
   ASSERT_TRUE(sac->Save(sac_path, "{}").ok());
   EXPECT_EQ(eval::EvaluateCheckpoint(sac_path, o).status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_EQ(eval::ParseFallback("turn-away").value(), eval::Fallback::kTurnAway);
-  EXPECT_EQ(eval::ParseFallback("left").status().message(), "unknown fallback 'left': expected hold or turn-away");
+  EXPECT_EQ(eval::ParseFallback("left").status().message(),
+            "unknown fallback 'left': expected hold, turn-away, least-uncertain");
+  // Triggers that need no u_e work for SAC too: at probability 1 every step
+  // holds, at 0 none does; near the radar at 1e9 nmi is everywhere.
+  o.throttle = eval::ThrottleOptions{eval::Trigger::kRandom, 1.0, eval::Fallback::kHold};
+  ExpectSameEpisodes(eval::EvaluateCheckpoint(sac_path, o)->episodes, hold.episodes);
+  o.throttle->trigger = eval::Trigger::kDistance;
+  o.throttle->threshold = 1e9;
+  EXPECT_EQ(eval::EvaluateCheckpoint(sac_path, o)->throttled_share, 1.0);
+  o.throttle->threshold = 0.0;
+  EXPECT_EQ(eval::EvaluateCheckpoint(sac_path, o)->throttled_share, 0.0);
+  o.throttle->fallback = eval::Fallback::kLeastUncertain;  // needs the critics' u_e
+  EXPECT_EQ(eval::EvaluateCheckpoint(sac_path, o).status().code(), absl::StatusCode::kFailedPrecondition);
+  o.throttle = eval::ThrottleOptions{eval::Trigger::kRandom, 1.5, eval::Fallback::kHold};
+  EXPECT_EQ(eval::EvaluateCheckpoint(path, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// The random trigger fires at its rate (a binomial bound over the steps), and
+// the least-uncertain fallback takes, of its nine candidates, the one whose
+// u_e a direct call ranks lowest.
+TEST(Throttle, RandomTriggerRateAndLeastUncertainFallback) {
+  std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
+  const std::string path = TempPath("throttle_random.pt");
+  ASSERT_TRUE(l->Save(path, "{}").ok());
+  eval::EvalOptions o;
+  o.episodes = 16;
+  o.seed = 5;
+  o.throttle = eval::ThrottleOptions{eval::Trigger::kRandom, 0.3, eval::Fallback::kHold};
+  const eval::EvalResult r = *eval::EvaluateCheckpoint(path, o);
+  const double sd = std::sqrt(0.3 * 0.7 / r.steps);
+  EXPECT_NEAR(r.throttled_share, 0.3, 4.5 * sd) << r.steps;
+  o.threads = 3;  // the draws do not depend on the thread count
+  ExpectSameEpisodes(eval::EvaluateCheckpoint(path, o)->episodes, r.episodes);
+
+  o.throttle = eval::ThrottleOptions{eval::Trigger::kUncertainty, 0.0, eval::Fallback::kLeastUncertain};
+  const eval::EvalResult least = *eval::EvaluateCheckpoint(path, o);
+  EXPECT_EQ(least.throttled_share, 1.0);
+  std::unique_ptr<model::Agent> agent = *model::Agent::Load(path, 1);
+  ExpectSameEpisodes(least.episodes, FlyScripted(o, [&](const env::Observation& obs) {
+                       std::vector<float> many, actions, ue(9), ua(9);
+                       for (int c = 0; c < 9; ++c) {
+                         many.insert(many.end(), obs.begin(), obs.end());
+                         actions.push_back(-1.0f + 0.25f * c);
+                       }
+                       EXPECT_TRUE(agent->Uncertainty(many.data(), actions.data(), 9, ue.data(), ua.data()).ok());
+                       return actions[std::min_element(ue.begin(), ue.end()) - ue.begin()];
+                     }));
 }
 
 TEST(ShardPool, RunsTheJobOnEveryWorkerAndPropagatesErrors) {
