@@ -35,8 +35,10 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   if (!security.ok()) return ReportError("learner", security.status());
   f.server.security = *security;
   std::atomic<job::Trainer*> running{nullptr};
+  std::atomic<rpc::RemoteSampler*> contacting{nullptr};
   StopOnSignal stop_on_signal([&] {
     if (job::Trainer* t = running.load()) t->Stop();
+    if (rpc::RemoteSampler* s = contacting.load()) s->Close();
   });
   const TrainingFlags training = ResolveResume(f.training);
   const bool resume = !training.resume.empty();
@@ -60,6 +62,17 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   sampler_options.batch_size = run->learner.batch_size;
   absl::StatusOr<std::unique_ptr<rpc::RemoteSampler>> sampler = rpc::RemoteSampler::Create(sampler_options);
   if (!sampler.ok()) return ReportError("learner", sampler.status());
+  // Nothing is written before the replay has answered: a refused token leaves
+  // no run directory that would block the rerun with the right one.
+  contacting.store(sampler->get());
+  if (stop_on_signal.signal() != 0) (*sampler)->Close();
+  const absl::Status contact = (*sampler)->AwaitContact();
+  contacting.store(nullptr);
+  if (absl::IsCancelled(contact)) {
+    spdlog::info("desac learner: stopped by signal before the replay answered; nothing written");
+    return f.stopped_exit_code;
+  }
+  if (!contact.ok()) return ReportError("learner", contact);
   absl::StatusOr<std::unique_ptr<job::Trainer>> trainer =
       job::Trainer::Create(*built, out, resume, std::move(*sampler));
   if (!trainer.ok()) return ReportError("learner", trainer.status());

@@ -1,5 +1,6 @@
-// How clients of the service retry an unavailable server: waits that double
-// from a first to a last value, and a log that says once that a server is
+// How every client of the service handles a failed call: one classification
+// (retry, or stop with one line that says why), waits that double from a
+// first to a last value, and a log that says once that a server is
 // unavailable and once that it is back, not every retry.
 //
 // Not thread-safe: one per retrying loop.
@@ -11,6 +12,8 @@
 
 #include <grpcpp/support/status.h>
 
+#include "absl/status/status.h"
+#include "fmt/format.h"
 #include "spdlog/spdlog.h"
 
 namespace desac::rpc {
@@ -34,6 +37,20 @@ inline bool Retryable(const grpc::Status& s) {
     default:
       return true;
   }
+}
+
+// The error a client stops with after `call` to `peer` failed for good
+// (!Retryable): one line that names the peer and, for a refused token or
+// certificate, the flags that set them. FailedPrecondition.
+inline absl::Status StopError(const std::string& peer, const std::string& call, const grpc::Status& s) {
+  std::string hint;
+  if (s.error_code() == grpc::StatusCode::UNAUTHENTICATED || s.error_code() == grpc::StatusCode::PERMISSION_DENIED) {
+    hint = "; give the server's token with --token-file FILE (or DESAC_TOKEN) and, for mTLS, --tls-cert/--tls-key";
+  }
+  return absl::FailedPreconditionError(
+      fmt::format("{} refused {} ({}){}", peer, call, s.error_message().empty() ? std::to_string(s.error_code())
+                                                                                 : s.error_message(),
+                  hint));
 }
 
 class Backoff {

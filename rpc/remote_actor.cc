@@ -134,8 +134,7 @@ class RemotePolicySource final : public actor::PolicySource {
       }
       if (calls_.stopping()) return;
       if (!Retryable(status)) {
-        Fail(absl::FailedPreconditionError(fmt::format("learner {} refused the weights stream: {} ({})", o_.learner,
-                                                       status.error_message(), static_cast<int>(status.error_code()))));
+        Fail(StopError("learner " + o_.learner, "the weights stream", status));
         calls_.Halt();
         return;
       }
@@ -278,11 +277,12 @@ class RemoteTransitionSink final : public actor::TransitionSink {
       const grpc::Status status = Close();
       if (calls_.stopping()) return absl::CancelledError("stopping");
       if (!Retryable(status)) {
-        const bool too_large = status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
-        return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
-                            fmt::format("replay {} refused a chunk of {} transitions ({} bytes): {}{}", o_.replay,
-                                        chunk.size(), message_.ByteSizeLong(), status.error_message(),
-                                        too_large ? "; lower --chunk below the replay's --max-message-bytes" : ""));
+        const absl::Status stop =
+            StopError("replay " + o_.replay,
+                      fmt::format("a chunk of {} transitions ({} bytes)", chunk.size(), message_.ByteSizeLong()), status);
+        if (status.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) return stop;
+        return absl::FailedPreconditionError(
+            fmt::format("{}; lower --chunk below the replay's --max-message-bytes", std::string(stop.message())));
       }
       outage_.Failed(status, o_.max_backoff_ms);
       if (!calls_.Wait(backoff.Next())) return absl::CancelledError("stopping");

@@ -89,6 +89,27 @@ void RemoteSampler::Close() {
   if (stream_context_ != nullptr) stream_context_->TryCancel();
 }
 
+absl::Status RemoteSampler::AwaitContact() {
+  absl::MutexLock lock(&mu_);
+  const auto settled = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return closed_ || contacted_ || !fatal_.ok(); };
+  mu_.Await(absl::Condition(&settled));
+  if (!fatal_.ok()) return fatal_;
+  if (closed_) return absl::CancelledError("remote sampler closed before the replay answered");
+  return absl::OkStatus();
+}
+
+bool RemoteSampler::Record(const grpc::Status& status, const char* call) {
+  absl::MutexLock lock(&mu_);
+  if (status.ok()) {
+    contacted_ = true;
+    return !closed_;
+  }
+  if (closed_) return false;
+  if (Retryable(status)) return true;
+  if (fatal_.ok()) fatal_ = StopError("replay " + options_.replay, call, status);  // the learner reports it
+  return false;
+}
+
 replay::ReplayInfo RemoteSampler::Info() const {
   absl::MutexLock lock(&mu_);
   return info_;
@@ -114,6 +135,7 @@ void RemoteSampler::StreamLoop() {
     std::unique_ptr<grpc::ClientReader<v1::TransitionChunk>> reader = channel_->stub->SampleStream(&context, request);
     v1::TransitionChunk batch;
     while (reader->Read(&batch)) {
+      Record(grpc::Status::OK, "");
       outage.Succeeded();
       backoff.Reset();
       replay::Transitions t = FromProto(batch);
@@ -130,14 +152,8 @@ void RemoteSampler::StreamLoop() {
     {
       absl::MutexLock lock(&mu_);
       stream_context_ = nullptr;
-      if (closed_) return;
-      if (status.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
-        fatal_ = absl::FailedPreconditionError(
-            fmt::format("replay {} refused to sample: {}", options_.replay, status.error_message()));
-        spdlog::error("{}", std::string(fatal_.message()));
-        return;
-      }
     }
+    if (!Record(status, "the learner's sample stream")) return;
     outage.Failed(status, options_.max_backoff_ms);
     if (!WaitUnlessClosed(backoff.Next())) return;
   }
@@ -148,10 +164,12 @@ void RemoteSampler::InfoLoop() {
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
     v1::ReplayInfo info;
-    if (channel_->stub->Info(&context, v1::InfoRequest{}, &info).ok()) {
+    const grpc::Status status = channel_->stub->Info(&context, v1::InfoRequest{}, &info);
+    if (status.ok()) {
       absl::MutexLock lock(&mu_);
       info_ = FromProto(info);
     }
+    if (!Record(status, "the learner's Info call")) return;
   } while (WaitUnlessClosed(std::chrono::milliseconds(options_.info_every_ms)));
 }
 

@@ -49,6 +49,11 @@ class RemoteSampler final : public replay::BatchSource {
   absl::Status Sample(int64_t n, replay::Transitions* out, replay::Clock::time_point deadline) override;
   void Close() override;
   replay::ReplayInfo Info() const override;
+  // Blocks until the replay has answered a call (OK), refused one for good
+  // (FailedPrecondition: rpc::StopError's line, e.g. a wrong token) or
+  // Close() was called (Cancelled). A learner waits here before it writes
+  // anything, so a refused run leaves no run directory behind.
+  absl::Status AwaitContact();
 
  private:
   explicit RemoteSampler(const RemoteSamplerOptions& options);
@@ -56,6 +61,9 @@ class RemoteSampler final : public replay::BatchSource {
   void InfoLoop();
   // Waits up to `delay` unless closed first; false once closed.
   bool WaitUnlessClosed(std::chrono::milliseconds delay);
+  // Records a call's outcome: contact on OK, fatal_ on a failure for good.
+  // True if the loop that made it should go on.
+  bool Record(const grpc::Status& status, const char* call);
 
   struct Channel;
   const RemoteSamplerOptions options_;
@@ -64,6 +72,7 @@ class RemoteSampler final : public replay::BatchSource {
   std::deque<replay::Transitions> ready_ ABSL_GUARDED_BY(mu_);
   replay::ReplayInfo info_ ABSL_GUARDED_BY(mu_);
   absl::Status fatal_ ABSL_GUARDED_BY(mu_);
+  bool contacted_ ABSL_GUARDED_BY(mu_) = false;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
   // The open SampleStream, to cancel.
   grpc::ClientContext* stream_context_ ABSL_GUARDED_BY(mu_) = nullptr;

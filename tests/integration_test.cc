@@ -297,6 +297,41 @@ TEST(Distributed, AnActorEndsOnAChunkOverTheReplaysCap) {
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
 }
 
+// A learner whose token the replay refuses (a wrong one, or none) stops
+// within seconds with one line naming the token flag, and writes no run
+// directory, so the rerun with the right token starts the run afresh.
+TEST(Distributed, ALearnerWithARefusedTokenStopsAtOnceAndWritesNothing) {
+  const std::string dir = Dir("refused_token");
+  std::ofstream(dir + "/right") << "the-right-token\n";
+  std::ofstream(dir + "/wrong") << "a-wrong-token\n";
+  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--token-file", dir + "/right"},
+                      dir + "/replay.log");
+  const std::string replay_address = ListeningAddress(dir + "/replay.log");
+  const std::vector<std::vector<std::string>> identities = {{"--token-file", dir + "/wrong"}, {}};
+  for (size_t i = 0; i < identities.size(); ++i) {
+    std::vector<std::string> args = {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
+                                     TinyConfig(dir), "--out", dir + "/run"};
+    args.insert(args.end(), identities[i].begin(), identities[i].end());
+    const std::string log = fmt::format("{}/learner{}.log", dir, i);
+    ChildProcess learner(DESAC_BINARY, args, log);
+    EXPECT_EQ(learner.Wait(seconds(20)), 1) << ReadFile(log);
+    const std::string text = ReadFile(log);
+    EXPECT_NE(text.find("desac learner: error: replay " + replay_address + " refused"), std::string::npos) << text;
+    EXPECT_NE(text.find("--token-file"), std::string::npos) << text;
+    EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1) << text;
+    EXPECT_FALSE(std::filesystem::exists(dir + "/run")) << text;
+  }
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
+                        "--out", dir + "/run", "--token-file", dir + "/right"},
+                       dir + "/learner.log");
+  ListeningAddress(dir + "/learner.log");
+  EXPECT_TRUE(std::filesystem::exists(dir + "/run"));
+  for (ChildProcess* p : {&learner, &replay}) p->Signal(SIGTERM);
+  EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
+  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
 TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
   const std::string dir = Dir("malformed");
   ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--samples-per-insert", "0"},
