@@ -103,7 +103,12 @@ class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_S
 // that arrives meanwhile is sent when it completes (newer ones replace it).
 class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
  public:
-  WeightsWriter(LearnerServiceImpl* service, int actor_id) : service_(service), actor_id_(actor_id) {}
+  WeightsWriter(LearnerServiceImpl* service, int actor_id, uint64_t instance, std::string peer)
+      : service_(service), actor_id_(actor_id), instance_(instance), peer_(std::move(peer)) {}
+
+  int actor_id() const { return actor_id_; }
+  uint64_t instance() const { return instance_; }
+  const std::string& peer() const { return peer_; }
 
   // Sends the newest publication if it is news and no write is in flight.
   void Wake() {
@@ -175,6 +180,8 @@ class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
 
   LearnerServiceImpl* const service_;
   const int actor_id_;
+  const uint64_t instance_;
+  const std::string peer_;
   absl::Mutex mu_;
   v1::Weights message_;  // the write in flight; touched only while no write is
   int64_t sent_ ABSL_GUARDED_BY(mu_) = 0;
@@ -202,13 +209,30 @@ grpc::ServerWriteReactor<v1::Weights>* LearnerServiceImpl::SubscribeWeights(grpc
   }
   if (s.ok()) s = streams_.Take();
   if (!s.ok()) return new RefusedCall<grpc::ServerWriteReactor<v1::Weights>>(s);
-  spdlog::info("actor {} subscribed to the weights (has version {}, from {})", request->actor_id(),
-               request->have_version(), context->peer());
-  auto* writer = new WeightsWriter(this, request->actor_id());
+  auto* writer = new WeightsWriter(this, request->actor_id(), request->instance(), context->peer());
   {
     absl::MutexLock lock(&mu_);
-    writers_.insert(writer);
+    // Another live process with this id: its twin would feed the replay the
+    // same transitions (their streams come from seed and id alone).
+    for (const WeightsWriter* w : writers_) {
+      if (w->actor_id() == request->actor_id() && w->instance() != request->instance() && w->instance() != 0 &&
+          request->instance() != 0) {
+        s = grpc::Status(grpc::StatusCode::ALREADY_EXISTS,
+                         fmt::format("actor id {} is already connected from {}; give each actor its own --id (or "
+                                     "--id-from-hostname on distinct hosts)",
+                                     request->actor_id(), w->peer()));
+      }
+    }
+    if (s.ok()) writers_.insert(writer);
   }
+  if (!s.ok()) {
+    delete writer;
+    streams_.Release();
+    spdlog::warn("learner: refused actor {} from {}: {}", request->actor_id(), context->peer(), s.error_message());
+    return new RefusedCall<grpc::ServerWriteReactor<v1::Weights>>(s);
+  }
+  spdlog::info("actor {} subscribed to the weights (has version {}, from {})", request->actor_id(),
+               request->have_version(), context->peer());
   writer->Wake();
   return writer;
 }

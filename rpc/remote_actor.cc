@@ -87,12 +87,24 @@ std::shared_ptr<grpc::Channel> Channel(const std::string& address, const RemoteA
   return MakeChannel(address, o.security, args);
 }
 
+// A random id, never 0: of this process's chunks for the replay, and of its
+// weights stream for the learner.
+uint64_t NewProcessId() {
+  std::random_device device;
+  const uint64_t seed = (uint64_t{device()} << 32) ^ device() ^
+                        static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^
+                        (static_cast<uint64_t>(getpid()) << 16);
+  const uint64_t id = common::Mix64(seed);
+  return id != 0 ? id : 1;
+}
+
 // The learner's publications, read by a thread of its own. Thread-safe.
 class RemotePolicySource final : public actor::PolicySource {
  public:
   RemotePolicySource(const RemoteActorOptions& o, Calls& calls, RemoteActorCounters& counters,
                      const std::shared_ptr<grpc::Channel>& learner)
-      : o_(o), calls_(calls), counters_(counters), stub_(v1::LearnerService::NewStub(learner)) {}
+      : o_(o), calls_(calls), counters_(counters), stub_(v1::LearnerService::NewStub(learner)),
+        instance_(NewProcessId()) {}
 
   // Reads the stream until the learner is done, the weights are unusable or
   // the actor stops; reconnects in between.
@@ -105,6 +117,7 @@ class RemotePolicySource final : public actor::PolicySource {
       v1::WeightsRequest request;
       request.set_have_version(counters_.policy_version.load());
       request.set_actor_id(o_.core.id);
+      request.set_instance(instance_);
       std::unique_ptr<grpc::ClientReader<v1::Weights>> reader = stub_->SubscribeWeights(&context, request);
       v1::Weights message;
       bool done = false, unusable = false;
@@ -217,6 +230,7 @@ class RemotePolicySource final : public actor::PolicySource {
   Calls& calls_;
   RemoteActorCounters& counters_;
   const std::unique_ptr<v1::LearnerService::Stub> stub_;
+  const uint64_t instance_;  // tells the learner a reconnect from a twin with this id
   mutable absl::Mutex mu_;
   actor::Policy latest_ ABSL_GUARDED_BY(mu_);
   model::NetworkOptions network_ ABSL_GUARDED_BY(mu_);  // of the first publication
@@ -224,16 +238,6 @@ class RemotePolicySource final : public actor::PolicySource {
   bool halted_ ABSL_GUARDED_BY(mu_) = false;
   EnvParameters applied_parameters_ ABSL_GUARDED_BY(mu_);
 };
-
-// A random id for this process's chunks (never 0).
-uint64_t NewWriterId() {
-  std::random_device device;
-  const uint64_t seed = (uint64_t{device()} << 32) ^ device() ^
-                        static_cast<uint64_t>(Clock::now().time_since_epoch().count()) ^
-                        (static_cast<uint64_t>(getpid()) << 16);
-  const uint64_t id = common::Mix64(seed);
-  return id != 0 ? id : 1;
-}
 
 // One long-lived Insert call, reopened with backoff. Chunks stay here until
 // the replay acknowledges them stored and are resent, in order, on each new
@@ -247,7 +251,7 @@ class RemoteTransitionSink final : public actor::TransitionSink {
         counters_(counters),
         stub_(v1::ReplayService::NewStub(Channel(o.replay, o))),
         outage_(fmt::format("actor {}", o.core.id), "replay " + o.replay),
-        writer_(NewWriterId()) {}
+        writer_(NewProcessId()) {}
   ~RemoteTransitionSink() override {
     if (call_ != nullptr) {
       call_->context.TryCancel();

@@ -332,6 +332,38 @@ TEST(Distributed, ALearnerWithARefusedTokenStopsAtOnceAndWritesNothing) {
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
 }
 
+// Two live actors with one id would feed the replay the same transitions:
+// the second is refused with one line naming the id and the first's peer,
+// and the first goes on.
+TEST(Distributed, ASecondActorWithALiveIdIsRefusedAndTheFirstGoesOn) {
+  const std::string dir = Dir("twin_actor");
+  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0"}, dir + "/replay.log");
+  const std::string replay_address = ListeningAddress(dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
+                        "--out", dir + "/run"},
+                       dir + "/learner.log");
+  const std::string learner_address = ListeningAddress(dir + "/learner.log");
+  const std::vector<std::string> actor_args = {"actor", "--replay", replay_address, "--learner", learner_address,
+                                               "--id", "3", "--envs", "4"};
+  ChildProcess first(DESAC_BINARY, actor_args, dir + "/first.log");
+  ASSERT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/first.log") >= 0; }, seconds(60)))
+      << ReadFile(dir + "/first.log");
+  ChildProcess twin(DESAC_BINARY, actor_args, dir + "/twin.log");
+  EXPECT_EQ(twin.Wait(seconds(30)), 1) << ReadFile(dir + "/twin.log");
+  const std::string log = ReadFile(dir + "/twin.log");
+  EXPECT_TRUE(std::regex_search(log, std::regex("desac actor 3: error: learner 127\\.0\\.0\\.1:[0-9]+ refused the weights "
+                                                "stream \\(actor id 3 is already connected from ipv4:127\\.0\\.0\\.1:[0-9]+")))
+      << log;
+  const int64_t before = LoggedVersion(dir + "/first.log");
+  EXPECT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/first.log") > before; }, seconds(60)))
+      << ReadFile(dir + "/first.log");
+  for (ChildProcess* p : {&first, &learner, &replay}) p->Signal(SIGTERM);
+  EXPECT_EQ(first.Wait(seconds(30)), 0) << ReadFile(dir + "/first.log");
+  EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
+  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
 TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
   const std::string dir = Dir("malformed");
   ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--samples-per-insert", "0"},
