@@ -9,7 +9,9 @@ namespace desac::cli {
 
 int ReportError(std::string_view command, const absl::Status& status) {
   std::cerr << "desac " << command << ": error: " << status.message() << "\n";
-  return status.code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+  // A file that is missing is as unusable as one that is wrong: one exit code.
+  const bool usage = status.code() == absl::StatusCode::kInvalidArgument || status.code() == absl::StatusCode::kNotFound;
+  return usage ? kExitUsage : kExitFailure;
 }
 
 int RunApp(int argc, char** argv, const std::vector<std::function<Subcommand(CLI::App&)>>& adders) {

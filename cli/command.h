@@ -14,7 +14,7 @@ namespace desac::cli {
 // Exit codes shared by every subcommand.
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitFailure = 1;  // the work itself failed
-inline constexpr int kExitUsage = 2;    // a wrong flag or value
+inline constexpr int kExitUsage = 2;    // a wrong flag, value or file
 
 struct Subcommand {
   CLI::App* app = nullptr;
@@ -33,7 +33,8 @@ Subcommand AddStatusCommand(CLI::App& parent);
 Subcommand AddCompareCommand(CLI::App& parent);
 
 // Prints "desac COMMAND: error: MESSAGE" as one line on stderr and returns the
-// exit code for it: kExitUsage for InvalidArgument, kExitFailure otherwise.
+// exit code for it: kExitUsage for InvalidArgument and NotFound (a wrong flag,
+// value or file), kExitFailure otherwise.
 int ReportError(std::string_view command, const absl::Status& status);
 
 }  // namespace desac::cli

@@ -14,6 +14,7 @@
 #include "learner/critic_ensemble.h"
 #include "learner/losses.h"
 #include "learner/shard_pool.h"
+#include "model/checkpoint_file.h"
 #include "model/checkpoint_format.h"
 #include "model/iqn_head.h"
 #include "model/networks.h"
@@ -310,9 +311,7 @@ absl::Status Learner::Save(const std::string& path, const std::string& extra_jso
 namespace {
 
 absl::StatusOr<torch::serialize::InputArchive> OpenCheckpoint(const std::string& path) {
-  if (!std::filesystem::is_regular_file(path)) {
-    return absl::NotFoundError(fmt::format("checkpoint '{}' not found", path));
-  }
+  if (auto s = model::VerifyCheckpointFile(path); !s.ok()) return s;
   torch::serialize::InputArchive archive;
   try {
     archive.load_from(path);

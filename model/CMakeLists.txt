@@ -5,9 +5,14 @@ desac_library(desac_model_options
   SOURCES model_options.cc
   DEPS desac_common absl::status absl::statusor fmt::fmt)
 
+# A checkpoint file's bytes checked before torch reads them (no torch).
+desac_library(desac_checkpoint_file
+  SOURCES checkpoint_file.cc
+  DEPS absl::status fmt::fmt ZLIB::ZLIB)
+
 desac_library(desac_model
   SOURCES networks.cc agent.cc iqn_head.cc
-  DEPS desac_model_options desac_common absl::status absl::statusor fmt::fmt)
+  DEPS desac_model_options desac_checkpoint_file desac_common absl::status absl::statusor fmt::fmt)
 target_link_libraries(desac_model PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
 # The fused critic head: built per instruction set (target_clones) and relies
 # on FMA contraction in the products; it includes no torch. -Wno-psabi: GCC

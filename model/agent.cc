@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "fmt/format.h"
+#include "model/checkpoint_file.h"
 #include "model/checkpoint_format.h"
 #include "model/networks.h"
 #include "nlohmann/json.hpp"
@@ -40,9 +41,7 @@ absl::StatusOr<std::unique_ptr<Agent>> Agent::Create(const NetworkOptions& optio
 }
 
 absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint64_t seed) {
-  if (!std::filesystem::is_regular_file(path)) {
-    return absl::NotFoundError(fmt::format("checkpoint '{}' not found", path));
-  }
+  if (auto s = VerifyCheckpointFile(path); !s.ok()) return s;
   try {
     torch::serialize::InputArchive archive;
     archive.load_from(path);
@@ -79,6 +78,14 @@ absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint
         critic->eval();
         impl.critics.push_back(critic);
       }
+    }
+    // Saved non-finite (by a build that did not check), they would act as NaN.
+    std::string bad = internal::FirstNonFiniteParameter(*impl.actor, "actor");
+    for (size_t i = 0; i < impl.critics.size() && bad.empty(); ++i) {
+      bad = internal::FirstNonFiniteParameter(*impl.critics[i], checkpoint::CriticKey(static_cast<int>(i)));
+    }
+    if (!bad.empty()) {
+      return absl::InvalidArgumentError(fmt::format("cannot use checkpoint '{}': tensor {} is not finite", path, bad));
     }
     return agent;
   } catch (const c10::Error& e) {

@@ -42,6 +42,7 @@ absl::StatusOr<EigenPolicy> EigenPolicy::FromWeights(const NetworkOptions& o, co
         return absl::InvalidArgumentError(
             fmt::format("policy weight {} holds {} values, its shape needs {}", t->name, t->values.size(), count));
       }
+      if (const std::string bad = FirstNonFinite(*t); !bad.empty()) return absl::InvalidArgumentError(bad);
     }
     Layer l;
     l.weight = Eigen::Map<const Matrix>(weight->values.data(), out, in);

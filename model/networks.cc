@@ -245,9 +245,17 @@ absl::Status LoadNamedTensors(const std::vector<NamedTensor>& tensors, torch::nn
           fmt::format("weights: tensor '{}' has shape [{}] ({} values), the network wants [{}]",
                       t.name, fmt::join(t.shape, ", "), t.values.size(), fmt::join(p->sizes(), ", ")));
     }
+    if (const std::string bad = FirstNonFinite(t); !bad.empty()) return absl::InvalidArgumentError(bad);
     p->copy_(torch::from_blob(const_cast<float*>(t.values.data()), p->sizes(), torch::kFloat32));
   }
   return absl::OkStatus();
+}
+
+std::string FirstNonFiniteParameter(const torch::nn::Module& module, const std::string& prefix) {
+  for (const auto& p : module.named_parameters()) {
+    if (!torch::isfinite(p.value()).all().item<bool>()) return prefix + "." + p.key();
+  }
+  return "";
 }
 
 std::string NetworkOptionsToJson(const NetworkOptions& o) {

@@ -101,9 +101,13 @@ void CopyParameters(const torch::nn::Module& from, torch::nn::Module& to);
 // to <- (1 - tau) to + tau from, parameter by parameter.
 void SoftUpdate(const torch::nn::Module& from, torch::nn::Module& to, double tau);
 
-// The module's parameters as named arrays, and back (names and shapes must match).
+// The module's parameters as named arrays, and back (names and shapes must
+// match, values finite).
 std::vector<NamedTensor> ToNamedTensors(const torch::nn::Module& module);
 absl::Status LoadNamedTensors(const std::vector<NamedTensor>& tensors, torch::nn::Module& module);
+
+// "PREFIX.NAME" of the module's first parameter holding a NaN or infinity; "" if none does.
+std::string FirstNonFiniteParameter(const torch::nn::Module& module, const std::string& prefix);
 
 // NetworkOptions as the JSON of a checkpoint's "network" entry (model/checkpoint_format.h).
 std::string NetworkOptionsToJson(const NetworkOptions& options);

@@ -154,6 +154,7 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
        {std::string("train --preset nope"), std::string("train --config /no/such/file.json"),
         std::string("train --algo ppo"), "train --config " + bad_config,
         std::string("eval --checkpoint /no/such/checkpoint.pt"), "eval --checkpoint " + junk, std::string("eval"),
+        std::string("eval --checkpoint /dev/null"), std::string("export --checkpoint /dev/null --out /dev/null"),
         std::string("compare --arm A /no/such/checkpoint.pt --arm B /no/such/checkpoint.pt"),
         "compare --arm A " + junk + " --arm B " + junk, "compare --arm A " + junk,
         "compare --arm A " + junk + " --arm A " + junk, "compare --arm A " + junk + " --arm B " + junk + " --against C"}) {
@@ -163,6 +164,13 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
   }
   const Result r = RunDesac("train --config " + bad_config);
   EXPECT_NE(r.err.find("unknown train option 'updatez'"), std::string::npos) << r.err;
+  EXPECT_NE(RunDesac("eval --checkpoint /dev/null").err.find("cannot use checkpoint '/dev/null': it is not a regular file"),
+            std::string::npos);
+  EXPECT_NE(RunDesac("eval --checkpoint " + junk).err.find("no zip end record"), std::string::npos);
+  // Whole numbers: a fraction for an integer flag is refused, naming it.
+  const Result fraction = RunDesac("train --updates 1.5 --print-config");
+  EXPECT_EQ(fraction.exit_code, 2) << fraction.err;
+  EXPECT_NE(fraction.err.find("--updates"), std::string::npos) << fraction.err;
 }
 
 // A child `desac` process with its output in a log file.

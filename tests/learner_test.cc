@@ -1,8 +1,11 @@
 #include "learner/learner.h"
 
 #include <ATen/Parallel.h>
+#include <zlib.h>
 
 #include <cmath>
+#include <cstring>
+#include <limits>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -13,8 +16,10 @@
 #include "gtest/gtest.h"
 #include "learner/shard_pool.h"
 #include "model/agent.h"
+#include "model/checkpoint_file.h"
 #include "nlohmann/json.hpp"
 #include "tests/support/random_transitions.h"
+#include "tests/support/read_file.h"
 #include "tests/support/sized_options.h"
 
 namespace desac::learner {
@@ -283,11 +288,104 @@ TEST(Learner, ANonFiniteUpdateIsRefusedAndNoWeightBecomesNonFinite) {
 
 TEST(Learner, LoadSaysWhatIsWrong) {
   EXPECT_EQ(Learner::Load(TempPath("no_such.pt"), {}).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(Learner::Load(::testing::TempDir(), {}).status().code(), absl::StatusCode::kInvalidArgument);
   const std::string junk = TempPath("junk.pt");
   std::ofstream(junk) << "not a checkpoint";
   const absl::Status s = Learner::Load(junk, {}).status();
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(s.message().find(junk), std::string::npos) << s;
+}
+
+// Little-endian fields of a zip archive, for the tests' own reading of one.
+uint64_t Le(const std::string& b, size_t at, int n) {
+  uint64_t v = 0;
+  for (int i = n - 1; i >= 0; --i) v = v << 8 | static_cast<uint8_t>(b[at + i]);
+  return v;
+}
+void PutLe32(std::string& b, size_t at, uint32_t v) {
+  for (int i = 0; i < 4; ++i) b[at + i] = static_cast<char>(v >> (8 * i));
+}
+
+// A checkpoint as an older build could have saved it: every stored entry of
+// `bytes` long gets a NaN as its first float, with its CRC-32 set to match,
+// so only the values are wrong. Returns how many entries it changed.
+int PutNanInEntriesOfSize(std::string& zip, uint64_t bytes) {
+  const size_t end = zip.size() - 22;
+  size_t cd = Le(zip, end + 16, 4);
+  int changed = 0;
+  for (uint64_t i = 0, n = Le(zip, end + 10, 2); i < n; ++i) {
+    const uint64_t method = Le(zip, cd + 10, 2), size = Le(zip, cd + 20, 4), local = Le(zip, cd + 42, 4);
+    const size_t header = 46 + Le(zip, cd + 28, 2) + Le(zip, cd + 30, 2) + Le(zip, cd + 32, 2);
+    if (method == 0 && size == bytes) {
+      const size_t data = local + 30 + Le(zip, local + 26, 2) + Le(zip, local + 28, 2);
+      const float nan = std::nanf("");
+      std::memcpy(&zip[data], &nan, sizeof(nan));
+      const uint32_t crc = crc32(0, reinterpret_cast<const Bytef*>(&zip[data]), static_cast<uInt>(size));
+      PutLe32(zip, cd + 16, crc);
+      const size_t descriptor = data + size + (Le(zip, data + size, 4) == 0x08074b50 ? 4 : 0);
+      PutLe32(zip, descriptor, crc);
+      ++changed;
+    }
+    cd += header;
+  }
+  return changed;
+}
+
+// Every byte of a real checkpoint matters: one changed at any of ~1,000
+// offsets spread over the file is refused, naming the file; so is a
+// checkpoint with a NaN weight and intact CRCs, by Agent and Learner.
+TEST(CheckpointFile, ChangedBytesAndNonFiniteWeightsAreRefused) {
+  std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
+  ASSERT_TRUE(l->Update(testing::RandomTransitions(32, 1)).ok());
+  const std::string path = TempPath("verified.pt"), changed = TempPath("changed.pt");
+  ASSERT_TRUE(l->Save(path, R"({"note": 1})").ok());
+  const std::string bytes = testing::ReadFile(path);
+  ASSERT_TRUE(model::VerifyCheckpointFile(path).ok()) << model::VerifyCheckpointFile(path);
+  // The zip64 end record's "version made by" is read by no one (and not checked).
+  const size_t record = bytes.rfind(std::string("PK\x06\x06", 4));
+  ASSERT_NE(record, std::string::npos);
+  int refused = 0, tried = 0;
+  const size_t stride = std::max<size_t>(1, bytes.size() / 1000);
+  for (size_t at = 0; at < bytes.size(); at += (at + stride < bytes.size() ? stride : 1)) {
+    if (at == record + 12 || at == record + 13) continue;
+    std::string b = bytes;
+    b[at] = static_cast<char>(b[at] ^ 0x5a);
+    std::ofstream(changed, std::ios::binary | std::ios::trunc) << b;
+    const absl::Status s = model::VerifyCheckpointFile(changed);
+    ++tried;
+    if (s.code() == absl::StatusCode::kInvalidArgument && s.message().find(changed) != std::string::npos) {
+      ++refused;
+    } else {
+      ADD_FAILURE() << "a change at byte " << at << " of " << bytes.size() << " passed: " << s;
+    }
+  }
+  EXPECT_GE(tried, 1000);
+  EXPECT_EQ(refused, tried);
+  // A cut file, and every loader refuses a changed one.
+  std::ofstream(changed, std::ios::binary | std::ios::trunc) << bytes.substr(0, bytes.size() / 2);
+  EXPECT_EQ(model::Agent::Load(changed, 1).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(Learner::Load(changed, {}).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(Learner::ReadExtra(changed).status().code(), absl::StatusCode::kInvalidArgument);
+
+  std::string nan = bytes;
+  const int hidden = l->options().network.hidden, obs = l->options().network.observation_size;
+  ASSERT_GE(PutNanInEntriesOfSize(nan, sizeof(float) * hidden * obs), 1);  // the actor's first layer, and Adam's moments of it
+  std::ofstream(changed, std::ios::binary | std::ios::trunc) << nan;
+  ASSERT_TRUE(model::VerifyCheckpointFile(changed).ok());  // the bytes are whole; the values are not
+  const absl::Status agent = model::Agent::Load(changed, 1).status();
+  EXPECT_EQ(agent.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(agent.message().find("tensor actor.trunk.0.weight is not finite"), std::string::npos) << agent;
+  const absl::Status learner = Learner::Load(changed, {}).status();
+  EXPECT_EQ(learner.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(learner.message().find("the actor has non-finite weights"), std::string::npos) << learner;
+  // Weights that arrive with a NaN are refused naming the tensor.
+  model::WeightsSnapshot weights = l->PolicyWeights();
+  weights.tensors[1].values[2] = std::numeric_limits<float>::infinity();
+  std::unique_ptr<model::Agent> agent_for_weights = *model::Agent::Create(l->options().network, 1);
+  const absl::Status pushed = agent_for_weights->SetPolicyWeights(weights);
+  EXPECT_NE(pushed.message().find("tensor " + weights.tensors[1].name + " holds a non-finite value (inf at index 2)"),
+            std::string::npos)
+      << pushed;
 }
 
 TEST(Agent, ActsLikeTheLearnersPolicyAndMeasuresUncertainty) {
