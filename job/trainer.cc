@@ -21,6 +21,9 @@
 namespace desac::job {
 namespace {
 
+// How often a learner waiting for a batch says so.
+constexpr auto kWaitLogEvery = std::chrono::seconds(5);
+
 // The sums of one log interval.
 struct Interval {
   Interval(Clock::time_point at, int64_t env_steps) : start(at), env_steps_at_start(env_steps) {}
@@ -219,8 +222,16 @@ absl::Status Trainer::Impl::FinalEvaluation() {
 // DataLoss for one whose values the environment cannot produce or whose
 // versions are newer than any policy the learner published.
 absl::Status Trainer::Impl::NextBatch(replay::Transitions* batch) {
-  loop->WaitStarted(Clock::now());
-  const absl::Status sampled = source->Sample(options.learner.batch_size, batch, replay::kNoDeadline);
+  const Clock::time_point start = Clock::now();
+  loop->WaitStarted(start);
+  absl::Status sampled;
+  // A wait of more than a few seconds is logged, so a frozen replay shows.
+  for (Clock::time_point next_log = start + kWaitLogEvery;; next_log += kWaitLogEvery) {
+    sampled = source->Sample(options.learner.batch_size, batch, next_log);
+    if (!absl::IsDeadlineExceeded(sampled)) break;
+    spdlog::warn("learner: waiting {:.0f} s for a batch from {} (its last info: {} transitions, {} waiting inserts)",
+                 Seconds(Clock::now() - start), source->Name(), source->Info().size, source->Info().blocked_inserts);
+  }
   loop->WaitEnded(Clock::now());
   if (!sampled.ok()) return sampled;
   replay::TransitionBounds b = bounds;

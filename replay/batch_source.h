@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <string>
 
 #include "absl/status/status.h"
 #include "replay/transitions.h"
@@ -65,6 +66,8 @@ class BatchSource {
   virtual void Close() = 0;
   // The buffer's state (for a remote one, as last seen).
   virtual ReplayInfo Info() const = 0;
+  // Where batches come from, for logs: "the in-process replay", "replay HOST:PORT".
+  virtual std::string Name() const { return "the in-process replay"; }
 };
 
 }  // namespace desac::replay

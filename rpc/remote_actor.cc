@@ -29,6 +29,8 @@ namespace desac::rpc {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+// How often an actor waiting for acknowledgements says so.
+constexpr auto kWaitLogEvery = std::chrono::seconds(5);
 // Episodes kept for the learner while it is unreachable; older ones are dropped.
 constexpr size_t kMaxUnreportedEpisodes = 100'000;
 
@@ -366,7 +368,14 @@ class RemoteTransitionSink final : public actor::TransitionSink {
     const auto room = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
       return call_->ended || unacknowledged_bytes_ <= o_.max_unacknowledged_bytes;
     };
-    mu_.Await(absl::Condition(&room));
+    // A wait of more than a few seconds is logged, so a frozen replay shows.
+    const Clock::time_point start = Clock::now();
+    while (!mu_.AwaitWithTimeout(absl::Condition(&room), absl::FromChrono(kWaitLogEvery))) {
+      spdlog::warn("actor {}: waiting {:.0f} s for replay {} to acknowledge {} chunks ({} bytes, over "
+                   "--max-unacknowledged-bytes {})",
+                   o_.core.id, std::chrono::duration<double>(Clock::now() - start).count(), o_.replay,
+                   unacknowledged_.size(), unacknowledged_bytes_, o_.max_unacknowledged_bytes);
+    }
     return !call_->ended;
   }
 

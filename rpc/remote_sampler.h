@@ -49,6 +49,7 @@ class RemoteSampler final : public replay::BatchSource {
   absl::Status Sample(int64_t n, replay::Transitions* out, replay::Clock::time_point deadline) override;
   void Close() override;
   replay::ReplayInfo Info() const override;
+  std::string Name() const override { return "replay " + options_.replay; }
   // Blocks until the replay has answered a call (OK), refused one for good
   // (FailedPrecondition: rpc::StopError's line, e.g. a wrong token) or
   // Close() was called (Cancelled). A learner waits here before it writes

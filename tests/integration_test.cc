@@ -364,6 +364,43 @@ TEST(Distributed, ASecondActorWithALiveIdIsRefusedAndTheFirstGoesOn) {
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
 }
 
+// A frozen replay (SIGSTOP) shows in the logs: the learner waiting for a
+// batch and the actor waiting for acknowledgements each say so, naming the
+// replay and how long; both go on when it resumes.
+TEST(Distributed, WaitsForAFrozenReplayAreLogged) {
+  const std::string dir = Dir("frozen_replay");
+  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0"}, dir + "/replay.log");
+  const std::string replay_address = ListeningAddress(dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
+                        "--out", dir + "/run"},
+                       dir + "/learner.log");
+  const std::string learner_address = ListeningAddress(dir + "/learner.log");
+  ChildProcess actor(DESAC_BINARY,
+                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "4",
+                      "--max-unacknowledged-bytes", "65536"},
+                     dir + "/actor.log");
+  ASSERT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/actor.log") > 0; }, seconds(60)))
+      << ReadFile(dir + "/actor.log");
+  replay.Signal(SIGSTOP);
+  const std::regex learner_wait("learner: waiting [0-9]+ s for a batch from replay " +
+                                std::regex_replace(replay_address, std::regex("\\."), "\\."));
+  const std::regex actor_wait("actor 0: waiting [0-9]+ s for replay " +
+                              std::regex_replace(replay_address, std::regex("\\."), "\\.") + " to acknowledge");
+  EXPECT_TRUE(WaitUntil([&] { return std::regex_search(ReadFile(dir + "/learner.log"), learner_wait); }, seconds(30)))
+      << ReadFile(dir + "/learner.log");
+  EXPECT_TRUE(WaitUntil([&] { return std::regex_search(ReadFile(dir + "/actor.log"), actor_wait); }, seconds(30)))
+      << ReadFile(dir + "/actor.log");
+  replay.Signal(SIGCONT);
+  const int64_t before = LoggedVersion(dir + "/actor.log");
+  EXPECT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/actor.log") > before; }, seconds(60)))
+      << ReadFile(dir + "/actor.log");
+  for (ChildProcess* p : {&actor, &learner, &replay}) p->Signal(SIGTERM);
+  EXPECT_EQ(actor.Wait(seconds(30)), 0) << ReadFile(dir + "/actor.log");
+  EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
+  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
 TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
   const std::string dir = Dir("malformed");
   ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--samples-per-insert", "0"},
