@@ -14,6 +14,7 @@
 
 #include "absl/status/status.h"
 #include "fmt/format.h"
+#include "rpc/status.h"
 #include "spdlog/spdlog.h"
 
 namespace desac::rpc {
@@ -39,18 +40,29 @@ inline bool Retryable(const grpc::Status& s) {
   }
 }
 
-// The error a client stops with after `call` to `peer` failed for good
-// (!Retryable): one line that names the peer and, for a refused token or
-// certificate, the flags that set them. FailedPrecondition.
-inline absl::Status StopError(const std::string& peer, const std::string& call, const grpc::Status& s) {
+// The one line a client reports a failed call with, in every client: "PEER
+// refused CALL (CODE: MESSAGE)" or, for a server away or slow, "PEER did not
+// answer CALL (...)", with the gRPC code kept, and the flags to check: the
+// token for a refused one, the TLS settings for an unreachable one (a TLS
+// mismatch reads like a server that is not there).
+inline absl::Status CallError(const std::string& peer, const std::string& call, const grpc::Status& s, bool tls) {
   std::string hint;
-  if (s.error_code() == grpc::StatusCode::UNAUTHENTICATED || s.error_code() == grpc::StatusCode::PERMISSION_DENIED) {
-    hint = "; give the server's token with --token-file FILE (or DESAC_TOKEN) and, for mTLS, --tls-cert/--tls-key";
+  switch (s.error_code()) {
+    case grpc::StatusCode::UNAUTHENTICATED:
+    case grpc::StatusCode::PERMISSION_DENIED:
+      hint = "; give the server's token with --token-file FILE (or DESAC_TOKEN) and, for mTLS, --tls-cert/--tls-key";
+      break;
+    case grpc::StatusCode::UNAVAILABLE:
+      hint = tls ? "; is it running and serving TLS with a certificate signed by --tls-ca, and (if it has --mtls) do "
+                   "--tls-cert/--tls-key hold one it trusts?"
+                 : "; is it running, and without TLS (else give --tls-ca)?";
+      break;
+    default:
+      break;
   }
-  return absl::FailedPreconditionError(
-      fmt::format("{} refused {} ({}){}", peer, call, s.error_message().empty() ? std::to_string(s.error_code())
-                                                                                 : s.error_message(),
-                  hint));
+  return absl::Status(FromGrpc(s).code(), fmt::format("{} {} {} ({}: {}){}", peer,
+                                                      Retryable(s) ? "did not answer" : "refused", call,
+                                                      static_cast<int>(s.error_code()), s.error_message(), hint));
 }
 
 class Backoff {

@@ -149,7 +149,7 @@ class RemotePolicySource final : public actor::PolicySource {
       }
       if (calls_.stopping()) return;
       if (!Retryable(status)) {
-        Fail(StopError("learner " + o_.learner, "the weights stream", status));
+        Fail(CallError("learner " + o_.learner, "the weights stream", status, o_.security.tls.ClientOn()));
         calls_.Halt();
         return;
       }
@@ -284,8 +284,9 @@ class RemoteTransitionSink final : public actor::TransitionSink {
       if (calls_.stopping()) return absl::CancelledError("stopping");
       if (!Retryable(status)) {
         const absl::Status stop =
-            StopError("replay " + o_.replay,
-                      fmt::format("a chunk of {} transitions ({} bytes)", chunk.size(), message_.ByteSizeLong()), status);
+            CallError("replay " + o_.replay,
+                      fmt::format("a chunk of {} transitions ({} bytes)", chunk.size(), message_.ByteSizeLong()), status,
+                      o_.security.tls.ClientOn());
         if (status.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) return stop;
         return absl::FailedPreconditionError(
             fmt::format("{}; lower --chunk below the replay's --max-message-bytes", std::string(stop.message())));

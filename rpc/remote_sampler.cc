@@ -106,7 +106,7 @@ bool RemoteSampler::Record(const grpc::Status& status, const char* call) {
   }
   if (closed_) return false;
   if (Retryable(status)) return true;
-  if (fatal_.ok()) fatal_ = StopError("replay " + options_.replay, call, status);  // the learner reports it
+  if (fatal_.ok()) fatal_ = CallError("replay " + options_.replay, call, status, options_.security.tls.ClientOn());
   return false;
 }
 

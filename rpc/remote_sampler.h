@@ -51,7 +51,7 @@ class RemoteSampler final : public replay::BatchSource {
   replay::ReplayInfo Info() const override;
   std::string Name() const override { return "replay " + options_.replay; }
   // Blocks until the replay has answered a call (OK), refused one for good
-  // (FailedPrecondition: rpc::StopError's line, e.g. a wrong token) or
+  // (rpc::CallError's line, e.g. a wrong token) or
   // Close() was called (Cancelled). A learner waits here before it writes
   // anything, so a refused run leaves no run directory behind.
   absl::Status AwaitContact();

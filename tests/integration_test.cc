@@ -353,7 +353,7 @@ TEST(Distributed, ASecondActorWithALiveIdIsRefusedAndTheFirstGoesOn) {
   EXPECT_EQ(twin.Wait(seconds(30)), 1) << ReadFile(dir + "/twin.log");
   const std::string log = ReadFile(dir + "/twin.log");
   EXPECT_TRUE(std::regex_search(log, std::regex("desac actor 3: error: learner 127\\.0\\.0\\.1:[0-9]+ refused the weights "
-                                                "stream \\(actor id 3 is already connected from ipv4:127\\.0\\.0\\.1:[0-9]+")))
+                                                "stream \\(6: actor id 3 is already connected from ipv4:127\\.0\\.0\\.1:[0-9]+")))
       << log;
   const int64_t before = LoggedVersion(dir + "/first.log");
   EXPECT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/first.log") > before; }, seconds(60)))
