@@ -7,6 +7,8 @@
 #   scripts/regime.sh sweep-report                                    # docs/results/regime-sweep.md
 #   scripts/regime.sh primary SETTING [--jobs 2] [--only "desac sac1 sac"]
 #   scripts/regime.sh primary-report SETTING                          # docs/results/regime-primary.md
+#   scripts/regime.sh select        # the setting PLAN.md's rule picks from regime-sweep.json
+#   scripts/regime.sh then-primary  # sweep-report, select, then primary there
 #
 # Runs go to runs/regime/SETTING/ARM-seedS; a run whose eval.json exists is
 # reused and an interrupted one continues from its checkpoint, so a command
@@ -25,7 +27,9 @@ turn3|--turn-rate-deg 3
 turn2|--turn-rate-deg 2
 turn1.5|--turn-rate-deg 1.5
 turn1|--turn-rate-deg 1
-default|"
+default|
+turn0.5|--turn-rate-deg 0.5
+turn0.35|--turn-rate-deg 0.35"
 arms="sac1|--algo sac --critics 1
 sac|--algo sac
 desac|--algo desac"
@@ -87,6 +91,7 @@ case "$mode" in
       echo "Last checkpoints, $episodes episodes each at detection scale $scale in the setting trained in,"
       echo "evaluation seed $sweep_eval_seed (unseen by training). The plan: docs/results/PLAN.md."
       echo
+      echo "[" > "${out%.md}.json"
       echo "| setting | flags | detection per seed | mean over seeds | pooled [95% Wilson] | timeout rate, pooled | mean closest approach (nmi), pooled | closest < 6 / 6.5 / 7 nmi | training s per run |"
       echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
       while IFS='|' read -r setting flags; do
@@ -98,13 +103,32 @@ case "$mode" in
         done
         if [ ${#args[@]} -eq 0 ]; then echo "| $setting | \`$flags\` | not run | | | | | | |"; continue; fi
         "$desac" eval "${args[@]}" --pool --json --episodes "$episodes" --seed "$sweep_eval_seed" \
-          --detection-scale "$scale" --threads "$(nproc)" |
-          jq -r --arg s "$setting" --arg f "$flags" --arg t "${secs[*]}" '
+          --detection-scale "$scale" --threads "$(nproc)" > "runs/regime/$setting.eval.json"
+        jq -c --arg s "$setting" '(if type == "array" then . else [.] end) | map(select(.checkpoint != "pooled")) |
+          {setting: $s, seeds: length, detection_per_seed: map(.detection_probability),
+           detection_mean: (map(.detection_probability) | add / length)}' "runs/regime/$setting.eval.json" |
+          sed 's/$/,/' >> "${out%.md}.json"
+        jq -r --arg s "$setting" --arg f "$flags" --arg t "${secs[*]}" '
             (if type == "array" then . else [.] end) as $all | ($all | map(select(.checkpoint != "pooled"))) as $seeds | ($all | map(select(.checkpoint == "pooled"))[0] // $seeds[0]) as $p |
-            "| \($s) | `\($f)` | \($seeds | map(.detection_probability * 1000 | round / 1000 | tostring) | join(", ")) | \($seeds | map(.detection_probability) | add / length * 1000 | round / 1000) | \($p.detection_probability * 1000 | round / 1000) [\($p.detection_ci95[0] * 1000 | round / 1000), \($p.detection_ci95[1] * 1000 | round / 1000)] | \($p.timeout_rate * 1000 | round / 1000) | \($p.closest_approach.mean * 100 | round / 100) | \($p.closest_approach.share_below["6"] * 1000 | round / 1000) / \($p.closest_approach.share_below["6.5"] * 1000 | round / 1000) / \($p.closest_approach.share_below["7"] * 1000 | round / 1000) | \($t) |"'
+            "| \($s) | `\($f)` | \($seeds | map(.detection_probability * 1000 | round / 1000 | tostring) | join(", ")) | \($seeds | map(.detection_probability) | add / length * 1000 | round / 1000) | \($p.detection_probability * 1000 | round / 1000) [\($p.detection_ci95[0] * 1000 | round / 1000), \($p.detection_ci95[1] * 1000 | round / 1000)] | \($p.timeout_rate * 1000 | round / 1000) | \($p.closest_approach.mean * 100 | round / 100) | \($p.closest_approach.share_below["6"] * 1000 | round / 1000) / \($p.closest_approach.share_below["6.5"] * 1000 | round / 1000) / \($p.closest_approach.share_below["7"] * 1000 | round / 1000) | \($t) |"' "runs/regime/$setting.eval.json"
       done <<< "$settings"
     } > "$out"
-    echo "regime: wrote $out"
+    sed -i '$ s/,$//' "${out%.md}.json"
+    echo "]" >> "${out%.md}.json"
+    echo "regime: wrote $out and ${out%.md}.json"
+    ;;
+  select)
+    # PLAN.md: of the settings with five seeds, the one whose mean lies in
+    # [0.15, 0.35], nearest 0.247 if several; else the nearest 0.247 of all.
+    jq -r 'map(select(.seeds == 5)) | (map(select(.detection_mean >= 0.15 and .detection_mean <= 0.35)) as $in |
+      (if ($in | length) > 0 then $in else . end) | min_by((.detection_mean - 0.247) | fabs) | .setting)' \
+      docs/results/regime-sweep.json
+    ;;
+  then-primary)
+    "$0" sweep-report
+    setting=$("$0" select)
+    echo "regime: the primary comparison runs in setting $setting"
+    "$0" primary "$setting" "$@"
     ;;
   primary)
     setting=${1:?"regime.sh primary SETTING"}; shift
