@@ -8,7 +8,8 @@
 
 #include "cli/command.h"
 #include "cli/metrics_flag.h"
-#include "cli/radar_flags.h"
+#include "cli/option_flags.h"
+#include "env/radar_option_table.h"
 #include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
@@ -24,7 +25,7 @@ struct ActorFlags {
   std::string cost_mode = "busy";
   std::string metrics_listen;
   SecurityFlags security;
-  RadarFlags radar;
+  GivenFlags env;  // the radar's option flags
 };
 
 // Replicas of one container or pod spec share their flags; their hostnames
@@ -35,8 +36,11 @@ int IdFromHostname() {
   return rpc::ActorIdFromHostname(name);
 }
 
-int Run(ActorFlags& f, const CLI::App& app) {
-  ApplyRadarFlags(f.radar, app, &f.actor.core.env.radar);
+int Run(ActorFlags& f) {
+  if (auto s = ApplyOptionFlags([&](auto&& visit) { env::ForEachEnvOption(f.actor.core.env.radar, visit); }, f.env);
+      !s.ok()) {
+    return ReportError("actor", s);
+  }
   absl::StatusOr<rpc::ClientSecurity> security = ClientSecurityOf(f.security);
   if (!security.ok()) return ReportError("actor", security.status());
   f.actor.security = *security;
@@ -121,10 +125,12 @@ Subcommand AddActorCommand(CLI::App& parent) {
   app->add_flag("--id-from-hostname", f->id_from_hostname,
                 "Derive the id from the hostname (for docker-compose --scale and Kubernetes replicas)")
       ->excludes("--id");
-  AddRadarFlags(app, &f->radar);
+  AddOptionFlags(
+      app, [](auto&& visit) { env::RadarEnvOptions e; env::ForEachEnvOption(e, visit); },
+      [](const common::OptionInfo&) { return true; }, &f->env);
   AddClientSecurityFlags(app, &f->security);
   AddMetricsFlag(app, &f->metrics_listen);
-  return {app, [f, app] { return Run(*f, *app); }};
+  return {app, [f] { return Run(*f); }};
 }
 
 }  // namespace desac::cli

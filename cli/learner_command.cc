@@ -30,7 +30,7 @@ struct LearnerFlags {
   SecurityFlags security;
 };
 
-int Run(LearnerFlags& f, const CLI::App& app) {
+int Run(LearnerFlags& f) {
   absl::StatusOr<rpc::ServerSecurity> security = ServerSecurityOf(f.security);
   if (!security.ok()) return ReportError("learner", security.status());
   f.server.security = *security;
@@ -42,7 +42,7 @@ int Run(LearnerFlags& f, const CLI::App& app) {
   });
   const TrainingFlags training = ResolveResume(f.training);
   const bool resume = !training.resume.empty();
-  absl::StatusOr<job::TrainOptions> built = RunOptions(training, app, [](job::TrainOptions* o) {
+  absl::StatusOr<job::TrainOptions> built = RunOptions(training, [](job::TrainOptions* o) {
     o->actor_threads = 0;  // the actors are other processes
   });
   if (!built.ok()) return ReportError("learner", built.status());
@@ -111,7 +111,7 @@ Subcommand AddLearnerCommand(CLI::App& parent) {
   CLI::App* app = parent.add_subcommand("learner",
                                         "Serve the learner (LearnerService): train on batches from "
                                         "a replay server, push weights to actors");
-  AddTrainingFlags(app, &f->training);
+  AddTrainingFlags(app, &f->training, /*embedded=*/false);
   app->add_option("--listen", f->server.listen, "host:port to bind (port 0 picks a free one)")->capture_default_str();
   app->add_option("--replay", f->replay, "host:port of the replay server")->capture_default_str();
   app->add_option("--prefetch", f->prefetch, "Batches sampled ahead of the update loop")
@@ -136,7 +136,7 @@ Subcommand AddLearnerCommand(CLI::App& parent) {
                   "Kubernetes Job sets 75 so that a learner evicted mid-run is started again, and resumes")
       ->check(CLI::Range(0, 125))
       ->capture_default_str();
-  return {app, [f, app] { return Run(*f, *app); }};
+  return {app, [f] { return Run(*f); }};
 }
 
 }  // namespace desac::cli

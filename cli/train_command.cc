@@ -17,12 +17,10 @@ namespace {
 
 struct TrainFlags {
   TrainingFlags training;
-  int actors = 1;
-  int envs = 16;
   std::string metrics_listen;
 };
 
-int Run(const TrainFlags& f, const CLI::App& app) {
+int Run(const TrainFlags& f) {
   // First, before any thread exists, so that every thread blocks the signals.
   std::atomic<job::Trainer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
@@ -30,10 +28,7 @@ int Run(const TrainFlags& f, const CLI::App& app) {
   });
   const TrainingFlags training = ResolveResume(f.training);
   const bool resume = !training.resume.empty();
-  absl::StatusOr<job::TrainOptions> options = RunOptions(training, app, [&](job::TrainOptions* o) {
-    if (app.count("--actors")) o->actor_threads = f.actors;
-    if (app.count("--envs")) o->envs_per_actor = f.envs;
-  });
+  absl::StatusOr<job::TrainOptions> options = RunOptions(training, [](job::TrainOptions*) {});
   if (!options.ok()) return ReportError("train", options.status());
   const std::string out = OutputDirectory(training, *options);
   if (training.print_config) {
@@ -71,11 +66,9 @@ Subcommand AddTrainCommand(CLI::App& parent) {
   auto f = std::make_shared<TrainFlags>();
   CLI::App* app = parent.add_subcommand(
       "train", "Train SAC or DESAC in one process: actor threads, in-process replay, the learner");
-  AddTrainingFlags(app, &f->training);
-  app->add_option("--actors", f->actors, "Actor threads")->check(CLI::Range(1, 256))->capture_default_str()->excludes("--resume");
-  app->add_option("--envs", f->envs, "Environments per actor thread")->check(CLI::Range(1, 65536))->capture_default_str()->excludes("--resume");
+  AddTrainingFlags(app, &f->training, /*embedded=*/true);
   AddMetricsFlag(app, &f->metrics_listen);
-  return {app, [f, app] { return Run(*f, *app); }};
+  return {app, [f] { return Run(*f); }};
 }
 
 }  // namespace desac::cli

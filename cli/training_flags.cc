@@ -20,8 +20,18 @@ std::string Duration(double seconds) {
 
 }  // namespace
 
-void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
-  app->add_option("--algo", f->algo, "Algorithm")->check(CLI::IsMember(model::AlgoNames()))->capture_default_str();
+namespace {
+
+// Every entry of both tables, the learner's with its JSON path.
+template <typename F>
+void ForEachTrainingOption(job::TrainOptions& o, F&& f) {
+  job::ForEachTrainOption(o, f);
+  learner::ForEachLearnerOption(o.learner, f);
+}
+
+}  // namespace
+
+void AddTrainingFlags(CLI::App* app, TrainingFlags* f, bool embedded) {
   app->add_option("--preset", f->preset,
                   "Option preset: fast (minutes), fast-paper-lr (fast with Table 2's learning rates and tau) "
                   "or paper (Table 2)")
@@ -40,41 +50,10 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f) {
   app->add_flag("--print-config", f->print_config,
                 "Print the options the run would train with (preset, --config and flags resolved; a resumed run's "
                 "own), as a --config file, and exit");
-  app->add_option("--seed", f->seed, "Seed of networks, actors and replay")->capture_default_str();
-  app->add_option("--updates", f->updates, "Learner updates (default: the preset's)")
-      ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}));
-  app->add_option("--critics", f->critics, "Critics in the ensemble, N")
-      ->check(CLI::Range(1, 64))
-      ->capture_default_str();
-  app->add_option("--threads", f->threads, "Learner worker threads W (default min(N, cores))")
-      ->check(CLI::Range(1, 256));
-  app->add_option("--curriculum", f->curriculum, "Detection scale by update, e.g. 1@0,4@200000,9@400000");
-  app->add_option("--eval-episodes", f->eval_episodes, "Episodes of the final evaluation")
-      ->check(CLI::Range(int64_t{0}, int64_t{100'000'000}))
-      ->capture_default_str();
-  app->add_option("--eval-every", f->eval_every,
-                  "Periodic evaluation every E updates, 0 = none (default: the preset's)")
-      ->check(CLI::Range(int64_t{0}, int64_t{1'000'000'000}));
-  app->add_option("--push-every", f->push_every, "Publish the policy to the actors every P updates")
-      ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
-      ->capture_default_str();
-  app->add_option("--beta", f->beta, "CVaR level beta (DESAC)")->check(CLI::Range(1e-6, 1.0));
-  app->add_option("--epistemic-weight", f->epistemic_weight, "Intrinsic reward weight w_e (DESAC)");
-  app->add_option("--aleatoric-weight", f->aleatoric_weight, "Intrinsic reward weight w_a (DESAC)");
-  app->add_option("--intrinsic-at", f->intrinsic_at,
-                  "Where u_e, u_a are computed (DESAC): next = (s', a') from the target critics, current = (s, a) "
-                  "from the online critics, as the paper writes them")
-      ->check(CLI::IsMember({"next", "current"}))
-      ->capture_default_str();
-  app->add_flag("--mask-intrinsic-on-terminal", f->mask_intrinsic_on_terminal,
-                "No intrinsic terms on terminal transitions (DESAC)");
-  AddRadarFlags(app, &f->radar);
-  for (const char* flag : kRadarFlagNames) app->get_option(flag)->excludes("--resume");
-  for (const char* flag : {"--algo", "--preset", "--out", "--seed", "--updates", "--critics", "--curriculum",
-                           "--eval-episodes", "--eval-every", "--push-every", "--beta", "--epistemic-weight",
-                           "--aleatoric-weight", "--intrinsic-at", "--mask-intrinsic-on-terminal"}) {
-    app->get_option(flag)->excludes("--resume");
-  }
+  for (const char* flag : {"--preset", "--out"}) app->get_option(flag)->excludes("--resume");
+  AddOptionFlags(
+      app, [](auto&& visit) { job::TrainOptions o; ForEachTrainingOption(o, visit); },
+      [embedded](const common::OptionInfo& info) { return embedded || !job::IsEmbeddedOnly(info); }, &f->options);
 }
 
 void PrintConfig(const job::TrainOptions& options) { std::cout << nlohmann::json(options).dump(2) << std::endl; }
@@ -85,7 +64,7 @@ TrainingFlags ResolveResume(const TrainingFlags& flags) {
   return f;
 }
 
-absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f, const CLI::App& app) {
+absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f) {
   absl::StatusOr<job::TrainOptions> options = job::PresetOptions(f.preset);
   if (!options.ok()) return options.status();
   if (!f.config.empty()) {
@@ -99,33 +78,23 @@ absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f, cons
       return absl::InvalidArgumentError(fmt::format("--config '{}': {}", f.config, std::string(s.message())));
     }
   }
-  job::TrainOptions& o = *options;
-  if (app.count("--algo")) o.learner.network.algo = *model::ParseAlgo(f.algo);
-  if (app.count("--seed")) o.learner.seed = f.seed;
-  if (app.count("--updates")) o.updates = f.updates;
-  if (app.count("--critics")) o.learner.network.critics = f.critics;
-  if (app.count("--threads")) o.learner.workers = f.threads;
-  if (app.count("--eval-episodes")) o.eval_episodes = f.eval_episodes;
-  if (app.count("--eval-every")) o.eval_every = f.eval_every;
-  if (app.count("--push-every")) o.push_every = f.push_every;
-  if (app.count("--curriculum")) o.curriculum = f.curriculum;
-  if (app.count("--beta")) o.learner.beta = f.beta;
-  if (app.count("--epistemic-weight")) o.learner.epistemic_weight = f.epistemic_weight;
-  if (app.count("--aleatoric-weight")) o.learner.aleatoric_weight = f.aleatoric_weight;
-  if (app.count("--intrinsic-at")) o.learner.intrinsic_at = *learner::ParseIntrinsicAt(f.intrinsic_at);
-  if (app.count("--mask-intrinsic-on-terminal")) o.learner.mask_intrinsic_on_terminal = true;
-  ApplyRadarFlags(f.radar, app, &o.env);
+  if (auto s = ApplyOptionFlags([&](auto&& visit) { ForEachTrainingOption(*options, visit); }, f.options); !s.ok()) {
+    return s;
+  }
   return options;
 }
 
-absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& f, const CLI::App& app,
+absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& f,
                                              const std::function<void(job::TrainOptions*)>& customize) {
   job::TrainOptions options;
   if (!f.resume.empty()) {
-    if (app.count("--threads")) options.learner.workers = f.threads;
+    // Only the flags that go with --resume (the machine's thread count).
+    if (auto s = ApplyOptionFlags([&](auto&& visit) { ForEachTrainingOption(options, visit); }, f.options); !s.ok()) {
+      return s;
+    }
     return options;
   }
-  absl::StatusOr<job::TrainOptions> built = BuildTrainOptions(f, app);
+  absl::StatusOr<job::TrainOptions> built = BuildTrainOptions(f);
   if (!built.ok()) return built.status();
   customize(&*built);
   if (auto s = built->Validate(); !s.ok()) return s;

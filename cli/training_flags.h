@@ -8,45 +8,36 @@
 
 #include "CLI/CLI.hpp"
 #include "absl/status/statusor.h"
-#include "cli/radar_flags.h"
+#include "cli/option_flags.h"
 #include "job/trainer.h"
 
 namespace desac::cli {
 
+// The run's meta flags, and every option flag of the train and learner
+// option tables (job/train_options.h, learner/learner_options.h) as given.
 struct TrainingFlags {
-  std::string algo = "desac";
   std::string preset = "fast";
   std::string config;
   std::string out;
   std::string resume;
   bool resume_if_exists = false;
   bool print_config = false;
-  std::string curriculum;
-  uint64_t seed = 1;
-  int64_t updates = 0;
-  int critics = 2;
-  int threads = 0;
-  int64_t eval_episodes = 1000;
-  int64_t eval_every = 0;
-  int64_t push_every = 100;
-  double beta = 0.7, epistemic_weight = 0, aleatoric_weight = 0;
-  std::string intrinsic_at = "next";
-  bool mask_intrinsic_on_terminal = false;
-  RadarFlags radar;
+  GivenFlags options;
 };
 
-// Registers the shared flags on `app`; every one but --threads excludes --resume.
-void AddTrainingFlags(CLI::App* app, TrainingFlags* flags);
+// Registers the meta flags and the tables' flags on `app` (`embedded`: also
+// those only `desac train` has); every option flag but --threads excludes --resume.
+void AddTrainingFlags(CLI::App* app, TrainingFlags* flags, bool embedded);
 // --resume-if-exists: where --out holds a checkpoint, the run continues as if
 // --resume OUT had been given (the run's own options win over the flags).
 TrainingFlags ResolveResume(const TrainingFlags& flags);
 // Preset, then --config, then the flags given on the command line.
 // InvalidArgument naming the flag or file that is wrong.
-absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& flags, const CLI::App& app);
+absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& flags);
 // The options to hand Trainer::Create: for a new run BuildTrainOptions with
 // `customize` applied, validated; with --resume only the thread count (the
 // checkpoint's options win).
-absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& flags, const CLI::App& app,
+absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& flags,
                                              const std::function<void(job::TrainOptions*)>& customize);
 // runs/ALGO-PRESET-seedS unless --out or --resume says otherwise.
 std::string OutputDirectory(const TrainingFlags& flags, const job::TrainOptions& options);

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <utility>
 
-#include "common/json_fields.h"
+#include "common/option_table.h"
 #include "common/random.h"
 #include "env/curriculum.h"
 #include "fmt/format.h"
@@ -13,35 +13,6 @@ namespace desac::job {
 namespace {
 
 constexpr uint64_t kReplayStream = 0x7265706c6179ULL;
-
-// The radar's knobs that the paper leaves open (docs/ENV.md).
-template <typename F>
-void ForEachEnvField(env::RadarEnvOptions& e, F&& f) {
-  f("time_limit", e.time_limit);
-  f("max_turn", e.max_turn);
-  f("observe_radar_distance", e.observe_radar_distance);
-}
-
-template <typename F>
-void ForEachTrainField(TrainOptions& o, F&& f) {
-  f("updates", o.updates);
-  f("replay_capacity", o.replay_capacity);
-  f("warmup_steps", o.warmup_steps);
-  f("samples_per_insert", o.samples_per_insert);
-  f("min_replay_size", o.min_replay_size);
-  f("error_buffer", o.error_buffer);
-  f("actor_threads", o.actor_threads);
-  f("envs_per_actor", o.envs_per_actor);
-  f("push_every", o.push_every);
-  f("log_every", o.log_every);
-  f("checkpoint_every", o.checkpoint_every);
-  f("max_skipped_in_a_row", o.max_skipped_in_a_row);
-  f("eval_episodes", o.eval_episodes);
-  f("eval_threads", o.eval_threads);
-  f("eval_every", o.eval_every);
-  f("eval_episodes_periodic", o.eval_episodes_periodic);
-  ForEachEnvField(o.env, f);
-}
 
 // Chosen by measurement for a DESAC run of about 15 minutes on 2 cores;
 // docs/RESULTS.md has the runs behind each choice.
@@ -68,24 +39,16 @@ absl::Status TrainOptions::Validate() const {
   if (auto s = Spec().CheckSameShape({"the networks", n.observation_size, n.action_size}); !s.ok()) return s;
   if (auto s = env.Validate(); !s.ok()) return s;
   if (auto c = env::Curriculum::Parse(curriculum); !c.ok()) return c.status();
+  absl::Status status;
+  TrainOptions copy = *this;  // the table visits mutable fields
+  ForEachTrainOption(copy, [&](const common::OptionInfo& info, auto&& field) {
+    if (status.ok()) status = common::CheckOptionRange(info, field, "train");
+  });
+  if (!status.ok()) return status;
   const std::pair<bool, const char*> checks[] = {
-      {updates >= 1, "updates must be >= 1"},
       {replay_capacity >= learner.batch_size, "replay_capacity must hold at least one batch"},
-      {warmup_steps >= 0, "warmup_steps must be >= 0"},
       {min_replay_size >= learner.batch_size && min_replay_size <= replay_capacity,
        "min_replay_size must be in [batch_size, replay_capacity]"},
-      {samples_per_insert >= 0, "samples_per_insert must be >= 0"},
-      {error_buffer >= 0, "error_buffer must be >= 0 (0 = automatic)"},
-      {actor_threads >= 0, "actor_threads must be >= 0 (0 = remote actors)"},
-      {envs_per_actor >= 1, "envs_per_actor must be >= 1"},
-      {push_every >= 1, "push_every must be >= 1"},
-      {log_every >= 1, "log_every must be >= 1"},
-      {checkpoint_every >= 1, "checkpoint_every must be >= 1"},
-      {max_skipped_in_a_row >= 1, "max_skipped_in_a_row must be >= 1"},
-      {eval_episodes >= 0, "eval_episodes must be >= 0"},
-      {eval_threads >= 0, "eval_threads must be >= 0 (0 = cores)"},
-      {eval_every >= 0, "eval_every must be >= 0 (0 = no periodic evaluation)"},
-      {eval_episodes_periodic >= 1, "eval_episodes_periodic must be >= 1"},
   };
   for (const auto& [ok, what] : checks) {
     if (!ok) return absl::InvalidArgumentError(fmt::format("train option {}", what));
@@ -174,16 +137,14 @@ absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
 nlohmann::json EnvJson(const env::RadarEnvOptions& options) {
   env::RadarEnvOptions o = options;
   nlohmann::json j = nlohmann::json::object();
-  ForEachEnvField(o, [&](const char* name, auto& field) { j[name] = field; });
+  env::ForEachEnvOption(o, [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
   return j;
 }
 
 void to_json(nlohmann::json& j, const TrainOptions& options) {
   TrainOptions o = options;
   j = nlohmann::json::object();
-  j["preset"] = o.preset;
-  j["curriculum"] = o.curriculum;
-  ForEachTrainField(o, [&](const char* name, auto& field) { j[name] = field; });
+  ForEachTrainOption(o, [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
   j["learner"] = o.learner;
 }
 
@@ -194,13 +155,8 @@ absl::Status FromJson(const nlohmann::json& j, TrainOptions* o) {
       if (auto s = FromJson(value, &o->learner); !s.ok()) return s;
       continue;
     }
-    if (key == "preset" || key == "curriculum") {
-      if (!value.is_string()) return absl::InvalidArgumentError(fmt::format("train option {} must be a string", key));
-      (key == "preset" ? o->preset : o->curriculum) = value.get<std::string>();
-      continue;
-    }
-    const absl::Status s = common::AssignJsonField(
-        [&](auto&& f) { ForEachTrainField(*o, f); }, key, value, "train");
+    const absl::Status s =
+        common::AssignJsonOption([&](auto&& f) { ForEachTrainOption(*o, f); }, key, value, "train");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }
   return o->Validate();

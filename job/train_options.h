@@ -10,8 +10,10 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/option_table.h"
 #include "actor/actor_core.h"
 #include "env/radar_env.h"
+#include "env/radar_option_table.h"
 #include "env/registry.h"
 #include "learner/learner_options.h"
 #include "nlohmann/json_fwd.hpp"
@@ -69,6 +71,41 @@ struct TrainOptions {
   // Actor thread `id`'s core (its network is the learner's).
   actor::ActorCoreOptions ActorOptions(int id) const;
 };
+
+// The table of TrainOptions: f(info, field) for every field but `learner`
+// (LearnerOptions' own table, nested under "learner" in JSON), in JSON order.
+// A field with a flag is a flag of `desac train` and `desac learner`;
+// actor_threads and envs_per_actor only of `desac train` (IsEmbeddedOnly).
+template <typename F>
+void ForEachTrainOption(TrainOptions& o, F&& f) {
+  using common::OptionInfo;
+  f(OptionInfo{"preset"}, o.preset);
+  f(OptionInfo{"curriculum", "--curriculum", "Detection scale by update, e.g. 1@0,4@200000,9@400000"}, o.curriculum);
+  f(OptionInfo{"updates", "--updates", "Learner updates (default: the preset's)", 1, 1e9}, o.updates);
+  f(OptionInfo{"replay_capacity", nullptr, nullptr, 1, 1e10}, o.replay_capacity);
+  f(OptionInfo{"warmup_steps", nullptr, nullptr, 0}, o.warmup_steps);
+  f(OptionInfo{"samples_per_insert", nullptr, nullptr, 0}, o.samples_per_insert);
+  f(OptionInfo{"min_replay_size", nullptr, nullptr, 1}, o.min_replay_size);
+  f(OptionInfo{"error_buffer", nullptr, nullptr, 0}, o.error_buffer);
+  f(OptionInfo{"actor_threads", "--actors", "Actor threads (desac train)", 0, 256}, o.actor_threads);
+  f(OptionInfo{"envs_per_actor", "--envs", "Environments per actor thread (desac train)", 1, 65536}, o.envs_per_actor);
+  f(OptionInfo{"push_every", "--push-every", "Publish the policy to the actors every P updates", 1, 1e9}, o.push_every);
+  f(OptionInfo{"log_every", nullptr, nullptr, 1}, o.log_every);
+  f(OptionInfo{"checkpoint_every", nullptr, nullptr, 1}, o.checkpoint_every);
+  f(OptionInfo{"max_skipped_in_a_row", nullptr, nullptr, 1}, o.max_skipped_in_a_row);
+  f(OptionInfo{"eval_episodes", "--eval-episodes", "Episodes of the final evaluation", 0, 1e8}, o.eval_episodes);
+  f(OptionInfo{"eval_threads", nullptr, nullptr, 0, 1024}, o.eval_threads);
+  f(OptionInfo{"eval_every", "--eval-every", "Periodic evaluation every E updates, 0 = none (default: the preset's)",
+               0, 1e9},
+    o.eval_every);
+  f(OptionInfo{"eval_episodes_periodic", nullptr, nullptr, 1}, o.eval_episodes_periodic);
+  env::ForEachEnvOption(o.env, f);
+}
+
+// Flags of `desac train` that `desac learner`, whose actors are other processes, has not.
+inline bool IsEmbeddedOnly(const common::OptionInfo& info) {
+  return std::string_view(info.key) == "actor_threads" || std::string_view(info.key) == "envs_per_actor";
+}
 
 // What a transition of this environment may hold: its OutputBounds with a
 // 0.1% margin (float rounding), for the replay's inserts and the learner's batches.

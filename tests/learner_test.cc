@@ -446,7 +446,7 @@ TEST(LearnerOptions, DefaultsAreAlgorithmMdAndJsonRoundTrips) {
   EXPECT_FALSE(FromJson(nlohmann::json{{"beta", 1.5}}, &back).ok());
   EXPECT_FALSE(FromJson(nlohmann::json{{"algo", "ppo"}}, &back).ok());
   s = FromJson(nlohmann::json{{"intrinsic_at", "later"}}, &back);
-  EXPECT_EQ(s.message(), "unknown intrinsic_at 'later': expected next or current") << s;
+  EXPECT_EQ(s.message(), "learner option intrinsic_at must be one of next, current, got \"later\"") << s;
   EXPECT_FALSE(FromJson(nlohmann::json{{"mask_intrinsic_on_terminal", 1}}, &back).ok());
 }
 

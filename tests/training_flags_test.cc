@@ -1,9 +1,15 @@
 // The text of `desac train`'s progress line.
 #include "cli/training_flags.h"
 
+#include <algorithm>
 #include <string>
+#include <type_traits>
+#include <vector>
 
+#include "fmt/format.h"
+#include "fmt/ranges.h"
 #include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
 
 namespace desac::cli {
 namespace {
@@ -37,6 +43,71 @@ TEST(ProgressLine, ShowsADashBeforeAnyEpisodeHasEnded) {
   const std::string line = ProgressLine(Progress(0));
   EXPECT_NE(line.find("  return      -  detect    -  alpha 0.0099"), std::string::npos) << line;
   EXPECT_EQ(line.size(), ProgressLine(Progress(12)).size()) << "the columns stay where they were";
+}
+
+// Every flag of the option tables gives what its key gives in a --config
+// file: one command line with each flag at a value other than the preset's,
+// and one JSON with the same values under the keys, build the same options.
+TEST(TrainingFlags, EveryFlagEqualsItsConfigKey) {
+  CLI::App app;
+  TrainingFlags flags;
+  AddTrainingFlags(&app, &flags, /*embedded=*/true);
+  std::vector<std::string> args = {"train"};
+  nlohmann::json config = nlohmann::json::object(), learner = nlohmann::json::object();
+  job::TrainOptions fast = *job::PresetOptions("fast");
+  int flagged = 0;
+  const auto visit = [&](bool is_learner) {
+    return [&, is_learner](const common::OptionInfo& info, auto&& field) {
+      if (info.flag == nullptr) return;
+      ++flagged;
+      using F = std::decay_t<decltype(field)>;
+      nlohmann::json value;
+      if constexpr (std::is_same_v<F, bool>) {
+        args.push_back(info.flag);
+        value = !field;
+      } else if constexpr (common::IsChoice<F>::value) {
+        value = field.names.back().first == common::OptionToJson(field) ? field.names.front().first
+                                                                         : field.names.back().first;
+        args.insert(args.end(), {info.flag, value.get<std::string>()});
+      } else if constexpr (std::is_same_v<F, std::string>) {
+        value = "1@0,9@7";
+        args.insert(args.end(), {info.flag, value.get<std::string>()});
+      } else {
+        const double flag_value = std::min(info.max, std::max(info.min + 1, 3.0));  // in range, not a default
+        args.insert(args.end(), {info.flag, fmt::format("{}", flag_value)});
+        value = flag_value * info.flag_scale;
+        if (std::is_integral_v<F>) value = static_cast<int64_t>(flag_value);
+      }
+      (is_learner ? learner : config)[info.key] = value;
+    };
+  };
+  job::ForEachTrainOption(fast, visit(false));
+  learner::ForEachLearnerOption(fast.learner, visit(true));
+  config["learner"] = learner;
+  EXPECT_GE(flagged, 18);
+  std::vector<const char*> argv;
+  for (const std::string& a : args) argv.push_back(a.c_str());
+  ASSERT_NO_THROW(app.parse(static_cast<int>(argv.size()), argv.data()));
+  const absl::StatusOr<job::TrainOptions> from_flags = BuildTrainOptions(flags);
+  ASSERT_TRUE(from_flags.ok()) << from_flags.status();
+  job::TrainOptions from_config = *job::PresetOptions("fast");
+  // The tables' ranges are wide; only Validate's cross-field checks could object.
+  for (const auto& [key, value] : config.items()) {
+    if (key == "learner") {
+      for (const auto& [k, v] : value.items()) {
+        ASSERT_TRUE(common::AssignJsonOption([&](auto&& f) { learner::ForEachLearnerOption(from_config.learner, f); },
+                                             k, v, "learner")
+                        .ok())
+            << k;
+      }
+    } else {
+      ASSERT_TRUE(
+          common::AssignJsonOption([&](auto&& f) { job::ForEachTrainOption(from_config, f); }, key, value, "train").ok())
+          << key;
+    }
+  }
+  EXPECT_EQ(nlohmann::json(*from_flags), nlohmann::json(from_config)) << fmt::format("{}", fmt::join(args, " "));
+  EXPECT_NE(nlohmann::json(*from_flags), nlohmann::json(fast));
 }
 
 }  // namespace
