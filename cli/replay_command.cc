@@ -56,13 +56,12 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   // After the server, so that it stops serving scrapes before the server goes.
   absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("replay", f.metrics_listen);
   if (!metrics.ok()) return ReportError("replay", metrics.status());
-  if (*metrics != nullptr) {
-    f.server.metrics = (*metrics)->server_metrics();
-    (*metrics)->ExposeReplay([&server] { return server.Info(); });
-  }
+  if (*metrics != nullptr) f.server.metrics = (*metrics)->server_metrics();
   const rpc::ReplayServerOptions& options = f.server;
   absl::StatusOr<int> port = server.Start(options);
   if (!port.ok()) return ReportError("replay", port.status());
+  // Only a started server answers Info(): scrapes reach it from here on.
+  if (*metrics != nullptr) (*metrics)->ExposeReplay([&server] { return server.Info(); });
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
   spdlog::info("desac replay: listening on {}:{} (environment {}, capacity {}, samples per insert {}, "
                            "min size {})",

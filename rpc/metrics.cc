@@ -12,13 +12,14 @@
 #include <atomic>
 #include <chrono>
 #include <exception>
-#include <mutex>
 #include <thread>
 #include <type_traits>
 #include <utility>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
+#include "absl/synchronization/mutex.h"
 #include "fmt/format.h"
 
 namespace desac::rpc {
@@ -114,20 +115,25 @@ class StatusCollector {
   using Source = std::function<void(std::vector<prometheus::MetricFamily>*)>;
 
   void Add(Source source) {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     sources_.push_back(std::move(source));
   }
 
+  // The sources run outside the lock: each takes its own server's locks.
   std::vector<prometheus::MetricFamily> Collect() const {
+    std::vector<Source> sources;
+    {
+      absl::MutexLock lock(&mu_);
+      sources = sources_;
+    }
     std::vector<prometheus::MetricFamily> out;
-    std::lock_guard<std::mutex> lock(mu_);
-    for (const Source& s : sources_) s(&out);
+    for (const Source& s : sources) s(&out);
     return out;
   }
 
  private:
-  mutable std::mutex mu_;
-  std::vector<Source> sources_;
+  mutable absl::Mutex mu_;
+  std::vector<Source> sources_ ABSL_GUARDED_BY(mu_);
 };
 
 const char* ReasonName(RefusedChunk reason) {
