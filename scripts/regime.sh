@@ -63,18 +63,24 @@ checkpoints() {  # setting arm seeds file
   for s in $3; do echo "runs/regime/$1/$2-seed$s/$4"; done
 }
 
+# --jobs N and --only "LIST" of the training modes, into $jobs and $only.
+parse_run_flags() {  # mode args...
+  local mode=$1; shift
+  while [ $# -gt 0 ]; do
+    case "$1" in
+      --jobs) jobs=$2; shift 2 ;;
+      --only) only=$2; shift 2 ;;
+      *) echo "regime.sh $mode: unknown argument '$1'" >&2; exit 2 ;;
+    esac
+  done
+}
+
 mode=${1:-}
 [ $# -gt 0 ] && shift
 case "$mode" in
   sweep)
     jobs=2 only=$(cut -d'|' -f1 <<< "$settings" | tr '\n' ' ')
-    while [ $# -gt 0 ]; do
-      case "$1" in
-        --jobs) jobs=$2; shift 2 ;;
-        --only) only=$2; shift 2 ;;
-        *) echo "regime.sh sweep: unknown argument '$1'" >&2; exit 2 ;;
-      esac
-    done
+    parse_run_flags sweep "$@"
     list=""
     for setting in $only; do
       grep -q "^$setting|" <<< "$settings" || { echo "regime.sh: no setting '$setting'" >&2; exit 2; }
@@ -134,13 +140,7 @@ case "$mode" in
     setting=${1:?"regime.sh primary SETTING"}; shift
     grep -q "^$setting|" <<< "$settings" || { echo "regime.sh: no setting '$setting'" >&2; exit 2; }
     jobs=2 only="desac sac1 sac"
-    while [ $# -gt 0 ]; do
-      case "$1" in
-        --jobs) jobs=$2; shift 2 ;;
-        --only) only=$2; shift 2 ;;
-        *) echo "regime.sh primary: unknown argument '$1'" >&2; exit 2 ;;
-      esac
-    done
+    parse_run_flags primary "$@"
     list=""
     for seed in $primary_seeds; do
       for arm in $only; do list+="$setting $arm $seed"$'\n'; done

@@ -274,27 +274,49 @@ TEST(Distributed, TheTorchFreeActorBinaryServesTheLearnerAndLoadsNoLibTorch) {
 
 // A refusal that no retry can change ends the actor at once, saying what to
 // change; only a server that is away or slow is retried.
+// A replay server and a tiny learner (TinyConfig) on free loopback ports,
+// logging to DIR/replay.log and DIR/learner.log; Stop ends both with SIGTERM
+// and expects them to exit 0.
+struct ReplayAndLearner {
+  ReplayAndLearner(const std::string& dir, const std::vector<std::string>& replay_flags = {})
+      : dir(dir),
+        replay(DESAC_BINARY, Concat({"replay", "--listen", "127.0.0.1:0"}, replay_flags), dir + "/replay.log"),
+        replay_address(ListeningAddress(dir + "/replay.log")),
+        learner(DESAC_BINARY,
+                {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
+                 "--out", dir + "/run"},
+                dir + "/learner.log"),
+        learner_address(ListeningAddress(dir + "/learner.log")) {}
+
+  static std::vector<std::string> Concat(std::vector<std::string> a, const std::vector<std::string>& b) {
+    a.insert(a.end(), b.begin(), b.end());
+    return a;
+  }
+  void Stop() {
+    for (ChildProcess* p : {&learner, &replay}) p->Signal(SIGTERM);
+    EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
+    EXPECT_EQ(replay.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
+  }
+
+  const std::string dir;
+  ChildProcess replay;
+  const std::string replay_address;
+  ChildProcess learner;
+  const std::string learner_address;
+};
+
 TEST(Distributed, AnActorEndsOnAChunkOverTheReplaysCap) {
   const std::string dir = Dir("oversize");
-  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--max-message-bytes", "4096"},
-                      dir + "/replay.log");
-  const std::string replay_address = ListeningAddress(dir + "/replay.log");
-  ChildProcess learner(DESAC_BINARY,
-                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
-                        "--out", dir + "/run"},
-                       dir + "/learner.log");
-  const std::string learner_address = ListeningAddress(dir + "/learner.log");
+  ReplayAndLearner service(dir, {"--max-message-bytes", "4096"});
   ChildProcess actor(DESAC_BINARY,
-                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8", "--chunk",
-                      "256", "--max-message-bytes", "1048576"},
+                     {"actor", "--replay", service.replay_address, "--learner", service.learner_address, "--envs", "8",
+                      "--chunk", "256", "--max-message-bytes", "1048576"},
                      dir + "/actor.log");
   EXPECT_EQ(actor.Wait(seconds(60)), 1) << ReadFile(dir + "/actor.log");
   const std::string log = ReadFile(dir + "/actor.log");
   EXPECT_NE(log.find("refused a chunk of 256 transitions"), std::string::npos) << log;
   EXPECT_NE(log.find("lower --chunk below the replay's --max-message-bytes"), std::string::npos) << log;
-  for (ChildProcess* p : {&learner, &replay}) p->Signal(SIGTERM);
-  EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
-  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+  service.Stop();
 }
 
 // A learner whose token the replay refuses (a wrong one, or none) stops
@@ -337,15 +359,9 @@ TEST(Distributed, ALearnerWithARefusedTokenStopsAtOnceAndWritesNothing) {
 // and the first goes on.
 TEST(Distributed, ASecondActorWithALiveIdIsRefusedAndTheFirstGoesOn) {
   const std::string dir = Dir("twin_actor");
-  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0"}, dir + "/replay.log");
-  const std::string replay_address = ListeningAddress(dir + "/replay.log");
-  ChildProcess learner(DESAC_BINARY,
-                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
-                        "--out", dir + "/run"},
-                       dir + "/learner.log");
-  const std::string learner_address = ListeningAddress(dir + "/learner.log");
-  const std::vector<std::string> actor_args = {"actor", "--replay", replay_address, "--learner", learner_address,
-                                               "--id", "3", "--envs", "4"};
+  ReplayAndLearner service(dir);
+  const std::vector<std::string> actor_args = {"actor", "--replay", service.replay_address, "--learner",
+                                               service.learner_address, "--id", "3", "--envs", "4"};
   ChildProcess first(DESAC_BINARY, actor_args, dir + "/first.log");
   ASSERT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/first.log") >= 0; }, seconds(60)))
       << ReadFile(dir + "/first.log");
@@ -358,10 +374,9 @@ TEST(Distributed, ASecondActorWithALiveIdIsRefusedAndTheFirstGoesOn) {
   const int64_t before = LoggedVersion(dir + "/first.log");
   EXPECT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/first.log") > before; }, seconds(60)))
       << ReadFile(dir + "/first.log");
-  for (ChildProcess* p : {&first, &learner, &replay}) p->Signal(SIGTERM);
+  first.Signal(SIGTERM);
   EXPECT_EQ(first.Wait(seconds(30)), 0) << ReadFile(dir + "/first.log");
-  EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
-  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+  service.Stop();
 }
 
 // A frozen replay (SIGSTOP) shows in the logs: the learner waiting for a
@@ -369,20 +384,15 @@ TEST(Distributed, ASecondActorWithALiveIdIsRefusedAndTheFirstGoesOn) {
 // replay and how long; both go on when it resumes.
 TEST(Distributed, WaitsForAFrozenReplayAreLogged) {
   const std::string dir = Dir("frozen_replay");
-  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0"}, dir + "/replay.log");
-  const std::string replay_address = ListeningAddress(dir + "/replay.log");
-  ChildProcess learner(DESAC_BINARY,
-                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
-                        "--out", dir + "/run"},
-                       dir + "/learner.log");
-  const std::string learner_address = ListeningAddress(dir + "/learner.log");
+  ReplayAndLearner service(dir);
+  const std::string& replay_address = service.replay_address;
   ChildProcess actor(DESAC_BINARY,
-                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "4",
+                     {"actor", "--replay", replay_address, "--learner", service.learner_address, "--envs", "4",
                       "--max-unacknowledged-bytes", "65536"},
                      dir + "/actor.log");
   ASSERT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/actor.log") > 0; }, seconds(60)))
       << ReadFile(dir + "/actor.log");
-  replay.Signal(SIGSTOP);
+  service.replay.Signal(SIGSTOP);
   const std::regex learner_wait("learner: waiting [0-9]+ s for a batch from replay " +
                                 std::regex_replace(replay_address, std::regex("\\."), "\\."));
   const std::regex actor_wait("actor 0: waiting [0-9]+ s for replay " +
@@ -391,14 +401,13 @@ TEST(Distributed, WaitsForAFrozenReplayAreLogged) {
       << ReadFile(dir + "/learner.log");
   EXPECT_TRUE(WaitUntil([&] { return std::regex_search(ReadFile(dir + "/actor.log"), actor_wait); }, seconds(30)))
       << ReadFile(dir + "/actor.log");
-  replay.Signal(SIGCONT);
+  service.replay.Signal(SIGCONT);
   const int64_t before = LoggedVersion(dir + "/actor.log");
   EXPECT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/actor.log") > before; }, seconds(60)))
       << ReadFile(dir + "/actor.log");
-  for (ChildProcess* p : {&actor, &learner, &replay}) p->Signal(SIGTERM);
+  actor.Signal(SIGTERM);
   EXPECT_EQ(actor.Wait(seconds(30)), 0) << ReadFile(dir + "/actor.log");
-  EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
-  EXPECT_EQ(replay.Wait(seconds(30)), 0);
+  service.Stop();
 }
 
 TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
