@@ -7,6 +7,7 @@
 #include "common/durable_file.h"
 #include "fmt/format.h"
 #include "learner/learner.h"
+#include "model/checkpoint_format.h"
 #include "nlohmann/json.hpp"
 #include "replay/checkpoint.h"
 
@@ -40,26 +41,14 @@ absl::Status RunFiles::CreateForNewRun() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<TrainOptions> ReadCheckpointExtra(const std::string& checkpoint, nlohmann::json* extra) {
+absl::StatusOr<env::RadarEnvOptions> TrainedEnvOptions(const std::string& checkpoint) {
   absl::StatusOr<std::string> text = learner::Learner::ReadExtra(checkpoint);
   if (!text.ok()) return text.status();
-  *extra = nlohmann::json::parse(*text, nullptr, /*allow_exceptions=*/false);
-  if (!extra->is_object() || !extra->contains("train_options")) {
-    return absl::InvalidArgumentError(fmt::format("'{}' holds no train options", checkpoint));
-  }
-  TrainOptions saved;
-  if (auto s = FromJson(extra->at("train_options"), &saved); !s.ok()) {
-    return absl::InvalidArgumentError(fmt::format("'{}': {}", checkpoint, std::string(s.message())));
-  }
-  return saved;
-}
-
-absl::StatusOr<env::RadarEnvOptions> TrainedEnvOptions(const std::string& checkpoint) {
-  nlohmann::json extra;
-  absl::StatusOr<TrainOptions> options = ReadCheckpointExtra(checkpoint, &extra);
-  if (options.ok()) return options->env;
-  if (extra.is_object() && !extra.contains("train_options")) return env::RadarEnvOptions{};
-  return options.status();
+  const nlohmann::json extra = nlohmann::json::parse(*text, nullptr, /*allow_exceptions=*/false);
+  if (extra.is_object() && !extra.contains(model::checkpoint::kExtraTrainOptions)) return env::RadarEnvOptions{};
+  absl::StatusOr<RunState> state = RunStateFromJson(*text, checkpoint);
+  if (!state.ok()) return state.status();
+  return state->options.env;
 }
 
 absl::Status RunFiles::TruncateMetrics(int64_t updates) const {

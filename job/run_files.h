@@ -11,15 +11,13 @@
 #include "absl/status/statusor.h"
 #include "eval/evaluation.h"
 #include "job/periodic_eval.h"
+#include "job/run_state.h"
 #include "job/train_options.h"
 #include "nlohmann/json_fwd.hpp"
 #include "replay/replay_buffer.h"
 
 namespace desac::job {
 
-// The train options stored in a checkpoint, and (*extra) every counter beside
-// them. NotFound / InvalidArgument naming the file if it holds none.
-absl::StatusOr<TrainOptions> ReadCheckpointExtra(const std::string& checkpoint, nlohmann::json* extra);
 // The environment a checkpoint was trained in, for evaluating it there: its
 // train options' radar (ENV.md's defaults for a bare learner checkpoint, which
 // has none). NotFound / InvalidArgument for a file that is not a checkpoint.
@@ -43,10 +41,8 @@ class RunFiles {
   // Creates the directory; FailedPrecondition if it holds a checkpoint
   // already (a run is never overwritten).
   absl::Status CreateForNewRun() const;
-  // ReadCheckpointExtra of Checkpoint().
-  absl::StatusOr<TrainOptions> ReadCheckpointExtra(nlohmann::json* extra) const {
-    return job::ReadCheckpointExtra(Checkpoint(), extra);
-  }
+  // ReadRunState of Checkpoint().
+  absl::StatusOr<RunState> ReadRunState() const { return job::ReadRunState(Checkpoint()); }
   // Keeps the metrics rows of updates <= `updates`: after a crash, the rows
   // written since the last checkpoint come again when the run resumes.
   absl::Status TruncateMetrics(int64_t updates) const;

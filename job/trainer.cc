@@ -7,6 +7,7 @@
 #include <optional>
 #include <thread>
 
+#include "absl/synchronization/mutex.h"
 #include "actor/actor_core.h"
 #include "env/curriculum.h"
 #include "fmt/format.h"
@@ -54,22 +55,6 @@ struct Interval {
   }
 };
 
-// The episode window as the checkpoint keeps it: [return, length, outcome] each.
-nlohmann::json WindowToJson(const std::vector<env::EpisodeRecord>& window) {
-  nlohmann::json rows = nlohmann::json::array();
-  for (const env::EpisodeRecord& e : window) rows.push_back({e.episode_return, e.length, static_cast<int>(e.outcome)});
-  return rows;
-}
-
-std::vector<env::EpisodeRecord> WindowFromJson(const nlohmann::json& rows) {
-  std::vector<env::EpisodeRecord> window;
-  for (const nlohmann::json& row : rows) {
-    window.push_back(
-        {row.at(0).get<double>(), row.at(1).get<int32_t>(), static_cast<env::Outcome>(row.at(2).get<int>())});
-  }
-  return window;
-}
-
 // Updates between the policy that chose each transition and the learner
 // (whose version is `version` after the update).
 double PolicyLag(const replay::Transitions& batch, int64_t version) {
@@ -110,6 +95,8 @@ struct Trainer::Impl {
   void Publish(bool finished);
   void CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended);
   void ActorThread(int actor_id);
+  absl::Mutex actor_error_mu;
+  absl::Status actor_error ABSL_GUARDED_BY(actor_error_mu);  // the first actor thread's that failed
   // The learner's checkpoint and, with_replay, the in-process replay beside it.
   absl::Status SaveCheckpoint(double seconds, bool with_replay = true);
   eval::EvalOptions EvaluationOptions(int64_t episode_count, uint64_t seed_offset) const;
@@ -152,18 +139,27 @@ void Trainer::Impl::ActorThread(int actor_id) {
   BoardPolicySource policies(board, sink, options.learner.batch_size, first_version, [this] { return InWarmup(); },
                              stop);
   CallbackReporter reporter([this](int64_t steps, const auto& ended) { CountSteps(steps, ended); });
-  // Ends when the buffer closes: the learner's own network always fits.
-  (void)actor::Run(*core, policies, sink, reporter, core->envs());
+  // Ends when the buffer closes; an error of its own ends the run with it.
+  absl::Status s = actor::Run(*core, policies, sink, reporter, core->envs());
+  if (s.ok()) return;
+  spdlog::error("actor thread {}: {}; stopping the run", actor_id, std::string(s.message()));
+  {
+    absl::MutexLock lock(&actor_error_mu);
+    if (actor_error.ok()) actor_error = std::move(s);
+  }
+  stop.store(true);
+  source->Close();
 }
 
 absl::Status Trainer::Impl::SaveCheckpoint(double seconds, bool with_replay) {
-  nlohmann::json extra = {{"train_options", options},
-                          {"env_steps", env_steps.load()},
-                          {"episodes", episodes.Summary().episodes},
-                          {"recent_episodes", WindowToJson(episodes.Window())},
-                          {"seconds", seconds}};
-  if (best) extra["best_eval"] = PeriodicEvalToJson(*best);
-  if (auto s = learner->Save(files.Checkpoint(), extra.dump()); !s.ok()) return s;
+  RunState state;
+  state.options = options;
+  state.env_steps = env_steps.load();
+  state.episodes = episodes.Summary().episodes;
+  state.recent_episodes = episodes.Window();
+  state.seconds = seconds;
+  state.best_eval = best;
+  if (auto s = learner->Save(files.Checkpoint(), RunStateToJson(state)); !s.ok()) return s;
   // Only beside a checkpoint that was written: the pair stays of one update.
   return local_replay && with_replay ? files.SaveReplay(*local_replay) : absl::OkStatus();
 }
@@ -280,13 +276,13 @@ Trainer::~Trainer() = default;
 absl::StatusOr<TrainOptions> Trainer::RunOptions(const TrainOptions& requested, const std::string& out_dir,
                                                  bool resume, bool remote) {
   if (!resume) return requested;
-  nlohmann::json extra;
-  absl::StatusOr<TrainOptions> saved = RunFiles(out_dir).ReadCheckpointExtra(&extra);
-  if (!saved.ok()) return saved.status();
+  absl::StatusOr<RunState> state = RunFiles(out_dir).ReadRunState();
+  if (!state.ok()) return state.status();
   // The run's own options win, except how many threads this machine gives it.
-  saved->learner.workers = requested.learner.workers;
-  saved->eval_threads = requested.eval_threads;
-  saved->actor_threads = remote ? 0 : std::max(saved->actor_threads, 1);
+  TrainOptions saved = state->options;
+  saved.learner.workers = requested.learner.workers;
+  saved.eval_threads = requested.eval_threads;
+  saved.actor_threads = remote ? 0 : std::max(saved.actor_threads, 1);
   return saved;
 }
 
@@ -302,19 +298,12 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     spdlog::info("{}: removed {} half-written file(s) an earlier crash left", out_dir, stale);
   }
   if (resume) {
-    nlohmann::json j;
-    if (auto s = impl->files.ReadCheckpointExtra(&j).status(); !s.ok()) return s;
-    impl->env_steps = j.at("env_steps").get<int64_t>();
-    // Checkpoints from before the window was kept resume with an empty one.
-    impl->episodes.Restore(j.at("episodes").get<int64_t>(), j.contains("recent_episodes")
-                                                                ? WindowFromJson(j.at("recent_episodes"))
-                                                                : std::vector<env::EpisodeRecord>{});
-    impl->previous_seconds = j.at("seconds").get<double>();
-    if (j.contains("best_eval")) {
-      absl::StatusOr<PeriodicEval> best = PeriodicEvalFromJson(j.at("best_eval"));
-      if (!best.ok()) return best.status();
-      impl->best = *best;
-    }
+    absl::StatusOr<RunState> state = impl->files.ReadRunState();
+    if (!state.ok()) return state.status();
+    impl->env_steps = state->env_steps;
+    impl->episodes.Restore(state->episodes, state->recent_episodes);
+    impl->previous_seconds = state->seconds;
+    impl->best = state->best_eval;
     absl::StatusOr<std::unique_ptr<learner::Learner>> learner =
         learner::Learner::Load(impl->files.Checkpoint(), impl->options.learner);
     if (!learner.ok()) return learner.status();
@@ -485,6 +474,10 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   m.stop.store(true);
   m.source->Close();
   for (std::thread& t : actors) t.join();
+  {
+    absl::MutexLock lock(&m.actor_error_mu);
+    if (status.ok() && !m.actor_error.ok()) status = m.actor_error;
+  }
   if (auto s = m.SaveCheckpoint(elapsed()); !s.ok() && status.ok()) status = s;
   if (!status.ok()) return status;
   if (finished) return m.FinalEvaluation();

@@ -65,11 +65,13 @@ absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint
       const nlohmann::json learner = archive.try_read(checkpoint::kLearner, learner_json)
                                          ? nlohmann::json::parse(learner_json.toStringRef(), nullptr, false)
                                          : nlohmann::json();
-      if (!learner.is_object() || !learner.contains(checkpoint::kLearnerQuantiles)) {
+      if (!learner.is_object() || !learner.contains(checkpoint::kLearnerQuantiles) ||
+          !learner[checkpoint::kLearnerQuantiles].is_number_integer() ||
+          learner[checkpoint::kLearnerQuantiles].get<int64_t>() < 1) {
         return absl::InvalidArgumentError(
             fmt::format("'{}' has quantile critics but no learner options giving their quantile count", path));
       }
-      impl.quantiles = learner.at(checkpoint::kLearnerQuantiles).get<int>();
+      impl.quantiles = static_cast<int>(learner[checkpoint::kLearnerQuantiles].get<int64_t>());
       for (int i = 0; i < options->critics; ++i) {
         QuantileCritic critic(*options);
         torch::serialize::InputArchive critic_archive;

@@ -9,7 +9,15 @@ namespace desac::model::checkpoint {
 // JSON strings.
 inline constexpr const char* kNetwork = "network";  // NetworkOptions: enough to rebuild the networks
 inline constexpr const char* kLearner = "learner";  // LearnerOptions
-inline constexpr const char* kExtra = "extra";      // the training job's counters and options
+inline constexpr const char* kExtra = "extra";      // the training job's counters and options (job/run_state.h)
+// Inside kExtra's JSON.
+inline constexpr const char* kExtraFormatVersion = "format_version";
+inline constexpr const char* kExtraTrainOptions = "train_options";
+inline constexpr const char* kExtraEnvSteps = "env_steps";
+inline constexpr const char* kExtraEpisodes = "episodes";
+inline constexpr const char* kExtraRecentEpisodes = "recent_episodes";  // [[return, length, outcome], ...]
+inline constexpr const char* kExtraSeconds = "seconds";
+inline constexpr const char* kExtraBestEval = "best_eval";
 // Inside kLearner's JSON: K, the quantile count Agent's uncertainty uses.
 inline constexpr const char* kLearnerQuantiles = "quantiles";
 // Integers.

@@ -10,6 +10,7 @@
 #include "common/stats.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
+#include "job/run_state.h"
 #include "job/trainer.h"
 #include "nlohmann/json.hpp"
 #include "tests/support/read_file.h"
@@ -114,6 +115,65 @@ TEST(TrainOptions, EnvironmentKnobsAndWholeNumbersInJson) {
   }
   // Out-of-range knobs are refused by the environment's own check.
   EXPECT_NE(FromJson(nlohmann::json{{"max_turn", 4.0}}, &o).message().find("max_turn"), std::string::npos);
+}
+
+// The run state round-trips, and every malformed one is an InvalidArgument
+// naming the checkpoint and the key, never an exception.
+TEST(RunState, RoundTripsAndRefusesWhatIsMalformed) {
+  RunState s;
+  s.options = Tiny();
+  s.env_steps = 1234;
+  s.episodes = 56;
+  s.recent_episodes = {{101.3, 150, env::Outcome::kTarget, 9.5}, {2.0, 40, env::Outcome::kDetected, 3.0}};
+  s.seconds = 12.5;
+  PeriodicEval best;
+  best.update = 700;
+  s.best_eval = best;
+  const std::string text = RunStateToJson(s);
+  const nlohmann::json j = nlohmann::json::parse(text);
+  EXPECT_EQ(j["format_version"], kRunStateVersion);
+  const absl::StatusOr<RunState> back = RunStateFromJson(text, "c.pt");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(nlohmann::json(back->options), nlohmann::json(s.options));
+  EXPECT_EQ(back->env_steps, 1234);
+  EXPECT_EQ(back->episodes, 56);
+  EXPECT_EQ(back->seconds, 12.5);
+  ASSERT_EQ(back->recent_episodes.size(), 2u);
+  EXPECT_EQ(back->recent_episodes[1].outcome, env::Outcome::kDetected);
+  EXPECT_EQ(back->recent_episodes[1].length, 40);
+  ASSERT_TRUE(back->best_eval.has_value());
+  EXPECT_EQ(back->best_eval->update, 700);
+  // A checkpoint of before the version and the window: version 1, empty window.
+  nlohmann::json old = j;
+  old.erase("format_version");
+  old.erase("recent_episodes");
+  EXPECT_TRUE(RunStateFromJson(old.dump(), "c.pt").ok());
+  const auto with = [&](const char* key, const nlohmann::json& value) {
+    nlohmann::json bad = j;
+    if (value.is_null()) {
+      bad.erase(key);
+    } else {
+      bad[key] = value;
+    }
+    return bad.dump();
+  };
+  for (const auto& [bad, says] : std::vector<std::pair<std::string, std::string>>{
+           {"{not json", "is not a JSON object"},
+           {with("format_version", 3), "format version 3, newer"},
+           {with("env_steps", nullptr), "has no env_steps"},
+           {with("env_steps", "many"), "env_steps must be a whole number"},
+           {with("seconds", nlohmann::json::array()), "seconds must be a number"},
+           {with("train_options", nullptr), "has no train_options"},
+           {with("train_options", {{"updates", -5}}), "updates"},
+           {with("recent_episodes", {{1.0, 2}}), "recent_episodes holds [1.0,2]"},
+           {with("recent_episodes", {{1.0, 2, 9}}), "recent_episodes holds"},
+           {with("best_eval", {{"update", "x"}}), "best_eval"}}) {
+    const absl::StatusOr<RunState> r = RunStateFromJson(bad, "c.pt");
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_NE(r.status().message().find("checkpoint 'c.pt': its run state"), std::string::npos) << r.status();
+    EXPECT_NE(r.status().message().find(says), std::string::npos) << r.status();
+  }
 }
 
 // The in-process buffer samples only once the actor has filled the rate
