@@ -16,6 +16,7 @@
 #include "job/trainer.h"
 #include "rpc/learner_service.h"
 #include "rpc/remote_sampler.h"
+#include "rpc/limits.h"
 
 namespace desac::cli {
 namespace {
@@ -94,7 +95,7 @@ int Run(LearnerFlags& f) {
   running.store(nullptr);
   // Let subscribed actors read the final publication before the server goes.
   if (stop_on_signal.signal() == 0) {
-    (void)server.WaitUntilNoSubscribers(std::chrono::steady_clock::now() + std::chrono::seconds(2));
+    (void)server.WaitUntilNoSubscribers(std::chrono::steady_clock::now() + rpc::kFinalPublicationWait);
   }
   server.Stop();
   if (!status.ok()) return ReportError("learner", status);

@@ -20,6 +20,7 @@
 #include "rpc/status.h"
 #include "rpc/step_budget.h"
 #include "spdlog/spdlog.h"
+#include "rpc/limits.h"
 
 namespace desac::rpc {
 
@@ -298,7 +299,7 @@ void LearnerServer::Stop() {
   if (stopped_ || server_ == nullptr) return;
   stopped_ = true;
   service_->Stop();  // weights streams end now
-  server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  server_->Shutdown(std::chrono::system_clock::now() + kShutdownGrace);
 }
 
 int LearnerServer::actors_connected() const { return service_ ? service_->subscribers() : 0; }

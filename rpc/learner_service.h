@@ -14,6 +14,7 @@
 #include "absl/synchronization/mutex.h"
 #include "job/trainer.h"
 #include "rpc/auth.h"
+#include "rpc/limits.h"
 
 namespace grpc {
 class Server;
@@ -29,7 +30,7 @@ struct LearnerServerOptions {
   // Largest message accepted or sent: weights (a policy of hidden 64 is
   // ~20 KiB; Start refuses a cap below twice the policy's) and episode reports
   // (an actor sends at most 100,000 episodes, ~1.2 MB, at once).
-  int max_message_bytes = 4 << 20;
+  int max_message_bytes = kDefaultMaxMessageBytes;
   ServerSecurity security;
   // Where the server records its calls (and the replay its refused chunks); none if null.
   std::shared_ptr<ServerMetrics> metrics;

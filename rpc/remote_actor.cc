@@ -24,6 +24,7 @@
 #include "rpc/convert.h"
 #include "rpc/reconnect.h"
 #include "spdlog/spdlog.h"
+#include "rpc/limits.h"
 
 namespace desac::rpc {
 namespace {
@@ -444,7 +445,7 @@ class RemoteReporter final : public actor::EpisodeReporter {
     v1::EpisodeReport report;
     ToProto(o_.core.id, unreported_steps_, unreported_, &report);
     grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    context.set_deadline(std::chrono::system_clock::now() + kUnaryCallDeadline);
     v1::ReportSummary summary;
     const grpc::Status status = stub_->ReportEpisodes(&context, report, &summary);
     if (status.ok() || status.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {

@@ -18,6 +18,7 @@
 #include "absl/status/status.h"
 #include "actor/actor_core.h"
 #include "rpc/auth.h"
+#include "rpc/limits.h"
 
 namespace desac::rpc {
 
@@ -34,7 +35,7 @@ struct RemoteActorOptions {
   int report_every_ms = 250;  // episode reports to the learner
   int log_every_ms = 10'000;  // progress lines
   int first_backoff_ms = 100, max_backoff_ms = 5'000;
-  int max_message_bytes = 16 << 20;  // the replay's default cap
+  int max_message_bytes = kDefaultMaxMessageBytes;
   // Chunks kept for the replay to acknowledge (with a checkpoint folder it
   // acknowledges at each checkpoint); beyond it the actor waits.
   int64_t max_unacknowledged_bytes = int64_t{256} << 20;

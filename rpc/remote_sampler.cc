@@ -11,6 +11,7 @@
 #include "rpc/convert.h"
 #include "rpc/reconnect.h"
 #include "spdlog/spdlog.h"
+#include "rpc/limits.h"
 
 namespace desac::rpc {
 namespace {
@@ -162,7 +163,7 @@ void RemoteSampler::StreamLoop() {
 void RemoteSampler::InfoLoop() {
   do {
     grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    context.set_deadline(std::chrono::system_clock::now() + kUnaryCallDeadline);
     v1::ReplayInfo info;
     const grpc::Status status = channel_->stub->Info(&context, v1::InfoRequest{}, &info);
     if (status.ok()) {

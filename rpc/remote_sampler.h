@@ -16,6 +16,7 @@
 #include "absl/synchronization/mutex.h"
 #include "replay/batch_source.h"
 #include "rpc/auth.h"
+#include "rpc/limits.h"
 
 namespace grpc {
 class ClientContext;
@@ -33,7 +34,7 @@ struct RemoteSamplerOptions {
   int info_every_ms = 500;
   // Reconnect waits double from the first to the last.
   int first_backoff_ms = 100, max_backoff_ms = 5'000;
-  int max_message_bytes = 64 << 20;
+  int max_message_bytes = kDefaultMaxMessageBytes;
 
   absl::Status Validate() const;
 };

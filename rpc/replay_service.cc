@@ -20,6 +20,7 @@
 #include "rpc/refused_call.h"
 #include "rpc/server_start.h"
 #include "rpc/status.h"
+#include "rpc/limits.h"
 
 namespace desac::rpc {
 namespace {
@@ -569,7 +570,7 @@ void ReplayServer::Stop() {
   stopped_ = true;
   buffer_->Close();
   service_->RetryAll();  // waiting calls end at once (CANCELLED)
-  server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  server_->Shutdown(std::chrono::system_clock::now() + kShutdownGrace);
   if (checkpointer_ != nullptr) checkpointer_->Stop();
 }
 

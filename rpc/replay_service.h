@@ -16,6 +16,7 @@
 #include "replay/checkpoint.h"
 #include "replay/replay_buffer.h"
 #include "rpc/auth.h"
+#include "rpc/limits.h"
 
 namespace grpc {
 class Server;
@@ -32,7 +33,7 @@ struct ReplayServerOptions {
   // Restored at Start, written periodically and at Stop (dir empty: none).
   replay::ReplayCheckpointOptions checkpoint;
   // Largest message accepted or sent (a 1,024-transition chunk is ~50 KiB).
-  int max_message_bytes = 16 << 20;
+  int max_message_bytes = kDefaultMaxMessageBytes;
   // Bytes of chunks read and not yet inserted (those the rate limiter holds
   // back), over every Insert stream; a chunk beyond it is refused with
   // RESOURCE_EXHAUSTED. Actors' chunks are ~15 KiB, one per stream at a time.
