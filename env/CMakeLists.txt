@@ -1,5 +1,5 @@
 desac_library(desac_env
-  SOURCES radar_env.cc radar_kernel.cc vec_env.cc registry.cc curriculum.cc rollout.cc
+  SOURCES radar_env.cc radar_kernel.cc vec_env.cc pendulum_env.cc registry.cc curriculum.cc rollout.cc
   DEPS desac_common absl::status absl::statusor absl::strings fmt::fmt Threads::Threads)
 # The step kernel is built once per instruction set (target_clones) and must
 # vectorise. None of these flags changes a result: no FMA contraction, so every

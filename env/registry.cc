@@ -21,9 +21,17 @@ absl::StatusOr<std::unique_ptr<BatchEnv>> MakeRadar(const EnvOptions& o, int64_t
   return std::unique_ptr<BatchEnv>(new VecEnv(std::move(*envs)));
 }
 
+absl::StatusOr<std::unique_ptr<BatchEnv>> MakePendulum(const EnvOptions& o, int64_t n, uint64_t seed, uint64_t id,
+                                                       uint64_t first) {
+  absl::StatusOr<PendulumVecEnv> envs = PendulumVecEnv::Create(o.pendulum, n, seed, id, first);
+  if (!envs.ok()) return envs.status();
+  return std::unique_ptr<BatchEnv>(new PendulumVecEnv(std::move(*envs)));
+}
+
 const std::vector<Entry>& Entries() {
   static const std::vector<Entry> entries = {
-      {"radar", &RadarSpec, [](const EnvOptions& o) { return o.radar.Validate(); }, &MakeRadar}};
+      {"radar", &RadarSpec, [](const EnvOptions& o) { return o.radar.Validate(); }, &MakeRadar},
+      {"pendulum", &PendulumSpec, [](const EnvOptions& o) { return o.pendulum.Validate(); }, &MakePendulum}};
   return entries;
 }
 

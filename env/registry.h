@@ -12,6 +12,7 @@
 #include "absl/status/statusor.h"
 #include "common/env_spec.h"
 #include "env/batch_env.h"
+#include "env/pendulum_env.h"
 #include "env/radar_env.h"
 
 namespace desac::env {
@@ -20,6 +21,7 @@ namespace desac::env {
 struct EnvOptions {
   std::string name = "radar";
   RadarEnvOptions radar;
+  PendulumOptions pendulum;
 };
 
 std::vector<std::string> EnvNames();

@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "common/random.h"
+#include "env/pendulum_env.h"
 #include "env/radar_env.h"
 #include "env/registry.h"
 #include "env/rollout.h"
@@ -488,14 +489,82 @@ TEST(VecEnv, RefusesUnknownOrOutOfRangeParametersAndKeepsItsOwn) {
   EXPECT_EQ(vec.episodes_ended(), 0);
 }
 
+// Gymnasium's Pendulum-v1, written here from its documentation, against
+// PendulumVecEnv: observations, rewards, truncations and resets step for
+// step over 8 environments x 1,000 random actions (five episodes each).
+TEST(Pendulum, EqualsGymnasiumsEquationsStepForStep) {
+  struct Reference {
+    double th = 0, thdot = 0;
+    int t = 0;
+    common::Random rng;
+    explicit Reference(uint64_t seed) : rng(seed) { Reset(); }
+    void Reset() {
+      th = -M_PI + 2 * M_PI * rng.Uniform();
+      thdot = -1.0 + 2.0 * rng.Uniform();
+      t = 0;
+    }
+    // Returns the reward; true in *truncated after 200 steps.
+    double Step(double action, bool* truncated) {
+      const double g = 10, m = 1, l = 1, dt = 0.05;
+      const double u = std::clamp(action, -1.0, 1.0) * 2.0;
+      const double norm = std::fmod(std::fmod(th + M_PI, 2 * M_PI) + 2 * M_PI, 2 * M_PI) - M_PI;
+      const double cost = norm * norm + 0.1 * thdot * thdot + 0.001 * u * u;
+      thdot = std::clamp(thdot + (3 * g / (2 * l) * std::sin(th) + 3.0 / (m * l * l) * u) * dt, -8.0, 8.0);
+      th = th + thdot * dt;
+      *truncated = ++t >= 200;
+      return -cost;
+    }
+  };
+  constexpr int kEnvs = 8;
+  PendulumVecEnv env = *PendulumVecEnv::Create(PendulumOptions{}, kEnvs, 11, 2, 3);
+  EXPECT_EQ(env.spec(), (EnvSpec{"pendulum", 3, 1}));
+  std::vector<Reference> ref;
+  for (int i = 0; i < kEnvs; ++i) ref.emplace_back(EnvSeed(11, 2, 3 + i));
+  common::Random actions_rng(99);
+  int truncations = 0;
+  double worst = 0;
+  for (int step = 0; step < 1000; ++step) {
+    for (int i = 0; i < kEnvs; ++i) {
+      const float* o = env.observations() + 3 * i;
+      worst = std::max({worst, std::fabs(o[0] - std::cos(ref[i].th)), std::fabs(o[1] - std::sin(ref[i].th)),
+                        std::fabs(o[2] - ref[i].thdot)});
+    }
+    std::vector<float> a(kEnvs);
+    for (float& x : a) x = actions_rng.Uniform(-1.3f, 1.3f);  // beyond [-1, 1] too: clipped
+    env.Step(a.data());
+    for (int i = 0; i < kEnvs; ++i) {
+      bool truncated = false;
+      const double r = ref[i].Step(a[i], &truncated);
+      EXPECT_NEAR(env.rewards()[i], r, 1e-5 * std::max(1.0, std::fabs(r))) << "step " << step << " env " << i;
+      EXPECT_EQ(env.terminated()[i], 0);
+      EXPECT_EQ(env.outcomes()[i], truncated ? Outcome::kTimeout : Outcome::kRunning);
+      if (truncated) {
+        ++truncations;
+        const float* f = env.final_observations() + 3 * i;
+        EXPECT_NEAR(f[0], std::cos(ref[i].th), 1e-5);
+        EXPECT_NEAR(f[2], ref[i].thdot, 1e-5);
+        EXPECT_EQ(env.final_lengths()[i], 200);
+        ref[i].Reset();
+      }
+    }
+  }
+  EXPECT_LT(worst, 1e-5);
+  EXPECT_EQ(truncations, kEnvs * 5);
+  EXPECT_FALSE(env.SetParameters({{"detection_scale", 4.0f}}).ok());
+  PendulumOptions bad;
+  bad.dt = 0;
+  EXPECT_NE(PendulumVecEnv::Create(bad, 1, 1).status().message().find("dt"), std::string::npos);
+}
+
 TEST(Registry, FindsTheRadarAndRefusesUnknownNames) {
   const absl::StatusOr<EnvSpec> radar = FindEnvSpec("radar");
   ASSERT_TRUE(radar.ok());
   EXPECT_EQ(*radar, (EnvSpec{"radar", 5, 1}));
-  EXPECT_EQ(EnvNames(), std::vector<std::string>{"radar"});
+  EXPECT_EQ(EnvNames(), (std::vector<std::string>{"radar", "pendulum"}));
+  EXPECT_EQ(*FindEnvSpec("pendulum"), (EnvSpec{"pendulum", 3, 1}));
   const absl::Status unknown = FindEnvSpec("cartpole").status();
   EXPECT_EQ(unknown.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(unknown.message().find("unknown environment 'cartpole' (known: radar)"), std::string::npos) << unknown;
+  EXPECT_NE(unknown.message().find("unknown environment 'cartpole' (known: radar, pendulum)"), std::string::npos) << unknown;
   EnvOptions options;
   options.radar.detection_scale = 4.0f;
   std::unique_ptr<BatchEnv> made = *MakeBatchEnv(options, 3, 2024, 1, 5);
