@@ -166,6 +166,13 @@ int Run(const CompareFlags& f) {
     }
   }
   if (arms.size() < 2) return ReportError("compare", Usage("needs two --arm or more"));
+  for (const Arm& arm : arms) {
+    // The permutation test enumerates splits of a pair's seeds as 64-bit masks.
+    if (arm.paths.size() > 31) {
+      return ReportError("compare", Usage(fmt::format("--arm {}: at most 31 checkpoints (seeds) an arm, got {}",
+                                                      arm.label, arm.paths.size())));
+    }
+  }
   const Arm* against = nullptr;
   if (!f.against.empty()) {
     for (const Arm& arm : arms) {
