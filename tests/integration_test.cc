@@ -321,8 +321,9 @@ TEST(Distributed, AnActorEndsOnAChunkOverTheReplaysCap) {
 
 // A learner whose token the replay refuses (a wrong one, or none) stops
 // within seconds with one line naming the token flag, and writes no run
-// directory, so the rerun with the right token starts the run afresh.
-TEST(Distributed, ALearnerWithARefusedTokenStopsAtOnceAndWritesNothing) {
+// directory, so the rerun with the right token starts the run afresh; an
+// actor whose token the learner refuses stops the same way.
+TEST(Distributed, ALearnerOrActorWithARefusedTokenStopsAtOnceAndTheLearnerWritesNothing) {
   const std::string dir = Dir("refused_token");
   std::ofstream(dir + "/right") << "the-right-token\n";
   std::ofstream(dir + "/wrong") << "a-wrong-token\n";
@@ -347,8 +348,17 @@ TEST(Distributed, ALearnerWithARefusedTokenStopsAtOnceAndWritesNothing) {
                        {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
                         "--out", dir + "/run", "--token-file", dir + "/right"},
                        dir + "/learner.log");
-  ListeningAddress(dir + "/learner.log");
+  const std::string learner_address = ListeningAddress(dir + "/learner.log");
   EXPECT_TRUE(std::filesystem::exists(dir + "/run"));
+  // An actor with the wrong token stops the same way, naming the flag.
+  ChildProcess actor(DESAC_BINARY,
+                     {"actor", "--replay", replay_address, "--learner", learner_address, "--token-file",
+                      dir + "/wrong"},
+                     dir + "/actor.log");
+  EXPECT_EQ(actor.Wait(seconds(20)), 1) << ReadFile(dir + "/actor.log");
+  const std::string actor_log = ReadFile(dir + "/actor.log");
+  EXPECT_NE(actor_log.find("refused the weights stream (16: "), std::string::npos) << actor_log;
+  EXPECT_NE(actor_log.find("--token-file"), std::string::npos) << actor_log;
   for (ChildProcess* p : {&learner, &replay}) p->Signal(SIGTERM);
   EXPECT_EQ(learner.Wait(seconds(30)), 0) << ReadFile(dir + "/learner.log");
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
