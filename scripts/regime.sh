@@ -131,7 +131,10 @@ case "$mode" in
       docs/results/regime-sweep.json
     ;;
   then-primary)
-    "$0" sweep-report
+    # A checkout without the sweep's runs keeps the committed sweep (and its choice).
+    if [ "$(ls runs/regime/*/sac1-seed[1-5]/eval.json 2>/dev/null | wc -l)" -ge "$(( $(wc -l <<< "$settings") * 5 ))" ]; then
+      "$0" sweep-report
+    fi
     setting=$("$0" select)
     echo "regime: the primary comparison runs in setting $setting"
     "$0" primary "$setting" "$@"
