@@ -45,7 +45,7 @@ run_dir() {  # name trained-scale seed
         echo
         echo "## Trained at $trained, flown at $flown: $label against DESAC"
         echo
-        "$desac" compare --a "${a[@]}" --label-a "$label" --b "${b[@]}" --label-b DESAC \
+        "$desac" compare --arm "$label" "${a[@]}" --arm DESAC "${b[@]}" \
           --episodes "$episodes" --seed "$eval_seed" --detection-scale "$flown" --threads "$(nproc)"
       done
     done

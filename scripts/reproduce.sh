@@ -190,7 +190,7 @@ fi
       echo
       echo "## DESAC against $label, $file of each seed"
       echo
-      "$desac" compare --a "${a[@]}" --label-a "$label" --b "${b[@]}" --label-b DESAC \
+      "$desac" compare --arm "$label" "${a[@]}" --arm DESAC "${b[@]}" \
         --episodes "$episodes" --seed "$eval_seed" --detection-scale "$scale" --threads "$(nproc)"
     done
   done
