@@ -7,6 +7,7 @@
 #include <charconv>
 #include <chrono>
 #include <deque>
+#include <limits>
 #include <random>
 #include <thread>
 #include <vector>
@@ -524,11 +525,20 @@ absl::Status RemoteActorOptions::Validate() const {
   }
   if (auto s = core.ValidateAllButNetwork(); !s.ok()) return s;
   // A message the replay would refuse as too large is an error now, not
-  // RESOURCE_EXHAUSTED at the first chunk. Packed floats are 4 bytes, a
-  // flag 1 and a version at most 10.
+  // RESOURCE_EXHAUSTED at the first chunk: the largest chunk this actor can
+  // send, measured by protobuf (every version and id at its widest varint).
   const EnvSpec spec = *env::FindEnvSpec(core.env.name);  // validated above
   const int64_t per_chunk = TransitionsPerChunk();
-  const int64_t bytes = per_chunk * (4 * (2 * spec.observation_size + spec.action_size) + 4 + 1 + 10) + 64;
+  replay::Transitions widest(spec);
+  widest.Resize(per_chunk);
+  std::fill(widest.terminated.begin(), widest.terminated.end(), 1);
+  std::fill(widest.versions.begin(), widest.versions.end(), std::numeric_limits<int64_t>::max());
+  v1::TransitionChunk message;
+  ToProto(widest, &message);
+  message.set_actor_id(std::numeric_limits<int32_t>::max());
+  message.set_writer(std::numeric_limits<uint64_t>::max());
+  message.set_sequence(std::numeric_limits<int64_t>::max());
+  const int64_t bytes = static_cast<int64_t>(message.ByteSizeLong());
   if (bytes > max_message_bytes) {
     return absl::InvalidArgumentError(
         fmt::format("--chunk {} ({} transitions, a multiple of --envs) makes messages of up to {} bytes, over "
