@@ -2,19 +2,19 @@
 # Clang's thread-safety analysis over every file that declares or takes an
 # annotated lock (ABSL_GUARDED_BY, ABSL_EXCLUSIVE_LOCKS_REQUIRED): a field read
 # or written without its mutex, or a *Locked function called without it, is an
-# error. GCC ignores the annotations, so this runs clang when it is installed
-# (Debian's clang), syntax only.
+# error. GCC ignores the annotations, so this runs clang (Debian's clang, which
+# scripts/install-deps.sh installs), syntax only.
 #
 #   scripts/check-thread-safety.sh [BUILD_DIR]    (default build; needs its generated proto headers)
 #
-# Exit 0: clean; 1: a finding; 77: no clang++ (ctest counts that as skipped).
+# Exit 0: clean; 1: a finding, or no clang++ (the check is never skipped).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build}
 clang=$(command -v clang++ || command -v clang++-14 || true)
 if [ -z "$clang" ]; then
-  echo "check-thread-safety: clang++ not installed (apt install clang); skipped"
-  exit 77
+  echo "check-thread-safety: clang++ not installed (scripts/install-deps.sh installs it)" >&2
+  exit 1
 fi
 pattern='ABSL_(GUARDED_BY|EXCLUSIVE_LOCKS_REQUIRED|LOCKS_EXCLUDED)'
 mapfile -t files < <({

@@ -62,11 +62,11 @@ desac_test(desac_reliability_test reliability
 target_compile_definitions(desac_reliability_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>")
 add_dependencies(desac_reliability_test desac)
 
-# Clang's thread-safety analysis of the annotated locks (skipped without clang++).
+# Clang's thread-safety analysis of the annotated locks (never skipped: the install script installs clang).
 add_test(NAME ThreadSafety.AnnotatedLocksAreHeld
          COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-thread-safety.sh ${CMAKE_BINARY_DIR}
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-set_tests_properties(ThreadSafety.AnnotatedLocksAreHeld PROPERTIES LABELS static SKIP_RETURN_CODE 77 TIMEOUT 300)
+set_tests_properties(ThreadSafety.AnnotatedLocksAreHeld PROPERTIES LABELS static TIMEOUT 300)
 
 # The paths and test names the README and docs quote exist (scripts/check-docs.py), and the checker's own tests.
 find_program(DESAC_PYTHON3 python3)
