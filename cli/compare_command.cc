@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "cli/command.h"
@@ -132,9 +133,10 @@ std::string Verdict(const Pair& p, size_t m, double alpha) {
   const Difference& d = p.measures[m];
   if (d.holm_p >= alpha) return fmt::format("no difference at the seed level (Holm p >= {:g})", alpha);
   const bool higher = d.permutation.estimate > 0;
+  const bool detection = std::string_view(kMeasures[m].key) == "detection";
   return fmt::format("{} {} than {}", p.first->label,
-                     m == 0 ? (higher ? "is detected more often" : "is detected less often")
-                            : (higher ? "is higher" : "is lower"),
+                     detection ? (higher ? "is detected more often" : "is detected less often")
+                               : (higher ? "is higher" : "is lower"),
                      p.second->label);
 }
 
