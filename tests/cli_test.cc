@@ -353,6 +353,34 @@ TEST(DesacCli, PrintConfigIsAConfigThatTrainsTheSameRun) {
   EXPECT_FALSE(nlohmann::json::parse(deterministic.out).contains("stochastic"));
 }
 
+// A checkpoint keeps the environment it was trained in, and eval flies it
+// there: at a 7-step time limit no flight reaches the target 45 nmi away or
+// comes nearer the radar than 25 - 7/3 nmi, so every episode times out at 7 steps.
+// compare refuses arms trained in different environments.
+TEST(DesacCli, EvalAndCompareFlyACheckpointInTheEnvironmentItWasTrainedIn) {
+  const std::string config = ::testing::TempDir() + "cli_env_config.json";
+  std::ofstream(config) << R"({"updates": 30, "warmup_steps": 64, "min_replay_size": 64, "log_every": 10,
+      "eval_every": 0, "eval_episodes": 0, "learner": {"batch_size": 32, "quantiles": 8, "target_quantiles": 8,
+      "hidden": 16}})";
+  const std::string short_run = ::testing::TempDir() + "cli_env_short", plain = ::testing::TempDir() + "cli_env_plain";
+  for (const std::string& d : {short_run, plain}) std::filesystem::remove_all(d);
+  const Result trained = RunDesac("train --algo sac --envs 8 --config " + config + " --out " + short_run +
+                                  " --time-limit 7 --turn-rate-deg 2 --hide-radar-distance");
+  ASSERT_EQ(trained.exit_code, 0) << trained.err;
+  ASSERT_EQ(RunDesac("train --algo sac --envs 8 --config " + config + " --out " + plain).exit_code, 0);
+  const Result e = RunDesac("eval --checkpoint " + short_run + "/checkpoint.pt --episodes 20 --json");
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  const nlohmann::json j = nlohmann::json::parse(e.out);
+  EXPECT_EQ(j["length_mean"], 7.0);
+  EXPECT_EQ(j["timeout_rate"], 1.0);
+  EXPECT_GT(j["closest_approach"]["p10"].get<double>(), 25.0 - 7.0 / 3 - 1e-4);  // 7 steps of 1/3 nmi from 25 nmi
+  const Result c = RunDesac("compare --arm A " + short_run + "/checkpoint.pt --arm B " + plain +
+                            "/checkpoint.pt --episodes 5");
+  EXPECT_EQ(c.exit_code, 2) << c.err;
+  EXPECT_NE(c.err.find("compare arms of one environment"), std::string::npos) << c.err;
+  EXPECT_EQ(CountLines(c.err), 1) << c.err;
+}
+
 TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   const std::string dir = ::testing::TempDir() + "cli_train_signal";
   std::filesystem::remove_all(dir);
