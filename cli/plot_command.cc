@@ -90,6 +90,7 @@ int Trajectories(const PlotFlags& f) {
   const std::string data = f.out + ".dat";
   std::ofstream dat(data);
   std::string plots;
+  std::vector<const char*> used;  // colours taken
   for (size_t c = 0; c < f.checkpoints.size(); ++c) {
     absl::StatusOr<std::unique_ptr<model::Agent>> agent = model::Agent::Load(f.checkpoints[c], 1);
     if (!agent.ok()) return ReportError("plot", agent.status());
@@ -106,11 +107,18 @@ int Trajectories(const PlotFlags& f) {
     if (!paths.ok()) return ReportError("plot", paths.status());
     WritePaths(*paths, dat);
     const size_t first = c * f.headings.size();
+    // SAC orange and DESAC blue, as the paper draws them; a second checkpoint
+    // of an algorithm already drawn takes the next unused colour.
+    static const char* const kPalette[] = {"#ff7f0e", "#1f77b4", "#2ca02c", "#d62728", "#9467bd", "#8c564b"};
+    const char* colour = sac ? kPalette[0] : kPalette[1];
+    for (size_t k = 0; std::find(used.begin(), used.end(), colour) != used.end() && k < std::size(kPalette); ++k) {
+      colour = kPalette[k];
+    }
+    used.push_back(colour);
     plots += fmt::format(
         "{}for [i={}:{}] '{}' index i using 1:2 with lines lw 1.5 lc rgb '{}' notitle, "
         "NaN with lines lw 2 lc rgb '{}' title '{}'",
-        plots.empty() ? "" : ", ", first, first + f.headings.size() - 1, data, sac ? "#ff7f0e" : "#1f77b4",
-        sac ? "#ff7f0e" : "#1f77b4", label);
+        plots.empty() ? "" : ", ", first, first + f.headings.size() - 1, data, colour, colour, label);
   }
   dat.close();
   const std::string radar_note =
