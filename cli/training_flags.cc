@@ -18,11 +18,7 @@ std::string Duration(double seconds) {
   return fmt::format("{}m{:02}s", s / 60, s % 60);
 }
 
-}  // namespace
-
-namespace {
-
-// Every entry of both tables, the learner's with its JSON path.
+// Every entry of the train and learner tables: the flags come from both.
 template <typename F>
 void ForEachTrainingOption(job::TrainOptions& o, F&& f) {
   job::ForEachTrainOption(o, f);
