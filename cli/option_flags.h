@@ -4,6 +4,7 @@
 // disagree or be forgotten one without the other.
 #pragma once
 
+#include <cmath>
 #include <map>
 #include <string>
 #include <type_traits>
@@ -35,6 +36,17 @@ void AddOptionFlags(CLI::App* app, ForEach&& for_each, Keep&& keep, GivenFlags* 
     } else {
       option = app->add_option_function<std::string>(
           info.flag, [given, flag = std::string(info.flag)](const std::string& v) { (*given)[flag] = v; }, info.help);
+      if constexpr (common::IsChoice<F>::value) {
+        std::string names;
+        for (const auto& choice : field.names) names += (names.empty() ? "" : ",") + choice.first;
+        option->type_name("{" + names + "}");
+      } else if constexpr (std::is_arithmetic_v<F>) {
+        std::string type = std::is_integral_v<F> ? "INT" : "FLOAT";
+        if (info.flag_scale == 1.0 && (std::isfinite(info.min) || std::isfinite(info.max))) {
+          type += fmt::format(" in {}{:g}, {:g}]", info.min_open ? "(" : "[", info.min, info.max);
+        }
+        option->type_name(type);
+      }
     }
     if (!info.with_resume && app->get_option_no_throw("--resume") != nullptr) option->excludes("--resume");
   });
