@@ -507,12 +507,17 @@ void ExpectSameEpisodes(const std::vector<env::EpisodeRecord>& a, const std::vec
   }
 }
 
+// The checkpoint of an untrained small learner, at TempPath(name).
+std::string UntrainedCheckpoint(model::Algo algo, const std::string& name) {
+  const std::string path = TempPath(name);
+  EXPECT_TRUE(Make(Small(algo, 2))->Save(path, "{}").ok());
+  return path;
+}
+
 // Two untrained critics disagree everywhere (u_e > 0), so a threshold of 0
 // throttles every step: the episodes are the fallback's own flight.
 TEST(Throttle, AtThresholdZeroEveryStepFliesTheFallback) {
-  std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
-  const std::string path = TempPath("throttle.pt");
-  ASSERT_TRUE(l->Save(path, "{}").ok());
+  const std::string path = UntrainedCheckpoint(model::Algo::kDesac, "throttle.pt");
   eval::EvalOptions o;
   o.episodes = 24;
   o.seed = 31;
@@ -540,9 +545,7 @@ TEST(Throttle, AtThresholdZeroEveryStepFliesTheFallback) {
   EXPECT_EQ(never.throttled_share, 0.0);
   ExpectSameEpisodes(never.episodes, free.episodes);
 
-  std::unique_ptr<Learner> sac = Make(Small(model::Algo::kSac, 2));
-  const std::string sac_path = TempPath("throttle_sac.pt");
-  ASSERT_TRUE(sac->Save(sac_path, "{}").ok());
+  const std::string sac_path = UntrainedCheckpoint(model::Algo::kSac, "throttle_sac.pt");
   EXPECT_EQ(eval::EvaluateCheckpoint(sac_path, o).status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_EQ(eval::ParseFallback("turn-away").value(), eval::Fallback::kTurnAway);
   EXPECT_EQ(eval::ParseFallback("left").status().message(),
@@ -566,9 +569,7 @@ TEST(Throttle, AtThresholdZeroEveryStepFliesTheFallback) {
 // the least-uncertain fallback takes, of its nine candidates, the one whose
 // u_e a direct call ranks lowest.
 TEST(Throttle, RandomTriggerRateAndLeastUncertainFallback) {
-  std::unique_ptr<Learner> l = Make(Small(model::Algo::kDesac, 2));
-  const std::string path = TempPath("throttle_random.pt");
-  ASSERT_TRUE(l->Save(path, "{}").ok());
+  const std::string path = UntrainedCheckpoint(model::Algo::kDesac, "throttle_random.pt");
   eval::EvalOptions o;
   o.episodes = 16;
   o.seed = 5;
