@@ -27,9 +27,9 @@ struct Policy {
   std::shared_ptr<const model::WeightsSnapshot> weights;  // version = learner updates
   int curriculum_stage = 0;
   EnvParameters env_parameters;  // the curriculum stage's
-  bool random_actions = false;  // still in the warm-up
-  bool done = false;            // the learner has spent its budget
-  int64_t serial = 0;           // 1, 2, ... per publication; 0 = nothing yet
+  bool random_actions = false;   // still in the warm-up
+  bool done = false;             // the learner has spent its budget
+  int64_t serial = 0;            // 1, 2, ... per publication; 0 = nothing yet
 };
 
 // Implementations say whether they are thread-safe; the loop calls them from

@@ -36,7 +36,9 @@ auto Far() { return replay::Clock::now() + std::chrono::seconds(60); }
 class Latencies {
  public:
   void Start() { start_ = std::chrono::steady_clock::now(); }
-  void Stop() { us_.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start_).count()); }
+  void Stop() {
+    us_.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start_).count());
+  }
   void Report(benchmark::State& state) {
     if (us_.empty()) return;
     std::sort(us_.begin(), us_.end());

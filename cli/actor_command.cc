@@ -9,12 +9,12 @@
 #include "cli/command.h"
 #include "cli/metrics_flag.h"
 #include "cli/option_flags.h"
-#include "env/radar_option_table.h"
 #include "cli/security_flags.h"
 #include "cli/signals.h"
+#include "env/radar_option_table.h"
 #include "fmt/format.h"
-#include "spdlog/spdlog.h"
 #include "rpc/remote_actor.h"
+#include "spdlog/spdlog.h"
 
 namespace desac::cli {
 namespace {
@@ -56,11 +56,11 @@ int Run(ActorFlags& f) {
   absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("actor", f.metrics_listen);
   if (!metrics.ok()) return ReportError("actor", metrics.status());
   if (*metrics != nullptr) (*metrics)->ExposeActor(&actor.counters());
-  spdlog::info("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.core.id,
-                           options.core.envs, options.replay, options.learner, options.core.seed,
-                           options.core.env_step_cost_us > 0
-                               ? fmt::format(", {} us {} per env step", options.core.env_step_cost_us, f.cost_mode)
-                               : std::string());
+  spdlog::info("desac actor {}: {} envs, replay {}, learner {}, seed {}{}", options.core.id, options.core.envs,
+               options.replay, options.learner, options.core.seed,
+               options.core.env_step_cost_us > 0
+                   ? fmt::format(", {} us {} per env step", options.core.env_step_cost_us, f.cost_mode)
+                   : std::string());
   running.store(&actor);
   if (stop_on_signal.signal() != 0) actor.Stop();
   const absl::Status status = actor.Run();
@@ -71,11 +71,11 @@ int Run(ActorFlags& f) {
     return kExitFailure;
   }
   spdlog::info(
-                   "desac actor {}: stopped; {} env steps, {} transitions stored by the replay ({} "
-                   "chunks), "
-                   "{} not acknowledged, {} episodes, last weights version {}",
-                   options.core.id, c.env_steps.load(), c.transitions_sent.load(), c.chunks_sent.load(),
-                   c.transitions_unacknowledged.load(), c.episodes.load(), c.policy_version.load());
+      "desac actor {}: stopped; {} env steps, {} transitions stored by the replay ({} "
+      "chunks), "
+      "{} not acknowledged, {} episodes, last weights version {}",
+      options.core.id, c.env_steps.load(), c.transitions_sent.load(), c.chunks_sent.load(),
+      c.transitions_unacknowledged.load(), c.episodes.load(), c.policy_version.load());
   return kExitOk;
 }
 
@@ -126,7 +126,11 @@ Subcommand AddActorCommand(CLI::App& parent) {
                 "Derive the id from the hostname (for docker-compose --scale and Kubernetes replicas)")
       ->excludes("--id");
   AddOptionFlags(
-      app, [](auto&& visit) { env::RadarEnvOptions e; env::ForEachEnvOption(e, visit); },
+      app,
+      [](auto&& visit) {
+        env::RadarEnvOptions e;
+        env::ForEachEnvOption(e, visit);
+      },
       [](const common::OptionInfo&) { return true; }, &f->env);
   AddClientSecurityFlags(app, &f->security);
   AddMetricsFlag(app, &f->metrics_listen);

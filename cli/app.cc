@@ -10,7 +10,8 @@ namespace desac::cli {
 int ReportError(std::string_view command, const absl::Status& status) {
   std::cerr << "desac " << command << ": error: " << status.message() << "\n";
   // A file that is missing is as unusable as one that is wrong: one exit code.
-  const bool usage = status.code() == absl::StatusCode::kInvalidArgument || status.code() == absl::StatusCode::kNotFound;
+  const bool usage =
+      status.code() == absl::StatusCode::kInvalidArgument || status.code() == absl::StatusCode::kNotFound;
   return usage ? kExitUsage : kExitFailure;
 }
 

@@ -6,8 +6,8 @@
 #include <functional>
 #include <string_view>
 
-#include "absl/status/status.h"
 #include "CLI/CLI.hpp"
+#include "absl/status/status.h"
 
 namespace desac::cli {
 

@@ -128,16 +128,17 @@ std::string Verdict(const Pair& p, size_t m, double alpha) {
     if (arm->seeds.size() < 2) one_seed.push_back(arm->label);
   }
   if (!one_seed.empty()) {
-    return fmt::format("no seed-level verdict: one seed of {} (no spread over its seeds)", fmt::join(one_seed, " and "));
+    return fmt::format("no seed-level verdict: one seed of {} (no spread over its seeds)",
+                       fmt::join(one_seed, " and "));
   }
   const Difference& d = p.measures[m];
   if (d.holm_p >= alpha) return fmt::format("no difference at the seed level (Holm p >= {:g})", alpha);
   const bool higher = d.permutation.estimate > 0;
   const bool detection = std::string_view(kMeasures[m].key) == "detection";
-  return fmt::format("{} {} than {}", p.first->label,
-                     detection ? (higher ? "is detected more often" : "is detected less often")
-                               : (higher ? "is higher" : "is lower"),
-                     p.second->label);
+  return fmt::format(
+      "{} {} than {}", p.first->label,
+      detection ? (higher ? "is detected more often" : "is detected less often") : (higher ? "is higher" : "is lower"),
+      p.second->label);
 }
 
 nlohmann::json DifferenceJson(const Difference& d) {
@@ -206,9 +207,9 @@ int Run(const CompareFlags& f) {
     for (size_t m = 0; m < kMeasureCount; ++m) {
       p.measures[m] = Compare(kMeasures[m], p.first->values[m], p.second->values[m], f.resamples);
     }
-    p.bootstrap_null_coverage = common::SimulatedNullCoverage(
-        common::IntervalMethod::kBootstrap, static_cast<int>(p.first->seeds.size()),
-        static_cast<int>(p.second->seeds.size()));
+    p.bootstrap_null_coverage =
+        common::SimulatedNullCoverage(common::IntervalMethod::kBootstrap, static_cast<int>(p.first->seeds.size()),
+                                      static_cast<int>(p.second->seeds.size()));
   }
   for (size_t m = 0; m < kMeasureCount; ++m) {
     std::vector<double> raw;
@@ -252,9 +253,9 @@ int Run(const CompareFlags& f) {
     return kExitOk;
   }
 
-  std::string out = fmt::format("{} episodes per checkpoint, detection scale {}, evaluation seed {}; environment {}\n\n",
-                                f.episodes.episodes, f.episodes.detection_scale, f.episodes.seed,
-                                job::EnvJson(*environment).dump());
+  std::string out =
+      fmt::format("{} episodes per checkpoint, detection scale {}, evaluation seed {}; environment {}\n\n",
+                  f.episodes.episodes, f.episodes.detection_scale, f.episodes.seed, job::EnvJson(*environment).dump());
   out += "| |";
   std::string rule = "| --- |";
   for (const Arm& arm : arms) {
@@ -303,11 +304,11 @@ int Run(const CompareFlags& f) {
       const Difference& d = p.measures[m];
       const std::string welch =
           d.welch ? fmt::format("[{:+.{}f}, {:+.{}f}]", d.welch->low, ms.digits, d.welch->high, ms.digits) : "-";
-      out += fmt::format("| {} - {} | {:+.{}f} | {:.4f}{} | {:.4f} | {} | [{:+.{}f}, {:+.{}f}] ({:.2f}) | {:.2f} | {} |\n",
-                         p.first->label, p.second->label, d.permutation.estimate, ms.digits, d.permutation.p_value,
-                         d.permutation.exact ? "" : " (random splits)", d.holm_p, welch, d.bootstrap.low, ms.digits,
-                         d.bootstrap.high, ms.digits, p.bootstrap_null_coverage, d.p_improvement,
-                         Verdict(p, m, f.alpha));
+      out +=
+          fmt::format("| {} - {} | {:+.{}f} | {:.4f}{} | {:.4f} | {} | [{:+.{}f}, {:+.{}f}] ({:.2f}) | {:.2f} | {} |\n",
+                      p.first->label, p.second->label, d.permutation.estimate, ms.digits, d.permutation.p_value,
+                      d.permutation.exact ? "" : " (random splits)", d.holm_p, welch, d.bootstrap.low, ms.digits,
+                      d.bootstrap.high, ms.digits, p.bootstrap_null_coverage, d.p_improvement, Verdict(p, m, f.alpha));
     }
   }
   std::cout << out;

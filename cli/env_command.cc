@@ -36,15 +36,14 @@ void PrintTable(const env::ScriptedRolloutOptions& options, const env::EpisodeSt
       "| return min | return mean | return max | return variance | length mean |\n"
       "| --- | --- | --- | --- | --- |\n"
       "| {:.4f} | {:.4f} | {:.4f} | {:.4f} | {:.2f} |\n",
-      stats.episodes, options.env.detection_scale, options.seed, stats.detection_rate(), lo, hi,
-      stats.target_rate(), stats.timeout_rate(), stats.returns.min, stats.returns.mean,
-      stats.returns.max, stats.returns.variance, stats.length_mean);
+      stats.episodes, options.env.detection_scale, options.seed, stats.detection_rate(), lo, hi, stats.target_rate(),
+      stats.timeout_rate(), stats.returns.min, stats.returns.mean, stats.returns.max, stats.returns.variance,
+      stats.length_mean);
 }
 
 int Run(const EnvFlags& flags, const CLI::App& app) {
   env::ScriptedRolloutOptions options;
-  options.policy =
-      flags.policy == "random" ? env::ScriptedPolicy::kRandom : env::ScriptedPolicy::kConstant;
+  options.policy = flags.policy == "random" ? env::ScriptedPolicy::kRandom : env::ScriptedPolicy::kConstant;
   if (options.policy == env::ScriptedPolicy::kRandom && app.count("--action") > 0) {
     return ReportError("env", absl::InvalidArgumentError("--action applies to --policy constant only"));
   }
@@ -72,8 +71,8 @@ int Run(const EnvFlags& flags, const CLI::App& app) {
 
 Subcommand AddEnvCommand(CLI::App& parent) {
   auto flags = std::make_shared<EnvFlags>();
-  CLI::App* app = parent.add_subcommand(
-      "env", "Scripted rollouts of the bare radar environment, with ENV.md's outcome statistics");
+  CLI::App* app =
+      parent.add_subcommand("env", "Scripted rollouts of the bare radar environment, with ENV.md's outcome statistics");
   app->add_option("--policy", flags->policy, "Scripted policy")
       ->check(CLI::IsMember({"constant", "random"}))
       ->capture_default_str();
@@ -87,8 +86,7 @@ Subcommand AddEnvCommand(CLI::App& parent) {
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
       ->capture_default_str();
   app->add_option("--seed", flags->seed, "Run seed")->capture_default_str();
-  app->add_option("--detection-scale", flags->detection_scale,
-                  "sigma2 of the detection probability exp(-d^2 / sigma2)")
+  app->add_option("--detection-scale", flags->detection_scale, "sigma2 of the detection probability exp(-d^2 / sigma2)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   app->add_option("--threads", flags->threads, "Worker threads (results do not depend on it)")

@@ -8,8 +8,8 @@
 #include "cli/command.h"
 #include "cli/episode_flags.h"
 #include "eval/evaluation.h"
-#include "job/run_files.h"
 #include "fmt/format.h"
+#include "job/run_files.h"
 #include "nlohmann/json.hpp"
 
 namespace desac::cli {
@@ -46,7 +46,8 @@ int Run(const EvalFlags& f, const CLI::App& app) {
     options.env.start_y = f.start_y;
     options.stochastic = f.stochastic;
     if (throttled) {
-      options.throttle = eval::ThrottleOptions{*eval::ParseTrigger(f.trigger), f.throttle, *eval::ParseFallback(f.fallback)};
+      options.throttle =
+          eval::ThrottleOptions{*eval::ParseTrigger(f.trigger), f.throttle, *eval::ParseFallback(f.fallback)};
     }
     absl::StatusOr<eval::EvalResult> r = eval::EvaluateCheckpoint(path, options);
     if (!r.ok()) return ReportError("eval", r.status());

@@ -12,11 +12,11 @@
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
-#include "spdlog/spdlog.h"
 #include "job/trainer.h"
 #include "rpc/learner_service.h"
-#include "rpc/remote_sampler.h"
 #include "rpc/limits.h"
+#include "rpc/remote_sampler.h"
+#include "spdlog/spdlog.h"
 
 namespace desac::cli {
 namespace {
@@ -99,8 +99,7 @@ int Run(LearnerFlags& f) {
   }
   server.Stop();
   if (!status.ok()) return ReportError("learner", status);
-  spdlog::info("desac learner: {}; {}/checkpoint.pt",
-                           stop_on_signal.signal() != 0 ? "stopped by signal" : "done", out);
+  spdlog::info("desac learner: {}; {}/checkpoint.pt", stop_on_signal.signal() != 0 ? "stopped by signal" : "done", out);
   return stop_on_signal.signal() != 0 ? f.stopped_exit_code : kExitOk;
 }
 

@@ -9,8 +9,8 @@
 #include "CLI/CLI.hpp"
 #include "absl/status/statusor.h"
 #include "fmt/format.h"
-#include "spdlog/spdlog.h"
 #include "rpc/metrics.h"
+#include "spdlog/spdlog.h"
 
 namespace desac::cli {
 
@@ -27,7 +27,7 @@ inline absl::StatusOr<std::unique_ptr<rpc::Metrics>> StartMetrics(const std::str
   absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = rpc::Metrics::Start(listen);
   if (metrics.ok()) {
     spdlog::info("desac {}: metrics on http://{}:{}/metrics", command, listen.substr(0, listen.rfind(':')),
-                             (*metrics)->port());
+                 (*metrics)->port());
   }
   return metrics;
 }

@@ -10,9 +10,9 @@
 #include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "fmt/format.h"
-#include "spdlog/spdlog.h"
 #include "job/trainer.h"
 #include "rpc/replay_service.h"
+#include "spdlog/spdlog.h"
 
 namespace desac::cli {
 namespace {
@@ -63,25 +63,25 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   // Only a started server answers Info(): scrapes reach it from here on.
   if (*metrics != nullptr) (*metrics)->ExposeReplay([&server] { return server.Info(); });
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
-  spdlog::info("desac replay: listening on {}:{} (environment {}, capacity {}, samples per insert {}, "
-                           "min size {})",
-                           host, *port, options.buffer.spec.name, options.buffer.capacity,
-                           options.buffer.limiter.samples_per_insert,
-                           options.buffer.limiter.min_size_to_sample);
+  spdlog::info(
+      "desac replay: listening on {}:{} (environment {}, capacity {}, samples per insert {}, "
+      "min size {})",
+      host, *port, options.buffer.spec.name, options.buffer.capacity, options.buffer.limiter.samples_per_insert,
+      options.buffer.limiter.min_size_to_sample);
   if (!options.checkpoint.dir.empty()) {
     const replay::ReplayInfo info = server.Info();
     spdlog::info("desac replay: checkpoints to {} every {} s; {}", options.checkpoint.dir,
-                             options.checkpoint.every_seconds,
-                             info.checkpoint_age_seconds >= 0
-                                 ? fmt::format("restored {} transitions ({} inserted in all)", info.size, info.inserted)
-                                 : std::string("none yet, starting empty"));
+                 options.checkpoint.every_seconds,
+                 info.checkpoint_age_seconds >= 0
+                     ? fmt::format("restored {} transitions ({} inserted in all)", info.size, info.inserted)
+                     : std::string("none yet, starting empty"));
   }
   running.store(&server);
   if (stop_on_signal.signal() != 0) server.Stop();
   server.Wait();
   const replay::ReplayInfo info = server.Info();
-  spdlog::info("desac replay: stopped; {} inserted, {} sampled, {} chunks refused",
-                           info.inserted, info.sampled, info.rejected_chunks);
+  spdlog::info("desac replay: stopped; {} inserted, {} sampled, {} chunks refused", info.inserted, info.sampled,
+               info.rejected_chunks);
   return kExitOk;
 }
 
@@ -93,7 +93,8 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   CLI::App* app = parent.add_subcommand("replay", "Serve the replay buffer over gRPC (ReplayService)");
   o->listen = "127.0.0.1:50051";  // where learner and actor look for it
   // The help shows the default preset's values.
-  (void)ApplyPreset(f->preset, [](const char*) { return false; }, o);
+  (void)ApplyPreset(
+      f->preset, [](const char*) { return false; }, o);
   app->add_option("--listen", o->listen, "host:port to bind (port 0 picks a free one)")->capture_default_str();
   app->add_option("--capacity", o->buffer.capacity, "Transitions kept")
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))

@@ -103,7 +103,8 @@ int Run(const StatusFlags& f, bool ask_learner) {
 Subcommand AddStatusCommand(CLI::App& parent) {
   auto f = std::make_shared<StatusFlags>();
   CLI::App* app = parent.add_subcommand(
-      "status", "Ask a learner (LearnerService.GetStatus) and/or a replay server (ReplayService.Info) what it is doing");
+      "status",
+      "Ask a learner (LearnerService.GetStatus) and/or a replay server (ReplayService.Info) what it is doing");
   app->add_option("--learner", f->learner, "host:port of the learner (not asked when only --replay is given)")
       ->capture_default_str();
   app->add_option("--replay", f->replay, "host:port of a replay server to ask (ReplayService.Info)");

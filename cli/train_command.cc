@@ -9,8 +9,8 @@
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
-#include "spdlog/spdlog.h"
 #include "job/trainer.h"
+#include "spdlog/spdlog.h"
 
 namespace desac::cli {
 namespace {
@@ -51,9 +51,10 @@ int Run(const TrainFlags& f) {
   running.store(nullptr);
   if (!status.ok()) return ReportError("train", status);
   if (stop_on_signal.signal() != 0) {
-    spdlog::info("desac train: stopped by signal {}; checkpoint in {}/checkpoint.pt, "
-                             "continue with --resume {}",
-                             stop_on_signal.signal(), out, out);
+    spdlog::info(
+        "desac train: stopped by signal {}; checkpoint in {}/checkpoint.pt, "
+        "continue with --resume {}",
+        stop_on_signal.signal(), out, out);
   } else {
     spdlog::info("desac train: done; {}/checkpoint.pt, metrics.jsonl, eval.json", out);
   }

@@ -48,7 +48,11 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f, bool embedded) {
                 "own), as a --config file, and exit");
   for (const char* flag : {"--preset", "--out"}) app->get_option(flag)->excludes("--resume");
   AddOptionFlags(
-      app, [](auto&& visit) { job::TrainOptions o; ForEachTrainingOption(o, visit); },
+      app,
+      [](auto&& visit) {
+        job::TrainOptions o;
+        ForEachTrainingOption(o, visit);
+      },
       [embedded](const common::OptionInfo& info) { return embedded || !job::IsEmbeddedOnly(info); }, &f->options);
 }
 

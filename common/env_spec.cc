@@ -5,8 +5,7 @@
 namespace desac {
 
 absl::Status EnvSpec::Validate() const {
-  if (observation_size < 1 || observation_size > kMaxSpaceSize || action_size < 1 ||
-      action_size > kMaxSpaceSize) {
+  if (observation_size < 1 || observation_size > kMaxSpaceSize || action_size < 1 || action_size > kMaxSpaceSize) {
     return absl::InvalidArgumentError(
         fmt::format("environment '{}': observation size {} and action size {} must be in [1, {}]", name,
                     observation_size, action_size, kMaxSpaceSize));

@@ -21,13 +21,13 @@
 namespace desac::common {
 
 struct OptionInfo {
-  const char* key;              // in its JSON object
-  const char* flag = nullptr;   // "--name" of `desac train` and `desac learner`; nullptr: --config only
-  const char* help = nullptr;   // the flag's help
+  const char* key;             // in its JSON object
+  const char* flag = nullptr;  // "--name" of `desac train` and `desac learner`; nullptr: --config only
+  const char* help = nullptr;  // the flag's help
   double min = -std::numeric_limits<double>::infinity();
   double max = std::numeric_limits<double>::infinity();
-  bool min_open = false;        // the value must be above min, not at it
-  bool with_resume = false;     // the flag may go with --resume (a machine's setting, not the run's)
+  bool min_open = false;     // the value must be above min, not at it
+  bool with_resume = false;  // the flag may go with --resume (a machine's setting, not the run's)
   // The flag's value times this is the field's (--turn-rate-deg sets radians).
   double flag_scale = 1.0;
   // A bool flag that sets the field to false (--hide-radar-distance).
@@ -117,10 +117,10 @@ absl::Status AssignOption(const nlohmann::json& value, const std::string& what, 
     field = value.get<std::string>();
   } else if constexpr (std::is_integral_v<F>) {
     if (!internal::AssignWholeNumber(value, &field)) {
-      const std::string range = sizeof(F) < 8 || std::is_unsigned_v<F>
-                                    ? fmt::format(" in [{}, {}]", std::numeric_limits<F>::min(),
-                                                  std::numeric_limits<F>::max())
-                                    : "";
+      const std::string range =
+          sizeof(F) < 8 || std::is_unsigned_v<F>
+              ? fmt::format(" in [{}, {}]", std::numeric_limits<F>::min(), std::numeric_limits<F>::max())
+              : "";
       return absl::InvalidArgumentError(fmt::format("{} must be a whole number{}, got {}", what, range, value.dump()));
     }
   } else {

@@ -40,11 +40,12 @@ std::pair<double, double> WilsonInterval(int64_t successes, int64_t trials, doub
   const double centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
   const double half = z * std::sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n)) / (1.0 + z2 / n);
   // At none or all the bound is the edge itself; computed, it rounds to ~1e-18 off it.
-  return {successes == 0 ? 0.0 : std::max(0.0, centre - half), successes == trials ? 1.0 : std::min(1.0, centre + half)};
+  return {successes == 0 ? 0.0 : std::max(0.0, centre - half),
+          successes == trials ? 1.0 : std::min(1.0, centre + half)};
 }
 
-BootstrapInterval BootstrapMeanDifference(const std::vector<double>& a, const std::vector<double>& b,
-                                          int resamples, double confidence, uint64_t seed) {
+BootstrapInterval BootstrapMeanDifference(const std::vector<double>& a, const std::vector<double>& b, int resamples,
+                                          double confidence, uint64_t seed) {
   Random random(seed);
   auto resampled_mean = [&](const std::vector<double>& v) {
     double sum = 0.0;

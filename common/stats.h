@@ -37,8 +37,7 @@ struct BootstrapInterval {
   double estimate = 0.0, low = 0.0, high = 0.0;
 };
 BootstrapInterval BootstrapMeanDifference(const std::vector<double>& a, const std::vector<double>& b,
-                                          int resamples = 10'000, double confidence = 0.95,
-                                          uint64_t seed = 1);
+                                          int resamples = 10'000, double confidence = 0.95, uint64_t seed = 1);
 
 // The exact two-sided permutation test of the difference in means: the share
 // of the ways to split the pooled values into groups of |a| and |b| whose
@@ -62,8 +61,7 @@ PermutationTest PermutationTestMeanDifference(const std::vector<double>& a, cons
 struct WelchInterval {
   double estimate = 0.0, low = 0.0, high = 0.0, df = 0.0;
 };
-WelchInterval WelchMeanDifference(const std::vector<double>& a, const std::vector<double>& b,
-                                  double confidence = 0.95);
+WelchInterval WelchMeanDifference(const std::vector<double>& a, const std::vector<double>& b, double confidence = 0.95);
 
 // Student's t distribution with `df` > 0 degrees of freedom (df need not be whole).
 double StudentTCdf(double t, double df);

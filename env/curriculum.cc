@@ -23,8 +23,8 @@ Curriculum::Curriculum() : stages_{{0, 1.0f}, {200'000, 4.0f}, {400'000, 9.0f}} 
 absl::StatusOr<Curriculum> Curriculum::Create(std::vector<CurriculumStage> stages) {
   if (stages.empty()) return absl::InvalidArgumentError("curriculum: needs at least one stage");
   if (stages.front().first_update != 0) {
-    return absl::InvalidArgumentError(fmt::format(
-        "curriculum: the first stage must start at update 0, not {}", stages.front().first_update));
+    return absl::InvalidArgumentError(
+        fmt::format("curriculum: the first stage must start at update 0, not {}", stages.front().first_update));
   }
   for (size_t i = 0; i < stages.size(); ++i) {
     const float scale = stages[i].detection_scale;
@@ -33,9 +33,8 @@ absl::StatusOr<Curriculum> Curriculum::Create(std::vector<CurriculumStage> stage
           fmt::format("curriculum: stage {} has detection scale {}, must be > 0", i, scale));
     }
     if (i > 0 && stages[i].first_update <= stages[i - 1].first_update) {
-      return absl::InvalidArgumentError(
-          fmt::format("curriculum: stage {} starts at update {}, not after stage {} ({})", i,
-                      stages[i].first_update, i - 1, stages[i - 1].first_update));
+      return absl::InvalidArgumentError(fmt::format("curriculum: stage {} starts at update {}, not after stage {} ({})",
+                                                    i, stages[i].first_update, i - 1, stages[i - 1].first_update));
     }
   }
   return Curriculum(std::move(stages));
@@ -53,8 +52,7 @@ absl::StatusOr<Curriculum> Curriculum::Parse(std::string_view text) {
     if (ok && at != std::string_view::npos) ok = ParseNumber(item.substr(at + 1), &stage.first_update);
     if (!ok) {
       return absl::InvalidArgumentError(fmt::format(
-          "curriculum: cannot read '{}' in '{}': expected SCALE@FIRST_UPDATE, e.g. 1@0,4@200000", item,
-          text));
+          "curriculum: cannot read '{}' in '{}': expected SCALE@FIRST_UPDATE, e.g. 1@0,4@200000", item, text));
     }
     stages.push_back(stage);
     start = comma + 1;
@@ -78,8 +76,6 @@ int Curriculum::StageAt(int64_t updates) const {
   return stage;
 }
 
-EnvParameters Curriculum::ParametersAt(int64_t updates) const {
-  return {{kDetectionScaleParameter, ScaleAt(updates)}};
-}
+EnvParameters Curriculum::ParametersAt(int64_t updates) const { return {{kDetectionScaleParameter, ScaleAt(updates)}}; }
 
 }  // namespace desac::env

@@ -35,10 +35,8 @@ inline SinCosResult SinCos(float angle) {
   r -= qf * 7.54978995489188216e-8f;
   const float r2 = r * r;
   const float s = r + r * r2 * (-1.6666654611e-1f + r2 * (8.3321608736e-3f + r2 * -1.9515295891e-4f));
-  const float c = 1.0f - 0.5f * r2 +
-                  r2 * r2 *
-                      (4.166664568298827e-2f +
-                       r2 * (-1.388731625493765e-3f + r2 * 2.443315711809948e-5f));
+  const float c =
+      1.0f - 0.5f * r2 + r2 * r2 * (4.166664568298827e-2f + r2 * (-1.388731625493765e-3f + r2 * 2.443315711809948e-5f));
   const int32_t quadrant = q & 3;
   const float sin_abs = (quadrant & 1) ? c : s;
   const float cos_abs = (quadrant & 1) ? s : c;

@@ -27,7 +27,8 @@ absl::Status PendulumOptions::Validate() const {
                                     {"max_speed", max_speed},
                                     {"max_torque", max_torque}}) {
     if (!(std::isfinite(value) && value > 0)) {
-      return absl::InvalidArgumentError(fmt::format("PendulumOptions.{} must be a finite number > 0, got {}", name, value));
+      return absl::InvalidArgumentError(
+          fmt::format("PendulumOptions.{} must be a finite number > 0, got {}", name, value));
     }
   }
   if (time_limit < 1) {

@@ -24,10 +24,11 @@ KernelParams::KernelParams(const RadarEnvOptions& o)
 // IEEE arithmetic (no FMA contraction; see env/CMakeLists.txt), so results do
 // not depend on the machine. The step is split into passes over blocks of lanes
 // because GCC vectorises each short branch-free loop but not their fusion.
-__attribute__((target_clones("avx512f", "avx2", "default"))) void StepLanes(
-    const KernelParams& p, const Lanes& lanes, const float* __restrict actions,
-    float* __restrict observations, float* __restrict rewards, Outcome* __restrict outcomes,
-    int64_t n) {
+__attribute__((target_clones("avx512f", "avx2", "default"))) void StepLanes(const KernelParams& p, const Lanes& lanes,
+                                                                            const float* __restrict actions,
+                                                                            float* __restrict observations,
+                                                                            float* __restrict rewards,
+                                                                            Outcome* __restrict outcomes, int64_t n) {
   constexpr int64_t kBlock = 256;
   float* __restrict xs = lanes.x;
   float* __restrict ys = lanes.y;
@@ -89,8 +90,7 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void StepLanes(
       r2[i] = (old2 & keep) | (s2 & ~keep);
       r3[i] = (old3 & keep) | (s3 & ~keep);
       const uint32_t detected = (target ^ 1u) & static_cast<uint32_t>(u < p_detect[j]);
-      const uint32_t timeout =
-          (target ^ 1u) & (detected ^ 1u) & static_cast<uint32_t>(ts[i] >= p.time_limit);
+      const uint32_t timeout = (target ^ 1u) & (detected ^ 1u) & static_cast<uint32_t>(ts[i] >= p.time_limit);
       outcome_codes[i] = static_cast<uint8_t>(target | (detected << 1) | (timeout * 3));
     }
     // The observation after the move.
@@ -118,14 +118,14 @@ void WriteObservation(const KernelParams& p, float x, float y, float heading, fl
   observation[4] = std::sqrt(dx * dx + dy * dy) * p.distance_observation_factor;
 }
 
-void ResetLane(const RadarEnvOptions& options, const KernelParams& params, const Lanes& lanes,
-               int64_t i, float* observation) {
+void ResetLane(const RadarEnvOptions& options, const KernelParams& params, const Lanes& lanes, int64_t i,
+               float* observation) {
   float heading;
   if (options.start_heading) {
     heading = WrapAngle(*options.start_heading);
   } else {
-    const float u = common::UniformFromBits(
-        common::Xoshiro128Next(lanes.rng0[i], lanes.rng1[i], lanes.rng2[i], lanes.rng3[i]));
+    const float u =
+        common::UniformFromBits(common::Xoshiro128Next(lanes.rng0[i], lanes.rng1[i], lanes.rng2[i], lanes.rng3[i]));
     heading = WrapAngle(-kPi + kTwoPi * u);
   }
   lanes.x[i] = options.start_x;

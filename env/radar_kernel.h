@@ -24,16 +24,15 @@ struct Lanes {
 // Steps lanes [0, n) once in ENV.md's order. Writes observations [n, 5]
 // (row-major, after the move), rewards [n] and outcomes [n]. Lanes that end
 // are not reset here.
-void StepLanes(const KernelParams& params, const Lanes& lanes, const float* actions,
-               float* observations, float* rewards, Outcome* outcomes, int64_t n);
+void StepLanes(const KernelParams& params, const Lanes& lanes, const float* actions, float* observations,
+               float* rewards, Outcome* outcomes, int64_t n);
 
 // Starts an episode in lane i: position, step count, and the heading (drawn
 // from the lane's generator unless fixed). Writes its observation to `observation`.
-void ResetLane(const RadarEnvOptions& options, const KernelParams& params, const Lanes& lanes,
-               int64_t i, float* observation);
+void ResetLane(const RadarEnvOptions& options, const KernelParams& params, const Lanes& lanes, int64_t i,
+               float* observation);
 
 // The observation at a position and heading.
-void WriteObservation(const KernelParams& params, float x, float y, float heading,
-                      float* observation);
+void WriteObservation(const KernelParams& params, float x, float y, float heading, float* observation);
 
 }  // namespace desac::env::internal

@@ -1,8 +1,8 @@
 #include "env/registry.h"
 
 #include "absl/strings/str_join.h"
-#include "fmt/format.h"
 #include "env/vec_env.h"
+#include "fmt/format.h"
 
 namespace desac::env {
 namespace {
@@ -63,9 +63,8 @@ absl::Status ValidateEnvOptions(const EnvOptions& options) {
   return (*e)->validate(options);
 }
 
-absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs,
-                                                       uint64_t run_seed, uint64_t actor_id,
-                                                       uint64_t first_env_index) {
+absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs, uint64_t run_seed,
+                                                       uint64_t actor_id, uint64_t first_env_index) {
   absl::StatusOr<const Entry*> e = Find(options.name);
   if (!e.ok()) return e.status();
   return (*e)->make(options, num_envs, run_seed, actor_id, first_env_index);

@@ -31,8 +31,7 @@ absl::StatusOr<EnvSpec> FindEnvSpec(std::string_view name);
 absl::Status ValidateEnvOptions(const EnvOptions& options);
 // K environments seeded EnvSeed(run_seed, actor_id, first_env_index + i).
 // InvalidArgument for an unknown name, bad options or num_envs < 1.
-absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs,
-                                                       uint64_t run_seed, uint64_t actor_id = 0,
-                                                       uint64_t first_env_index = 0);
+absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs, uint64_t run_seed,
+                                                       uint64_t actor_id = 0, uint64_t first_env_index = 0);
 
 }  // namespace desac::env

@@ -13,8 +13,7 @@ namespace {
 // Coordinate that keeps the random policy's stream apart from the environments'.
 constexpr uint64_t kPolicyStream = 0x706f6c696379ULL;
 
-void RunBlock(const ScriptedRolloutOptions& options, int64_t begin, int64_t end,
-              std::vector<EpisodeRecord>& records) {
+void RunBlock(const ScriptedRolloutOptions& options, int64_t begin, int64_t end, std::vector<EpisodeRecord>& records) {
   for (int64_t e = begin; e < end; ++e) {
     // Options were validated by the caller, so Create cannot fail.
     RadarEnv env = *RadarEnv::Create(options.env, EnvSeed(options.seed, 0, e));
@@ -24,9 +23,8 @@ void RunBlock(const ScriptedRolloutOptions& options, int64_t begin, int64_t end,
     RecordStart(env, &record);
     StepResult step;
     do {
-      const float action = options.policy == ScriptedPolicy::kConstant
-                               ? options.action
-                               : policy_random.Uniform(-1.0f, 1.0f);
+      const float action =
+          options.policy == ScriptedPolicy::kConstant ? options.action : policy_random.Uniform(-1.0f, 1.0f);
       step = env.Step(action);
       RecordStep(env, step, &record);
     } while (!step.done());
@@ -46,8 +44,7 @@ absl::Status ScriptedRolloutOptions::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::vector<EpisodeRecord>> RunScriptedEpisodes(
-    const ScriptedRolloutOptions& options) {
+absl::StatusOr<std::vector<EpisodeRecord>> RunScriptedEpisodes(const ScriptedRolloutOptions& options) {
   if (auto s = options.Validate(); !s.ok()) return s;
   std::vector<EpisodeRecord> records(options.episodes);
   const int64_t threads = std::min<int64_t>(options.threads, options.episodes);

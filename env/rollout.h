@@ -85,7 +85,6 @@ struct ScriptedRolloutOptions {
 // Episode e runs in the environment seeded EnvSeed(seed, 0, e) (the random
 // policy draws from its own stream), so the records are the same for every
 // thread count. InvalidArgument if `options` fail Validate().
-absl::StatusOr<std::vector<EpisodeRecord>> RunScriptedEpisodes(
-    const ScriptedRolloutOptions& options);
+absl::StatusOr<std::vector<EpisodeRecord>> RunScriptedEpisodes(const ScriptedRolloutOptions& options);
 
 }  // namespace desac::env

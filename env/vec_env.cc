@@ -9,9 +9,8 @@
 
 namespace desac::env {
 
-absl::StatusOr<VecEnv> VecEnv::Create(const RadarEnvOptions& options, int64_t num_envs,
-                                      uint64_t run_seed, uint64_t actor_id,
-                                      uint64_t first_env_index) {
+absl::StatusOr<VecEnv> VecEnv::Create(const RadarEnvOptions& options, int64_t num_envs, uint64_t run_seed,
+                                      uint64_t actor_id, uint64_t first_env_index) {
   if (auto s = options.Validate(); !s.ok()) return s;
   if (num_envs < 1) {
     return absl::InvalidArgumentError(fmt::format("VecEnv needs >= 1 environment, got {}", num_envs));
@@ -19,8 +18,8 @@ absl::StatusOr<VecEnv> VecEnv::Create(const RadarEnvOptions& options, int64_t nu
   return VecEnv(options, num_envs, run_seed, actor_id, first_env_index);
 }
 
-VecEnv::VecEnv(const RadarEnvOptions& options, int64_t num_envs, uint64_t run_seed,
-               uint64_t actor_id, uint64_t first_env_index)
+VecEnv::VecEnv(const RadarEnvOptions& options, int64_t num_envs, uint64_t run_seed, uint64_t actor_id,
+               uint64_t first_env_index)
     : options_(options),
       params_(options),
       x_(num_envs),
@@ -41,8 +40,7 @@ VecEnv::VecEnv(const RadarEnvOptions& options, int64_t num_envs, uint64_t run_se
       final_returns_(num_envs),
       final_lengths_(num_envs) {
   for (int64_t i = 0; i < num_envs; ++i) {
-    const common::Xoshiro128State s =
-        common::SeedXoshiro128(EnvSeed(run_seed, actor_id, first_env_index + i));
+    const common::Xoshiro128State s = common::SeedXoshiro128(EnvSeed(run_seed, actor_id, first_env_index + i));
     rng0_[i] = s.s0;
     rng1_[i] = s.s1;
     rng2_[i] = s.s2;
@@ -66,8 +64,7 @@ void VecEnv::Step(const float* actions) {
   const internal::Lanes lanes{x_.data(),    y_.data(),    heading_.data(), t_.data(),
                               rng0_.data(), rng1_.data(), rng2_.data(),    rng3_.data()};
   const int64_t n = size();
-  internal::StepLanes(params_, lanes, actions, observations_.data(), rewards_.data(),
-                      outcomes_.data(), n);
+  internal::StepLanes(params_, lanes, actions, observations_.data(), rewards_.data(), outcomes_.data(), n);
   int64_t ended = 0;
   for (int64_t i = 0; i < n; ++i) {
     const Outcome o = outcomes_[i];

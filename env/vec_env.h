@@ -18,9 +18,8 @@ namespace desac::env {
 class VecEnv final : public BatchEnv {
  public:
   // InvalidArgument if `options` fail Validate() or num_envs < 1.
-  static absl::StatusOr<VecEnv> Create(const RadarEnvOptions& options, int64_t num_envs,
-                                       uint64_t run_seed, uint64_t actor_id = 0,
-                                       uint64_t first_env_index = 0);
+  static absl::StatusOr<VecEnv> Create(const RadarEnvOptions& options, int64_t num_envs, uint64_t run_seed,
+                                       uint64_t actor_id = 0, uint64_t first_env_index = 0);
 
   // Starts an episode in every environment. Called by Create().
   void Reset();

@@ -26,7 +26,8 @@ constexpr int kCandidates = 9;
 
 // Whether throttling needs u_e at (s, pi(s)) or at candidate actions.
 bool ThrottleNeedsUncertainty(const EvalOptions& o) {
-  return o.throttle && (o.throttle->trigger == Trigger::kUncertainty || o.throttle->fallback == Fallback::kLeastUncertain);
+  return o.throttle &&
+         (o.throttle->trigger == Trigger::kUncertainty || o.throttle->fallback == Fallback::kLeastUncertain);
 }
 
 // The least-uncertain fallback's action at one observation.
@@ -85,14 +86,24 @@ absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, 
           const float* observation = &obs[j * env::kRadarObservationSize];
           bool fire = false;
           switch (o.throttle->trigger) {
-            case Trigger::kUncertainty: fire = ue[j] > o.throttle->threshold; break;
-            case Trigger::kRandom: fire = trigger_random.Uniform() < o.throttle->threshold; break;
-            case Trigger::kDistance: fire = envs[i].radar_distance() < o.throttle->threshold; break;
+            case Trigger::kUncertainty:
+              fire = ue[j] > o.throttle->threshold;
+              break;
+            case Trigger::kRandom:
+              fire = trigger_random.Uniform() < o.throttle->threshold;
+              break;
+            case Trigger::kDistance:
+              fire = envs[i].radar_distance() < o.throttle->threshold;
+              break;
           }
           if (fire) {
             switch (o.throttle->fallback) {
-              case Fallback::kHold: a = 0.0f; break;
-              case Fallback::kTurnAway: a = env::TurnAwayFromRadar(o.env, observation); break;
+              case Fallback::kHold:
+                a = 0.0f;
+                break;
+              case Fallback::kTurnAway:
+                a = env::TurnAwayFromRadar(o.env, observation);
+                break;
               case Fallback::kLeastUncertain: {
                 absl::StatusOr<float> least = LeastUncertainAction(agent, observation);
                 if (!least.ok()) return least.status();
@@ -146,14 +157,17 @@ const std::vector<std::string>& TriggerNames() {
   return kNames;
 }
 
-absl::StatusOr<Trigger> ParseTrigger(std::string_view name) { return ParseName<Trigger>("trigger", name, TriggerNames()); }
+absl::StatusOr<Trigger> ParseTrigger(std::string_view name) {
+  return ParseName<Trigger>("trigger", name, TriggerNames());
+}
 
 absl::Status EvalOptions::Validate() const {
   if (auto s = env.Validate(); !s.ok()) return s;
   if (episodes < 1) return absl::InvalidArgumentError(fmt::format("episodes must be >= 1, got {}", episodes));
   if (threads < 1) return absl::InvalidArgumentError(fmt::format("threads must be >= 1, got {}", threads));
   if (throttle && !(throttle->threshold >= 0.0 && std::isfinite(throttle->threshold))) {
-    return absl::InvalidArgumentError(fmt::format("throttle threshold must be finite and >= 0, got {}", throttle->threshold));
+    return absl::InvalidArgumentError(
+        fmt::format("throttle threshold must be finite and >= 0, got {}", throttle->threshold));
   }
   if (throttle && throttle->trigger == Trigger::kRandom && throttle->threshold > 1.0) {
     return absl::InvalidArgumentError(
@@ -167,8 +181,8 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
   absl::StatusOr<std::unique_ptr<model::Agent>> probe = model::Agent::Load(path, o.seed);
   if (!probe.ok()) return probe.status();
   if (ThrottleNeedsUncertainty(o) && !(*probe)->has_uncertainty()) {
-    return absl::FailedPreconditionError(fmt::format(
-        "this throttling needs u_e, and '{}' has no quantile critics (a SAC checkpoint?)", path));
+    return absl::FailedPreconditionError(
+        fmt::format("this throttling needs u_e, and '{}' has no quantile critics (a SAC checkpoint?)", path));
   }
   const bool uncertainty = (*probe)->has_uncertainty() && (o.uncertainty || ThrottleNeedsUncertainty(o));
   std::vector<env::EpisodeRecord> records(o.episodes);

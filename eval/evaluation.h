@@ -19,10 +19,10 @@ namespace desac::eval {
 
 // What a throttled step does instead of the policy's action.
 enum class Fallback {
-  kHold,           // action 0: hold the heading
-  kTurnAway,       // env::TurnAwayFromRadar: an oracle, it steers by where the radar is
-  kLeastUncertain, // of nine actions evenly spaced in [-1, 1], the one of lowest u_e(s, a):
-                   // only what the agent observes and its own critics
+  kHold,            // action 0: hold the heading
+  kTurnAway,        // env::TurnAwayFromRadar: an oracle, it steers by where the radar is
+  kLeastUncertain,  // of nine actions evenly spaced in [-1, 1], the one of lowest u_e(s, a):
+                    // only what the agent observes and its own critics
 };
 // "hold", "turn-away", "least-uncertain": the names of the Fallback values, in their order.
 const std::vector<std::string>& FallbackNames();

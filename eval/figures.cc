@@ -8,8 +8,7 @@
 namespace desac::eval {
 
 absl::StatusOr<std::vector<std::vector<std::pair<float, float>>>> PolicyPaths(
-    const std::string& checkpoint, const std::vector<double>& headings_degrees,
-    const env::RadarEnvOptions& env) {
+    const std::string& checkpoint, const std::vector<double>& headings_degrees, const env::RadarEnvOptions& env) {
   absl::StatusOr<std::unique_ptr<model::Agent>> agent = model::Agent::Load(checkpoint, 1);
   if (!agent.ok()) return agent.status();
   std::vector<std::vector<std::pair<float, float>>> paths;
@@ -33,9 +32,8 @@ absl::StatusOr<std::vector<std::vector<std::pair<float, float>>>> PolicyPaths(
   return paths;
 }
 
-absl::StatusOr<UncertaintyGrid> UncertaintyMap(const std::string& checkpoint, float x_min,
-                                               float x_max, int nx, float y_min, float y_max,
-                                               int ny, float heading,
+absl::StatusOr<UncertaintyGrid> UncertaintyMap(const std::string& checkpoint, float x_min, float x_max, int nx,
+                                               float y_min, float y_max, int ny, float heading,
                                                const env::RadarEnvOptions& env) {
   if (nx < 2 || ny < 2) return absl::InvalidArgumentError("uncertainty map: need at least 2x2 points");
   absl::StatusOr<std::unique_ptr<model::Agent>> agent = model::Agent::Load(checkpoint, 1);
@@ -58,8 +56,7 @@ absl::StatusOr<UncertaintyGrid> UncertaintyMap(const std::string& checkpoint, fl
   (*agent)->Act(obs.data(), n, /*deterministic=*/true, actions.data());
   grid.epistemic.resize(n);
   grid.aleatoric.resize(n);
-  if (auto st = (*agent)->Uncertainty(obs.data(), actions.data(), n, grid.epistemic.data(),
-                                      grid.aleatoric.data());
+  if (auto st = (*agent)->Uncertainty(obs.data(), actions.data(), n, grid.epistemic.data(), grid.aleatoric.data());
       !st.ok()) {
     return st;
   }

@@ -38,8 +38,8 @@ class ReplayBufferSink final : public actor::TransitionSink {
 // do not depend on thread timing.
 class BoardPolicySource final : public actor::PolicySource {
  public:
-  BoardPolicySource(const PolicyBoard& board, const ReplayBufferSink& sink, int64_t batch_size,
-                    int64_t first_version, std::function<bool()> in_warmup, const std::atomic<bool>& stop)
+  BoardPolicySource(const PolicyBoard& board, const ReplayBufferSink& sink, int64_t batch_size, int64_t first_version,
+                    std::function<bool()> in_warmup, const std::atomic<bool>& stop)
       : board_(board),
         sink_(sink),
         batch_size_(batch_size),
@@ -64,9 +64,7 @@ class CallbackReporter final : public actor::EpisodeReporter {
  public:
   using Callback = std::function<void(int64_t, const std::vector<env::EpisodeRecord>&)>;
   explicit CallbackReporter(Callback callback) : callback_(std::move(callback)) {}
-  void Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) override {
-    callback_(env_steps, ended);
-  }
+  void Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) override { callback_(env_steps, ended); }
 
  private:
   const Callback callback_;

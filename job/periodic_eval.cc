@@ -35,8 +35,7 @@ bool BetterEvaluation(const PeriodicEval& candidate, const PeriodicEval* best, i
   return candidate.return_mean > best->return_mean;
 }
 
-PeriodicEval Summarize(const eval::EvalResult& result, int64_t update, int curriculum_stage,
-                       float detection_scale) {
+PeriodicEval Summarize(const eval::EvalResult& result, int64_t update, int curriculum_stage, float detection_scale) {
   PeriodicEval e;
   e.update = update;
   e.curriculum_stage = curriculum_stage;

@@ -35,8 +35,7 @@ struct PeriodicEval {
 bool BetterEvaluation(const PeriodicEval& candidate, const PeriodicEval* best, int last_stage);
 
 // The evaluation of the checkpoint at `update` (seconds and best not set).
-PeriodicEval Summarize(const eval::EvalResult& result, int64_t update, int curriculum_stage,
-                       float detection_scale);
+PeriodicEval Summarize(const eval::EvalResult& result, int64_t update, int curriculum_stage, float detection_scale);
 
 // Every field but `best`.
 nlohmann::json PeriodicEvalToJson(const PeriodicEval& e);

@@ -35,7 +35,7 @@ class EpisodeWindow {
   std::vector<env::EpisodeRecord> Window() const;
 
   struct Recent {
-    int64_t episodes = 0;  // all of them, since the run began
+    int64_t episodes = 0;                        // all of them, since the run began
     double return_mean = 0, detection_rate = 0;  // over the last kRecent
   };
   Recent Summary() const;

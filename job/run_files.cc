@@ -30,10 +30,10 @@ absl::StatusOr<bool> RunFiles::RestoreReplay(replay::ReplayBuffer* buffer) const
 
 absl::Status RunFiles::CreateForNewRun() const {
   if (std::filesystem::exists(Checkpoint())) {
-    return absl::FailedPreconditionError(fmt::format(
-        "'{}' already holds a run ({}); continue it with --resume {} (or --resume-if-exists), or choose "
-        "another --out",
-        dir_, Checkpoint(), dir_));
+    return absl::FailedPreconditionError(
+        fmt::format("'{}' already holds a run ({}); continue it with --resume {} (or --resume-if-exists), or choose "
+                    "another --out",
+                    dir_, Checkpoint(), dir_));
   }
   std::error_code ec;
   std::filesystem::create_directories(dir_, ec);

@@ -66,8 +66,8 @@ absl::StatusOr<RunState> RunStateFromJson(const std::string& text, const std::st
     }
   }
   if (version > kRunStateVersion) {
-    return refuse(fmt::format("has format version {}, newer than this build's {}: use a newer desac", version,
-                              kRunStateVersion));
+    return refuse(
+        fmt::format("has format version {}, newer than this build's {}: use a newer desac", version, kRunStateVersion));
   }
   if (!j.contains(key::kExtraTrainOptions)) return refuse(fmt::format("has no {}", key::kExtraTrainOptions));
   if (auto st = FromJson(j[key::kExtraTrainOptions], &s.options); !st.ok()) return refuse(std::string(st.message()));

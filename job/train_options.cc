@@ -20,8 +20,8 @@ void ApplyFast(TrainOptions* o) {
   o->learner.actor_lr = 3e-4;
   o->learner.critic_lr = 1e-3;  // values of ~100 need a faster critic than 1e-4
   o->learner.alpha_lr = 3e-4;
-  o->learner.tau = 0.02;        // the terminal reward propagates 4x faster
-  o->learner.quantiles = 16;    // half the cost of K = 32
+  o->learner.tau = 0.02;      // the terminal reward propagates 4x faster
+  o->learner.quantiles = 16;  // half the cost of K = 32
   o->learner.target_quantiles = 16;
   o->updates = 50'000;
   o->curriculum = "1@0,4@12500,9@25000";
@@ -53,12 +53,11 @@ absl::Status TrainOptions::Validate() const {
   for (const auto& [ok, what] : checks) {
     if (!ok) return absl::InvalidArgumentError(fmt::format("train option {}", what));
   }
-  if (ResolvedErrorBuffer() < learner.batch_size + samples_per_insert * envs_per_actor &&
-      samples_per_insert > 0) {
-    return absl::InvalidArgumentError(fmt::format(
-        "train option error_buffer ({}) must cover one batch ({}) plus one actor step "
-        "(samples_per_insert x envs_per_actor = {})",
-        ResolvedErrorBuffer(), learner.batch_size, samples_per_insert * envs_per_actor));
+  if (ResolvedErrorBuffer() < learner.batch_size + samples_per_insert * envs_per_actor && samples_per_insert > 0) {
+    return absl::InvalidArgumentError(
+        fmt::format("train option error_buffer ({}) must cover one batch ({}) plus one actor step "
+                    "(samples_per_insert x envs_per_actor = {})",
+                    ResolvedErrorBuffer(), learner.batch_size, samples_per_insert * envs_per_actor));
   }
   return absl::OkStatus();
 }
@@ -130,21 +129,22 @@ absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
     }
     return o;
   }
-  return absl::InvalidArgumentError(
-      fmt::format("unknown preset '{}': expected fast, fast-paper-lr or paper", name));
+  return absl::InvalidArgumentError(fmt::format("unknown preset '{}': expected fast, fast-paper-lr or paper", name));
 }
 
 nlohmann::json EnvJson(const env::RadarEnvOptions& options) {
   env::RadarEnvOptions o = options;
   nlohmann::json j = nlohmann::json::object();
-  env::ForEachEnvOption(o, [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
+  env::ForEachEnvOption(
+      o, [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
   return j;
 }
 
 void to_json(nlohmann::json& j, const TrainOptions& options) {
   TrainOptions o = options;
   j = nlohmann::json::object();
-  ForEachTrainOption(o, [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
+  ForEachTrainOption(o,
+                     [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
   j["learner"] = o.learner;
 }
 
@@ -155,8 +155,7 @@ absl::Status FromJson(const nlohmann::json& j, TrainOptions* o) {
       if (auto s = FromJson(value, &o->learner); !s.ok()) return s;
       continue;
     }
-    const absl::Status s =
-        common::AssignJsonOption([&](auto&& f) { ForEachTrainOption(*o, f); }, key, value, "train");
+    const absl::Status s = common::AssignJsonOption([&](auto&& f) { ForEachTrainOption(*o, f); }, key, value, "train");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }
   return o->Validate();

@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "common/option_table.h"
 #include "actor/actor_core.h"
+#include "common/option_table.h"
 #include "env/radar_env.h"
 #include "env/radar_option_table.h"
 #include "env/registry.h"
@@ -95,8 +95,8 @@ void ForEachTrainOption(TrainOptions& o, F&& f) {
   f(OptionInfo{"max_skipped_in_a_row", nullptr, nullptr, 1}, o.max_skipped_in_a_row);
   f(OptionInfo{"eval_episodes", "--eval-episodes", "Episodes of the final evaluation", 0, 1e8}, o.eval_episodes);
   f(OptionInfo{"eval_threads", nullptr, nullptr, 0, 1024}, o.eval_threads);
-  f(OptionInfo{"eval_every", "--eval-every", "Periodic evaluation every E updates, 0 = none (default: the preset's)",
-               0, 1e9},
+  f(OptionInfo{"eval_every", "--eval-every", "Periodic evaluation every E updates, 0 = none (default: the preset's)", 0,
+               1e9},
     o.eval_every);
   f(OptionInfo{"eval_episodes_periodic", nullptr, nullptr, 1}, o.eval_episodes_periodic);
   env::ForEachEnvOption(o.env, f);

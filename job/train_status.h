@@ -58,7 +58,7 @@ struct TrainStatus {
   std::string algo;
   int64_t train_steps = 0, total_train_steps = 0, env_steps = 0, weights_version = 0;
   double updates_per_second = 0, env_steps_per_second = 0;  // over the last ~10 s
-  int actors_connected = 0;  // actor threads; the learner service counts remote ones
+  int actors_connected = 0;                                 // actor threads; the learner service counts remote ones
   int64_t replay_size = 0, replay_capacity = 0;
   float detection_scale = 0;
   int curriculum_stage = 0;

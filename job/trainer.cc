@@ -49,8 +49,9 @@ struct Interval {
   void Fill(const learner::UpdateReport& last, TrainProgress* p) const {
     const double n = static_cast<double>(updates);
     p->policy_lag = lag / n;
-    p->last = {last.update,           sum.critic_loss / n, sum.actor_loss / n,  last.alpha,        sum.epistemic_mean / n,
-               sum.aleatoric_mean / n, sum.q_mean / n,      sum.log_pi_mean / n, sum.seconds / n};
+    p->last = {last.update,    sum.critic_loss / n,    sum.actor_loss / n,
+               last.alpha,     sum.epistemic_mean / n, sum.aleatoric_mean / n,
+               sum.q_mean / n, sum.log_pi_mean / n,    sum.seconds / n};
     p->update_ms = 1e3 * p->last.seconds;
   }
 };
@@ -82,12 +83,12 @@ struct Trainer::Impl {
   // either came one after the other (learner thread only).
   std::atomic<int64_t> skipped_updates{0}, refused_batches{0};
   int64_t skipped_in_a_row = 0;
-  int64_t first_version = 0;        // learner->policy_version() when this session began
-  double previous_seconds = 0;      // of earlier sessions of a resumed run
+  int64_t first_version = 0;    // learner->policy_version() when this session began
+  double previous_seconds = 0;  // of earlier sessions of a resumed run
   const Clock::time_point created = Clock::now();
 
   EpisodeWindow episodes;
-  std::unique_ptr<LoopStats> loop;  // made once the learner's initial alpha is known
+  std::unique_ptr<LoopStats> loop;   // made once the learner's initial alpha is known
   std::optional<PeriodicEval> best;  // learner thread only
 
   int LastStage() const { return static_cast<int>(curriculum.stages().size()) - 1; }
@@ -136,8 +137,8 @@ void Trainer::Impl::ActorThread(int actor_id) {
   std::unique_ptr<actor::ActorCore> core =
       *actor::ActorCore::Create(options.ActorOptions(actor_id));  // validated with the options
   ReplayBufferSink sink(*local_replay);
-  BoardPolicySource policies(board, sink, options.learner.batch_size, first_version, [this] { return InWarmup(); },
-                             stop);
+  BoardPolicySource policies(
+      board, sink, options.learner.batch_size, first_version, [this] { return InWarmup(); }, stop);
   CallbackReporter reporter([this](int64_t steps, const auto& ended) { CountSteps(steps, ended); });
   // Ends when the buffer closes; an error of its own ends the run with it.
   absl::Status s = actor::Run(*core, policies, sink, reporter, core->envs());
@@ -183,8 +184,8 @@ absl::StatusOr<PeriodicEval> Trainer::Impl::EvaluatePeriodically(double seconds)
   e.uncertainty = false;  // not needed for the criterion; costs a critic pass a step
   absl::StatusOr<eval::EvalResult> result = eval::EvaluateCheckpoint(files.Checkpoint(), e);
   if (!result.ok()) return result.status();
-  PeriodicEval p = Summarize(*result, learner->updates(), curriculum.StageAt(learner->updates()),
-                             e.env.detection_scale);
+  PeriodicEval p =
+      Summarize(*result, learner->updates(), curriculum.StageAt(learner->updates()), e.env.detection_scale);
   if (BetterEvaluation(p, best ? &*best : nullptr, LastStage())) {
     if (auto s = files.CopyCheckpointToBest(); !s.ok()) return s;
     p.best = true;
@@ -273,8 +274,8 @@ TrainProgress Trainer::Impl::Progress(const Interval& interval, const learner::U
 Trainer::Trainer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Trainer::~Trainer() = default;
 
-absl::StatusOr<TrainOptions> Trainer::RunOptions(const TrainOptions& requested, const std::string& out_dir,
-                                                 bool resume, bool remote) {
+absl::StatusOr<TrainOptions> Trainer::RunOptions(const TrainOptions& requested, const std::string& out_dir, bool resume,
+                                                 bool remote) {
   if (!resume) return requested;
   absl::StatusOr<RunState> state = RunFiles(out_dir).ReadRunState();
   if (!state.ok()) return state.status();
@@ -286,9 +287,8 @@ absl::StatusOr<TrainOptions> Trainer::RunOptions(const TrainOptions& requested, 
   return saved;
 }
 
-absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& requested,
-                                                         const std::string& out_dir, bool resume,
-                                                         std::unique_ptr<replay::BatchSource> remote) {
+absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& requested, const std::string& out_dir,
+                                                         bool resume, std::unique_ptr<replay::BatchSource> remote) {
   auto impl = std::make_unique<Impl>();
   impl->files = RunFiles(out_dir);
   absl::StatusOr<TrainOptions> options = RunOptions(requested, out_dir, resume, remote != nullptr);

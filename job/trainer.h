@@ -35,15 +35,15 @@ class Trainer {
   // from the snapshot written with that checkpoint (metrics rows after the
   // checkpoint's update are dropped, as they will come again). With
   // `remote`, batches come from it and no actor thread or local buffer is made.
-  static absl::StatusOr<std::unique_ptr<Trainer>> Create(
-      const TrainOptions& options, const std::string& out_dir, bool resume,
-      std::unique_ptr<replay::BatchSource> remote = nullptr);
+  static absl::StatusOr<std::unique_ptr<Trainer>> Create(const TrainOptions& options, const std::string& out_dir,
+                                                         bool resume,
+                                                         std::unique_ptr<replay::BatchSource> remote = nullptr);
 
   // The options Create(requested, out_dir, resume, remote) runs with: the
   // checkpoint's when resuming (but this machine's thread counts, and
   // actor_threads 0 exactly when `remote`), else `requested`.
-  static absl::StatusOr<TrainOptions> RunOptions(const TrainOptions& requested, const std::string& out_dir,
-                                                 bool resume, bool remote);
+  static absl::StatusOr<TrainOptions> RunOptions(const TrainOptions& requested, const std::string& out_dir, bool resume,
+                                                 bool remote);
 
   // Trains until the update budget is spent or Stop() is called, then writes
   // the final checkpoint and (unless stopped) the evaluation. on_eval sees

@@ -46,8 +46,8 @@ class CriticEnsemble {
 
   // Steps 1-4, without gradients: a' ~ pi(s') and the ensemble's own draws
   // from `generator`, then y from the target critics.
-  virtual CriticTargets Targets(const BatchTensors& b, model::internal::Actor& actor,
-                                at::Generator& generator, double alpha, UpdateProbe* probe) = 0;
+  virtual CriticTargets Targets(const BatchTensors& b, model::internal::Actor& actor, at::Generator& generator,
+                                double alpha, UpdateProbe* probe) = 0;
   // Step 5: one Adam step of each critic against y, critic i drawing from
   // its own stream for update `update`; returns the mean loss over critics,
   // or nullopt, with no critic changed, if a loss or a gradient is not finite.

@@ -39,11 +39,9 @@ BatchTensors ToTensors(const replay::Transitions& t) {
     return torch::from_blob(const_cast<float*>(v.data()), shape, torch::kFloat32);
   };
   const Tensor terminated =
-      torch::from_blob(const_cast<uint8_t*>(t.terminated.data()), {b, 1}, torch::kUInt8)
-          .to(torch::kFloat32);
-  return {blob(t.observations, {b, t.observation_size}), blob(t.actions, {b, t.action_size}),
-          blob(t.rewards, {b, 1}), blob(t.next_observations, {b, t.observation_size}),
-          1.0 - terminated};
+      torch::from_blob(const_cast<uint8_t*>(t.terminated.data()), {b, 1}, torch::kUInt8).to(torch::kFloat32);
+  return {blob(t.observations, {b, t.observation_size}), blob(t.actions, {b, t.action_size}), blob(t.rewards, {b, 1}),
+          blob(t.next_observations, {b, t.observation_size}), 1.0 - terminated};
 }
 
 // An update allocates and frees the same few-MiB tensors thousands of times a
@@ -99,8 +97,8 @@ struct Learner::Impl {
                   UpdateProbe* probe, UpdateReport* report);
   // Steps 6 (the actor's part) and 7, given the critics' term at a^; false,
   // with nothing changed, if the actor's gradient is not finite.
-  bool UpdateActorAndAlpha(const model::internal::PolicySample& sample, const internal::ActorTerm& term,
-                           double alpha, UpdateProbe* probe, UpdateReport* report);
+  bool UpdateActorAndAlpha(const model::internal::PolicySample& sample, const internal::ActorTerm& term, double alpha,
+                           UpdateProbe* probe, UpdateReport* report);
   // "" if every weight is finite, else the first module that is not.
   std::string FirstNonFiniteModule() const;
 };
@@ -144,16 +142,14 @@ std::string Learner::Impl::FirstNonFiniteModule() const {
   return "";
 }
 
-bool Learner::Impl::UpdateActorAndAlpha(const model::internal::PolicySample& sample,
-                                        const internal::ActorTerm& term, double alpha, UpdateProbe* probe,
-                                        UpdateReport* report) {
+bool Learner::Impl::UpdateActorAndAlpha(const model::internal::PolicySample& sample, const internal::ActorTerm& term,
+                                        double alpha, UpdateProbe* probe, UpdateReport* report) {
   const int batch = options.batch_size;
   // L_actor = mean_b (alpha log pi^ - Q(s, a^)): the Q part enters through its
   // gradient at a^, computed by the critics' workers.
   const Tensor entropy_term = (alpha * sample.log_prob).mean();
   actor_optimizer->zero_grad();
-  torch::autograd::backward({entropy_term, sample.action},
-                            {torch::ones_like(entropy_term), -term.dq_da / batch});
+  torch::autograd::backward({entropy_term, sample.action}, {torch::ones_like(entropy_term), -term.dq_da / batch});
   if (probe) {
     probe->actor_noise = internal::ToVector(sample.noise);
     probe->actor_gradient.clear();
@@ -209,11 +205,10 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Create(const LearnerOptions& o
   }
 }
 
-absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, UpdateScope scope,
-                                             UpdateProbe* probe) {
+absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, UpdateScope scope, UpdateProbe* probe) {
   if (batch.size() != impl_->options.batch_size) {
-    return absl::InvalidArgumentError(fmt::format("learner update: batch of {} transitions, need {}",
-                                                  batch.size(), impl_->options.batch_size));
+    return absl::InvalidArgumentError(
+        fmt::format("learner update: batch of {} transitions, need {}", batch.size(), impl_->options.batch_size));
   }
   const model::NetworkOptions& network = impl_->options.network;
   if (batch.observation_size != network.observation_size || batch.action_size != network.action_size) {
@@ -230,8 +225,8 @@ absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, U
   const OneTorchThread one_thread;
   try {
     const BatchTensors b = ToTensors(batch);
-    at::Generator generator = internal::StreamGenerator(
-        {impl_->options.seed, kLearnerStream, static_cast<uint64_t>(impl_->updates)});
+    at::Generator generator =
+        internal::StreamGenerator({impl_->options.seed, kLearnerStream, static_cast<uint64_t>(impl_->updates)});
     const double alpha = impl_->log_alpha.exp().item<double>();
     if (probe) {
       *probe = UpdateProbe();
@@ -252,8 +247,7 @@ absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, U
 
 namespace {
 
-void WriteModule(torch::serialize::OutputArchive& root, const std::string& key,
-                 const torch::nn::Module& module) {
+void WriteModule(torch::serialize::OutputArchive& root, const std::string& key, const torch::nn::Module& module) {
   torch::serialize::OutputArchive sub;
   module.save(sub);
   root.write(key, sub);
@@ -334,8 +328,7 @@ absl::StatusOr<std::string> Learner::ReadExtra(const std::string& path) {
   return extra.toStringRef();
 }
 
-absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path,
-                                                       const LearnerOptions& threads) {
+absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path, const LearnerOptions& threads) {
   absl::StatusOr<torch::serialize::InputArchive> archive = OpenCheckpoint(path);
   if (!archive.ok()) return archive.status();
   try {
@@ -348,8 +341,7 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path,
     if (!archive->try_read(checkpoint::kNetwork, network_json)) {
       return absl::InvalidArgumentError(fmt::format("'{}' is not a learner checkpoint", path));
     }
-    absl::StatusOr<model::NetworkOptions> network =
-        model::internal::NetworkOptionsFromJson(network_json.toStringRef());
+    absl::StatusOr<model::NetworkOptions> network = model::internal::NetworkOptionsFromJson(network_json.toStringRef());
     if (!network.ok()) return network.status();
     LearnerOptions options;
     options.network.observation_size = network->observation_size;

@@ -30,13 +30,13 @@ struct UpdateReport {
 // a test can recompute steps 4 and 6 from the networks with its own formulas.
 // Row-major copies; DESAC's taus and targets are [B, K] / [B, K'], SAC's target [B].
 struct UpdateProbe {
-  double alpha = 0;                                    // the alpha the update used
-  std::vector<float> next_actions, next_log_pi;        // a', log pi' [B] (steps 1, full updates)
-  std::vector<float> target_taus;                      // tau' [B, K'] (DESAC)
-  std::vector<float> target;                           // y
-  std::vector<float> actor_noise;                      // eps of a^ = tanh(mu + std eps) [B]
-  std::vector<float> actor_taus;                       // the taus the critics saw in step 6, beta tau^ (DESAC)
-  std::vector<float> actor_gradient;                   // dL_actor / d(actor parameters), flattened
+  double alpha = 0;                              // the alpha the update used
+  std::vector<float> next_actions, next_log_pi;  // a', log pi' [B] (steps 1, full updates)
+  std::vector<float> target_taus;                // tau' [B, K'] (DESAC)
+  std::vector<float> target;                     // y
+  std::vector<float> actor_noise;                // eps of a^ = tanh(mu + std eps) [B]
+  std::vector<float> actor_taus;                 // the taus the critics saw in step 6, beta tau^ (DESAC)
+  std::vector<float> actor_gradient;             // dL_actor / d(actor parameters), flattened
 };
 
 // Which steps of ALGORITHM.md an update runs.
@@ -56,8 +56,7 @@ class Learner {
   // which come from `threads` (its workers field), and the critic's implementation
   // (reference_critic). InvalidArgument for a file that is not a checkpoint
   // or holds a non-finite weight.
-  static absl::StatusOr<std::unique_ptr<Learner>> Load(const std::string& path,
-                                                       const LearnerOptions& threads);
+  static absl::StatusOr<std::unique_ptr<Learner>> Load(const std::string& path, const LearnerOptions& threads);
 
   // One update from batch_size transitions. InvalidArgument for a batch of the
   // wrong size or shape, or one that fails replay::ValidateTransitions;
@@ -66,8 +65,7 @@ class Learner {
   // changes), or the actor's loss or gradient (the critics' step stays, the
   // rest is skipped). updates() counts only updates that ran, so no weight
   // ever becomes non-finite through an update.
-  absl::StatusOr<UpdateReport> Update(const replay::Transitions& batch,
-                                      UpdateScope scope = UpdateScope::kFull,
+  absl::StatusOr<UpdateReport> Update(const replay::Transitions& batch, UpdateScope scope = UpdateScope::kFull,
                                       UpdateProbe* probe = nullptr);
 
   // Writes a checkpoint durably (common::WriteFileDurably: the old file stays

@@ -35,15 +35,16 @@ int LearnerOptions::ResolvedWorkers() const { return workers > 0 ? workers : std
 void to_json(nlohmann::json& j, const LearnerOptions& options) {
   LearnerOptions o = options;
   j = nlohmann::json::object();
-  ForEachLearnerOption(o, [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
+  ForEachLearnerOption(
+      o, [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
 }
 
 absl::Status FromJson(const nlohmann::json& j, LearnerOptions* o) {
   if (!j.is_object()) return absl::InvalidArgumentError("learner options must be a JSON object");
   for (const auto& [key, value] : j.items()) {
     if (key == kRetiredIntraOpThreads) continue;
-    const absl::Status s = common::AssignJsonOption(
-        [&](auto&& f) { ForEachLearnerOption(*o, f); }, key, value, "learner");
+    const absl::Status s =
+        common::AssignJsonOption([&](auto&& f) { ForEachLearnerOption(*o, f); }, key, value, "learner");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }
   return o->Validate();

@@ -20,8 +20,8 @@ class SacEnsemble : public CriticEnsemble {
     }
   }
 
-  CriticTargets Targets(const BatchTensors& b, model::internal::Actor& actor, at::Generator& generator,
-                        double alpha, UpdateProbe* probe) override {
+  CriticTargets Targets(const BatchTensors& b, model::internal::Actor& actor, at::Generator& generator, double alpha,
+                        UpdateProbe* probe) override {
     torch::NoGradGuard no_grad;
     const model::internal::PolicySample next = SamplePolicy(actor, b.next_obs, generator);
     std::vector<Tensor> qt(size());
@@ -45,9 +45,8 @@ class SacEnsemble : public CriticEnsemble {
 
   ActorTerm AtAction(const BatchTensors& b, const Tensor& action, at::Generator& /*generator*/,
                      UpdateProbe* /*probe*/) override {
-    const auto [q, dq] = GradientsAt(action, [&](int i, const Tensor& leaf) {
-      return critics_[i]->forward(b.obs, leaf).squeeze(1);
-    });
+    const auto [q, dq] =
+        GradientsAt(action, [&](int i, const Tensor& leaf) { return critics_[i]->forward(b.obs, leaf).squeeze(1); });
     // The gradient of min_i Q_i is the gradient of the critic that is lowest
     // (the first on ties) for each sample.
     const auto [min_q, argmin] = torch::stack(q).min(0);  // [B]

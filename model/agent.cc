@@ -49,8 +49,7 @@ absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint
     if (!archive.try_read(checkpoint::kNetwork, network_json)) {
       return absl::InvalidArgumentError(fmt::format("'{}' is not a desac checkpoint", path));
     }
-    absl::StatusOr<NetworkOptions> options =
-        internal::NetworkOptionsFromJson(network_json.toStringRef());
+    absl::StatusOr<NetworkOptions> options = internal::NetworkOptionsFromJson(network_json.toStringRef());
     if (!options.ok()) return options.status();
     absl::StatusOr<std::unique_ptr<Agent>> agent = Create(*options, seed);
     if (!agent.ok()) return agent.status();
@@ -91,8 +90,7 @@ absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint
     }
     return agent;
   } catch (const c10::Error& e) {
-    return absl::InvalidArgumentError(
-        fmt::format("cannot read checkpoint '{}': {}", path, e.what_without_backtrace()));
+    return absl::InvalidArgumentError(fmt::format("cannot read checkpoint '{}': {}", path, e.what_without_backtrace()));
   }
 }
 
@@ -122,8 +120,8 @@ void Agent::Reseed(uint64_t seed) { impl_->generator = at::detail::createCPUGene
 
 bool Agent::has_uncertainty() const { return !impl_->critics.empty(); }
 
-absl::Status Agent::Uncertainty(const float* observations, const float* actions, int64_t n,
-                                float* epistemic, float* aleatoric) {
+absl::Status Agent::Uncertainty(const float* observations, const float* actions, int64_t n, float* epistemic,
+                                float* aleatoric) {
   const int quantiles = impl_->quantiles;
   if (impl_->critics.empty()) {
     return absl::FailedPreconditionError("uncertainty needs the quantile critics of a DESAC checkpoint");
@@ -133,8 +131,7 @@ absl::Status Agent::Uncertainty(const float* observations, const float* actions,
       torch::from_blob(const_cast<float*>(observations), {n, impl_->options.observation_size}, torch::kFloat32);
   const torch::Tensor act =
       torch::from_blob(const_cast<float*>(actions), {n, impl_->options.action_size}, torch::kFloat32);
-  const torch::Tensor taus =
-      ((torch::arange(quantiles, torch::kFloat32) + 0.5) / quantiles).expand({n, quantiles});
+  const torch::Tensor taus = ((torch::arange(quantiles, torch::kFloat32) + 0.5) / quantiles).expand({n, quantiles});
   const torch::Tensor features = internal::CosineFeatures(taus, impl_->options.embedding);
   std::vector<torch::Tensor> z;
   for (QuantileCritic& critic : impl_->critics) z.push_back(critic->forward(obs, act, features));
@@ -159,7 +156,8 @@ absl::Status Agent::ExportTorchScript(const std::string& path) const {
     }
     // trunk.0, trunk.2, ...: Linear layers with ReLU between (MakeMlp's layout).
     for (int l = 0; l < impl_->options.layers; ++l) {
-      body += fmt::format("    h = torch.relu(torch.addmm(self.trunk_{0}_bias, h, self.trunk_{0}_weight.t()))\n", 2 * l);
+      body +=
+          fmt::format("    h = torch.relu(torch.addmm(self.trunk_{0}_bias, h, self.trunk_{0}_weight.t()))\n", 2 * l);
     }
     body += fmt::format(
         "    out = torch.addmm(self.head_bias, h, self.head_weight.t())\n"

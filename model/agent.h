@@ -28,8 +28,7 @@ class Agent {
   static absl::StatusOr<std::unique_ptr<Agent>> Create(const NetworkOptions& options, uint64_t seed);
   // Actor and online critics from a learner checkpoint. NotFound if the file is
   // missing, InvalidArgument if it is not a checkpoint.
-  static absl::StatusOr<std::unique_ptr<Agent>> Load(const std::string& checkpoint_path,
-                                                     uint64_t seed);
+  static absl::StatusOr<std::unique_ptr<Agent>> Load(const std::string& checkpoint_path, uint64_t seed);
 
   // Replaces the actor's weights (names and shapes must match).
   absl::Status SetPolicyWeights(const WeightsSnapshot& weights);
@@ -47,8 +46,8 @@ class Agent {
   // actions [n, action_size]) from the
   // online critics with midpoint taus (k + 0.5) / K, K being the checkpoint's
   // quantile count. FailedPrecondition without quantile critics.
-  absl::Status Uncertainty(const float* observations, const float* actions, int64_t n,
-                           float* epistemic, float* aleatoric);
+  absl::Status Uncertainty(const float* observations, const float* actions, int64_t n, float* epistemic,
+                           float* aleatoric);
 
   const NetworkOptions& options() const;
 

@@ -21,7 +21,7 @@ constexpr uint32_t kLocalHeader = 0x04034b50, kDataDescriptor = 0x08074b50, kCen
                    kEnd = 0x06054b50, kEnd64 = 0x06064b50, kEnd64Locator = 0x07064b50;
 constexpr uint16_t kZip64Extra = 0x0001;
 constexpr uint16_t kStored = 0, kDeflated = 8;  // torch deflates its code entries, stores the rest
-constexpr uint16_t kDescriptorFlag = 1u << 3;  // CRC and sizes follow the data
+constexpr uint16_t kDescriptorFlag = 1u << 3;   // CRC and sizes follow the data
 // torch's writer pads each local header's extra field to align the data:
 // an "FB" record filled with 'Z'.
 constexpr uint16_t kPaddingExtra = 0x4246;  // "FB"
@@ -81,7 +81,8 @@ std::vector<Entry> ReadCentralDirectory(const Reader& r, uint64_t* cd_begin, uin
       damage->what = "a damaged zip64 end record";
       return {};
     }
-    const uint64_t entries64 = r.Uint(record + 32, 8), size64 = r.Uint(record + 40, 8), offset64 = r.Uint(record + 48, 8);
+    const uint64_t entries64 = r.Uint(record + 32, 8), size64 = r.Uint(record + 40, 8),
+                   offset64 = r.Uint(record + 48, 8);
     if (r.Uint(record + 16, 4) != 0 || r.Uint(record + 20, 4) != 0 || r.Uint(record + 14, 2) != 45 ||
         r.Uint(record + 24, 8) != entries64 || (entries != 0xffff && entries != entries64) ||
         (cd_size != 0xffffffff && cd_size != size64) || (cd_offset != 0xffffffff && cd_offset != offset64)) {
@@ -227,7 +228,8 @@ uint64_t CheckEntry(const Reader& r, const Entry& e, Damage* damage) {
     computed = crc32(computed, reinterpret_cast<const Bytef*>(bytes.data() + done), n);
     done += n;
   }
-  if (computed != e.crc) return fail(fmt::format("its data's CRC-32 is {:08x}, the archive records {:08x}", computed, e.crc));
+  if (computed != e.crc)
+    return fail(fmt::format("its data's CRC-32 is {:08x}, the archive records {:08x}", computed, e.crc));
   uint64_t next = data + e.compressed;
   if (descriptor) {
     const int size_bytes = e.zip64 ? 8 : 4;
@@ -271,7 +273,8 @@ absl::Status VerifyCheckpointFile(const std::string& path) {
       return refuse(fmt::format("entry '{}' has a central directory header unlike the others", e.name));
     }
   }
-  std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.local_offset < b.local_offset; });
+  std::sort(entries.begin(), entries.end(),
+            [](const Entry& a, const Entry& b) { return a.local_offset < b.local_offset; });
   // The entries must tile the file from its first byte to the directory.
   uint64_t expected = 0;
   for (const Entry& e : entries) {

@@ -45,8 +45,8 @@ absl::Status NetworkOptions::Validate() const {
     return absl::InvalidArgumentError(fmt::format("critics must be in [1, 64], got {}", critics));
   }
   if (hidden < 1 || layers < 1 || embedding < 1) {
-    return absl::InvalidArgumentError(fmt::format(
-        "hidden ({}), layers ({}) and embedding ({}) must be >= 1", hidden, layers, embedding));
+    return absl::InvalidArgumentError(
+        fmt::format("hidden ({}), layers ({}) and embedding ({}) must be >= 1", hidden, layers, embedding));
   }
   return absl::OkStatus();
 }

@@ -31,8 +31,7 @@ std::pair<torch::Tensor, torch::Tensor> ActorImpl::forward(const torch::Tensor& 
   return {h.slice(1, 0, action_size), h.slice(1, action_size, 2 * action_size).clamp(-20.0, 2.0)};
 }
 
-torch::Tensor TanhGaussianLogProb(const torch::Tensor& u, const torch::Tensor& mu,
-                                  const torch::Tensor& log_std) {
+torch::Tensor TanhGaussianLogProb(const torch::Tensor& u, const torch::Tensor& mu, const torch::Tensor& log_std) {
   const double half_log_two_pi = 0.5 * std::log(2.0 * M_PI);
   const torch::Tensor z = (u - mu) * torch::exp(-log_std);
   const torch::Tensor gaussian = -0.5 * z * z - log_std - half_log_two_pi;
@@ -40,8 +39,7 @@ torch::Tensor TanhGaussianLogProb(const torch::Tensor& u, const torch::Tensor& m
   return (gaussian - log_det).sum(1, /*keepdim=*/true);
 }
 
-PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations,
-                          at::Generator& generator) {
+PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations, at::Generator& generator) {
   auto [mu, log_std] = actor->forward(observations);
   const torch::Tensor eps = at::normal(0.0, 1.0, mu.sizes(), generator);
   const torch::Tensor u = mu + torch::exp(log_std) * eps;
@@ -61,11 +59,10 @@ QuantileCriticImpl::QuantileCriticImpl(const NetworkOptions& o) {
   out = register_module("out", torch::nn::Linear(o.hidden, 1));
 }
 
-torch::Tensor QuantileCriticImpl::forward(const torch::Tensor& observations,
-                                          const torch::Tensor& actions,
+torch::Tensor QuantileCriticImpl::forward(const torch::Tensor& observations, const torch::Tensor& actions,
                                           const torch::Tensor& cosine_features) {
   const torch::Tensor state = phi->forward(torch::cat({observations, actions}, 1));  // [B, H]
-  const torch::Tensor e = torch::relu(embed->forward(cosine_features));             // [B, K, H]
+  const torch::Tensor e = torch::relu(embed->forward(cosine_features));              // [B, K, H]
   const torch::Tensor h = torch::relu(merge->forward(state.unsqueeze(1) * e));
   return out->forward(h).squeeze(-1);  // [B, K]
 }
@@ -87,8 +84,8 @@ IqnHeadWeights HeadWeights(const QuantileCriticImpl& c) {
 
 // Checks what the kernels assume: float, contiguous, the sizes they were given.
 torch::Tensor Dense(const torch::Tensor& t, std::initializer_list<int64_t> shape) {
-  TORCH_CHECK(t.sizes() == c10::IntArrayRef(shape), "fused critic: tensor of shape ", t.sizes(),
-              ", expected ", c10::IntArrayRef(shape));
+  TORCH_CHECK(t.sizes() == c10::IntArrayRef(shape), "fused critic: tensor of shape ", t.sizes(), ", expected ",
+              c10::IntArrayRef(shape));
   return t.to(torch::kFloat32).contiguous();
 }
 
@@ -98,11 +95,10 @@ class FusedQuantileLossFunction : public torch::autograd::Function<FusedQuantile
  public:
   // inputs: phi [B, H], the head's six parameters (as QuantileCriticImpl holds them).
   static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& phi,
-                               const torch::Tensor& embed_w, const torch::Tensor& embed_b,
-                               const torch::Tensor& merge_w, const torch::Tensor& merge_b,
-                               const torch::Tensor& out_w, const torch::Tensor& out_b,
-                               const IqnHeadWeights& weights, const torch::Tensor& taus,
-                               const torch::Tensor& y, double kappa, IqnHead* head) {
+                               const torch::Tensor& embed_w, const torch::Tensor& embed_b, const torch::Tensor& merge_w,
+                               const torch::Tensor& merge_b, const torch::Tensor& out_w, const torch::Tensor& out_b,
+                               const IqnHeadWeights& weights, const torch::Tensor& taus, const torch::Tensor& y,
+                               double kappa, IqnHead* head) {
     const int64_t b = phi.size(0), k = taus.size(1), kt = y.size(1);
     const torch::Tensor p = Dense(phi.detach(), {b, weights.hidden});
     const torch::Tensor t = Dense(taus, {b, k}), yc = Dense(y.detach(), {b, kt});
@@ -114,8 +110,7 @@ class FusedQuantileLossFunction : public torch::autograd::Function<FusedQuantile
                            g_mb.data_ptr<float>(), g_ow.data_ptr<float>(), g_ob.data_ptr<float>()};
     const double loss = head->QuantileLossBackward(
         weights, p.data_ptr<float>(), t.data_ptr<float>(), static_cast<int>(b), static_cast<int>(k),
-        yc.data_ptr<float>(), static_cast<int>(kt), static_cast<float>(kappa), grads,
-        dphi.data_ptr<float>());
+        yc.data_ptr<float>(), static_cast<int>(kt), static_cast<float>(kappa), grads, dphi.data_ptr<float>());
     ctx->save_for_backward({dphi, g_ew, g_eb, g_mw, g_mb, g_ow, g_ob});
     return torch::full({}, loss, phi.options());
   }
@@ -132,13 +127,12 @@ class FusedQuantileLossFunction : public torch::autograd::Function<FusedQuantile
 class FusedMeanQFunction : public torch::autograd::Function<FusedMeanQFunction> {
  public:
   static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& phi,
-                               const IqnHeadWeights& weights, const torch::Tensor& taus,
-                               IqnHead* head) {
+                               const IqnHeadWeights& weights, const torch::Tensor& taus, IqnHead* head) {
     const int64_t b = phi.size(0), k = taus.size(1);
     const torch::Tensor p = Dense(phi.detach(), {b, weights.hidden}), t = Dense(taus, {b, k});
     torch::Tensor q = torch::empty({b}, p.options()), dphi = torch::empty_like(p);
-    head->MeanInputGradient(weights, p.data_ptr<float>(), t.data_ptr<float>(), static_cast<int>(b),
-                            static_cast<int>(k), q.data_ptr<float>(), dphi.data_ptr<float>());
+    head->MeanInputGradient(weights, p.data_ptr<float>(), t.data_ptr<float>(), static_cast<int>(b), static_cast<int>(k),
+                            q.data_ptr<float>(), dphi.data_ptr<float>());
     ctx->save_for_backward({dphi});
     return q;
   }
@@ -153,8 +147,7 @@ class FusedMeanQFunction : public torch::autograd::Function<FusedMeanQFunction> 
 
 }  // namespace
 
-torch::Tensor QuantileCriticImpl::FusedForward(const torch::Tensor& observations,
-                                               const torch::Tensor& actions,
+torch::Tensor QuantileCriticImpl::FusedForward(const torch::Tensor& observations, const torch::Tensor& actions,
                                                const torch::Tensor& taus, IqnHead& head) {
   torch::NoGradGuard no_grad;
   const IqnHeadWeights w = HeadWeights(*this);
@@ -167,19 +160,16 @@ torch::Tensor QuantileCriticImpl::FusedForward(const torch::Tensor& observations
   return z;
 }
 
-torch::Tensor QuantileCriticImpl::FusedQuantileLoss(const torch::Tensor& observations,
-                                                    const torch::Tensor& actions,
-                                                    const torch::Tensor& taus, const torch::Tensor& y,
-                                                    double kappa, IqnHead& head) {
+torch::Tensor QuantileCriticImpl::FusedQuantileLoss(const torch::Tensor& observations, const torch::Tensor& actions,
+                                                    const torch::Tensor& taus, const torch::Tensor& y, double kappa,
+                                                    IqnHead& head) {
   const torch::Tensor p = phi->forward(torch::cat({observations, actions}, 1));
-  return FusedQuantileLossFunction::apply(p, embed->weight, embed->bias, merge->weight, merge->bias,
-                                          out->weight, out->bias, HeadWeights(*this), taus, y, kappa,
-                                          &head);
+  return FusedQuantileLossFunction::apply(p, embed->weight, embed->bias, merge->weight, merge->bias, out->weight,
+                                          out->bias, HeadWeights(*this), taus, y, kappa, &head);
 }
 
-torch::Tensor QuantileCriticImpl::FusedMeanQ(const torch::Tensor& observations,
-                                             const torch::Tensor& actions, const torch::Tensor& taus,
-                                             IqnHead& head) {
+torch::Tensor QuantileCriticImpl::FusedMeanQ(const torch::Tensor& observations, const torch::Tensor& actions,
+                                             const torch::Tensor& taus, IqnHead& head) {
   const torch::Tensor p = phi->forward(torch::cat({observations, actions}, 1));
   return FusedMeanQFunction::apply(p, HeadWeights(*this), taus, &head);
 }
@@ -188,8 +178,7 @@ SacCriticImpl::SacCriticImpl(const NetworkOptions& o) {
   net = register_module("net", MakeMlp(o.observation_size + o.action_size, o.hidden, o.layers, 1));
 }
 
-torch::Tensor SacCriticImpl::forward(const torch::Tensor& observations,
-                                     const torch::Tensor& actions) {
+torch::Tensor SacCriticImpl::forward(const torch::Tensor& observations, const torch::Tensor& actions) {
   return net->forward(torch::cat({observations, actions}, 1));
 }
 
@@ -234,16 +223,16 @@ absl::Status LoadNamedTensors(const std::vector<NamedTensor>& tensors, torch::nn
   torch::NoGradGuard no_grad;
   auto params = module.named_parameters();
   if (tensors.size() != params.size()) {
-    return absl::InvalidArgumentError(fmt::format("weights: {} tensors for a network of {}",
-                                                  tensors.size(), params.size()));
+    return absl::InvalidArgumentError(
+        fmt::format("weights: {} tensors for a network of {}", tensors.size(), params.size()));
   }
   for (const NamedTensor& t : tensors) {
     torch::Tensor* p = params.find(t.name);
     if (p == nullptr) return absl::InvalidArgumentError(fmt::format("weights: unknown tensor '{}'", t.name));
     if (p->sizes().vec() != t.shape || static_cast<int64_t>(t.values.size()) != p->numel()) {
       return absl::InvalidArgumentError(
-          fmt::format("weights: tensor '{}' has shape [{}] ({} values), the network wants [{}]",
-                      t.name, fmt::join(t.shape, ", "), t.values.size(), fmt::join(p->sizes(), ", ")));
+          fmt::format("weights: tensor '{}' has shape [{}] ({} values), the network wants [{}]", t.name,
+                      fmt::join(t.shape, ", "), t.values.size(), fmt::join(p->sizes(), ", ")));
     }
     if (const std::string bad = FirstNonFinite(t); !bad.empty()) return absl::InvalidArgumentError(bad);
     p->copy_(torch::from_blob(const_cast<float*>(t.values.data()), p->sizes(), torch::kFloat32));
@@ -259,12 +248,9 @@ std::string FirstNonFiniteParameter(const torch::nn::Module& module, const std::
 }
 
 std::string NetworkOptionsToJson(const NetworkOptions& o) {
-  return nlohmann::json{{"algo", AlgoName(o.algo)},
-                        {"observation_size", o.observation_size},
-                        {"action_size", o.action_size},
-                        {"critics", o.critics},
-                        {"hidden", o.hidden},
-                        {"layers", o.layers},
+  return nlohmann::json{{"algo", AlgoName(o.algo)},     {"observation_size", o.observation_size},
+                        {"action_size", o.action_size}, {"critics", o.critics},
+                        {"hidden", o.hidden},           {"layers", o.layers},
                         {"embedding", o.embedding}}
       .dump();
 }
@@ -289,6 +275,5 @@ absl::StatusOr<NetworkOptions> NetworkOptionsFromJson(const std::string& text) {
     return absl::InvalidArgumentError(fmt::format("network options: {}", e.what()));
   }
 }
-
 
 }  // namespace desac::model::internal

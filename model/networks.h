@@ -36,8 +36,7 @@ TORCH_MODULE(Actor);
 
 // log pi(tanh(u) | s) for u = mu + std * eps: the Gaussian log density minus
 // log(1 - tanh(u)^2), the latter computed stably as 2 (log 2 - u - softplus(-2u)).
-torch::Tensor TanhGaussianLogProb(const torch::Tensor& u, const torch::Tensor& mu,
-                                  const torch::Tensor& log_std);
+torch::Tensor TanhGaussianLogProb(const torch::Tensor& u, const torch::Tensor& mu, const torch::Tensor& log_std);
 
 struct PolicySample {
   torch::Tensor action;    // tanh(u), [B, 1]
@@ -45,8 +44,7 @@ struct PolicySample {
   torch::Tensor noise;     // eps of u = mu + std * eps, [B, 1]
 };
 // A reparameterised sample (gradients flow to the actor) with noise from `generator`.
-PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations,
-                          at::Generator& generator);
+PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations, at::Generator& generator);
 
 // cos(pi * j * tau) for j = 0..E-1: [B, K] -> [B, K, E], computed in double
 // and rounded once, like the fused head's features.
@@ -64,17 +62,16 @@ struct QuantileCriticImpl : torch::nn::Module {
                         const torch::Tensor& cosine_features);
 
   // Z at taus [B, K] -> [B, K], without gradients.
-  torch::Tensor FusedForward(const torch::Tensor& observations, const torch::Tensor& actions,
-                             const torch::Tensor& taus, IqnHead& head);
+  torch::Tensor FusedForward(const torch::Tensor& observations, const torch::Tensor& actions, const torch::Tensor& taus,
+                             IqnHead& head);
   // The quantile loss of ALGORITHM.md step 5 against y [B, K'] as a scalar
   // whose backward reaches every weight (and the inputs).
   torch::Tensor FusedQuantileLoss(const torch::Tensor& observations, const torch::Tensor& actions,
-                                  const torch::Tensor& taus, const torch::Tensor& y, double kappa,
-                                  IqnHead& head);
+                                  const torch::Tensor& taus, const torch::Tensor& y, double kappa, IqnHead& head);
   // mean_k Z at taus [B, K] -> [B], whose backward reaches phi and the inputs
   // (the actions), never the head's weights: the actor's step.
-  torch::Tensor FusedMeanQ(const torch::Tensor& observations, const torch::Tensor& actions,
-                           const torch::Tensor& taus, IqnHead& head);
+  torch::Tensor FusedMeanQ(const torch::Tensor& observations, const torch::Tensor& actions, const torch::Tensor& taus,
+                           IqnHead& head);
 
   torch::nn::Sequential phi{nullptr};
   torch::nn::Linear embed{nullptr}, merge{nullptr}, out{nullptr};

@@ -25,8 +25,8 @@ struct WeightsSnapshot {
 inline std::string FirstNonFinite(const NamedTensor& t) {
   for (size_t i = 0; i < t.values.size(); ++i) {
     if (!std::isfinite(t.values[i])) {
-      return "weights: tensor " + t.name + " holds a non-finite value (" + std::to_string(t.values[i]) +
-             " at index " + std::to_string(i) + ")";
+      return "weights: tensor " + t.name + " holds a non-finite value (" + std::to_string(t.values[i]) + " at index " +
+             std::to_string(i) + ")";
     }
   }
   return "";

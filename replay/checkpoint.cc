@@ -17,7 +17,9 @@ absl::Status ReplayCheckpointOptions::Validate() const {
   return absl::OkStatus();
 }
 
-std::string ReplayCheckpointPath(const std::string& dir) { return (std::filesystem::path(dir) / "replay.snapshot").string(); }
+std::string ReplayCheckpointPath(const std::string& dir) {
+  return (std::filesystem::path(dir) / "replay.snapshot").string();
+}
 
 absl::StatusOr<bool> RestoreFromFile(ReplayBuffer* buffer, const std::string& path) {
   std::error_code ec;
@@ -35,8 +37,8 @@ absl::StatusOr<bool> RestoreFromFile(ReplayBuffer* buffer, const std::string& pa
 ReplayCheckpointer::ReplayCheckpointer(ReplayBuffer* buffer, const ReplayCheckpointOptions& options)
     : buffer_(buffer), options_(options), path_(ReplayCheckpointPath(options.dir)) {}
 
-absl::StatusOr<std::unique_ptr<ReplayCheckpointer>> ReplayCheckpointer::Start(
-    ReplayBuffer* buffer, const ReplayCheckpointOptions& options) {
+absl::StatusOr<std::unique_ptr<ReplayCheckpointer>> ReplayCheckpointer::Start(ReplayBuffer* buffer,
+                                                                              const ReplayCheckpointOptions& options) {
   if (auto s = options.Validate(); !s.ok()) return s;
   std::error_code ec;
   std::filesystem::create_directories(options.dir, ec);
@@ -74,7 +76,8 @@ void ReplayCheckpointer::Loop() {
       absl::MutexLock lock(&mu_);
       if (mu_.AwaitWithTimeout(absl::Condition(&stopping_), period)) return;
     }
-    if (auto s = WriteNow(); !s.ok()) spdlog::warn("replay: checkpoint not written: {}; the previous one stays", std::string(s.message()));
+    if (auto s = WriteNow(); !s.ok())
+      spdlog::warn("replay: checkpoint not written: {}; the previous one stays", std::string(s.message()));
   }
 }
 

@@ -8,18 +8,16 @@ namespace desac::replay {
 
 absl::Status RateLimiterOptions::Validate() const {
   if (!std::isfinite(samples_per_insert) || samples_per_insert < 0.0) {
-    return absl::InvalidArgumentError(
-        fmt::format("samples_per_insert must be >= 0, got {}", samples_per_insert));
+    return absl::InvalidArgumentError(fmt::format("samples_per_insert must be >= 0, got {}", samples_per_insert));
   }
   if (min_size_to_sample < 1) {
-    return absl::InvalidArgumentError(
-        fmt::format("min_size_to_sample must be >= 1, got {}", min_size_to_sample));
+    return absl::InvalidArgumentError(fmt::format("min_size_to_sample must be >= 1, got {}", min_size_to_sample));
   }
   if (samples_per_insert > 0.0 && !(error_buffer >= samples_per_insert)) {
-    return absl::InvalidArgumentError(fmt::format(
-        "error_buffer ({}) must be at least samples_per_insert ({}), or inserts could never "
-        "proceed",
-        error_buffer, samples_per_insert));
+    return absl::InvalidArgumentError(
+        fmt::format("error_buffer ({}) must be at least samples_per_insert ({}), or inserts could never "
+                    "proceed",
+                    error_buffer, samples_per_insert));
   }
   return absl::OkStatus();
 }
@@ -31,15 +29,13 @@ RateLimiter::RateLimiter(const RateLimiterOptions& options) : options_(options) 
 }
 
 double RateLimiter::diff() const {
-  return static_cast<double>(inserted_) * options_.samples_per_insert -
-         static_cast<double>(sampled_);
+  return static_cast<double>(inserted_) * options_.samples_per_insert - static_cast<double>(sampled_);
 }
 
 bool RateLimiter::CanInsert(int64_t items) const {
   if (options_.samples_per_insert == 0.0) return true;
   if (inserted_ + items <= options_.min_size_to_sample) return true;
-  return static_cast<double>(inserted_ + items) * options_.samples_per_insert -
-             static_cast<double>(sampled_) <=
+  return static_cast<double>(inserted_ + items) * options_.samples_per_insert - static_cast<double>(sampled_) <=
          max_diff_;
 }
 

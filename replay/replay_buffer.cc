@@ -81,14 +81,12 @@ absl::Status ReplayBufferOptions::Validate() const {
   if (auto s = limiter.Validate(); !s.ok()) return s;
   if (limiter.min_size_to_sample > capacity) {
     return absl::InvalidArgumentError(
-        fmt::format("min_size_to_sample ({}) exceeds the capacity ({})", limiter.min_size_to_sample,
-                    capacity));
+        fmt::format("min_size_to_sample ({}) exceeds the capacity ({})", limiter.min_size_to_sample, capacity));
   }
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::unique_ptr<ReplayBuffer>> ReplayBuffer::Create(
-    const ReplayBufferOptions& options) {
+absl::StatusOr<std::unique_ptr<ReplayBuffer>> ReplayBuffer::Create(const ReplayBufferOptions& options) {
   if (auto s = options.Validate(); !s.ok()) return s;
   return std::unique_ptr<ReplayBuffer>(new ReplayBuffer(options));
 }
@@ -118,8 +116,8 @@ absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point de
   return status;
 }
 
-absl::Status ReplayBuffer::InsertInTurn(const Transitions& chunk, int64_t ticket, absl::Time until,
-                                        int64_t* inserted, int64_t* sampled_before) {
+absl::Status ReplayBuffer::InsertInTurn(const Transitions& chunk, int64_t ticket, absl::Time until, int64_t* inserted,
+                                        int64_t* sampled_before) {
   const auto may_insert = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     return closed_ || (insert_queue_.front() == ticket && limiter_.CanInsert(1));
   };
@@ -129,8 +127,8 @@ absl::Status ReplayBuffer::InsertInTurn(const Transitions& chunk, int64_t ticket
       const bool ready = mu_.AwaitWithDeadline(absl::Condition(&may_insert), until);
       --blocked_inserts_;
       if (!ready) {
-        return absl::DeadlineExceededError(fmt::format(
-            "replay insert: rate limiter still full at the deadline; {} of {} inserted", i, chunk.size()));
+        return absl::DeadlineExceededError(
+            fmt::format("replay insert: rate limiter still full at the deadline; {} of {} inserted", i, chunk.size()));
       }
     }
     if (closed_) return absl::CancelledError(fmt::format("replay buffer closed; {} of {} inserted", i, chunk.size()));
@@ -179,9 +177,8 @@ ReplayBuffer::WriterPosition& ReplayBuffer::Writer(uint64_t writer) {
   auto it = writers_.find(writer);
   if (it != writers_.end()) return it->second;
   if (writers_.size() >= kMaxWriters) {
-    writers_.erase(std::min_element(writers_.begin(), writers_.end(), [](const auto& a, const auto& b) {
-      return a.second.touched < b.second.touched;
-    }));
+    writers_.erase(std::min_element(writers_.begin(), writers_.end(),
+                                    [](const auto& a, const auto& b) { return a.second.touched < b.second.touched; }));
   }
   return writers_[writer];
 }
@@ -202,10 +199,10 @@ absl::Status ReplayBuffer::CheckShape(const Transitions& chunk) const {
   if (chunk.observation_size == options_.spec.observation_size && chunk.action_size == options_.spec.action_size) {
     return absl::OkStatus();
   }
-  return absl::InvalidArgumentError(fmt::format(
-      "chunk has observations of {} and actions of {} values; this replay stores '{}' ({} and {})",
-      chunk.observation_size, chunk.action_size, options_.spec.name, options_.spec.observation_size,
-      options_.spec.action_size));
+  return absl::InvalidArgumentError(
+      fmt::format("chunk has observations of {} and actions of {} values; this replay stores '{}' ({} and {})",
+                  chunk.observation_size, chunk.action_size, options_.spec.name, options_.spec.observation_size,
+                  options_.spec.action_size));
 }
 
 absl::Status ReplayBuffer::Sample(int64_t n, Transitions* out, Clock::time_point deadline) {
@@ -217,9 +214,9 @@ absl::Status ReplayBuffer::Sample(int64_t n, Transitions* out, Clock::time_point
     const bool ready = mu_.AwaitWithDeadline(absl::Condition(&may_sample), until);
     --blocked_samples_;
     if (!ready) {
-      return absl::DeadlineExceededError(fmt::format(
-          "replay sample: no batch of {} allowed by the deadline (size {}, min size {})", n, size_,
-          options_.limiter.min_size_to_sample));
+      return absl::DeadlineExceededError(
+          fmt::format("replay sample: no batch of {} allowed by the deadline (size {}, min size {})", n, size_,
+                      options_.limiter.min_size_to_sample));
     }
   }
   if (closed_) return absl::CancelledError("replay buffer closed");
@@ -249,8 +246,8 @@ void ReplayBuffer::Draw(int64_t n, Transitions* out) {
   out->Resize(n);
   for (int64_t i = 0; i < n; ++i) {
     // Lemire's multiply-shift maps 32 random bits to [0, size_).
-    const int64_t row = static_cast<int64_t>(
-        (static_cast<uint64_t>(random_.NextU32()) * static_cast<uint64_t>(size_)) >> 32);
+    const int64_t row =
+        static_cast<int64_t>((static_cast<uint64_t>(random_.NextU32()) * static_cast<uint64_t>(size_)) >> 32);
     out->Set(i, storage_, row);
   }
   limiter_.Sampled(n);
@@ -350,8 +347,8 @@ absl::Status ReplayBuffer::Restore(std::string_view bytes) {
   }
   const std::string_view payload = bytes.substr(kSnapshotHeaderBytes);
   if (payload.size() != length) {
-    return NotASnapshot(fmt::format("{} bytes after the header, the header says {} (cut short?)", payload.size(),
-                                    length));
+    return NotASnapshot(
+        fmt::format("{} bytes after the header, the header says {} (cut short?)", payload.size(), length));
   }
   if (Checksum(payload) != checksum) return NotASnapshot("checksum mismatch (corrupt)");
 
@@ -365,25 +362,25 @@ absl::Status ReplayBuffer::Restore(std::string_view bytes) {
   if (!r.Get(&name_size) || name_size > r.left()) return NotASnapshot("cut short");
   name.resize(name_size);
   if (!r.Take(name.data(), name_size) || !r.Get(&observation_size) || !r.Get(&action_size) || !r.Get(&capacity) ||
-      !r.Get(&size) || !r.Get(&next) || !r.Get(&inserted) || !r.Get(&sampled) || !r.Get(&rejected) ||
-      !r.Get(&random) || !r.Get(&writer_count)) {
+      !r.Get(&size) || !r.Get(&next) || !r.Get(&inserted) || !r.Get(&sampled) || !r.Get(&rejected) || !r.Get(&random) ||
+      !r.Get(&writer_count)) {
     return NotASnapshot("cut short");
   }
   const EnvSpec& spec = options_.spec;
   if (name != spec.name || observation_size != spec.observation_size || action_size != spec.action_size) {
-    return absl::InvalidArgumentError(fmt::format(
-        "the replay snapshot holds '{}' ({} and {} values), this replay stores '{}' ({} and {})", name,
-        observation_size, action_size, spec.name, spec.observation_size, spec.action_size));
+    return absl::InvalidArgumentError(
+        fmt::format("the replay snapshot holds '{}' ({} and {} values), this replay stores '{}' ({} and {})", name,
+                    observation_size, action_size, spec.name, spec.observation_size, spec.action_size));
   }
   if (capacity != options_.capacity) {
-    return absl::InvalidArgumentError(fmt::format(
-        "the replay snapshot has a capacity of {}, this replay {}: start it with the snapshot's", capacity,
-        options_.capacity));
+    return absl::InvalidArgumentError(
+        fmt::format("the replay snapshot has a capacity of {}, this replay {}: start it with the snapshot's", capacity,
+                    options_.capacity));
   }
   if (size < 0 || size > capacity || next < 0 || next >= capacity || (size < capacity && next != size) ||
       inserted < size || sampled < 0 || rejected < 0 || writer_count > kMaxWriters) {
-    return NotASnapshot(fmt::format("inconsistent counts (size {}, next {}, inserted {}, sampled {}, writers {})",
-                                    size, next, inserted, sampled, writer_count));
+    return NotASnapshot(fmt::format("inconsistent counts (size {}, next {}, inserted {}, sampled {}, writers {})", size,
+                                    next, inserted, sampled, writer_count));
   }
   std::unordered_map<uint64_t, WriterPosition> writers;
   for (uint64_t k = 0; k < writer_count; ++k) {
@@ -399,8 +396,7 @@ absl::Status ReplayBuffer::Restore(std::string_view bytes) {
   if (!r.Take(rows.observations.data(), rows.observations.size()) ||
       !r.Take(rows.actions.data(), rows.actions.size()) || !r.Take(rows.rewards.data(), rows.rewards.size()) ||
       !r.Take(rows.next_observations.data(), rows.next_observations.size()) ||
-      !r.Take(rows.terminated.data(), rows.terminated.size()) ||
-      !r.Take(rows.versions.data(), rows.versions.size())) {
+      !r.Take(rows.terminated.data(), rows.terminated.size()) || !r.Take(rows.versions.data(), rows.versions.size())) {
     return NotASnapshot("cut short");
   }
   if (r.left() != 0) return NotASnapshot(fmt::format("{} bytes left over", r.left()));

@@ -63,8 +63,8 @@ void Transitions::Append(const Transitions& other, int64_t i) {
          &other.next_observations[i * observation_size], other.terminated[i], other.versions[i]);
 }
 
-void Transitions::Append(const float* observation, const float* action, float reward,
-                         const float* next_observation, bool is_terminated, int64_t version) {
+void Transitions::Append(const float* observation, const float* action, float reward, const float* next_observation,
+                         bool is_terminated, int64_t version) {
   observations.insert(observations.end(), observation, observation + observation_size);
   actions.insert(actions.end(), action, action + action_size);
   rewards.push_back(reward);
@@ -76,17 +76,17 @@ void Transitions::Append(const float* observation, const float* action, float re
 absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& bounds) {
   const int d = t.observation_size, a = t.action_size;
   if (d < 1 || d > kMaxSpaceSize || a < 1 || a > kMaxSpaceSize) {
-    return absl::InvalidArgumentError(fmt::format(
-        "observation size {} and action size {} must be in [1, {}]", d, a, kMaxSpaceSize));
+    return absl::InvalidArgumentError(
+        fmt::format("observation size {} and action size {} must be in [1, {}]", d, a, kMaxSpaceSize));
   }
   const size_t n = t.rewards.size();
   if (t.observations.size() != n * d || t.actions.size() != n * a || t.next_observations.size() != n * d ||
       t.terminated.size() != n || t.versions.size() != n) {
-    return absl::InvalidArgumentError(fmt::format(
-        "field sizes disagree: {} rewards need {} observation, {} action, {} next-observation, {} "
-        "terminated and {} version values; got {}, {}, {}, {}, {}",
-        n, n * d, n * a, n * d, n, n, t.observations.size(), t.actions.size(), t.next_observations.size(),
-        t.terminated.size(), t.versions.size()));
+    return absl::InvalidArgumentError(
+        fmt::format("field sizes disagree: {} rewards need {} observation, {} action, {} next-observation, {} "
+                    "terminated and {} version values; got {}, {}, {}, {}, {}",
+                    n, n * d, n * a, n * d, n, n, t.observations.size(), t.actions.size(), t.next_observations.size(),
+                    t.terminated.size(), t.versions.size()));
   }
   for (size_t i = 0; i < n; ++i) {
     const char* problem = nullptr;

@@ -27,8 +27,7 @@ struct Transitions {
 
   Transitions() = default;
   // Empty, with the spec's sizes.
-  explicit Transitions(const EnvSpec& spec)
-      : observation_size(spec.observation_size), action_size(spec.action_size) {}
+  explicit Transitions(const EnvSpec& spec) : observation_size(spec.observation_size), action_size(spec.action_size) {}
 
   int64_t size() const { return static_cast<int64_t>(rewards.size()); }
   void Resize(int64_t n);

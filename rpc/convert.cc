@@ -71,8 +71,8 @@ absl::StatusOr<model::WeightsSnapshot> WeightsFromProto(const v1::Weights& w) {
       elements *= d;
     }
     if (t.data().size() != static_cast<size_t>(elements) * sizeof(float)) {
-      return absl::InvalidArgumentError(fmt::format("tensor '{}': {} bytes for {} float32 values", t.name(),
-                                                    t.data().size(), elements));
+      return absl::InvalidArgumentError(
+          fmt::format("tensor '{}': {} bytes for {} float32 values", t.name(), t.data().size(), elements));
     }
     model::NamedTensor& out = snapshot.tensors.emplace_back();
     out.name = t.name();
@@ -96,8 +96,7 @@ absl::StatusOr<model::NetworkOptions> NetworkFromProto(const v1::NetworkShape& s
   return network;
 }
 
-void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes,
-             v1::EpisodeReport* out) {
+void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes, v1::EpisodeReport* out) {
   out->Clear();
   out->set_actor_id(actor_id);
   out->set_env_steps(env_steps);
@@ -131,16 +130,16 @@ absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::Epis
     const v1::Episode& e = report.episodes(i);
     if (e.outcome() != v1::OUTCOME_TARGET && e.outcome() != v1::OUTCOME_DETECTED &&
         e.outcome() != v1::OUTCOME_TIMEOUT) {
-      return absl::InvalidArgumentError(fmt::format("episode {}: outcome {} is not target, detected or timeout",
-                                                    i, static_cast<int>(e.outcome())));
+      return absl::InvalidArgumentError(
+          fmt::format("episode {}: outcome {} is not target, detected or timeout", i, static_cast<int>(e.outcome())));
     }
     if (e.length() < 1 || e.length() > bounds.time_limit) {
       return absl::InvalidArgumentError(
           fmt::format("episode {}: length {} is outside [1, {}]", i, e.length(), bounds.time_limit));
     }
     if (!(e.episode_return() >= -1e-6 && e.episode_return() <= bounds.max_return * 1.001)) {
-      return absl::InvalidArgumentError(fmt::format("episode {}: return {} is outside [0, {}]", i,
-                                                    e.episode_return(), bounds.max_return));
+      return absl::InvalidArgumentError(
+          fmt::format("episode {}: return {} is outside [0, {}]", i, e.episode_return(), bounds.max_return));
     }
     episodes.push_back({e.episode_return(), e.length(), static_cast<env::Outcome>(e.outcome())});
   }
@@ -160,12 +159,18 @@ void StructToProto(const Struct& s, google::protobuf::Message* out, ForEach&& fo
   for_each(s, [&](const char* name, const auto& v) {
     const FieldDescriptor* fd = out->GetDescriptor()->FindFieldByName(name);
     using T = std::decay_t<decltype(v)>;
-    if constexpr (std::is_same_v<T, std::string>) r->SetString(out, fd, v);
-    else if constexpr (std::is_same_v<T, bool>) r->SetBool(out, fd, v);
-    else if constexpr (std::is_same_v<T, int>) r->SetInt32(out, fd, v);
-    else if constexpr (std::is_same_v<T, int64_t>) r->SetInt64(out, fd, v);
-    else if constexpr (std::is_same_v<T, float>) r->SetFloat(out, fd, v);
-    else r->SetDouble(out, fd, v);
+    if constexpr (std::is_same_v<T, std::string>)
+      r->SetString(out, fd, v);
+    else if constexpr (std::is_same_v<T, bool>)
+      r->SetBool(out, fd, v);
+    else if constexpr (std::is_same_v<T, int>)
+      r->SetInt32(out, fd, v);
+    else if constexpr (std::is_same_v<T, int64_t>)
+      r->SetInt64(out, fd, v);
+    else if constexpr (std::is_same_v<T, float>)
+      r->SetFloat(out, fd, v);
+    else
+      r->SetDouble(out, fd, v);
   });
 }
 
@@ -176,12 +181,18 @@ Struct StructFromProto(const google::protobuf::Message& in, ForEach&& for_each) 
   for_each(s, [&](const char* name, auto& v) {
     const FieldDescriptor* fd = in.GetDescriptor()->FindFieldByName(name);
     using T = std::decay_t<decltype(v)>;
-    if constexpr (std::is_same_v<T, std::string>) v = r->GetString(in, fd);
-    else if constexpr (std::is_same_v<T, bool>) v = r->GetBool(in, fd);
-    else if constexpr (std::is_same_v<T, int>) v = r->GetInt32(in, fd);
-    else if constexpr (std::is_same_v<T, int64_t>) v = r->GetInt64(in, fd);
-    else if constexpr (std::is_same_v<T, float>) v = r->GetFloat(in, fd);
-    else v = r->GetDouble(in, fd);
+    if constexpr (std::is_same_v<T, std::string>)
+      v = r->GetString(in, fd);
+    else if constexpr (std::is_same_v<T, bool>)
+      v = r->GetBool(in, fd);
+    else if constexpr (std::is_same_v<T, int>)
+      v = r->GetInt32(in, fd);
+    else if constexpr (std::is_same_v<T, int64_t>)
+      v = r->GetInt64(in, fd);
+    else if constexpr (std::is_same_v<T, float>)
+      v = r->GetFloat(in, fd);
+    else
+      v = r->GetDouble(in, fd);
   });
   return s;
 }

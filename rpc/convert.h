@@ -31,8 +31,7 @@ absl::StatusOr<model::WeightsSnapshot> WeightsFromProto(const v1::Weights& w);
 // InvalidArgument for an unknown algo or bad sizes.
 absl::StatusOr<model::NetworkOptions> NetworkFromProto(const v1::NetworkShape& shape);
 
-void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes,
-             v1::EpisodeReport* out);
+void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes, v1::EpisodeReport* out);
 // InvalidArgument naming the field: env_steps outside [0, 10^9] or fewer than
 // the episodes that ended in them, an outcome that is not an end, a length
 // outside [1, T], a return outside [0, max_return] (+0.1%) of `bounds`.

@@ -15,12 +15,12 @@
 #include "fmt/format.h"
 #include "rpc/call_limit.h"
 #include "rpc/convert.h"
+#include "rpc/limits.h"
 #include "rpc/refused_call.h"
 #include "rpc/server_start.h"
 #include "rpc/status.h"
 #include "rpc/step_budget.h"
 #include "spdlog/spdlog.h"
-#include "rpc/limits.h"
 
 namespace desac::rpc {
 
@@ -29,13 +29,14 @@ class WeightsWriter;
 // The RPC logic; the trainer outlives it. SubscribeWeights uses gRPC's
 // callback API: a stream waits for the board's next publication without a
 // thread or a poll. Thread-safe.
-class LearnerServiceImpl final : public v1::LearnerService::WithCallbackMethod_SubscribeWeights<v1::LearnerService::Service> {
+class LearnerServiceImpl final
+    : public v1::LearnerService::WithCallbackMethod_SubscribeWeights<v1::LearnerService::Service> {
  public:
   LearnerServiceImpl(job::Trainer* trainer, const LearnerServerOptions& options);
   ~LearnerServiceImpl() override;
 
   grpc::ServerWriteReactor<v1::Weights>* SubscribeWeights(grpc::CallbackServerContext* context,
-                                                         const v1::WeightsRequest* request) override;
+                                                          const v1::WeightsRequest* request) override;
 
   grpc::Status GetStatus(grpc::ServerContext* context, const v1::StatusRequest*, v1::Status* out) override {
     if (grpc::Status a = gate_.Admit(*context); !a.ok()) return a;

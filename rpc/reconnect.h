@@ -6,11 +6,11 @@
 // Not thread-safe: one per retrying loop.
 #pragma once
 
+#include <grpcpp/support/status.h>
+
 #include <algorithm>
 #include <chrono>
 #include <string>
-
-#include <grpcpp/support/status.h>
 
 #include "absl/status/status.h"
 #include "fmt/format.h"
@@ -60,9 +60,9 @@ inline absl::Status CallError(const std::string& peer, const std::string& call, 
     default:
       break;
   }
-  return absl::Status(FromGrpc(s).code(), fmt::format("{} {} {} ({}: {}){}", peer,
-                                                      Retryable(s) ? "did not answer" : "refused", call,
-                                                      static_cast<int>(s.error_code()), s.error_message(), hint));
+  return absl::Status(FromGrpc(s).code(),
+                      fmt::format("{} {} {} ({}: {}){}", peer, Retryable(s) ? "did not answer" : "refused", call,
+                                  static_cast<int>(s.error_code()), s.error_message(), hint));
 }
 
 class Backoff {

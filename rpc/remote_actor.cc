@@ -23,9 +23,9 @@
 #include "model/model_options.h"
 #include "rpc/auth.h"
 #include "rpc/convert.h"
+#include "rpc/limits.h"
 #include "rpc/reconnect.h"
 #include "spdlog/spdlog.h"
-#include "rpc/limits.h"
 
 namespace desac::rpc {
 namespace {
@@ -107,7 +107,10 @@ class RemotePolicySource final : public actor::PolicySource {
  public:
   RemotePolicySource(const RemoteActorOptions& o, Calls& calls, RemoteActorCounters& counters,
                      const std::shared_ptr<grpc::Channel>& learner)
-      : o_(o), calls_(calls), counters_(counters), stub_(v1::LearnerService::NewStub(learner)),
+      : o_(o),
+        calls_(calls),
+        counters_(counters),
+        stub_(v1::LearnerService::NewStub(learner)),
         instance_(NewProcessId()) {}
 
   // Reads the stream until the learner is done, the weights are unusable or
@@ -287,8 +290,8 @@ class RemoteTransitionSink final : public actor::TransitionSink {
       if (!Retryable(status)) {
         const absl::Status stop =
             CallError("replay " + o_.replay,
-                      fmt::format("a chunk of {} transitions ({} bytes)", chunk.size(), message_.ByteSizeLong()), status,
-                      o_.security.tls.ClientOn());
+                      fmt::format("a chunk of {} transitions ({} bytes)", chunk.size(), message_.ByteSizeLong()),
+                      status, o_.security.tls.ClientOn());
         if (status.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) return stop;
         return absl::FailedPreconditionError(
             fmt::format("{}; lower --chunk below the replay's --max-message-bytes", std::string(stop.message())));
@@ -374,10 +377,11 @@ class RemoteTransitionSink final : public actor::TransitionSink {
     // A wait of more than a few seconds is logged, so a frozen replay shows.
     const Clock::time_point start = Clock::now();
     while (!mu_.AwaitWithTimeout(absl::Condition(&room), absl::FromChrono(kWaitLogEvery))) {
-      spdlog::warn("actor {}: waiting {:.0f} s for replay {} to acknowledge {} chunks ({} bytes, over "
-                   "--max-unacknowledged-bytes {})",
-                   o_.core.id, std::chrono::duration<double>(Clock::now() - start).count(), o_.replay,
-                   unacknowledged_.size(), unacknowledged_bytes_, o_.max_unacknowledged_bytes);
+      spdlog::warn(
+          "actor {}: waiting {:.0f} s for replay {} to acknowledge {} chunks ({} bytes, over "
+          "--max-unacknowledged-bytes {})",
+          o_.core.id, std::chrono::duration<double>(Clock::now() - start).count(), o_.replay, unacknowledged_.size(),
+          unacknowledged_bytes_, o_.max_unacknowledged_bytes);
     }
     return !call_->ended;
   }

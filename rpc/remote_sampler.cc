@@ -9,9 +9,9 @@
 #include "fmt/format.h"
 #include "rpc/auth.h"
 #include "rpc/convert.h"
+#include "rpc/limits.h"
 #include "rpc/reconnect.h"
 #include "spdlog/spdlog.h"
-#include "rpc/limits.h"
 
 namespace desac::rpc {
 namespace {

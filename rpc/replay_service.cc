@@ -16,11 +16,11 @@
 #include "fmt/format.h"
 #include "rpc/call_limit.h"
 #include "rpc/convert.h"
+#include "rpc/limits.h"
 #include "rpc/metrics.h"
 #include "rpc/refused_call.h"
 #include "rpc/server_start.h"
 #include "rpc/status.h"
-#include "rpc/limits.h"
 
 namespace desac::rpc {
 namespace {
@@ -399,9 +399,9 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
   v1::TransitionChunk message_;
   replay::Transitions chunk_;
   replay::ChunkId id_;
-  int64_t chunks_ = 0;  // read so far
+  int64_t chunks_ = 0;                  // read so far
   std::atomic<int64_t> held_bytes_{0};  // of the chunk in hand, charged to the service
-  int64_t done_ = 0;    // of chunk_, held by the buffer
+  int64_t done_ = 0;                    // of chunk_, held by the buffer
   absl::Mutex mu_;
   std::deque<Mark> unstored_ ABSL_GUARDED_BY(mu_);               // inserted, not yet in a checkpoint
   Mark ready_ ABSL_GUARDED_BY(mu_), sent_ ABSL_GUARDED_BY(mu_);  // newest acknowledgeable, newest sent
@@ -553,9 +553,9 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
     builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
     builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, bytes);
   };
-  absl::StatusOr<StartedServer> started =
-      StartServer("replay", options.listen, options.security, options.max_message_bytes, options.keepalive_ms,
-                  service_.get(), options.metrics.get(), options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
+  absl::StatusOr<StartedServer> started = StartServer(
+      "replay", options.listen, options.security, options.max_message_bytes, options.keepalive_ms, service_.get(),
+      options.metrics.get(), options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
   if (!started.ok()) return started.status();
   server_ = std::move(started->server);
   if (checkpointer_ != nullptr) {

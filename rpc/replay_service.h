@@ -82,9 +82,9 @@ class ReplayServer {
 
  private:
   absl::Mutex mu_;
-  std::unique_ptr<replay::ReplayBuffer> buffer_;  // set once by Start
+  std::unique_ptr<replay::ReplayBuffer> buffer_;              // set once by Start
   std::unique_ptr<replay::ReplayCheckpointer> checkpointer_;  // set once by Start, if any
-  std::unique_ptr<ReplayServiceImpl> service_;    // set once by Start
+  std::unique_ptr<ReplayServiceImpl> service_;                // set once by Start
   std::unique_ptr<grpc::Server> server_ ABSL_GUARDED_BY(mu_);
   bool stopped_ ABSL_GUARDED_BY(mu_) = false;
 };

@@ -11,8 +11,8 @@ namespace desac::rpc {
 
 absl::StatusOr<StartedServer> StartServer(const std::string& name, const std::string& listen,
                                           const ServerSecurity& security, int max_message_bytes, int keepalive_ms,
-                                          grpc::Service* service, ServerMetrics* metrics, void (*configure)(grpc::ServerBuilder&, int),
-                                          int configure_arg) {
+                                          grpc::Service* service, ServerMetrics* metrics,
+                                          void (*configure)(grpc::ServerBuilder&, int), int configure_arg) {
   if (auto s = CheckListenAllowed(name, listen, security); !s.ok()) return s;
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();

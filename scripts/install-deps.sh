@@ -18,7 +18,7 @@ PACKAGES=(
   prometheus-cpp-dev libcpp-httplib-dev
   gnuplot-nox jq openssl
   python3-dev pybind11-dev python3-numpy  # the Python package (python/)
-  clang  # the thread-safety analysis (scripts/check-thread-safety.sh)
+  clang clang-format  # the thread-safety analysis and the format check (scripts/check-*.sh)
 )
 
 if [ "${1:-}" = --test-tools ]; then

@@ -62,6 +62,12 @@ desac_test(desac_reliability_test reliability
 target_compile_definitions(desac_reliability_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>")
 add_dependencies(desac_reliability_test desac)
 
+# Every C++ source as clang-format writes it.
+add_test(NAME Format.SourcesAreClangFormatted
+         COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-format.sh
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(Format.SourcesAreClangFormatted PROPERTIES LABELS static TIMEOUT 120)
+
 # Clang's thread-safety analysis of the annotated locks (never skipped: the install script installs clang).
 add_test(NAME ThreadSafety.AnnotatedLocksAreHeld
          COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-thread-safety.sh ${CMAKE_BINARY_DIR}

@@ -124,12 +124,26 @@ TEST(DesacCli, IssueAcceptanceCommandMatchesTheExactDetectionProbability) {
 }
 
 TEST(DesacCli, WrongFlagsAndValuesGiveOneLineAndExitTwo) {
-  for (const char* args :
-       {"", "env --episodes 0", "env --episodes many", "env --action 3", "env --policy spiral",
-        "env --detection-scale -1", "env --threads 0", "env --bogus", "nosuchcommand",
-        "env --policy random --action 0.5", "actor --envs 0", "actor --replay nocolon", "learner --listen nocolon",
-        "learner --prefetch 0", "status --timeout-ms 0", "replay --capacity 0", "actor --chunk 1048576",
-        "actor --chunk 4096 --max-message-bytes 4096", "replay --tls-reload-s -1", "status --tls-reload-s soon"}) {
+  for (const char* args : {"",
+                           "env --episodes 0",
+                           "env --episodes many",
+                           "env --action 3",
+                           "env --policy spiral",
+                           "env --detection-scale -1",
+                           "env --threads 0",
+                           "env --bogus",
+                           "nosuchcommand",
+                           "env --policy random --action 0.5",
+                           "actor --envs 0",
+                           "actor --replay nocolon",
+                           "learner --listen nocolon",
+                           "learner --prefetch 0",
+                           "status --timeout-ms 0",
+                           "replay --capacity 0",
+                           "actor --chunk 1048576",
+                           "actor --chunk 4096 --max-message-bytes 4096",
+                           "replay --tls-reload-s -1",
+                           "status --tls-reload-s soon"}) {
     const Result r = RunDesac(args);
     EXPECT_EQ(r.exit_code, 2) << "'" << args << "'";
     EXPECT_EQ(CountLines(r.err), 1) << "'" << args << "': " << r.err;
@@ -157,15 +171,17 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
         std::string("eval --checkpoint /dev/null"), std::string("export --checkpoint /dev/null --out /dev/null"),
         std::string("compare --arm A /no/such/checkpoint.pt --arm B /no/such/checkpoint.pt"),
         "compare --arm A " + junk + " --arm B " + junk, "compare --arm A " + junk,
-        "compare --arm A " + junk + " --arm A " + junk, "compare --arm A " + junk + " --arm B " + junk + " --against C"}) {
+        "compare --arm A " + junk + " --arm A " + junk,
+        "compare --arm A " + junk + " --arm B " + junk + " --against C"}) {
     const Result r = RunDesac(args);
     EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
     EXPECT_EQ(CountLines(r.err), 1) << args << ": " << r.err;
   }
   const Result r = RunDesac("train --config " + bad_config);
   EXPECT_NE(r.err.find("unknown train option 'updatez'"), std::string::npos) << r.err;
-  EXPECT_NE(RunDesac("eval --checkpoint /dev/null").err.find("cannot use checkpoint '/dev/null': it is not a regular file"),
-            std::string::npos);
+  EXPECT_NE(
+      RunDesac("eval --checkpoint /dev/null").err.find("cannot use checkpoint '/dev/null': it is not a regular file"),
+      std::string::npos);
   EXPECT_NE(RunDesac("eval --checkpoint " + junk).err.find("no zip end record"), std::string::npos);
   // Whole numbers: a fraction for an integer flag is refused, naming it.
   const Result fraction = RunDesac("train --updates 1.5 --print-config");
@@ -374,8 +390,8 @@ TEST(DesacCli, EvalAndCompareFlyACheckpointInTheEnvironmentItWasTrainedIn) {
   EXPECT_EQ(j["length_mean"], 7.0);
   EXPECT_EQ(j["timeout_rate"], 1.0);
   EXPECT_GT(j["closest_approach"]["p10"].get<double>(), 25.0 - 7.0 / 3 - 1e-4);  // 7 steps of 1/3 nmi from 25 nmi
-  const Result c = RunDesac("compare --arm A " + short_run + "/checkpoint.pt --arm B " + plain +
-                            "/checkpoint.pt --episodes 5");
+  const Result c =
+      RunDesac("compare --arm A " + short_run + "/checkpoint.pt --arm B " + plain + "/checkpoint.pt --episodes 5");
   EXPECT_EQ(c.exit_code, 2) << c.err;
   EXPECT_NE(c.err.find("compare arms of one environment"), std::string::npos) << c.err;
   EXPECT_EQ(CountLines(c.err), 1) << c.err;
@@ -423,10 +439,10 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   const nlohmann::json j = nlohmann::json::parse(r.out);
   std::set<std::string> keys;
   for (const auto& [key, value] : j.items()) keys.insert(key);
-  EXPECT_EQ(keys, (std::set<std::string>{"episodes", "detected", "return_min", "return_mean", "return_max",
-                                         "return_variance", "detection_probability", "detection_ci95", "target_rate",
-                                         "timeout_rate", "length_mean", "closest_approach", "epistemic_mean",
-                                         "aleatoric_mean"}));
+  EXPECT_EQ(keys,
+            (std::set<std::string>{"episodes", "detected", "return_min", "return_mean", "return_max", "return_variance",
+                                   "detection_probability", "detection_ci95", "target_rate", "timeout_rate",
+                                   "length_mean", "closest_approach", "epistemic_mean", "aleatoric_mean"}));
   EXPECT_EQ(j["detection_ci95"].size(), 2u);
   EXPECT_TRUE(j["epistemic_mean"].is_number());
 

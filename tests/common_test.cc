@@ -192,7 +192,7 @@ TEST(PermutationTest, RandomSplitsAgreeWithTheExactCountWithinMonteCarloError) {
 
 TEST(StudentT, QuantilesMatchTheTables) {
   // Two-sided 95% critical values of Student's t (any statistics table).
-  const std::pair<double, double> table[] = {{1, 12.706205}, {2, 4.302653}, {4, 2.776445}, {5, 2.570582},
+  const std::pair<double, double> table[] = {{1, 12.706205}, {2, 4.302653},  {4, 2.776445}, {5, 2.570582},
                                              {8, 2.306004},  {10, 2.228139}, {30, 2.042272}};
   for (const auto& [df, t] : table) EXPECT_NEAR(StudentTQuantile(0.975, df), t, 1e-5) << df;
   EXPECT_NEAR(StudentTQuantile(0.995, 10), 3.169273, 1e-5);

@@ -46,8 +46,7 @@ TEST(Curriculum, RefusesBadListsWithTheReason) {
     absl::StatusOr<Curriculum> parsed = Curriculum::Parse(c.text);
     ASSERT_FALSE(parsed.ok()) << c.text;
     EXPECT_EQ(parsed.status().code(), absl::StatusCode::kInvalidArgument);
-    EXPECT_NE(parsed.status().message().find(c.reason), std::string::npos)
-        << c.text << ": " << parsed.status();
+    EXPECT_NE(parsed.status().message().find(c.reason), std::string::npos) << c.text << ": " << parsed.status();
   }
 }
 

@@ -173,8 +173,8 @@ TEST(ClosestApproach, OfHandComputedFlights) {
   const EpisodeStats stats = SummarizeEpisodes(records);
   EXPECT_DOUBLE_EQ(stats.closest.mean, 6.9);
   EXPECT_DOUBLE_EQ(stats.closest.median, 6.5);
-  EXPECT_DOUBLE_EQ(stats.closest.p10, 5.4);   // 5 + 0.4 (6 - 5)
-  EXPECT_DOUBLE_EQ(stats.closest.p90, 8.8);   // 7 + 0.6 (10 - 7)
+  EXPECT_DOUBLE_EQ(stats.closest.p10, 5.4);       // 5 + 0.4 (6 - 5)
+  EXPECT_DOUBLE_EQ(stats.closest.p90, 8.8);       // 7 + 0.6 (10 - 7)
   EXPECT_DOUBLE_EQ(stats.closest.below[0], 0.2);  // 5 < 6
   EXPECT_DOUBLE_EQ(stats.closest.below[1], 0.4);  // 5, 6 < 6.5
   EXPECT_DOUBLE_EQ(stats.closest.below[2], 0.6);  // 5, 6, 6.5 < 7
@@ -564,7 +564,8 @@ TEST(Registry, FindsTheRadarAndRefusesUnknownNames) {
   EXPECT_EQ(*FindEnvSpec("pendulum"), (EnvSpec{"pendulum", 3, 1}));
   const absl::Status unknown = FindEnvSpec("cartpole").status();
   EXPECT_EQ(unknown.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(unknown.message().find("unknown environment 'cartpole' (known: radar, pendulum)"), std::string::npos) << unknown;
+  EXPECT_NE(unknown.message().find("unknown environment 'cartpole' (known: radar, pendulum)"), std::string::npos)
+      << unknown;
   EnvOptions options;
   options.radar.detection_scale = 4.0f;
   std::unique_ptr<BatchEnv> made = *MakeBatchEnv(options, 3, 2024, 1, 5);

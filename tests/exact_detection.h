@@ -35,8 +35,7 @@ inline double ExactRandomHeadingDetection(double action, double sigma2, int poin
   constexpr double kPi = 3.14159265358979323846;
   double sum = 0.0;
   for (int i = 0; i < points; ++i) {
-    sum += ExactConstantFlight(-kPi + 2.0 * kPi * (i + 0.5) / points, action, sigma2)
-               .detection_probability;
+    sum += ExactConstantFlight(-kPi + 2.0 * kPi * (i + 0.5) / points, action, sigma2).detection_probability;
   }
   return sum / points;
 }

@@ -283,8 +283,8 @@ struct ReplayAndLearner {
         replay(DESAC_BINARY, Concat({"replay", "--listen", "127.0.0.1:0"}, replay_flags), dir + "/replay.log"),
         replay_address(ListeningAddress(dir + "/replay.log")),
         learner(DESAC_BINARY,
-                {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
-                 "--out", dir + "/run"},
+                {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir), "--out",
+                 dir + "/run"},
                 dir + "/learner.log"),
         learner_address(ListeningAddress(dir + "/learner.log")) {}
 
@@ -332,8 +332,8 @@ TEST(Distributed, ALearnerOrActorWithARefusedTokenStopsAtOnceAndTheLearnerWrites
   const std::string replay_address = ListeningAddress(dir + "/replay.log");
   const std::vector<std::vector<std::string>> identities = {{"--token-file", dir + "/wrong"}, {}};
   for (size_t i = 0; i < identities.size(); ++i) {
-    std::vector<std::string> args = {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
-                                     TinyConfig(dir), "--out", dir + "/run"};
+    std::vector<std::string> args = {"learner",  "--listen",      "127.0.0.1:0", "--replay",  replay_address,
+                                     "--config", TinyConfig(dir), "--out",       dir + "/run"};
     args.insert(args.end(), identities[i].begin(), identities[i].end());
     const std::string log = fmt::format("{}/learner{}.log", dir, i);
     ChildProcess learner(DESAC_BINARY, args, log);
@@ -351,10 +351,9 @@ TEST(Distributed, ALearnerOrActorWithARefusedTokenStopsAtOnceAndTheLearnerWrites
   const std::string learner_address = ListeningAddress(dir + "/learner.log");
   EXPECT_TRUE(std::filesystem::exists(dir + "/run"));
   // An actor with the wrong token stops the same way, naming the flag.
-  ChildProcess actor(DESAC_BINARY,
-                     {"actor", "--replay", replay_address, "--learner", learner_address, "--token-file",
-                      dir + "/wrong"},
-                     dir + "/actor.log");
+  ChildProcess actor(
+      DESAC_BINARY, {"actor", "--replay", replay_address, "--learner", learner_address, "--token-file", dir + "/wrong"},
+      dir + "/actor.log");
   EXPECT_EQ(actor.Wait(seconds(20)), 1) << ReadFile(dir + "/actor.log");
   const std::string actor_log = ReadFile(dir + "/actor.log");
   EXPECT_NE(actor_log.find("refused the weights stream (16: "), std::string::npos) << actor_log;
@@ -370,16 +369,17 @@ TEST(Distributed, ALearnerOrActorWithARefusedTokenStopsAtOnceAndTheLearnerWrites
 TEST(Distributed, ASecondActorWithALiveIdIsRefusedAndTheFirstGoesOn) {
   const std::string dir = Dir("twin_actor");
   ReplayAndLearner service(dir);
-  const std::vector<std::string> actor_args = {"actor", "--replay", service.replay_address, "--learner",
-                                               service.learner_address, "--id", "3", "--envs", "4"};
+  const std::vector<std::string> actor_args = {
+      "actor", "--replay", service.replay_address, "--learner", service.learner_address, "--id", "3", "--envs", "4"};
   ChildProcess first(DESAC_BINARY, actor_args, dir + "/first.log");
   ASSERT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/first.log") >= 0; }, seconds(60)))
       << ReadFile(dir + "/first.log");
   ChildProcess twin(DESAC_BINARY, actor_args, dir + "/twin.log");
   EXPECT_EQ(twin.Wait(seconds(30)), 1) << ReadFile(dir + "/twin.log");
   const std::string log = ReadFile(dir + "/twin.log");
-  EXPECT_TRUE(std::regex_search(log, std::regex("desac actor 3: error: learner 127\\.0\\.0\\.1:[0-9]+ refused the weights "
-                                                "stream \\(6: actor id 3 is already connected from ipv4:127\\.0\\.0\\.1:[0-9]+")))
+  EXPECT_TRUE(std::regex_search(
+      log, std::regex("desac actor 3: error: learner 127\\.0\\.0\\.1:[0-9]+ refused the weights "
+                      "stream \\(6: actor id 3 is already connected from ipv4:127\\.0\\.0\\.1:[0-9]+")))
       << log;
   const int64_t before = LoggedVersion(dir + "/first.log");
   EXPECT_TRUE(WaitUntil([&] { return LoggedVersion(dir + "/first.log") > before; }, seconds(60)))

@@ -5,10 +5,10 @@
 
 #include <cmath>
 #include <cstring>
-#include <limits>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <limits>
 
 #include "common/stats.h"
 #include "eval/evaluation.h"
@@ -369,7 +369,8 @@ TEST(CheckpointFile, ChangedBytesAndNonFiniteWeightsAreRefused) {
 
   std::string nan = bytes;
   const int hidden = l->options().network.hidden, obs = l->options().network.observation_size;
-  ASSERT_GE(PutNanInEntriesOfSize(nan, sizeof(float) * hidden * obs), 1);  // the actor's first layer, and Adam's moments of it
+  ASSERT_GE(PutNanInEntriesOfSize(nan, sizeof(float) * hidden * obs),
+            1);  // the actor's first layer, and Adam's moments of it
   std::ofstream(changed, std::ios::binary | std::ios::trunc) << nan;
   ASSERT_TRUE(model::VerifyCheckpointFile(changed).ok());  // the bytes are whole; the values are not
   const absl::Status agent = model::Agent::Load(changed, 1).status();

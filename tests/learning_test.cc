@@ -4,18 +4,18 @@
 #include <iostream>
 
 #include "env/rollout.h"
-#include "gtest/gtest.h"
 #include "eval/evaluation.h"
+#include "gtest/gtest.h"
 #include "job/trainer.h"
 #include "tests/exact_detection.h"
 
 namespace desac::job {
 namespace {
 
-using learner::Learner;
-using learner::LearnerOptions;
 using eval::EvalOptions;
 using eval::EvalResult;
+using learner::Learner;
+using learner::LearnerOptions;
 
 constexpr float kRadarOff = 1e-6f;  // p_d = exp(-d^2 / 1e-6): nil beyond 0.01 nmi
 constexpr int kEpisodes = 200;
@@ -50,8 +50,7 @@ double RandomPolicyTargetRate() {
 
 void ExpectLearned(const EvalResult& learned) {
   const double chance = RandomPolicyTargetRate();
-  std::cout << "target rate: learned " << learned.stats.target_rate() << ", random policy " << chance
-            << "\n";
+  std::cout << "target rate: learned " << learned.stats.target_rate() << ", random policy " << chance << "\n";
   EXPECT_GE(learned.stats.target_rate(), 0.8);
   // Far above a uniformly random policy (about 0.4 here: a random walk of the
   // heading often drifts west within 500 steps), by 4 binomial sigmas.

@@ -1,11 +1,10 @@
 #include <atomic>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <functional>
 #include <thread>
 #include <vector>
-
-#include <filesystem>
-#include <fstream>
 
 #include "common/durable_file.h"
 #include "gtest/gtest.h"
@@ -64,7 +63,7 @@ TEST(RateLimiter, HandComputedBand) {
   r.Sampled(4);                  // diff 2
   EXPECT_EQ(r.diff(), 2.0);
   EXPECT_FALSE(r.CanSample(1));
-  EXPECT_TRUE(r.CanInsert(4));   // 10
+  EXPECT_TRUE(r.CanInsert(4));  // 10
 }
 
 // Samples a stream could not deliver go back: the band of the hand-computed
@@ -74,9 +73,9 @@ TEST(ReplayBuffer, ReturnedSamplesAreNotCountedAndMayBeSampledAgain) {
   int64_t done = 0;
   ASSERT_TRUE(b->TryInsert(Numbered(0, 3), &done).ok());  // diff 6
   Transitions batch;
-  ASSERT_TRUE(b->TrySample(4, &batch).ok());                    // diff 2
+  ASSERT_TRUE(b->TrySample(4, &batch).ok());                  // diff 2
   EXPECT_TRUE(absl::IsUnavailable(b->TrySample(1, &batch)));  // 1 < 2
-  b->ReturnSamples(4);                                          // the stream's write failed: diff 6
+  b->ReturnSamples(4);                                        // the stream's write failed: diff 6
   EXPECT_EQ(b->Info().sampled, 0);
   EXPECT_TRUE(b->TrySample(4, &batch).ok());
   EXPECT_EQ(b->Info().sampled, 4);
@@ -407,8 +406,7 @@ TEST(ReplayBuffer, RestoreRefusesOtherBuffersAndDamagedBytesAndKeepsItsState) {
   wide.limiter.min_size_to_sample = 1;
   auto other = *ReplayBuffer::Create(wide);
   const absl::Status t = other->Restore(snapshot);
-  EXPECT_NE(t.message().find("holds 'radar' (5 and 1 values), this replay stores 'wide' (3 and 2)"),
-            std::string::npos)
+  EXPECT_NE(t.message().find("holds 'radar' (5 and 1 values), this replay stores 'wide' (3 and 2)"), std::string::npos)
       << t.message();
   EXPECT_EQ(other->Info().size, 0);
 }
@@ -454,9 +452,9 @@ TEST(ReplayBuffer, ResentChunksAreNotInsertedTwice) {
 class ReplayCheckpointerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = (std::filesystem::path(::testing::TempDir()) /
-            ::testing::UnitTest::GetInstance()->current_test_info()->name())
-               .string();
+    dir_ =
+        (std::filesystem::path(::testing::TempDir()) / ::testing::UnitTest::GetInstance()->current_test_info()->name())
+            .string();
     std::filesystem::remove_all(dir_);
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }

@@ -8,10 +8,10 @@
 #include <fstream>
 #include <functional>
 #include <future>
-#include <string>
-#include <thread>
 #include <map>
 #include <set>
+#include <string>
+#include <thread>
 #include <type_traits>
 
 #include "desac.grpc.pb.h"
@@ -212,8 +212,7 @@ TEST(Metrics, EveryStatusFieldHasItsOwnNameAndOnlyCountersEndInTotal) {
   replay::ReplayInfo info;
   RemoteActorCounters counters;
   EXPECT_EQ(check("desac_learner_", LearnerMetricName, [&](auto&& f) { job::ForEachStatusField(status, f); }), 25u);
-  EXPECT_EQ(check("desac_replay_", ReplayMetricName, [&](auto&& f) { replay::ForEachReplayInfoField(info, f); }),
-            15u);
+  EXPECT_EQ(check("desac_replay_", ReplayMetricName, [&](auto&& f) { replay::ForEachReplayInfoField(info, f); }), 15u);
   EXPECT_EQ(check("desac_actor_", ActorMetricName, [&](auto&& f) { ForEachActorCounter(counters, f); }), 6u);
 }
 

@@ -1,9 +1,10 @@
 // StopOnSignal: the first SIGTERM runs the stop callback, a second one ends
 // the process at once even while the callback hangs.
+#include "cli/signals.h"
+
 #include <csignal>
 #include <thread>
 
-#include "cli/signals.h"
 #include "gtest/gtest.h"
 
 namespace desac::cli {
@@ -27,8 +28,7 @@ void HangingStopThenSecondSignal() {
 
 TEST(StopOnSignalDeathTest, ASecondSignalExitsAtOnceWhileTheStopHangs) {
   GTEST_FLAG_SET(death_test_style, "threadsafe");
-  EXPECT_EXIT(HangingStopThenSecondSignal(), ::testing::ExitedWithCode(128 + SIGTERM),
-              "second signal: exiting now");
+  EXPECT_EXIT(HangingStopThenSecondSignal(), ::testing::ExitedWithCode(128 + SIGTERM), "second signal: exiting now");
 }
 
 TEST(StopOnSignal, OneSignalRunsTheCallbackOnce) {

@@ -1,17 +1,18 @@
+#include "job/trainer.h"
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <filesystem>
-#include <thread>
 #include <fstream>
 #include <set>
 #include <string>
+#include <thread>
 
 #include "common/stats.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
 #include "job/run_state.h"
-#include "job/trainer.h"
 #include "nlohmann/json.hpp"
 #include "tests/support/read_file.h"
 
@@ -89,15 +90,17 @@ TEST(TrainOptions, PresetsAndJson) {
 
 TEST(TrainOptions, EnvironmentKnobsAndWholeNumbersInJson) {
   TrainOptions o = *PresetOptions("fast");
-  ASSERT_TRUE(FromJson(nlohmann::json{{"time_limit", 160}, {"max_turn", 0.05}, {"observe_radar_distance", false}}, &o)
-                  .ok());
+  ASSERT_TRUE(
+      FromJson(nlohmann::json{{"time_limit", 160}, {"max_turn", 0.05}, {"observe_radar_distance", false}}, &o).ok());
   EXPECT_EQ(o.env.time_limit, 160);
   EXPECT_EQ(o.env.max_turn, 0.05f);
   EXPECT_FALSE(o.env.observe_radar_distance);
-  EXPECT_EQ(EnvJson(o.env), (nlohmann::json{{"time_limit", 160}, {"max_turn", 0.05f}, {"observe_radar_distance", false}}));
+  EXPECT_EQ(EnvJson(o.env),
+            (nlohmann::json{{"time_limit", 160}, {"max_turn", 0.05f}, {"observe_radar_distance", false}}));
   // Defaults: ENV.md's.
-  EXPECT_EQ(EnvJson(TrainOptions().env),
-            (nlohmann::json{{"time_limit", 500}, {"max_turn", 0.10471975511965977f}, {"observe_radar_distance", true}}));
+  EXPECT_EQ(
+      EnvJson(TrainOptions().env),
+      (nlohmann::json{{"time_limit", 500}, {"max_turn", 0.10471975511965977f}, {"observe_radar_distance", true}}));
   // A fraction for a whole-number option is refused, naming it; 256.0 is 256.
   ASSERT_TRUE(FromJson(nlohmann::json{{"learner", {{"batch_size", 128.0}}}}, &o).ok());
   EXPECT_EQ(o.learner.batch_size, 128);
@@ -234,9 +237,9 @@ TEST(Trainer, WritesMetricsCheckpointAndEvaluationThenResumes) {
   EXPECT_LE(seen.back().env_steps, 368 + 8);
   const std::vector<nlohmann::json> rows = ReadLines(dir + "/metrics.jsonl");
   ASSERT_EQ(rows.size(), 3u);
-  for (const char* key : {"update", "env_steps", "critic_loss", "actor_loss", "alpha", "epistemic_mean",
-                          "aleatoric_mean", "recent_return_mean", "recent_detection_rate",
-                          "detection_scale", "updates_per_second"}) {
+  for (const char* key :
+       {"update", "env_steps", "critic_loss", "actor_loss", "alpha", "epistemic_mean", "aleatoric_mean",
+        "recent_return_mean", "recent_detection_rate", "detection_scale", "updates_per_second"}) {
     EXPECT_TRUE(rows[0].contains(key)) << key;
   }
   EXPECT_TRUE(std::filesystem::exists(dir + "/checkpoint.pt"));
@@ -254,7 +257,7 @@ TEST(Trainer, WritesMetricsCheckpointAndEvaluationThenResumes) {
   }
   std::unique_ptr<Trainer> resumed = *Trainer::Create(more, dir, /*resume=*/true);
   EXPECT_EQ(resumed->options().updates, 120);  // the run's own options win
-  ASSERT_TRUE(resumed->Run(nullptr).ok());      // budget already spent: no new updates
+  ASSERT_TRUE(resumed->Run(nullptr).ok());     // budget already spent: no new updates
   EXPECT_EQ(ReadLines(dir + "/metrics.jsonl").size(), 3u);
 }
 
@@ -331,8 +334,7 @@ TEST(Trainer, EvaluatesPeriodicallyAndKeepsTheBestCheckpoint) {
   // Resumed, the run still knows its best.
   std::unique_ptr<Trainer> resumed = *Trainer::Create(o, dir, true);
   ASSERT_TRUE(resumed->Run(nullptr).ok());
-  EXPECT_EQ(nlohmann::json::parse(*Learner::ReadExtra(dir + "/checkpoint.pt"))["best_eval"]["update"],
-            best_update);
+  EXPECT_EQ(nlohmann::json::parse(*Learner::ReadExtra(dir + "/checkpoint.pt"))["best_eval"]["update"], best_update);
 }
 
 TEST(Trainer, StopEndsTheRunWithACheckpointThatResumes) {
@@ -366,13 +368,15 @@ TEST(Trainer, StopEndsTheRunWithACheckpointThatResumes) {
   EXPECT_NE(at_resume.recent_return_mean, 0.0);
   EXPECT_EQ(extra["recent_episodes"].size(), std::min<size_t>(at_stop.episodes, 100));
   int64_t first_update = -1, first_env_steps = -1;
-  ASSERT_TRUE(resumed->Run([&](const TrainProgress& p) {
-                       if (first_update < 0) {
-                         first_update = p.updates;
-                         first_env_steps = p.env_steps;
-                       }
-                       resumed->Stop();
-                     }).ok());
+  ASSERT_TRUE(resumed
+                  ->Run([&](const TrainProgress& p) {
+                    if (first_update < 0) {
+                      first_update = p.updates;
+                      first_env_steps = p.env_steps;
+                    }
+                    resumed->Stop();
+                  })
+                  .ok());
   EXPECT_GT(first_update, stopped_at);
   EXPECT_GE(first_env_steps, env_steps);
 }
@@ -434,8 +438,10 @@ TEST(Trainer, NeverOverwritesARunAndResumesWithoutDuplicateRows) {
   EXPECT_EQ(testing::ReadFile(dir + "/checkpoint.pt"), before);
 
   const size_t rows = ReadLines(dir + "/metrics.jsonl").size();
-  std::ofstream(dir + "/metrics.jsonl", std::ios::app) << R"({"update": 160, "critic_loss": 1})" << "\n"
-                                                       << R"({"kind": "eval", "update": 200})" << "\n";
+  std::ofstream(dir + "/metrics.jsonl", std::ios::app) << R"({"update": 160, "critic_loss": 1})"
+                                                       << "\n"
+                                                       << R"({"kind": "eval", "update": 200})"
+                                                       << "\n";
   std::unique_ptr<Trainer> resumed = *Trainer::Create(o, dir, true);  // the checkpoint is at update 120
   const std::vector<nlohmann::json> kept = ReadLines(dir + "/metrics.jsonl");
   ASSERT_EQ(kept.size(), rows);
@@ -611,8 +617,7 @@ TEST(Trainer, RemovesTheTemporariesACrashLeft) {
 TEST(Trainer, RefusesBadOptionsAndMissingCheckpoints) {
   TrainOptions o = Tiny();
   o.min_replay_size = 10;  // below one batch
-  EXPECT_EQ(Trainer::Create(o, ::testing::TempDir() + "x", false).status().code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(Trainer::Create(o, ::testing::TempDir() + "x", false).status().code(), absl::StatusCode::kInvalidArgument);
   const std::string empty = ::testing::TempDir() + "trainer_empty";
   std::filesystem::create_directories(empty);
   EXPECT_EQ(Trainer::Create(Tiny(), empty, true).status().code(), absl::StatusCode::kNotFound);

@@ -67,7 +67,7 @@ TEST(TrainingFlags, EveryFlagEqualsItsConfigKey) {
         value = !field;
       } else if constexpr (common::IsChoice<F>::value) {
         value = field.names.back().first == common::OptionToJson(field) ? field.names.front().first
-                                                                         : field.names.back().first;
+                                                                        : field.names.back().first;
         args.insert(args.end(), {info.flag, value.get<std::string>()});
       } else if constexpr (std::is_same_v<F, std::string>) {
         value = "1@0,9@7";
@@ -102,7 +102,8 @@ TEST(TrainingFlags, EveryFlagEqualsItsConfigKey) {
       }
     } else {
       ASSERT_TRUE(
-          common::AssignJsonOption([&](auto&& f) { job::ForEachTrainOption(from_config, f); }, key, value, "train").ok())
+          common::AssignJsonOption([&](auto&& f) { job::ForEachTrainOption(from_config, f); }, key, value, "train")
+              .ok())
           << key;
     }
   }
