@@ -3,6 +3,7 @@
 
 #include <torch/torch.h>
 
+#include <cmath>
 #include <vector>
 
 #include "gtest/gtest.h"
@@ -88,6 +89,13 @@ TEST(EigenPolicy, WeightsOfAnotherNetworkAreRefusedNamingTheTensor) {
   }
   EXPECT_EQ(EigenPolicy::FromWeights(o, short_bias).status().message(),
             "policy weight head.bias holds 1 values, its shape needs 2");
+  // An actor refuses a publication with a non-finite value, naming the tensor.
+  WeightsSnapshot nan = good;
+  for (NamedTensor& t : nan.tensors) {
+    if (t.name == "trunk.2.bias") t.values[3] = std::nanf("");
+  }
+  EXPECT_EQ(EigenPolicy::FromWeights(o, nan).status().message(),
+            "weights: tensor trunk.2.bias holds a non-finite value (nan at index 3)");
 }
 
 }  // namespace
