@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include "common/random.h"
 #include "env/radar_env.h"
 #include "fmt/format.h"
 
@@ -53,10 +52,6 @@ PendulumVecEnv::PendulumVecEnv(const PendulumOptions& options, int64_t n, uint64
       thetadot_(n),
       returns_(n),
       t_(n),
-      rng0_(n),
-      rng1_(n),
-      rng2_(n),
-      rng3_(n),
       observations_(n * kPendulumObservationSize),
       final_observations_(n * kPendulumObservationSize),
       rewards_(n),
@@ -64,22 +59,16 @@ PendulumVecEnv::PendulumVecEnv(const PendulumOptions& options, int64_t n, uint64
       terminated_(n, 0),
       final_returns_(n),
       final_lengths_(n) {
+  rng_.reserve(n);
   for (int64_t i = 0; i < n; ++i) {
-    const common::Xoshiro128State s = common::SeedXoshiro128(EnvSeed(run_seed, actor_id, first_env_index + i));
-    rng0_[i] = s.s0;
-    rng1_[i] = s.s1;
-    rng2_[i] = s.s2;
-    rng3_[i] = s.s3;
+    rng_.emplace_back(EnvSeed(run_seed, actor_id, first_env_index + i));
     ResetOne(i);
   }
 }
 
 void PendulumVecEnv::ResetOne(int64_t i) {
-  const auto uniform = [&] {
-    return common::UniformFromBits(common::Xoshiro128Next(rng0_[i], rng1_[i], rng2_[i], rng3_[i]));
-  };
-  theta_[i] = -kPi + 2 * kPi * uniform();
-  thetadot_[i] = -1.0 + 2.0 * uniform();
+  theta_[i] = -kPi + 2 * kPi * rng_[i].Uniform();
+  thetadot_[i] = -1.0 + 2.0 * rng_[i].Uniform();
   t_[i] = 0;
   returns_[i] = 0;
   Observe(i, &observations_[i * kPendulumObservationSize]);

@@ -17,6 +17,7 @@
 
 #include "absl/status/statusor.h"
 #include "common/env_spec.h"
+#include "common/random.h"
 #include "env/batch_env.h"
 
 namespace desac::env {
@@ -63,7 +64,7 @@ class PendulumVecEnv final : public BatchEnv {
   PendulumOptions options_;
   std::vector<double> theta_, thetadot_, returns_;
   std::vector<int32_t> t_;
-  std::vector<uint32_t> rng0_, rng1_, rng2_, rng3_;
+  std::vector<common::Random> rng_;  // one per environment: scalar steps need no lanes
   std::vector<float> observations_, final_observations_, rewards_;
   std::vector<Outcome> outcomes_;
   std::vector<uint8_t> terminated_;
