@@ -12,6 +12,7 @@
 #include "cli/security_flags.h"
 #include "cli/signals.h"
 #include "env/radar_option_table.h"
+#include "env/registry.h"
 #include "fmt/format.h"
 #include "rpc/remote_actor.h"
 #include "spdlog/spdlog.h"
@@ -25,7 +26,7 @@ struct ActorFlags {
   std::string cost_mode = "busy";
   std::string metrics_listen;
   SecurityFlags security;
-  GivenFlags env;  // the radar's option flags
+  GivenFlags radar;  // the radar's option flags
 };
 
 // Replicas of one container or pod spec share their flags; their hostnames
@@ -37,7 +38,11 @@ int IdFromHostname() {
 }
 
 int Run(ActorFlags& f) {
-  if (auto s = ApplyOptionFlags([&](auto&& visit) { env::ForEachEnvOption(f.actor.core.env.radar, visit); }, f.env);
+  if (!env::IsRadar(f.actor.core.env) && !f.radar.empty()) {
+    return ReportError("actor", absl::InvalidArgumentError(fmt::format("{} is the radar's; env {} has none",
+                                                                       f.radar.begin()->first, f.actor.core.env.name)));
+  }
+  if (auto s = ApplyOptionFlags([&](auto&& visit) { env::ForEachEnvOption(f.actor.core.env.radar, visit); }, f.radar);
       !s.ok()) {
     return ReportError("actor", s);
   }
@@ -85,8 +90,11 @@ Subcommand AddActorCommand(CLI::App& parent) {
   auto f = std::make_shared<ActorFlags>();
   rpc::RemoteActorOptions* o = &f->actor;
   CLI::App* app = parent.add_subcommand("actor",
-                                        "Step K radar envs with the learner's policy and stream "
+                                        "Step K envs with the learner's policy and stream "
                                         "the transitions to the replay server");
+  app->add_option("--env", o->core.env.name, "The environment to step (the learner's)")
+      ->check(CLI::IsMember(env::EnvNames()))
+      ->capture_default_str();
   app->add_option("--replay", o->replay, "host:port of the replay server")->capture_default_str();
   app->add_option("--learner", o->learner, "host:port of the learner")->capture_default_str();
   app->add_option("--id", o->core.id, "This actor's id (names its env and policy streams)")
@@ -131,7 +139,7 @@ Subcommand AddActorCommand(CLI::App& parent) {
         env::RadarEnvOptions e;
         env::ForEachEnvOption(e, visit);
       },
-      [](const common::OptionInfo&) { return true; }, &f->env);
+      [](const common::OptionInfo&) { return true; }, &f->radar);
   AddClientSecurityFlags(app, &f->security);
   AddMetricsFlag(app, &f->metrics_listen);
   return {app, [f] { return Run(*f); }};

@@ -3,6 +3,7 @@
 // pair of arms the seed-level difference with an exact permutation test
 // (Holm-adjusted over the pairs of the call), Welch's and the bootstrap's
 // intervals, the interquartile means and the probability of improvement.
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -38,16 +39,26 @@ struct Measure {
   const char* name;
   int digits;
   bool lower_is_better;
+  bool radar_only;
   double (*of)(const eval::EvalResult&);
 };
 
 const Measure kMeasures[] = {
-    {"detection", "detection", 3, true, [](const eval::EvalResult& r) { return r.stats.detection_rate(); }},
-    {"mean_return", "mean return", 2, false, [](const eval::EvalResult& r) { return r.stats.returns.mean; }},
-    {"closest_approach_mean", "mean closest approach (nmi)", 2, false,
+    {"detection", "detection", 3, true, true, [](const eval::EvalResult& r) { return r.stats.detection_rate(); }},
+    {"mean_return", "mean return", 2, false, false, [](const eval::EvalResult& r) { return r.stats.returns.mean; }},
+    {"closest_approach_mean", "mean closest approach (nmi)", 2, false, true,
      [](const eval::EvalResult& r) { return r.stats.closest.mean; }},
 };
 constexpr size_t kMeasureCount = std::size(kMeasures);
+
+// The measures an environment has: all for the radar, the return otherwise.
+std::vector<size_t> MeasuresOf(const env::EnvOptions& environment) {
+  std::vector<size_t> used;
+  for (size_t m = 0; m < kMeasureCount; ++m) {
+    if (env::IsRadar(environment) || !kMeasures[m].radar_only) used.push_back(m);
+  }
+  return used;
+}
 
 struct Arm {
   std::string label;
@@ -59,9 +70,9 @@ struct Arm {
 
 // Evaluates every checkpoint of `arm` in the environment it was trained in;
 // every checkpoint of a call must share one (*environment, set by the first).
-absl::Status EvaluateArm(const eval::EvalOptions& base, std::optional<env::RadarEnvOptions>* environment, Arm* arm) {
+absl::Status EvaluateArm(const eval::EvalOptions& base, std::optional<env::EnvOptions>* environment, Arm* arm) {
   for (const std::string& path : arm->paths) {
-    absl::StatusOr<env::RadarEnvOptions> trained = job::TrainedEnvOptions(path);
+    absl::StatusOr<env::EnvOptions> trained = job::TrainedEnvOptions(path);
     if (!trained.ok()) return trained.status();
     if (!environment->has_value()) *environment = *trained;
     if (job::EnvJson(*trained) != job::EnvJson(**environment)) {
@@ -71,7 +82,7 @@ absl::Status EvaluateArm(const eval::EvalOptions& base, std::optional<env::Radar
     }
     eval::EvalOptions options = base;
     options.env = *trained;
-    options.env.detection_scale = base.env.detection_scale;
+    options.env.radar.detection_scale = base.env.radar.detection_scale;
     absl::StatusOr<eval::EvalResult> r = eval::EvaluateCheckpoint(path, options);
     if (!r.ok()) return r.status();
     for (size_t m = 0; m < kMeasureCount; ++m) arm->values[m].push_back(kMeasures[m].of(*r));
@@ -188,7 +199,7 @@ int Run(const CompareFlags& f) {
   eval::EvalOptions options;
   ApplyEpisodeFlags(f.episodes, &options);
   options.uncertainty = false;
-  std::optional<env::RadarEnvOptions> environment;
+  std::optional<env::EnvOptions> environment;
   for (Arm& arm : arms) {
     if (auto s = EvaluateArm(options, &environment, &arm); !s.ok()) return ReportError("compare", s);
   }
@@ -203,15 +214,17 @@ int Run(const CompareFlags& f) {
       }
     }
   }
+  const std::vector<size_t> measures = MeasuresOf(*environment);
+  const bool radar = env::IsRadar(*environment);
   for (Pair& p : pairs) {
-    for (size_t m = 0; m < kMeasureCount; ++m) {
+    for (size_t m : measures) {
       p.measures[m] = Compare(kMeasures[m], p.first->values[m], p.second->values[m], f.resamples);
     }
     p.bootstrap_null_coverage =
         common::SimulatedNullCoverage(common::IntervalMethod::kBootstrap, static_cast<int>(p.first->seeds.size()),
                                       static_cast<int>(p.second->seeds.size()));
   }
-  for (size_t m = 0; m < kMeasureCount; ++m) {
+  for (size_t m : measures) {
     std::vector<double> raw;
     for (const Pair& p : pairs) raw.push_back(p.measures[m].permutation.p_value);
     const std::vector<double> holm = common::HolmAdjust(raw);
@@ -222,7 +235,7 @@ int Run(const CompareFlags& f) {
     nlohmann::json arms_json = nlohmann::json::array();
     for (const Arm& arm : arms) {
       nlohmann::json j = {{"label", arm.label}, {"checkpoints", arm.paths}};
-      for (size_t m = 0; m < kMeasureCount; ++m) {
+      for (size_t m : measures) {
         j[std::string(kMeasures[m].key) + "_per_seed"] = arm.values[m];
         j[std::string(kMeasures[m].key) + "_iqm"] = common::InterquartileMean(arm.values[m]);
       }
@@ -234,28 +247,25 @@ int Run(const CompareFlags& f) {
       nlohmann::json j = {{"first", p.first->label},
                           {"second", p.second->label},
                           {"bootstrap_null_coverage", p.bootstrap_null_coverage}};
-      for (size_t m = 0; m < kMeasureCount; ++m) {
+      for (size_t m : measures) {
         nlohmann::json d = DifferenceJson(p.measures[m]);
         d["verdict"] = Verdict(p, m, f.alpha);
         j[kMeasures[m].key] = d;
       }
       pairs_json.push_back(j);
     }
-    std::cout << nlohmann::json{{"arms", arms_json},
-                                {"pairs", pairs_json},
-                                {"episodes", f.episodes.episodes},
-                                {"seed", f.episodes.seed},
-                                {"detection_scale", f.episodes.detection_scale},
-                                {"alpha", f.alpha},
-                                {"environment", job::EnvJson(*environment)}}
-                     .dump()
-              << "\n";
+    nlohmann::json all = {
+        {"arms", arms_json},       {"pairs", pairs_json}, {"episodes", f.episodes.episodes},
+        {"seed", f.episodes.seed}, {"alpha", f.alpha},    {"environment", job::EnvJson(*environment)}};
+    if (radar) all["detection_scale"] = f.episodes.detection_scale;
+    std::cout << all.dump() << "\n";
     return kExitOk;
   }
 
   std::string out =
-      fmt::format("{} episodes per checkpoint, detection scale {}, evaluation seed {}; environment {}\n\n",
-                  f.episodes.episodes, f.episodes.detection_scale, f.episodes.seed, job::EnvJson(*environment).dump());
+      fmt::format("{} episodes per checkpoint, {}evaluation seed {}; environment {}\n\n", f.episodes.episodes,
+                  radar ? fmt::format("detection scale {}, ", f.episodes.detection_scale) : std::string(),
+                  f.episodes.seed, job::EnvJson(*environment).dump());
   out += "| |";
   std::string rule = "| --- |";
   for (const Arm& arm : arms) {
@@ -268,14 +278,20 @@ int Run(const CompareFlags& f) {
     for (const Arm& arm : arms) out += fmt::format(" {} |", cell(arm));
     out += "\n";
   };
-  for (size_t m = 0; m < kMeasureCount; ++m) {
+  for (size_t m : measures) {
     const Measure& ms = kMeasures[m];
     row(fmt::format("{} per seed", ms.name), [&](const Arm& a) { return Values(a.values[m], ms.digits); });
-    row(fmt::format("{}, mean over seeds", ms.name),
-        [&](const Arm& a) { return fmt::format("{:.{}f}", common::Summarize(a.values[m]).mean, ms.digits); });
+    row(fmt::format("{}, mean over seeds [95% t interval]", ms.name), [&](const Arm& a) {
+      const common::SampleSummary v = common::Summarize(a.values[m]);
+      if (v.count < 2) return fmt::format("{:.{}f}", v.mean, ms.digits);
+      // Summarize's variance divides by n: the standard error is sqrt(variance / (n - 1)).
+      const double half = common::StudentTQuantile(0.975, v.count - 1) * std::sqrt(v.variance / (v.count - 1));
+      return fmt::format("{:.{}f} [{:.{}f}, {:.{}f}]", v.mean, ms.digits, v.mean - half, ms.digits, v.mean + half,
+                         ms.digits);
+    });
     row(fmt::format("{}, IQM over seeds", ms.name),
         [&](const Arm& a) { return fmt::format("{:.{}f}", common::InterquartileMean(a.values[m]), ms.digits); });
-    if (m == 0) {
+    if (std::string_view(ms.key) == "detection") {
       row("detection pooled [95% Wilson]", [](const Arm& a) {
         return fmt::format("{:.3f} [{:.3f}, {:.3f}] ({} of {})", a.pooled.stats.detection_rate(),
                            a.pooled.detection_ci95.first, a.pooled.detection_ci95.second, a.pooled.stats.detected,
@@ -283,10 +299,12 @@ int Run(const CompareFlags& f) {
       });
     }
   }
-  row("closest approach below 6 / 6.5 / 7 nmi, pooled", [](const Arm& a) {
-    const env::ClosestApproach& c = a.pooled.stats.closest;
-    return fmt::format("{:.3f} / {:.3f} / {:.3f}", c.below[0], c.below[1], c.below[2]);
-  });
+  if (radar) {
+    row("closest approach below 6 / 6.5 / 7 nmi, pooled", [](const Arm& a) {
+      const env::ClosestApproach& c = a.pooled.stats.closest;
+      return fmt::format("{:.3f} / {:.3f} / {:.3f}", c.below[0], c.below[1], c.below[2]);
+    });
+  }
   out += fmt::format(
       "\nSeed-level differences (first minus second) of the mean per-seed value: the exact permutation test "
       "(two-sided; every split up to 10,000, else 100,000 random ones), Holm-adjusted over the {} pair{} of this "
@@ -294,7 +312,7 @@ int Run(const CompareFlags& f) {
       "it contains 0 in simulated null cases at the same seed counts (normal data; nominal 0.95); P(better) is the "
       "probability that a seed of the first arm does better than one of the second (ties count half).\n",
       pairs.size(), pairs.size() == 1 ? "" : "s", f.alpha, f.resamples);
-  for (size_t m = 0; m < kMeasureCount; ++m) {
+  for (size_t m : measures) {
     const Measure& ms = kMeasures[m];
     out += fmt::format(
         "\n{}:\n\n| first - second | difference | permutation p | Holm p | Welch 95% | bootstrap 95% (null coverage) "

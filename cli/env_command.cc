@@ -1,4 +1,4 @@
-// `desac env`: scripted rollouts of the bare radar environment.
+// `desac env`: scripted rollouts of a bare environment (the radar's by default).
 #include <cmath>
 #include <iostream>
 #include <memory>
@@ -14,6 +14,7 @@ namespace desac::cli {
 namespace {
 
 struct EnvFlags {
+  std::string env = std::string(env::kRadar);
   std::string policy = "constant";
   float action = 0.0f;
   double heading_degrees = NAN;
@@ -25,6 +26,17 @@ struct EnvFlags {
 };
 
 void PrintTable(const env::ScriptedRolloutOptions& options, const env::EpisodeStats& stats) {
+  if (!env::IsRadar(options.env)) {
+    std::cout << fmt::format(
+        "{} episodes of {}, seed {}\n"
+        "\n"
+        "| return min | return mean | return max | return variance | length mean | timeout rate |\n"
+        "| --- | --- | --- | --- | --- | --- |\n"
+        "| {:.4f} | {:.4f} | {:.4f} | {:.4f} | {:.2f} | {:.4f} |\n",
+        stats.episodes, options.env.name, options.seed, stats.returns.min, stats.returns.mean, stats.returns.max,
+        stats.returns.variance, stats.length_mean, stats.timeout_rate());
+    return;
+  }
   const auto [lo, hi] = common::WilsonInterval(stats.detected, stats.episodes);
   std::cout << fmt::format(
       "{} episodes, detection scale {}, seed {}\n"
@@ -36,9 +48,9 @@ void PrintTable(const env::ScriptedRolloutOptions& options, const env::EpisodeSt
       "| return min | return mean | return max | return variance | length mean |\n"
       "| --- | --- | --- | --- | --- |\n"
       "| {:.4f} | {:.4f} | {:.4f} | {:.4f} | {:.2f} |\n",
-      stats.episodes, options.env.detection_scale, options.seed, stats.detection_rate(), lo, hi, stats.target_rate(),
-      stats.timeout_rate(), stats.returns.min, stats.returns.mean, stats.returns.max, stats.returns.variance,
-      stats.length_mean);
+      stats.episodes, options.env.radar.detection_scale, options.seed, stats.detection_rate(), lo, hi,
+      stats.target_rate(), stats.timeout_rate(), stats.returns.min, stats.returns.mean, stats.returns.max,
+      stats.returns.variance, stats.length_mean);
 }
 
 int Run(const EnvFlags& flags, const CLI::App& app) {
@@ -48,10 +60,19 @@ int Run(const EnvFlags& flags, const CLI::App& app) {
     return ReportError("env", absl::InvalidArgumentError("--action applies to --policy constant only"));
   }
   options.action = flags.action;
-  if (!std::isnan(flags.heading_degrees)) {
-    options.env.start_heading = env::WrapAngle(flags.heading_degrees * M_PI / 180.0);
+  options.env.name = flags.env;
+  if (!env::IsRadar(options.env)) {
+    for (const char* flag : {"--heading", "--detection-scale"}) {
+      if (app.count(flag) > 0) {
+        return ReportError(
+            "env", absl::InvalidArgumentError(fmt::format("{} is the radar's; env {} has none", flag, flags.env)));
+      }
+    }
   }
-  options.env.detection_scale = flags.detection_scale;
+  if (!std::isnan(flags.heading_degrees)) {
+    options.env.radar.start_heading = env::WrapAngle(flags.heading_degrees * M_PI / 180.0);
+  }
+  options.env.radar.detection_scale = flags.detection_scale;
   options.episodes = flags.episodes;
   options.seed = flags.seed;
   options.threads = flags.threads;
@@ -59,7 +80,7 @@ int Run(const EnvFlags& flags, const CLI::App& app) {
   if (!records.ok()) return ReportError("env", records.status());
   const env::EpisodeStats stats = env::SummarizeEpisodes(*records);
   if (flags.json) {
-    const nlohmann::json out = eval::EpisodeStatsToJson(stats);
+    const nlohmann::json out = eval::EpisodeStatsToJson(stats, env::IsRadar(options.env));
     std::cout << out.dump() << "\n";
   } else {
     PrintTable(options, stats);
@@ -72,7 +93,8 @@ int Run(const EnvFlags& flags, const CLI::App& app) {
 Subcommand AddEnvCommand(CLI::App& parent) {
   auto flags = std::make_shared<EnvFlags>();
   CLI::App* app =
-      parent.add_subcommand("env", "Scripted rollouts of the bare radar environment, with ENV.md's outcome statistics");
+      parent.add_subcommand("env", "Scripted rollouts of a bare environment, with ENV.md's outcome statistics");
+  app->add_option("--env", flags->env, "The environment")->check(CLI::IsMember(env::EnvNames()))->capture_default_str();
   app->add_option("--policy", flags->policy, "Scripted policy")
       ->check(CLI::IsMember({"constant", "random"}))
       ->capture_default_str();

@@ -36,14 +36,24 @@ std::string ThrottleText(const EvalFlags& f) {
 int Run(const EvalFlags& f, const CLI::App& app) {
   const bool throttled = app.count("--throttle") > 0;
   std::vector<std::pair<std::string, eval::EvalResult>> results;
+  bool radar = true;
   for (const std::string& path : f.checkpoints) {
     eval::EvalOptions options;
-    absl::StatusOr<env::RadarEnvOptions> trained = job::TrainedEnvOptions(path);
+    absl::StatusOr<env::EnvOptions> trained = job::TrainedEnvOptions(path);
     if (!trained.ok()) return ReportError("eval", trained.status());
+    radar = radar && env::IsRadar(*trained);
+    if (!env::IsRadar(*trained)) {
+      for (const char* flag : {"--detection-scale", "--start-x", "--start-y"}) {
+        if (app.count(flag) > 0) {
+          return ReportError("eval", absl::InvalidArgumentError(fmt::format(
+                                         "{} is the radar's; '{}' was trained in env {}", flag, path, trained->name)));
+        }
+      }
+    }
     options.env = *trained;
     ApplyEpisodeFlags(f.episodes, &options);
-    options.env.start_x = f.start_x;
-    options.env.start_y = f.start_y;
+    options.env.radar.start_x = f.start_x;
+    options.env.radar.start_y = f.start_y;
     options.stochastic = f.stochastic;
     if (throttled) {
       options.throttle =
@@ -76,9 +86,11 @@ int Run(const EvalFlags& f, const CLI::App& app) {
       std::cout << all.dump() << "\n";
     }
   } else {
-    std::cout << fmt::format("{} episodes per checkpoint, {} policy, detection scale {}, start ({}, {}), seed {}{}\n\n",
-                             f.episodes.episodes, f.stochastic ? "stochastic" : "deterministic",
-                             f.episodes.detection_scale, f.start_x, f.start_y, f.episodes.seed,
+    const std::string where =
+        radar ? fmt::format("detection scale {}, start ({}, {})", f.episodes.detection_scale, f.start_x, f.start_y)
+              : std::string("as trained");
+    std::cout << fmt::format("{} episodes per checkpoint, {} policy, {}, seed {}{}\n\n", f.episodes.episodes,
+                             f.stochastic ? "stochastic" : "deterministic", where, f.episodes.seed,
                              throttled ? fmt::format(", throttle: {} ({})", ThrottleText(f), f.fallback) : "")
               << eval::EvalResultToMarkdown(results, throttled);
   }
@@ -103,7 +115,7 @@ void AddEpisodeFlags(CLI::App* app, EpisodeFlags* f) {
 void ApplyEpisodeFlags(const EpisodeFlags& f, eval::EvalOptions* options) {
   options->episodes = f.episodes;
   options->seed = f.seed;
-  options->env.detection_scale = f.detection_scale;
+  options->env.radar.detection_scale = f.detection_scale;
   options->threads = f.threads;
 }
 

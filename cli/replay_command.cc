@@ -19,22 +19,37 @@ namespace {
 
 struct ReplayFlags {
   rpc::ReplayServerOptions server;
-  std::string preset = "fast";
+  std::string preset;  // empty: the environment's default
+  std::string env = std::string(env::kRadar);
   std::string metrics_listen;
   SecurityFlags security;
 };
 
-// The buffer settings of a training preset, so that a distributed run's replay
-// matches `desac train`'s; flags given explicitly (`given`) still win.
-absl::Status ApplyPreset(const std::string& name, const std::function<bool(const char*)>& given,
+// The buffer settings of the training preset of `env_name` (`name`, or the
+// environment's default when empty), so that a distributed run's replay
+// matches `desac train`'s; flags given explicitly (`given`) still win. Inserts
+// must have the environment's sizes and hold what it can produce.
+absl::Status ApplyPreset(std::string name, const std::string& env_name, const std::function<bool(const char*)>& given,
                          rpc::ReplayServerOptions* o) {
+  if (name.empty()) {
+    absl::StatusOr<std::string> preset = job::DefaultPreset(env_name);
+    if (!preset.ok())
+      return absl::InvalidArgumentError(fmt::format("--env: {}", std::string(preset.status().message())));
+    name = *preset;
+  }
   absl::StatusOr<job::TrainOptions> preset = job::PresetOptions(name);
   if (!preset.ok()) return preset.status();
+  if (preset->env.name != env_name) {
+    return absl::InvalidArgumentError(fmt::format("--preset {} trains env {}, not {} (its preset: {})", name,
+                                                  preset->env.name, env_name, *job::DefaultPreset(env_name)));
+  }
   const replay::ReplayBufferOptions r = preset->ReplayOptions();
   if (!given("--capacity")) o->buffer.capacity = r.capacity;
   if (!given("--samples-per-insert")) o->buffer.limiter.samples_per_insert = r.limiter.samples_per_insert;
   if (!given("--min-size")) o->buffer.limiter.min_size_to_sample = r.limiter.min_size_to_sample;
   if (!given("--error-buffer")) o->buffer.limiter.error_buffer = r.limiter.error_buffer;
+  o->buffer.spec = r.spec;
+  o->buffer.bounds = r.bounds;
   return absl::OkStatus();
 }
 
@@ -43,11 +58,7 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   if (!security.ok()) return ReportError("replay", security.status());
   f.server.security = *security;
   const auto given = [&app](const char* flag) { return app.count(flag) > 0; };
-  if (auto s = ApplyPreset(f.preset, given, &f.server); !s.ok()) return ReportError("replay", s);
-  // Inserts must have the training environment's sizes and hold what it can produce.
-  const job::TrainOptions job;
-  f.server.buffer.spec = job.Spec();
-  f.server.buffer.bounds = job::TransitionBoundsFor(job.env);
+  if (auto s = ApplyPreset(f.preset, f.env, given, &f.server); !s.ok()) return ReportError("replay", s);
   std::atomic<rpc::ReplayServer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
     if (rpc::ReplayServer* s = running.load()) s->Stop();
@@ -94,7 +105,7 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   o->listen = "127.0.0.1:50051";  // where learner and actor look for it
   // The help shows the default preset's values.
   (void)ApplyPreset(
-      f->preset, [](const char*) { return false; }, o);
+      f->preset, f->env, [](const char*) { return false; }, o);
   app->add_option("--listen", o->listen, "host:port to bind (port 0 picks a free one)")->capture_default_str();
   app->add_option("--capacity", o->buffer.capacity, "Transitions kept")
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
@@ -122,8 +133,10 @@ Subcommand AddReplayCommand(CLI::App& parent) {
       ->capture_default_str();
   app->add_option("--preset", f->preset,
                   "Take capacity, rate limiter and minimum size from this train preset (the learner's --preset); "
-                  "the flags above override it")
-      ->check(CLI::IsMember(job::PresetNames()))
+                  "the flags above override it (default: the environment's, fast for the radar)")
+      ->check(CLI::IsMember(job::PresetNames()));
+  app->add_option("--env", f->env, "The environment whose transitions the replay holds")
+      ->check(CLI::IsMember(env::EnvNames()))
       ->capture_default_str();
   app->add_option("--max-in-flight-bytes", o->max_in_flight_bytes,
                   "Bytes of chunks held waiting to go in (the rate limiter holds them back), over every stream; "

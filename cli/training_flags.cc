@@ -29,10 +29,10 @@ void ForEachTrainingOption(job::TrainOptions& o, F&& f) {
 
 void AddTrainingFlags(CLI::App* app, TrainingFlags* f, bool embedded) {
   app->add_option("--preset", f->preset,
-                  "Option preset: fast (minutes), fast-paper-lr (fast with Table 2's learning rates and tau) "
-                  "or paper (Table 2)")
-      ->check(CLI::IsMember(job::PresetNames()))
-      ->capture_default_str();
+                  "Option preset: the radar's fast (minutes, the default), fast-paper-lr (fast with Table 2's "
+                  "learning rates and tau) or paper (Table 2); Pendulum-v1's pendulum (the default with --env "
+                  "pendulum)")
+      ->check(CLI::IsMember(job::PresetNames()));
   app->add_option("--config", f->config, "JSON file of train options, applied over the preset")
       ->check(CLI::ExistingFile);
   app->add_option("--out", f->out, "Output directory (default runs/ALGO-PRESET-seedS)");
@@ -65,8 +65,16 @@ TrainingFlags ResolveResume(const TrainingFlags& flags) {
 }
 
 absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f) {
-  absl::StatusOr<job::TrainOptions> options = job::PresetOptions(f.preset);
+  std::string preset = f.preset;
+  if (preset.empty()) {
+    const auto env = f.options.find("--env");
+    absl::StatusOr<std::string> name = job::DefaultPreset(env == f.options.end() ? env::kRadar : env->second);
+    if (!name.ok()) return absl::InvalidArgumentError(fmt::format("--env: {}", std::string(name.status().message())));
+    preset = *name;
+  }
+  absl::StatusOr<job::TrainOptions> options = job::PresetOptions(preset);
   if (!options.ok()) return options.status();
+  const std::string preset_env = options->env.name;
   if (!f.config.empty()) {
     std::ifstream in(f.config);
     if (!in) return absl::InvalidArgumentError(fmt::format("--config: cannot read '{}'", f.config));
@@ -80,6 +88,11 @@ absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f) {
   }
   if (auto s = ApplyOptionFlags([&](auto&& visit) { ForEachTrainingOption(*options, visit); }, f.options); !s.ok()) {
     return s;
+  }
+  if (options->env.name != preset_env) {
+    return absl::InvalidArgumentError(fmt::format("preset {} trains env {}, not {} (its preset: {})", preset,
+                                                  preset_env, options->env.name,
+                                                  *job::DefaultPreset(options->env.name)));
   }
   return options;
 }
@@ -114,8 +127,8 @@ std::string RunSummary(const job::TrainOptions& o) {
     critics += l.reference_critic ? " (LibTorch graph)"
                                   : fmt::format(" (fused kernels {})", model::KernelIsaName(model::BestKernelIsa()));
   }
-  return fmt::format("{} preset {}, {} updates, {}, curriculum {}, seed {}", model::AlgoName(l.network.algo), o.preset,
-                     o.updates, critics, o.curriculum, l.seed);
+  return fmt::format("{} on {}, preset {}, {} updates, {}, curriculum {}, seed {}", model::AlgoName(l.network.algo),
+                     o.env.name, o.preset, o.updates, critics, o.curriculum, l.seed);
 }
 
 std::string ProgressLine(const job::TrainProgress& p) {
@@ -123,19 +136,28 @@ std::string ProgressLine(const job::TrainProgress& p) {
   // read as a measured return and a measured detection rate.
   const bool any = p.episodes > 0;
   const std::string recent_return = any ? fmt::format("{:6.2f}", p.recent_return) : "     -";
-  const std::string recent_detection = any ? fmt::format("{:.2f}", p.recent_detection_rate) : "   -";
+  // Detection scale 0: an environment without a radar (curriculum none).
+  const bool radar = p.detection_scale > 0;
+  const std::string recent_detection =
+      radar ? fmt::format("  detect {}", any ? fmt::format("{:.2f}", p.recent_detection_rate) : "   -") : "";
   return fmt::format(
       "{:>8}/{} updates {:5.1f}%  env {:>9}  {:6.1f} upd/s  {:7.0f} env/s  ETA {:>7}"
-      "  return {}  detect {}  alpha {:.4f}  u_e {:.3g}  u_a {:.3g}"
-      "  critic {:.3g}  scale {}",
+      "  return {}{}  alpha {:.4f}  u_e {:.3g}  u_a {:.3g}"
+      "  critic {:.3g}{}",
       p.updates, p.total_updates, 100.0 * p.updates / p.total_updates, p.env_steps, p.updates_per_second,
       p.env_steps_per_second, Duration(p.eta_seconds), recent_return, recent_detection, p.last.alpha,
-      p.last.epistemic_mean, p.last.aleatoric_mean, p.last.critic_loss, p.detection_scale);
+      p.last.epistemic_mean, p.last.aleatoric_mean, p.last.critic_loss,
+      radar ? fmt::format("  scale {}", p.detection_scale) : "");
 }
 
 void PrintProgress(const job::TrainProgress& p) { spdlog::info("{}", ProgressLine(p)); }
 
 void PrintEvaluation(const job::PeriodicEval& e) {
+  if (e.detection_scale == 0) {
+    spdlog::info("{:>8} updates  eval {} episodes: return {:6.2f}  {:.1f} s{}", e.update, e.episodes, e.return_mean,
+                 e.seconds, e.best ? "  -> best.pt" : "");
+    return;
+  }
   spdlog::info(
       "{:>8} updates  eval {} episodes at scale {}: detection {:.3f} (upper 95% {:.3f})"
       "  return {:6.2f}  target {:.3f}  timeout {:.3f}  {:.1f} s{}",

@@ -16,7 +16,7 @@ namespace desac::cli {
 // The run's meta flags, and every option flag of the train and learner
 // option tables (job/train_options.h, learner/learner_options.h) as given.
 struct TrainingFlags {
-  std::string preset = "fast";
+  std::string preset;  // empty: the environment's default (job::DefaultPreset)
   std::string config;
   std::string out;
   std::string resume;
@@ -31,8 +31,9 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* flags, bool embedded);
 // --resume-if-exists: where --out holds a checkpoint, the run continues as if
 // --resume OUT had been given (the run's own options win over the flags).
 TrainingFlags ResolveResume(const TrainingFlags& flags);
-// Preset, then --config, then the flags given on the command line.
-// InvalidArgument naming the flag or file that is wrong.
+// Preset (--preset, else the default of --env's environment), then --config,
+// then the flags given on the command line. InvalidArgument naming the flag
+// or file that is wrong, or the preset when it trains another environment.
 absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& flags);
 // The options to hand Trainer::Create: for a new run BuildTrainOptions with
 // `customize` applied, validated; with --resume only the thread count (the
@@ -41,7 +42,7 @@ absl::StatusOr<job::TrainOptions> RunOptions(const TrainingFlags& flags,
                                              const std::function<void(job::TrainOptions*)>& customize);
 // runs/ALGO-PRESET-seedS unless --out or --resume says otherwise.
 std::string OutputDirectory(const TrainingFlags& flags, const job::TrainOptions& options);
-// What a run trains, for its first log line: "desac preset paper, 1000000
+// What a run trains, for its first log line: "desac on radar, preset paper, 1000000
 // updates, 2 critics (fused kernels avx2), curriculum ..., seed 1".
 std::string RunSummary(const job::TrainOptions& options);
 // --print-config: `options` as a --config file on stdout.

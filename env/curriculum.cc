@@ -40,7 +40,10 @@ absl::StatusOr<Curriculum> Curriculum::Create(std::vector<CurriculumStage> stage
   return Curriculum(std::move(stages));
 }
 
+Curriculum Curriculum::None() { return Curriculum({{0, 0.0f}}); }
+
 absl::StatusOr<Curriculum> Curriculum::Parse(std::string_view text) {
+  if (text == "none") return None();
   std::vector<CurriculumStage> stages;
   size_t start = 0;
   while (start <= text.size()) {
@@ -61,6 +64,7 @@ absl::StatusOr<Curriculum> Curriculum::Parse(std::string_view text) {
 }
 
 std::string Curriculum::ToString() const {
+  if (is_none()) return "none";
   std::string out;
   for (const CurriculumStage& s : stages_) {
     out += fmt::format("{}{}@{}", out.empty() ? "" : ",", s.detection_scale, s.first_update);
@@ -76,6 +80,9 @@ int Curriculum::StageAt(int64_t updates) const {
   return stage;
 }
 
-EnvParameters Curriculum::ParametersAt(int64_t updates) const { return {{kDetectionScaleParameter, ScaleAt(updates)}}; }
+EnvParameters Curriculum::ParametersAt(int64_t updates) const {
+  if (is_none()) return {};
+  return {{kDetectionScaleParameter, ScaleAt(updates)}};
+}
 
 }  // namespace desac::env

@@ -26,8 +26,11 @@ class Curriculum {
   // InvalidArgument unless the first stage starts at 0, starts strictly
   // increase and every scale is finite and > 0.
   static absl::StatusOr<Curriculum> Create(std::vector<CurriculumStage> stages);
+  // For an environment without a detection scale: one stage of scale 0 that
+  // sets no parameter.
+  static Curriculum None();
   // Parses "SCALE@FIRST_UPDATE,..." such as "1@0,4@200000,9@400000"; a lone
-  // "9" is a one-stage curriculum.
+  // "9" is a one-stage curriculum; "none" is None().
   static absl::StatusOr<Curriculum> Parse(std::string_view text);
   // The form Parse() reads.
   std::string ToString() const;
@@ -35,8 +38,9 @@ class Curriculum {
   // Index of the stage in force after `updates` updates (0-based).
   int StageAt(int64_t updates) const;
   float ScaleAt(int64_t updates) const { return stages_[StageAt(updates)].detection_scale; }
-  // The radar's parameters in force after `updates` updates.
+  // The radar's parameters in force after `updates` updates (none for None()).
   EnvParameters ParametersAt(int64_t updates) const;
+  bool is_none() const { return stages_.front().detection_scale == 0.0f; }
   const std::vector<CurriculumStage>& stages() const { return stages_; }
 
  private:

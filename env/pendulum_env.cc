@@ -36,6 +36,15 @@ absl::Status PendulumOptions::Validate() const {
   return absl::OkStatus();
 }
 
+OutputBounds OutputBoundsOf(const PendulumOptions& o) {
+  OutputBounds b;
+  b.time_limit = o.time_limit;
+  b.min_reward = -(kPi * kPi + 0.1 * o.max_speed * o.max_speed + 0.001 * o.max_torque * o.max_torque);
+  b.min_return = b.min_reward * o.time_limit;
+  b.max_abs_observation = std::max(1.0, o.max_speed);
+  return b;
+}
+
 absl::StatusOr<PendulumVecEnv> PendulumVecEnv::Create(const PendulumOptions& options, int64_t num_envs,
                                                       uint64_t run_seed, uint64_t actor_id, uint64_t first_env_index) {
   if (auto s = options.Validate(); !s.ok()) return s;

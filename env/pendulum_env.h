@@ -33,6 +33,10 @@ struct PendulumOptions {
   absl::Status Validate() const;
 };
 
+// Rewards in [-(pi^2 + 0.1 max_speed^2 + 0.001 max_torque^2), 0], returns that
+// times time_limit, observations within max(1, max_speed).
+OutputBounds OutputBoundsOf(const PendulumOptions& options);
+
 class PendulumVecEnv final : public BatchEnv {
  public:
   // Environment i is seeded EnvSeed(run_seed, actor_id, first_env_index + i).

@@ -63,13 +63,14 @@ struct RadarEnvOptions {
   absl::Status Validate() const;
 };
 
-// What the environment can produce (ENV.md), for checking data that comes
-// from elsewhere: every step's reward is in [0, max_reward], an episode's
-// return in [0, max_return] and its length in [1, time_limit], and every
-// observation value within +-max_abs_observation (positions stay within
-// start + speed * T of the origin). Exact suprema; callers add their margin.
+// What an environment can produce, for checking data that comes from
+// elsewhere: every step's reward is in [min_reward, max_reward], an
+// episode's return in [min_return, max_return] and its length in
+// [1, time_limit], and every observation value within +-max_abs_observation.
+// Exact bounds; callers add their margin. The radar's (ENV.md): rewards and
+// returns >= 0, positions within start + speed * T of the origin.
 struct OutputBounds {
-  double max_reward = 0, max_return = 0, max_abs_observation = 0;
+  double min_reward = 0, max_reward = 0, min_return = 0, max_return = 0, max_abs_observation = 0;
   int32_t time_limit = 0;
 };
 OutputBounds OutputBoundsOf(const RadarEnvOptions& options);

@@ -11,6 +11,7 @@ struct Entry {
   std::string_view name;
   EnvSpec (*spec)();
   absl::Status (*validate)(const EnvOptions&);
+  OutputBounds (*bounds)(const EnvOptions&);
   absl::StatusOr<std::unique_ptr<BatchEnv>> (*make)(const EnvOptions&, int64_t, uint64_t, uint64_t, uint64_t);
 };
 
@@ -30,8 +31,10 @@ absl::StatusOr<std::unique_ptr<BatchEnv>> MakePendulum(const EnvOptions& o, int6
 
 const std::vector<Entry>& Entries() {
   static const std::vector<Entry> entries = {
-      {"radar", &RadarSpec, [](const EnvOptions& o) { return o.radar.Validate(); }, &MakeRadar},
-      {"pendulum", &PendulumSpec, [](const EnvOptions& o) { return o.pendulum.Validate(); }, &MakePendulum}};
+      {kRadar, &RadarSpec, [](const EnvOptions& o) { return o.radar.Validate(); },
+       [](const EnvOptions& o) { return OutputBoundsOf(o.radar); }, &MakeRadar},
+      {"pendulum", &PendulumSpec, [](const EnvOptions& o) { return o.pendulum.Validate(); },
+       [](const EnvOptions& o) { return OutputBoundsOf(o.pendulum); }, &MakePendulum}};
   return entries;
 }
 
@@ -62,6 +65,14 @@ absl::Status ValidateEnvOptions(const EnvOptions& options) {
   if (!e.ok()) return e.status();
   return (*e)->validate(options);
 }
+
+absl::StatusOr<OutputBounds> OutputBoundsOf(const EnvOptions& options) {
+  absl::StatusOr<const Entry*> e = Find(options.name);
+  if (!e.ok()) return e.status();
+  return (*e)->bounds(options);
+}
+
+bool IsRadar(const EnvOptions& options) { return options.name == kRadar; }
 
 absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs, uint64_t run_seed,
                                                        uint64_t actor_id, uint64_t first_env_index) {

@@ -17,9 +17,14 @@
 
 namespace desac::env {
 
+// The radar's name. What only the radar has (the detection scale and its
+// curriculum, closest approach, Figures 1-2, the turn-away fallback) is
+// refused in one line for another environment.
+inline constexpr std::string_view kRadar = "radar";
+
 // Which environment, and its options (one member per environment).
 struct EnvOptions {
-  std::string name = "radar";
+  std::string name = std::string(kRadar);
   RadarEnvOptions radar;
   PendulumOptions pendulum;
 };
@@ -29,6 +34,9 @@ std::vector<std::string> EnvNames();
 absl::StatusOr<EnvSpec> FindEnvSpec(std::string_view name);
 // OK, or InvalidArgument for an unknown name or bad options of that environment.
 absl::Status ValidateEnvOptions(const EnvOptions& options);
+// What that environment can produce; InvalidArgument for an unknown name.
+absl::StatusOr<OutputBounds> OutputBoundsOf(const EnvOptions& options);
+bool IsRadar(const EnvOptions& options);
 // K environments seeded EnvSeed(run_seed, actor_id, first_env_index + i).
 // InvalidArgument for an unknown name, bad options or num_envs < 1.
 absl::StatusOr<std::unique_ptr<BatchEnv>> MakeBatchEnv(const EnvOptions& options, int64_t num_envs, uint64_t run_seed,

@@ -13,11 +13,28 @@ namespace {
 // Coordinate that keeps the random policy's stream apart from the environments'.
 constexpr uint64_t kPolicyStream = 0x706f6c696379ULL;
 
+// Episode e of another environment: a BatchEnv of one.
+EpisodeRecord RunBatchEpisode(const ScriptedRolloutOptions& options, int64_t e, common::Random& policy_random) {
+  std::unique_ptr<BatchEnv> env = *MakeBatchEnv(options.env, 1, options.seed, 0, static_cast<uint64_t>(e));
+  std::vector<float> action(env->spec().action_size, options.action);
+  do {
+    if (options.policy == ScriptedPolicy::kRandom) {
+      for (float& a : action) a = policy_random.Uniform(-1.0f, 1.0f);
+    }
+    env->Step(action.data());
+  } while (env->outcomes()[0] == Outcome::kRunning);
+  return {env->final_returns()[0], env->final_lengths()[0], env->outcomes()[0]};
+}
+
 void RunBlock(const ScriptedRolloutOptions& options, int64_t begin, int64_t end, std::vector<EpisodeRecord>& records) {
   for (int64_t e = begin; e < end; ++e) {
-    // Options were validated by the caller, so Create cannot fail.
-    RadarEnv env = *RadarEnv::Create(options.env, EnvSeed(options.seed, 0, e));
     common::Random policy_random(common::DeriveSeed({options.seed, kPolicyStream, static_cast<uint64_t>(e)}));
+    if (!IsRadar(options.env)) {
+      records[e] = RunBatchEpisode(options, e, policy_random);
+      continue;
+    }
+    // Options were validated by the caller, so Create cannot fail.
+    RadarEnv env = *RadarEnv::Create(options.env.radar, EnvSeed(options.seed, 0, e));
     env.Reset();
     EpisodeRecord record;
     RecordStart(env, &record);
@@ -35,7 +52,7 @@ void RunBlock(const ScriptedRolloutOptions& options, int64_t begin, int64_t end,
 }  // namespace
 
 absl::Status ScriptedRolloutOptions::Validate() const {
-  if (auto s = env.Validate(); !s.ok()) return s;
+  if (auto s = ValidateEnvOptions(env); !s.ok()) return s;
   if (!std::isfinite(action) || action < -1.0f || action > 1.0f) {
     return absl::InvalidArgumentError(fmt::format("action must be in [-1, 1], got {}", action));
   }

@@ -10,6 +10,7 @@
 #include "absl/status/statusor.h"
 #include "common/stats.h"
 #include "env/radar_env.h"
+#include "env/registry.h"
 
 namespace desac::env {
 
@@ -69,9 +70,9 @@ inline void RecordStep(const RadarEnv& env, const StepResult& step, EpisodeRecor
 enum class ScriptedPolicy { kConstant, kRandom };
 
 struct ScriptedRolloutOptions {
-  RadarEnvOptions env;
+  EnvOptions env;
   ScriptedPolicy policy = ScriptedPolicy::kConstant;
-  // The action of the constant policy, in [-1, 1].
+  // Every component of the constant policy's action, in [-1, 1].
   float action = 0.0f;
   int64_t episodes = 1000;
   uint64_t seed = 1;
@@ -84,7 +85,8 @@ struct ScriptedRolloutOptions {
 
 // Episode e runs in the environment seeded EnvSeed(seed, 0, e) (the random
 // policy draws from its own stream), so the records are the same for every
-// thread count. InvalidArgument if `options` fail Validate().
+// thread count; the closest approach only in the radar. InvalidArgument if
+// `options` fail Validate().
 absl::StatusOr<std::vector<EpisodeRecord>> RunScriptedEpisodes(const ScriptedRolloutOptions& options);
 
 }  // namespace desac::env

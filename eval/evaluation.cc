@@ -30,16 +30,42 @@ bool ThrottleNeedsUncertainty(const EvalOptions& o) {
          (o.throttle->trigger == Trigger::kUncertainty || o.throttle->fallback == Fallback::kLeastUncertain);
 }
 
-// The least-uncertain fallback's action at one observation.
-absl::StatusOr<float> LeastUncertainAction(model::Agent& agent, const float* observation) {
-  std::vector<float> obs(kCandidates * env::kRadarObservationSize), actions(kCandidates), ue(kCandidates),
-      ua(kCandidates);
+// The least-uncertain fallback's action at one observation (one action component).
+absl::StatusOr<float> LeastUncertainAction(model::Agent& agent, const float* observation, int observation_size) {
+  std::vector<float> obs(kCandidates * observation_size), actions(kCandidates), ue(kCandidates), ua(kCandidates);
   for (int c = 0; c < kCandidates; ++c) {
-    std::copy(observation, observation + env::kRadarObservationSize, &obs[c * env::kRadarObservationSize]);
+    std::copy(observation, observation + observation_size, &obs[c * observation_size]);
     actions[c] = -1.0f + 2.0f * c / (kCandidates - 1);
   }
   if (auto s = agent.Uncertainty(obs.data(), actions.data(), kCandidates, ue.data(), ua.data()); !s.ok()) return s;
   return actions[std::min_element(ue.begin(), ue.end()) - ue.begin()];
+}
+
+// Whether the trigger fires at a step whose u_e is `ue` (the random trigger
+// draws from `random`; radar_distance is read by the distance trigger only).
+bool Fires(const ThrottleOptions& t, float ue, common::Random& random, double radar_distance) {
+  switch (t.trigger) {
+    case Trigger::kUncertainty:
+      return ue > t.threshold;
+    case Trigger::kRandom:
+      return random.Uniform() < t.threshold;
+    case Trigger::kDistance:
+      return radar_distance < t.threshold;
+  }
+  return false;
+}
+
+// The fallback's action (one action component) at `observation`.
+absl::StatusOr<float> FallbackAction(model::Agent& agent, const EvalOptions& o, const float* observation) {
+  switch (o.throttle->fallback) {
+    case Fallback::kHold:
+      return 0.0f;
+    case Fallback::kTurnAway:
+      return env::TurnAwayFromRadar(o.env.radar, observation);
+    case Fallback::kLeastUncertain:
+      return LeastUncertainAction(agent, observation, agent.options().observation_size);
+  }
+  return 0.0f;
 }
 
 struct BlockResult {
@@ -47,83 +73,110 @@ struct BlockResult {
   int64_t steps = 0, throttled = 0;
 };
 
-absl::Status RunBlock(model::Agent& agent, const EvalOptions& o, int64_t begin, int64_t end,
-                      std::vector<env::EpisodeRecord>& records, BlockResult* out) {
-  const bool uncertainty = agent.has_uncertainty() && (o.uncertainty || ThrottleNeedsUncertainty(o));
+// Calls run_group(g, n, trigger_random) for each group [g, g + n) of the
+// episodes [begin, end), with the agent's stochastic stream and the random
+// trigger's seeded by the group's first episode.
+template <typename RunGroup>
+absl::Status ForEachGroup(model::Agent& agent, const EvalOptions& o, int64_t begin, int64_t end, RunGroup&& run_group) {
   for (int64_t g = begin; g < end; g += kGroup) {
     const int64_t n = std::min(kGroup, end - g);
     if (o.stochastic) agent.Reseed(common::DeriveSeed({o.seed, kStochasticActions, static_cast<uint64_t>(g)}));
     common::Random trigger_random(common::DeriveSeed({o.seed, kRandomTrigger, static_cast<uint64_t>(g)}));
-    std::vector<env::RadarEnv> envs;
-    std::vector<float> obs(n * env::kRadarObservationSize), actions(n), ue(n), ua(n);
-    std::vector<int64_t> live(n);
-    for (int64_t i = 0; i < n; ++i) {
-      envs.push_back(*env::RadarEnv::Create(o.env, env::EnvSeed(o.seed, 0, g + i)));
-      const env::Observation first = envs.back().Reset();
-      std::copy(first.begin(), first.end(), &obs[i * env::kRadarObservationSize]);
-      live[i] = i;
-      records[g + i] = {};
-      env::RecordStart(envs.back(), &records[g + i]);
-    }
-    while (!live.empty()) {
-      const int64_t m = static_cast<int64_t>(live.size());
-      agent.Act(obs.data(), m, /*deterministic=*/!o.stochastic, actions.data());
-      if (uncertainty) {
-        if (auto s = agent.Uncertainty(obs.data(), actions.data(), m, ue.data(), ua.data()); !s.ok()) {
-          return s;
-        }
-        for (int64_t j = 0; j < m; ++j) {
-          out->epistemic_sum += ue[j];
-          out->aleatoric_sum += ua[j];
-        }
+    if (auto s = run_group(g, n, trigger_random); !s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+// The radar's episodes [g, g + n), each a RadarEnv, the live ones acted on as
+// one batch (the closest approach needs the radar's distance).
+absl::Status RunRadarGroup(model::Agent& agent, const EvalOptions& o, bool uncertainty, int64_t g, int64_t n,
+                           common::Random& trigger_random, std::vector<env::EpisodeRecord>& records, BlockResult* out) {
+  std::vector<env::RadarEnv> envs;
+  std::vector<float> obs(n * env::kRadarObservationSize), actions(n), ue(n), ua(n);
+  std::vector<int64_t> live(n);
+  for (int64_t i = 0; i < n; ++i) {
+    envs.push_back(*env::RadarEnv::Create(o.env.radar, env::EnvSeed(o.seed, 0, g + i)));
+    const env::Observation first = envs.back().Reset();
+    std::copy(first.begin(), first.end(), &obs[i * env::kRadarObservationSize]);
+    live[i] = i;
+    records[g + i] = {};
+    env::RecordStart(envs.back(), &records[g + i]);
+  }
+  while (!live.empty()) {
+    const int64_t m = static_cast<int64_t>(live.size());
+    agent.Act(obs.data(), m, /*deterministic=*/!o.stochastic, actions.data());
+    if (uncertainty) {
+      if (auto s = agent.Uncertainty(obs.data(), actions.data(), m, ue.data(), ua.data()); !s.ok()) {
+        return s;
       }
-      std::vector<int64_t> still;
-      std::vector<float> next_obs;
       for (int64_t j = 0; j < m; ++j) {
-        const int64_t i = live[j];
-        float a = actions[j];
-        if (o.throttle) {
-          const float* observation = &obs[j * env::kRadarObservationSize];
-          bool fire = false;
-          switch (o.throttle->trigger) {
-            case Trigger::kUncertainty:
-              fire = ue[j] > o.throttle->threshold;
-              break;
-            case Trigger::kRandom:
-              fire = trigger_random.Uniform() < o.throttle->threshold;
-              break;
-            case Trigger::kDistance:
-              fire = envs[i].radar_distance() < o.throttle->threshold;
-              break;
-          }
-          if (fire) {
-            switch (o.throttle->fallback) {
-              case Fallback::kHold:
-                a = 0.0f;
-                break;
-              case Fallback::kTurnAway:
-                a = env::TurnAwayFromRadar(o.env, observation);
-                break;
-              case Fallback::kLeastUncertain: {
-                absl::StatusOr<float> least = LeastUncertainAction(agent, observation);
-                if (!least.ok()) return least.status();
-                a = *least;
-                break;
-              }
-            }
-            ++out->throttled;
-          }
-        }
-        const env::StepResult r = envs[i].Step(a);
-        ++out->steps;
-        env::RecordStep(envs[i], r, &records[g + i]);
-        if (!r.done()) {
-          still.push_back(i);
-          next_obs.insert(next_obs.end(), r.observation.begin(), r.observation.end());
-        }
+        out->epistemic_sum += ue[j];
+        out->aleatoric_sum += ua[j];
       }
-      live = std::move(still);
-      obs = std::move(next_obs);
+    }
+    std::vector<int64_t> still;
+    std::vector<float> next_obs;
+    for (int64_t j = 0; j < m; ++j) {
+      const int64_t i = live[j];
+      float a = actions[j];
+      if (o.throttle && Fires(*o.throttle, ue[j], trigger_random, envs[i].radar_distance())) {
+        absl::StatusOr<float> fallback = FallbackAction(agent, o, &obs[j * env::kRadarObservationSize]);
+        if (!fallback.ok()) return fallback.status();
+        a = *fallback;
+        ++out->throttled;
+      }
+      const env::StepResult r = envs[i].Step(a);
+      ++out->steps;
+      env::RecordStep(envs[i], r, &records[g + i]);
+      if (!r.done()) {
+        still.push_back(i);
+        next_obs.insert(next_obs.end(), r.observation.begin(), r.observation.end());
+      }
+    }
+    live = std::move(still);
+    obs = std::move(next_obs);
+  }
+  return absl::OkStatus();
+}
+
+// Episodes [g, g + n) of any environment, one BatchEnv stepped until each of
+// its environments has ended its first episode (the rows that ended are
+// stepped on, unrecorded).
+absl::Status RunBatchGroup(model::Agent& agent, const EvalOptions& o, bool uncertainty, int64_t g, int64_t n,
+                           common::Random& trigger_random, std::vector<env::EpisodeRecord>& records, BlockResult* out) {
+  absl::StatusOr<std::unique_ptr<env::BatchEnv>> made =
+      env::MakeBatchEnv(o.env, n, o.seed, /*actor_id=*/0, static_cast<uint64_t>(g));
+  if (!made.ok()) return made.status();
+  env::BatchEnv& envs = **made;
+  const int obs_size = envs.spec().observation_size, act_size = envs.spec().action_size;
+  std::vector<float> actions(n * act_size), ue(n), ua(n);
+  std::vector<uint8_t> ended(n, 0);
+  for (int64_t running = n; running > 0;) {
+    const float* obs = envs.observations();
+    agent.Act(obs, n, /*deterministic=*/!o.stochastic, actions.data());
+    if (uncertainty) {
+      if (auto s = agent.Uncertainty(obs, actions.data(), n, ue.data(), ua.data()); !s.ok()) return s;
+    }
+    for (int64_t i = 0; i < n; ++i) {
+      if (ended[i]) continue;
+      if (uncertainty) {
+        out->epistemic_sum += ue[i];
+        out->aleatoric_sum += ua[i];
+      }
+      if (o.throttle && Fires(*o.throttle, ue[i], trigger_random, /*radar_distance=*/0)) {
+        absl::StatusOr<float> fallback = FallbackAction(agent, o, obs + i * obs_size);
+        if (!fallback.ok()) return fallback.status();
+        std::fill_n(&actions[i * act_size], act_size, *fallback);
+        ++out->throttled;
+      }
+      ++out->steps;
+    }
+    envs.Step(actions.data());
+    for (int64_t i = 0; i < n; ++i) {
+      if (ended[i] || envs.outcomes()[i] == env::Outcome::kRunning) continue;
+      records[g + i] = {envs.final_returns()[i], envs.final_lengths()[i], envs.outcomes()[i]};
+      ended[i] = 1;
+      --running;
     }
   }
   return absl::OkStatus();
@@ -162,7 +215,18 @@ absl::StatusOr<Trigger> ParseTrigger(std::string_view name) {
 }
 
 absl::Status EvalOptions::Validate() const {
-  if (auto s = env.Validate(); !s.ok()) return s;
+  if (auto s = env::ValidateEnvOptions(env); !s.ok()) return s;
+  if (throttle && !env::IsRadar(env)) {
+    if (throttle->trigger == Trigger::kDistance || throttle->fallback == Fallback::kTurnAway) {
+      return absl::InvalidArgumentError(
+          fmt::format("the {} needs the radar; env {} has none",
+                      throttle->trigger == Trigger::kDistance ? "distance trigger" : "turn-away fallback", env.name));
+    }
+    if (throttle->fallback == Fallback::kLeastUncertain && env::FindEnvSpec(env.name)->action_size != 1) {
+      return absl::InvalidArgumentError(
+          fmt::format("the least-uncertain fallback needs one action component; env {} has more", env.name));
+    }
+  }
   if (episodes < 1) return absl::InvalidArgumentError(fmt::format("episodes must be >= 1, got {}", episodes));
   if (threads < 1) return absl::InvalidArgumentError(fmt::format("threads must be >= 1, got {}", threads));
   if (throttle && !(throttle->threshold >= 0.0 && std::isfinite(throttle->threshold))) {
@@ -180,6 +244,12 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
   if (auto s = o.Validate(); !s.ok()) return s;
   absl::StatusOr<std::unique_ptr<model::Agent>> probe = model::Agent::Load(path, o.seed);
   if (!probe.ok()) return probe.status();
+  const EnvSpec spec = *env::FindEnvSpec(o.env.name);
+  if (auto s = spec.CheckSameShape(
+          {fmt::format("'{}'", path), (*probe)->options().observation_size, (*probe)->options().action_size});
+      !s.ok()) {
+    return s;
+  }
   if (ThrottleNeedsUncertainty(o) && !(*probe)->has_uncertainty()) {
     return absl::FailedPreconditionError(
         fmt::format("this throttling needs u_e, and '{}' has no quantile critics (a SAC checkpoint?)", path));
@@ -204,7 +274,10 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
       }
       const int64_t begin = std::min(o.episodes, groups * t / threads * kGroup);
       const int64_t end = std::min(o.episodes, groups * (t + 1) / threads * kGroup);
-      statuses[t] = RunBlock(**agent, o, begin, end, records, &blocks[t]);
+      statuses[t] = ForEachGroup(**agent, o, begin, end, [&](int64_t g, int64_t n, common::Random& trigger_random) {
+        return env::IsRadar(o.env) ? RunRadarGroup(**agent, o, uncertainty, g, n, trigger_random, records, &blocks[t])
+                                   : RunBatchGroup(**agent, o, uncertainty, g, n, trigger_random, records, &blocks[t]);
+      });
     });
   }
   for (std::thread& w : workers) w.join();
@@ -212,6 +285,7 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
     if (!s.ok()) return s;
   }
   EvalResult result;
+  result.radar = env::IsRadar(o.env);
   result.stats = env::SummarizeEpisodes(records);
   result.detection_ci95 = common::WilsonInterval(result.stats.detected, result.stats.episodes);
   BlockResult total;
@@ -236,6 +310,7 @@ EvalResult PoolResults(const std::vector<EvalResult>& results) {
   double epistemic = 0, aleatoric = 0, throttled = 0;
   bool uncertainty = !results.empty();
   for (const EvalResult& r : results) {
+    pooled.radar = pooled.radar && r.radar;
     pooled.episodes.insert(pooled.episodes.end(), r.episodes.begin(), r.episodes.end());
     pooled.steps += r.steps;
     throttled += r.throttled_share * r.steps;
@@ -265,25 +340,25 @@ nlohmann::json ClosestApproachToJson(const env::ClosestApproach& c) {
   return {{"mean", c.mean}, {"p10", c.p10}, {"median", c.median}, {"p90", c.p90}, {"share_below", below}};
 }
 
-nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& s) {
-  const std::pair<double, double> ci = common::WilsonInterval(s.detected, s.episodes);
-  return {{"episodes", s.episodes},
-          {"detected", s.detected},
-          {"return_min", s.returns.min},
-          {"return_mean", s.returns.mean},
-          {"return_max", s.returns.max},
-          {"return_variance", s.returns.variance},
-          {"detection_probability", s.detection_rate()},
-          {"detection_ci95", {ci.first, ci.second}},
-          {"target_rate", s.target_rate()},
-          {"timeout_rate", s.timeout_rate()},
-          {"length_mean", s.length_mean},
-          {"closest_approach", ClosestApproachToJson(s.closest)}};
+nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& s, bool radar) {
+  nlohmann::json j = {
+      {"episodes", s.episodes},      {"return_min", s.returns.min},           {"return_mean", s.returns.mean},
+      {"return_max", s.returns.max}, {"return_variance", s.returns.variance}, {"timeout_rate", s.timeout_rate()},
+      {"length_mean", s.length_mean}};
+  if (radar) {
+    const std::pair<double, double> ci = common::WilsonInterval(s.detected, s.episodes);
+    j["detected"] = s.detected;
+    j["detection_probability"] = s.detection_rate();
+    j["detection_ci95"] = {ci.first, ci.second};
+    j["target_rate"] = s.target_rate();
+    j["closest_approach"] = ClosestApproachToJson(s.closest);
+  }
+  return j;
 }
 
 nlohmann::json EvalResultToJson(const EvalResult& r, bool throttled) {
   auto optional = [](const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
-  nlohmann::json j = EpisodeStatsToJson(r.stats);
+  nlohmann::json j = EpisodeStatsToJson(r.stats, r.radar);
   j["epistemic_mean"] = optional(r.epistemic_mean);
   j["aleatoric_mean"] = optional(r.aleatoric_mean);
   if (throttled) j["throttled_share"] = r.throttled_share;
@@ -309,22 +384,27 @@ std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalRe
   row("Mean return", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.returns.mean); });
   row("Max return", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.returns.max); });
   row("Variance", [](const EvalResult& r) { return fmt::format("{:.1f}", r.stats.returns.variance); });
-  row("Detection probability", [](const EvalResult& r) {
-    return fmt::format("{:.3f} [{:.3f}, {:.3f}]", r.stats.detection_rate(), r.detection_ci95.first,
-                       r.detection_ci95.second);
-  });
-  row("Target rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.target_rate()); });
+  const bool radar = std::all_of(results.begin(), results.end(), [](const auto& r) { return r.second.radar; });
+  if (radar) {
+    row("Detection probability", [](const EvalResult& r) {
+      return fmt::format("{:.3f} [{:.3f}, {:.3f}]", r.stats.detection_rate(), r.detection_ci95.first,
+                         r.detection_ci95.second);
+    });
+    row("Target rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.target_rate()); });
+  }
   row("Timeout rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.timeout_rate()); });
   row("Mean length", [](const EvalResult& r) { return fmt::format("{:.1f}", r.stats.length_mean); });
-  row("Closest approach, mean [p10, median, p90] (nmi)", [](const EvalResult& r) {
-    const env::ClosestApproach& c = r.stats.closest;
-    return fmt::format("{:.2f} [{:.2f}, {:.2f}, {:.2f}]", c.mean, c.p10, c.median, c.p90);
-  });
-  static_assert(std::size(env::kClosestApproachThresholds) == 3, "the row below names them");
-  row("Closest approach below 6 / 6.5 / 7 nmi", [](const EvalResult& r) {
-    const env::ClosestApproach& c = r.stats.closest;
-    return fmt::format("{:.3f} / {:.3f} / {:.3f}", c.below[0], c.below[1], c.below[2]);
-  });
+  if (radar) {
+    row("Closest approach, mean [p10, median, p90] (nmi)", [](const EvalResult& r) {
+      const env::ClosestApproach& c = r.stats.closest;
+      return fmt::format("{:.2f} [{:.2f}, {:.2f}, {:.2f}]", c.mean, c.p10, c.median, c.p90);
+    });
+    static_assert(std::size(env::kClosestApproachThresholds) == 3, "the row below names them");
+    row("Closest approach below 6 / 6.5 / 7 nmi", [](const EvalResult& r) {
+      const env::ClosestApproach& c = r.stats.closest;
+      return fmt::format("{:.3f} / {:.3f} / {:.3f}", c.below[0], c.below[1], c.below[2]);
+    });
+  }
   row("Mean u_e", [&](const EvalResult& r) { return opt(r.epistemic_mean); });
   row("Mean u_a", [&](const EvalResult& r) { return opt(r.aleatoric_mean); });
   if (throttled) {

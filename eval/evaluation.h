@@ -1,6 +1,7 @@
-// Evaluation of a trained agent on the radar task: the deterministic policy
-// tanh(mu), ENV.md's outcome statistics, the critics' uncertainty at the
-// visited states and, optionally, uncertainty throttling (ALGORITHM.md).
+// Evaluation of a trained agent: the deterministic policy tanh(mu), the
+// return statistics every environment has, the radar's outcome statistics
+// (ENV.md), the critics' uncertainty at the visited states and, optionally,
+// uncertainty throttling (ALGORITHM.md).
 #pragma once
 
 #include <cstdint>
@@ -12,6 +13,7 @@
 
 #include "absl/status/statusor.h"
 #include "env/radar_env.h"
+#include "env/registry.h"
 #include "env/rollout.h"
 #include "nlohmann/json_fwd.hpp"
 
@@ -19,10 +21,10 @@ namespace desac::eval {
 
 // What a throttled step does instead of the policy's action.
 enum class Fallback {
-  kHold,            // action 0: hold the heading
-  kTurnAway,        // env::TurnAwayFromRadar: an oracle, it steers by where the radar is
+  kHold,            // action 0: hold the heading (the radar), no torque (the pendulum)
+  kTurnAway,        // env::TurnAwayFromRadar: an oracle, it steers by where the radar is (radar only)
   kLeastUncertain,  // of nine actions evenly spaced in [-1, 1], the one of lowest u_e(s, a):
-                    // only what the agent observes and its own critics
+                    // only what the agent observes and its own critics (one action component)
 };
 // "hold", "turn-away", "least-uncertain": the names of the Fallback values, in their order.
 const std::vector<std::string>& FallbackNames();
@@ -32,7 +34,7 @@ absl::StatusOr<Fallback> ParseFallback(std::string_view name);
 enum class Trigger {
   kUncertainty,  // u_e(s, pi(s)) > threshold
   kRandom,       // with probability threshold, from a seeded stream: a control at a matched rate
-  kDistance,     // the radar is nearer than threshold nmi: a control that knows where the radar is
+  kDistance,     // the radar is nearer than threshold nmi: a control that knows where the radar is (radar only)
 };
 // "uncertainty", "random", "distance", in their order.
 const std::vector<std::string>& TriggerNames();
@@ -45,7 +47,7 @@ struct ThrottleOptions {
 };
 
 struct EvalOptions {
-  env::RadarEnvOptions env;  // its detection_scale is the evaluation's
+  env::EnvOptions env;  // the radar's detection_scale is the evaluation's
   int64_t episodes = 1000;
   uint64_t seed = 1;
   int threads = 1;  // episodes split in fixed blocks: results do not depend on it
@@ -63,6 +65,9 @@ struct EvalOptions {
 };
 
 struct EvalResult {
+  // The radar's: detection, target and closest approach mean something
+  // (other environments' episodes only run out or end).
+  bool radar = true;
   env::EpisodeStats stats;
   std::pair<double, double> detection_ci95;  // Wilson
   // Means over every visited step of u_e and u_a at (s, pi(s)); absent for SAC.
@@ -82,17 +87,16 @@ EvalResult PoolResults(const std::vector<EvalResult>& results);
 // needs u_e and the checkpoint has no quantile critics.
 absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& checkpoint_path, const EvalOptions& options);
 
-// The JSON object of `desac eval --json`: episodes, return_min, return_mean,
-// return_max, return_variance, detection_probability, detection_ci95,
-// target_rate, timeout_rate, length_mean, epistemic_mean, aleatoric_mean
-// (null without quantile critics) and, when throttling, throttled_share.
 // Episode statistics as JSON, the same keys for `desac env` and `desac eval`:
-// episodes, detected, return_{min,mean,max,variance}, detection_probability
-// with its 95% Wilson interval (detection_ci95), target_rate, timeout_rate,
-// length_mean.
-nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& stats);
+// episodes, return_{min,mean,max,variance}, timeout_rate, length_mean and,
+// for the radar, detected, detection_probability with its 95% Wilson interval
+// (detection_ci95), target_rate and closest_approach.
+nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& stats, bool radar = true);
 // {"mean", "p10", "median", "p90", "share_below": {"6": ..., "6.5": ..., "7": ...}} (nmi).
 nlohmann::json ClosestApproachToJson(const env::ClosestApproach& closest);
+// The JSON object of `desac eval --json`: EpisodeStatsToJson's keys,
+// epistemic_mean, aleatoric_mean (null without quantile critics) and, when
+// throttling, throttled_share.
 nlohmann::json EvalResultToJson(const EvalResult& result, bool throttled = false);
 // A Markdown table with one column per labelled result.
 std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalResult>>& results,

@@ -41,11 +41,11 @@ absl::Status RunFiles::CreateForNewRun() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<env::RadarEnvOptions> TrainedEnvOptions(const std::string& checkpoint) {
+absl::StatusOr<env::EnvOptions> TrainedEnvOptions(const std::string& checkpoint) {
   absl::StatusOr<std::string> text = learner::Learner::ReadExtra(checkpoint);
   if (!text.ok()) return text.status();
   const nlohmann::json extra = nlohmann::json::parse(*text, nullptr, /*allow_exceptions=*/false);
-  if (extra.is_object() && !extra.contains(model::checkpoint::kExtraTrainOptions)) return env::RadarEnvOptions{};
+  if (extra.is_object() && !extra.contains(model::checkpoint::kExtraTrainOptions)) return env::EnvOptions{};
   absl::StatusOr<RunState> state = RunStateFromJson(*text, checkpoint);
   if (!state.ok()) return state.status();
   return state->options.env;
@@ -93,7 +93,8 @@ absl::Status RunFiles::WriteFinalEvaluation(const eval::EvalOptions& options, in
   nlohmann::json j = eval::EvalResultToJson(last);
   j["checkpoint"] = Checkpoint();
   j["update"] = update;
-  j["detection_scale"] = options.env.detection_scale;
+  j["env"] = options.env.name;
+  if (env::IsRadar(options.env)) j["detection_scale"] = options.env.radar.detection_scale;
   j["seed"] = options.seed;
   std::vector<std::pair<std::string, eval::EvalResult>> columns = {{fmt::format("last (update {})", update), last}};
   if (best != nullptr && best_result != nullptr) {

@@ -19,9 +19,9 @@
 namespace desac::job {
 
 // The environment a checkpoint was trained in, for evaluating it there: its
-// train options' radar (ENV.md's defaults for a bare learner checkpoint, which
-// has none). NotFound / InvalidArgument for a file that is not a checkpoint.
-absl::StatusOr<env::RadarEnvOptions> TrainedEnvOptions(const std::string& checkpoint);
+// train options' environment (the radar of ENV.md's defaults for a bare
+// learner checkpoint, which has none). NotFound / InvalidArgument for a file that is not a checkpoint.
+absl::StatusOr<env::EnvOptions> TrainedEnvOptions(const std::string& checkpoint);
 
 class RunFiles {
  public:

@@ -1,6 +1,7 @@
 #include "job/train_options.h"
 
 #include <algorithm>
+#include <cmath>
 #include <utility>
 
 #include "common/option_table.h"
@@ -31,14 +32,75 @@ void ApplyFast(TrainOptions* o) {
   o->eval_every = 2'500;
 }
 
+// The networks' input and output sizes: the environment's.
+void SizeNetworks(TrainOptions* o) {
+  const EnvSpec spec = o->Spec();
+  o->learner.network.observation_size = spec.observation_size;
+  o->learner.network.action_size = spec.action_size;
+}
+
+// The radar's knobs (env/radar_option_table.h) by key.
+nlohmann::json RadarKnobsJson(env::RadarEnvOptions radar) {
+  nlohmann::json j = nlohmann::json::object();
+  env::ForEachEnvOption(
+      radar, [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
+  return j;
+}
+
+// Pendulum-v1 as rl-baselines3-zoo trains SAC on it (hyperparams/sac.yml:
+// 20,000 steps, learning rate 1e-3), the rest Stable-Baselines3's SAC defaults
+// unless said otherwise.
+void ApplyPendulum(TrainOptions* o) {
+  o->env.name = "pendulum";
+  SizeNetworks(o);
+  o->curriculum = "none";
+  o->learner.actor_lr = 1e-3;  // rl-zoo, one rate for all three
+  o->learner.critic_lr = 1e-3;
+  o->learner.alpha_lr = 1e-3;
+  o->learner.gamma = 0.99;           // SB3
+  o->learner.tau = 0.005;            // SB3
+  o->learner.initial_alpha = 1.0;    // SB3's ent_coef "auto" starts at 1
+  o->learner.target_entropy = -1.0;  // SB3: -(action size)
+  o->learner.batch_size = 256;       // SB3
+  o->updates = 20'000;               // rl-zoo's budget: one update per env step (train_freq 1, gradient_steps 1)
+  o->samples_per_insert = 256.0;
+  o->replay_capacity = 100'000;  // holds the whole run, as SB3's 1e6 does
+  // SB3's learning_starts is 100 random steps; ours cannot start below one batch.
+  o->warmup_steps = 256;
+  o->min_replay_size = 256;
+  o->push_every = 16;  // a new policy for each step of an actor's 16 environments
+  o->log_every = 1'000;
+  o->checkpoint_every = 5'000;
+  o->eval_every = 5'000;
+  o->eval_episodes_periodic = 20;
+  o->eval_episodes = 100;
+}
+
 }  // namespace
 
 absl::Status TrainOptions::Validate() const {
   if (auto s = learner.Validate(); !s.ok()) return s;
+  if (auto s = env::ValidateEnvOptions(env); !s.ok()) return s;
   const model::NetworkOptions& n = learner.network;
   if (auto s = Spec().CheckSameShape({"the networks", n.observation_size, n.action_size}); !s.ok()) return s;
-  if (auto s = env.Validate(); !s.ok()) return s;
-  if (auto c = env::Curriculum::Parse(curriculum); !c.ok()) return c.status();
+  if (env::IsRadar(env)) {
+    absl::StatusOr<env::Curriculum> c = env::Curriculum::Parse(curriculum);
+    if (!c.ok()) return c.status();
+    if (c->is_none()) return absl::InvalidArgumentError("train option curriculum: the radar needs one, not none");
+  } else {
+    if (curriculum != "none") {
+      return absl::InvalidArgumentError(
+          fmt::format("train option curriculum is the radar's detection scale; env {} takes \"none\", got '{}'",
+                      env.name, curriculum));
+    }
+    const nlohmann::json defaults = RadarKnobsJson({}), given = RadarKnobsJson(env.radar);
+    for (const auto& [key, value] : defaults.items()) {
+      if (given[key] != value) {
+        return absl::InvalidArgumentError(
+            fmt::format("train option {} is the radar's; env {} has none", key, env.name));
+      }
+    }
+  }
   absl::Status status;
   TrainOptions copy = *this;  // the table visits mutable fields
   ForEachTrainOption(copy, [&](const common::OptionInfo& info, auto&& field) {
@@ -62,13 +124,17 @@ absl::Status TrainOptions::Validate() const {
   return absl::OkStatus();
 }
 
-TrainOptions::TrainOptions() {
-  const EnvSpec spec = Spec();
-  learner.network.observation_size = spec.observation_size;
-  learner.network.action_size = spec.action_size;
+TrainOptions::TrainOptions() { SizeNetworks(this); }
+
+EnvSpec TrainOptions::Spec() const {
+  absl::StatusOr<EnvSpec> spec = env::FindEnvSpec(env.name);
+  return spec.ok() ? *spec : EnvSpec{env.name, 0, 0};
 }
 
-EnvSpec TrainOptions::Spec() const { return env::RadarSpec(); }
+env::OutputBounds TrainOptions::Bounds() const {
+  absl::StatusOr<env::OutputBounds> bounds = env::OutputBoundsOf(env);
+  return bounds.ok() ? *bounds : env::OutputBounds{};
+}
 
 double TrainOptions::ResolvedErrorBuffer() const {
   if (error_buffer > 0) return error_buffer;
@@ -83,33 +149,37 @@ replay::ReplayBufferOptions TrainOptions::ReplayOptions() const {
   r.limiter.samples_per_insert = samples_per_insert;
   r.limiter.min_size_to_sample = min_replay_size;
   r.limiter.error_buffer = ResolvedErrorBuffer();
-  r.bounds = TransitionBoundsFor(env);
+  r.bounds = TransitionBoundsFor(Bounds());
   return r;
 }
 
 actor::ActorCoreOptions TrainOptions::ActorOptions(int id) const {
   actor::ActorCoreOptions a;
   a.network = learner.network;
-  a.env.name = Spec().name;
-  a.env.radar = env;
+  a.env = env;
   a.envs = envs_per_actor;
   a.seed = learner.seed;
   a.id = id;
   return a;
 }
 
-replay::TransitionBounds TransitionBoundsFor(const env::RadarEnvOptions& env) {
-  const env::OutputBounds b = env::OutputBoundsOf(env);
+replay::TransitionBounds TransitionBoundsFor(const env::OutputBounds& b) {
+  const auto widen = [](double x, double sign) { return static_cast<float>(x + sign * (0.001 * std::abs(x) + 1e-6)); };
   replay::TransitionBounds t;
-  t.min_reward = -1e-6f;
-  t.max_reward = static_cast<float>(b.max_reward * 1.001);
-  t.max_abs_observation = static_cast<float>(b.max_abs_observation * 1.001);
+  t.min_reward = widen(b.min_reward, -1);
+  t.max_reward = widen(b.max_reward, 1);
+  t.max_abs_observation = widen(b.max_abs_observation, 1);
   return t;
 }
 
 const std::vector<std::string>& PresetNames() {
-  static const std::vector<std::string> names = {"fast", "fast-paper-lr", "paper"};
+  static const std::vector<std::string> names = {"fast", "fast-paper-lr", "paper", "pendulum"};
   return names;
+}
+
+absl::StatusOr<std::string> DefaultPreset(std::string_view env_name) {
+  if (auto spec = env::FindEnvSpec(env_name); !spec.ok()) return spec.status();
+  return env_name == env::kRadar ? std::string("fast") : std::string(env_name);
 }
 
 absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
@@ -129,14 +199,17 @@ absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
     }
     return o;
   }
-  return absl::InvalidArgumentError(fmt::format("unknown preset '{}': expected fast, fast-paper-lr or paper", name));
+  if (name == "pendulum") {
+    ApplyPendulum(&o);
+    return o;
+  }
+  return absl::InvalidArgumentError(
+      fmt::format("unknown preset '{}': expected fast, fast-paper-lr, paper or pendulum", name));
 }
 
-nlohmann::json EnvJson(const env::RadarEnvOptions& options) {
-  env::RadarEnvOptions o = options;
-  nlohmann::json j = nlohmann::json::object();
-  env::ForEachEnvOption(
-      o, [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
+nlohmann::json EnvJson(const env::EnvOptions& options) {
+  nlohmann::json j = {{"env", options.name}};
+  if (env::IsRadar(options)) j.update(RadarKnobsJson(options.radar));
   return j;
 }
 
@@ -158,6 +231,7 @@ absl::Status FromJson(const nlohmann::json& j, TrainOptions* o) {
     const absl::Status s = common::AssignJsonOption([&](auto&& f) { ForEachTrainOption(*o, f); }, key, value, "train");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }
+  SizeNetworks(o);  // the sizes are the environment's, not options
   return o->Validate();
 }
 

@@ -27,8 +27,10 @@ struct TrainOptions {
 
   std::string preset = "fast";
   ::desac::learner::LearnerOptions learner;
-  env::RadarEnvOptions env;  // its detection_scale is set by the curriculum
-  // Detection scale by update count, "SCALE@FIRST_UPDATE,...".
+  // The environment; the radar's detection_scale is set by the curriculum.
+  env::EnvOptions env;
+  // The radar's detection scale by update count, "SCALE@FIRST_UPDATE,...";
+  // "none" for an environment without one.
   std::string curriculum = "1@0,4@200000,9@400000";
   int64_t updates = 1'000'000;
   int64_t replay_capacity = 150'000;
@@ -60,9 +62,11 @@ struct TrainOptions {
   int64_t eval_episodes_periodic = 100;
 
   absl::Status Validate() const;
-  // The environment the job trains in (the radar): its sizes size the
-  // networks and the replay.
+  // The environment the job trains in: its sizes size the networks and the
+  // replay (an unknown name, which Validate refuses, has sizes 0).
   EnvSpec Spec() const;
+  // What it can produce (all 0 for an unknown name).
+  env::OutputBounds Bounds() const;
   double ResolvedErrorBuffer() const;
   // The replay buffer of this job: capacity, rate limiter, sampling seed and
   // the bounds of what an insert may hold. The same for `desac train`'s
@@ -80,6 +84,9 @@ template <typename F>
 void ForEachTrainOption(TrainOptions& o, F&& f) {
   using common::OptionInfo;
   f(OptionInfo{"preset"}, o.preset);
+  std::vector<std::pair<std::string, std::string>> envs;
+  for (const std::string& name : env::EnvNames()) envs.emplace_back(name, name);
+  f(OptionInfo{"env", "--env", "Environment (default: the preset's)"}, common::Choice<std::string>{o.env.name, envs});
   f(OptionInfo{"curriculum", "--curriculum", "Detection scale by update, e.g. 1@0,4@200000,9@400000"}, o.curriculum);
   f(OptionInfo{"updates", "--updates", "Learner updates (default: the preset's)", 1, 1e9}, o.updates);
   f(OptionInfo{"replay_capacity", nullptr, nullptr, 1, 1e10}, o.replay_capacity);
@@ -99,7 +106,7 @@ void ForEachTrainOption(TrainOptions& o, F&& f) {
                1e9},
     o.eval_every);
   f(OptionInfo{"eval_episodes_periodic", nullptr, nullptr, 1}, o.eval_episodes_periodic);
-  env::ForEachEnvOption(o.env, f);
+  env::ForEachEnvOption(o.env.radar, f);
 }
 
 // Flags of `desac train` that `desac learner`, whose actors are other processes, has not.
@@ -107,19 +114,25 @@ inline bool IsEmbeddedOnly(const common::OptionInfo& info) {
   return std::string_view(info.key) == "actor_threads" || std::string_view(info.key) == "envs_per_actor";
 }
 
-// What a transition of this environment may hold: its OutputBounds with a
-// 0.1% margin (float rounding), for the replay's inserts and the learner's batches.
-replay::TransitionBounds TransitionBoundsFor(const env::RadarEnvOptions& env);
+// What a transition of an environment with these bounds may hold: the bounds
+// widened by 0.1% and 1e-6 (float rounding), for the replay's inserts and the
+// learner's batches.
+replay::TransitionBounds TransitionBoundsFor(const env::OutputBounds& bounds);
 
 // The preset names, in the order --help lists them.
 const std::vector<std::string>& PresetNames();
-// "paper" (Table 2 and the paper's curriculum, ~1M updates), "fast" or
-// "fast-paper-lr" (see docs/RESULTS.md for why). InvalidArgument for another name.
+// The radar's: "paper" (Table 2 and the paper's curriculum, ~1M updates),
+// "fast" or "fast-paper-lr" (see docs/RESULTS.md for why); Pendulum-v1's:
+// "pendulum" (docs/ENVIRONMENTS.md). InvalidArgument for another name.
 absl::StatusOr<TrainOptions> PresetOptions(std::string_view name);
+// The preset a run of `env_name` gets when none is named: "fast" for the
+// radar, the environment's own otherwise. InvalidArgument for an unknown name.
+absl::StatusOr<std::string> DefaultPreset(std::string_view env_name);
 
-// The environment's fields of the train options (time_limit, max_turn,
-// observe_radar_distance): what tells two trained environments apart.
-nlohmann::json EnvJson(const env::RadarEnvOptions& options);
+// The environment's fields of the train options (env and, for the radar,
+// time_limit, max_turn, observe_radar_distance): what tells two trained
+// environments apart.
+nlohmann::json EnvJson(const env::EnvOptions& options);
 
 void to_json(nlohmann::json& j, const TrainOptions& o);
 // Overrides the fields present in `j` (a --config file or a checkpoint); unknown

@@ -168,7 +168,7 @@ absl::Status Trainer::Impl::SaveCheckpoint(double seconds, bool with_replay) {
 eval::EvalOptions Trainer::Impl::EvaluationOptions(int64_t episode_count, uint64_t seed_offset) const {
   eval::EvalOptions e;
   e.env = options.env;
-  e.env.detection_scale = curriculum.stages().back().detection_scale;
+  if (env::IsRadar(e.env)) e.env.radar.detection_scale = curriculum.stages().back().detection_scale;
   e.episodes = episode_count;
   e.seed = options.learner.seed + seed_offset;
   e.threads = options.eval_threads > 0 ? options.eval_threads
@@ -184,8 +184,8 @@ absl::StatusOr<PeriodicEval> Trainer::Impl::EvaluatePeriodically(double seconds)
   e.uncertainty = false;  // not needed for the criterion; costs a critic pass a step
   absl::StatusOr<eval::EvalResult> result = eval::EvaluateCheckpoint(files.Checkpoint(), e);
   if (!result.ok()) return result.status();
-  PeriodicEval p =
-      Summarize(*result, learner->updates(), curriculum.StageAt(learner->updates()), e.env.detection_scale);
+  PeriodicEval p = Summarize(*result, learner->updates(), curriculum.StageAt(learner->updates()),
+                             curriculum.stages().back().detection_scale);
   if (BetterEvaluation(p, best ? &*best : nullptr, LastStage())) {
     if (auto s = files.CopyCheckpointToBest(); !s.ok()) return s;
     p.best = true;
@@ -327,7 +327,7 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
   impl->first_version = impl->learner->policy_version();
   impl->loop = std::make_unique<LoopStats>(impl->learner->alpha());
   impl->curriculum = *env::Curriculum::Parse(impl->options.curriculum);
-  impl->bounds = TransitionBoundsFor(impl->options.env);
+  impl->bounds = TransitionBoundsFor(impl->options.Bounds());
   if (remote) {
     impl->source = std::move(remote);
   } else {

@@ -137,9 +137,11 @@ absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::Epis
       return absl::InvalidArgumentError(
           fmt::format("episode {}: length {} is outside [1, {}]", i, e.length(), bounds.time_limit));
     }
-    if (!(e.episode_return() >= -1e-6 && e.episode_return() <= bounds.max_return * 1.001)) {
-      return absl::InvalidArgumentError(
-          fmt::format("episode {}: return {} is outside [0, {}]", i, e.episode_return(), bounds.max_return));
+    const double low = bounds.min_return - 0.001 * std::abs(bounds.min_return) - 1e-6,
+                 high = bounds.max_return + 0.001 * std::abs(bounds.max_return) + 1e-6;
+    if (!(e.episode_return() >= low && e.episode_return() <= high)) {
+      return absl::InvalidArgumentError(fmt::format("episode {}: return {} is outside [{}, {}]", i, e.episode_return(),
+                                                    bounds.min_return, bounds.max_return));
     }
     episodes.push_back({e.episode_return(), e.length(), static_cast<env::Outcome>(e.outcome())});
   }

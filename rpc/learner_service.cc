@@ -53,8 +53,7 @@ class LearnerServiceImpl final
   grpc::Status ReportEpisodes(grpc::ServerContext* context, const v1::EpisodeReport* report,
                               v1::ReportSummary*) override {
     if (grpc::Status a = gate_.Admit(*context); !a.ok()) return a;
-    absl::StatusOr<std::vector<env::EpisodeRecord>> episodes =
-        EpisodesFromProto(*report, env::OutputBoundsOf(trainer_->options().env));
+    absl::StatusOr<std::vector<env::EpisodeRecord>> episodes = EpisodesFromProto(*report, trainer_->options().Bounds());
     absl::Status valid = episodes.status();
     if (valid.ok()) {
       absl::MutexLock lock(&budget_mu_);

@@ -21,6 +21,7 @@
 #include "nlohmann/json.hpp"
 #include "tests/exact_detection.h"
 #include "tests/support/child_process.h"
+#include "tests/support/read_file.h"
 
 namespace desac {
 namespace {
@@ -395,6 +396,52 @@ TEST(DesacCli, EvalAndCompareFlyACheckpointInTheEnvironmentItWasTrainedIn) {
   EXPECT_EQ(c.exit_code, 2) << c.err;
   EXPECT_NE(c.err.find("compare arms of one environment"), std::string::npos) << c.err;
   EXPECT_EQ(CountLines(c.err), 1) << c.err;
+}
+
+// A pendulum run trains with --env pendulum alone; eval, compare and plot fly
+// it in the pendulum or refuse what is the radar's in one line.
+TEST(DesacCli, APendulumRunIsEvaluatedAndComparedWithoutTheRadarsMeasures) {
+  const std::string a = ::testing::TempDir() + "cli_pendulum_a", b = ::testing::TempDir() + "cli_pendulum_b";
+  for (const std::string& d : {a, b}) std::filesystem::remove_all(d);
+  const std::string flags = " --env pendulum --algo sac --updates 300 --eval-every 0 --eval-episodes 4 --envs 4";
+  const Result trained = RunDesac("train" + flags + " --out " + a);
+  ASSERT_EQ(trained.exit_code, 0) << trained.err;
+  ASSERT_EQ(RunDesac("train" + flags + " --seed 2 --out " + b).exit_code, 0);
+  const nlohmann::json report = nlohmann::json::parse(testing::ReadFile(a + "/eval.json"));
+  EXPECT_EQ(report["env"], "pendulum");
+  EXPECT_EQ(report["episodes"], 4);
+  EXPECT_FALSE(report.contains("detection_probability"));
+
+  const Result e = RunDesac("eval --checkpoint " + a + "/checkpoint.pt --episodes 6 --json");
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  const nlohmann::json j = nlohmann::json::parse(e.out);
+  EXPECT_EQ(j["length_mean"], 200.0);
+  EXPECT_EQ(j["timeout_rate"], 1.0);
+  EXPECT_LT(j["return_mean"].get<double>(), 0.0);
+  EXPECT_FALSE(j.contains("closest_approach"));
+
+  // Random torques: the baseline a learning pendulum leaves far behind (about -1,200).
+  const Result random = RunDesac("env --env pendulum --policy random --episodes 200 --json");
+  ASSERT_EQ(random.exit_code, 0) << random.err;
+  EXPECT_LT(nlohmann::json::parse(random.out)["return_mean"].get<double>(), -900);
+
+  const Result c = RunDesac("compare --arm A " + a + "/checkpoint.pt --arm B " + b + "/checkpoint.pt --episodes 3");
+  ASSERT_EQ(c.exit_code, 0) << c.err;
+  EXPECT_NE(c.out.find("mean return, mean over seeds"), std::string::npos) << c.out;
+  EXPECT_EQ(c.out.find("detection"), std::string::npos) << c.out;
+  EXPECT_EQ(c.out.find("closest"), std::string::npos) << c.out;
+
+  for (const std::string& refused : std::vector<std::string>{
+           "eval --checkpoint " + a + "/checkpoint.pt --detection-scale 4",
+           "plot trajectories --checkpoint " + a + "/checkpoint.pt --out " + a + "/paths.png",
+           "train --env pendulum --preset fast --out " + a + "x",
+           "train --env pendulum --turn-rate-deg 2 --out " + a + "x", "actor --env pendulum --turn-rate-deg 2",
+           "replay --env pendulum --preset paper", "env --env pendulum --heading 10"}) {
+    const Result r = RunDesac(refused);
+    EXPECT_NE(r.exit_code, 0) << refused;
+    EXPECT_EQ(CountLines(r.err), 1) << refused << "\n" << r.err;
+    EXPECT_NE(r.err.find("radar"), std::string::npos) << refused << "\n" << r.err;
+  }
 }
 
 TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {

@@ -288,12 +288,12 @@ TEST(RadarEnv, DetectionIsImpossibleAtATinyScaleEvenThroughTheCentre) {
   // One degree off due west (due west ties x = 0 at step 135 exactly), 0.44 nmi
   // from the radar centre.
   ScriptedRolloutOptions o;
-  o.env.start_heading = static_cast<float>(-89.0 * kDeg);
+  o.env.radar.start_heading = static_cast<float>(-89.0 * kDeg);
   o.episodes = 200;
-  o.env.detection_scale = 9.0f;
+  o.env.radar.detection_scale = 9.0f;
   EpisodeStats at_nine = SummarizeEpisodes(*RunScriptedEpisodes(o));
   EXPECT_EQ(at_nine.detected, 200);  // ENV.md: detected in essentially every episode
-  o.env.detection_scale = 1e-30f;
+  o.env.radar.detection_scale = 1e-30f;
   EpisodeStats tiny = SummarizeEpisodes(*RunScriptedEpisodes(o));
   EXPECT_EQ(tiny.detected, 0);
   EXPECT_EQ(tiny.target, 200);
@@ -351,8 +351,8 @@ TEST_P(DetectionProbability, MatchesTheExactProductFormula) {
   const DetectionCase c = GetParam();
   const double exact = testing::ExactConstantFlight(c.heading_degrees * kDeg, c.action, c.sigma2).detection_probability;
   ScriptedRolloutOptions o;
-  o.env.start_heading = static_cast<float>(c.heading_degrees * kDeg);
-  o.env.detection_scale = static_cast<float>(c.sigma2);
+  o.env.radar.start_heading = static_cast<float>(c.heading_degrees * kDeg);
+  o.env.radar.detection_scale = static_cast<float>(c.sigma2);
   o.action = static_cast<float>(c.action);
   o.episodes = 20'000;
   o.seed = 11;
@@ -399,6 +399,33 @@ TEST(ScriptedRollouts, SameSeedSameRecordsWhateverTheThreadCount) {
   }
   o.seed = 100;
   EXPECT_NE(RunScriptedEpisodes(o)->front().episode_return, one.front().episode_return);
+}
+
+// Another environment's episode e is its BatchEnv seeded EnvSeed(seed, 0, e),
+// stepped with the constant action to its end.
+TEST(ScriptedRollouts, PendulumEpisodesAreItsOwnEnvironmentsFlownToTheEnd) {
+  ScriptedRolloutOptions o;
+  o.env.name = "pendulum";
+  o.action = 0.5f;
+  o.episodes = 12;
+  o.seed = 3;
+  o.threads = 3;
+  const std::vector<EpisodeRecord> records = *RunScriptedEpisodes(o);
+  for (int64_t e = 0; e < o.episodes; ++e) {
+    PendulumVecEnv one = *PendulumVecEnv::Create({}, 1, o.seed, 0, e);
+    double sum = 0;
+    for (int t = 0; t < 200; ++t) {
+      one.Step(&o.action);
+      sum += one.rewards()[0];
+    }
+    EXPECT_EQ(records[e].outcome, Outcome::kTimeout);
+    EXPECT_EQ(records[e].length, 200);
+    EXPECT_NEAR(records[e].episode_return, sum, 1e-6 * std::abs(sum)) << e;
+  }
+  o.policy = ScriptedPolicy::kRandom;
+  const std::vector<EpisodeRecord> random = *RunScriptedEpisodes(o);
+  o.threads = 1;
+  EXPECT_EQ(RunScriptedEpisodes(o)->back().episode_return, random.back().episode_return);
 }
 
 TEST(ScriptedRollouts, RefusesBadOptions) {

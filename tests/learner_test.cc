@@ -11,6 +11,7 @@
 #include <limits>
 
 #include "common/stats.h"
+#include "env/pendulum_env.h"
 #include "eval/evaluation.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
@@ -481,7 +482,7 @@ std::vector<env::EpisodeRecord> FlyScripted(const eval::EvalOptions& o,
                                             const std::function<float(const env::Observation&)>& action_of) {
   std::vector<env::EpisodeRecord> records;
   for (int64_t e = 0; e < o.episodes; ++e) {
-    env::RadarEnv env = *env::RadarEnv::Create(o.env, env::EnvSeed(o.seed, 0, e));
+    env::RadarEnv env = *env::RadarEnv::Create(o.env.radar, env::EnvSeed(o.seed, 0, e));
     env::Observation obs = env.Reset();
     env::EpisodeRecord rec;
     for (;;) {
@@ -535,7 +536,7 @@ TEST(Throttle, AtThresholdZeroEveryStepFliesTheFallback) {
   const eval::EvalResult away = *eval::EvaluateCheckpoint(path, o);
   EXPECT_EQ(away.throttled_share, 1.0);
   ExpectSameEpisodes(away.episodes, FlyScripted(o, [&](const env::Observation& obs) {
-                       return env::TurnAwayFromRadar(o.env, obs.data());
+                       return env::TurnAwayFromRadar(o.env.radar, obs.data());
                      }));
   // From (45, 0) no path turning away gets within 21 nmi of the radar
   // (p_d < exp(-21^2 / 9) = 5e-22 a step) or west of x = 41: every episode times out.
@@ -594,6 +595,61 @@ TEST(Throttle, RandomTriggerRateAndLeastUncertainFallback) {
                        EXPECT_TRUE(agent->Uncertainty(many.data(), actions.data(), 9, ue.data(), ua.data()).ok());
                        return actions[std::min_element(ue.begin(), ue.end()) - ue.begin()];
                      }));
+}
+
+// A Pendulum-v1 checkpoint is flown in the pendulum: every episode's return
+// is what a loop of its own (one PendulumVecEnv per episode, seeded as
+// EvaluateCheckpoint documents, one agent call a step) sums, each a 200-step
+// truncation; the JSON has the return keys and none of the radar's.
+TEST(Evaluation, APendulumCheckpointFliesThePendulumAsALoopOfItsOwnDoes) {
+  LearnerOptions small = Small(model::Algo::kDesac, 2);
+  small.network.observation_size = env::kPendulumObservationSize;
+  const std::string path = TempPath("pendulum_eval.pt");
+  ASSERT_TRUE(Make(small)->Save(path, "{}").ok());
+  eval::EvalOptions o;
+  o.env.name = "pendulum";
+  o.episodes = 70;  // two groups, the second partial
+  o.seed = 77;
+  o.threads = 2;
+  const eval::EvalResult r = *eval::EvaluateCheckpoint(path, o);
+  ASSERT_EQ(r.episodes.size(), 70u);
+  EXPECT_FALSE(r.radar);
+  EXPECT_EQ(r.steps, 70 * 200);
+  EXPECT_TRUE(r.epistemic_mean.has_value());
+  std::unique_ptr<model::Agent> agent = *model::Agent::Load(path, 1);
+  for (int64_t e = 0; e < o.episodes; ++e) {
+    env::PendulumVecEnv one = *env::PendulumVecEnv::Create({}, 1, o.seed, 0, e);
+    float action = 0;
+    do {
+      agent->Act(one.observations(), 1, /*deterministic=*/true, &action);
+      one.Step(&action);
+    } while (one.outcomes()[0] == env::Outcome::kRunning);
+    EXPECT_EQ(r.episodes[e].outcome, env::Outcome::kTimeout) << e;
+    EXPECT_EQ(r.episodes[e].length, 200) << e;
+    EXPECT_NEAR(r.episodes[e].episode_return, one.final_returns()[0], 1e-3 * std::abs(one.final_returns()[0])) << e;
+  }
+  const nlohmann::json j = eval::EvalResultToJson(r);
+  EXPECT_EQ(j["timeout_rate"], 1.0);
+  EXPECT_DOUBLE_EQ(j["return_mean"].get<double>(), r.stats.returns.mean);
+  for (const char* radar_only : {"detection_probability", "detected", "target_rate", "closest_approach"}) {
+    EXPECT_FALSE(j.contains(radar_only)) << radar_only;
+  }
+  EXPECT_EQ(eval::EvalResultToMarkdown({{"p", r}}).find("Detection"), std::string::npos);
+
+  // The radar's triggers and fallbacks, and a checkpoint of another shape, are refused in one line.
+  o.throttle = eval::ThrottleOptions{eval::Trigger::kDistance, 5.0, eval::Fallback::kHold};
+  EXPECT_EQ(eval::EvaluateCheckpoint(path, o).status().message(),
+            "the distance trigger needs the radar; env pendulum has none");
+  o.throttle = eval::ThrottleOptions{eval::Trigger::kUncertainty, 0.0, eval::Fallback::kTurnAway};
+  EXPECT_EQ(eval::EvaluateCheckpoint(path, o).status().message(),
+            "the turn-away fallback needs the radar; env pendulum has none");
+  o.throttle = eval::ThrottleOptions{eval::Trigger::kUncertainty, 0.0, eval::Fallback::kHold};
+  EXPECT_EQ(eval::EvaluateCheckpoint(path, o)->throttled_share, 1.0);  // untrained critics disagree everywhere
+  o.throttle.reset();
+  const absl::Status shape =
+      eval::EvaluateCheckpoint(UntrainedCheckpoint(model::Algo::kSac, "radar_in_pendulum.pt"), o).status();
+  EXPECT_EQ(shape.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(shape.message().find("pendulum"), std::string::npos) << shape;
 }
 
 TEST(ShardPool, RunsTheJobOnEveryWorkerAndPropagatesErrors) {

@@ -245,7 +245,7 @@ TEST(Metrics, AReplaysCallsAndRefusedChunksAreCountedByMethodCodeAndReason) {
   absl::StatusOr<std::unique_ptr<Metrics>> metrics = Metrics::Start("127.0.0.1:0");
   ASSERT_TRUE(metrics.ok()) << metrics.status();
   ReplayServerOptions o = Unlimited(1000);
-  o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().env);
+  o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().Bounds());
   o.metrics = (*metrics)->server_metrics();
   ReplayServer server;
   const absl::StatusOr<int> port = server.Start(o);
@@ -321,7 +321,7 @@ TEST(ReplayServerStart, ASecondServerOnABusyPortFailsInsteadOfSharingIt) {
 
 TEST(ReplayServerHostileInput, EveryFieldOutOfRangeIsRefusedNamingItAndChangesNothing) {
   ReplayServerOptions o = Unlimited(1000);
-  o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().env);
+  o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().Bounds());
   ReplayServer server;
   auto stub = v1::ReplayService::NewStub(
       grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)), grpc::InsecureChannelCredentials()));
@@ -815,6 +815,30 @@ TEST_F(ReplayServerTls, MtlsAloneMayBindBeyondLoopbackAndBadFilesAreNamed) {
 // An actor may report what it can have stepped since its last report: a
 // full bucket at first, refilled at the rate up to the burst; a refused
 // report takes nothing; actors have buckets of their own.
+// Episode reports are checked against the environment's own bounds: the
+// pendulum's returns are negative, down to 200 steps of its worst reward.
+TEST(EpisodeReports, ReturnsAreCheckedAgainstTheEnvironmentsBounds) {
+  const auto report = [](double episode_return) {
+    v1::EpisodeReport r;
+    r.set_env_steps(200);
+    v1::Episode* e = r.add_episodes();
+    e->set_episode_return(episode_return);
+    e->set_length(200);
+    e->set_outcome(v1::OUTCOME_TIMEOUT);
+    return r;
+  };
+  const env::OutputBounds pendulum = job::PresetOptions("pendulum")->Bounds();
+  EXPECT_TRUE(EpisodesFromProto(report(-1234.5), pendulum).ok());
+  EXPECT_TRUE(EpisodesFromProto(report(0.0), pendulum).ok());
+  EXPECT_TRUE(EpisodesFromProto(report(pendulum.min_return), pendulum).ok());
+  const absl::Status low = EpisodesFromProto(report(pendulum.min_return * 1.01), pendulum).status();
+  EXPECT_EQ(low.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(low.message().find("episode 0: return"), std::string::npos) << low;
+  EXPECT_FALSE(EpisodesFromProto(report(1.0), pendulum).ok());
+  // The radar's: a negative return is refused.
+  EXPECT_FALSE(EpisodesFromProto(report(-1.0), job::TrainOptions().Bounds()).ok());
+}
+
 TEST(StepBudget, AReportMayHoldWhatTheActorCanHaveSteppedSinceItsLast) {
   StepBudget budget;
   const StepBudget::Clock::time_point t0{};

@@ -92,15 +92,17 @@ TEST(TrainOptions, EnvironmentKnobsAndWholeNumbersInJson) {
   TrainOptions o = *PresetOptions("fast");
   ASSERT_TRUE(
       FromJson(nlohmann::json{{"time_limit", 160}, {"max_turn", 0.05}, {"observe_radar_distance", false}}, &o).ok());
-  EXPECT_EQ(o.env.time_limit, 160);
-  EXPECT_EQ(o.env.max_turn, 0.05f);
-  EXPECT_FALSE(o.env.observe_radar_distance);
-  EXPECT_EQ(EnvJson(o.env),
-            (nlohmann::json{{"time_limit", 160}, {"max_turn", 0.05f}, {"observe_radar_distance", false}}));
-  // Defaults: ENV.md's.
+  EXPECT_EQ(o.env.radar.time_limit, 160);
+  EXPECT_EQ(o.env.radar.max_turn, 0.05f);
+  EXPECT_FALSE(o.env.radar.observe_radar_distance);
   EXPECT_EQ(
-      EnvJson(TrainOptions().env),
-      (nlohmann::json{{"time_limit", 500}, {"max_turn", 0.10471975511965977f}, {"observe_radar_distance", true}}));
+      EnvJson(o.env),
+      (nlohmann::json{{"env", "radar"}, {"time_limit", 160}, {"max_turn", 0.05f}, {"observe_radar_distance", false}}));
+  // Defaults: ENV.md's.
+  EXPECT_EQ(EnvJson(TrainOptions().env), (nlohmann::json{{"env", "radar"},
+                                                         {"time_limit", 500},
+                                                         {"max_turn", 0.10471975511965977f},
+                                                         {"observe_radar_distance", true}}));
   // A fraction for a whole-number option is refused, naming it; 256.0 is 256.
   ASSERT_TRUE(FromJson(nlohmann::json{{"learner", {{"batch_size", 128.0}}}}, &o).ok());
   EXPECT_EQ(o.learner.batch_size, 128);
@@ -122,6 +124,55 @@ TEST(TrainOptions, EnvironmentKnobsAndWholeNumbersInJson) {
 
 // The run state round-trips, and every malformed one is an InvalidArgument
 // naming the checkpoint and the key, never an exception.
+// Pendulum-v1's preset: its sizes, its bounds (hand-computed from Gymnasium's
+// constants), no curriculum, and the radar's options refused.
+TEST(TrainOptions, PendulumPresetTrainsThePendulumAndRefusesTheRadarsOptions) {
+  const TrainOptions p = *PresetOptions("pendulum");
+  ASSERT_TRUE(p.Validate().ok()) << p.Validate();
+  EXPECT_EQ(p.Spec(), (EnvSpec{"pendulum", 3, 1}));
+  EXPECT_EQ(p.ReplayOptions().spec, p.Spec());
+  EXPECT_EQ(p.learner.network.observation_size, 3);
+  EXPECT_EQ(p.curriculum, "none");
+  EXPECT_EQ(*DefaultPreset("pendulum"), "pendulum");
+  EXPECT_EQ(*DefaultPreset("radar"), "fast");
+  EXPECT_FALSE(DefaultPreset("cartpole").ok());
+
+  const double worst = -(M_PI * M_PI + 0.1 * 8 * 8 + 0.001 * 2 * 2);  // -16.2736...
+  const env::OutputBounds b = p.Bounds();
+  EXPECT_NEAR(b.min_reward, worst, 1e-12);
+  EXPECT_EQ(b.max_reward, 0.0);
+  EXPECT_NEAR(b.min_return, 200 * worst, 1e-9);
+  EXPECT_EQ(b.max_abs_observation, 8.0);
+  EXPECT_EQ(b.time_limit, 200);
+  const replay::TransitionBounds t = TransitionBoundsFor(b);
+  EXPECT_FLOAT_EQ(t.min_reward, static_cast<float>(worst * 1.001 - 1e-6));
+  EXPECT_FLOAT_EQ(t.max_reward, 1e-6f);
+  EXPECT_FLOAT_EQ(t.max_abs_observation, static_cast<float>(8 * 1.001 + 1e-6));
+  EXPECT_EQ(EnvJson(p.env), (nlohmann::json{{"env", "pendulum"}}));
+
+  TrainOptions o = p;
+  o.curriculum = "1@0";
+  EXPECT_EQ(o.Validate().message(),
+            "train option curriculum is the radar's detection scale; env pendulum takes \"none\", got '1@0'");
+  o = p;
+  o.env.radar.observe_radar_distance = false;
+  EXPECT_EQ(o.Validate().message(), "train option observe_radar_distance is the radar's; env pendulum has none");
+  TrainOptions radar = *PresetOptions("fast");
+  radar.curriculum = "none";
+  EXPECT_FALSE(radar.Validate().ok());
+  // JSON: the env key round-trips; an unknown one is refused naming the known.
+  TrainOptions back = *PresetOptions("pendulum");
+  ASSERT_TRUE(FromJson(nlohmann::json(p), &back).ok());
+  EXPECT_EQ(nlohmann::json(back), nlohmann::json(p));
+  EXPECT_EQ(FromJson(nlohmann::json{{"env", "cartpole"}}, &back).message(),
+            "train option env must be one of radar, pendulum, got \"cartpole\"");
+  // The radar's preset with env pendulum: the networks follow, the radar's curriculum is refused.
+  TrainOptions fast = *PresetOptions("fast");
+  EXPECT_NE(FromJson(nlohmann::json{{"env", "pendulum"}}, &fast).message().find("curriculum is the radar's"),
+            std::string::npos);
+  EXPECT_EQ(fast.learner.network.observation_size, 3);
+}
+
 TEST(RunState, RoundTripsAndRefusesWhatIsMalformed) {
   RunState s;
   s.options = Tiny();

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <vector>
 
@@ -58,7 +59,8 @@ TEST(TrainingFlags, EveryFlagEqualsItsConfigKey) {
   int flagged = 0;
   const auto visit = [&](bool is_learner) {
     return [&, is_learner](const common::OptionInfo& info, auto&& field) {
-      if (info.flag == nullptr) return;
+      // --env chooses the preset too (tested below), so it cannot go with fast's.
+      if (info.flag == nullptr || std::string_view(info.key) == "env") return;
       ++flagged;
       using F = std::decay_t<decltype(field)>;
       nlohmann::json value;
@@ -109,6 +111,43 @@ TEST(TrainingFlags, EveryFlagEqualsItsConfigKey) {
   }
   EXPECT_EQ(nlohmann::json(*from_flags), nlohmann::json(from_config)) << fmt::format("{}", fmt::join(args, " "));
   EXPECT_NE(nlohmann::json(*from_flags), nlohmann::json(fast));
+}
+
+TEST(ProgressLine, ShowsNoDetectionForAnEnvironmentWithoutARadar) {
+  job::TrainProgress p = Progress(12);
+  p.detection_scale = 0;  // curriculum none
+  EXPECT_EQ(ProgressLine(p),
+            "    5000/1000000 updates   0.5%  env      6000    40.0 upd/s      800 env/s  ETA   6h54m"
+            "  return  94.30  alpha 0.0099  u_e 0.174  u_a 368  critic 84.9");
+}
+
+// --env picks its environment's preset unless --preset is given, and a preset
+// of another environment is refused naming both.
+TEST(TrainingFlags, EnvChoosesItsPresetAndRefusesAnotherEnvironments) {
+  TrainingFlags flags;
+  flags.options["--env"] = "pendulum";
+  absl::StatusOr<job::TrainOptions> o = BuildTrainOptions(flags);
+  ASSERT_TRUE(o.ok()) << o.status();
+  EXPECT_EQ(o->preset, "pendulum");
+  EXPECT_EQ(o->env.name, "pendulum");
+  EXPECT_EQ(o->learner.network.observation_size, 3);
+  EXPECT_TRUE(o->Validate().ok()) << o->Validate();
+
+  flags.preset = "fast";
+  EXPECT_EQ(BuildTrainOptions(flags).status().message(),
+            "preset fast trains env radar, not pendulum (its preset: pendulum)");
+  flags.options["--env"] = "cartpole";
+  flags.preset.clear();
+  EXPECT_EQ(BuildTrainOptions(flags).status().message(),
+            "--env: unknown environment 'cartpole' (known: radar, pendulum)");
+
+  TrainingFlags radar;  // no --env: the radar's fast preset
+  EXPECT_EQ(BuildTrainOptions(radar)->preset, "fast");
+  radar.options["--env"] = "pendulum";
+  radar.options["--turn-rate-deg"] = "2";
+  o = BuildTrainOptions(radar);
+  ASSERT_TRUE(o.ok()) << o.status();
+  EXPECT_EQ(o->Validate().message(), "train option max_turn is the radar's; env pendulum has none");
 }
 
 }  // namespace
