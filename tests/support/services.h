@@ -106,10 +106,12 @@ inline int MetricsPort(const std::string& log) {
 
 // A learner small enough to run beside the tests: a tiny DESAC, short warm-up,
 // a three-stage curriculum within the first 200 updates.
-inline std::string TinyConfig(const std::string& dir, int64_t updates = 100000000) {
+inline std::string TinyConfig(const std::string& dir, int64_t updates = 100000000,
+                              const std::string& curriculum = "1@0,4@60,9@120") {
   const std::string path = dir + "/config.json";
   std::ofstream(path) << R"({"updates": )" << updates << R"(, "warmup_steps": 256, "log_every": 50, "push_every": 20,
-      "curriculum": "1@0,4@60,9@120",
+      "curriculum": ")"
+                      << curriculum << R"(",
       "learner": {"batch_size": 32, "quantiles": 8, "target_quantiles": 8, "hidden": 16, "workers": 1}})";
   return path;
 }
