@@ -30,8 +30,10 @@ absl::Status ActorCoreOptions::Validate() const {
   return ValidateAllButNetwork();
 }
 
-absl::Status ActorCoreOptions::ValidateAllButNetwork() const {
-  if (auto s = env::ValidateEnvOptions(env); !s.ok()) return s;
+absl::Status ActorCoreOptions::ValidateAllButNetwork(bool registry_env) const {
+  if (registry_env) {
+    if (auto s = env::ValidateEnvOptions(env); !s.ok()) return s;
+  }
   if (envs < 1) return absl::InvalidArgumentError(fmt::format("actor envs must be >= 1, got {}", envs));
   if (id < 0) return absl::InvalidArgumentError(fmt::format("actor id must be >= 0, got {}", id));
   if (!(env_step_cost_us >= 0.0)) {
@@ -45,12 +47,23 @@ absl::StatusOr<std::unique_ptr<ActorCore>> ActorCore::Create(const ActorCoreOpti
   const uint64_t id = static_cast<uint64_t>(options.id);
   absl::StatusOr<std::unique_ptr<env::BatchEnv>> envs = env::MakeBatchEnv(options.env, options.envs, options.seed, id);
   if (!envs.ok()) return envs.status();
-  const EnvSpec& spec = (*envs)->spec();
+  return Create(options, std::move(*envs));
+}
+
+absl::StatusOr<std::unique_ptr<ActorCore>> ActorCore::Create(const ActorCoreOptions& options,
+                                                             std::unique_ptr<env::BatchEnv> envs) {
+  if (auto s = options.network.Validate(); !s.ok()) return s;
+  if (auto s = options.ValidateAllButNetwork(/*registry_env=*/false); !s.ok()) return s;
+  if (envs->size() != options.envs) {
+    return absl::InvalidArgumentError(
+        fmt::format("actor envs is {}, but the environment holds {}", options.envs, envs->size()));
+  }
+  const EnvSpec& spec = envs->spec();
   if (auto s = spec.CheckSameShape({"the networks", options.network.observation_size, options.network.action_size});
       !s.ok()) {
     return s;
   }
-  return std::unique_ptr<ActorCore>(new ActorCore(options, std::move(*envs)));
+  return std::unique_ptr<ActorCore>(new ActorCore(options, std::move(envs)));
 }
 
 ActorCore::ActorCore(const ActorCoreOptions& options, std::unique_ptr<env::BatchEnv> envs)
@@ -71,7 +84,7 @@ absl::Status ActorCore::SetPolicy(const model::WeightsSnapshot& weights, const E
   return absl::OkStatus();
 }
 
-void ActorCore::Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended) {
+absl::Status ActorCore::Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended) {
   const int k = options_.envs;
   const int d = spec().observation_size, a = spec().action_size;
   std::copy_n(envs_->observations(), k * d, observations_.begin());
@@ -82,6 +95,7 @@ void ActorCore::Step(bool random_actions, replay::Transitions* chunk, std::vecto
     policy_->ActWithNoise(observations_.data(), noise_.data(), k, actions_.data());
   }
   envs_->Step(actions_.data());
+  if (auto s = envs_->status(); !s.ok()) return s;
   if (options_.env_step_cost_us > 0) Wait(options_.env_step_cost_us * k, options_.env_step_cost_sleeps);
   const int64_t version = policy_version();
   for (int i = 0; i < k; ++i) {
@@ -94,6 +108,7 @@ void ActorCore::Step(bool random_actions, replay::Transitions* chunk, std::vecto
       ended->push_back({envs_->final_returns()[i], envs_->final_lengths()[i], outcome});
     }
   }
+  return absl::OkStatus();
 }
 
 }  // namespace desac::actor

@@ -39,14 +39,19 @@ struct ActorCoreOptions {
   bool env_step_cost_sleeps = false;
 
   absl::Status Validate() const;
-  // All but the network, which a remote actor learns from the learner.
-  absl::Status ValidateAllButNetwork() const;
+  // All but the network, which a remote actor learns from the learner, and,
+  // unless `registry_env`, the environment (made elsewhere).
+  absl::Status ValidateAllButNetwork(bool registry_env = true) const;
 };
 
 class ActorCore {
  public:
   // InvalidArgument if `options` fail Validate().
   static absl::StatusOr<std::unique_ptr<ActorCore>> Create(const ActorCoreOptions& options);
+  // Over environments made elsewhere (a Python one): options.env is not used
+  // and `envs` must hold options.envs environments of the network's sizes.
+  static absl::StatusOr<std::unique_ptr<ActorCore>> Create(const ActorCoreOptions& options,
+                                                           std::unique_ptr<env::BatchEnv> envs);
 
   // Acts with `weights` in environments with `parameters` from the next step
   // on. InvalidArgument (nothing changed) if the tensors do not fit the
@@ -57,8 +62,9 @@ class ActorCore {
   // warm-up) or before the first SetPolicy, else samples of the policy,
   // tanh(mu + exp(log_std) z) with z from the actor's own normal stream.
   // Appends K transitions to *chunk (versioned with the policy's version, 0
-  // before any) and the episodes that ended to *ended.
-  void Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended);
+  // before any) and the episodes that ended to *ended; the environments'
+  // error, appending nothing, if their step failed.
+  absl::Status Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended);
 
   int64_t policy_version() const { return policy_ ? policy_->version() : 0; }
   const EnvSpec& spec() const { return envs_->spec(); }

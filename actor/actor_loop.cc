@@ -27,7 +27,10 @@ absl::Status Run(ActorCore& core, PolicySource& policies, TransitionSink& sink, 
       applied = p;
     }
     ended.clear();
-    core.Step(policies.RandomActions(applied), &pending, &ended);
+    if (auto s = core.Step(policies.RandomActions(applied), &pending, &ended); !s.ok()) {
+      status = s;
+      break;
+    }
     reporter.Record(core.envs(), ended);
     if (pending.size() < chunk_transitions) continue;
     if (auto s = sink.Put(pending); !s.ok()) {

@@ -29,6 +29,9 @@ class BatchEnv {
   virtual absl::Status CheckParameters(const EnvParameters& parameters) const = 0;
   // Takes effect from the next step; CheckParameters' error changes nothing.
   virtual absl::Status SetParameters(const EnvParameters& parameters) = 0;
+  // OK, or why the last Step() failed (an environment in Python that raised):
+  // its outputs are then meaningless and it cannot go on.
+  virtual absl::Status status() const { return absl::OkStatus(); }
 
   // [K, observation_size]: the observations to act on.
   virtual const float* observations() const = 0;

@@ -76,10 +76,14 @@ struct OutputBounds {
 OutputBounds OutputBoundsOf(const RadarEnvOptions& options);
 
 // How a step ended the episode, if it did. Exactly one per step.
-enum class Outcome : uint8_t { kRunning = 0, kTarget = 1, kDetected = 2, kTimeout = 3 };
+// kTerminated: a terminal state of an environment that is not the radar (one
+// that users bring, whose terminations carry no name).
+enum class Outcome : uint8_t { kRunning = 0, kTarget = 1, kDetected = 2, kTimeout = 3, kTerminated = 4 };
 
 // Target and detection end the episode in a terminal state.
-inline bool IsTerminal(Outcome o) { return o == Outcome::kTarget || o == Outcome::kDetected; }
+inline bool IsTerminal(Outcome o) {
+  return o == Outcome::kTarget || o == Outcome::kDetected || o == Outcome::kTerminated;
+}
 // The time limit ends it without a terminal state.
 inline bool IsTruncated(Outcome o) { return o == Outcome::kTimeout; }
 

@@ -89,6 +89,7 @@ EpisodeStats SummarizeEpisodes(const std::vector<EpisodeRecord>& episodes) {
     stats.detected += e.outcome == Outcome::kDetected;
     stats.target += e.outcome == Outcome::kTarget;
     stats.timeout += e.outcome == Outcome::kTimeout;
+    stats.terminated += e.outcome == Outcome::kTerminated;
   }
   stats.returns = common::Summarize(returns);
   if (!episodes.empty()) {

@@ -36,7 +36,7 @@ struct ClosestApproach {
 // ENV.md's "outcomes an evaluation reports", over a set of episodes.
 struct EpisodeStats {
   int64_t episodes = 0;
-  int64_t detected = 0, target = 0, timeout = 0;
+  int64_t detected = 0, target = 0, timeout = 0, terminated = 0;  // terminated: Outcome::kTerminated
   common::SampleSummary returns;
   double length_mean = 0.0;
   ClosestApproach closest;
@@ -44,6 +44,7 @@ struct EpisodeStats {
   double detection_rate() const { return Rate(detected); }
   double target_rate() const { return Rate(target); }
   double timeout_rate() const { return Rate(timeout); }
+  double terminated_rate() const { return Rate(terminated); }
 
  private:
   double Rate(int64_t count) const {

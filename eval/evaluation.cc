@@ -345,6 +345,7 @@ nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& s, bool radar) {
       {"episodes", s.episodes},      {"return_min", s.returns.min},           {"return_mean", s.returns.mean},
       {"return_max", s.returns.max}, {"return_variance", s.returns.variance}, {"timeout_rate", s.timeout_rate()},
       {"length_mean", s.length_mean}};
+  if (!radar) j["terminated_rate"] = s.terminated_rate();
   if (radar) {
     const std::pair<double, double> ci = common::WilsonInterval(s.detected, s.episodes);
     j["detected"] = s.detected;
@@ -393,6 +394,9 @@ std::string EvalResultToMarkdown(const std::vector<std::pair<std::string, EvalRe
     row("Target rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.target_rate()); });
   }
   row("Timeout rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.timeout_rate()); });
+  if (!radar) {
+    row("Terminated rate", [](const EvalResult& r) { return fmt::format("{:.3f}", r.stats.terminated_rate()); });
+  }
   row("Mean length", [](const EvalResult& r) { return fmt::format("{:.1f}", r.stats.length_mean); });
   if (radar) {
     row("Closest approach, mean [p10, median, p90] (nmi)", [](const EvalResult& r) {

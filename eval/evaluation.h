@@ -89,7 +89,7 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& checkpoint_path
 
 // Episode statistics as JSON, the same keys for `desac env` and `desac eval`:
 // episodes, return_{min,mean,max,variance}, timeout_rate, length_mean and,
-// for the radar, detected, detection_probability with its 95% Wilson interval
+// for another environment, terminated_rate; for the radar, detected, detection_probability with its 95% Wilson interval
 // (detection_ci95), target_rate and closest_approach.
 nlohmann::json EpisodeStatsToJson(const env::EpisodeStats& stats, bool radar = true);
 // {"mean", "p10", "median", "p90", "share_below": {"6": ..., "6.5": ..., "7": ...}} (nmi).

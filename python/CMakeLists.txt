@@ -25,6 +25,7 @@ target_include_directories(desac_python PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(desac_python PRIVATE desac_env desac_model desac_rpc fmt::fmt nlohmann_json::nlohmann_json
                                            desac_warnings)
 configure_file(desac/__init__.py ${package_dir}/__init__.py COPYONLY)
+configure_file(desac/actor.py ${package_dir}/actor.py COPYONLY)
 
 # cmake --install build --component python [--prefix /usr/local]: PREFIX/lib/python3/dist-packages/desac,
 # on Debian's sys.path for /usr/local.

@@ -1,5 +1,5 @@
-// desac._core: the radar environment's batched kernel, trained agents and the
-// status clients, for the Python package in python/desac (which adds the
+// desac._core: the radar environment's batched kernel, trained agents, the
+// C++ actor over a Python environment and the status clients, for the Python package in python/desac (which adds the
 // spaces and the info dict). Arrays the environment returns are read-only
 // views of its own buffers: valid, and overwritten, until the next step.
 #include <pybind11/numpy.h>
@@ -12,13 +12,16 @@
 #include <optional>
 #include <string>
 #include <utility>
+#include <vector>
 
+#include "env/batch_env.h"
 #include "env/radar_env.h"
 #include "env/vec_env.h"
 #include "fmt/format.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
 #include "rpc/clients.h"
+#include "rpc/remote_actor.h"
 
 namespace py = pybind11;
 
@@ -155,6 +158,199 @@ rpc::ClientSecurity Security(const std::string& token_file, const std::string& c
   return rpc::ClientSecurity{ValueOr(rpc::LoadToken(token_file)), ValueOr(rpc::LoadTls({cert, key, ca, false}))};
 }
 
+// The first line of a Python exception's text ("ValueError: boom").
+std::string FirstLine(const std::string& text) { return text.substr(0, text.find('\n')); }
+
+// A Python object with Gymnasium's vector API as the C++ actor's BatchEnv:
+// num_envs; reset(seed=) -> (observations, info); step(actions) ->
+// (observations, rewards, terminated, truncated, info), an ended episode reset
+// in the same step with its last observation in info["final_observation"]
+// (Gymnasium 0.29) or info["final_obs"]. The actions reach Python as a view
+// of the actor's buffer, and the observations stay in the array step returned
+// (no copy when it is float32 and C-contiguous); rewards, flags and final
+// rows are copied. Every call into Python holds the GIL; an exception ends
+// the actor through status(), with its first line.
+class PythonVecEnv final : public env::BatchEnv {
+ public:
+  // Resets `env` with `seed`; InvalidArgument if it does not fit `spec` and K.
+  // `env` is borrowed: its reference is taken under the GIL.
+  static absl::StatusOr<std::unique_ptr<PythonVecEnv>> Create(py::handle env, const EnvSpec& spec, int64_t k,
+                                                              uint64_t seed) {
+    py::gil_scoped_acquire gil;
+    std::unique_ptr<PythonVecEnv> e(new PythonVecEnv(py::reinterpret_borrow<py::object>(env), spec, k));
+    try {
+      const py::tuple first = e->env_.attr("reset")(py::arg("seed") = seed);
+      if (auto s = e->TakeObservations(first[0]); !s.ok()) return s;
+    } catch (const std::exception& ex) {
+      return absl::InvalidArgumentError(fmt::format("the environment's reset raised {}", FirstLine(ex.what())));
+    }
+    return e;
+  }
+
+  ~PythonVecEnv() override {
+    py::gil_scoped_acquire gil;
+    env_ = py::object();
+    observations_ = py::object();
+  }
+
+  void Step(const float* actions) override {
+    py::gil_scoped_acquire gil;
+    try {
+      const py::ssize_t a = spec_.action_size;
+      // A view of the actor's actions, owned by nothing (valid during the call).
+      const py::array view(py::dtype::of<float>(), {static_cast<py::ssize_t>(k_), a}, {}, actions,
+                           py::capsule(actions, [](void*) {}));
+      const py::tuple out = env_.attr("step")(view);
+      if (out.size() != 5) throw py::value_error("step must return (obs, reward, terminated, truncated, info)");
+      if (auto s = TakeObservations(out[0]); !s.ok()) {
+        status_ = s;
+        return;
+      }
+      const auto reward = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(out[1]);
+      const auto terminated = py::array_t<bool, py::array::c_style | py::array::forcecast>::ensure(out[2]);
+      const auto truncated = py::array_t<bool, py::array::c_style | py::array::forcecast>::ensure(out[3]);
+      for (const py::array* x : {static_cast<const py::array*>(&reward), static_cast<const py::array*>(&terminated),
+                                 static_cast<const py::array*>(&truncated)}) {
+        if (!*x || x->size() != k_)
+          throw py::value_error(fmt::format("step's rewards and flags must hold {} values", k_));
+      }
+      const py::dict info = py::reinterpret_borrow<py::dict>(out[4]);
+      py::object finals;
+      for (const char* key : {"final_observation", "final_obs"}) {
+        if (info.contains(key)) finals = info[key];
+      }
+      const int d = spec_.observation_size;
+      for (int64_t i = 0; i < k_; ++i) {
+        rewards_[i] = reward.data()[i];
+        returns_[i] += rewards_[i];
+        ++lengths_[i];
+        terminated_[i] = terminated.data()[i];
+        const bool ended = terminated.data()[i] || truncated.data()[i];
+        outcomes_[i] = !ended ? env::Outcome::kRunning
+                              : (terminated.data()[i] ? env::Outcome::kTerminated : env::Outcome::kTimeout);
+        if (!ended) continue;
+        if (!finals) {
+          throw py::value_error(
+              "an episode ended and info has no final_observation (the actor needs same-step autoreset)");
+        }
+        const auto row = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(finals[py::int_(i)]);
+        if (!row || row.size() != d)
+          throw py::value_error(fmt::format("final_observation[{}] must hold {} values", i, d));
+        std::copy_n(row.data(), d, &final_observations_[i * d]);
+        final_returns_[i] = returns_[i];
+        final_lengths_[i] = lengths_[i];
+        returns_[i] = 0;
+        lengths_[i] = 0;
+      }
+    } catch (const std::exception& ex) {
+      status_ = absl::InternalError(fmt::format("the environment's step raised {}", FirstLine(ex.what())));
+    }
+  }
+
+  // Parameters go to the environment's set_parameters(dict); one without it takes none.
+  absl::Status CheckParameters(const EnvParameters& parameters) const override {
+    if (parameters.empty()) return absl::OkStatus();
+    py::gil_scoped_acquire gil;
+    if (py::hasattr(env_, "set_parameters")) return absl::OkStatus();
+    return absl::InvalidArgumentError(
+        fmt::format("the environment has no set_parameters for {}", EnvParametersText(parameters)));
+  }
+  absl::Status SetParameters(const EnvParameters& parameters) override {
+    if (auto s = CheckParameters(parameters); !s.ok() || parameters.empty()) return s;
+    py::gil_scoped_acquire gil;
+    try {
+      env_.attr("set_parameters")(py::cast(parameters));
+    } catch (const std::exception& ex) {
+      return absl::InvalidArgumentError(fmt::format("set_parameters raised {}", FirstLine(ex.what())));
+    }
+    return absl::OkStatus();
+  }
+  absl::Status status() const override { return status_; }
+
+  const EnvSpec& spec() const override { return spec_; }
+  int64_t size() const override { return k_; }
+  const float* observations() const override { return observations_data_; }
+  const float* rewards() const override { return rewards_.data(); }
+  const env::Outcome* outcomes() const override { return outcomes_.data(); }
+  const uint8_t* terminated() const override { return terminated_.data(); }
+  const float* final_observations() const override { return final_observations_.data(); }
+  const double* final_returns() const override { return final_returns_.data(); }
+  const int32_t* final_lengths() const override { return final_lengths_.data(); }
+
+ private:
+  PythonVecEnv(py::object env, const EnvSpec& spec, int64_t k)
+      : env_(std::move(env)),
+        spec_(spec),
+        k_(k),
+        rewards_(k),
+        outcomes_(k, env::Outcome::kRunning),
+        terminated_(k),
+        final_observations_(k * spec.observation_size),
+        final_returns_(k),
+        returns_(k),
+        final_lengths_(k),
+        lengths_(k) {}
+
+  // Keeps `obs` (converted to float32 rows only if it is not already).
+  absl::Status TakeObservations(const py::handle& obs) {
+    auto rows = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(obs);
+    if (!rows || rows.ndim() != 2 || rows.shape(0) != k_ || rows.shape(1) != spec_.observation_size) {
+      return absl::InvalidArgumentError(fmt::format("the environment's observations must have shape ({}, {}), got {}",
+                                                    k_, spec_.observation_size,
+                                                    std::string(py::str(py::getattr(obs, "shape", py::none())))));
+    }
+    observations_data_ = rows.data();
+    observations_ = std::move(rows);
+    return absl::OkStatus();
+  }
+
+  py::object env_, observations_;
+  const float* observations_data_ = nullptr;
+  const EnvSpec spec_;
+  const int64_t k_;
+  std::vector<float> rewards_;
+  std::vector<env::Outcome> outcomes_;
+  std::vector<uint8_t> terminated_;
+  std::vector<float> final_observations_;
+  std::vector<double> final_returns_, returns_;
+  std::vector<int32_t> final_lengths_, lengths_;
+  absl::Status status_;
+};
+
+// `desac actor` over a Python environment: the C++ actor (acknowledged
+// inserts and resends, the weights stream, episode reports, token and TLS)
+// with PythonVecEnv as its environments. Run() releases the GIL; the factory
+// holds the Python environment, released where pybind destroys this (with the GIL).
+class RemoteActorCore {
+ public:
+  RemoteActorCore(py::object env, rpc::RemoteActorOptions options, const EnvSpec& spec) : options_(std::move(options)) {
+    options_.external_envs = rpc::RemoteActorOptions::ExternalEnvs{
+        spec,
+        [env = std::make_shared<py::object>(std::move(env)), spec, k = options_.core.envs,
+         seed = options_.core.seed]() -> absl::StatusOr<std::unique_ptr<env::BatchEnv>> {
+          absl::StatusOr<std::unique_ptr<PythonVecEnv>> e = PythonVecEnv::Create(*env, spec, k, seed);
+          if (!e.ok()) return e.status();
+          return std::unique_ptr<env::BatchEnv>(std::move(*e));
+        }};
+    if (auto s = options_.Validate(); !s.ok()) Raise(s);
+    actor_ = std::make_unique<rpc::RemoteActor>(options_);
+  }
+  void Run() {
+    absl::Status s;
+    {
+      py::gil_scoped_release release;
+      s = actor_->Run();
+    }
+    if (!s.ok()) Raise(s);
+  }
+  void Stop() { actor_->Stop(); }
+  const rpc::RemoteActorCounters& counters() const { return actor_->counters(); }
+
+ private:
+  rpc::RemoteActorOptions options_;
+  std::unique_ptr<rpc::RemoteActor> actor_;
+};
+
 std::chrono::milliseconds Milliseconds(double seconds) {
   if (!(seconds > 0)) throw py::value_error(fmt::format("timeout must be > 0 seconds, got {}", seconds));
   return std::chrono::milliseconds(static_cast<int64_t>(std::ceil(seconds * 1000)));
@@ -240,6 +436,34 @@ PYBIND11_MODULE(_core, m) {
                              [](AgentCore& a) { return std::string(model::AlgoName(a.agent().options().algo)); })
       .def_property_readonly("critics", [](AgentCore& a) { return a.agent().options().critics; })
       .def_property_readonly("has_uncertainty", [](AgentCore& a) { return a.agent().has_uncertainty(); });
+
+  py::class_<RemoteActorCore>(m, "RemoteActorCore")
+      .def(py::init([](py::object env, int observation_size, int action_size, int num_envs, const std::string& replay,
+                       const std::string& learner, int id, uint64_t seed, int chunk, int log_every_ms,
+                       const std::string& token_file, const std::string& ca, const std::string& cert,
+                       const std::string& key) {
+             rpc::RemoteActorOptions o;
+             o.replay = replay;
+             o.learner = learner;
+             o.core.id = id;
+             o.core.seed = seed;
+             o.core.envs = num_envs;
+             o.chunk = chunk;
+             o.log_every_ms = log_every_ms;
+             o.security = Security(token_file, ca, cert, key);
+             return std::make_unique<RemoteActorCore>(std::move(env), o,
+                                                      EnvSpec{"python", observation_size, action_size});
+           }),
+           py::arg("env"), py::arg("observation_size"), py::arg("action_size"), py::arg("num_envs"), py::arg("replay"),
+           py::arg("learner"), py::arg("id"), py::arg("seed"), py::arg("chunk"), py::arg("log_every_ms"),
+           py::arg("token_file"), py::arg("ca"), py::arg("cert"), py::arg("key"))
+      .def("run", &RemoteActorCore::Run)
+      .def("stop", &RemoteActorCore::Stop)
+      .def_property_readonly("counters", [](const RemoteActorCore& a) {
+        py::dict d;
+        rpc::ForEachActorCounter(a.counters(), [&](const char* name, const auto& c) { d[name] = c.load(); });
+        return d;
+      });
 
   m.def(
       "learner_status_json",

@@ -129,9 +129,9 @@ absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::Epis
   for (int i = 0; i < report.episodes_size(); ++i) {
     const v1::Episode& e = report.episodes(i);
     if (e.outcome() != v1::OUTCOME_TARGET && e.outcome() != v1::OUTCOME_DETECTED &&
-        e.outcome() != v1::OUTCOME_TIMEOUT) {
-      return absl::InvalidArgumentError(
-          fmt::format("episode {}: outcome {} is not target, detected or timeout", i, static_cast<int>(e.outcome())));
+        e.outcome() != v1::OUTCOME_TIMEOUT && e.outcome() != v1::OUTCOME_TERMINATED) {
+      return absl::InvalidArgumentError(fmt::format(
+          "episode {}: outcome {} is not target, detected, timeout or terminated", i, static_cast<int>(e.outcome())));
     }
     if (e.length() < 1 || e.length() > bounds.time_limit) {
       return absl::InvalidArgumentError(

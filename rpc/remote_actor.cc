@@ -509,6 +509,12 @@ int ActorIdFromHostname(std::string_view hostname) {
   return static_cast<int>(h % 2147483647ULL);
 }
 
+EnvSpec RemoteActorOptions::Spec() const {
+  if (external_envs) return external_envs->spec;
+  absl::StatusOr<EnvSpec> spec = env::FindEnvSpec(core.env.name);
+  return spec.ok() ? *spec : EnvSpec{core.env.name, 0, 0};
+}
+
 int64_t RemoteActorOptions::TransitionsPerChunk() const {
   return (int64_t{chunk} + core.envs - 1) / core.envs * core.envs;
 }
@@ -527,11 +533,15 @@ absl::Status RemoteActorOptions::Validate() const {
         "(max_backoff_ms >= "
         "first_backoff_ms), finish_wait_ms >= 0");
   }
-  if (auto s = core.ValidateAllButNetwork(); !s.ok()) return s;
+  if (auto s = core.ValidateAllButNetwork(/*registry_env=*/!external_envs); !s.ok()) return s;
+  if (external_envs) {
+    if (auto s = external_envs->spec.Validate(); !s.ok()) return s;
+    if (!external_envs->make) return absl::InvalidArgumentError("actor: external_envs has no factory");
+  }
   // A message the replay would refuse as too large is an error now, not
   // RESOURCE_EXHAUSTED at the first chunk: the largest chunk this actor can
   // send, measured by protobuf (every version and id at its widest varint).
-  const EnvSpec spec = *env::FindEnvSpec(core.env.name);  // validated above
+  const EnvSpec spec = Spec();  // validated above
   const int64_t per_chunk = TransitionsPerChunk();
   replay::Transitions widest(spec);
   widest.Resize(per_chunk);
@@ -596,7 +606,14 @@ absl::Status RemoteActor::Run() {
   if (!network.ok()) return network.status();
   actor::ActorCoreOptions core_options = options_.core;
   core_options.network = *network;
-  absl::StatusOr<std::unique_ptr<actor::ActorCore>> core = actor::ActorCore::Create(core_options);
+  absl::StatusOr<std::unique_ptr<actor::ActorCore>> core;
+  if (options_.external_envs) {
+    absl::StatusOr<std::unique_ptr<env::BatchEnv>> envs = options_.external_envs->make();
+    if (!envs.ok()) return envs.status();
+    core = actor::ActorCore::Create(core_options, std::move(*envs));
+  } else {
+    core = actor::ActorCore::Create(core_options);
+  }
   if (!core.ok()) return core.status();
   return actor::Run(**core, impl_->policies, impl_->sink, impl_->reporter, options_.TransitionsPerChunk());
 }

@@ -11,7 +11,9 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -42,11 +44,21 @@ struct RemoteActorOptions {
   // When the learner is done, how long the replay has to acknowledge the
   // rest (a replay whose limiter holds a chunk never will: no one samples).
   int finish_wait_ms = 2'000;
+  // Environments made elsewhere (a Python one, python/desac): their spec and
+  // a factory of core.envs of them, called once the learner's network is
+  // known; core.env is then not used. Unset: the registry's core.env.
+  struct ExternalEnvs {
+    EnvSpec spec;
+    std::function<absl::StatusOr<std::unique_ptr<env::BatchEnv>>()> make;
+  };
+  std::optional<ExternalEnvs> external_envs;
 
   // InvalidArgument also for a chunk whose message would exceed max_message_bytes.
   absl::Status Validate() const;
   // `chunk` rounded up to a multiple of K.
   int64_t TransitionsPerChunk() const;
+  // The environments' spec: external_envs', else the registry's for core.env.
+  EnvSpec Spec() const;
 };
 
 // Counters of a Run(), readable while it runs.

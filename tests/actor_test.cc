@@ -2,11 +2,13 @@
 // produce, so equal seeds and ids must give equal streams.
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "actor/actor_core.h"
 #include "common/random.h"
+#include "env/pendulum_env.h"
 #include "gtest/gtest.h"
 
 namespace desac::actor {
@@ -49,7 +51,7 @@ std::pair<replay::Transitions, std::vector<env::EpisodeRecord>> RandomSteps(int 
   std::unique_ptr<ActorCore> core = *ActorCore::Create(Options(id));
   replay::Transitions chunk(core->spec());
   std::vector<env::EpisodeRecord> ended;
-  for (int i = 0; i < steps; ++i) core->Step(/*random_actions=*/true, &chunk, &ended);
+  for (int i = 0; i < steps; ++i) EXPECT_TRUE(core->Step(/*random_actions=*/true, &chunk, &ended).ok());
   return {chunk, ended};
 }
 
@@ -84,7 +86,7 @@ TEST(ActorCore, StoresTimeoutsAsNotTerminatedWithTheirLastObservation) {
   replay::Transitions chunk(core->spec());
   std::vector<env::EpisodeRecord> ended;
   const int steps = 1100;
-  for (int t = 0; t < steps; ++t) core->Step(/*random_actions=*/true, &chunk, &ended);
+  for (int t = 0; t < steps; ++t) ASSERT_TRUE(core->Step(/*random_actions=*/true, &chunk, &ended).ok());
   int timeouts = 0, terminals = 0;
   for (int i = 0; i < o.envs; ++i) {
     env::RadarEnv replay = *env::RadarEnv::Create(o.env.radar, env::EnvSeed(o.seed, o.id, i));
@@ -118,6 +120,52 @@ TEST(ActorCore, StoresTimeoutsAsNotTerminatedWithTheirLastObservation) {
     }
   }
   EXPECT_EQ(recorded_timeouts, timeouts);
+}
+
+// Environments made elsewhere: the registry's pendulum, failing at its third
+// step as a Python environment that raised would.
+class FailingAtThirdStep final : public env::BatchEnv {
+ public:
+  explicit FailingAtThirdStep(int n) : inner_(*env::PendulumVecEnv::Create({}, n, 7)) {}
+  const EnvSpec& spec() const override { return inner_.spec(); }
+  int64_t size() const override { return inner_.size(); }
+  void Step(const float* actions) override {
+    if (++steps_ == 3) status_ = absl::InternalError("the environment's step raised ValueError: boom");
+    inner_.Step(actions);
+  }
+  absl::Status CheckParameters(const EnvParameters& p) const override { return inner_.CheckParameters(p); }
+  absl::Status SetParameters(const EnvParameters& p) override { return inner_.SetParameters(p); }
+  absl::Status status() const override { return status_; }
+  const float* observations() const override { return inner_.observations(); }
+  const float* rewards() const override { return inner_.rewards(); }
+  const env::Outcome* outcomes() const override { return inner_.outcomes(); }
+  const uint8_t* terminated() const override { return inner_.terminated(); }
+  const float* final_observations() const override { return inner_.final_observations(); }
+  const double* final_returns() const override { return inner_.final_returns(); }
+  const int32_t* final_lengths() const override { return inner_.final_lengths(); }
+
+ private:
+  env::PendulumVecEnv inner_;
+  int steps_ = 0;
+  absl::Status status_;
+};
+
+TEST(ActorCore, StepsEnvironmentsMadeElsewhereAndStopsAtTheirError) {
+  ActorCoreOptions o = Options(0);
+  o.network.observation_size = 3;      // the pendulum's
+  o.env.name = "not-in-the-registry";  // not used with environments given
+  EXPECT_EQ(ActorCore::Create(o, std::make_unique<FailingAtThirdStep>(5)).status().message(),
+            "actor envs is 4, but the environment holds 5");
+  std::unique_ptr<ActorCore> core = *ActorCore::Create(o, std::make_unique<FailingAtThirdStep>(4));
+  replay::Transitions chunk(core->spec());
+  std::vector<env::EpisodeRecord> ended;
+  ASSERT_TRUE(core->Step(/*random_actions=*/true, &chunk, &ended).ok());
+  ASSERT_TRUE(core->Step(/*random_actions=*/true, &chunk, &ended).ok());
+  const absl::Status failed = core->Step(/*random_actions=*/true, &chunk, &ended);
+  EXPECT_EQ(failed.message(), "the environment's step raised ValueError: boom");
+  EXPECT_EQ(chunk.size(), 8);  // the failed step appended nothing
+  o.network.observation_size = 5;
+  EXPECT_FALSE(ActorCore::Create(o, std::make_unique<FailingAtThirdStep>(4)).ok());  // 3 observations, not 5
 }
 
 TEST(ActorCore, RefusesWeightsOrParametersThatDoNotFitAndKeepsItsPolicy) {
@@ -161,7 +209,7 @@ TEST(ActorCore, SamplesThePolicyWithStandardNormalNoiseAndStampsItsVersion) {
   model::EigenPolicy policy = *model::EigenPolicy::FromWeights(o.network, weights);
   replay::Transitions chunk(core->spec());
   std::vector<env::EpisodeRecord> ended;
-  for (int step = 0; step < 1000; ++step) core->Step(/*random_actions=*/false, &chunk, &ended);
+  for (int step = 0; step < 1000; ++step) ASSERT_TRUE(core->Step(/*random_actions=*/false, &chunk, &ended).ok());
   const int64_t n = chunk.size();
   ASSERT_EQ(n, 16000);
   std::vector<float> mu(n), log_std(n);
@@ -180,7 +228,7 @@ TEST(ActorCore, SamplesThePolicyWithStandardNormalNoiseAndStampsItsVersion) {
   std::unique_ptr<ActorCore> again = *ActorCore::Create(o);
   ASSERT_TRUE(again->SetPolicy(weights, {{"detection_scale", 9.0f}}).ok());
   replay::Transitions first(again->spec());
-  again->Step(false, &first, &ended);
+  ASSERT_TRUE(again->Step(false, &first, &ended).ok());
   EXPECT_TRUE(std::equal(first.actions.begin(), first.actions.end(), chunk.actions.begin()));
   EXPECT_EQ((*ActorCore::Create(o))->policy_version(), 0);
 }

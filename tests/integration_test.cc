@@ -261,28 +261,38 @@ TEST(Distributed, ActorsStopWhenTheLearnerHasSpentItsBudget) {
 }
 
 // Pendulum-v1 through the service: replay, learner and actor all take
-// --env pendulum; an actor of the radar is refused in one line first.
+// --env pendulum; an actor of the radar that joins the training run is
+// refused in one line.
 TEST(Distributed, APendulumRunGoesThroughTheServiceAndARadarActorIsRefused) {
   const std::string dir = Dir("pendulum_service");
   ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--env", "pendulum"}, dir + "/replay.log");
   const std::string replay_address = ListeningAddress(dir + "/replay.log");
   ChildProcess learner(DESAC_BINARY,
                        {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--env", "pendulum",
-                        "--config", TinyConfig(dir, 200, "none"), "--eval-episodes", "20", "--out", dir + "/run"},
+                        "--config", TinyConfig(dir, 3000, "none"), "--eval-episodes", "20", "--out", dir + "/run"},
                        dir + "/learner.log");
   const std::string learner_address = ListeningAddress(dir + "/learner.log");
-  const auto actor = [&](const std::string& env, const std::string& log) {
+  const auto actor = [&](const std::string& env, const std::string& id) {
     return ChildProcess(
-        DESAC_BINARY, {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8", "--env", env},
-        dir + "/" + log);
+        DESAC_BINARY,
+        {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8", "--env", env, "--id", id},
+        dir + "/" + env + "_actor.log");
   };
-  ChildProcess radar = actor("radar", "radar_actor.log");
+  ChildProcess pendulum = actor("pendulum", "0");
+  nlohmann::json s;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        s = Status(learner_address);
+        return s.is_object() && s["train_steps"] > 0;
+      },
+      seconds(120)))
+      << s.dump() << ReadFile(dir + "/learner.log");
+  ChildProcess radar = actor("radar", "1");
   EXPECT_EQ(radar.Wait(seconds(60)), 1) << ReadFile(dir + "/radar_actor.log");
   const std::string refused = ReadFile(dir + "/radar_actor.log");
   EXPECT_NE(refused.find("error: environment shapes differ: 'radar' has observations of 5"), std::string::npos)
       << refused;
-  ChildProcess pendulum = actor("pendulum", "actor.log");
-  EXPECT_EQ(pendulum.Wait(seconds(120)), 0) << ReadFile(dir + "/actor.log");
+  EXPECT_EQ(pendulum.Wait(seconds(120)), 0) << ReadFile(dir + "/pendulum_actor.log");
   EXPECT_EQ(learner.Wait(seconds(60)), 0) << ReadFile(dir + "/learner.log");
   const nlohmann::json report = nlohmann::json::parse(ReadFile(dir + "/run/eval.json"));
   EXPECT_EQ(report["env"], "pendulum");

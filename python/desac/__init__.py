@@ -1,4 +1,5 @@
-"""DESAC from Python: the radar environment, trained policies and status clients.
+"""DESAC from Python: the radar environment, trained policies, actors for
+environments you bring, and status clients.
 
     import desac
     env = desac.RadarVecEnv(num_envs=1024, seed=1)
@@ -8,6 +9,7 @@
     actions = policy.act(obs)
     u_e, u_a = policy.uncertainty(obs, actions)
     desac.status("127.0.0.1:50052")
+    desac.Actor(my_vector_env, replay="127.0.0.1:50051", learner="127.0.0.1:50052").run()
 
 The environment is the project's C++ kernel (docs/ENV.md), stepped in place:
 the arrays `reset` and `step` return are read-only views of its buffers, valid
@@ -15,15 +17,16 @@ until the next call (copy what you keep).
 """
 
 import json
+import threading
 
 import numpy as np
 
 from . import _core
 
-__all__ = ["Box", "Policy", "RadarVecEnv", "OUTCOMES", "status", "replay_info"]
+__all__ = ["Actor", "Box", "Policy", "RadarVecEnv", "OUTCOMES", "status", "replay_info"]
 
 # Codes of info["outcome"]: how each environment's last step ended.
-OUTCOMES = {0: "running", 1: "target", 2: "detected", 3: "timeout"}
+OUTCOMES = {0: "running", 1: "target", 2: "detected", 3: "timeout", 4: "terminated"}
 
 
 class Box:
@@ -169,3 +172,121 @@ def status(learner="127.0.0.1:50052", timeout=5.0, token_file=None, tls_ca=None,
 def replay_info(replay="127.0.0.1:50051", timeout=5.0, token_file=None, tls_ca=None, tls_cert=None, tls_key=None):
     """ReplayService.Info as a dict (the fields of `desac status --replay ADDR --json`)."""
     return json.loads(_core.replay_info_json(replay, timeout, *_security(token_file, tls_ca, tls_cert, tls_key)))
+
+
+class _VectorOfOne:
+    """One plain environment (Gymnasium's Env API) as a vector of one, reset in
+    the step that ends its episode (same-step autoreset)."""
+
+    def __init__(self, env):
+        self._env = env
+        self.num_envs = 1
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+
+    def reset(self, seed=None):
+        obs, info = self._env.reset(seed=seed)
+        return np.asarray(obs, np.float32)[None], info
+
+    def step(self, actions):
+        obs, reward, terminated, truncated, info = self._env.step(actions[0])
+        info = {}
+        if terminated or truncated:
+            final = np.empty(1, dtype=object)
+            final[0] = np.asarray(obs, np.float32)
+            obs, _ = self._env.reset()
+            info = {"final_observation": final, "_final_observation": np.array([True])}
+        return (np.asarray(obs, np.float32)[None], np.array([reward], np.float32), np.array([terminated]),
+                np.array([truncated]), info)
+
+    def __getattr__(self, name):  # set_parameters, if the environment has it
+        return getattr(self._env, name)
+
+
+class _ToBox:
+    """The policy's actions in [-1, 1] mapped to the action space's bounds, and
+    observations of any shape as rows (a view where they are contiguous)."""
+
+    def __init__(self, env, low, high):
+        self._env, self._low, self._half = env, low, (high - low) / 2
+
+    def reset(self, seed=None):
+        obs, info = self._env.reset(seed=seed)
+        return np.reshape(obs, (self._env.num_envs, -1)), info
+
+    def step(self, actions):
+        obs, reward, terminated, truncated, info = self._env.step(
+            (self._low + (actions + 1) * self._half).astype(np.float32, copy=False))
+        return np.reshape(obs, (self._env.num_envs, -1)), reward, terminated, truncated, info
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)
+
+
+class Actor:
+    """`desac actor` for an environment you bring: steps it with the learner's
+    policy (in C++, the observations read where the environment left them)
+    and streams its transitions to the replay, with the C++ actor's
+    acknowledged inserts, resends after a reconnect, weights stream, episode
+    reports, token and TLS.
+
+        actor = desac.Actor(env, replay="127.0.0.1:50051", learner="127.0.0.1:50052")
+        actor.run()   # until the learner is done (or stop(), or Ctrl-C)
+
+    env: an object with Gymnasium's vector API (num_envs, single_observation_space
+    and single_action_space Boxes, reset(seed=), step(actions) resetting an ended
+    episode in the same step with its last observation in
+    info["final_observation"]), or one plain environment (Gymnasium's Env API),
+    which is wrapped. The policy's actions in [-1, 1] are mapped to the action
+    space's bounds. An environment with set_parameters(dict) gets the learner's
+    environment parameters with each policy. The learner's networks must have
+    the environment's sizes; the learner refuses an actor whose do not.
+    """
+
+    def __init__(self, env, replay="127.0.0.1:50051", learner="127.0.0.1:50052", id=0, seed=1, chunk=256,
+                 log_every_ms=10000, token_file=None, tls_ca=None, tls_cert=None, tls_key=None):
+        if not hasattr(env, "num_envs"):
+            env = _VectorOfOne(env)
+        obs_space, act_space = env.single_observation_space, env.single_action_space
+        low = np.asarray(act_space.low, np.float32).reshape(-1)
+        high = np.asarray(act_space.high, np.float32).reshape(-1)
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
+            raise ValueError(f"the action space must be a bounded Box, got {act_space}")
+        if len(obs_space.shape) != 1 or np.any(low != -1) or np.any(high != 1):
+            env = _ToBox(env, low, high)
+        self._core = _core.RemoteActorCore(env, int(np.prod(obs_space.shape)), int(low.size), int(env.num_envs),
+                                           replay, learner, id, seed, chunk, log_every_ms,
+                                           *_security(token_file, tls_ca, tls_cert, tls_key))
+
+    def run(self):
+        """Acts until the learner is done or stop() is called; raises what else ended it
+        (the environment's exception as RuntimeError, a refusal as ValueError or PermissionError)."""
+        errors = []
+
+        def act():
+            try:
+                self._core.run()
+            except BaseException as e:  # handed to the caller's thread
+                errors.append(e)
+
+        thread = threading.Thread(target=act, name="desac-actor", daemon=True)
+        thread.start()
+        try:
+            while thread.is_alive():
+                thread.join(0.2)
+        except KeyboardInterrupt:
+            self._core.stop()
+            thread.join()
+            raise
+        if errors:
+            raise errors[0]
+
+    def stop(self):
+        """Ends run() at the actor's next step (from any thread)."""
+        self._core.stop()
+
+    @property
+    def counters(self):
+        """env_steps, episodes, policy_version, chunks_sent and transitions_sent (acknowledged
+        by the replay), transitions_unacknowledged."""
+        return self._core.counters

@@ -1,0 +1,163 @@
+"""desac.Actor against a real `desac replay` and `desac learner`: an environment
+the service has never seen (this file's own NumPy Pendulum-v1) trains
+through it, an actor of another shape is refused, and an environment that
+raises ends the actor with its message and loses nothing acknowledged."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+import numpy as np
+
+import desac
+
+DESAC_BIN = os.environ.get("DESAC_BIN", "build/bin/desac")
+
+
+class NumpyPendulum:
+    """Gymnasium's Pendulum-v1 (its documented equations), num_envs at a time,
+    with same-step autoreset; actions are torques in [-2, 2]."""
+
+    def __init__(self, num_envs, seed=0, fail_at_step=None):
+        self.num_envs = num_envs
+        self.single_observation_space = desac.Box(-8.0, 8.0, (3,))
+        self.single_action_space = desac.Box(-2.0, 2.0, (1,))
+        self._fail_at_step, self._steps = fail_at_step, 0
+        self.reset(seed)
+
+    def _obs(self):
+        return np.stack([np.cos(self.th), np.sin(self.th), self.thdot], axis=1).astype(np.float32)
+
+    def _start(self, rows):
+        self.th[rows] = self._rng.uniform(-np.pi, np.pi, rows.sum())
+        self.thdot[rows] = self._rng.uniform(-1, 1, rows.sum())
+        self.t[rows] = 0
+
+    def reset(self, seed=None, options=None):
+        self._rng = np.random.default_rng(seed)
+        self.th, self.thdot, self.t = np.zeros(self.num_envs), np.zeros(self.num_envs), np.zeros(self.num_envs, int)
+        self._start(np.ones(self.num_envs, bool))
+        return self._obs(), {}
+
+    def step(self, actions):
+        self._steps += 1
+        if self._steps == self._fail_at_step:
+            raise ValueError("the simulator lost its state")
+        u = np.clip(np.asarray(actions, np.float64).reshape(self.num_envs), -2, 2)
+        normalized = (self.th + np.pi) % (2 * np.pi) - np.pi
+        cost = normalized ** 2 + 0.1 * self.thdot ** 2 + 0.001 * u ** 2
+        self.thdot = np.clip(self.thdot + (3 * 10 / 2 * np.sin(self.th) + 3 * u) * 0.05, -8, 8)
+        self.th = self.th + self.thdot * 0.05
+        self.t += 1
+        truncated = self.t >= 200
+        info = {}
+        if truncated.any():
+            final = np.empty(self.num_envs, dtype=object)
+            obs = self._obs()
+            for i in np.flatnonzero(truncated):
+                final[i] = obs[i]
+            info = {"final_observation": final, "_final_observation": truncated}
+            self._start(truncated)
+        return self._obs(), (-cost).astype(np.float32), np.zeros(self.num_envs, bool), truncated, info
+
+
+class Service:
+    """`desac replay` and `desac learner` for the pendulum on free loopback ports."""
+
+    def __init__(self, directory, learner_flags):
+        self.dir = directory
+        self.replay = self._start("replay", ["replay", "--env", "pendulum", "--listen", "127.0.0.1:0"])
+        self.replay_address = self._address("replay")
+        self.learner = self._start("learner", ["learner", "--env", "pendulum", "--listen", "127.0.0.1:0",
+                                               "--replay", self.replay_address, "--out", directory + "/run",
+                                               *learner_flags])
+        self.learner_address = self._address("learner")
+
+    def _start(self, name, args):
+        return subprocess.Popen([DESAC_BIN, *args], stdout=open(f"{self.dir}/{name}.log", "w"),
+                                stderr=subprocess.STDOUT)
+
+    def _address(self, name, timeout=60):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = re.search(r"listening on (127\.0\.0\.1:\d+)", open(f"{self.dir}/{name}.log").read())
+            if m:
+                return m.group(1)
+            time.sleep(0.05)
+        raise AssertionError(f"{name} did not start: " + open(f"{self.dir}/{name}.log").read())
+
+    def stop(self):
+        for p in (self.learner, self.replay):
+            if p.poll() is None:
+                p.terminate()
+            p.wait(timeout=30)
+
+
+class ActorTest(unittest.TestCase):
+    def setUp(self):
+        self._tmp = tempfile.TemporaryDirectory()
+        self.dir = self._tmp.name
+
+    def tearDown(self):
+        self._tmp.cleanup()
+
+    def test_a_numpy_pendulum_trains_through_the_service_as_the_built_in_one(self):
+        # SAC at 6,000 updates of the pendulum preset; the learner's final
+        # evaluation flies the built-in C++ pendulum, so the policy learnt from
+        # the NumPy one must hold there: far above random torques' -1,200.
+        service = Service(self.dir, ["--algo", "sac", "--updates", "6000", "--eval-every", "0"])
+        try:
+            actor = desac.Actor(NumpyPendulum(16, seed=3), replay=service.replay_address,
+                                learner=service.learner_address, seed=3)
+            actor.run()
+            self.assertEqual(service.learner.wait(timeout=120), 0)
+            report = json.load(open(self.dir + "/run/eval.json"))
+            counters = actor.counters
+        finally:
+            service.stop()
+        self.assertEqual(report["env"], "pendulum")
+        self.assertGreater(report["return_mean"], -500, report)
+        self.assertGreaterEqual(counters["env_steps"], 6000)
+        self.assertGreaterEqual(counters["policy_version"], 1)
+
+    def test_an_environment_of_another_shape_is_refused_in_one_line(self):
+        service = Service(self.dir, ["--algo", "sac", "--updates", "100000"])
+        try:
+            radar = desac.RadarVecEnv(num_envs=4, seed=1)  # 5 observations, not the pendulum learner's 3
+            with self.assertRaisesRegex(ValueError, r"environment shapes differ: 'python' has observations of 5 "
+                                                    r"and actions of 1, 'the networks' 3 and 1"):
+                desac.Actor(radar, replay=service.replay_address, learner=service.learner_address).run()
+        finally:
+            service.stop()
+
+    def test_an_environment_that_raises_ends_the_actor_and_keeps_what_was_acknowledged(self):
+        service = Service(self.dir, ["--algo", "sac", "--updates", "100000"])
+        try:
+            actor = desac.Actor(NumpyPendulum(8, fail_at_step=400), replay=service.replay_address,
+                                learner=service.learner_address, chunk=64)
+            with self.assertRaisesRegex(RuntimeError,
+                                        "the environment's step raised ValueError: the simulator lost its state"):
+                actor.run()
+            sent = actor.counters["transitions_sent"]
+            inserted = desac.replay_info(service.replay_address)["inserted"]
+        finally:
+            service.stop()
+        self.assertGreater(sent, 0)
+        self.assertGreaterEqual(inserted, sent)  # every acknowledged transition is in the replay
+
+    def test_python_m_desac_actor_takes_the_actors_flags(self):
+        out = subprocess.run([sys.executable, "-m", "desac.actor", "--make", "no_such_module:make"],
+                             capture_output=True, text=True, timeout=60)
+        self.assertEqual(out.returncode, 1)
+        self.assertEqual(out.stderr.count("\n"), 1, out.stderr)
+        self.assertIn("desac actor 0: error: No module named 'no_such_module'", out.stderr)
+        self.assertEqual(subprocess.run([sys.executable, "-m", "desac.actor"], capture_output=True).returncode, 2)
+
+
+if __name__ == "__main__":
+    unittest.main()
