@@ -90,6 +90,9 @@ class RadarVecEnvCore {
     if (env_.observations() != before) throw std::logic_error("desac: the environment's buffers moved");
   }
   void Reset() { env_.Reset(); }
+  void SetParameters(const EnvParameters& parameters) {
+    if (auto s = env_.SetParameters(parameters); !s.ok()) Raise(s);
+  }
 
   void Step(const FloatArray& actions) {
     const py::ssize_t n = env_.size();
@@ -394,6 +397,7 @@ PYBIND11_MODULE(_core, m) {
            py::arg("start_heading"), py::arg("time_limit"))
       .def("reseed", &RadarVecEnvCore::Reseed, py::arg("seed"))
       .def("reset", &RadarVecEnvCore::Reset)
+      .def("set_parameters", &RadarVecEnvCore::SetParameters, py::arg("parameters"))
       .def("step", &RadarVecEnvCore::Step, py::arg("actions"))
       .def_property_readonly("num_envs", &RadarVecEnvCore::size)
       .def_property_readonly("episodes_ended", [](const RadarVecEnvCore& e) { return e.env().episodes_ended(); })

@@ -116,6 +116,10 @@ class RadarVecEnv:
             }
         return (*self._views, info)
 
+    def set_parameters(self, parameters):
+        """From the next step: {"detection_scale": sigma2} (what a learner's curriculum sends)."""
+        self._core.set_parameters(parameters)
+
     def close(self):
         pass
 

@@ -121,6 +121,15 @@ class RadarVecEnvTest(unittest.TestCase):
         with self.assertRaisesRegex(ValueError, "detection_scale"):
             desac.RadarVecEnv(num_envs=1, detection_scale=-1.0)
 
+    def test_parameters_from_a_learner_reach_every_environment(self):
+        env = desac.RadarVecEnv(num_envs=4, seed=1, start_heading=0.0)
+        env.reset()
+        env.set_parameters({"detection_scale": 1e30})  # p_d = 1 everywhere
+        info = env.step(np.zeros(4, np.float32))[4]
+        self.assertTrue((info["outcome"] == 2).all())  # detected
+        with self.assertRaisesRegex(ValueError, "wind"):
+            env.set_parameters({"wind": 3.0})
+
 
 class PolicyTest(unittest.TestCase):
     def test_deterministic_flight_is_desac_evals(self):
