@@ -12,6 +12,8 @@ eval_seed=${1:-9400000}
 variants=${2:-desac desac-beta1.0 desac-beta0.4 desac-w0}
 seeds="1 2 3" episodes=1000
 desac=${DESAC:-build/bin/desac}
+# The committed runs (RUNS=runs for ones reproduce.sh just wrote).
+runs=${RUNS:-runs/studies}
 out=docs/results/ablations.md
 {
   echo "# Ablations: fast preset, seeds $seeds, $episodes episodes each at detection scale 9, evaluation seed $eval_seed"
@@ -22,7 +24,7 @@ out=docs/results/ablations.md
   echo "| --- | --- | --- | --- | --- | --- | --- |"
   for v in $variants; do
     args=()
-    for s in $seeds; do args+=(--checkpoint "runs/$v-fast-seed$s/checkpoint.pt"); done
+    for s in $seeds; do args+=(--checkpoint "$runs/$v-fast-seed$s/checkpoint.pt"); done
     "$desac" eval "${args[@]}" --pool --episodes "$episodes" --seed "$eval_seed" --detection-scale 9 \
       --threads "$(nproc)" --json |
       jq -r --arg v "$v" 'def r3: . * 1000 | round / 1000;

@@ -16,7 +16,9 @@ eval_seed=${3:-9200000}
 desac=${DESAC:-build/bin/desac}
 [ -x "$desac" ] || scripts/build.sh
 checkpoints=()
-for s in $seeds; do checkpoints+=(--checkpoint "runs/desac-fast-seed$s/checkpoint.pt"); done
+# The committed runs (RUNS=runs for ones `desac train --seed S` just wrote).
+runs=${RUNS:-runs/studies}
+for s in $seeds; do checkpoints+=(--checkpoint "$runs/desac-fast-seed$s/checkpoint.pt"); done
 out=docs/results/throttle-seeds.md
 {
   echo "# Throttling over DESAC's fast-preset seeds ($seeds), $episodes episodes per cell, detection scale 9"
