@@ -29,20 +29,10 @@ struct ReplayFlags {
 // environment's default when empty), so that a distributed run's replay
 // matches `desac train`'s; flags given explicitly (`given`) still win. Inserts
 // must have the environment's sizes and hold what it can produce.
-absl::Status ApplyPreset(std::string name, const std::string& env_name, const std::function<bool(const char*)>& given,
-                         rpc::ReplayServerOptions* o) {
-  if (name.empty()) {
-    absl::StatusOr<std::string> preset = job::DefaultPreset(env_name);
-    if (!preset.ok())
-      return absl::InvalidArgumentError(fmt::format("--env: {}", std::string(preset.status().message())));
-    name = *preset;
-  }
-  absl::StatusOr<job::TrainOptions> preset = job::PresetOptions(name);
+absl::Status ApplyPreset(const std::string& name, const std::string& env_name,
+                         const std::function<bool(const char*)>& given, rpc::ReplayServerOptions* o) {
+  absl::StatusOr<job::TrainOptions> preset = job::PresetOptionsFor(name, env_name);
   if (!preset.ok()) return preset.status();
-  if (preset->env.name != env_name) {
-    return absl::InvalidArgumentError(fmt::format("--preset {} trains env {}, not {} (its preset: {})", name,
-                                                  preset->env.name, env_name, *job::DefaultPreset(env_name)));
-  }
   const replay::ReplayBufferOptions r = preset->ReplayOptions();
   if (!given("--capacity")) o->buffer.capacity = r.capacity;
   if (!given("--samples-per-insert")) o->buffer.limiter.samples_per_insert = r.limiter.samples_per_insert;

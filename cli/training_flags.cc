@@ -65,16 +65,11 @@ TrainingFlags ResolveResume(const TrainingFlags& flags) {
 }
 
 absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f) {
-  std::string preset = f.preset;
-  if (preset.empty()) {
-    const auto env = f.options.find("--env");
-    absl::StatusOr<std::string> name = job::DefaultPreset(env == f.options.end() ? env::kRadar : env->second);
-    if (!name.ok()) return absl::InvalidArgumentError(fmt::format("--env: {}", std::string(name.status().message())));
-    preset = *name;
-  }
-  absl::StatusOr<job::TrainOptions> options = job::PresetOptions(preset);
+  const auto env = f.options.find("--env");
+  absl::StatusOr<job::TrainOptions> options =
+      job::PresetOptionsFor(f.preset, env == f.options.end() ? env::kRadar : env->second);
   if (!options.ok()) return options.status();
-  const std::string preset_env = options->env.name;
+  const std::string preset = options->preset;
   if (!f.config.empty()) {
     std::ifstream in(f.config);
     if (!in) return absl::InvalidArgumentError(fmt::format("--config: cannot read '{}'", f.config));
@@ -89,11 +84,8 @@ absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f) {
   if (auto s = ApplyOptionFlags([&](auto&& visit) { ForEachTrainingOption(*options, visit); }, f.options); !s.ok()) {
     return s;
   }
-  if (options->env.name != preset_env) {
-    return absl::InvalidArgumentError(fmt::format("preset {} trains env {}, not {} (its preset: {})", preset,
-                                                  preset_env, options->env.name,
-                                                  *job::DefaultPreset(options->env.name)));
-  }
+  // A --config may name another environment than the preset's.
+  if (auto checked = job::PresetOptionsFor(preset, options->env.name); !checked.ok()) return checked.status();
   return options;
 }
 

@@ -182,6 +182,18 @@ absl::StatusOr<std::string> DefaultPreset(std::string_view env_name) {
   return env_name == env::kRadar ? std::string("fast") : std::string(env_name);
 }
 
+absl::StatusOr<TrainOptions> PresetOptionsFor(std::string_view preset, std::string_view env_name) {
+  absl::StatusOr<std::string> own = DefaultPreset(env_name);
+  if (!own.ok()) return absl::InvalidArgumentError(fmt::format("--env: {}", std::string(own.status().message())));
+  absl::StatusOr<TrainOptions> o = PresetOptions(preset.empty() ? *own : preset);
+  if (!o.ok()) return o.status();
+  if (o->env.name != env_name) {
+    return absl::InvalidArgumentError(
+        fmt::format("preset {} trains env {}, not {} (its preset: {})", o->preset, o->env.name, env_name, *own));
+  }
+  return o;
+}
+
 absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
   TrainOptions o;
   o.preset = std::string(name);

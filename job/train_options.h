@@ -128,6 +128,11 @@ absl::StatusOr<TrainOptions> PresetOptions(std::string_view name);
 // The preset a run of `env_name` gets when none is named: "fast" for the
 // radar, the environment's own otherwise. InvalidArgument for an unknown name.
 absl::StatusOr<std::string> DefaultPreset(std::string_view env_name);
+// The options of `preset` (env_name's default when empty) for a run of
+// `env_name`. InvalidArgument for an unknown environment ("--env: ..."), an
+// unknown preset, or one of another environment ("preset P trains env E, not
+// F (its preset: Q)").
+absl::StatusOr<TrainOptions> PresetOptionsFor(std::string_view preset, std::string_view env_name);
 
 // The environment's fields of the train options (env and, for the radar,
 // time_limit, max_turn, observe_radar_distance): what tells two trained
