@@ -11,6 +11,8 @@ namespace {
 
 // Names the actors' policy and warm-up streams (DeriveSeed).
 constexpr uint64_t kActorStream = 0x6163746f72ULL;
+// Names the seeds the environments restart from after an evaluation.
+constexpr uint64_t kAfterEvaluationStream = 0x61667465726576ULL;
 
 void Wait(double microseconds, bool sleep) {
   const auto until = std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
@@ -109,6 +111,38 @@ absl::Status ActorCore::Step(bool random_actions, replay::Transitions* chunk, st
     }
   }
   return absl::OkStatus();
+}
+
+absl::Status ActorCore::Evaluate(const EvaluationRequest& request, std::vector<env::EpisodeRecord>* episodes) {
+  if (!policy_) return absl::FailedPreconditionError("an evaluation was asked before any policy");
+  const int64_t k = options_.envs;
+  std::vector<uint8_t> ended(k);
+  episodes->clear();
+  for (int64_t first = 0; first < request.episodes; first += k) {
+    if (auto s = envs_->Reset(request.seed + static_cast<uint64_t>(first)); !s.ok()) return s;
+    const int64_t kept = std::min(k, request.episodes - first);
+    std::vector<env::EpisodeRecord> round(kept);
+    std::fill(ended.begin(), ended.end(), 0);
+    for (int64_t running = k; running > 0;) {
+      policy_->ActDeterministic(envs_->observations(), k, actions_.data());
+      envs_->Step(actions_.data());
+      if (auto s = envs_->status(); !s.ok()) return s;
+      if (options_.env_step_cost_us > 0) Wait(options_.env_step_cost_us * k, options_.env_step_cost_sleeps);
+      for (int64_t i = 0; i < k; ++i) {
+        if (ended[i] || envs_->outcomes()[i] == env::Outcome::kRunning) continue;
+        if (i < kept) round[i] = {envs_->final_returns()[i], envs_->final_lengths()[i], envs_->outcomes()[i]};
+        ended[i] = 1;
+        --running;
+      }
+    }
+    episodes->insert(episodes->end(), round.begin(), round.end());
+  }
+  // Training goes on from episodes no evaluation flies; 31 bits, as any
+  // Python environment's seeding takes.
+  const uint64_t seed = common::DeriveSeed({options_.seed, kAfterEvaluationStream, static_cast<uint64_t>(options_.id),
+                                            static_cast<uint64_t>(request.id)}) &
+                        0x7fffffffULL;
+  return envs_->Reset(seed);
 }
 
 }  // namespace desac::actor

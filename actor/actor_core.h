@@ -24,6 +24,15 @@
 
 namespace desac::actor {
 
+// Deterministic evaluation episodes the learner asks for (an environment it
+// cannot step itself): see ActorCore::Evaluate.
+struct EvaluationRequest {
+  int64_t id = 0;  // > 0, names the request (the learner draws it at random)
+  int64_t episodes = 0;
+  uint64_t seed = 0;
+  bool operator==(const EvaluationRequest& o) const { return id == o.id && episodes == o.episodes && seed == o.seed; }
+};
+
 struct ActorCoreOptions {
   model::NetworkOptions network;  // sized as the environment's spec
   env::EnvOptions env;            // its parameters come with each policy
@@ -65,6 +74,15 @@ class ActorCore {
   // before any) and the episodes that ended to *ended; the environments'
   // error, appending nothing, if their step failed.
   absl::Status Step(bool random_actions, replay::Transitions* chunk, std::vector<env::EpisodeRecord>* ended);
+
+  // Flies request.episodes episodes with the deterministic policy tanh(mu)
+  // (no transitions kept): rounds of K, round r from envs Reset(seed + r K)
+  // and stepped until each has ended once; episode r K + i is environment
+  // i's of round r, the rounds' surplus flown and not kept. Then the
+  // environments restart for training from a seed of (run seed, id,
+  // request id). FailedPrecondition before any SetPolicy; the environments'
+  // error (Unimplemented for ones that cannot be reset with a seed).
+  absl::Status Evaluate(const EvaluationRequest& request, std::vector<env::EpisodeRecord>* episodes);
 
   int64_t policy_version() const { return policy_ ? policy_->version() : 0; }
   const EnvSpec& spec() const { return envs_->spec(); }

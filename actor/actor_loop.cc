@@ -9,6 +9,7 @@ namespace desac::actor {
 absl::Status Run(ActorCore& core, PolicySource& policies, TransitionSink& sink, EpisodeReporter& reporter,
                  int64_t chunk_transitions) {
   Policy applied;
+  int64_t evaluated = 0;  // the last evaluation request answered
   replay::Transitions pending(core.spec());
   std::vector<env::EpisodeRecord> ended;
   absl::Status status;
@@ -25,6 +26,15 @@ absl::Status Run(ActorCore& core, PolicySource& policies, TransitionSink& sink, 
             fmt::format("weights version {}: {}", p.weights->version, std::string(s.message())));
       }
       applied = p;
+    }
+    if (applied.evaluation && applied.evaluation->id != evaluated) {
+      evaluated = applied.evaluation->id;
+      std::vector<env::EpisodeRecord> episodes;
+      if (auto s = core.Evaluate(*applied.evaluation, &episodes); !s.ok()) {
+        status = s;
+        break;
+      }
+      reporter.RecordEvaluation(evaluated, episodes);
     }
     ended.clear();
     if (auto s = core.Step(policies.RandomActions(applied), &pending, &ended); !s.ok()) {

@@ -29,7 +29,9 @@ struct Policy {
   EnvParameters env_parameters;  // the curriculum stage's
   bool random_actions = false;   // still in the warm-up
   bool done = false;             // the learner has spent its budget
-  int64_t serial = 0;            // 1, 2, ... per publication; 0 = nothing yet
+  // Set while the learner waits for this policy's evaluation.
+  std::optional<EvaluationRequest> evaluation;
+  int64_t serial = 0;  // 1, 2, ... per publication; 0 = nothing yet
 };
 
 // Implementations say whether they are thread-safe; the loop calls them from
@@ -60,12 +62,17 @@ class EpisodeReporter {
   virtual ~EpisodeReporter() = default;
   // After every step: the env steps it took and the episodes that ended.
   virtual void Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) = 0;
+  // The episodes of evaluation request `id`, in episode order.
+  virtual void RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) = 0;
   virtual void Finish() {}
 };
 
 // Acts until the source or the sink says Cancelled (OK) or fails (that
 // error; FailedPrecondition for weights that do not fit the core). Hands the
 // sink a chunk once it holds at least `chunk_transitions` (a step's K at least).
+// A policy with an evaluation request not yet answered is evaluated first
+// (ActorCore::Evaluate; its error ends the run) and the episodes go to the
+// reporter's RecordEvaluation.
 absl::Status Run(ActorCore& core, PolicySource& policies, TransitionSink& sink, EpisodeReporter& reporter,
                  int64_t chunk_transitions);
 

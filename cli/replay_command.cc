@@ -9,6 +9,7 @@
 #include "cli/metrics_flag.h"
 #include "cli/security_flags.h"
 #include "cli/signals.h"
+#include "env/env_file.h"
 #include "fmt/format.h"
 #include "job/trainer.h"
 #include "rpc/replay_service.h"
@@ -21,17 +22,18 @@ struct ReplayFlags {
   rpc::ReplayServerOptions server;
   std::string preset;  // empty: the environment's default
   std::string env = std::string(env::kRadar);
+  std::string env_spec;  // a spec file's environment instead of --env's
   std::string metrics_listen;
   SecurityFlags security;
 };
 
-// The buffer settings of the training preset of `env_name` (`name`, or the
+// The buffer settings of the training preset of `env` (`name`, or the
 // environment's default when empty), so that a distributed run's replay
 // matches `desac train`'s; flags given explicitly (`given`) still win. Inserts
 // must have the environment's sizes and hold what it can produce.
-absl::Status ApplyPreset(const std::string& name, const std::string& env_name,
+absl::Status ApplyPreset(const std::string& name, const env::EnvOptions& env,
                          const std::function<bool(const char*)>& given, rpc::ReplayServerOptions* o) {
-  absl::StatusOr<job::TrainOptions> preset = job::PresetOptionsFor(name, env_name);
+  absl::StatusOr<job::TrainOptions> preset = job::PresetOptionsFor(name, env);
   if (!preset.ok()) return preset.status();
   const replay::ReplayBufferOptions r = preset->ReplayOptions();
   if (!given("--capacity")) o->buffer.capacity = r.capacity;
@@ -48,7 +50,14 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   if (!security.ok()) return ReportError("replay", security.status());
   f.server.security = *security;
   const auto given = [&app](const char* flag) { return app.count(flag) > 0; };
-  if (auto s = ApplyPreset(f.preset, f.env, given, &f.server); !s.ok()) return ReportError("replay", s);
+  env::EnvOptions env;
+  env.name = f.env;
+  if (!f.env_spec.empty()) {
+    absl::StatusOr<env::EnvOptions> spec = env::ReadEnvSpecFile(f.env_spec);
+    if (!spec.ok()) return ReportError("replay", spec.status());
+    env = std::move(*spec);
+  }
+  if (auto s = ApplyPreset(f.preset, env, given, &f.server); !s.ok()) return ReportError("replay", s);
   std::atomic<rpc::ReplayServer*> running{nullptr};
   StopOnSignal stop_on_signal([&] {
     if (rpc::ReplayServer* s = running.load()) s->Stop();
@@ -95,7 +104,7 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   o->listen = "127.0.0.1:50051";  // where learner and actor look for it
   // The help shows the default preset's values.
   (void)ApplyPreset(
-      f->preset, f->env, [](const char*) { return false; }, o);
+      f->preset, env::EnvOptions{}, [](const char*) { return false; }, o);
   app->add_option("--listen", o->listen, "host:port to bind (port 0 picks a free one)")->capture_default_str();
   app->add_option("--capacity", o->buffer.capacity, "Transitions kept")
       ->check(CLI::Range(int64_t{1}, int64_t{1'000'000'000}))
@@ -128,6 +137,11 @@ Subcommand AddReplayCommand(CLI::App& parent) {
   app->add_option("--env", f->env, "The environment whose transitions the replay holds")
       ->check(CLI::IsMember(env::EnvNames()))
       ->capture_default_str();
+  app->add_option("--env-spec", f->env_spec,
+                  "JSON spec of an environment the service has no C++ for (the learner's --env-spec; "
+                  "docs/ENVIRONMENTS.md)")
+      ->check(CLI::ExistingFile)
+      ->excludes("--env");
   app->add_option("--max-in-flight-bytes", o->max_in_flight_bytes,
                   "Bytes of chunks held waiting to go in (the rate limiter holds them back), over every stream; "
                   "a chunk beyond it is refused with RESOURCE_EXHAUSTED")

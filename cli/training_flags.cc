@@ -4,6 +4,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "env/env_file.h"
 #include "fmt/format.h"
 #include "model/iqn_head.h"
 #include "nlohmann/json.hpp"
@@ -54,6 +55,13 @@ void AddTrainingFlags(CLI::App* app, TrainingFlags* f, bool embedded) {
         ForEachTrainingOption(o, visit);
       },
       [embedded](const common::OptionInfo& info) { return embedded || !job::IsEmbeddedOnly(info); }, &f->options);
+  // On desac train too, whose options refuse it in one line (its actors are threads).
+  app->add_option("--env-spec", f->env_spec,
+                  "JSON spec of an environment the service has no C++ for, stepped by Python actors "
+                  "(desac learner; docs/ENVIRONMENTS.md)")
+      ->check(CLI::ExistingFile)
+      ->excludes("--env")
+      ->excludes("--resume");
 }
 
 void PrintConfig(const job::TrainOptions& options) { std::cout << nlohmann::json(options).dump(2) << std::endl; }
@@ -65,9 +73,16 @@ TrainingFlags ResolveResume(const TrainingFlags& flags) {
 }
 
 absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f) {
-  const auto env = f.options.find("--env");
-  absl::StatusOr<job::TrainOptions> options =
-      job::PresetOptionsFor(f.preset, env == f.options.end() ? env::kRadar : env->second);
+  env::EnvOptions chosen;
+  if (!f.env_spec.empty()) {
+    absl::StatusOr<env::EnvOptions> spec = env::ReadEnvSpecFile(f.env_spec);
+    if (!spec.ok())
+      return absl::InvalidArgumentError(fmt::format("--env-spec: {}", std::string(spec.status().message())));
+    chosen = std::move(*spec);
+  } else if (const auto env = f.options.find("--env"); env != f.options.end()) {
+    chosen.name = env->second;
+  }
+  absl::StatusOr<job::TrainOptions> options = job::PresetOptionsFor(f.preset, chosen);
   if (!options.ok()) return options.status();
   const std::string preset = options->preset;
   if (!f.config.empty()) {
@@ -85,7 +100,7 @@ absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& f) {
     return s;
   }
   // A --config may name another environment than the preset's.
-  if (auto checked = job::PresetOptionsFor(preset, options->env.name); !checked.ok()) return checked.status();
+  if (auto checked = job::PresetOptionsFor(preset, options->env); !checked.ok()) return checked.status();
   return options;
 }
 

@@ -16,7 +16,8 @@ namespace desac::cli {
 // The run's meta flags, and every option flag of the train and learner
 // option tables (job/train_options.h, learner/learner_options.h) as given.
 struct TrainingFlags {
-  std::string preset;  // empty: the environment's default (job::DefaultPreset)
+  std::string preset;    // empty: the environment's default (job::DefaultPreset)
+  std::string env_spec;  // --env-spec FILE (desac learner): an environment from a spec file
   std::string config;
   std::string out;
   std::string resume;
@@ -26,12 +27,13 @@ struct TrainingFlags {
 };
 
 // Registers the meta flags and the tables' flags on `app` (`embedded`: also
-// those only `desac train` has); every option flag but --threads excludes --resume.
+// those only `desac train` has) and --env-spec; every option flag but
+// --threads excludes --resume.
 void AddTrainingFlags(CLI::App* app, TrainingFlags* flags, bool embedded);
 // --resume-if-exists: where --out holds a checkpoint, the run continues as if
 // --resume OUT had been given (the run's own options win over the flags).
 TrainingFlags ResolveResume(const TrainingFlags& flags);
-// Preset (--preset, else the default of --env's environment), then --config,
+// Preset (--preset, else the default of the --env or --env-spec environment), then --config,
 // then the flags given on the command line. InvalidArgument naming the flag
 // or file that is wrong, or the preset when it trains another environment.
 absl::StatusOr<job::TrainOptions> BuildTrainOptions(const TrainingFlags& flags);

@@ -1,6 +1,6 @@
 desac_library(desac_env
-  SOURCES radar_env.cc radar_kernel.cc vec_env.cc pendulum_env.cc registry.cc curriculum.cc rollout.cc
-  DEPS desac_common absl::status absl::statusor absl::strings fmt::fmt Threads::Threads)
+  SOURCES radar_env.cc radar_kernel.cc vec_env.cc pendulum_env.cc registry.cc env_file.cc curriculum.cc rollout.cc
+  DEPS desac_common absl::status absl::statusor absl::strings fmt::fmt nlohmann_json::nlohmann_json Threads::Threads)
 # The step kernel is built once per instruction set (target_clones) and must
 # vectorise. None of these flags changes a result: no FMA contraction, so every
 # clone and the scalar path compute the same bits; no errno from sqrt and no

@@ -12,6 +12,7 @@
 #include "absl/status/status.h"
 #include "common/env_spec.h"
 #include "env/radar_env.h"
+#include "fmt/format.h"
 
 namespace desac::env {
 
@@ -29,6 +30,14 @@ class BatchEnv {
   virtual absl::Status CheckParameters(const EnvParameters& parameters) const = 0;
   // Takes effect from the next step; CheckParameters' error changes nothing.
   virtual absl::Status SetParameters(const EnvParameters& parameters) = 0;
+  // Starts a new episode in every environment, environment i's from `seed`
+  // + i where the environment takes seeds so (Gymnasium's vector envs do);
+  // returns are counted from here. Unimplemented where it cannot be done;
+  // another error (an environment in Python that raised) is also status().
+  virtual absl::Status Reset(uint64_t seed) {
+    (void)seed;
+    return absl::UnimplementedError(fmt::format("environment {} cannot be reset with a seed", spec().name));
+  }
   // OK, or why the last Step() failed (an environment in Python that raised):
   // its outputs are then meaningless and it cannot go on.
   virtual absl::Status status() const { return absl::OkStatus(); }

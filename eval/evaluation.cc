@@ -222,7 +222,7 @@ absl::Status EvalOptions::Validate() const {
           fmt::format("the {} needs the radar; env {} has none",
                       throttle->trigger == Trigger::kDistance ? "distance trigger" : "turn-away fallback", env.name));
     }
-    if (throttle->fallback == Fallback::kLeastUncertain && env::FindEnvSpec(env.name)->action_size != 1) {
+    if (throttle->fallback == Fallback::kLeastUncertain && env::SpecOf(env)->action_size != 1) {
       return absl::InvalidArgumentError(
           fmt::format("the least-uncertain fallback needs one action component; env {} has more", env.name));
     }
@@ -240,11 +240,21 @@ absl::Status EvalOptions::Validate() const {
   return absl::OkStatus();
 }
 
+EvalResult ResultOfEpisodes(std::vector<env::EpisodeRecord> episodes, bool radar) {
+  EvalResult result;
+  result.radar = radar;
+  result.stats = env::SummarizeEpisodes(episodes);
+  result.detection_ci95 = common::WilsonInterval(result.stats.detected, result.stats.episodes);
+  for (const env::EpisodeRecord& e : episodes) result.steps += e.length;
+  result.episodes = std::move(episodes);
+  return result;
+}
+
 absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const EvalOptions& o) {
   if (auto s = o.Validate(); !s.ok()) return s;
   absl::StatusOr<std::unique_ptr<model::Agent>> probe = model::Agent::Load(path, o.seed);
   if (!probe.ok()) return probe.status();
-  const EnvSpec spec = *env::FindEnvSpec(o.env.name);
+  const EnvSpec spec = *env::SpecOf(o.env);
   if (auto s = spec.CheckSameShape(
           {fmt::format("'{}'", path), (*probe)->options().observation_size, (*probe)->options().action_size});
       !s.ok()) {
@@ -284,10 +294,7 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
   for (const absl::Status& s : statuses) {
     if (!s.ok()) return s;
   }
-  EvalResult result;
-  result.radar = env::IsRadar(o.env);
-  result.stats = env::SummarizeEpisodes(records);
-  result.detection_ci95 = common::WilsonInterval(result.stats.detected, result.stats.episodes);
+  EvalResult result = ResultOfEpisodes(std::move(records), env::IsRadar(o.env));
   BlockResult total;
   for (const BlockResult& b : blocks) {
     total.epistemic_sum += b.epistemic_sum;
@@ -301,7 +308,6 @@ absl::StatusOr<EvalResult> EvaluateCheckpoint(const std::string& path, const Eva
   }
   result.throttled_share = total.steps > 0 ? static_cast<double>(total.throttled) / total.steps : 0.0;
   result.steps = total.steps;
-  result.episodes = std::move(records);
   return result;
 }
 

@@ -77,6 +77,10 @@ struct EvalResult {
   std::vector<env::EpisodeRecord> episodes;  // in episode order
 };
 
+// The result of episodes flown elsewhere (by actors): their statistics and
+// Wilson interval, no uncertainty, no throttling.
+EvalResult ResultOfEpisodes(std::vector<env::EpisodeRecord> episodes, bool radar);
+
 // One result over the episodes of all `results` (e.g. the seeds of a method):
 // statistics and interval of the union; uncertainty and throttling weighted by
 // steps (uncertainty absent unless every result has it).

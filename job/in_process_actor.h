@@ -59,15 +59,21 @@ class BoardPolicySource final : public actor::PolicySource {
   const std::atomic<bool>& stop_;
 };
 
-// Hands each step's counts to a function (the trainer's ReportEpisodes).
+// Hands each step's counts to a function (the trainer's ReportEpisodes),
+// and an evaluation's episodes to another (its ReportEvaluation).
 class CallbackReporter final : public actor::EpisodeReporter {
  public:
+  // (env steps or evaluation id, episodes)
   using Callback = std::function<void(int64_t, const std::vector<env::EpisodeRecord>&)>;
-  explicit CallbackReporter(Callback callback) : callback_(std::move(callback)) {}
-  void Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) override { callback_(env_steps, ended); }
+  CallbackReporter(Callback steps, Callback evaluation)
+      : steps_(std::move(steps)), evaluation_(std::move(evaluation)) {}
+  void Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) override { steps_(env_steps, ended); }
+  void RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) override {
+    evaluation_(id, episodes);
+  }
 
  private:
-  const Callback callback_;
+  const Callback steps_, evaluation_;
 };
 
 }  // namespace desac::job

@@ -97,13 +97,13 @@ absl::Status RunFiles::WriteFinalEvaluation(const eval::EvalOptions& options, in
   if (env::IsRadar(options.env)) j["detection_scale"] = options.env.radar.detection_scale;
   j["seed"] = options.seed;
   std::vector<std::pair<std::string, eval::EvalResult>> columns = {{fmt::format("last (update {})", update), last}};
-  if (best != nullptr && best_result != nullptr) {
-    nlohmann::json b = eval::EvalResultToJson(*best_result);
+  if (best != nullptr) {
+    nlohmann::json b = best_result != nullptr ? eval::EvalResultToJson(*best_result) : nlohmann::json::object();
     b["checkpoint"] = Best();
     b["update"] = best->update;
     b["periodic_eval"] = PeriodicEvalToJson(*best);
     j["best"] = b;
-    columns.emplace_back(fmt::format("best.pt (update {})", best->update), *best_result);
+    if (best_result != nullptr) columns.emplace_back(fmt::format("best.pt (update {})", best->update), *best_result);
   }
   if (auto s = common::WriteFileDurably(dir_ + "/eval.json", j.dump(2) + "\n"); !s.ok()) return s;
   return common::WriteFileDurably(dir_ + "/eval.md", eval::EvalResultToMarkdown(columns) + "\n");

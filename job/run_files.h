@@ -66,7 +66,8 @@ class RunFiles {
   // best.pt := checkpoint.pt, durably.
   absl::Status CopyCheckpointToBest() const;
   // eval.json and eval.md: the last checkpoint (at `update`) and, when there
-  // is one, best.pt with the periodic evaluation that chose it.
+  // is one, best.pt with the periodic evaluation that chose it (and its own
+  // final result where `best_result` is given).
   absl::Status WriteFinalEvaluation(const eval::EvalOptions& options, int64_t update, const eval::EvalResult& last,
                                     const PeriodicEval* best, const eval::EvalResult* best_result) const;
 

@@ -7,6 +7,7 @@
 #include "common/option_table.h"
 #include "common/random.h"
 #include "env/curriculum.h"
+#include "env/env_file.h"
 #include "fmt/format.h"
 #include "nlohmann/json.hpp"
 
@@ -47,24 +48,22 @@ nlohmann::json RadarKnobsJson(env::RadarEnvOptions radar) {
   return j;
 }
 
-// Pendulum-v1 as rl-baselines3-zoo trains SAC on it (hyperparams/sac.yml:
-// 20,000 steps, learning rate 1e-3), the rest Stable-Baselines3's SAC defaults
-// unless said otherwise.
-void ApplyPendulum(TrainOptions* o) {
-  o->env.name = "pendulum";
-  SizeNetworks(o);
+// Stable-Baselines3's SAC defaults (sac.py: learning rate 3e-4, gamma 0.99,
+// tau 0.005, batch 256, one gradient step per env step, ent_coef "auto"
+// starting at 1 with target entropy -(action size)), for an environment
+// without a curriculum; the budget and evaluation cadence are ours.
+void ApplySb3(TrainOptions* o) {
   o->curriculum = "none";
-  o->learner.actor_lr = 1e-3;  // rl-zoo, one rate for all three
-  o->learner.critic_lr = 1e-3;
-  o->learner.alpha_lr = 1e-3;
-  o->learner.gamma = 0.99;           // SB3
-  o->learner.tau = 0.005;            // SB3
-  o->learner.initial_alpha = 1.0;    // SB3's ent_coef "auto" starts at 1
-  o->learner.target_entropy = -1.0;  // SB3: -(action size)
-  o->learner.batch_size = 256;       // SB3
-  o->updates = 20'000;               // rl-zoo's budget: one update per env step (train_freq 1, gradient_steps 1)
-  o->samples_per_insert = 256.0;
-  o->replay_capacity = 100'000;  // holds the whole run, as SB3's 1e6 does
+  o->learner.actor_lr = 3e-4;
+  o->learner.critic_lr = 3e-4;
+  o->learner.alpha_lr = 3e-4;
+  o->learner.gamma = 0.99;
+  o->learner.tau = 0.005;
+  o->learner.initial_alpha = 1.0;
+  o->learner.batch_size = 256;
+  o->updates = 50'000;
+  o->samples_per_insert = 256.0;  // train_freq 1, gradient_steps 1: one update per env step
+  o->replay_capacity = 100'000;
   // SB3's learning_starts is 100 random steps; ours cannot start below one batch.
   o->warmup_steps = 256;
   o->min_replay_size = 256;
@@ -75,6 +74,32 @@ void ApplyPendulum(TrainOptions* o) {
   o->eval_episodes_periodic = 20;
   o->eval_episodes = 100;
 }
+
+// Pendulum-v1 as rl-baselines3-zoo trains SAC on it (hyperparams/sac.yml:
+// 20,000 steps, learning rate 1e-3), the rest SB3's defaults (ApplySb3).
+void ApplyPendulum(TrainOptions* o) {
+  ApplySb3(o);
+  o->env.name = "pendulum";
+  o->learner.actor_lr = 1e-3;  // rl-zoo, one rate for all three
+  o->learner.critic_lr = 1e-3;
+  o->learner.alpha_lr = 1e-3;
+  o->updates = 20'000;           // rl-zoo's budget
+  o->replay_capacity = 100'000;  // holds the whole run, as SB3's 1e6 does
+}
+
+// What each preset trains, for the error that names another environment.
+struct PresetEnvs {
+  const char* preset;
+  const char* trains;
+  bool (*fits)(const env::EnvOptions&);
+};
+const PresetEnvs kPresetEnvs[] = {
+    {"fast", "env radar", &env::IsRadar},
+    {"fast-paper-lr", "env radar", &env::IsRadar},
+    {"paper", "env radar", &env::IsRadar},
+    {"pendulum", "env pendulum", [](const env::EnvOptions& e) { return e.name == "pendulum" && !e.external; }},
+    {"sb3", "any environment but the radar", [](const env::EnvOptions& e) { return !env::IsRadar(e); }},
+};
 
 }  // namespace
 
@@ -127,7 +152,7 @@ absl::Status TrainOptions::Validate() const {
 TrainOptions::TrainOptions() { SizeNetworks(this); }
 
 EnvSpec TrainOptions::Spec() const {
-  absl::StatusOr<EnvSpec> spec = env::FindEnvSpec(env.name);
+  absl::StatusOr<EnvSpec> spec = env::SpecOf(env);
   return spec.ok() ? *spec : EnvSpec{env.name, 0, 0};
 }
 
@@ -173,24 +198,33 @@ replay::TransitionBounds TransitionBoundsFor(const env::OutputBounds& b) {
 }
 
 const std::vector<std::string>& PresetNames() {
-  static const std::vector<std::string> names = {"fast", "fast-paper-lr", "paper", "pendulum"};
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> n;
+    for (const PresetEnvs& p : kPresetEnvs) n.emplace_back(p.preset);
+    return n;
+  }();
   return names;
 }
 
-absl::StatusOr<std::string> DefaultPreset(std::string_view env_name) {
-  if (auto spec = env::FindEnvSpec(env_name); !spec.ok()) return spec.status();
-  return env_name == env::kRadar ? std::string("fast") : std::string(env_name);
+absl::StatusOr<std::string> DefaultPreset(const env::EnvOptions& env) {
+  if (auto spec = env::SpecOf(env); !spec.ok()) return spec.status();
+  if (env::IsRadar(env)) return std::string("fast");
+  return env::IsExternal(env) ? std::string("sb3") : env.name;
 }
 
-absl::StatusOr<TrainOptions> PresetOptionsFor(std::string_view preset, std::string_view env_name) {
-  absl::StatusOr<std::string> own = DefaultPreset(env_name);
+absl::StatusOr<TrainOptions> PresetOptionsFor(std::string_view preset, const env::EnvOptions& env) {
+  absl::StatusOr<std::string> own = DefaultPreset(env);
   if (!own.ok()) return absl::InvalidArgumentError(fmt::format("--env: {}", std::string(own.status().message())));
   absl::StatusOr<TrainOptions> o = PresetOptions(preset.empty() ? *own : preset);
   if (!o.ok()) return o.status();
-  if (o->env.name != env_name) {
+  for (const PresetEnvs& p : kPresetEnvs) {
+    if (p.preset != o->preset || p.fits(env)) continue;
     return absl::InvalidArgumentError(
-        fmt::format("preset {} trains env {}, not {} (its preset: {})", o->preset, o->env.name, env_name, *own));
+        fmt::format("preset {} trains {}, not {} (its preset: {})", o->preset, p.trains, env.name, *own));
   }
+  o->env = env;
+  SizeNetworks(&*o);
+  if (o->preset == "sb3") o->learner.target_entropy = -o->learner.network.action_size;  // SB3's -(action size)
   return o;
 }
 
@@ -211,17 +245,24 @@ absl::StatusOr<TrainOptions> PresetOptions(std::string_view name) {
     }
     return o;
   }
-  if (name == "pendulum") {
-    ApplyPendulum(&o);
+  if (name == "pendulum" || name == "sb3") {
+    if (name == "pendulum") {
+      ApplyPendulum(&o);
+    } else {
+      ApplySb3(&o);
+      o.env.name = "pendulum";  // until PresetOptionsFor sets the environment: any but the radar
+    }
+    SizeNetworks(&o);
     return o;
   }
   return absl::InvalidArgumentError(
-      fmt::format("unknown preset '{}': expected fast, fast-paper-lr, paper or pendulum", name));
+      fmt::format("unknown preset '{}': expected {}", name, fmt::join(PresetNames(), ", ")));
 }
 
 nlohmann::json EnvJson(const env::EnvOptions& options) {
   nlohmann::json j = {{"env", options.name}};
   if (env::IsRadar(options)) j.update(RadarKnobsJson(options.radar));
+  if (env::IsExternal(options)) j["env_spec"] = env::ExternalEnvToJson(*options.external);
   return j;
 }
 
@@ -230,12 +271,21 @@ void to_json(nlohmann::json& j, const TrainOptions& options) {
   j = nlohmann::json::object();
   ForEachTrainOption(o,
                      [&](const common::OptionInfo& info, auto&& field) { j[info.key] = common::OptionToJson(field); });
+  if (env::IsExternal(o.env)) j["env_spec"] = env::ExternalEnvToJson(*o.env.external);
   j["learner"] = o.learner;
 }
 
 absl::Status FromJson(const nlohmann::json& j, TrainOptions* o) {
   if (!j.is_object()) return absl::InvalidArgumentError("train options must be a JSON object");
+  // Before "env", which may name it.
+  if (j.contains("env_spec")) {
+    absl::StatusOr<env::ExternalEnv> e = env::ExternalEnvFromJson(j["env_spec"]);
+    if (!e.ok()) return e.status();
+    o->env.name = e->spec.name;
+    o->env.external = std::move(*e);
+  }
   for (const auto& [key, value] : j.items()) {
+    if (key == "env_spec") continue;
     if (key == "learner") {
       if (auto s = FromJson(value, &o->learner); !s.ok()) return s;
       continue;
@@ -243,7 +293,8 @@ absl::Status FromJson(const nlohmann::json& j, TrainOptions* o) {
     const absl::Status s = common::AssignJsonOption([&](auto&& f) { ForEachTrainOption(*o, f); }, key, value, "train");
     if (!s.ok()) return absl::InvalidArgumentError(s.message());
   }
-  SizeNetworks(o);  // the sizes are the environment's, not options
+  if (!env::IsExternal(o->env)) o->env.external.reset();  // "env" chose a built-in one
+  SizeNetworks(o);                                        // the sizes are the environment's, not options
   return o->Validate();
 }
 

@@ -60,6 +60,10 @@ struct TrainOptions {
   // BetterEvaluation for how best.pt is chosen from them.
   int64_t eval_every = 5'000;
   int64_t eval_episodes_periodic = 100;
+  // For an environment only actors can step (one from a spec file), the
+  // learner asks them for these evaluations and waits this long for an
+  // answer before training goes on without it.
+  int64_t eval_wait_seconds = 600;
 
   absl::Status Validate() const;
   // The environment the job trains in: its sizes size the networks and the
@@ -86,6 +90,7 @@ void ForEachTrainOption(TrainOptions& o, F&& f) {
   f(OptionInfo{"preset"}, o.preset);
   std::vector<std::pair<std::string, std::string>> envs;
   for (const std::string& name : env::EnvNames()) envs.emplace_back(name, name);
+  if (o.env.external) envs.emplace_back(o.env.external->spec.name, o.env.external->spec.name);
   f(OptionInfo{"env", "--env", "Environment (default: the preset's)"}, common::Choice<std::string>{o.env.name, envs});
   f(OptionInfo{"curriculum", "--curriculum", "Detection scale by update, e.g. 1@0,4@200000,9@400000"}, o.curriculum);
   f(OptionInfo{"updates", "--updates", "Learner updates (default: the preset's)", 1, 1e9}, o.updates);
@@ -105,7 +110,8 @@ void ForEachTrainOption(TrainOptions& o, F&& f) {
   f(OptionInfo{"eval_every", "--eval-every", "Periodic evaluation every E updates, 0 = none (default: the preset's)", 0,
                1e9},
     o.eval_every);
-  f(OptionInfo{"eval_episodes_periodic", nullptr, nullptr, 1}, o.eval_episodes_periodic);
+  f(OptionInfo{"eval_episodes_periodic", nullptr, nullptr, 1, 1e6}, o.eval_episodes_periodic);
+  f(OptionInfo{"eval_wait_seconds", nullptr, nullptr, 1, 86400}, o.eval_wait_seconds);
   env::ForEachEnvOption(o.env.radar, f);
 }
 
@@ -123,20 +129,23 @@ replay::TransitionBounds TransitionBoundsFor(const env::OutputBounds& bounds);
 const std::vector<std::string>& PresetNames();
 // The radar's: "paper" (Table 2 and the paper's curriculum, ~1M updates),
 // "fast" or "fast-paper-lr" (see docs/RESULTS.md for why); Pendulum-v1's:
-// "pendulum" (docs/ENVIRONMENTS.md). InvalidArgument for another name.
+// "pendulum" (docs/ENVIRONMENTS.md); any other environment's: "sb3"
+// (Stable-Baselines3's SAC defaults, sized and named for its environment by
+// PresetOptionsFor). InvalidArgument for another name.
 absl::StatusOr<TrainOptions> PresetOptions(std::string_view name);
-// The preset a run of `env_name` gets when none is named: "fast" for the
-// radar, the environment's own otherwise. InvalidArgument for an unknown name.
-absl::StatusOr<std::string> DefaultPreset(std::string_view env_name);
-// The options of `preset` (env_name's default when empty) for a run of
-// `env_name`. InvalidArgument for an unknown environment ("--env: ..."), an
-// unknown preset, or one of another environment ("preset P trains env E, not
-// F (its preset: Q)").
-absl::StatusOr<TrainOptions> PresetOptionsFor(std::string_view preset, std::string_view env_name);
+// The preset a run of `env` gets when none is named: "fast" for the radar,
+// "sb3" for one from a spec file, the environment's own otherwise.
+// InvalidArgument for an unknown name.
+absl::StatusOr<std::string> DefaultPreset(const env::EnvOptions& env);
+// The options of `preset` (env's default when empty) for a run of `env`.
+// InvalidArgument for an unknown environment ("--env: ..."), an unknown
+// preset, or one of another environment ("preset P trains env E, not F (its
+// preset: Q)").
+absl::StatusOr<TrainOptions> PresetOptionsFor(std::string_view preset, const env::EnvOptions& env);
 
 // The environment's fields of the train options (env and, for the radar,
-// time_limit, max_turn, observe_radar_distance): what tells two trained
-// environments apart.
+// time_limit, max_turn, observe_radar_distance; for one from a spec file,
+// env_spec): what tells two trained environments apart.
 nlohmann::json EnvJson(const env::EnvOptions& options);
 
 void to_json(nlohmann::json& j, const TrainOptions& o);

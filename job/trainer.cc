@@ -9,6 +9,7 @@
 
 #include "absl/synchronization/mutex.h"
 #include "actor/actor_core.h"
+#include "common/random.h"
 #include "env/curriculum.h"
 #include "fmt/format.h"
 #include "job/in_process_actor.h"
@@ -24,6 +25,8 @@ namespace {
 
 // How often a learner waiting for a batch says so.
 constexpr auto kWaitLogEvery = std::chrono::seconds(5);
+// How often a learner waiting for its actors' evaluation looks for the answer.
+constexpr auto kEvalPoll = std::chrono::milliseconds(50);
 
 // The sums of one log interval.
 struct Interval {
@@ -102,8 +105,20 @@ struct Trainer::Impl {
   absl::Status SaveCheckpoint(double seconds, bool with_replay = true);
   eval::EvalOptions EvaluationOptions(int64_t episode_count, uint64_t seed_offset) const;
   absl::StatusOr<PeriodicEval> EvaluatePeriodically(double seconds);
-  absl::Status FinalEvaluation();
+  // The last checkpoint's evaluation for eval.json: in process, or `by_actors`' (null: none came).
+  absl::Status FinalEvaluation(const eval::EvalResult* by_actors);
+  // Evaluations by the actors (an environment only they step): the request
+  // goes out with the policy, the first answer of the asked count is kept.
+  absl::Mutex eval_mu;
+  std::optional<actor::EvaluationRequest> asked ABSL_GUARDED_BY(eval_mu);
+  std::optional<std::vector<env::EpisodeRecord>> answer ABSL_GUARDED_BY(eval_mu);
+  int answered_by ABSL_GUARDED_BY(eval_mu) = -1;
+  bool stopping ABSL_GUARDED_BY(eval_mu) = false;
+  // Publishes the policy with a request for `count` episodes from `seed` and
+  // waits eval_wait_seconds for the answer; nullopt if none came or the run stopped.
+  std::optional<eval::EvalResult> EvaluateByActors(int64_t count, uint64_t seed);
   absl::Status NextBatch(replay::Transitions* batch);
+  absl::Status Evaluated(int actor_id, int64_t id, const std::vector<env::EpisodeRecord>& episodes);
   // Counts a refused batch or a skipped update and logs why; FailedPrecondition
   // once options.max_skipped_in_a_row came one after the other.
   absl::Status Skip(const absl::Status& why, bool refused_batch);
@@ -117,6 +132,10 @@ void Trainer::Impl::Publish(bool finished) {
   p.env_parameters = curriculum.ParametersAt(learner->updates());
   p.random_actions = InWarmup();
   p.done = finished;
+  {
+    absl::MutexLock lock(&eval_mu);
+    p.evaluation = asked;
+  }
   // Recorded before anyone can see it, so that a restart from an older
   // checkpoint publishes above it and replayed transitions never carry a
   // version above the learner's.
@@ -139,7 +158,9 @@ void Trainer::Impl::ActorThread(int actor_id) {
   ReplayBufferSink sink(*local_replay);
   BoardPolicySource policies(
       board, sink, options.learner.batch_size, first_version, [this] { return InWarmup(); }, stop);
-  CallbackReporter reporter([this](int64_t steps, const auto& ended) { CountSteps(steps, ended); });
+  CallbackReporter reporter(
+      [this](int64_t steps, const auto& ended) { CountSteps(steps, ended); },
+      [this, actor_id](int64_t id, const auto& episodes) { (void)Evaluated(actor_id, id, episodes); });
   // Ends when the buffer closes; an error of its own ends the run with it.
   absl::Status s = actor::Run(*core, policies, sink, reporter, core->envs());
   if (s.ok()) return;
@@ -180,9 +201,20 @@ eval::EvalOptions Trainer::Impl::EvaluationOptions(int64_t episode_count, uint64
 absl::StatusOr<PeriodicEval> Trainer::Impl::EvaluatePeriodically(double seconds) {
   const auto start = Clock::now();
   if (auto s = SaveCheckpoint(seconds); !s.ok()) return s;
-  eval::EvalOptions e = EvaluationOptions(options.eval_episodes_periodic, kPeriodicEvalSeedOffset);
-  e.uncertainty = false;  // not needed for the criterion; costs a critic pass a step
-  absl::StatusOr<eval::EvalResult> result = eval::EvaluateCheckpoint(files.Checkpoint(), e);
+  absl::StatusOr<eval::EvalResult> result;
+  if (env::IsExternal(options.env)) {
+    std::optional<eval::EvalResult> r =
+        EvaluateByActors(options.eval_episodes_periodic, options.learner.seed + kPeriodicEvalSeedOffset);
+    if (!r) {
+      return absl::DeadlineExceededError(fmt::format("no actor answered the evaluation of update {} within {} s",
+                                                     learner->updates(), options.eval_wait_seconds));
+    }
+    result = std::move(*r);
+  } else {
+    eval::EvalOptions e = EvaluationOptions(options.eval_episodes_periodic, kPeriodicEvalSeedOffset);
+    e.uncertainty = false;  // not needed for the criterion; costs a critic pass a step
+    result = eval::EvaluateCheckpoint(files.Checkpoint(), e);
+  }
   if (!result.ok()) return result.status();
   PeriodicEval p = Summarize(*result, learner->updates(), curriculum.StageAt(learner->updates()),
                              curriculum.stages().back().detection_scale);
@@ -198,11 +230,87 @@ absl::StatusOr<PeriodicEval> Trainer::Impl::EvaluatePeriodically(double seconds)
   return p;
 }
 
+std::optional<eval::EvalResult> Trainer::Impl::EvaluateByActors(int64_t count, uint64_t seed) {
+  const int64_t update = learner->updates();
+  const auto start = Clock::now();
+  {
+    absl::MutexLock lock(&eval_mu);
+    // Random, so that no actor takes it for one it answered (an update can be
+    // evaluated twice: periodically and finally, or again after a resume).
+    const uint64_t now = static_cast<uint64_t>(std::chrono::system_clock::now().time_since_epoch().count());
+    asked = actor::EvaluationRequest{static_cast<int64_t>(common::DeriveSeed({options.learner.seed, now}) >> 1) | 1,
+                                     count, seed};
+    answer.reset();
+  }
+  Publish(/*finished=*/false);
+  spdlog::info("update {}: the actors are asked for {} evaluation episodes (seed {}): env {} is theirs to step", update,
+               count, seed, options.env.name);
+  // An actor sees the request between two steps; one held in a blocked insert
+  // (the rate limiter waits for samples) is freed by batches drawn and
+  // dropped while no answer has come, which spend at most the limiter's
+  // allowance (its error buffer and the held chunks' share) without an update.
+  const auto deadline = start + std::chrono::seconds(options.eval_wait_seconds);
+  replay::Transitions dropped;
+  std::optional<std::vector<env::EpisodeRecord>> episodes;
+  int by = -1;
+  for (bool first = true;; first = false) {
+    {
+      absl::MutexLock lock(&eval_mu);
+      const auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(eval_mu) { return answer.has_value() || stopping; };
+      // A free actor answers within the first wait; from then on the drain runs.
+      eval_mu.AwaitWithTimeout(absl::Condition(&ready), first ? absl::FromChrono(kEvalPoll) : absl::ZeroDuration());
+      if (answer || stopping || Clock::now() >= deadline) {
+        episodes = std::move(answer);
+        by = answered_by;
+        asked.reset();
+        answer.reset();
+        break;
+      }
+    }
+    const absl::Status sampled =
+        source->Sample(options.learner.batch_size, &dropped, std::min(deadline, Clock::now() + kEvalPoll));
+    if (!sampled.ok() && !absl::IsDeadlineExceeded(sampled)) {  // closed or failing: no answer is coming
+      absl::MutexLock lock(&eval_mu);
+      asked.reset();
+      answer.reset();
+      break;
+    }
+  }
+  if (!episodes) return std::nullopt;
+  spdlog::info("update {}: evaluation answered by actor {} in {:.1f} s", update, by, Seconds(Clock::now() - start));
+  return eval::ResultOfEpisodes(std::move(*episodes), env::IsRadar(options.env));
+}
+
+absl::Status Trainer::Impl::Evaluated(int actor_id, int64_t id, const std::vector<env::EpisodeRecord>& episodes) {
+  absl::MutexLock lock(&eval_mu);
+  if (!asked || asked->id != id || answer) {
+    spdlog::info("actor {}: its answer to evaluation request {} came after another's or after the wait; ignored",
+                 actor_id, id);
+    return absl::OkStatus();
+  }
+  if (static_cast<int64_t>(episodes.size()) != asked->episodes) {
+    return absl::InvalidArgumentError(
+        fmt::format("evaluation request {}: {} episodes, {} were asked", id, episodes.size(), asked->episodes));
+  }
+  answer = episodes;
+  answered_by = actor_id;
+  return absl::OkStatus();
+}
+
 // The last checkpoint and best.pt on episodes neither training nor the
-// periodic evaluations (which chose best.pt) have seen.
-absl::Status Trainer::Impl::FinalEvaluation() {
+// periodic evaluations (which chose best.pt) have seen. For an environment
+// only actors step, the last checkpoint's comes from them and best.pt keeps
+// its periodic evaluation.
+absl::Status Trainer::Impl::FinalEvaluation(const eval::EvalResult* by_actors) {
   if (options.eval_episodes == 0) return absl::OkStatus();
   const eval::EvalOptions e = EvaluationOptions(options.eval_episodes, kFinalEvalSeedOffset);
+  if (env::IsExternal(options.env)) {
+    if (by_actors == nullptr) {
+      spdlog::warn("no actor answered the final evaluation within {} s: no eval.json", options.eval_wait_seconds);
+      return absl::OkStatus();
+    }
+    return files.WriteFinalEvaluation(e, learner->updates(), *by_actors, best ? &*best : nullptr, nullptr);
+  }
   absl::StatusOr<eval::EvalResult> last = eval::EvaluateCheckpoint(files.Checkpoint(), e);
   if (!last.ok()) return last.status();
   std::optional<eval::EvalResult> best_result;
@@ -314,6 +422,12 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     }
   } else {
     if (auto s = requested.Validate(); !s.ok()) return s;
+    if (env::IsExternal(requested.env) && remote == nullptr) {
+      return absl::InvalidArgumentError(fmt::format(
+          "env {} comes from a spec file and only Python actors step it: run desac replay and desac learner with "
+          "--env-spec and python3 -m desac.actor (docs/ENVIRONMENTS.md), not desac train",
+          requested.env.name));
+    }
     if ((requested.actor_threads == 0) != (remote != nullptr)) {
       return absl::InvalidArgumentError("actor_threads must be 0 exactly when batches come from a remote replay");
     }
@@ -355,12 +469,20 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
 
 void Trainer::Stop() {
   impl_->stop.store(true);
+  {
+    absl::MutexLock lock(&impl_->eval_mu);
+    impl_->stopping = true;
+  }
   impl_->source->Close();
   impl_->board.Close();
 }
 
 void Trainer::ReportEpisodes(int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes) {
   impl_->CountSteps(env_steps, episodes);
+}
+
+absl::Status Trainer::ReportEvaluation(int actor_id, int64_t id, const std::vector<env::EpisodeRecord>& episodes) {
+  return impl_->Evaluated(actor_id, id, episodes);
 }
 
 TrainStatus Trainer::Status() const {
@@ -453,6 +575,11 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
         SaveFailed(e.status(), u, o.checkpoint_every);
         continue;
       }
+      if (absl::IsDeadlineExceeded(e.status())) {  // the actors did not answer
+        spdlog::warn("update {}: {}; training goes on without it", u, std::string(e.status().message()));
+        interval = Interval(Clock::now(), m.env_steps.load());
+        continue;
+      }
       if (!e.ok()) {
         status = e.status();
         break;
@@ -467,6 +594,10 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   }
   if (absl::IsCancelled(status)) status = absl::OkStatus();  // closed by Stop()
   const bool finished = status.ok() && m.learner->updates() >= o.updates;
+  std::optional<eval::EvalResult> final_by_actors;
+  if (finished && env::IsExternal(o.env) && o.eval_episodes > 0) {  // before the actors stop
+    final_by_actors = m.EvaluateByActors(o.eval_episodes, o.learner.seed + kFinalEvalSeedOffset);
+  }
   if (finished) {
     m.Publish(/*finished=*/true);  // remote actors stop
     m.loop->Done();
@@ -480,7 +611,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
   }
   if (auto s = m.SaveCheckpoint(elapsed()); !s.ok() && status.ok()) status = s;
   if (!status.ok()) return status;
-  if (finished) return m.FinalEvaluation();
+  if (finished) return m.FinalEvaluation(final_by_actors ? &*final_by_actors : nullptr);
   return absl::OkStatus();
 }
 

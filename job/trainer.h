@@ -3,8 +3,12 @@
 // threads run actor::Run on the job's PolicyBoard and in-process replay buffer.
 // Distributed (`desac learner`): batches come from a remote BatchSource, the
 // policy goes out through board() and actors report with ReportEpisodes().
+// Evaluations fly in process, except for an environment only actors can step
+// (one from a spec file): the learner then publishes the policy with an
+// evaluation request, waits for an actor's ReportEvaluation (training
+// paused, as in process) and goes on without it after eval_wait_seconds.
 //
-// Thread-safe: Stop(), Status(), ReportEpisodes() and board() may be used from
+// Thread-safe: Stop(), Status(), ReportEpisodes(), ReportEvaluation() and board() may be used from
 // any thread while Run() runs.
 #pragma once
 
@@ -57,6 +61,10 @@ class Trainer {
   // ended in them. The report that ends the warm-up republishes the policy
   // with random_actions cleared.
   void ReportEpisodes(int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes);
+  // An actor's answer to the evaluation request of update `id` (an
+  // environment only actors step): the first answer of the asked count is
+  // taken, a late or second one ignored (OK); InvalidArgument for another count.
+  absl::Status ReportEvaluation(int actor_id, int64_t id, const std::vector<env::EpisodeRecord>& episodes);
   TrainStatus Status() const;
   // The policy for the actors: published every push_every updates (again,
   // with random_actions cleared, when the warm-up ends), and with done set

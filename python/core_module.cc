@@ -181,13 +181,22 @@ class PythonVecEnv final : public env::BatchEnv {
                                                               uint64_t seed) {
     py::gil_scoped_acquire gil;
     std::unique_ptr<PythonVecEnv> e(new PythonVecEnv(py::reinterpret_borrow<py::object>(env), spec, k));
-    try {
-      const py::tuple first = e->env_.attr("reset")(py::arg("seed") = seed);
-      if (auto s = e->TakeObservations(first[0]); !s.ok()) return s;
-    } catch (const std::exception& ex) {
-      return absl::InvalidArgumentError(fmt::format("the environment's reset raised {}", FirstLine(ex.what())));
-    }
+    if (auto s = e->Reset(seed); !s.ok()) return absl::InvalidArgumentError(s.message());
     return e;
+  }
+
+  // env.reset(seed=seed); what it raised is also status() from here on.
+  absl::Status Reset(uint64_t seed) override {
+    py::gil_scoped_acquire gil;
+    try {
+      const py::tuple first = env_.attr("reset")(py::arg("seed") = seed);
+      if (auto s = TakeObservations(first[0]); !s.ok()) return status_ = s;
+    } catch (const std::exception& ex) {
+      return status_ = absl::InternalError(fmt::format("the environment's reset raised {}", FirstLine(ex.what())));
+    }
+    std::fill(returns_.begin(), returns_.end(), 0.0);
+    std::fill(lengths_.begin(), lengths_.end(), 0);
+    return absl::OkStatus();
   }
 
   ~PythonVecEnv() override {

@@ -43,6 +43,11 @@ void ToProto(const actor::Policy& p, const model::NetworkOptions& network, v1::W
   out->mutable_env_parameters()->insert(p.env_parameters.begin(), p.env_parameters.end());
   out->set_random_actions(p.random_actions);
   out->set_done(p.done);
+  if (p.evaluation) {
+    out->mutable_evaluation()->set_id(p.evaluation->id);
+    out->mutable_evaluation()->set_episodes(static_cast<int32_t>(p.evaluation->episodes));
+    out->mutable_evaluation()->set_seed(p.evaluation->seed);
+  }
   out->mutable_network()->set_algo(std::string(model::AlgoName(network.algo)));
   out->mutable_network()->set_hidden(network.hidden);
   out->mutable_network()->set_layers(network.layers);
@@ -120,7 +125,11 @@ absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::Epis
     return absl::InvalidArgumentError(
         fmt::format("env_steps must be in [0, {}], got {}", kMaxEnvStepsPerReport, report.env_steps()));
   }
-  if (report.episodes_size() > report.env_steps()) {
+  if (report.evaluation_id() < 0) {
+    return absl::InvalidArgumentError(fmt::format("evaluation_id must be >= 0, got {}", report.evaluation_id()));
+  }
+  // An evaluation's steps are not training steps: it reports none.
+  if (report.evaluation_id() == 0 && report.episodes_size() > report.env_steps()) {
     return absl::InvalidArgumentError(fmt::format("episodes: {} ended in {} env_steps (each takes a step)",
                                                   report.episodes_size(), report.env_steps()));
   }

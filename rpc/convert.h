@@ -32,8 +32,9 @@ absl::StatusOr<model::WeightsSnapshot> WeightsFromProto(const v1::Weights& w);
 absl::StatusOr<model::NetworkOptions> NetworkFromProto(const v1::NetworkShape& shape);
 
 void ToProto(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes, v1::EpisodeReport* out);
-// InvalidArgument naming the field: env_steps outside [0, 10^9] or fewer than
-// the episodes that ended in them, an outcome that is not an end, a length
+// InvalidArgument naming the field: env_steps outside [0, 10^9] or (a
+// training report, evaluation_id 0) fewer than the episodes that ended in
+// them, a negative evaluation_id, an outcome that is not an end, a length
 // outside [1, T], a return outside [min_return, max_return] (each widened by 0.1% and 1e-6) of `bounds`.
 absl::StatusOr<std::vector<env::EpisodeRecord>> EpisodesFromProto(const v1::EpisodeReport& report,
                                                                   const env::OutputBounds& bounds);

@@ -63,6 +63,9 @@ class LearnerServiceImpl final
       return ToGrpc(absl::InvalidArgumentError(
           fmt::format("episode report of actor {} refused: {}", report->actor_id(), std::string(valid.message()))));
     }
+    if (report->evaluation_id() != 0) {
+      return ToGrpc(trainer_->ReportEvaluation(report->actor_id(), report->evaluation_id(), *episodes));
+    }
     trainer_->ReportEpisodes(report->env_steps(), *episodes);
     return grpc::Status::OK;
   }

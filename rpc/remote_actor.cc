@@ -229,6 +229,11 @@ class RemotePolicySource final : public actor::PolicySource {
     latest_.env_parameters = EnvParameters(message.env_parameters().begin(), message.env_parameters().end());
     latest_.curriculum_stage = message.curriculum_stage();
     latest_.random_actions = message.random_actions();
+    latest_.evaluation.reset();
+    if (message.has_evaluation()) {
+      latest_.evaluation = actor::EvaluationRequest{message.evaluation().id(), message.evaluation().episodes(),
+                                                    message.evaluation().seed()};
+    }
     ++latest_.serial;
     return true;
   }
@@ -443,6 +448,32 @@ class RemoteReporter final : public actor::EpisodeReporter {
   }
   void Finish() override { Report(); }
 
+  // Sent at once, retried with backoff for up to kEvaluationReportPatience:
+  // the learner waits for it (and gives up on its own deadline).
+  void RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) override {
+    v1::EpisodeReport report;
+    ToProto(o_.core.id, /*env_steps=*/0, episodes, &report);
+    report.set_evaluation_id(id);
+    Backoff backoff(o_.first_backoff_ms, o_.max_backoff_ms);
+    const auto give_up = Clock::now() + kEvaluationReportPatience;
+    while (true) {
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + kUnaryCallDeadline);
+      v1::ReportSummary summary;
+      const grpc::Status status = stub_->ReportEpisodes(&context, report, &summary);
+      if (status.ok()) {
+        spdlog::info("actor {}: evaluation request {} answered ({} episodes)", o_.core.id, id, episodes.size());
+        return;
+      }
+      if (!Retryable(status) || Clock::now() >= give_up) {
+        spdlog::error("actor {}: the answer to evaluation request {} did not reach learner {}: {}", o_.core.id, id,
+                      o_.learner, status.error_message());
+        return;
+      }
+      std::this_thread::sleep_for(backoff.Next());
+    }
+  }
+
  private:
   // Best effort: what the learner does not get now goes with the next report.
   void Report() {
@@ -511,7 +542,7 @@ int ActorIdFromHostname(std::string_view hostname) {
 
 EnvSpec RemoteActorOptions::Spec() const {
   if (external_envs) return external_envs->spec;
-  absl::StatusOr<EnvSpec> spec = env::FindEnvSpec(core.env.name);
+  absl::StatusOr<EnvSpec> spec = env::SpecOf(core.env);
   return spec.ok() ? *spec : EnvSpec{core.env.name, 0, 0};
 }
 

@@ -7,9 +7,11 @@
 #include <vector>
 
 #include "actor/actor_core.h"
+#include "actor/actor_loop.h"
 #include "common/random.h"
 #include "env/pendulum_env.h"
 #include "gtest/gtest.h"
+#include "model/eigen_policy.h"
 
 namespace desac::actor {
 namespace {
@@ -231,6 +233,196 @@ TEST(ActorCore, SamplesThePolicyWithStandardNormalNoiseAndStampsItsVersion) {
   ASSERT_TRUE(again->Step(false, &first, &ended).ok());
   EXPECT_TRUE(std::equal(first.actions.begin(), first.actions.end(), chunk.actions.begin()));
   EXPECT_EQ((*ActorCore::Create(o))->policy_version(), 0);
+}
+
+}  // namespace
+}  // namespace desac::actor
+
+namespace desac::actor {
+namespace {
+
+// K environments whose episodes are known from the seed: after Reset(s),
+// environment i's lasts (s + i) % 5 + 1 steps and observes
+// ((s + i) / 100, t / 100, 0, 0, 0) at its step t; its reward is the action
+// taken. Later episodes last 7 steps. Records every Reset seed.
+class SeededEpisodes final : public env::BatchEnv {
+ public:
+  explicit SeededEpisodes(int k)
+      : k_(k),
+        obs_(k * 5),
+        final_obs_(k * 5),
+        rewards_(k),
+        returns_(k),
+        final_returns_(k),
+        outcomes_(k),
+        terminated_(k),
+        lengths_(k),
+        final_lengths_(k),
+        left_(k),
+        seeds_(k) {
+    (void)Reset(0);
+    resets.clear();
+  }
+  absl::Status Reset(uint64_t seed) override {
+    resets.push_back(seed);
+    for (int i = 0; i < k_; ++i) {
+      seeds_[i] = seed + i;
+      left_[i] = static_cast<int>((seed + i) % 5 + 1);
+      returns_[i] = 0;
+      lengths_[i] = 0;
+      Observe(i);
+    }
+    return absl::OkStatus();
+  }
+  void Step(const float* actions) override {
+    for (int i = 0; i < k_; ++i) {
+      rewards_[i] = actions[i];
+      returns_[i] += actions[i];
+      ++lengths_[i];
+      outcomes_[i] = --left_[i] > 0 ? env::Outcome::kRunning : env::Outcome::kTimeout;
+      if (outcomes_[i] == env::Outcome::kTimeout) {
+        std::copy_n(&obs_[i * 5], 5, &final_obs_[i * 5]);
+        final_returns_[i] = returns_[i];
+        final_lengths_[i] = lengths_[i];
+        left_[i] = 7;
+        returns_[i] = 0;
+        lengths_[i] = 0;
+      }
+      Observe(i);
+    }
+  }
+  const EnvSpec& spec() const override { return spec_; }
+  int64_t size() const override { return k_; }
+  absl::Status CheckParameters(const EnvParameters&) const override { return absl::OkStatus(); }
+  absl::Status SetParameters(const EnvParameters&) override { return absl::OkStatus(); }
+  const float* observations() const override { return obs_.data(); }
+  const float* rewards() const override { return rewards_.data(); }
+  const env::Outcome* outcomes() const override { return outcomes_.data(); }
+  const uint8_t* terminated() const override { return terminated_.data(); }
+  const float* final_observations() const override { return final_obs_.data(); }
+  const double* final_returns() const override { return final_returns_.data(); }
+  const int32_t* final_lengths() const override { return final_lengths_.data(); }
+
+  std::vector<uint64_t> resets;
+
+ private:
+  void Observe(int i) {
+    obs_[i * 5] = static_cast<float>(seeds_[i]) / 100.0f;
+    obs_[i * 5 + 1] = static_cast<float>(lengths_[i]) / 100.0f;
+  }
+
+  const int k_;
+  const EnvSpec spec_{"seeded", 5, 1};
+  std::vector<float> obs_, final_obs_, rewards_;
+  std::vector<double> returns_, final_returns_;
+  std::vector<env::Outcome> outcomes_;
+  std::vector<uint8_t> terminated_;
+  std::vector<int32_t> lengths_, final_lengths_;
+  std::vector<int> left_;
+  std::vector<uint64_t> seeds_;
+};
+
+// Episode j of an evaluation from seed s is the one of seed s + j whatever
+// K: its length and its return, the sum of tanh(mu) at its observations,
+// computed here row by row; the rounds' surplus is flown and not kept, and
+// training restarts from a seed of the request, below 2^31.
+TEST(ActorCore, EvaluatesEpisodesOfTheRequestsSeedsWithTheDeterministicPolicy) {
+  const ActorCoreOptions o = Options(0);
+  auto made = std::make_unique<SeededEpisodes>(4);
+  SeededEpisodes* envs = made.get();
+  std::unique_ptr<ActorCore> core = *ActorCore::Create(o, std::move(made));
+  std::vector<env::EpisodeRecord> episodes;
+  EXPECT_EQ(core->Evaluate({5, 6, 10}, &episodes).code(), absl::StatusCode::kFailedPrecondition);
+
+  const model::WeightsSnapshot weights = PolicyWeights(3, 42);
+  ASSERT_TRUE(core->SetPolicy(weights, {}).ok());
+  ASSERT_TRUE(core->Evaluate({5, 6, 10}, &episodes).ok());
+  model::EigenPolicy policy = *model::EigenPolicy::FromWeights(o.network, weights);
+  ASSERT_EQ(episodes.size(), 6u);
+  for (int j = 0; j < 6; ++j) {
+    const int length = (10 + j) % 5 + 1;
+    double expected = 0;
+    for (int t = 0; t < length; ++t) {
+      const float obs[5] = {static_cast<float>(10 + j) / 100.0f, static_cast<float>(t) / 100.0f, 0, 0, 0};
+      float action = 0;
+      policy.ActDeterministic(obs, 1, &action);
+      expected += action;
+    }
+    EXPECT_EQ(episodes[j].length, length) << j;
+    EXPECT_NEAR(episodes[j].episode_return, expected, 1e-5) << j;
+    EXPECT_EQ(episodes[j].outcome, env::Outcome::kTimeout);
+  }
+  ASSERT_EQ(envs->resets.size(), 3u);
+  EXPECT_EQ(envs->resets[0], 10u);
+  EXPECT_EQ(envs->resets[1], 14u);
+  EXPECT_LT(envs->resets[2], uint64_t{1} << 31);
+
+  // The same request again: the same episodes and training seed; another request id, another training seed.
+  std::vector<env::EpisodeRecord> again;
+  ASSERT_TRUE(core->Evaluate({5, 6, 10}, &again).ok());
+  for (int j = 0; j < 6; ++j) EXPECT_EQ(again[j].episode_return, episodes[j].episode_return);
+  EXPECT_EQ(envs->resets[5], envs->resets[2]);
+  ASSERT_TRUE(core->Evaluate({6, 1, 10}, &again).ok());
+  EXPECT_EQ(again.size(), 1u);
+  EXPECT_NE(envs->resets.back(), envs->resets[2]);
+
+  // Environments that cannot be reset with a seed say so.
+  ActorCoreOptions p = o;
+  p.network.observation_size = 3;
+  std::unique_ptr<ActorCore> pendulum = *ActorCore::Create(p, std::make_unique<FailingAtThirdStep>(4));
+  model::WeightsSnapshot w3 = PolicyWeights(3, 1);
+  w3.tensors[0].shape = {8, 3};
+  w3.tensors[0].values.resize(24);
+  ASSERT_TRUE(pendulum->SetPolicy(w3, {}).ok());
+  EXPECT_EQ(pendulum->Evaluate({1, 2, 0}, &again).message(), "environment pendulum cannot be reset with a seed");
+}
+
+// The loop answers a policy's evaluation request once, however long that
+// policy stays the newest, and its episodes reach neither the sink nor the
+// training counts.
+TEST(ActorLoop, AnswersAnEvaluationRequestOnceAndKeepsItsStepsOutOfTraining) {
+  class OnePolicy final : public PolicySource {
+   public:
+    explicit OnePolicy(Policy p) : p_(std::move(p)) {}
+    absl::StatusOr<std::optional<Policy>> Newest(int64_t applied) override {
+      if (++calls_ > 50) return absl::CancelledError("done");
+      if (applied == p_.serial) return std::nullopt;
+      return p_;
+    }
+
+   private:
+    Policy p_;
+    int calls_ = 0;
+  };
+  class CountingSink final : public TransitionSink {
+   public:
+    absl::Status Put(const replay::Transitions& chunk) override {
+      transitions += chunk.size();
+      return absl::OkStatus();
+    }
+    int64_t transitions = 0;
+  };
+  class Recorder final : public EpisodeReporter {
+   public:
+    void Record(int64_t steps, const std::vector<env::EpisodeRecord>&) override { env_steps += steps; }
+    void RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) override {
+      evaluations.emplace_back(id, episodes.size());
+    }
+    int64_t env_steps = 0;
+    std::vector<std::pair<int64_t, size_t>> evaluations;
+  };
+  Policy p;
+  p.weights = std::make_shared<const model::WeightsSnapshot>(PolicyWeights(3, 9));
+  p.evaluation = EvaluationRequest{9, 5, 100};
+  p.serial = 1;
+  OnePolicy source(p);
+  CountingSink sink;
+  Recorder reporter;
+  std::unique_ptr<ActorCore> core = *ActorCore::Create(Options(0), std::make_unique<SeededEpisodes>(4));
+  ASSERT_TRUE(actor::Run(*core, source, sink, reporter, /*chunk_transitions=*/4).ok());
+  EXPECT_EQ(reporter.evaluations, (std::vector<std::pair<int64_t, size_t>>{{9, 5}}));
+  EXPECT_EQ(reporter.env_steps, 50 * 4);  // one step after each of the 50 calls before the cancel
+  EXPECT_EQ(sink.transitions, 50 * 4);
 }
 
 }  // namespace

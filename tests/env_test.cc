@@ -1,15 +1,18 @@
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <string>
 #include <vector>
 
 #include "common/random.h"
+#include "env/env_file.h"
 #include "env/pendulum_env.h"
 #include "env/radar_env.h"
 #include "env/registry.h"
 #include "env/rollout.h"
 #include "env/vec_env.h"
 #include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
 #include "tests/exact_detection.h"
 
 namespace desac::env {
@@ -581,6 +584,76 @@ TEST(Pendulum, EqualsGymnasiumsEquationsStepForStep) {
   PendulumOptions bad;
   bad.dt = 0;
   EXPECT_NE(PendulumVecEnv::Create(bad, 1, 1).status().message().find("dt"), std::string::npos);
+}
+
+// A spec file's environment: its sizes and bounds, hand-computed returns
+// (1 to time_limit steps), the JSON round trip, and each bad file refused
+// naming the file and the key; no BatchEnv of it can be made here.
+TEST(EnvSpecFile, GivesItsSizesAndBoundsAndRefusesBadFilesNamingTheKey) {
+  const std::string dir = ::testing::TempDir();
+  const auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir + name) << text;
+    return dir + name;
+  };
+  const std::string good =
+      write("good.json", R"({"name": "mass", "observation_size": 2, "action_size": 1, )"
+                         R"("max_abs_observation": 5, "time_limit": 100, "min_reward": -25.4, "max_reward": 0.5})");
+  const EnvOptions o = *ReadEnvSpecFile(good);
+  EXPECT_EQ(o.name, "mass");
+  EXPECT_TRUE(IsExternal(o));
+  EXPECT_FALSE(IsRadar(o));
+  EXPECT_EQ(*SpecOf(o), (EnvSpec{"mass", 2, 1}));
+  EXPECT_TRUE(ValidateEnvOptions(o).ok());
+  const OutputBounds b = *OutputBoundsOf(o);
+  EXPECT_EQ(b.min_reward, -25.4);
+  EXPECT_EQ(b.max_reward, 0.5);
+  EXPECT_NEAR(b.min_return, -2540.0, 1e-9);  // 100 steps of the least reward
+  EXPECT_NEAR(b.max_return, 50.0, 1e-12);
+  EXPECT_EQ(b.max_abs_observation, 5.0);
+  EXPECT_EQ(b.time_limit, 100);
+  EXPECT_EQ(*ExternalEnvFromJson(ExternalEnvToJson(*o.external)), *o.external);
+  EXPECT_EQ(MakeBatchEnv(o, 1, 1).status().message(),
+            "env mass comes from a spec file: only actors that bring it (python3 -m desac.actor) can step it");
+
+  // Without reward bounds: any finite reward, returns unbounded.
+  ExternalEnv open = *o.external;
+  open.min_reward.reset();
+  open.max_reward.reset();
+  EXPECT_TRUE(std::isinf(open.Bounds().min_return) && open.Bounds().min_return < 0);
+  EXPECT_TRUE(std::isinf(open.Bounds().max_reward) && open.Bounds().max_reward > 0);
+  EXPECT_FALSE(ExternalEnvToJson(open).contains("min_reward"));
+  // Positive least reward and negative greatest: one step bounds the return.
+  open.min_reward = 1.0;
+  open.max_reward = 2.0;
+  EXPECT_EQ(open.Bounds().min_return, 1.0);
+  EXPECT_EQ(open.Bounds().max_return, 200.0);
+
+  const std::pair<const char*, const char*> bad[] = {
+      {R"({"name": "mass", "observation_size": 2})", "'action_size' must be an integer in [0, 2^30]"},
+      {R"({"name": "mass", "observation_size": 2, "action_size": 1, "max_abs_observation": 5, "time_limit": 0})",
+       "env spec 'mass': time_limit must be >= 1, got 0"},
+      {R"({"name": "pendulum", "observation_size": 3, "action_size": 1, "max_abs_observation": 8, "time_limit": 1})",
+       "env spec name 'pendulum' is a built-in environment's: use --env pendulum"},
+      {R"({"name": "mass", "observation_size": 0, "action_size": 1, "max_abs_observation": 5, "time_limit": 9})",
+       "observation size 0 and action size 1 must be in [1, 4096]"},
+      {R"({"name": "mass", "observation_size": 2, "action_size": 1, "max_abs_observation": -1, "time_limit": 9})",
+       "max_abs_observation must be finite and > 0, got -1"},
+      {R"({"name": "mass", "observation_size": 2, "action_size": 1, "max_abs_observation": 1, "time_limit": 9,)"
+       R"( "min_reward": 1, "max_reward": 0})",
+       "min_reward 1 is above max_reward 0"},
+      {R"({"name": "mass", "size": 2})", "unknown key 'size'"},
+      {"[1, 2]", "env spec must be a JSON object"},
+      {"{not json", "not valid JSON"},
+  };
+  for (const auto& [text, message] : bad) {
+    const std::string path = write("bad.json", text);
+    const absl::Status s = ReadEnvSpecFile(path).status();
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << text;
+    EXPECT_NE(s.message().find("env spec file '" + path + "': "), std::string::npos) << s;
+    EXPECT_NE(s.message().find(message), std::string::npos) << s;
+  }
+  EXPECT_EQ(ReadEnvSpecFile(dir + "none.json").status().message(),
+            "env spec file '" + dir + "none.json': cannot be read");
 }
 
 TEST(Registry, FindsTheRadarAndRefusesUnknownNames) {

@@ -8,6 +8,7 @@
 #include <set>
 #include <string>
 #include <thread>
+#include <tuple>
 
 #include "common/stats.h"
 #include "fmt/format.h"
@@ -133,9 +134,14 @@ TEST(TrainOptions, PendulumPresetTrainsThePendulumAndRefusesTheRadarsOptions) {
   EXPECT_EQ(p.ReplayOptions().spec, p.Spec());
   EXPECT_EQ(p.learner.network.observation_size, 3);
   EXPECT_EQ(p.curriculum, "none");
-  EXPECT_EQ(*DefaultPreset("pendulum"), "pendulum");
-  EXPECT_EQ(*DefaultPreset("radar"), "fast");
-  EXPECT_FALSE(DefaultPreset("cartpole").ok());
+  const auto named = [](const char* name) {
+    env::EnvOptions e;
+    e.name = name;
+    return e;
+  };
+  EXPECT_EQ(*DefaultPreset(named("pendulum")), "pendulum");
+  EXPECT_EQ(*DefaultPreset(named("radar")), "fast");
+  EXPECT_FALSE(DefaultPreset(named("cartpole")).ok());
 
   const double worst = -(M_PI * M_PI + 0.1 * 8 * 8 + 0.001 * 2 * 2);  // -16.2736...
   const env::OutputBounds b = p.Bounds();
@@ -171,6 +177,54 @@ TEST(TrainOptions, PendulumPresetTrainsThePendulumAndRefusesTheRadarsOptions) {
   EXPECT_NE(FromJson(nlohmann::json{{"env", "pendulum"}}, &fast).message().find("curriculum is the radar's"),
             std::string::npos);
   EXPECT_EQ(fast.learner.network.observation_size, 3);
+}
+
+// An environment from a spec file: the sb3 preset by default (SB3's SAC
+// defaults, target entropy -(action size)), networks and replay sized by it,
+// its spec kept in the JSON (a resumed run needs no file), radar presets and
+// the pendulum's refused naming it.
+TEST(TrainOptions, AnEnvironmentFromASpecFileTrainsWithTheSb3PresetAndKeepsItsSpecInJson) {
+  env::EnvOptions e;
+  e.name = "arm";
+  e.external = env::ExternalEnv{{"arm", 7, 3}, 10.0, 50, -1.0, 1.0};
+  ASSERT_EQ(*DefaultPreset(e), "sb3");
+  const TrainOptions o = *PresetOptionsFor("", e);
+  ASSERT_TRUE(o.Validate().ok()) << o.Validate();
+  EXPECT_EQ(o.preset, "sb3");
+  EXPECT_EQ(o.Spec(), (EnvSpec{"arm", 7, 3}));
+  EXPECT_EQ(o.ReplayOptions().spec, o.Spec());
+  EXPECT_EQ((std::pair{o.learner.network.observation_size, o.learner.network.action_size}), (std::pair{7, 3}));
+  EXPECT_EQ(o.learner.target_entropy, -3.0);
+  EXPECT_EQ((std::tuple{o.learner.actor_lr, o.learner.critic_lr, o.learner.gamma, o.learner.tau}),
+            (std::tuple{3e-4, 3e-4, 0.99, 0.005}));
+  EXPECT_EQ(o.curriculum, "none");
+  EXPECT_EQ(o.Bounds().min_return, -50.0);
+  EXPECT_FLOAT_EQ(o.ReplayOptions().bounds.max_abs_observation, static_cast<float>(10 * 1.001 + 1e-6));
+
+  const nlohmann::json j = o;
+  EXPECT_EQ(j["env"], "arm");
+  EXPECT_EQ(j["env_spec"]["observation_size"], 7);
+  EXPECT_EQ(EnvJson(o.env)["env_spec"], j["env_spec"]);
+  TrainOptions back;  // the radar's defaults, as a resumed run starts
+  ASSERT_TRUE(FromJson(j, &back).ok()) << FromJson(j, &back);
+  EXPECT_EQ(nlohmann::json(back), j);
+  EXPECT_EQ(back.env.external, o.env.external);
+  // A config that names a built-in environment drops the spec.
+  TrainOptions pendulum = back;
+  nlohmann::json to_pendulum = nlohmann::json(*PresetOptions("pendulum"));
+  ASSERT_TRUE(FromJson(to_pendulum, &pendulum).ok());
+  EXPECT_FALSE(pendulum.env.external.has_value());
+  EXPECT_EQ(pendulum.Spec(), (EnvSpec{"pendulum", 3, 1}));
+
+  EXPECT_EQ(PresetOptionsFor("fast", e).status().message(), "preset fast trains env radar, not arm (its preset: sb3)");
+  EXPECT_EQ(PresetOptionsFor("pendulum", e).status().message(),
+            "preset pendulum trains env pendulum, not arm (its preset: sb3)");
+  env::EnvOptions radar;
+  EXPECT_EQ(PresetOptionsFor("sb3", radar).status().message(),
+            "preset sb3 trains any environment but the radar, not radar (its preset: fast)");
+  env::EnvOptions pendulum_env;
+  pendulum_env.name = "pendulum";
+  EXPECT_EQ(PresetOptionsFor("sb3", pendulum_env)->Spec(), (EnvSpec{"pendulum", 3, 1}));
 }
 
 TEST(RunState, RoundTripsAndRefusesWhatIsMalformed) {

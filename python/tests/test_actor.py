@@ -6,6 +6,7 @@ raises ends the actor with its message and loses nothing acknowledged."""
 import json
 import os
 import re
+import socket
 import subprocess
 import sys
 import tempfile
@@ -67,13 +68,13 @@ class NumpyPendulum:
 
 
 class Service:
-    """`desac replay` and `desac learner` for the pendulum on free loopback ports."""
+    """`desac replay` and `desac learner` for the pendulum (or env_flags') on free loopback ports."""
 
-    def __init__(self, directory, learner_flags):
+    def __init__(self, directory, learner_flags, env_flags=("--env", "pendulum")):
         self.dir = directory
-        self.replay = self._start("replay", ["replay", "--env", "pendulum", "--listen", "127.0.0.1:0"])
+        self.replay = self._start("replay", ["replay", *env_flags, "--listen", "127.0.0.1:0"])
         self.replay_address = self._address("replay")
-        self.learner = self._start("learner", ["learner", "--env", "pendulum", "--listen", "127.0.0.1:0",
+        self.learner = self._start("learner", ["learner", *env_flags, "--listen", "127.0.0.1:0",
                                                "--replay", self.replay_address, "--out", directory + "/run",
                                                *learner_flags])
         self.learner_address = self._address("learner")
@@ -124,6 +125,65 @@ class ActorTest(unittest.TestCase):
         self.assertGreater(report["return_mean"], -500, report)
         self.assertGreaterEqual(counters["env_steps"], 6000)
         self.assertGreaterEqual(counters["policy_version"], 1)
+
+    def test_an_environment_from_a_spec_file_trains_and_its_actors_fly_the_evaluations(self):
+        # No C++ twin: replay and learner know it from its spec file alone, the
+        # learner asks the actor for every evaluation (20 episodes at 2,000,
+        # 4,000 and 6,000 updates; 100 at the end) and picks best.pt from them.
+        spec = {"name": "numpy-pendulum", "observation_size": 3, "action_size": 1, "max_abs_observation": 8,
+                "time_limit": 200, "min_reward": -16.3, "max_reward": 0}
+        json.dump(spec, open(self.dir + "/spec.json", "w"))
+        json.dump({"learner": {"actor_lr": 1e-3, "critic_lr": 1e-3, "alpha_lr": 1e-3}},
+                  open(self.dir + "/rates.json", "w"))  # the pendulum preset's rates, over sb3's
+        service = Service(self.dir, ["--algo", "sac", "--updates", "6000", "--eval-every", "2000",
+                                     "--config", self.dir + "/rates.json"],
+                          env_flags=("--env-spec", self.dir + "/spec.json"))
+        try:
+            actor = desac.Actor(NumpyPendulum(16, seed=3), replay=service.replay_address,
+                                learner=service.learner_address, seed=3)
+            actor.run()
+            self.assertEqual(service.learner.wait(timeout=180), 0)
+            counters = actor.counters
+            inserted = desac.replay_info(service.replay_address)["inserted"]
+        finally:
+            service.stop()
+        run = self.dir + "/run"
+        config = json.load(open(run + "/config.json"))
+        self.assertEqual((config["preset"], config["env"], config["env_spec"]), ("sb3", "numpy-pendulum", spec))
+        evals = [r for r in map(json.loads, open(run + "/metrics.jsonl")) if r.get("kind") == "eval"]
+        self.assertEqual([(r["update"], r["episodes"]) for r in evals], [(2000, 20), (4000, 20), (6000, 20)])
+        self.assertEqual(sum(r["best"] for r in evals), len({r["update"] for r in evals if r["best"]}))
+        self.assertTrue(os.path.exists(run + "/best.pt"))
+        report = json.load(open(run + "/eval.json"))
+        self.assertEqual((report["env"], report["episodes"]), ("numpy-pendulum", 100))
+        self.assertGreater(report["return_mean"], -500, report)
+        self.assertIn("periodic_eval", report["best"])
+        log = open(self.dir + "/learner.log").read()
+        self.assertEqual(log.count("evaluation episodes"), 4, log)
+        self.assertEqual(log.count("evaluation answered by actor 0"), 4, log)
+        # Evaluation steps (4 x at least 200 steps of 16 environments) never reach the replay.
+        self.assertLessEqual(inserted, counters["env_steps"])
+        self.assertGreaterEqual(inserted, 6000)
+
+    def test_the_example_of_docs_environments_md_runs_as_written(self):
+        # The docs' own text, on free ports; its point mass learns to hold the
+        # origin: above -60, where pushing nothing scores -140 and random pushes -410.
+        docs = open(os.path.join(os.environ.get("DESAC_SOURCE", "."), "docs/ENVIRONMENTS.md")).read()
+        example = re.search(r"<!-- example: point-mass -->\n```python\n(.*?)```", docs, re.S).group(1)
+        ports = []
+        for _ in range(2):
+            with socket.socket() as s:
+                s.bind(("127.0.0.1", 0))
+                ports.append(s.getsockname()[1])
+        env = dict(os.environ, REPLAY=f"127.0.0.1:{ports[0]}", LEARNER=f"127.0.0.1:{ports[1]}",
+                   PATH=os.path.dirname(os.path.abspath(DESAC_BIN)) + os.pathsep + os.environ["PATH"])
+        open(self.dir + "/example.py", "w").write(example)
+        out = subprocess.run([sys.executable, "example.py"], cwd=self.dir, env=env, capture_output=True, text=True,
+                             timeout=240)
+        self.assertEqual(out.returncode, 0, out.stderr[-3000:])
+        mean = float(re.search(r"^mean return (\S+)$", out.stdout, re.M).group(1))
+        self.assertGreater(mean, -60, out.stdout)
+        self.assertEqual(json.load(open(self.dir + "/runs/point-mass/eval.json"))["episodes"], 100)
 
     def test_an_environment_of_another_shape_is_refused_in_one_line(self):
         service = Service(self.dir, ["--algo", "sac", "--updates", "100000"])
