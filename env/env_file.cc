@@ -25,10 +25,10 @@ absl::StatusOr<ExternalEnv> ExternalEnvFromJson(const nlohmann::json& j) {
                                               "time_limit", "min_reward",       "max_reward"};
   for (const auto& [key, value] : j.items()) {
     if (!kKeys.count(key)) {
-      return absl::InvalidArgumentError(fmt::format(
-          "env spec: unknown key '{}' (known: name, observation_size, action_size, max_abs_observation, "
-          "time_limit, min_reward, max_reward)",
-          key));
+      return absl::InvalidArgumentError(
+          fmt::format("env spec: unknown key '{}' (known: name, observation_size, action_size, max_abs_observation, "
+                      "time_limit, min_reward, max_reward)",
+                      key));
     }
   }
   const auto missing = [](const char* key, const char* type) {
@@ -66,7 +66,8 @@ absl::StatusOr<EnvOptions> ReadEnvSpecFile(const std::string& path) {
   const nlohmann::json j = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded()) return absl::InvalidArgumentError(fmt::format("env spec file '{}': not valid JSON", path));
   absl::StatusOr<ExternalEnv> e = ExternalEnvFromJson(j);
-  if (!e.ok()) return absl::InvalidArgumentError(fmt::format("env spec file '{}': {}", path, std::string(e.status().message())));
+  if (!e.ok())
+    return absl::InvalidArgumentError(fmt::format("env spec file '{}': {}", path, std::string(e.status().message())));
   EnvOptions options;
   options.name = e->spec.name;
   options.external = std::move(*e);

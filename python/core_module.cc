@@ -117,6 +117,63 @@ class RadarVecEnvCore {
   env::VecEnv env_;
 };
 
+// Any registry environment by name (env::MakeBatchEnv), for desac.VecEnv. A
+// reseed makes new environments: views taken before it are of the old ones,
+// which the views keep alive.
+class BatchEnvCore {
+ public:
+  BatchEnvCore(const std::string& name, int64_t num_envs, uint64_t seed) : num_envs_(num_envs) {
+    options_.name = name;
+    Reseed(seed);
+  }
+
+  void Reseed(uint64_t seed) {
+    env_ = std::shared_ptr<env::BatchEnv>(ValueOr(env::MakeBatchEnv(options_, num_envs_, seed)));
+    ended_ = false;
+  }
+  void SetParameters(const EnvParameters& parameters) {
+    if (auto s = env_->SetParameters(parameters); !s.ok()) Raise(s);
+  }
+  void Step(const FloatArray& actions) {
+    const int a = spec().action_size;
+    if (actions.size() != num_envs_ * a) {
+      throw py::value_error(fmt::format("actions must hold ({}, {}) values, got {}", num_envs_, a, actions.size()));
+    }
+    const float* x = actions.data();
+    for (py::ssize_t i = 0; i < actions.size(); ++i) {
+      if (std::isnan(x[i])) throw py::value_error(fmt::format("actions[{}] is NaN", i / a));
+    }
+    {
+      py::gil_scoped_release release;
+      env_->Step(x);
+    }
+    const env::Outcome* o = env_->outcomes();
+    ended_ = std::any_of(o, o + num_envs_, [](env::Outcome x) { return x != env::Outcome::kRunning; });
+  }
+
+  const EnvSpec& spec() const { return env_->spec(); }
+  int64_t size() const { return num_envs_; }
+  bool episodes_ended() const { return ended_; }
+  double max_abs_observation() const { return ValueOr(env::OutputBoundsOf(options_)).max_abs_observation; }
+  // A read-only view of one of the environment's buffers, keeping it alive.
+  template <typename T>
+  py::array View(const T* data, bool rows) const {
+    std::vector<py::ssize_t> shape{num_envs_};
+    if (rows) shape.push_back(spec().observation_size);
+    auto keep = new std::shared_ptr<env::BatchEnv>(env_);
+    return ::desac::python::View(data, std::move(shape), py::capsule(keep, [](void* p) {
+                                   delete static_cast<std::shared_ptr<env::BatchEnv>*>(p);
+                                 }));
+  }
+  const env::BatchEnv& env() const { return *env_; }
+
+ private:
+  env::EnvOptions options_;
+  const int64_t num_envs_;
+  std::shared_ptr<env::BatchEnv> env_;
+  bool ended_ = false;
+};
+
 class AgentCore {
  public:
   AgentCore(const std::string& path, uint64_t seed) : agent_(ValueOr(model::Agent::Load(path, seed))) {}
@@ -438,6 +495,29 @@ PYBIND11_MODULE(_core, m) {
       "final_returns", [](const env::VecEnv& e) { return e.final_returns(); }, false);
   view(
       "final_lengths", [](const env::VecEnv& e) { return e.final_lengths(); }, false);
+
+  py::class_<BatchEnvCore> batch(m, "BatchEnvCore");
+  batch.def(py::init<const std::string&, int64_t, uint64_t>(), py::arg("env"), py::arg("num_envs"), py::arg("seed"))
+      .def("reseed", &BatchEnvCore::Reseed, py::arg("seed"))
+      .def("set_parameters", &BatchEnvCore::SetParameters, py::arg("parameters"))
+      .def("step", &BatchEnvCore::Step, py::arg("actions"))
+      .def_property_readonly("num_envs", &BatchEnvCore::size)
+      .def_property_readonly("observation_size", [](const BatchEnvCore& e) { return e.spec().observation_size; })
+      .def_property_readonly("action_size", [](const BatchEnvCore& e) { return e.spec().action_size; })
+      .def_property_readonly("episodes_ended", &BatchEnvCore::episodes_ended)
+      .def_property_readonly("max_abs_observation", &BatchEnvCore::max_abs_observation)
+      .def_property_readonly("observations", [](const BatchEnvCore& e) { return e.View(e.env().observations(), true); })
+      .def_property_readonly("final_observations",
+                             [](const BatchEnvCore& e) { return e.View(e.env().final_observations(), true); })
+      .def_property_readonly("rewards", [](const BatchEnvCore& e) { return e.View(e.env().rewards(), false); })
+      .def_property_readonly("terminated", [](const BatchEnvCore& e) { return e.View(e.env().terminated(), false); })
+      .def_property_readonly(
+          "outcomes",
+          [](const BatchEnvCore& e) { return e.View(reinterpret_cast<const uint8_t*>(e.env().outcomes()), false); })
+      .def_property_readonly("final_returns",
+                             [](const BatchEnvCore& e) { return e.View(e.env().final_returns(), false); })
+      .def_property_readonly("final_lengths",
+                             [](const BatchEnvCore& e) { return e.View(e.env().final_lengths(), false); });
 
   py::class_<AgentCore>(m, "AgentCore")
       .def(py::init<const std::string&, uint64_t>(), py::arg("path"), py::arg("seed"))

@@ -2,7 +2,7 @@
 environments you bring, and status clients.
 
     import desac
-    env = desac.RadarVecEnv(num_envs=1024, seed=1)
+    env = desac.RadarVecEnv(num_envs=1024, seed=1)   # or desac.VecEnv("pendulum", 16, seed=1)
     obs, info = env.reset()
     obs, reward, terminated, truncated, info = env.step(actions)
     policy = desac.Policy.load("models/desac-fast-seed1.pt")
@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _core
 
-__all__ = ["Actor", "Box", "Policy", "RadarVecEnv", "OUTCOMES", "status", "replay_info"]
+__all__ = ["Actor", "Box", "Policy", "RadarVecEnv", "VecEnv", "OUTCOMES", "status", "replay_info"]
 
 # Codes of info["outcome"]: how each environment's last step ended.
 OUTCOMES = {0: "running", 1: "target", 2: "detected", 3: "timeout", 4: "terminated"}
@@ -124,6 +124,60 @@ class RadarVecEnv:
         pass
 
 
+class VecEnv:
+    """num_envs copies of a built-in environment by name ("pendulum", "radar"
+    with its default options), with Gymnasium's vector API and same-step
+    autoreset as RadarVecEnv (whose radar options and fixed buffers it lacks).
+
+    Copy i is seeded as `desac env --env NAME` seeds its episode i. Actions
+    are (num_envs, action_size) in [-1, 1] (clipped), mapped by the
+    environment (the pendulum: torque = 2 x action). The arrays returned are
+    read-only views, valid until the next call.
+    """
+
+    metadata = {"autoreset_mode": "same-step"}
+
+    def __init__(self, env, num_envs, seed=0):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self._core = _core.BatchEnvCore(env, num_envs, seed)
+        self.num_envs, self._seed, self._resets = num_envs, seed, 0
+        bound, d, a = self._core.max_abs_observation, self._core.observation_size, self._core.action_size
+        self.single_observation_space = _box(-bound, bound, (d,))
+        self.single_action_space = _box(-1.0, 1.0, (a,))
+        self.observation_space = _box(-bound, bound, (num_envs, d))
+        self.action_space = _box(-1.0, 1.0, (num_envs, a))
+
+    def reset(self, seed=None, options=None):
+        """Restarts every environment: with seed, as a new VecEnv of that seed; else from the next seed of its own."""
+        if options:
+            raise ValueError(f"VecEnv.reset takes no options, got {options!r}")
+        self._resets += 1
+        self._core.reseed(seed if seed is not None else hash((self._seed, self._resets)) & 0x7FFFFFFF)
+        return self._core.observations, {}
+
+    def step(self, actions):
+        self._core.step(np.asarray(actions, np.float32).reshape(self.num_envs, -1))
+        core = self._core
+        outcome = core.outcomes
+        info = {}
+        if core.episodes_ended:
+            ended = outcome != 0
+            rows = core.final_observations
+            final = np.empty(self.num_envs, dtype=object)
+            for i in np.flatnonzero(ended):
+                final[i] = rows[i]
+            info = {"final_observation": final, "_final_observation": ended, "episode_return": core.final_returns,
+                    "episode_length": core.final_lengths, "outcome": outcome}
+        return core.observations, core.rewards, core.terminated.view(np.bool_), outcome == 3, info
+
+    def set_parameters(self, parameters):
+        self._core.set_parameters(parameters)
+
+    def close(self):
+        pass
+
+
 class Policy:
     """A trained agent from a `desac train` checkpoint: its policy and, for DESAC, its critics."""
 
@@ -149,7 +203,7 @@ class Policy:
         return self._core.has_uncertainty
 
     def act(self, observations, deterministic=True):
-        """(n, 5) observations -> (n, 1) actions: tanh(mu), or sampled when not deterministic."""
+        """(n, observation_size) observations -> (n, action_size) actions: tanh(mu), or sampled when not deterministic."""
         return self._core.act(observations, deterministic)
 
     def uncertainty(self, observations, actions):

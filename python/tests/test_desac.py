@@ -53,6 +53,40 @@ def counts(outcomes):
     return {name: int(np.sum(outcomes == code)) for code, name in desac.OUTCOMES.items() if code}
 
 
+class VecEnvTest(unittest.TestCase):
+    def test_the_pendulum_by_name_steps_gymnasiums_equations_and_is_desac_envs(self):
+        env = desac.VecEnv("pendulum", num_envs=50, seed=7)
+        self.assertEqual((env.single_observation_space.shape, env.single_action_space.shape), ((3,), (1,)))
+        obs, _ = env.reset(seed=7)
+        rng = np.random.default_rng(0)
+        worst = 0.0
+        for _ in range(60):  # Pendulum-v1's documented step, here from the observation
+            a = rng.uniform(-1, 1, (50, 1)).astype(np.float32)
+            th, thdot, u = np.arctan2(obs[:, 1], obs[:, 0]).astype(np.float64), obs[:, 2].astype(np.float64), 2 * a[:, 0]
+            cost = ((th + np.pi) % (2 * np.pi) - np.pi) ** 2 + 0.1 * thdot ** 2 + 0.001 * u ** 2
+            thdot = np.clip(thdot + (3 * 10 / 2 * np.sin(th) + 3 * u) * 0.05, -8, 8)
+            expected = np.stack([np.cos(th + thdot * 0.05), np.sin(th + thdot * 0.05), thdot], 1)
+            obs, reward, terminated, truncated, _ = env.step(a)
+            worst = max(worst, np.abs(obs - expected).max(), np.abs(reward + cost).max())
+            self.assertFalse(terminated.any() or truncated.any())
+        self.assertLess(worst, 1e-4)
+        # Each copy's first episode (200 steps, then truncated) is `desac env`'s episode of that index.
+        env = desac.VecEnv("pendulum", 20, seed=7)
+        env.reset(seed=7)
+        returns = np.zeros(20)
+        for t in range(200):
+            _, reward, terminated, truncated, info = env.step(np.full((20, 1), 0.3, np.float32))
+            returns += reward
+            self.assertEqual(bool(truncated.all()), t == 199)
+        np.testing.assert_array_equal(info["episode_length"], 200)
+        np.testing.assert_allclose(info["episode_return"], returns, rtol=1e-6)
+        expected = desac_json("env", "--env", "pendulum", "--episodes", "20", "--seed", "7", "--policy", "constant",
+                              "--action", "0.3")
+        self.assertAlmostEqual(returns.mean(), expected["return_mean"], delta=1e-6 * abs(expected["return_mean"]))
+        with self.assertRaisesRegex(ValueError, r"unknown environment 'cartpole' \(known: radar, pendulum\)"):
+            desac.VecEnv("cartpole", 2)
+
+
 class RadarVecEnvTest(unittest.TestCase):
     def test_first_episodes_are_desac_envs_episodes(self):
         for action in (0.0, 0.3):
