@@ -80,10 +80,11 @@ struct Server {
     ReplayServerOptions o;
     o.buffer = Unlimited();
     o.stream_window_bytes = window_bytes;
-    port = *server.Start(o);
+    server = *ReplayServer::BuildAndStart(o);
+    port = server->port();
     channel = grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials());
   }
-  ReplayServer server;
+  std::unique_ptr<ReplayServer> server;
   int port = 0;
   std::shared_ptr<grpc::Channel> channel;
 };

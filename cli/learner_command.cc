@@ -77,17 +77,20 @@ int Run(LearnerFlags& f) {
   absl::StatusOr<std::unique_ptr<job::Trainer>> trainer =
       job::Trainer::Create(*built, out, resume, std::move(*sampler));
   if (!trainer.ok()) return ReportError("learner", trainer.status());
-  rpc::LearnerServer server;
+  std::unique_ptr<rpc::LearnerServer> server;
   // After the server, so that it stops serving scrapes before the server goes.
   absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("learner", f.metrics_listen);
   if (!metrics.ok()) return ReportError("learner", metrics.status());
   if (*metrics != nullptr) f.server.metrics = (*metrics)->server_metrics();
-  absl::StatusOr<int> port = server.Start(f.server, trainer->get());
-  if (!port.ok()) return ReportError("learner", port.status());
-  if (*metrics != nullptr) (*metrics)->ExposeLearner([&server] { return server.Status(); });
+  absl::StatusOr<std::unique_ptr<rpc::LearnerServer>> built_server =
+      rpc::LearnerServer::BuildAndStart(f.server, trainer->get());
+  if (!built_server.ok()) return ReportError("learner", built_server.status());
+  server = std::move(*built_server);
+  if (*metrics != nullptr) (*metrics)->ExposeLearner([s = server.get()] { return s->Status(); });
+  const int port = server->port();
   const job::TrainOptions& o = (*trainer)->options();
   spdlog::info("desac learner: listening on {}:{}; {}, batches from replay {}, writing {}{}",
-               f.server.listen.substr(0, f.server.listen.rfind(':')), *port, RunSummary(o), f.replay, out,
+               f.server.listen.substr(0, f.server.listen.rfind(':')), port, RunSummary(o), f.replay, out,
                resume ? " (resumed)" : "");
   running.store(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();
@@ -95,9 +98,9 @@ int Run(LearnerFlags& f) {
   running.store(nullptr);
   // Let subscribed actors read the final publication before the server goes.
   if (stop_on_signal.signal() == 0) {
-    (void)server.WaitUntilNoSubscribers(std::chrono::steady_clock::now() + rpc::kFinalPublicationWait);
+    (void)server->WaitUntilNoSubscribers(std::chrono::steady_clock::now() + rpc::kFinalPublicationWait);
   }
-  server.Stop();
+  server->Stop();
   if (!status.ok()) return ReportError("learner", status);
   spdlog::info("desac learner: {}; {}/checkpoint.pt", stop_on_signal.signal() != 0 ? "stopped by signal" : "done", out);
   return stop_on_signal.signal() != 0 ? f.stopped_exit_code : kExitOk;

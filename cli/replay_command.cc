@@ -62,34 +62,36 @@ int Run(ReplayFlags& f, const CLI::App& app) {
   StopOnSignal stop_on_signal([&] {
     if (rpc::ReplayServer* s = running.load()) s->Stop();
   });
-  rpc::ReplayServer server;
+  std::unique_ptr<rpc::ReplayServer> server;
   // After the server, so that it stops serving scrapes before the server goes.
   absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("replay", f.metrics_listen);
   if (!metrics.ok()) return ReportError("replay", metrics.status());
   if (*metrics != nullptr) f.server.metrics = (*metrics)->server_metrics();
   const rpc::ReplayServerOptions& options = f.server;
-  absl::StatusOr<int> port = server.Start(options);
-  if (!port.ok()) return ReportError("replay", port.status());
-  // Only a started server answers Info(): scrapes reach it from here on.
-  if (*metrics != nullptr) (*metrics)->ExposeReplay([&server] { return server.Info(); });
+  absl::StatusOr<std::unique_ptr<rpc::ReplayServer>> built = rpc::ReplayServer::BuildAndStart(options);
+  if (!built.ok()) return ReportError("replay", built.status());
+  server = std::move(*built);
+  if (*metrics != nullptr) (*metrics)->ExposeReplay([s = server.get()] { return s->Info(); });
+  const int port = server->port();
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
   spdlog::info(
       "desac replay: listening on {}:{} (environment {}, capacity {}, samples per insert {}, "
       "min size {})",
-      host, *port, options.buffer.spec.name, options.buffer.capacity, options.buffer.limiter.samples_per_insert,
+      host, port, options.buffer.spec.name, options.buffer.capacity, options.buffer.limiter.samples_per_insert,
       options.buffer.limiter.min_size_to_sample);
   if (!options.checkpoint.dir.empty()) {
-    const replay::ReplayInfo info = server.Info();
+    const replay::ReplayInfo info = server->Info();
     spdlog::info("desac replay: checkpoints to {} every {} s; {}", options.checkpoint.dir,
                  options.checkpoint.every_seconds,
                  info.checkpoint_age_seconds >= 0
                      ? fmt::format("restored {} transitions ({} inserted in all)", info.size, info.inserted)
                      : std::string("none yet, starting empty"));
   }
-  running.store(&server);
-  if (stop_on_signal.signal() != 0) server.Stop();
-  server.Wait();
-  const replay::ReplayInfo info = server.Info();
+  running.store(server.get());
+  if (stop_on_signal.signal() != 0) server->Stop();
+  server->Wait();
+  running.store(nullptr);
+  const replay::ReplayInfo info = server->Info();
   spdlog::info("desac replay: stopped; {} inserted, {} sampled, {} chunks refused", info.inserted, info.sampled,
                info.rejected_chunks);
   return kExitOk;

@@ -271,13 +271,13 @@ absl::Status LearnerServerOptions::Validate() const {
   return absl::OkStatus();
 }
 
-LearnerServer::LearnerServer() = default;
-LearnerServer::~LearnerServer() { Stop(); }
+LearnerServer::~LearnerServer() {
+  if (server_ != nullptr) Stop();  // else a BuildAndStart that failed: nothing runs
+}
 
-absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, job::Trainer* trainer) {
+absl::StatusOr<std::unique_ptr<LearnerServer>> LearnerServer::BuildAndStart(const LearnerServerOptions& options,
+                                                                            job::Trainer* trainer) {
   if (auto s = options.Validate(); !s.ok()) return s;
-  absl::MutexLock lock(&mu_);
-  if (server_ != nullptr) return absl::FailedPreconditionError("learner server already started");
   // The weights message is the largest the learner sends; it must fit the cap.
   if (const actor::Policy latest = trainer->board().Latest(); latest.weights) {
     v1::Weights message;
@@ -288,29 +288,31 @@ absl::StatusOr<int> LearnerServer::Start(const LearnerServerOptions& options, jo
                       message.ByteSizeLong(), options.max_message_bytes));
     }
   }
-  service_ = std::make_unique<LearnerServiceImpl>(trainer, options);
+  std::unique_ptr<LearnerServer> l(new LearnerServer());
+  l->service_ = std::make_unique<LearnerServiceImpl>(trainer, options);
   absl::StatusOr<StartedServer> started =
       StartServer("learner", options.listen, options.security, options.max_message_bytes, options.keepalive_ms,
-                  service_.get(), options.metrics.get());
+                  l->service_.get(), options.metrics.get());
   if (!started.ok()) return started.status();
-  server_ = std::move(started->server);
-  return started->port;
+  l->server_ = std::move(started->server);
+  l->port_ = started->port;
+  return l;
 }
 
 void LearnerServer::Stop() {
   absl::MutexLock lock(&mu_);
-  if (stopped_ || server_ == nullptr) return;
+  if (stopped_) return;
   stopped_ = true;
   service_->Stop();  // weights streams end now
   server_->Shutdown(std::chrono::system_clock::now() + kShutdownGrace);
 }
 
-int LearnerServer::actors_connected() const { return service_ ? service_->subscribers() : 0; }
+int LearnerServer::actors_connected() const { return service_->subscribers(); }
 
 job::TrainStatus LearnerServer::Status() const { return service_->Status(); }
 
 bool LearnerServer::WaitUntilNoSubscribers(std::chrono::steady_clock::time_point deadline) const {
-  return service_ == nullptr || service_->WaitUntilNoSubscribers(deadline);
+  return service_->WaitUntilNoSubscribers(deadline);
 }
 
 }  // namespace desac::rpc

@@ -46,30 +46,37 @@ class LearnerServiceImpl;
 
 class LearnerServer {
  public:
-  LearnerServer();
+  // A running server of `trainer` (which must outlive it), or nothing.
+  // InvalidArgument for bad options or weights over half the message cap,
+  // Unavailable if the address cannot be bound.
+  static absl::StatusOr<std::unique_ptr<LearnerServer>> BuildAndStart(const LearnerServerOptions& options,
+                                                                      job::Trainer* trainer);
   ~LearnerServer();
   LearnerServer(const LearnerServer&) = delete;
   LearnerServer& operator=(const LearnerServer&) = delete;
 
-  // Binds and starts serving `trainer` (which must outlive the server);
-  // returns the bound port. Unavailable if the address cannot be bound.
-  absl::StatusOr<int> Start(const LearnerServerOptions& options, job::Trainer* trainer);
+  // The bound port.
+  int port() const { return port_; }
   // Ends the weights streams (subscribers see UNAVAILABLE and may reconnect
   // elsewhere), then shuts gRPC down with a short deadline. Idempotent.
   void Stop();
 
   // Actors subscribed to the weights now.
   int actors_connected() const;
-  // What GetStatus answers (after Start).
+  // What GetStatus answers.
   job::TrainStatus Status() const;
   // Waits until every subscriber has left (after the final publication) or
   // the deadline passes; whether they left.
   bool WaitUntilNoSubscribers(std::chrono::steady_clock::time_point deadline) const;
 
  private:
+  LearnerServer() = default;
+
+  // Set before BuildAndStart returns and never again, so read without a lock.
+  std::unique_ptr<LearnerServiceImpl> service_;
+  std::unique_ptr<grpc::Server> server_;  // after service_: goes first
+  int port_ = 0;
   absl::Mutex mu_;
-  std::unique_ptr<LearnerServiceImpl> service_;  // set once by Start
-  std::unique_ptr<grpc::Server> server_ ABSL_GUARDED_BY(mu_);
   bool stopped_ ABSL_GUARDED_BY(mu_) = false;
 };
 

@@ -530,23 +530,23 @@ absl::Status ReplayServerOptions::Validate() const {
   return absl::OkStatus();
 }
 
-ReplayServer::ReplayServer() = default;
-ReplayServer::~ReplayServer() { Stop(); }
+ReplayServer::~ReplayServer() {
+  if (server_ != nullptr) Stop();  // else a BuildAndStart that failed: nothing runs
+}
 
-absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
+absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::BuildAndStart(const ReplayServerOptions& options) {
   if (auto s = options.Validate(); !s.ok()) return s;
-  absl::MutexLock lock(&mu_);
-  if (server_ != nullptr) return absl::FailedPreconditionError("replay server already started");
+  std::unique_ptr<ReplayServer> r(new ReplayServer());
   absl::StatusOr<std::unique_ptr<replay::ReplayBuffer>> buffer = replay::ReplayBuffer::Create(options.buffer);
   if (!buffer.ok()) return buffer.status();
-  buffer_ = std::move(*buffer);
+  r->buffer_ = std::move(*buffer);
   if (!options.checkpoint.dir.empty()) {
     absl::StatusOr<std::unique_ptr<replay::ReplayCheckpointer>> c =
-        replay::ReplayCheckpointer::Start(buffer_.get(), options.checkpoint);
+        replay::ReplayCheckpointer::Start(r->buffer_.get(), options.checkpoint);
     if (!c.ok()) return c.status();
-    checkpointer_ = std::move(*c);
+    r->checkpointer_ = std::move(*c);
   }
-  service_ = std::make_unique<ReplayServiceImpl>(buffer_.get(), checkpointer_.get(), options);
+  r->service_ = std::make_unique<ReplayServiceImpl>(r->buffer_.get(), r->checkpointer_.get(), options);
   // A small flow-control window (see stream_window_bytes); without the BDP
   // probe gRPC would grow it to megabytes.
   const auto window = [](grpc::ServerBuilder& builder, int bytes) {
@@ -554,19 +554,20 @@ absl::StatusOr<int> ReplayServer::Start(const ReplayServerOptions& options) {
     builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, bytes);
   };
   absl::StatusOr<StartedServer> started = StartServer(
-      "replay", options.listen, options.security, options.max_message_bytes, options.keepalive_ms, service_.get(),
+      "replay", options.listen, options.security, options.max_message_bytes, options.keepalive_ms, r->service_.get(),
       options.metrics.get(), options.stream_window_bytes > 0 ? +window : nullptr, options.stream_window_bytes);
   if (!started.ok()) return started.status();
-  server_ = std::move(started->server);
-  if (checkpointer_ != nullptr) {
-    checkpointer_->SetOnWritten([service = service_.get()](int64_t inserted) { service->Stored(inserted); });
+  r->server_ = std::move(started->server);
+  r->port_ = started->port;
+  if (r->checkpointer_ != nullptr) {
+    r->checkpointer_->SetOnWritten([service = r->service_.get()](int64_t inserted) { service->Stored(inserted); });
   }
-  return started->port;
+  return r;
 }
 
 void ReplayServer::Stop() {
   absl::MutexLock lock(&mu_);
-  if (stopped_ || server_ == nullptr) return;
+  if (stopped_) return;
   stopped_ = true;
   buffer_->Close();
   service_->RetryAll();  // waiting calls end at once (CANCELLED)
@@ -574,15 +575,8 @@ void ReplayServer::Stop() {
   if (checkpointer_ != nullptr) checkpointer_->Stop();
 }
 
-void ReplayServer::Wait() {
-  grpc::Server* server;
-  {
-    absl::MutexLock lock(&mu_);
-    server = server_.get();
-  }
-  if (server != nullptr) server->Wait();
-}
+void ReplayServer::Wait() { server_->Wait(); }
 
-replay::ReplayInfo ReplayServer::Info() const { return service_ ? service_->Info() : replay::ReplayInfo{}; }
+replay::ReplayInfo ReplayServer::Info() const { return service_->Info(); }
 
 }  // namespace desac::rpc

@@ -63,29 +63,33 @@ class ReplayServiceImpl;
 
 class ReplayServer {
  public:
-  ReplayServer();
+  // A running server, or nothing: restores the checkpoint if there is one,
+  // binds and starts serving. InvalidArgument for bad options or a checkpoint
+  // that cannot be restored, Unavailable if the address cannot be bound.
+  static absl::StatusOr<std::unique_ptr<ReplayServer>> BuildAndStart(const ReplayServerOptions& options);
   ~ReplayServer();
   ReplayServer(const ReplayServer&) = delete;
   ReplayServer& operator=(const ReplayServer&) = delete;
 
-  // Restores the checkpoint if there is one, binds and starts serving;
-  // returns the bound port. InvalidArgument for bad options or a checkpoint
-  // that cannot be restored, Unavailable if the address cannot be bound.
-  absl::StatusOr<int> Start(const ReplayServerOptions& options);
+  // The bound port.
+  int port() const { return port_; }
   // Closes the buffer (waking blocked calls), shuts gRPC down with a short
   // deadline, then writes the final checkpoint. Idempotent.
   void Stop();
   // Blocks until the server has shut down (after Stop() from another thread).
   void Wait();
-
   replay::ReplayInfo Info() const;
 
  private:
+  ReplayServer() = default;
+
+  // Set before BuildAndStart returns and never again, so read without a lock.
+  std::unique_ptr<replay::ReplayBuffer> buffer_;
+  std::unique_ptr<replay::ReplayCheckpointer> checkpointer_;  // if any
+  std::unique_ptr<ReplayServiceImpl> service_;
+  std::unique_ptr<grpc::Server> server_;  // after service_: goes first
+  int port_ = 0;
   absl::Mutex mu_;
-  std::unique_ptr<replay::ReplayBuffer> buffer_;              // set once by Start
-  std::unique_ptr<replay::ReplayCheckpointer> checkpointer_;  // set once by Start, if any
-  std::unique_ptr<ReplayServiceImpl> service_;                // set once by Start
-  std::unique_ptr<grpc::Server> server_ ABSL_GUARDED_BY(mu_);
   bool stopped_ ABSL_GUARDED_BY(mu_) = false;
 };
 

@@ -19,6 +19,7 @@
 #include "tests/support/health.h"
 #include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
+#include "tests/support/started_server.h"
 
 namespace desac::rpc {
 namespace {
@@ -57,7 +58,7 @@ class LearnerServiceTest : public ::testing::Test {
     absl::StatusOr<std::unique_ptr<job::Trainer>> t = job::Trainer::Create(Tiny(), dir_, false, std::move(buffer));
     ASSERT_TRUE(t.ok()) << t.status();
     trainer_ = std::move(*t);
-    absl::StatusOr<int> port = server_.Start(LearnerServerOptions{}, trainer_.get());
+    absl::StatusOr<int> port = testing::StartInto(&server_, LearnerServerOptions{}, trainer_.get());
     ASSERT_TRUE(port.ok()) << port.status();
     stub_ = v1::LearnerService::NewStub(
         grpc::CreateChannel(fmt::format("127.0.0.1:{}", *port), grpc::InsecureChannelCredentials()));
@@ -83,7 +84,7 @@ class LearnerServiceTest : public ::testing::Test {
   std::string dir_;
   replay::ReplayBuffer* buffer_ = nullptr;  // owned by the trainer
   std::unique_ptr<job::Trainer> trainer_;
-  LearnerServer server_;  // stops before the trainer goes
+  std::unique_ptr<LearnerServer> server_;  // stops before the trainer goes
   std::unique_ptr<v1::LearnerService::Stub> stub_;
 };
 
@@ -111,14 +112,14 @@ TEST_F(LearnerServiceTest, AMessageCapBelowTwiceTheWeightsIsRefusedAtStart) {
   LearnerServerOptions o;
   o.max_message_bytes = std::max(1024, 2 * weights_bytes - 1);
   ASSERT_GT(2 * weights_bytes, o.max_message_bytes) << "a policy of " << weights_bytes << " bytes";
-  LearnerServer small;
-  const absl::Status s = small.Start(o, trainer_.get()).status();
+  std::unique_ptr<LearnerServer> small;
+  const absl::Status s = testing::StartInto(&small, o, trainer_.get()).status();
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(s.message(), fmt::format("the policy's weights message is {} bytes, more than half of "
                                      "--max-message-bytes {}",
                                      weights_bytes, o.max_message_bytes));
   o.max_message_bytes = 2 * weights_bytes + 1024;
-  EXPECT_TRUE(small.Start(o, trainer_.get()).ok());
+  EXPECT_TRUE(testing::StartInto(&small, o, trainer_.get()).ok());
 }
 
 TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionUntilDone) {
@@ -178,10 +179,10 @@ TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionU
 // With a token, every LearnerService call without it or with another is
 // UNAUTHENTICATED and changes nothing; the health check needs none.
 TEST_F(LearnerServiceTest, WithATokenEveryCallNeedsItAndTheHealthCheckDoesNot) {
-  LearnerServer guarded;
+  std::unique_ptr<LearnerServer> guarded;
   LearnerServerOptions o;
   o.security.token = "s3cret-token";
-  const std::string address = fmt::format("127.0.0.1:{}", *guarded.Start(o, trainer_.get()));
+  const std::string address = fmt::format("127.0.0.1:{}", *testing::StartInto(&guarded, o, trainer_.get()));
   const auto deadline = [](grpc::ClientContext* c) {
     c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
   };
@@ -213,7 +214,7 @@ TEST_F(LearnerServiceTest, WithATokenEveryCallNeedsItAndTheHealthCheckDoesNot) {
   }
   EXPECT_EQ(GetStatus().episodes(), 0);  // the refused report changed nothing
   EXPECT_EQ(GetStatus().env_steps(), 0);
-  EXPECT_EQ(guarded.actors_connected(), 0);
+  EXPECT_EQ(guarded->actors_connected(), 0);
   auto stub = v1::LearnerService::NewStub(MakeChannel(address, {"s3cret-token", {}}, grpc::ChannelArguments()));
   grpc::ClientContext context;
   deadline(&context);
@@ -224,11 +225,12 @@ TEST_F(LearnerServiceTest, WithATokenEveryCallNeedsItAndTheHealthCheckDoesNot) {
 // Weights streams beyond --max-calls are refused with RESOURCE_EXHAUSTED and
 // do not count as connected actors.
 TEST_F(LearnerServiceTest, WeightsStreamsBeyondTheCapAreRefused) {
-  LearnerServer capped;
+  std::unique_ptr<LearnerServer> capped;
   LearnerServerOptions o;
   o.max_calls = 1;
-  auto stub = v1::LearnerService::NewStub(grpc::CreateChannel(
-      fmt::format("127.0.0.1:{}", *capped.Start(o, trainer_.get())), grpc::InsecureChannelCredentials()));
+  auto stub = v1::LearnerService::NewStub(
+      grpc::CreateChannel(fmt::format("127.0.0.1:{}", *testing::StartInto(&capped, o, trainer_.get())),
+                          grpc::InsecureChannelCredentials()));
   v1::WeightsRequest request;
   request.set_have_version(-1);
   grpc::ClientContext first_context, second_context;
@@ -241,7 +243,7 @@ TEST_F(LearnerServiceTest, WeightsStreamsBeyondTheCapAreRefused) {
   auto second = stub->SubscribeWeights(&second_context, request);
   EXPECT_FALSE(second->Read(&weights));
   EXPECT_EQ(second->Finish().error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
-  EXPECT_EQ(capped.actors_connected(), 1);
+  EXPECT_EQ(capped->actors_connected(), 1);
   first_context.TryCancel();
   (void)first->Finish();
   // A request no actor sends is refused, not counted.
@@ -391,13 +393,13 @@ TEST(Convert, WeightsRoundTripAndBadTensorsAreRefused) {
 }
 
 TEST(RemoteSampler, PrefetchesBatchesFromAReplayServerAndCloseWakesIt) {
-  ReplayServer server;
+  std::unique_ptr<ReplayServer> server;
   ReplayServerOptions o;
   o.buffer.spec = testing::TestSpec();
   o.buffer.capacity = 1000;
   o.buffer.limiter.samples_per_insert = 0;
   o.buffer.limiter.min_size_to_sample = 8;
-  const int port = *server.Start(o);
+  const int port = *testing::StartInto(&server, o);
   auto stub = v1::ReplayService::NewStub(
       grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials()));
   {

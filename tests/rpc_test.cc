@@ -29,6 +29,7 @@
 #include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
 #include "tests/support/scrape.h"
+#include "tests/support/started_server.h"
 
 namespace desac::rpc {
 namespace {
@@ -55,7 +56,7 @@ class ReplayServerTest : public ::testing::Test {
     o.buffer.capacity = 1000;
     o.buffer.limiter.samples_per_insert = 0;  // only the minimum size gates
     o.buffer.limiter.min_size_to_sample = 8;
-    absl::StatusOr<int> port = server_.Start(o);
+    absl::StatusOr<int> port = testing::StartInto(&server_, o);
     ASSERT_TRUE(port.ok()) << port.status();
     channel_ = grpc::CreateChannel(fmt::format("127.0.0.1:{}", *port), grpc::InsecureChannelCredentials());
     stub_ = v1::ReplayService::NewStub(channel_);
@@ -79,7 +80,7 @@ class ReplayServerTest : public ::testing::Test {
     return info;
   }
 
-  ReplayServer server_;
+  std::unique_ptr<ReplayServer> server_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::ReplayService::Stub> stub_;
 };
@@ -247,10 +248,10 @@ TEST(Metrics, AReplaysCallsAndRefusedChunksAreCountedByMethodCodeAndReason) {
   ReplayServerOptions o = Unlimited(1000);
   o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().Bounds());
   o.metrics = (*metrics)->server_metrics();
-  ReplayServer server;
-  const absl::StatusOr<int> port = server.Start(o);
+  std::unique_ptr<ReplayServer> server;
+  const absl::StatusOr<int> port = testing::StartInto(&server, o);
   ASSERT_TRUE(port.ok()) << port.status();
-  (*metrics)->ExposeReplay([&server] { return server.Info(); });
+  (*metrics)->ExposeReplay([s = server.get()] { return s->Info(); });
   auto stub = v1::ReplayService::NewStub(
       grpc::CreateChannel(fmt::format("127.0.0.1:{}", *port), grpc::InsecureChannelCredentials()));
   replay::Transitions zeros(testing::TestSpec());
@@ -291,7 +292,7 @@ TEST(Metrics, AReplaysCallsAndRefusedChunksAreCountedByMethodCodeAndReason) {
   everything["le"] = "+Inf";
   EXPECT_EQ(Value(s, "desac_grpc_server_handling_seconds_bucket", everything), 3);
   EXPECT_GT(Value(s, "desac_grpc_server_handling_seconds_sum", insert), 0);
-  server.Stop();
+  server->Stop();
 }
 
 TEST(Metrics, ABadOrBusyAddressIsAOneLineErrorNamingIt) {
@@ -309,12 +310,12 @@ TEST(Metrics, ABadOrBusyAddressIsAOneLineErrorNamingIt) {
 }
 
 TEST(ReplayServerStart, ASecondServerOnABusyPortFailsInsteadOfSharingIt) {
-  ReplayServer first, second;
-  const absl::StatusOr<int> port = first.Start(Unlimited(10));
+  std::unique_ptr<ReplayServer> first, second;
+  const absl::StatusOr<int> port = testing::StartInto(&first, Unlimited(10));
   ASSERT_TRUE(port.ok()) << port.status();
   ReplayServerOptions o = Unlimited(10);
   o.listen = fmt::format("127.0.0.1:{}", *port);
-  const absl::StatusOr<int> again = second.Start(o);
+  const absl::StatusOr<int> again = testing::StartInto(&second, o);
   EXPECT_EQ(again.status().code(), absl::StatusCode::kUnavailable);
   EXPECT_EQ(again.status().message(), fmt::format("replay server: cannot listen on 127.0.0.1:{}", *port));
 }
@@ -322,9 +323,9 @@ TEST(ReplayServerStart, ASecondServerOnABusyPortFailsInsteadOfSharingIt) {
 TEST(ReplayServerHostileInput, EveryFieldOutOfRangeIsRefusedNamingItAndChangesNothing) {
   ReplayServerOptions o = Unlimited(1000);
   o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().Bounds());
-  ReplayServer server;
-  auto stub = v1::ReplayService::NewStub(
-      grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)), grpc::InsecureChannelCredentials()));
+  std::unique_ptr<ReplayServer> server;
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(
+      fmt::format("127.0.0.1:{}", *testing::StartInto(&server, o)), grpc::InsecureChannelCredentials()));
   replay::Transitions zeros(testing::TestSpec());
   const std::vector<float> obs(5, 0.0f), action(1, 0.0f);
   for (int i = 0; i < 4; ++i) zeros.Append(obs.data(), action.data(), 0.0f, obs.data(), false, 0);
@@ -352,19 +353,19 @@ TEST(ReplayServerHostileInput, EveryFieldOutOfRangeIsRefusedNamingItAndChangesNo
   };
   for (const auto& h : hostile) {
     v1::ReplayInfo before;
-    ToProto(server.Info(), &before);
+    ToProto(server->Info(), &before);
     v1::TransitionChunk chunk = good;
     h.spoil(chunk);
     const grpc::Status s = InsertAll(*stub, {chunk});
     EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << h.named;
     EXPECT_NE(s.error_message().find(h.named), std::string::npos) << s.error_message();
     v1::ReplayInfo after;
-    ToProto(server.Info(), &after);
+    ToProto(server->Info(), &after);
     EXPECT_LE(after.rejected_chunks() - before.rejected_chunks(), 1) << h.named;
     after.set_rejected_chunks(before.rejected_chunks());
     EXPECT_EQ(after.ShortDebugString(), before.ShortDebugString()) << h.named;
   }
-  EXPECT_EQ(server.Info().size, 4);
+  EXPECT_EQ(server->Info().size, 4);
 }
 
 // With a checkpoint folder a chunk is acknowledged once a checkpoint on disk
@@ -394,8 +395,8 @@ TEST(ReplayServerAcks, ComeWithTheCheckpointAndResendsAreStoredOnce) {
     return i;
   };
   {
-    ReplayServer server;
-    const int port = *server.Start(o);
+    std::unique_ptr<ReplayServer> server;
+    const int port = *testing::StartInto(&server, o);
     auto stub = v1::ReplayService::NewStub(
         grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials()));
     std::vector<v1::InsertAck> acks;
@@ -411,8 +412,8 @@ TEST(ReplayServerAcks, ComeWithTheCheckpointAndResendsAreStoredOnce) {
     EXPECT_EQ(acks.back().rows(), 4);
     EXPECT_EQ(info(*stub).inserted(), 20);
   }
-  ReplayServer restarted;
-  const int port = *restarted.Start(o);
+  std::unique_ptr<ReplayServer> restarted;
+  const int port = *testing::StartInto(&restarted, o);
   auto stub = v1::ReplayService::NewStub(
       grpc::CreateChannel(fmt::format("127.0.0.1:{}", port), grpc::InsecureChannelCredentials()));
   EXPECT_EQ(info(*stub).size(), 20);
@@ -447,8 +448,8 @@ TEST_F(ReplayServerTest, ServesTheStandardHealthService) {
 TEST(ReplayServerAuth, EveryCallNeedsTheTokenAndTheHealthCheckDoesNot) {
   ReplayServerOptions o = Unlimited(100);
   o.security.token = "s3cret-token";
-  ReplayServer server;
-  const std::string address = fmt::format("127.0.0.1:{}", *server.Start(o));
+  std::unique_ptr<ReplayServer> server;
+  const std::string address = fmt::format("127.0.0.1:{}", *testing::StartInto(&server, o));
   v1::TransitionChunk chunk;
   ToProto(testing::RandomTransitions(4, 1), &chunk);
   const auto deadline = [](grpc::ClientContext* c) {
@@ -479,10 +480,10 @@ TEST(ReplayServerAuth, EveryCallNeedsTheTokenAndTheHealthCheckDoesNot) {
     EXPECT_TRUE(testing::HealthCheck(channel, &serving).ok());
     EXPECT_TRUE(serving);
   }
-  EXPECT_EQ(server.Info().inserted, 0);
+  EXPECT_EQ(server->Info().inserted, 0);
   auto stub = v1::ReplayService::NewStub(MakeChannel(address, {"s3cret-token", {}}, grpc::ChannelArguments()));
   EXPECT_TRUE(testing::InsertAll(*stub, {chunk}).ok());
-  EXPECT_EQ(server.Info().inserted, 4);
+  EXPECT_EQ(server->Info().inserted, 4);
 }
 
 // Calls held open beyond --max-calls are refused with RESOURCE_EXHAUSTED; a
@@ -494,9 +495,9 @@ TEST(ReplayServerLimits, CallsBeyondTheCapAreRefusedAndSlotsComeBack) {
   o.buffer.limiter.samples_per_insert = 0;
   o.buffer.limiter.min_size_to_sample = 50;  // nothing to sample: streams wait
   o.max_calls = 2;
-  ReplayServer server;
-  auto stub = v1::ReplayService::NewStub(
-      grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)), grpc::InsecureChannelCredentials()));
+  std::unique_ptr<ReplayServer> server;
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(
+      fmt::format("127.0.0.1:{}", *testing::StartInto(&server, o)), grpc::InsecureChannelCredentials()));
   v1::SampleRequest request;
   request.set_batch_size(4);
   std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
@@ -508,7 +509,7 @@ TEST(ReplayServerLimits, CallsBeyondTheCapAreRefusedAndSlotsComeBack) {
   };
   open();
   open();
-  ASSERT_TRUE(testing::WaitUntil([&] { return server.Info().blocked_samples == 2; }, std::chrono::seconds(10)));
+  ASSERT_TRUE(testing::WaitUntil([&] { return server->Info().blocked_samples == 2; }, std::chrono::seconds(10)));
   open();  // the third
   v1::TransitionChunk batch;
   EXPECT_FALSE(streams[2]->Read(&batch));
@@ -544,9 +545,9 @@ TEST(ReplayServerLimits, ChunksBeyondTheInFlightBytesAreRefusedAndTheirBytesCome
   o.buffer.limiter.min_size_to_sample = 1;
   o.max_message_bytes = static_cast<int>(bytes) + 1024;
   o.max_in_flight_bytes = 2 * bytes + bytes / 2;  // room for two held chunks
-  ReplayServer server;
-  auto stub = v1::ReplayService::NewStub(
-      grpc::CreateChannel(fmt::format("127.0.0.1:{}", *server.Start(o)), grpc::InsecureChannelCredentials()));
+  std::unique_ptr<ReplayServer> server;
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(
+      fmt::format("127.0.0.1:{}", *testing::StartInto(&server, o)), grpc::InsecureChannelCredentials()));
   struct Call {
     grpc::ClientContext context;
     std::unique_ptr<grpc::ClientReaderWriter<v1::TransitionChunk, v1::InsertAck>> stream;
@@ -559,12 +560,12 @@ TEST(ReplayServerLimits, ChunksBeyondTheInFlightBytesAreRefusedAndTheirBytesCome
     EXPECT_TRUE(calls.back()->stream->Write(chunk));
   };
   const auto blocked = [&](int64_t n) {
-    return testing::WaitUntil([&] { return server.Info().blocked_inserts == n; }, std::chrono::seconds(10));
+    return testing::WaitUntil([&] { return server->Info().blocked_inserts == n; }, std::chrono::seconds(10));
   };
   send();
   send();
   ASSERT_TRUE(blocked(2));
-  const int64_t inserted = server.Info().inserted;
+  const int64_t inserted = server->Info().inserted;
   send();  // the third: 3 x bytes > the limit
   const grpc::Status refused = calls[2]->stream->Finish();
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
@@ -573,8 +574,8 @@ TEST(ReplayServerLimits, ChunksBeyondTheInFlightBytesAreRefusedAndTheirBytesCome
                                                      bytes, 3 * bytes)),
             std::string::npos)
       << refused.error_message();
-  EXPECT_EQ(server.Info().inserted, inserted);
-  EXPECT_EQ(server.Info().blocked_inserts, 2);
+  EXPECT_EQ(server->Info().inserted, inserted);
+  EXPECT_EQ(server->Info().blocked_inserts, 2);
   calls[0]->context.TryCancel();
   (void)calls[0]->stream->Finish();
   ASSERT_TRUE(blocked(1));
@@ -599,8 +600,8 @@ TEST(Auth, ABindBeyondLoopbackNeedsATokenOrInsecure) {
   ReplayServerOptions o;
   o.buffer.spec = testing::TestSpec();
   o.listen = "0.0.0.0:0";
-  ReplayServer server;
-  EXPECT_EQ(server.Start(o).status().code(), absl::StatusCode::kFailedPrecondition);
+  std::unique_ptr<ReplayServer> server;
+  EXPECT_EQ(testing::StartInto(&server, o).status().code(), absl::StatusCode::kFailedPrecondition);
 }
 
 // TLS material made by deploy/make-tls.sh, once per suite: the deployment's
@@ -637,7 +638,7 @@ class ReplayServerTls : public ::testing::Test {
     TlsFiles files = Files("ours");
     files.require_client_certificate = mtls;
     o.security.tls = Load(files);
-    absl::StatusOr<int> port = server_.Start(o);
+    absl::StatusOr<int> port = testing::StartInto(&server_, o);
     EXPECT_TRUE(port.ok()) << port.status();
     return fmt::format("127.0.0.1:{}", port.value_or(0));
   }
@@ -650,7 +651,7 @@ class ReplayServerTls : public ::testing::Test {
     return stub->Info(&context, v1::InfoRequest{}, &info);
   }
 
-  ReplayServer server_;
+  std::unique_ptr<ReplayServer> server_;
 };
 
 TEST_F(ReplayServerTls, APlaintextClientAndOneTrustingAnotherCaFailTheCaOfTheDeploymentGetsIn) {
@@ -715,7 +716,7 @@ TEST_F(ReplayServerTls, ARotatedCertificateReachesNewConnectionsWithoutARestart)
   ReplayServerOptions o = Unlimited(100);
   o.security.token = "s3cret-token";
   o.security.tls = Load({dir + "/cert.pem", dir + "/key.pem", dir + "/ca.pem", false, /*reload_seconds=*/1});
-  const absl::StatusOr<int> port = server_.Start(o);
+  const absl::StatusOr<int> port = testing::StartInto(&server_, o);
   ASSERT_TRUE(port.ok()) << port.status();
   const std::string address = fmt::format("127.0.0.1:{}", *port);
   Tls old_ca, new_ca;
@@ -747,14 +748,14 @@ TEST_F(ReplayServerTls, AClientWatchingItsCaFileReconnectsToARotatedServer) {
   ASSERT_TRUE(InfoUntilOk(read_once_channel).ok());
 
   // The server comes back on its port with the new material; the client's CA file is replaced.
-  server_.Stop();
-  server_.Wait();
+  server_->Stop();
+  server_->Wait();
   ReplayServerOptions o = Unlimited(100);
   o.listen = address;
   o.security.token = "s3cret-token";
   o.security.tls = Load(Files("theirs"));
-  ReplayServer rotated;
-  ASSERT_TRUE(rotated.Start(o).ok());
+  std::unique_ptr<ReplayServer> rotated;
+  ASSERT_TRUE(testing::StartInto(&rotated, o).ok());
   InstallTls(Dir("theirs"), client_dir);
   const grpc::Status reconnected = InfoUntilOk(watching_channel);
   EXPECT_TRUE(reconnected.ok()) << reconnected.error_message();
@@ -763,7 +764,7 @@ TEST_F(ReplayServerTls, AClientWatchingItsCaFileReconnectsToARotatedServer) {
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
   v1::ReplayInfo info;
   EXPECT_FALSE(stub->Info(&context, v1::InfoRequest{}, &info).ok());  // its handshakes fail
-  rotated.Stop();
+  rotated->Stop();
   std::filesystem::remove_all(client_dir);
 }
 
@@ -886,11 +887,11 @@ TEST_F(ReplayServerTest, StopWakesABlockedSamplerAndIsIdempotent) {
     return stub_->Sample(&context, request, &batch).error_code();
   });
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
-  while (server_.Info().blocked_samples == 0 && std::chrono::steady_clock::now() < deadline) {
+  while (server_->Info().blocked_samples == 0 && std::chrono::steady_clock::now() < deadline) {
     std::this_thread::yield();
   }
-  server_.Stop();
-  server_.Stop();
+  server_->Stop();
+  server_->Stop();
   ASSERT_EQ(blocked.wait_for(std::chrono::seconds(10)), std::future_status::ready);
   EXPECT_NE(blocked.get(), grpc::StatusCode::OK);
 }
@@ -922,10 +923,10 @@ TEST_F(ReplayServerTest, HeldBackStreamsTakeNoThreadAndLeaveWhenCancelled) {
   }
   const auto waited = [&](int64_t n) {
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-    while (server_.Info().blocked_samples != n && std::chrono::steady_clock::now() < deadline) {
+    while (server_->Info().blocked_samples != n && std::chrono::steady_clock::now() < deadline) {
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
-    return server_.Info().blocked_samples;
+    return server_->Info().blocked_samples;
   };
   ASSERT_EQ(waited(kStreams), kStreams);  // the buffer is below its minimum size
   EXPECT_LT(ThreadCount() - before, kStreams / 4) << "threads before " << before;
