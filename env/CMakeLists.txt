@@ -6,3 +6,9 @@ desac_library(desac_env
 # clone and the scalar path compute the same bits; no errno from sqrt and no
 # floating-point traps, so GCC may turn selects into branch-free code.
 target_compile_options(desac_env PRIVATE -O3 -ffp-contract=off -fno-math-errno -fno-trapping-math)
+# ThreadSanitizer cannot run target_clones' ifunc resolver, which the loader
+# calls before the sanitizer's runtime starts (scripts/check-tsan.sh); the
+# kernel touches only the arrays its one caller hands it.
+if(CMAKE_CXX_FLAGS MATCHES "-fsanitize=thread")
+  set_source_files_properties(radar_kernel.cc PROPERTIES COMPILE_OPTIONS "-fno-sanitize=thread")
+endif()

@@ -56,7 +56,7 @@ TrainProgress ProgressFromMetricsRow(const nlohmann::json& row);
 // ARCHITECTURE.md's status fields.
 struct TrainStatus {
   std::string algo;
-  int64_t train_steps = 0, total_train_steps = 0, env_steps = 0, weights_version = 0;
+  int64_t updates = 0, total_updates = 0, env_steps = 0, policy_version = 0;
   double updates_per_second = 0, env_steps_per_second = 0;  // over the last ~10 s
   int actors_connected = 0;                                 // actor threads; the learner service counts remote ones
   int64_t replay_size = 0, replay_capacity = 0;
@@ -82,10 +82,10 @@ struct TrainStatus {
 template <typename Status, typename F>
 void ForEachStatusField(Status& s, F&& f) {
   f("algo", s.algo);
-  f("train_steps", s.train_steps);
-  f("total_train_steps", s.total_train_steps);
+  f("updates", s.updates);
+  f("total_updates", s.total_updates);
   f("env_steps", s.env_steps);
-  f("weights_version", s.weights_version);
+  f("policy_version", s.policy_version);
   f("updates_per_second", s.updates_per_second);
   f("env_steps_per_second", s.env_steps_per_second);
   f("actors_connected", s.actors_connected);

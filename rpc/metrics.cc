@@ -32,8 +32,8 @@ struct NamedField {
 
 // Units in the names (Prometheus' conventions); the fields not listed need none.
 const NamedField kLearnerNames[] = {
-    {"train_steps", {"desac_learner_updates_total", true}},
-    {"total_train_steps", {"desac_learner_planned_updates", false}},
+    {"updates", {"desac_learner_updates_total", true}},
+    {"total_updates", {"desac_learner_planned_updates", false}},
     {"env_steps", {"desac_learner_env_steps_total", true}},
     {"replay_size", {"desac_learner_replay_size_transitions", false}},
     {"replay_capacity", {"desac_learner_replay_capacity_transitions", false}},
@@ -57,7 +57,7 @@ const NamedField kReplayNames[] = {
 const NamedField kActorNames[] = {
     {"env_steps", {"desac_actor_env_steps_total", true}},
     {"episodes", {"desac_actor_episodes_total", true}},
-    {"policy_version", {"desac_actor_weights_version", false}},
+    {"policy_version", {"desac_actor_policy_version", false}},
     {"chunks_sent", {"desac_actor_chunks_sent_total", true}},
     {"transitions_sent", {"desac_actor_transitions_sent_total", true}},
     {"transitions_unacknowledged", {"desac_actor_transitions_unacknowledged", false}},

@@ -44,7 +44,7 @@ while [ $(( $(date +%s) - started )) -lt $(( minutes * 60 )) ]; do
   status=$(deploy/local.sh status --run-dir "$run_dir" --json || echo '{}')
   row=$(printf '%s %s %s %s %s %s %s' "$(awk -v s=$(( $(date +%s) - started )) 'BEGIN {printf "%.1f", s / 60}')" \
     "$(rss_mb "${pid[replay]}")" \
-    "$(rss_mb "${pid[learner]}")" "$(jq -r '.train_steps // -1' <<< "$status")" \
+    "$(rss_mb "${pid[learner]}")" "$(jq -r '.updates // -1' <<< "$status")" \
     "$(jq -r '.env_steps // -1' <<< "$status")" "$(jq -r '.actors_connected // -1' <<< "$status")" \
     "$(jq -r '.replay_size // -1' <<< "$status")")
   samples+=("$row")

@@ -81,7 +81,7 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
         s = Status(learner_address);
         // Episode reports trail the data by up to a report interval (more on a
         // loaded machine), so env_steps is waited for too.
-        return s.is_object() && s["train_steps"] > 150 && s["actors_connected"] == 2 && s["env_steps"] > 256 &&
+        return s.is_object() && s["updates"] > 150 && s["actors_connected"] == 2 && s["env_steps"] > 256 &&
                LoggedVersion(dir + "/actor0.log") > 1 && LoggedVersion(dir + "/actor1.log") > 1;
       },
       seconds(120)))
@@ -89,7 +89,7 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
       << ReadFile(dir + "/learner.log") << ReadFile(dir + "/actor1.log");
   EXPECT_EQ(s["algo"], "desac");
   EXPECT_GT(s["env_steps"].get<int64_t>(), 256);
-  EXPECT_GT(s["weights_version"].get<int64_t>(), 1);
+  EXPECT_GT(s["policy_version"].get<int64_t>(), 1);
   EXPECT_GT(s["replay_size"].get<int64_t>(), 256);
   EXPECT_EQ(s["curriculum_stage"], 2);
   EXPECT_EQ(s["detection_scale"], 9.0);
@@ -118,11 +118,11 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
 
   actor1->Signal(SIGKILL);
   EXPECT_EQ(actor1->Wait(seconds(10)), 128 + SIGKILL);
-  const int64_t steps_after_kill = s["train_steps"].get<int64_t>();
+  const int64_t steps_after_kill = s["updates"].get<int64_t>();
   ASSERT_TRUE(WaitUntil(
       [&] {
         s = Status(learner_address);
-        return s.is_object() && s["actors_connected"] == 1 && s["train_steps"] > steps_after_kill + 100;
+        return s.is_object() && s["actors_connected"] == 1 && s["updates"] > steps_after_kill + 100;
       },
       seconds(60)))
       << s.dump();
@@ -283,7 +283,7 @@ TEST(Distributed, APendulumRunGoesThroughTheServiceAndARadarActorIsRefused) {
   ASSERT_TRUE(WaitUntil(
       [&] {
         s = Status(learner_address);
-        return s.is_object() && s["train_steps"] > 0;
+        return s.is_object() && s["updates"] > 0;
       },
       seconds(120)))
       << s.dump() << ReadFile(dir + "/learner.log");
@@ -556,10 +556,10 @@ TEST(Deploy, LocalShStartsReportsAndStopsEverything) {
       [&] {
         const auto [rc, out] = Shell(fmt::format("{} status --json --run-dir {}/run", prefix, dir));
         s = nlohmann::json::parse(out, nullptr, false);
-        if (rc != 0 || !s.is_object() || s["train_steps"] == 0) return false;
+        if (rc != 0 || !s.is_object() || s["updates"] == 0) return false;
         if (first.is_null()) first = s;
-        return s["weights_version"] > 1 && s["train_steps"] > first["train_steps"] &&
-               s["env_steps"] > first["env_steps"] && s["actors_connected"] == 2;
+        return s["policy_version"] > 1 && s["updates"] > first["updates"] && s["env_steps"] > first["env_steps"] &&
+               s["actors_connected"] == 2;
       },
       seconds(120)))
       << s.dump() << ReadFile(dir + "/run/logs/learner.log");
@@ -594,7 +594,7 @@ TEST(Deploy, LocalShStopsSixteenActorsCleanly) {
       [&] {
         const auto [rc, out] = Shell(fmt::format("{} status --json --run-dir {}/run", prefix, dir));
         s = nlohmann::json::parse(out, nullptr, false);
-        return rc == 0 && s.is_object() && s["actors_connected"] == 16 && s["train_steps"] > 0;
+        return rc == 0 && s.is_object() && s["actors_connected"] == 16 && s["updates"] > 0;
       },
       seconds(180)))
       << s.dump() << ReadFile(dir + "/run/logs/learner.log");

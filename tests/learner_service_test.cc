@@ -171,8 +171,8 @@ TEST_F(LearnerServiceTest, SubscribersGetTheNewestWeightsAtOnceThenEveryVersionU
   }
   EXPECT_EQ(seen.back().version(), 30);
   const v1::Status s = GetStatus();
-  EXPECT_EQ(s.train_steps(), 30);
-  EXPECT_EQ(s.weights_version(), 30);
+  EXPECT_EQ(s.updates(), 30);
+  EXPECT_EQ(s.policy_version(), 30);
   EXPECT_TRUE(s.done());
 }
 
@@ -317,8 +317,8 @@ TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
   EXPECT_DOUBLE_EQ(s.recent_return_mean(), 50.0);
   EXPECT_DOUBLE_EQ(s.recent_detection_rate(), 1.0 / 3.0);
   EXPECT_EQ(s.algo(), "desac");
-  EXPECT_EQ(s.train_steps(), 0);
-  EXPECT_EQ(s.total_train_steps(), 30);
+  EXPECT_EQ(s.updates(), 0);
+  EXPECT_EQ(s.total_updates(), 30);
   EXPECT_EQ(s.replay_capacity(), 1000);
   EXPECT_EQ(s.actors_connected(), 0);
   EXPECT_GT(s.uptime_seconds(), 0.0);
@@ -328,9 +328,9 @@ TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
 TEST(StatusMessage, HasEveryFieldOfArchitectureMd) {
   const google::protobuf::Descriptor* d = v1::Status::descriptor();
   for (const char* name : {"algo",
-                           "train_steps",
+                           "updates",
                            "env_steps",
-                           "weights_version",
+                           "policy_version",
                            "updates_per_second",
                            "env_steps_per_second",
                            "actors_connected",
@@ -489,7 +489,7 @@ TEST(RemoteLearner, AFakeReplaySendingMismatchedFieldsGetsAnErrorNotACrash) {
   EXPECT_EQ(run.code(), absl::StatusCode::kFailedPrecondition) << run;
   EXPECT_NE(run.message().find("batch from the replay refused: field sizes disagree"), std::string::npos) << run;
   EXPECT_EQ(trainer->Status().refused_batches, 3);
-  EXPECT_EQ(trainer->Status().train_steps, 0);
+  EXPECT_EQ(trainer->Status().updates, 0);
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
 }
 

@@ -141,8 +141,8 @@ TEST(Reliability, AKilledLearnerResumesWithNewerVersionsAndNoDuplicateRows) {
   ASSERT_TRUE(WaitUntil(
       [&] {
         const nlohmann::json s = testing::Status(learner_address);
-        if (!s.is_object() || s["train_steps"].get<int64_t>() < 500) return false;
-        before = s["weights_version"].get<int64_t>();
+        if (!s.is_object() || s["updates"].get<int64_t>() < 500) return false;
+        before = s["policy_version"].get<int64_t>();
         return true;
       },
       seconds(120)))
@@ -160,8 +160,8 @@ TEST(Reliability, AKilledLearnerResumesWithNewerVersionsAndNoDuplicateRows) {
       [&] {
         const nlohmann::json s = testing::Status(learner_address);
         if (!s.is_object()) return false;
-        after = s["weights_version"].get<int64_t>();
-        steps_after = s["train_steps"].get<int64_t>();
+        after = s["policy_version"].get<int64_t>();
+        steps_after = s["updates"].get<int64_t>();
         return true;
       },
       seconds(60)))
@@ -177,7 +177,7 @@ TEST(Reliability, AKilledLearnerResumesWithNewerVersionsAndNoDuplicateRows) {
   ASSERT_TRUE(WaitUntil(
       [&] {
         const nlohmann::json s = testing::Status(learner_address);
-        return s.is_object() && s["train_steps"].get<int64_t>() >= steps_after + 100;
+        return s.is_object() && s["updates"].get<int64_t>() >= steps_after + 100;
       },
       seconds(120)))
       << ReadFile(dir + "/learner2.log");

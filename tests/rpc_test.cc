@@ -126,7 +126,7 @@ Proto ExpectFieldListIsTheProto(ForEach&& for_each) {
 TEST(StatusConversion, EveryListedFieldIsTheProtoFieldOfThatNameAndRoundTrips) {
   const v1::Status wire =
       ExpectFieldListIsTheProto<job::TrainStatus, v1::Status>([](auto& s, auto&& f) { job::ForEachStatusField(s, f); });
-  EXPECT_EQ(wire.weights_version(), 5);  // the fifth listed field
+  EXPECT_EQ(wire.policy_version(), 5);  // the fifth listed field
   EXPECT_EQ(wire.algo(), "desac");
   EXPECT_TRUE(wire.done());
 }
@@ -193,7 +193,7 @@ TEST_F(ReplayServerTest, MalformedChunksAreRefusedWholeWithInvalidArgument) {
 // INVALID_ARGUMENT naming its transition and field, and every Info field but
 // the refusal count is exactly as before.
 TEST(Metrics, EveryStatusFieldHasItsOwnNameAndOnlyCountersEndInTotal) {
-  EXPECT_EQ(LearnerMetricName("train_steps").name, "desac_learner_updates_total");
+  EXPECT_EQ(LearnerMetricName("updates").name, "desac_learner_updates_total");
   EXPECT_EQ(ReplayMetricName("size").name, "desac_replay_size");
   EXPECT_EQ(ReplayMetricName("inserted").name, "desac_replay_inserted_transitions_total");
   EXPECT_EQ(ActorMetricName("env_steps").name, "desac_actor_env_steps_total");

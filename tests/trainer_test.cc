@@ -614,9 +614,9 @@ TEST(Trainer, PublishedVersionsOnlyGrowAcrossAResume) {
   ASSERT_TRUE(t->Run([&](const TrainProgress& p) {
                  if (p.updates >= saved + 40) t->Stop();
                }).ok());
-  EXPECT_GE(t->Status().weights_version, saved + 521);
+  EXPECT_GE(t->Status().policy_version, saved + 521);
   const int64_t now = std::stoll(testing::ReadFile(dir + "/published_version"));
-  EXPECT_EQ(now, t->Status().weights_version);
+  EXPECT_EQ(now, t->Status().policy_version);
   // Metrics rows stay one per update across the resume.
   std::set<int64_t> updates;
   for (const nlohmann::json& row : ReadLines(dir + "/metrics.jsonl")) {
@@ -669,7 +669,7 @@ TEST(Trainer, RefusedBatchesAreSkippedAndTooManyInARowStopTheRun) {
   EXPECT_NE(s.message().find("stopping after 4 updates in a row skipped"), std::string::npos) << s;
   EXPECT_NE(s.message().find("weights version 1000000 is newer than the learner's 5"), std::string::npos) << s;
   const TrainStatus status = t->Status();
-  EXPECT_EQ(status.train_steps, 5);
+  EXPECT_EQ(status.updates, 5);
   EXPECT_EQ(status.refused_batches, 5);
   EXPECT_EQ(status.skipped_updates, 0);
   EXPECT_TRUE(Learner::Load(dir + "/checkpoint.pt", {}).ok());
@@ -692,7 +692,7 @@ TEST(Trainer, NonFiniteUpdatesAreSkippedAndTooManyInARowStopTheRun) {
   const TrainStatus status = t->Status();
   EXPECT_GE(status.skipped_updates, 3);
   EXPECT_EQ(status.refused_batches, 0);
-  EXPECT_LT(status.train_steps, 3);
+  EXPECT_LT(status.updates, 3);
   absl::StatusOr<std::unique_ptr<Learner>> saved = Learner::Load(dir + "/checkpoint.pt", {});
   ASSERT_TRUE(saved.ok()) << saved.status();
   for (float w : (*saved)->ActorParameters()) ASSERT_TRUE(std::isfinite(w));

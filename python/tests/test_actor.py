@@ -165,6 +165,36 @@ class ActorTest(unittest.TestCase):
         self.assertLessEqual(inserted, counters["env_steps"])
         self.assertGreaterEqual(inserted, 6000)
 
+    def test_a_learner_whose_actors_do_not_answer_an_evaluation_goes_on_without_it(self):
+        class RefusesEvaluations(NumpyPendulum):
+            def reset(self, seed=None, options=None):
+                if seed is not None and seed >= 2_000_000:  # the learner's periodic evaluation seeds
+                    raise ValueError("no evaluations here")
+                return super().reset(seed, options)
+
+        spec = {"name": "numpy-pendulum", "observation_size": 3, "action_size": 1, "max_abs_observation": 8,
+                "time_limit": 200}
+        json.dump(spec, open(self.dir + "/spec.json", "w"))
+        json.dump({"eval_wait_seconds": 1}, open(self.dir + "/wait.json", "w"))
+        service = Service(self.dir, ["--algo", "sac", "--updates", "100000", "--eval-every", "300",
+                                     "--config", self.dir + "/wait.json"],
+                          env_flags=("--env-spec", self.dir + "/spec.json"))
+        try:
+            actor = desac.Actor(RefusesEvaluations(8, seed=3), replay=service.replay_address,
+                                learner=service.learner_address)
+            with self.assertRaisesRegex(RuntimeError, "the environment's reset raised ValueError: no evaluations"):
+                actor.run()
+            deadline, log = time.monotonic() + 60, ""
+            while "training goes on without it" not in log and time.monotonic() < deadline:
+                time.sleep(0.1)
+                log = open(self.dir + "/learner.log").read()
+            self.assertIsNone(service.learner.poll())  # still up, waiting for batches
+        finally:
+            service.stop()
+        self.assertIn("update 300: no actor answered the evaluation of update 300 within 1 s; training goes on "
+                      "without it", log)
+        self.assertFalse([r for r in map(json.loads, open(self.dir + "/run/metrics.jsonl")) if r.get("kind") == "eval"])
+
     def test_the_example_of_docs_environments_md_runs_as_written(self):
         # The docs' own text, on free ports; its point mass learns to hold the
         # origin: above -60, where pushing nothing scores -140 and random pushes -410.
