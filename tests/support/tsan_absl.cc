@@ -92,7 +92,8 @@ void Mutex::Await(const Condition& cond) {
   Acquired(this);
 }
 bool Mutex::AwaitWithTimeout(const Condition& cond, Duration timeout) {
-  static const AwaitForFn real = Real<AwaitForFn>(DESAC_ABSL("5Mutex16AwaitWithTimeoutERKNS0_9ConditionENS0_8DurationE"));
+  static const AwaitForFn real =
+      Real<AwaitForFn>(DESAC_ABSL("5Mutex16AwaitWithTimeoutERKNS0_9ConditionENS0_8DurationE"));
   Releasing(this);
   Guarded g{this, &cond};
   const bool met = real(this, g.Wrapped(), timeout);
@@ -100,7 +101,8 @@ bool Mutex::AwaitWithTimeout(const Condition& cond, Duration timeout) {
   return met;
 }
 bool Mutex::AwaitWithDeadline(const Condition& cond, Time deadline) {
-  static const AwaitUntilFn real = Real<AwaitUntilFn>(DESAC_ABSL("5Mutex17AwaitWithDeadlineERKNS0_9ConditionENS0_4TimeE"));
+  static const AwaitUntilFn real =
+      Real<AwaitUntilFn>(DESAC_ABSL("5Mutex17AwaitWithDeadlineERKNS0_9ConditionENS0_4TimeE"));
   Releasing(this);
   Guarded g{this, &cond};
   const bool met = real(this, g.Wrapped(), deadline);
