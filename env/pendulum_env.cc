@@ -75,6 +75,15 @@ PendulumVecEnv::PendulumVecEnv(const PendulumOptions& options, int64_t n, uint64
   }
 }
 
+absl::Status PendulumVecEnv::Reset(uint64_t seed) {
+  for (int64_t i = 0; i < size(); ++i) {
+    rng_[i] = common::Random(EnvSeed(seed + static_cast<uint64_t>(i), 0, 0));
+    outcomes_[i] = Outcome::kRunning;
+    ResetOne(i);
+  }
+  return absl::OkStatus();
+}
+
 void PendulumVecEnv::ResetOne(int64_t i) {
   theta_[i] = -kPi + 2 * kPi * rng_[i].Uniform();
   thetadot_[i] = -1.0 + 2.0 * rng_[i].Uniform();

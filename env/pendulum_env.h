@@ -45,6 +45,8 @@ class PendulumVecEnv final : public BatchEnv {
                                                uint64_t actor_id = 0, uint64_t first_env_index = 0);
 
   void Step(const float* actions) override;
+  // Environment i restarts as environment 0 of a run seeded seed + i would.
+  absl::Status Reset(uint64_t seed) override;
   // The pendulum takes no parameters: any is refused.
   absl::Status CheckParameters(const EnvParameters& parameters) const override;
   absl::Status SetParameters(const EnvParameters& parameters) override;

@@ -377,6 +377,37 @@ TEST(ActorCore, EvaluatesEpisodesOfTheRequestsSeedsWithTheDeterministicPolicy) {
   EXPECT_EQ(pendulum->Evaluate({1, 2, 0}, &again).message(), "environment pendulum cannot be reset with a seed");
 }
 
+// The built-in pendulum takes seeds as a Gymnasium vector env does, so an
+// evaluation's episode j is seed + j's whatever K: K = 4 and K = 3 fly the
+// same seven episodes (to the float rounding of a policy batch's size).
+TEST(ActorCore, APendulumEvaluationDoesNotDependOnTheNumberOfEnvironments) {
+  std::vector<std::vector<env::EpisodeRecord>> runs;
+  for (int k : {4, 3}) {
+    ActorCoreOptions o = Options(0);
+    o.network.observation_size = 3;
+    o.env.name = "pendulum";
+    o.envs = k;
+    std::unique_ptr<ActorCore> core = *ActorCore::Create(o);
+    model::WeightsSnapshot w = PolicyWeights(3, 1);
+    w.tensors[0].shape = {8, 3};
+    w.tensors[0].values.resize(24);
+    ASSERT_TRUE(core->SetPolicy(w, {}).ok());
+    runs.emplace_back();
+    ASSERT_TRUE(core->Evaluate({7, 7, 500}, &runs.back()).ok());
+  }
+  ASSERT_EQ(runs[0].size(), 7u);
+  for (int j = 0; j < 7; ++j) {
+    EXPECT_EQ(runs[0][j].length, 200);
+    // The batched policy rounds by batch size: equal to float precision over 200 steps.
+    EXPECT_NEAR(runs[0][j].episode_return, runs[1][j].episode_return, 1e-6 * std::abs(runs[0][j].episode_return)) << j;
+  }
+  // Episode j starts where a pendulum run of seed 500 + j starts.
+  env::PendulumVecEnv fresh = *env::PendulumVecEnv::Create({}, 1, 503);
+  env::PendulumVecEnv reset = *env::PendulumVecEnv::Create({}, 4, 1);
+  ASSERT_TRUE(reset.Reset(500).ok());
+  EXPECT_TRUE(std::equal(fresh.observations(), fresh.observations() + 3, reset.observations() + 9));
+}
+
 // The loop answers a policy's evaluation request once, however long that
 // policy stays the newest, and its episodes reach neither the sink nor the
 // training counts.
