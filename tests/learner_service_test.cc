@@ -325,6 +325,50 @@ TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
   EXPECT_FLOAT_EQ(s.alpha(), 0.1);  // the initial temperature, before any update
 }
 
+// A RemoteActor against a running replay and this learner: it applies the
+// learner's weights, every transition it counts as sent is in the replay,
+// and Stop() ends its run with OK; a replay that refuses its token ends the
+// run with the server's code and says so.
+TEST_F(LearnerServiceTest, ARemoteActorStreamsWhatItCountsAndAReplayRefusingItsTokenEndsItsRun) {
+  ReplayServerOptions r;
+  r.buffer.spec = testing::TestSpec();
+  r.buffer.capacity = 100'000;
+  r.buffer.limiter.samples_per_insert = 0;
+  r.buffer.limiter.min_size_to_sample = 1;
+  r.security.token = "right";
+  std::unique_ptr<ReplayServer> replay;
+  const int replay_port = *testing::StartInto(&replay, r);
+
+  RemoteActorOptions o;
+  o.replay = fmt::format("127.0.0.1:{}", replay_port);
+  o.learner = fmt::format("127.0.0.1:{}", server_->port());
+  o.core.envs = 4;
+  o.chunk = 64;
+  o.security.token = "right";
+  RemoteActor actor(o);
+  absl::Status run;
+  std::thread t([&] { run = actor.Run(); });
+  const auto deadline = Clock::now() + std::chrono::seconds(60);
+  while (actor.counters().transitions_sent.load() < 1'024 && Clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  actor.Stop();
+  t.join();
+  EXPECT_TRUE(run.ok()) << run;
+  const int64_t sent = actor.counters().transitions_sent.load();
+  EXPECT_GE(sent, 1'024);
+  EXPECT_EQ(sent % 64, 0);  // whole chunks of 16 steps of 4 environments
+  EXPECT_GE(replay->Info().inserted, sent);
+  EXPECT_EQ(actor.counters().policy_version.load(), trainer_->Status().policy_version);
+
+  o.security.token = "wrong";
+  RemoteActor refused(o);
+  const absl::Status s = refused.Run();
+  EXPECT_EQ(s.code(), absl::StatusCode::kUnauthenticated) << s;
+  EXPECT_NE(s.message().find("replay 127.0.0.1:"), std::string::npos) << s;
+  EXPECT_EQ(refused.counters().transitions_sent.load(), 0);
+}
+
 TEST(StatusMessage, HasEveryFieldOfArchitectureMd) {
   const google::protobuf::Descriptor* d = v1::Status::descriptor();
   for (const char* name : {"algo",
