@@ -27,8 +27,9 @@ ActorCoreOptions Options(int id) {
   return o;
 }
 
-// The actor network of Options() (5 -> 8 -> 8 -> 2) with weights from `seed`.
-model::WeightsSnapshot PolicyWeights(uint64_t seed, int64_t version) {
+// The actor network of Options() (5 -> 8 -> 8 -> 2, or `observations` -> ...)
+// with weights from `seed`.
+model::WeightsSnapshot PolicyWeights(uint64_t seed, int64_t version, int64_t observations = 5) {
   common::Random random(seed);
   model::WeightsSnapshot w;
   w.version = version;
@@ -39,7 +40,7 @@ model::WeightsSnapshot PolicyWeights(uint64_t seed, int64_t version) {
     for (float& v : values) v = random.Uniform(-0.5f, 0.5f);
     w.tensors.push_back({name, std::move(shape), std::move(values)});
   };
-  add("trunk.0.weight", {8, 5});
+  add("trunk.0.weight", {8, observations});
   add("trunk.0.bias", {8});
   add("trunk.2.weight", {8, 8});
   add("trunk.2.bias", {8});
@@ -370,10 +371,7 @@ TEST(ActorCore, EvaluatesEpisodesOfTheRequestsSeedsWithTheDeterministicPolicy) {
   ActorCoreOptions p = o;
   p.network.observation_size = 3;
   std::unique_ptr<ActorCore> pendulum = *ActorCore::Create(p, std::make_unique<FailingAtThirdStep>(4));
-  model::WeightsSnapshot w3 = PolicyWeights(3, 1);
-  w3.tensors[0].shape = {8, 3};
-  w3.tensors[0].values.resize(24);
-  ASSERT_TRUE(pendulum->SetPolicy(w3, {}).ok());
+  ASSERT_TRUE(pendulum->SetPolicy(PolicyWeights(3, 1, /*observations=*/3), {}).ok());
   EXPECT_EQ(pendulum->Evaluate({1, 2, 0}, &again).message(), "environment pendulum cannot be reset with a seed");
 }
 
@@ -388,10 +386,7 @@ TEST(ActorCore, APendulumEvaluationDoesNotDependOnTheNumberOfEnvironments) {
     o.env.name = "pendulum";
     o.envs = k;
     std::unique_ptr<ActorCore> core = *ActorCore::Create(o);
-    model::WeightsSnapshot w = PolicyWeights(3, 1);
-    w.tensors[0].shape = {8, 3};
-    w.tensors[0].values.resize(24);
-    ASSERT_TRUE(core->SetPolicy(w, {}).ok());
+    ASSERT_TRUE(core->SetPolicy(PolicyWeights(3, 1, /*observations=*/3), {}).ok());
     runs.emplace_back();
     ASSERT_TRUE(core->Evaluate({7, 7, 500}, &runs.back()).ok());
   }
