@@ -369,6 +369,61 @@ TEST_F(LearnerServiceTest, ARemoteActorStreamsWhatItCountsAndAReplayRefusingItsT
   EXPECT_EQ(refused.counters().transitions_sent.load(), 0);
 }
 
+// A replay with a checkpoint folder acknowledges only what a checkpoint
+// holds; stopped and restarted on its port, it restores them, the actor
+// reconnects and resends what was not acknowledged, and nothing is stored
+// twice: the replay holds at least what the actor counts as sent and at most
+// that plus what still awaits acknowledgement.
+TEST_F(LearnerServiceTest, ARemoteActorResendsWhatARestartedReplayDidNotAcknowledgeAndNothingTwice) {
+  ReplayServerOptions r;
+  r.buffer.spec = testing::TestSpec();
+  r.buffer.capacity = 1'000'000;
+  r.buffer.limiter.samples_per_insert = 0;
+  r.buffer.limiter.min_size_to_sample = 1;
+  r.checkpoint.dir = dir_ + "-replay";
+  r.checkpoint.every_seconds = 0.2;
+  std::filesystem::remove_all(r.checkpoint.dir);
+  std::filesystem::create_directories(r.checkpoint.dir);
+  std::unique_ptr<ReplayServer> replay;
+  const int port = *testing::StartInto(&replay, r);
+  r.listen = fmt::format("127.0.0.1:{}", port);
+
+  RemoteActorOptions o;
+  o.replay = r.listen;
+  o.learner = fmt::format("127.0.0.1:{}", server_->port());
+  o.core.envs = 4;
+  o.chunk = 64;
+  o.first_backoff_ms = 20;
+  o.max_backoff_ms = 100;
+  RemoteActor actor(o);
+  absl::Status run;
+  std::thread t([&] { run = actor.Run(); });
+  const auto sent_at_least = [&](int64_t n) {
+    const auto deadline = Clock::now() + std::chrono::seconds(60);
+    while (actor.counters().transitions_sent.load() < n && Clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return actor.counters().transitions_sent.load() >= n;
+  };
+  const bool started = sent_at_least(512);
+  replay->Stop();  // its final checkpoint holds what it stored; some acknowledgements never leave
+  replay.reset();
+  const int64_t before = actor.counters().transitions_sent.load();
+  const absl::StatusOr<int> restarted = testing::StartInto(&replay, r);
+  const bool went_on = restarted.ok() && sent_at_least(before + 512);
+  actor.Stop();
+  t.join();
+  ASSERT_TRUE(started && restarted.ok() && went_on) << restarted.status() << " " << before;
+  EXPECT_TRUE(run.ok()) << run;
+  const int64_t sent = actor.counters().transitions_sent.load();
+  const int64_t waiting = actor.counters().transitions_unacknowledged.load();
+  const int64_t stored = replay->Info().inserted;
+  EXPECT_GE(stored, sent);
+  EXPECT_LE(stored, sent + waiting);
+  replay.reset();  // its final checkpoint goes into the folder
+  std::filesystem::remove_all(r.checkpoint.dir);
+}
+
 TEST(StatusMessage, HasEveryFieldOfArchitectureMd) {
   const google::protobuf::Descriptor* d = v1::Status::descriptor();
   for (const char* name : {"algo",
