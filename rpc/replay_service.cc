@@ -323,10 +323,18 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
   // reaction on a finished call).
   void OnCancel() override {
     const bool queued = service_->Withdraw(this);
+    Reaction next = [] {};
     {
       absl::MutexLock lock(&mu_);
       cancelled_ = true;
+      // An end that waited for acknowledgements (the client had closed its
+      // side) comes now: no checkpoint may ever come, and no one reads them.
+      if (end_ && end_->after_acks) {
+        end_->after_acks = false;
+        next = Pump();
+      }
     }
+    next();
     if (queued) {
       ReaderDone();
       End(grpc::Status::CANCELLED, /*after_acks=*/false);

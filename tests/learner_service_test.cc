@@ -5,6 +5,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <filesystem>
+#include <future>
 #include <thread>
 
 #include "desac.grpc.pb.h"
@@ -420,8 +421,11 @@ TEST_F(LearnerServiceTest, ARemoteActorResendsWhatARestartedReplayDidNotAcknowle
   const int64_t stored = replay->Info().inserted;
   EXPECT_GE(stored, sent);
   EXPECT_LE(stored, sent + waiting);
-  replay.reset();  // its final checkpoint goes into the folder
+  // With every checkpoint failing from here, the replay still stops: streams
+  // that waited for a checkpoint's acknowledgement end when cancelled.
   std::filesystem::remove_all(r.checkpoint.dir);
+  auto stopped = std::async(std::launch::async, [&] { replay.reset(); });
+  EXPECT_EQ(stopped.wait_for(std::chrono::seconds(20)), std::future_status::ready);
 }
 
 TEST(StatusMessage, HasEveryFieldOfArchitectureMd) {
