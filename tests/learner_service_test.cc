@@ -82,6 +82,24 @@ class LearnerServiceTest : public ::testing::Test {
     return stub_->ReportEpisodes(&context, report, &summary);
   }
 
+  // An actor of 4 radar environments, 64 transitions a chunk, against `replay` and this learner.
+  RemoteActorOptions ActorOptions(const std::string& replay) const {
+    RemoteActorOptions o;
+    o.replay = replay;
+    o.learner = fmt::format("127.0.0.1:{}", server_->port());
+    o.core.envs = 4;
+    o.chunk = 64;
+    return o;
+  }
+  // Whether `actor` counts `n` transitions sent within a minute.
+  static bool SentAtLeast(const RemoteActor& actor, int64_t n) {
+    const auto deadline = Clock::now() + std::chrono::seconds(60);
+    while (actor.counters().transitions_sent.load() < n && Clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return actor.counters().transitions_sent.load() >= n;
+  }
+
   std::string dir_;
   replay::ReplayBuffer* buffer_ = nullptr;  // owned by the trainer
   std::unique_ptr<job::Trainer> trainer_;
@@ -331,28 +349,17 @@ TEST_F(LearnerServiceTest, EpisodeReportsReachTheStatusAndBadOnesAreRefused) {
 // and Stop() ends its run with OK; a replay that refuses its token ends the
 // run with the server's code and says so.
 TEST_F(LearnerServiceTest, ARemoteActorStreamsWhatItCountsAndAReplayRefusingItsTokenEndsItsRun) {
-  ReplayServerOptions r;
-  r.buffer.spec = testing::TestSpec();
-  r.buffer.capacity = 100'000;
-  r.buffer.limiter.samples_per_insert = 0;
-  r.buffer.limiter.min_size_to_sample = 1;
+  ReplayServerOptions r = testing::UnlimitedReplay(100'000);
   r.security.token = "right";
   std::unique_ptr<ReplayServer> replay;
   const int replay_port = *testing::StartInto(&replay, r);
 
-  RemoteActorOptions o;
-  o.replay = fmt::format("127.0.0.1:{}", replay_port);
-  o.learner = fmt::format("127.0.0.1:{}", server_->port());
-  o.core.envs = 4;
-  o.chunk = 64;
+  RemoteActorOptions o = ActorOptions(fmt::format("127.0.0.1:{}", replay_port));
   o.security.token = "right";
   RemoteActor actor(o);
   absl::Status run;
   std::thread t([&] { run = actor.Run(); });
-  const auto deadline = Clock::now() + std::chrono::seconds(60);
-  while (actor.counters().transitions_sent.load() < 1'024 && Clock::now() < deadline) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
+  SentAtLeast(actor, 1'024);
   actor.Stop();
   t.join();
   EXPECT_TRUE(run.ok()) << run;
@@ -376,11 +383,7 @@ TEST_F(LearnerServiceTest, ARemoteActorStreamsWhatItCountsAndAReplayRefusingItsT
 // twice: the replay holds at least what the actor counts as sent and at most
 // that plus what still awaits acknowledgement.
 TEST_F(LearnerServiceTest, ARemoteActorResendsWhatARestartedReplayDidNotAcknowledgeAndNothingTwice) {
-  ReplayServerOptions r;
-  r.buffer.spec = testing::TestSpec();
-  r.buffer.capacity = 1'000'000;
-  r.buffer.limiter.samples_per_insert = 0;
-  r.buffer.limiter.min_size_to_sample = 1;
+  ReplayServerOptions r = testing::UnlimitedReplay(1'000'000);
   r.checkpoint.dir = dir_ + "-replay";
   r.checkpoint.every_seconds = 0.2;
   std::filesystem::remove_all(r.checkpoint.dir);
@@ -389,29 +392,18 @@ TEST_F(LearnerServiceTest, ARemoteActorResendsWhatARestartedReplayDidNotAcknowle
   const int port = *testing::StartInto(&replay, r);
   r.listen = fmt::format("127.0.0.1:{}", port);
 
-  RemoteActorOptions o;
-  o.replay = r.listen;
-  o.learner = fmt::format("127.0.0.1:{}", server_->port());
-  o.core.envs = 4;
-  o.chunk = 64;
+  RemoteActorOptions o = ActorOptions(r.listen);
   o.first_backoff_ms = 20;
   o.max_backoff_ms = 100;
   RemoteActor actor(o);
   absl::Status run;
   std::thread t([&] { run = actor.Run(); });
-  const auto sent_at_least = [&](int64_t n) {
-    const auto deadline = Clock::now() + std::chrono::seconds(60);
-    while (actor.counters().transitions_sent.load() < n && Clock::now() < deadline) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    return actor.counters().transitions_sent.load() >= n;
-  };
-  const bool started = sent_at_least(512);
+  const bool started = SentAtLeast(actor, 512);
   replay->Stop();  // its final checkpoint holds what it stored; some acknowledgements never leave
   replay.reset();
   const int64_t before = actor.counters().transitions_sent.load();
   const absl::StatusOr<int> restarted = testing::StartInto(&replay, r);
-  const bool went_on = restarted.ok() && sent_at_least(before + 512);
+  const bool went_on = restarted.ok() && SentAtLeast(actor, before + 512);
   actor.Stop();
   t.join();
   ASSERT_TRUE(started && restarted.ok() && went_on) << restarted.status() << " " << before;

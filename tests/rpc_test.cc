@@ -37,17 +37,6 @@ namespace {
 using testing::InsertAll;
 using testing::Value;
 
-// A replay of the test spec without a rate limiter: every chunk goes in at
-// once, one row suffices to sample.
-ReplayServerOptions Unlimited(int64_t capacity) {
-  ReplayServerOptions o;
-  o.buffer.spec = testing::TestSpec();
-  o.buffer.capacity = capacity;
-  o.buffer.limiter.samples_per_insert = 0;
-  o.buffer.limiter.min_size_to_sample = 1;
-  return o;
-}
-
 class ReplayServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -245,7 +234,7 @@ TEST(Metrics, DocsListEveryName) {
 TEST(Metrics, AReplaysCallsAndRefusedChunksAreCountedByMethodCodeAndReason) {
   absl::StatusOr<std::unique_ptr<Metrics>> metrics = Metrics::Start("127.0.0.1:0");
   ASSERT_TRUE(metrics.ok()) << metrics.status();
-  ReplayServerOptions o = Unlimited(1000);
+  ReplayServerOptions o = testing::UnlimitedReplay(1000);
   o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().Bounds());
   o.metrics = (*metrics)->server_metrics();
   std::unique_ptr<ReplayServer> server;
@@ -311,9 +300,9 @@ TEST(Metrics, ABadOrBusyAddressIsAOneLineErrorNamingIt) {
 
 TEST(ReplayServerStart, ASecondServerOnABusyPortFailsInsteadOfSharingIt) {
   std::unique_ptr<ReplayServer> first, second;
-  const absl::StatusOr<int> port = testing::StartInto(&first, Unlimited(10));
+  const absl::StatusOr<int> port = testing::StartInto(&first, testing::UnlimitedReplay(10));
   ASSERT_TRUE(port.ok()) << port.status();
-  ReplayServerOptions o = Unlimited(10);
+  ReplayServerOptions o = testing::UnlimitedReplay(10);
   o.listen = fmt::format("127.0.0.1:{}", *port);
   const absl::StatusOr<int> again = testing::StartInto(&second, o);
   EXPECT_EQ(again.status().code(), absl::StatusCode::kUnavailable);
@@ -321,7 +310,7 @@ TEST(ReplayServerStart, ASecondServerOnABusyPortFailsInsteadOfSharingIt) {
 }
 
 TEST(ReplayServerHostileInput, EveryFieldOutOfRangeIsRefusedNamingItAndChangesNothing) {
-  ReplayServerOptions o = Unlimited(1000);
+  ReplayServerOptions o = testing::UnlimitedReplay(1000);
   o.buffer.bounds = job::TransitionBoundsFor(job::TrainOptions().Bounds());
   std::unique_ptr<ReplayServer> server;
   auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(
@@ -446,7 +435,7 @@ TEST_F(ReplayServerTest, ServesTheStandardHealthService) {
 // With a token, every ReplayService call without it or with another is
 // UNAUTHENTICATED and changes nothing; the health check needs none.
 TEST(ReplayServerAuth, EveryCallNeedsTheTokenAndTheHealthCheckDoesNot) {
-  ReplayServerOptions o = Unlimited(100);
+  ReplayServerOptions o = testing::UnlimitedReplay(100);
   o.security.token = "s3cret-token";
   std::unique_ptr<ReplayServer> server;
   const std::string address = fmt::format("127.0.0.1:{}", *testing::StartInto(&server, o));
@@ -633,7 +622,7 @@ class ReplayServerTls : public ::testing::Test {
   }
   // A server with a token, our certificate and, if asked, mTLS; its address.
   std::string Start(bool mtls) {
-    ReplayServerOptions o = Unlimited(100);
+    ReplayServerOptions o = testing::UnlimitedReplay(100);
     o.security.token = "s3cret-token";
     TlsFiles files = Files("ours");
     files.require_client_certificate = mtls;
@@ -713,7 +702,7 @@ grpc::Status InfoUntilOk(const std::shared_ptr<grpc::Channel>& channel) {
 TEST_F(ReplayServerTls, ARotatedCertificateReachesNewConnectionsWithoutARestart) {
   const std::string dir = Dir("rotating");
   InstallTls(Dir("ours"), dir);
-  ReplayServerOptions o = Unlimited(100);
+  ReplayServerOptions o = testing::UnlimitedReplay(100);
   o.security.token = "s3cret-token";
   o.security.tls = Load({dir + "/cert.pem", dir + "/key.pem", dir + "/ca.pem", false, /*reload_seconds=*/1});
   const absl::StatusOr<int> port = testing::StartInto(&server_, o);
@@ -750,7 +739,7 @@ TEST_F(ReplayServerTls, AClientWatchingItsCaFileReconnectsToARotatedServer) {
   // The server comes back on its port with the new material; the client's CA file is replaced.
   server_->Stop();
   server_->Wait();
-  ReplayServerOptions o = Unlimited(100);
+  ReplayServerOptions o = testing::UnlimitedReplay(100);
   o.listen = address;
   o.security.token = "s3cret-token";
   o.security.tls = Load(Files("theirs"));
