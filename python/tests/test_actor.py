@@ -197,7 +197,7 @@ class ActorTest(unittest.TestCase):
 
     def test_the_example_of_docs_environments_md_runs_as_written(self):
         # The docs' own text, on free ports; its point mass learns to hold the
-        # origin: above -60, where pushing nothing scores -140 and random pushes -410.
+        # origin: above -60, where a mass left at its start (E x^2 = 4/3) costs about -133.
         docs = open(os.path.join(os.environ.get("DESAC_SOURCE", "."), "docs/ENVIRONMENTS.md")).read()
         example = re.search(r"<!-- example: point-mass -->\n```python\n(.*?)```", docs, re.S).group(1)
         ports = []
