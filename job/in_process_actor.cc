@@ -14,9 +14,9 @@ absl::StatusOr<std::optional<actor::Policy>> BoardPolicySource::Newest(int64_t a
 }
 
 absl::Status ReplayBufferSink::Put(const replay::Transitions& chunk) {
-  int64_t inserted = 0, sampled = 0;
-  const absl::Status s = buffer_.Insert(chunk, replay::kNoDeadline, &inserted, &sampled);
-  if (s.ok()) sampled_.store(sampled);
+  replay::InsertProgress progress;
+  const absl::Status s = buffer_.Insert(chunk, replay::kNoDeadline, &progress);
+  if (s.ok()) sampled_.store(progress.sampled);
   return s;
 }
 

@@ -67,6 +67,9 @@ double PolicyLag(const replay::Transitions& batch, int64_t version) {
   return lag / static_cast<double>(batch.size());
 }
 
+// How long SettleActors waits for the actor threads.
+constexpr auto kSettleWait = std::chrono::seconds(5);
+
 }  // namespace
 
 struct Trainer::Impl {
@@ -99,6 +102,11 @@ struct Trainer::Impl {
   void Publish(bool finished);
   void CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended);
   void ActorThread(int actor_id);
+  // With in-process actors, waits until each is held back by the limiter
+  // with its next chunk, so that their step and episode counts are those the
+  // learner's batches imply, whatever the threads' timing: the rows and
+  // checkpoints of one seed are the same. Bounded: a late actor only costs that.
+  void SettleActors() const;
   absl::Mutex actor_error_mu;
   absl::Status actor_error ABSL_GUARDED_BY(actor_error_mu);  // the first actor thread's that failed
   // The learner's checkpoint and, with_replay, the in-process replay beside it.
@@ -145,6 +153,11 @@ void Trainer::Impl::Publish(bool finished) {
   board.Publish(std::move(p));
 }
 
+void Trainer::Impl::SettleActors() const {
+  if (local_replay == nullptr) return;
+  local_replay->AwaitWaitingInserts(options.actor_threads, Clock::now() + kSettleWait);
+}
+
 void Trainer::Impl::CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended) {
   const int64_t before = env_steps.fetch_add(steps);
   // Remote actors learn that the warm-up is over from a publication.
@@ -174,6 +187,7 @@ void Trainer::Impl::ActorThread(int actor_id) {
 }
 
 absl::Status Trainer::Impl::SaveCheckpoint(double seconds, bool with_replay) {
+  SettleActors();
   RunState state;
   state.options = options;
   state.env_steps = env_steps.load();
@@ -360,6 +374,7 @@ absl::Status Trainer::Impl::Skip(const absl::Status& why, bool refused_batch) {
 }
 
 TrainProgress Trainer::Impl::Progress(const Interval& interval, const learner::UpdateReport& last, double seconds) {
+  SettleActors();
   const double length = Seconds(Clock::now() - interval.start);
   TrainProgress p;
   p.updates = last.update;
@@ -602,6 +617,7 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
     m.Publish(/*finished=*/true);  // remote actors stop
     m.loop->Done();
   }
+  m.SettleActors();
   m.stop.store(true);
   m.source->Close();
   for (std::thread& t : actors) t.join();

@@ -7,6 +7,7 @@
 #include <utility>
 #include <vector>
 
+#include "absl/synchronization/notification.h"
 #include "common/deadline.h"
 #include "fmt/format.h"
 
@@ -96,59 +97,155 @@ ReplayBuffer::ReplayBuffer(const ReplayBufferOptions& options)
   storage_.Resize(options.capacity);
 }
 
-absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point deadline, int64_t* inserted,
-                                  int64_t* sampled_before) {
-  if (inserted != nullptr) *inserted = 0;
-  absl::Status valid = CheckChunk(chunk);
-  const absl::Time until = common::AbslDeadline(deadline);
-  absl::MutexLock lock(&mu_);
-  if (!valid.ok()) {
-    ++rejected_chunks_;
-    return valid;
+absl::Status ReplayBuffer::CheckChunk(const Transitions& chunk, const ChunkId& id) const {
+  if (id.writer != 0 && id.sequence < 1) {
+    return absl::InvalidArgumentError(fmt::format("chunk sequence must be >= 1, got {}", id.sequence));
   }
-  // Inserters take turns, first come first served: a chunk goes in whole (or
-  // up to its deadline) before the next one starts, so that no actor starves
-  // while the rate limiter holds them back.
-  const int64_t ticket = next_ticket_++;
-  insert_queue_.push_back(ticket);
-  const absl::Status status = InsertInTurn(chunk, ticket, until, inserted, sampled_before);
-  insert_queue_.erase(std::find(insert_queue_.begin(), insert_queue_.end(), ticket));
+  if (auto s = CheckShape(chunk); !s.ok()) return s;
+  return ValidateTransitions(chunk, options_.bounds);
+}
+
+void ReplayBuffer::Enqueue(InsertRequest* request) {
+  request->progress = {};
+  EnqueueChecked({request, nullptr}, CheckChunk(*request->chunk, request->id));
+}
+
+void ReplayBuffer::Enqueue(SampleRequest* request) { EnqueueChecked({nullptr, request}, absl::OkStatus()); }
+
+void ReplayBuffer::EnqueueChecked(Waiting w, const absl::Status& valid) {
+  Completions done;
+  {
+    absl::MutexLock lock(&mu_);
+    if (!valid.ok()) {
+      ++rejected_chunks_;
+      done.push_back({w.insert, nullptr, valid});
+    } else {
+      waiting_.push_back(w);
+      Advance(&done);  // closed: it ends with Cancelled
+    }
+  }
+  Run(done);
+}
+
+void ReplayBuffer::Advance(Completions* done) {
+  for (bool again = true; again;) {
+    again = false;
+    for (auto it = waiting_.begin(); it != waiting_.end();) {
+      absl::Status s;
+      if (it->insert != nullptr) {
+        InsertRequest& r = *it->insert;
+        const int64_t before = r.progress.rows;
+        s = InsertNow(*r.chunk, r.id, &r.progress.rows);
+        if (r.progress.rows > before || s.ok()) {
+          again |= r.progress.rows > before;
+          r.progress.inserted = limiter_.inserted();
+          r.progress.sampled = limiter_.sampled();
+        }
+      } else {
+        s = SampleNow(it->sample->n, it->sample->out);
+        again |= s.ok();
+      }
+      if (absl::IsUnavailable(s)) {
+        ++it;
+        continue;
+      }
+      done->push_back({it->insert, it->sample, s});
+      it = waiting_.erase(it);
+    }
+  }
+}
+
+void ReplayBuffer::Run(Completions& done) {
+  for (Completion& c : done) {
+    if (c.insert != nullptr) {
+      const InsertProgress progress = c.insert->progress;  // the request may be queued again in on_done
+      c.insert->on_done(c.status, progress);
+    } else {
+      c.sample->on_done(c.status);
+    }
+  }
+}
+
+template <typename Request>
+bool ReplayBuffer::WithdrawWaiting(Request* request, Request* Waiting::*field) {
+  absl::MutexLock lock(&mu_);
+  const auto it = std::find_if(waiting_.begin(), waiting_.end(), [&](const Waiting& w) { return w.*field == request; });
+  if (it == waiting_.end()) return false;
+  waiting_.erase(it);
+  return true;
+}
+
+bool ReplayBuffer::Withdraw(InsertRequest* request) { return WithdrawWaiting(request, &Waiting::insert); }
+bool ReplayBuffer::Withdraw(SampleRequest* request) { return WithdrawWaiting(request, &Waiting::sample); }
+
+namespace {
+
+// A blocking call's wait for its request's on_done, up to a deadline.
+class Wait {
+ public:
+  void Done(const absl::Status& s) {
+    status_ = s;
+    done_.Notify();
+  }
+  // False at the deadline; then the caller withdraws the request, or, if it
+  // was no longer waiting, calls Finish.
+  bool Until(absl::Time until) { return done_.WaitForNotificationWithDeadline(until); }
+  absl::Status Finish() {
+    done_.WaitForNotification();
+    return status_;
+  }
+
+ private:
+  absl::Notification done_;
+  absl::Status status_;
+};
+
+}  // namespace
+
+absl::Status ReplayBuffer::Insert(const Transitions& chunk, Clock::time_point deadline, InsertProgress* progress,
+                                  const ChunkId& id) {
+  Wait wait;
+  InsertRequest request{&chunk, id, [&wait](const absl::Status& s, const InsertProgress&) { wait.Done(s); }, {}};
+  Enqueue(&request);
+  const absl::Status status = wait.Until(common::AbslDeadline(deadline)) || !Withdraw(&request)
+                                  ? wait.Finish()
+                                  : absl::DeadlineExceededError(fmt::format(
+                                        "replay insert: rate limiter still full at the deadline; {} of {} inserted",
+                                        request.progress.rows, chunk.size()));
+  if (progress != nullptr) *progress = request.progress;
   return status;
 }
 
-absl::Status ReplayBuffer::InsertInTurn(const Transitions& chunk, int64_t ticket, absl::Time until, int64_t* inserted,
-                                        int64_t* sampled_before) {
-  const auto may_insert = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    return closed_ || (insert_queue_.front() == ticket && limiter_.CanInsert(1));
-  };
-  for (int64_t i = 0; i < chunk.size(); ++i) {
-    if (!may_insert()) {
-      ++blocked_inserts_;
-      const bool ready = mu_.AwaitWithDeadline(absl::Condition(&may_insert), until);
-      --blocked_inserts_;
-      if (!ready) {
-        return absl::DeadlineExceededError(
-            fmt::format("replay insert: rate limiter still full at the deadline; {} of {} inserted", i, chunk.size()));
-      }
-    }
-    if (closed_) return absl::CancelledError(fmt::format("replay buffer closed; {} of {} inserted", i, chunk.size()));
-    InsertRow(chunk, i);
-    if (inserted != nullptr) *inserted = i + 1;
-  }
-  if (sampled_before != nullptr) *sampled_before = limiter_.sampled();
-  return absl::OkStatus();
+absl::Status ReplayBuffer::Sample(int64_t n, Transitions* out, Clock::time_point deadline) {
+  Wait wait;
+  SampleRequest request{n, out, [&wait](const absl::Status& s) { wait.Done(s); }};
+  Enqueue(&request);
+  if (wait.Until(common::AbslDeadline(deadline)) || !Withdraw(&request)) return wait.Finish();
+  const ReplayInfo info = Info();
+  return absl::DeadlineExceededError(
+      fmt::format("replay sample: no batch of {} allowed by the deadline (size {}, min size {})", n, info.size,
+                  info.min_size_to_sample));
 }
 
 absl::Status ReplayBuffer::TryInsert(const Transitions& chunk, int64_t* done, const ChunkId& id) {
-  absl::Status valid = id.writer != 0 || *done == 0 ? CheckChunk(chunk) : absl::OkStatus();
-  if (valid.ok() && id.writer != 0 && id.sequence < 1) {
-    valid = absl::InvalidArgumentError(fmt::format("chunk sequence must be >= 1, got {}", id.sequence));
+  const absl::Status valid = id.writer != 0 || *done == 0 ? CheckChunk(chunk, id) : absl::OkStatus();
+  absl::Status status;
+  Completions completed;
+  {
+    absl::MutexLock lock(&mu_);
+    if (!valid.ok()) {
+      ++rejected_chunks_;
+      return valid;
+    }
+    const int64_t before = *done;
+    status = InsertNow(chunk, id, done);
+    if (*done > before) Advance(&completed);  // a waiting sample may go now
   }
-  absl::MutexLock lock(&mu_);
-  if (!valid.ok()) {
-    ++rejected_chunks_;
-    return valid;
-  }
+  Run(completed);
+  return status;
+}
+
+absl::Status ReplayBuffer::InsertNow(const Transitions& chunk, const ChunkId& id, int64_t* done) {
   if (closed_) {
     return absl::CancelledError(fmt::format("replay buffer closed; {} of {} inserted", *done, chunk.size()));
   }
@@ -162,8 +259,7 @@ absl::Status ReplayBuffer::TryInsert(const Transitions& chunk, int64_t* done, co
     if (id.sequence > position->sequence) *position = {id.sequence, 0, position->touched};
     *done = std::min(position->rows, chunk.size());
   }
-  // Blocked Insert calls came first.
-  while (*done < chunk.size() && insert_queue_.empty() && limiter_.CanInsert(1)) InsertRow(chunk, (*done)++);
+  while (*done < chunk.size() && limiter_.CanInsert(1)) InsertRow(chunk, (*done)++);
   if (position != nullptr) {
     position->rows = *done;
     position->touched = limiter_.inserted();
@@ -190,11 +286,6 @@ void ReplayBuffer::InsertRow(const Transitions& chunk, int64_t i) {
   limiter_.Inserted(1);
 }
 
-absl::Status ReplayBuffer::CheckChunk(const Transitions& chunk) const {
-  if (auto s = CheckShape(chunk); !s.ok()) return s;
-  return ValidateTransitions(chunk, options_.bounds);
-}
-
 absl::Status ReplayBuffer::CheckShape(const Transitions& chunk) const {
   if (chunk.observation_size == options_.spec.observation_size && chunk.action_size == options_.spec.action_size) {
     return absl::OkStatus();
@@ -205,27 +296,19 @@ absl::Status ReplayBuffer::CheckShape(const Transitions& chunk) const {
                   options_.spec.action_size));
 }
 
-absl::Status ReplayBuffer::Sample(int64_t n, Transitions* out, Clock::time_point deadline) {
-  const absl::Time until = common::AbslDeadline(deadline);
-  absl::MutexLock lock(&mu_);
-  const auto may_sample = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return closed_ || MaySample(n); };
-  if (!may_sample()) {
-    ++blocked_samples_;
-    const bool ready = mu_.AwaitWithDeadline(absl::Condition(&may_sample), until);
-    --blocked_samples_;
-    if (!ready) {
-      return absl::DeadlineExceededError(
-          fmt::format("replay sample: no batch of {} allowed by the deadline (size {}, min size {})", n, size_,
-                      options_.limiter.min_size_to_sample));
-    }
+absl::Status ReplayBuffer::TrySample(int64_t n, Transitions* out) {
+  absl::Status status;
+  Completions completed;
+  {
+    absl::MutexLock lock(&mu_);
+    status = SampleNow(n, out);
+    if (status.ok()) Advance(&completed);  // a waiting insert may go now
   }
-  if (closed_) return absl::CancelledError("replay buffer closed");
-  Draw(n, out);
-  return absl::OkStatus();
+  Run(completed);
+  return status;
 }
 
-absl::Status ReplayBuffer::TrySample(int64_t n, Transitions* out) {
-  absl::MutexLock lock(&mu_);
+absl::Status ReplayBuffer::SampleNow(int64_t n, Transitions* out) {
   if (closed_) return absl::CancelledError("replay buffer closed");
   if (!MaySample(n)) {
     return absl::UnavailableError(fmt::format("replay sample: no batch of {} allowed now (size {}, min size {})", n,
@@ -254,13 +337,32 @@ void ReplayBuffer::Draw(int64_t n, Transitions* out) {
 }
 
 void ReplayBuffer::ReturnSamples(int64_t n) {
+  Completions done;
+  {
+    absl::MutexLock lock(&mu_);
+    limiter_.Unsampled(n);
+    Advance(&done);
+  }
+  Run(done);
+}
+
+bool ReplayBuffer::AwaitWaitingInserts(int64_t n, Clock::time_point deadline) const {
+  const auto held = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return closed_ ||
+           std::count_if(waiting_.begin(), waiting_.end(), [](const Waiting& w) { return w.insert != nullptr; }) >= n;
+  };
   absl::MutexLock lock(&mu_);
-  limiter_.Unsampled(n);
+  return mu_.AwaitWithDeadline(absl::Condition(&held), common::AbslDeadline(deadline));
 }
 
 void ReplayBuffer::Close() {
-  absl::MutexLock lock(&mu_);
-  closed_ = true;
+  Completions done;
+  {
+    absl::MutexLock lock(&mu_);
+    closed_ = true;
+    Advance(&done);  // every waiting request ends with Cancelled
+  }
+  Run(done);
 }
 
 ReplayInfo ReplayBuffer::Info() const {
@@ -280,8 +382,7 @@ ReplayInfo ReplayBuffer::InfoLocked() const {
   info.limiter_diff = limiter_.diff();
   info.limiter_min_diff = limiter_.min_diff();
   info.limiter_max_diff = limiter_.max_diff();
-  info.blocked_inserts = blocked_inserts_;
-  info.blocked_samples = blocked_samples_;
+  for (const Waiting& w : waiting_) ++(w.insert != nullptr ? info.blocked_inserts : info.blocked_samples);
   info.closed = closed_;
   return info;
 }

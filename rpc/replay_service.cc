@@ -25,34 +25,18 @@
 namespace desac::rpc {
 namespace {
 
-// What a waiting call does once the buffer lets it go on, run outside the
-// service's lock (gRPC may run the next reaction on the same thread).
+// What a call does after a lock is released (gRPC may run the next reaction
+// on the same thread).
 using Reaction = std::function<void()>;
-
-struct Attempt {
-  bool progressed = false;       // the buffer changed: others may go on now
-  std::optional<Reaction> go;    // the call stops waiting
-  std::optional<Reaction> also;  // runs either way (an acknowledgement)
-};
 
 }  // namespace
 
 class InsertStream;
 
-// A call that waits on the buffer: the service retries it whenever the
-// buffer changed, in arrival order.
-class Waiter {
- public:
-  virtual ~Waiter() = default;
-  // Under the service's lock.
-  virtual Attempt Try(replay::ReplayBuffer& buffer) = 0;
-  virtual bool inserts() const = 0;
-};
-
-// The RPC logic on gRPC's callback API: a call the rate limiter holds back
-// waits in a queue, without a thread, until another call (or Close) changes
-// the buffer, its client cancels or its deadline passes (gRPC cancels it).
-// The buffer outlives it. Thread-safe.
+// The RPC logic on gRPC's callback API: an adapter from reactors to the
+// buffer's request queue. A call the rate limiter holds back waits there,
+// without a thread, until the buffer lets it go on, its client cancels or its
+// deadline passes (gRPC cancels it). The buffer outlives it. Thread-safe.
 class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
  public:
   // `checkpointer` (null: none) outlives it.
@@ -78,7 +62,7 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
     return reactor;
   }
 
-  // The buffer's, with the calls waiting here counted as blocked, and the newest checkpoint's.
+  // The buffer's, and the newest checkpoint's.
   replay::ReplayInfo Info() const {
     replay::ReplayInfo info = buffer_->Info();
     if (checkpointer_ != nullptr) {
@@ -86,46 +70,9 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
       info.checkpoint_size = c.size;
       info.checkpoint_age_seconds = c.age_seconds;
     }
-    absl::MutexLock lock(&mu_);
-    for (const Waiter* w : waiting_) ++(w->inserts() ? info.blocked_inserts : info.blocked_samples);
     return info;
   }
-
-  // Queues `w` behind the waiting calls and retries them all.
-  void Wait(Waiter* w) {
-    std::vector<Reaction> reactions;
-    {
-      absl::MutexLock lock(&mu_);
-      waiting_.push_back(w);
-      Retry(&reactions);
-    }
-    for (Reaction& r : reactions) r();
-  }
-  // Samples that never reached their caller, back to the limiter; a waiting
-  // sampler may go now.
-  void ReturnSamples(int64_t n) {
-    buffer_->ReturnSamples(n);
-    RetryAll();
-  }
-  // Retries every waiting call (after Close).
-  void RetryAll() {
-    std::vector<Reaction> reactions;
-    {
-      absl::MutexLock lock(&mu_);
-      Retry(&reactions);
-    }
-    for (Reaction& r : reactions) r();
-  }
-  // For OnCancel: true, and `w` no longer queued, if it was waiting; then the
-  // caller finishes it. Otherwise a read, a write or a reaction of its is on
-  // its way and ends it.
-  bool Withdraw(Waiter* w) {
-    absl::MutexLock lock(&mu_);
-    const auto it = std::find(waiting_.begin(), waiting_.end(), w);
-    if (it == waiting_.end()) return false;
-    waiting_.erase(it);
-    return true;
-  }
+  replay::ReplayBuffer& buffer() const { return *buffer_; }
 
   // Insert streams, for the acknowledgements of a checkpoint.
   void Opened(InsertStream* s) {
@@ -173,68 +120,58 @@ class ReplayServiceImpl final : public v1::ReplayService::CallbackService {
   }
 
  private:
-  // Passes over the queue until one changes nothing: an insert that got in
-  // may let a sample go, and the other way round.
-  void Retry(std::vector<Reaction>* reactions) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    for (bool again = true; again;) {
-      again = false;
-      for (auto it = waiting_.begin(); it != waiting_.end();) {
-        Attempt a = (*it)->Try(*buffer_);
-        again |= a.progressed;
-        if (a.also) reactions->push_back(std::move(*a.also));
-        if (a.go) {
-          reactions->push_back(std::move(*a.go));
-          it = waiting_.erase(it);
-        } else {
-          ++it;
-        }
-      }
-    }
-  }
-
   replay::ReplayBuffer* const buffer_;
   const replay::ReplayCheckpointer* const checkpointer_;
   const ReplayServerOptions options_;
   std::atomic<int64_t> in_flight_bytes_{0};
   TokenGate gate_;
   CallLimit calls_;
-  mutable absl::Mutex mu_;
-  std::vector<Waiter*> waiting_ ABSL_GUARDED_BY(mu_);  // in arrival order
   absl::Mutex streams_mu_;
   std::vector<InsertStream*> streams_ ABSL_GUARDED_BY(streams_mu_);
 };
 
 namespace {
 
-// A call that waits on the buffer; cancelled while queued, it finishes at once.
+// A call whose batch waits in the buffer's queue; cancelled while queued, it
+// finishes at once.
 template <typename Reactor>
-class WaitingCall : public Reactor, public Waiter {
+class SamplingCall : public Reactor {
  public:
-  explicit WaitingCall(ReplayServiceImpl* service) : service_(service) {}
+  SamplingCall(ReplayServiceImpl* service, int64_t batch_size)
+      : service_(service), request_{batch_size, &batch_, [this](const absl::Status& s) { Sampled(s); }} {}
   void OnCancel() override {
-    if (service_->Withdraw(this)) this->Finish(grpc::Status::CANCELLED);
+    if (service_->buffer().Withdraw(&request_)) this->Finish(grpc::Status::CANCELLED);
   }
   void OnDone() override {
     service_->Release();
     delete this;
   }
+  void Enqueue() { service_->buffer().Enqueue(&request_); }
 
  protected:
+  // The request's end: OK with batch_, or why not.
+  virtual void Sampled(const absl::Status& s) = 0;
+
   ReplayServiceImpl* const service_;
+  replay::Transitions batch_;
+  replay::SampleRequest request_;
 };
 
 }  // namespace
 
 // One Insert stream: each chunk goes in whole (as the limiter allows) before
 // the next is read, so the stream's flow-control window holds the actor back.
-// Its progress is acknowledged once stored: at once, or with a checkpoint
+// A chunk is acknowledged once all of it is in and stored: at once, or with a checkpoint
 // folder once a checkpoint holds it. After the client's last chunk the call
 // ends when everything it inserted is acknowledged (or it is cancelled). It
 // finishes only with no read, chunk or write of its outstanding, so that no
 // reaction runs on a finished call.
-class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck>, public Waiter {
+class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v1::InsertAck> {
  public:
-  explicit InsertStream(ReplayServiceImpl* service) : service_(service), durable_(service->durable()) {
+  explicit InsertStream(ReplayServiceImpl* service)
+      : service_(service),
+        durable_(service->durable()),
+        request_{&chunk_, {}, [this](const absl::Status& s, const replay::InsertProgress& p) { Inserted(s, p); }, {}} {
     service_->Opened(this);
     StartRead(&message_);
   }
@@ -264,39 +201,27 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
     held_bytes_.store(bytes);
     chunk_ = FromProto(message_);
     // A chunk without a writer is acknowledged by its place in this stream.
-    id_ = {message_.writer(), message_.writer() != 0 ? message_.sequence() : chunks_};
-    done_ = 0;
-    service_->Wait(this);
+    request_.id = {message_.writer(), message_.writer() != 0 ? message_.sequence() : chunks_};
+    service_->buffer().Enqueue(&request_);  // writer 0: no id, every call inserts
   }
-  Attempt Try(replay::ReplayBuffer& buffer) override {
-    const int64_t before = done_;
-    const absl::Status s = buffer.TryInsert(chunk_, &done_, id_);  // writer 0: no id, every call inserts
-    Attempt a{done_ > before, std::nullopt, std::nullopt};
-    if ((s.ok() || absl::IsUnavailable(s)) && (done_ > before || s.ok())) {
-      a.also = Progress({buffer.Info().inserted, id_.sequence, done_});
-    }
+  // The chunk's end in the buffer's queue.
+  void Inserted(const absl::Status& s, const replay::InsertProgress& p) {
+    if (p.rows > 0 || s.ok()) Progress({p.inserted, request_.id.sequence, p.rows})();
     if (s.ok()) {
-      a.go = [this] {
-        ReleaseHeld();
-        StartRead(&message_);
-      };
-    } else if (absl::IsInvalidArgument(s)) {
-      service_->Refused(RefusedChunk::kInvalid);
-      const grpc::Status refused = ToGrpc(absl::InvalidArgumentError(
-          fmt::format("chunk {} refused, nothing of it inserted: {}", chunks_ - 1, std::string(s.message()))));
-      a.go = [this, refused] {
-        ReaderDone();
-        End(refused, /*after_acks=*/false);
-      };
-    } else if (!absl::IsUnavailable(s)) {
-      a.go = [this, s] {
-        ReaderDone();
-        End(ToGrpc(s), /*after_acks=*/false);
-      };
+      ReleaseHeld();
+      StartRead(&message_);
+      return;
     }
-    return a;
+    ReaderDone();
+    if (absl::IsInvalidArgument(s)) {
+      service_->Refused(RefusedChunk::kInvalid);
+      End(ToGrpc(absl::InvalidArgumentError(
+              fmt::format("chunk {} refused, nothing of it inserted: {}", chunks_ - 1, std::string(s.message())))),
+          /*after_acks=*/false);
+    } else {
+      End(ToGrpc(s), /*after_acks=*/false);
+    }
   }
-  bool inserts() const override { return true; }
 
   // The checkpoint holding the first `inserted` transitions is on disk.
   Reaction Stored(int64_t inserted) {
@@ -322,7 +247,7 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
   // its is on its way, fails, and ends it (finishing now could run that
   // reaction on a finished call).
   void OnCancel() override {
-    const bool queued = service_->Withdraw(this);
+    const bool queued = service_->buffer().Withdraw(&request_);
     Reaction next = [] {};
     {
       absl::MutexLock lock(&mu_);
@@ -406,10 +331,9 @@ class InsertStream final : public grpc::ServerBidiReactor<v1::TransitionChunk, v
   const bool durable_;
   v1::TransitionChunk message_;
   replay::Transitions chunk_;
-  replay::ChunkId id_;
+  replay::InsertRequest request_;       // of chunk_, in the buffer's queue
   int64_t chunks_ = 0;                  // read so far
   std::atomic<int64_t> held_bytes_{0};  // of the chunk in hand, charged to the service
-  int64_t done_ = 0;                    // of chunk_, held by the buffer
   absl::Mutex mu_;
   std::deque<Mark> unstored_ ABSL_GUARDED_BY(mu_);               // inserted, not yet in a checkpoint
   Mark ready_ ABSL_GUARDED_BY(mu_), sent_ ABSL_GUARDED_BY(mu_);  // newest acknowledgeable, newest sent
@@ -434,52 +358,46 @@ namespace {
 
 // One SampleStream: a batch, once the limiter allows it, after each write
 // completed (backpressure), until the client cancels.
-class SampleWriter final : public WaitingCall<grpc::ServerWriteReactor<v1::TransitionChunk>> {
+class SampleWriter final : public SamplingCall<grpc::ServerWriteReactor<v1::TransitionChunk>> {
  public:
-  SampleWriter(ReplayServiceImpl* service, int64_t batch_size) : WaitingCall(service), batch_size_(batch_size) {}
+  using SamplingCall::SamplingCall;
 
-  Attempt Try(replay::ReplayBuffer& buffer) override {
-    const absl::Status s = buffer.TrySample(batch_size_, &batch_);
-    if (absl::IsUnavailable(s)) return {};
-    if (!s.ok()) return {false, [this, s] { Finish(ToGrpc(s)); }, std::nullopt};
-    ToProto(batch_, &message_);
-    return {true, [this] { StartWrite(&message_); }, std::nullopt};
-  }
-  bool inserts() const override { return false; }
   void OnWriteDone(bool ok) override {
     if (!ok) {  // the client is gone: its batch was never delivered
-      service_->ReturnSamples(batch_size_);
+      service_->buffer().ReturnSamples(request_.n);
       Finish(grpc::Status::CANCELLED);
       return;
     }
-    service_->Wait(this);
+    Enqueue();
   }
 
  private:
-  const int64_t batch_size_;
-  replay::Transitions batch_;
+  void Sampled(const absl::Status& s) override {
+    if (!s.ok()) {
+      Finish(ToGrpc(s));
+      return;
+    }
+    ToProto(batch_, &message_);
+    StartWrite(&message_);
+  }
+
   v1::TransitionChunk message_;
 };
 
 // One Sample call: a batch once the limiter allows it, or the caller's
 // deadline (DEADLINE_EXCEEDED from gRPC).
-class SampleOnce final : public WaitingCall<grpc::ServerUnaryReactor> {
+class SampleOnce final : public SamplingCall<grpc::ServerUnaryReactor> {
  public:
   SampleOnce(ReplayServiceImpl* service, int64_t batch_size, v1::TransitionChunk* out)
-      : WaitingCall(service), batch_size_(batch_size), out_(out) {}
-
-  Attempt Try(replay::ReplayBuffer& buffer) override {
-    const absl::Status s = buffer.TrySample(batch_size_, &batch_);
-    if (absl::IsUnavailable(s)) return {};
-    if (s.ok()) ToProto(batch_, out_);
-    return {s.ok(), [this, s] { Finish(ToGrpc(s)); }, std::nullopt};
-  }
-  bool inserts() const override { return false; }
+      : SamplingCall(service, batch_size), out_(out) {}
 
  private:
-  const int64_t batch_size_;
+  void Sampled(const absl::Status& s) override {
+    if (s.ok()) ToProto(batch_, out_);
+    Finish(ToGrpc(s));
+  }
+
   v1::TransitionChunk* const out_;
-  replay::Transitions batch_;
 };
 
 }  // namespace
@@ -502,7 +420,7 @@ grpc::ServerUnaryReactor* ReplayServiceImpl::Sample(grpc::CallbackServerContext*
     return reactor;
   }
   auto* call = new SampleOnce(this, request->batch_size(), batch);
-  Wait(call);
+  call->Enqueue();
   return call;
 }
 
@@ -512,7 +430,7 @@ grpc::ServerWriteReactor<v1::TransitionChunk>* ReplayServiceImpl::SampleStream(g
   if (s.ok() && !(s = CheckBatchSize(request->batch_size())).ok()) Release();
   if (!s.ok()) return new RefusedCall<grpc::ServerWriteReactor<v1::TransitionChunk>>(s);
   auto* stream = new SampleWriter(this, request->batch_size());
-  Wait(stream);
+  stream->Enqueue();
   return stream;
 }
 
@@ -577,8 +495,7 @@ void ReplayServer::Stop() {
   absl::MutexLock lock(&mu_);
   if (stopped_) return;
   stopped_ = true;
-  buffer_->Close();
-  service_->RetryAll();  // waiting calls end at once (CANCELLED)
+  buffer_->Close();  // waiting calls end at once (CANCELLED)
   server_->Shutdown(std::chrono::system_clock::now() + kShutdownGrace);
   if (checkpointer_ != nullptr) checkpointer_->Stop();
 }

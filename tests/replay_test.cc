@@ -201,10 +201,10 @@ TEST(ReplayBuffer, SamplingWaitsForTheMinimumSizeUntilItsDeadline) {
 TEST(ReplayBuffer, InsertBlocksUntilSamplingMakesRoomAndNeverDrops) {
   // spi 1, min size 2, buffer 2: at most 4 inserted before anything is sampled.
   auto b = Make(100, 1.0, 2, 2.0);
-  int64_t inserted = 0;
-  const absl::Status s = b->Insert(Numbered(0, 6), Clock::now() + std::chrono::milliseconds(20), &inserted);
+  InsertProgress progress;
+  const absl::Status s = b->Insert(Numbered(0, 6), Clock::now() + std::chrono::milliseconds(20), &progress);
   EXPECT_EQ(s.code(), absl::StatusCode::kDeadlineExceeded);
-  EXPECT_EQ(inserted, 4);
+  EXPECT_EQ(progress.rows, 4);
   EXPECT_EQ(b->Info().size, 4);
   std::thread sampler([&] {
     Transitions out;
@@ -274,6 +274,73 @@ TEST(ReplayBuffer, BlockedInsertersTakeTurnsFirstComeFirstServed) {
   ASSERT_TRUE(b->Sample(2, &out, Soon()).ok());
   second.join();
   EXPECT_EQ(b->Info().size, 8);
+}
+
+// The one queue: requests the limiter holds back go on in arrival order as
+// samples make room, each on_done once and outside the lock (it reads Info,
+// which takes the lock); a withdrawn request never completes.
+TEST(ReplayBuffer, QueuedRequestsGoOnInArrivalOrderAndCallBackOutsideTheLock) {
+  auto b = Make(100, 1.0, 2, 2.0);  // band [0, 4]: 4 go in before a sample
+  std::vector<std::string> order;
+  std::vector<int64_t> inserted_then;
+  const Transitions six = Numbered(0, 6), two = Numbered(10, 2), one = Numbered(20, 1);
+  const auto insert = [&](const char* name, const Transitions* chunk) {
+    return InsertRequest{chunk,
+                         {},
+                         [&, name](const absl::Status& s, const InsertProgress& p) {
+                           EXPECT_TRUE(s.ok()) << name << ": " << s;
+                           EXPECT_EQ(p.inserted, b->Info().inserted) << name;
+                           order.push_back(name);
+                           inserted_then.push_back(p.rows);
+                         },
+                         {}};
+  };
+  InsertRequest a = insert("a", &six), c = insert("c", &two), d = insert("d", &one);
+  Transitions batch;
+  SampleRequest s{2, &batch, [&](const absl::Status& st) {
+                    EXPECT_TRUE(st.ok()) << st;
+                    order.push_back("s");
+                  }};
+  b->Enqueue(&a);  // 4 of 6 in, then held
+  EXPECT_TRUE(order.empty());
+  b->Enqueue(&c);
+  b->Enqueue(&d);
+  EXPECT_EQ(b->Info().blocked_inserts, 3);
+  b->Enqueue(&s);  // goes at once (diff 4 -> 2), and a's last 2 rows go in behind it
+  EXPECT_EQ(order, (std::vector<std::string>{"s", "a"}));
+  EXPECT_EQ(inserted_then, (std::vector<int64_t>{6}));
+  EXPECT_EQ(batch.size(), 2);
+  EXPECT_EQ(b->Info().blocked_inserts, 2);
+  EXPECT_TRUE(b->Withdraw(&c));  // its client went away: it never completes
+  EXPECT_FALSE(b->Withdraw(&a));
+  EXPECT_EQ(b->Info().blocked_inserts, 1);
+  ASSERT_TRUE(b->TrySample(1, &batch).ok());  // room for d, the next in line
+  EXPECT_EQ(order, (std::vector<std::string>{"s", "a", "d"}));
+  EXPECT_EQ(b->Info().inserted, 7);
+  EXPECT_EQ(b->Info().blocked_inserts, 0);
+}
+
+// Resends are de-duplicated on the blocking path too (the embedded job's),
+// and a closed buffer ends a waiting insert saying how much of it went in.
+TEST(ReplayBuffer, BlockingInsertsOfAResentChunkInsertItOnceAndCloseSaysWhatWentIn) {
+  auto b = Make(100, 1.0, 2, 2.0);
+  InsertProgress p;
+  ASSERT_TRUE(b->Insert(Numbered(0, 3), Soon(), &p, ChunkId{5, 1}).ok());
+  EXPECT_EQ(p.rows, 3);
+  ASSERT_TRUE(b->Insert(Numbered(0, 3), Soon(), &p, ChunkId{5, 1}).ok());  // resent
+  EXPECT_EQ(p.rows, 3);
+  EXPECT_EQ(b->Info().inserted, 3);
+  EXPECT_EQ(b->Insert(Numbered(0, 3), Soon(), &p, ChunkId{5, 0}).code(), absl::StatusCode::kInvalidArgument);
+  std::thread closer([&] {
+    const auto deadline = Clock::now() + std::chrono::seconds(10);
+    while (b->Info().blocked_inserts == 0 && Clock::now() < deadline) std::this_thread::yield();
+    b->Close();
+  });
+  const absl::Status s = b->Insert(Numbered(3, 4), Clock::now() + std::chrono::seconds(30), &p, ChunkId{5, 2});
+  closer.join();
+  EXPECT_EQ(s.code(), absl::StatusCode::kCancelled);
+  EXPECT_NE(s.message().find("1 of 4 inserted"), std::string::npos) << s;
+  EXPECT_EQ(p.rows, 1);
 }
 
 TEST(ReplayBuffer, CloseWakesBlockedCallersWithCancelled) {
