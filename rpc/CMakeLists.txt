@@ -4,7 +4,7 @@
 # without LibTorch: desac-actor links it alone); it uses job/'s status field
 # list from its header only.
 desac_library(desac_rpc_actor
-  SOURCES auth.cc convert.cc remote_actor.cc metrics.cc
+  SOURCES auth.cc convert.cc actor_calls.cc remote_actor.cc metrics.cc
   DEPS desac_proto desac_actor desac_replay gRPC::grpc++ absl::synchronization absl::flat_hash_set absl::status
        absl::statusor fmt::fmt spdlog::spdlog prometheus-cpp::core PkgConfig::HTTPLIB)
 desac_library(desac_rpc

@@ -6,6 +6,14 @@
 // counts as sent once the replay acknowledges it stored; until then the actor
 // keeps it and resends it on a new call, so a replay restart loses none.
 //
+// The parts, one a file, each taking its stub (tests give in-process fakes):
+// RemotePolicySource (rpc/remote_policy_source.h), RemoteTransitionSink
+// (rpc/remote_transition_sink.h), RemoteReporter (rpc/remote_reporter.h),
+// sharing Calls (rpc/actor_calls.h). One concurrency model: gRPC's
+// synchronous API, each stream read by one thread of its own (the weights
+// subscriber; an Insert call's acknowledgement reader), unary calls on the
+// actor's thread under the named deadlines of rpc/limits.h.
+//
 // Thread-safe: Stop() may be called from any thread while Run() runs.
 #pragma once
 

@@ -46,6 +46,10 @@ desac_test(desac_rpc_test unit
   DEPS desac_rpc nlohmann_json::nlohmann_json)
 target_compile_definitions(desac_rpc_test PRIVATE DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+desac_test(desac_actor_transport_test unit
+  SOURCES actor_transport_test.cc
+  DEPS desac_rpc_actor)
+
 desac_test(desac_integration_test integration
   SOURCES integration_test.cc
   DEPS desac_rpc nlohmann_json::nlohmann_json
