@@ -7,6 +7,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "cli/dashboard_flag.h"
 #include "cli/metrics_flag.h"
 #include "cli/security_flags.h"
 #include "cli/signals.h"
@@ -27,6 +28,7 @@ struct LearnerFlags {
   std::string replay = "127.0.0.1:50051";
   int prefetch = 4;
   std::string metrics_listen;
+  std::string dashboard_listen;
   int stopped_exit_code = kExitOk;
   SecurityFlags security;
 };
@@ -87,6 +89,14 @@ int Run(LearnerFlags& f) {
   if (!built_server.ok()) return ReportError("learner", built_server.status());
   server = std::move(*built_server);
   if (*metrics != nullptr) (*metrics)->ExposeLearner([s = server.get()] { return s->Status(); });
+  rpc::DashboardOptions dashboard_options;
+  dashboard_options.listen = f.dashboard_listen;
+  dashboard_options.security = f.server.security;
+  job::Trainer* t = trainer->get();
+  absl::StatusOr<std::unique_ptr<rpc::Dashboard>> dashboard =
+      StartDashboard("learner", dashboard_options,
+                     rpc::LiveRun{out, [s = server.get()] { return s->Status(); }, [t] { return t->ReplayInfo(); }});
+  if (!dashboard.ok()) return ReportError("learner", dashboard.status());
   const int port = server->port();
   const job::TrainOptions& o = (*trainer)->options();
   spdlog::info("desac learner: listening on {}:{}; {}, batches from replay {}, writing {}{}",
@@ -134,6 +144,7 @@ Subcommand AddLearnerCommand(CLI::App& parent) {
       ->capture_default_str();
   AddServerSecurityFlags(app, &f->security);
   AddMetricsFlag(app, &f->metrics_listen);
+  AddDashboardFlag(app, &f->dashboard_listen);
   app->add_option("--stopped-exit-code", f->stopped_exit_code,
                   "Exit code when a signal stops the run before it is done (after the final checkpoint); the "
                   "Kubernetes Job sets 75 so that a learner evicted mid-run is started again, and resumes")

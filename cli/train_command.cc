@@ -5,6 +5,7 @@
 #include <string>
 
 #include "cli/command.h"
+#include "cli/dashboard_flag.h"
 #include "cli/metrics_flag.h"
 #include "cli/signals.h"
 #include "cli/training_flags.h"
@@ -18,6 +19,7 @@ namespace {
 struct TrainFlags {
   TrainingFlags training;
   std::string metrics_listen;
+  std::string dashboard_listen;
 };
 
 int Run(const TrainFlags& f) {
@@ -42,6 +44,18 @@ int Run(const TrainFlags& f) {
   absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("train", f.metrics_listen);
   if (!metrics.ok()) return ReportError("train", metrics.status());
   if (*metrics != nullptr) (*metrics)->ExposeLearner([t = trainer->get()] { return t->Status(); });
+  // Beyond loopback only with DESAC_TOKEN's token (the embedded job has no other).
+  rpc::DashboardOptions dashboard_options;
+  dashboard_options.listen = f.dashboard_listen;
+  if (!f.dashboard_listen.empty()) {
+    absl::StatusOr<std::string> token = rpc::LoadToken("");
+    if (!token.ok()) return ReportError("train", token.status());
+    dashboard_options.security.token = *token;
+  }
+  job::Trainer* t = trainer->get();
+  absl::StatusOr<std::unique_ptr<rpc::Dashboard>> dashboard = StartDashboard(
+      "train", dashboard_options, rpc::LiveRun{out, [t] { return t->Status(); }, [t] { return t->ReplayInfo(); }});
+  if (!dashboard.ok()) return ReportError("train", dashboard.status());
   const job::TrainOptions& o = (*trainer)->options();
   spdlog::info("desac train: {}, {} actor thread(s) x {} envs, writing {}{}", RunSummary(o), o.actor_threads,
                o.envs_per_actor, out, resume ? " (resumed)" : "");
@@ -69,6 +83,7 @@ Subcommand AddTrainCommand(CLI::App& parent) {
       "train", "Train SAC or DESAC in one process: actor threads, in-process replay, the learner");
   AddTrainingFlags(app, &f->training, /*embedded=*/true);
   AddMetricsFlag(app, &f->metrics_listen);
+  AddDashboardFlag(app, &f->dashboard_listen);
   return {app, [f] { return Run(*f); }};
 }
 

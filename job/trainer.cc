@@ -500,6 +500,8 @@ absl::Status Trainer::ReportEvaluation(int actor_id, int64_t id, const std::vect
   return impl_->Evaluated(actor_id, id, episodes);
 }
 
+replay::ReplayInfo Trainer::ReplayInfo() const { return impl_->source->Info(); }
+
 TrainStatus Trainer::Status() const {
   Impl& m = *impl_;
   TrainStatus s;

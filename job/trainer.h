@@ -66,6 +66,8 @@ class Trainer {
   // taken, a late or second one ignored (OK); InvalidArgument for another count.
   absl::Status ReportEvaluation(int actor_id, int64_t id, const std::vector<env::EpisodeRecord>& episodes);
   TrainStatus Status() const;
+  // The replay it samples from, as last seen (the rate limiter's state among it).
+  replay::ReplayInfo ReplayInfo() const;
   // The policy for the actors: published every push_every updates (again,
   // with random_actions cleared, when the warm-up ends), and with done set
   // when the budget is spent.

@@ -7,7 +7,6 @@
 #include <prometheus/histogram.h>
 #include <prometheus/registry.h>
 #include <prometheus/text_serializer.h>
-#include <sys/socket.h>
 
 #include <atomic>
 #include <chrono>
@@ -21,6 +20,7 @@
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "fmt/format.h"
+#include "rpc/http_server.h"
 
 namespace desac::rpc {
 namespace {
@@ -257,17 +257,10 @@ void Recorder::Instrument(grpc::ServerBuilder& builder) {
 
 }  // namespace
 
-// prometheus-cpp's own server (civetweb) cannot start a thread in this
-// binary: its small fixed thread stacks are below glibc's minimum once
-// LibTorch's and OpenBLAS's thread-local storage is counted. So the families
-// are served by cpp-httplib, whose threads have the default stack.
 struct Metrics::Impl {
   std::shared_ptr<Recorder> recorder = std::make_shared<Recorder>();
   StatusCollector status;
-  httplib::Server http;
-  std::thread serving;
-  std::atomic<bool> ended{false};  // the serving loop returned
-  int port = 0;
+  std::unique_ptr<HttpServer> http;  // last: it stops before what it reads goes
 
   std::string Scrape() const {
     std::vector<prometheus::MetricFamily> families = recorder->registry()->Collect();
@@ -277,41 +270,15 @@ struct Metrics::Impl {
 };
 
 absl::StatusOr<std::unique_ptr<Metrics>> Metrics::Start(const std::string& listen) {
-  const size_t colon = listen.rfind(':');
-  int port = -1;
-  if (colon != std::string::npos && colon > 0) {
-    try {
-      size_t used = 0;
-      port = std::stoi(listen.substr(colon + 1), &used);
-      if (used != listen.size() - colon - 1 || port > 65535) port = -1;
-    } catch (const std::exception&) {
-      port = -1;
-    }
-  }
-  if (port < 0) {
-    return absl::InvalidArgumentError(fmt::format("metrics: listen address '{}' is not host:port", listen));
-  }
-  std::string host = listen.substr(0, colon);
-  if (host.size() > 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
   auto impl = std::make_unique<Impl>();
   Impl* self = impl.get();
-  impl->http.new_task_queue = [] { return new httplib::ThreadPool(2); };
-  // httplib's default adds SO_REUSEPORT, which lets a second endpoint share a busy port silently.
-  impl->http.set_socket_options([](int socket) {
-    const int yes = 1;
-    setsockopt(socket, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+  absl::StatusOr<std::unique_ptr<HttpServer>> http = HttpServer::Start("metrics", listen, [self](httplib::Server& s) {
+    s.Get("/metrics", [self](const httplib::Request&, httplib::Response& response) {
+      response.set_content(self->Scrape(), "text/plain; version=0.0.4; charset=utf-8");
+    });
   });
-  impl->http.Get("/metrics", [self](const httplib::Request&, httplib::Response& response) {
-    response.set_content(self->Scrape(), "text/plain; version=0.0.4; charset=utf-8");
-  });
-  impl->port = port == 0 ? impl->http.bind_to_any_port(host) : (impl->http.bind_to_port(host, port) ? port : -1);
-  if (impl->port <= 0) return absl::UnavailableError(fmt::format("metrics: cannot listen on {}", listen));
-  impl->serving = std::thread([self] {
-    self->http.listen_after_bind();
-    self->ended = true;
-  });
-  // httplib's stop() does nothing before the loop runs: wait for it, so that the destructor's stop() ends it.
-  while (!impl->http.is_running() && !impl->ended) std::this_thread::yield();
+  if (!http.ok()) return http.status();
+  impl->http = std::move(*http);
   return std::unique_ptr<Metrics>(new Metrics(std::move(impl)));
 }
 
@@ -319,11 +286,10 @@ Metrics::Metrics(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
 Metrics::~Metrics() {
   // No scrape may read the sources (owned by the caller) once this returns.
-  impl_->http.stop();
-  impl_->serving.join();
+  impl_->http.reset();
 }
 
-int Metrics::port() const { return impl_->port; }
+int Metrics::port() const { return impl_->http->port(); }
 
 void Metrics::ExposeLearner(std::function<job::TrainStatus()> status) {
   impl_->status.Add([status = std::move(status)](std::vector<prometheus::MetricFamily>* out) {
