@@ -8,6 +8,7 @@
 #include "cli/dashboard_flag.h"
 #include "cli/security_flags.h"
 #include "cli/signals.h"
+#include "job/dashboard_figures.h"
 #include "rpc/auth.h"
 
 namespace desac::cli {
@@ -26,6 +27,10 @@ int Run(DashboardFlags f) {
   if (!token.ok()) return ReportError("dashboard", token.status());
   f.options.security.token = *token;
   f.options.security.insecure = f.insecure;
+  job::DashboardFigures figures;
+  f.options.figures = [&figures](const std::string& dir, const std::string& figure) {
+    return figures.Get(dir, figure);
+  };
   absl::StatusOr<std::unique_ptr<rpc::Dashboard>> dashboard = StartDashboard("dashboard", f.options, std::nullopt);
   if (!dashboard.ok()) return ReportError("dashboard", dashboard.status());
   stopped.WaitForNotification();

@@ -13,6 +13,7 @@
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
+#include "job/dashboard_figures.h"
 #include "job/trainer.h"
 #include "rpc/learner_service.h"
 #include "rpc/limits.h"
@@ -91,6 +92,10 @@ int Run(LearnerFlags& f) {
   if (*metrics != nullptr) (*metrics)->ExposeLearner([s = server.get()] { return s->Status(); });
   rpc::DashboardOptions dashboard_options;
   dashboard_options.listen = f.dashboard_listen;
+  job::DashboardFigures figures;
+  dashboard_options.figures = [&figures](const std::string& dir, const std::string& figure) {
+    return figures.Get(dir, figure);
+  };
   dashboard_options.security = f.server.security;
   job::Trainer* t = trainer->get();
   absl::StatusOr<std::unique_ptr<rpc::Dashboard>> dashboard =

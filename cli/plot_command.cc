@@ -85,17 +85,6 @@ absl::Status Draw(const std::string& out, const std::string& body, int width = 1
   return absl::OkStatus();
 }
 
-// The radar a checkpoint was trained in; InvalidArgument for another environment.
-absl::StatusOr<env::RadarEnvOptions> TrainedRadar(const std::string& checkpoint) {
-  absl::StatusOr<env::EnvOptions> trained = job::TrainedEnvOptions(checkpoint);
-  if (!trained.ok()) return trained.status();
-  if (!env::IsRadar(*trained)) {
-    return absl::InvalidArgumentError(fmt::format(
-        "'{}' was trained in env {}: trajectories and uncertainty maps are the radar's", checkpoint, trained->name));
-  }
-  return trained->radar;
-}
-
 int Trajectories(const PlotFlags& f) {
   env::RadarEnvOptions env;
   const std::string data = f.out + ".dat";
@@ -105,7 +94,7 @@ int Trajectories(const PlotFlags& f) {
   for (size_t c = 0; c < f.checkpoints.size(); ++c) {
     absl::StatusOr<std::unique_ptr<model::Agent>> agent = model::Agent::Load(f.checkpoints[c], 1);
     if (!agent.ok()) return ReportError("plot", agent.status());
-    absl::StatusOr<env::RadarEnvOptions> trained = TrainedRadar(f.checkpoints[c]);
+    absl::StatusOr<env::RadarEnvOptions> trained = job::TrainedRadar(f.checkpoints[c]);
     if (!trained.ok()) return ReportError("plot", trained.status());
     env = *trained;
     env.detection_scale = f.detection_scale;
@@ -151,7 +140,7 @@ int Trajectories(const PlotFlags& f) {
 }
 
 int Uncertainty(const PlotFlags& f) {
-  absl::StatusOr<env::RadarEnvOptions> trained = TrainedRadar(f.checkpoints.front());
+  absl::StatusOr<env::RadarEnvOptions> trained = job::TrainedRadar(f.checkpoints.front());
   if (!trained.ok()) return ReportError("plot", trained.status());
   const env::RadarEnvOptions env = *trained;
   absl::StatusOr<eval::UncertaintyGrid> grid = eval::UncertaintyMap(f.checkpoints.front(), 0.0f, 45.0f, f.nx, -20.0f,

@@ -10,6 +10,7 @@
 #include "cli/signals.h"
 #include "cli/training_flags.h"
 #include "fmt/format.h"
+#include "job/dashboard_figures.h"
 #include "job/trainer.h"
 #include "spdlog/spdlog.h"
 
@@ -47,6 +48,10 @@ int Run(const TrainFlags& f) {
   // Beyond loopback only with DESAC_TOKEN's token (the embedded job has no other).
   rpc::DashboardOptions dashboard_options;
   dashboard_options.listen = f.dashboard_listen;
+  job::DashboardFigures figures;
+  dashboard_options.figures = [&figures](const std::string& dir, const std::string& figure) {
+    return figures.Get(dir, figure);
+  };
   if (!f.dashboard_listen.empty()) {
     absl::StatusOr<std::string> token = rpc::LoadToken("");
     if (!token.ok()) return ReportError("train", token.status());

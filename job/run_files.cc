@@ -51,6 +51,16 @@ absl::StatusOr<env::EnvOptions> TrainedEnvOptions(const std::string& checkpoint)
   return state->options.env;
 }
 
+absl::StatusOr<env::RadarEnvOptions> TrainedRadar(const std::string& checkpoint) {
+  absl::StatusOr<env::EnvOptions> trained = TrainedEnvOptions(checkpoint);
+  if (!trained.ok()) return trained.status();
+  if (!env::IsRadar(*trained)) {
+    return absl::InvalidArgumentError(fmt::format(
+        "'{}' was trained in env {}: trajectories and uncertainty maps are the radar's", checkpoint, trained->name));
+  }
+  return trained->radar;
+}
+
 absl::Status RunFiles::TruncateMetrics(int64_t updates) const {
   std::ifstream in(Metrics());
   if (!in) return absl::OkStatus();  // no rows yet

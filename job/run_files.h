@@ -22,6 +22,8 @@ namespace desac::job {
 // train options' environment (the radar of ENV.md's defaults for a bare
 // learner checkpoint, which has none). NotFound / InvalidArgument for a file that is not a checkpoint.
 absl::StatusOr<env::EnvOptions> TrainedEnvOptions(const std::string& checkpoint);
+// The radar a checkpoint was trained in; InvalidArgument for another environment.
+absl::StatusOr<env::RadarEnvOptions> TrainedRadar(const std::string& checkpoint);
 
 class RunFiles {
  public:

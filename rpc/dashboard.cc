@@ -167,6 +167,15 @@ struct Dashboard::Impl {
                                        page->total, page->stride, page->rows.empty() ? "[]" : page->rows),
                            "application/json");
     });
+    s.Get(R"(/api/figures/(trajectories|uncertainty))",
+          [this](const httplib::Request& request, httplib::Response& response) {
+            const std::string dir = RunDir(request.get_param_value("run"));
+            if (dir.empty() || !options.figures) return Refuse(response, 404, "no figures for this run");
+            const absl::StatusOr<std::string> figure = options.figures(dir, request.matches[1]);
+            if (absl::IsNotFound(figure.status())) return Refuse(response, 404, std::string(figure.status().message()));
+            if (!figure.ok()) return Refuse(response, 422, std::string(figure.status().message()));
+            response.set_content(*figure, "application/json");
+          });
     s.Get("/api/figures/eval", [this](const httplib::Request& request, httplib::Response& response) {
       const std::string dir = RunDir(request.get_param_value("run"));
       std::ifstream in(fs::path(dir) / "eval.json");

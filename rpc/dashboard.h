@@ -7,6 +7,8 @@
 //   GET /api/metrics?run=NAME&after=N&max_points=M
 //                                        metrics.jsonl rows N.. (downsampled to about M)
 //   GET /api/figures/eval?run=NAME       the run's eval.json
+//   GET /api/figures/trajectories?run=NAME, /api/figures/uncertainty?run=NAME
+//                                        Figure 1's and 2's data of its newest checkpoint
 // Beyond loopback it needs the token, as the RPCs do: every request carries
 // "Authorization: Bearer TOKEN" or "?token=TOKEN". Thread-safe.
 #pragma once
@@ -35,6 +37,9 @@ struct DashboardOptions {
   ServerSecurity security;  // its token (and `insecure`) decide who may look
   // Finished runs to choose from: every folder under it with a metrics.jsonl.
   std::string runs_dir;
+  // A figure of a run's folder as JSON (job::DashboardFigures::Get: the
+  // learner libraries are above this one); null: none.
+  std::function<absl::StatusOr<std::string>(const std::string& run_dir, const std::string& figure)> figures;
 };
 
 // Rows of a metrics.jsonl from `after` on, as the page gets them: all when

@@ -6,7 +6,8 @@
 #   scripts/install-deps.sh [--test-tools]
 #
 # --test-tools adds what only the tests use: docker-compose and kubectl, which
-# validate deploy/ without a container engine or a cluster.
+# validate deploy/ without a container engine or a cluster, and Chromium, which
+# loads the dashboard headless.
 set -euo pipefail
 
 PACKAGES=(
@@ -22,7 +23,7 @@ PACKAGES=(
 )
 
 if [ "${1:-}" = --test-tools ]; then
-  PACKAGES+=(docker-compose)
+  PACKAGES+=(docker-compose chromium)
   # Any kubectl will do (kustomize is built in); Debian's is kubernetes-client.
   command -v kubectl >/dev/null 2>&1 || PACKAGES+=(kubernetes-client)
 elif [ $# -gt 0 ]; then

@@ -87,4 +87,10 @@ if(DESAC_PYTHON3)
            COMMAND ${DESAC_PYTHON3} -m unittest discover -s ${CMAKE_CURRENT_SOURCE_DIR}/scripts)
   set_tests_properties(Docs.QuotedPathsAndTestsExist Docs.CheckerReportsDanglingReferences
                        PROPERTIES LABELS static TIMEOUT 60)
+  # The dashboard in headless Chromium against a short real `desac train` (and its screenshot).
+  add_test(NAME Browser.DashboardShowsALiveRunAndSaysWhenItsServerIsGone
+           COMMAND ${DESAC_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_browser_test.py $<TARGET_FILE:desac>
+                   --screenshot ${CMAKE_BINARY_DIR}/dashboard.png)
+  set_tests_properties(Browser.DashboardShowsALiveRunAndSaysWhenItsServerIsGone
+                       PROPERTIES LABELS integration TIMEOUT 300)
 endif()

@@ -13,6 +13,7 @@
 #include "common/stats.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
+#include "job/dashboard_figures.h"
 #include "job/run_state.h"
 #include "nlohmann/json.hpp"
 #include "tests/support/read_file.h"
@@ -726,6 +727,56 @@ TEST(Trainer, RefusesBadOptionsAndMissingCheckpoints) {
   const std::string empty = ::testing::TempDir() + "trainer_empty";
   std::filesystem::create_directories(empty);
   EXPECT_EQ(Trainer::Create(Tiny(), empty, true).status().code(), absl::StatusCode::kNotFound);
+}
+
+// The dashboard's figures of a run, from its checkpoint: twelve paths from
+// the start, each step the speed's 1/3 nmi long; the 46 x 41 maps of u_e and
+// u_a (non-negative); the same answer until a new checkpoint; none for SAC's
+// critics or before any checkpoint.
+TEST(DashboardFigures, DrawTheNewestCheckpointsPathsAndMaps) {
+  const std::string dir = ::testing::TempDir() + "trainer_test_figures";
+  std::filesystem::remove_all(dir);
+  DashboardFigures figures;
+  EXPECT_EQ(figures.Get(dir, "trajectories").status().code(), absl::StatusCode::kNotFound);
+  TrainOptions o = Tiny();
+  o.eval_every = 0;
+  o.eval_episodes = 0;
+  ASSERT_TRUE((*Trainer::Create(o, dir, /*resume=*/false))->Run(nullptr).ok());
+
+  const absl::StatusOr<std::string> trajectories = figures.Get(dir, "trajectories");
+  ASSERT_TRUE(trajectories.ok()) << trajectories.status();
+  const nlohmann::json t = nlohmann::json::parse(*trajectories);
+  ASSERT_EQ(t["paths"].size(), 12u);
+  EXPECT_EQ(t["start"]["x"], 45.0);
+  EXPECT_EQ(t["radar"]["x"], 20.0);
+  for (const nlohmann::json& path : t["paths"]) {
+    ASSERT_GE(path.size(), 4u);
+    EXPECT_EQ(path[0], 45.0);
+    EXPECT_EQ(path[1], 0.0);
+    for (size_t i = 2; i + 1 < path.size(); i += 2) {
+      const double dx = path[i].get<double>() - path[i - 2].get<double>();
+      const double dy = path[i + 1].get<double>() - path[i - 1].get<double>();
+      ASSERT_NEAR(std::hypot(dx, dy), 1.0 / 3.0, 1e-4) << "step " << i / 2;
+    }
+  }
+  const absl::StatusOr<std::string> uncertainty = figures.Get(dir, "uncertainty");
+  ASSERT_TRUE(uncertainty.ok()) << uncertainty.status();
+  const nlohmann::json u = nlohmann::json::parse(*uncertainty);
+  EXPECT_EQ(u["xs"].size(), 46u);
+  EXPECT_EQ(u["ys"].size(), 41u);
+  for (const char* key : {"epistemic", "aleatoric"}) {
+    ASSERT_EQ(u[key].size(), 46u * 41u) << key;
+    for (const nlohmann::json& v : u[key]) ASSERT_GE(v.get<double>(), 0.0) << key;
+  }
+  EXPECT_EQ(*figures.Get(dir, "trajectories"), *trajectories);
+  EXPECT_EQ(figures.Get(dir, "table1").status().code(), absl::StatusCode::kInvalidArgument);
+
+  const std::string sac_dir = dir + "-sac";
+  std::filesystem::remove_all(sac_dir);
+  o.learner.network.algo = model::Algo::kSac;
+  ASSERT_TRUE((*Trainer::Create(o, sac_dir, /*resume=*/false))->Run(nullptr).ok());
+  EXPECT_TRUE(figures.Get(sac_dir, "trajectories").ok());
+  EXPECT_EQ(figures.Get(sac_dir, "uncertainty").status().code(), absl::StatusCode::kFailedPrecondition);
 }
 
 }  // namespace

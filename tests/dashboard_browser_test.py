@@ -1,0 +1,239 @@
+#!/usr/bin/env python3
+"""The dashboard page in a real browser: headless Chromium against a short
+real `desac train`, then against `desac dashboard --runs` with the finished run,
+then as a saved page whose server is gone.
+
+    tests/dashboard_browser_test.py DESAC_BINARY [--screenshot OUT.png]
+
+Checks that the page renders without errors, that each curve has as many
+points as the API's rows, that the status values shown are the API's (the
+status field list), and that a page that cannot reach its server says so.
+Exits 1 on the first failed check, naming it.
+"""
+import argparse
+import html.parser
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                  "--window-size=1400,1000"]
+# The page's curves that have a metrics-row field for every training row.
+CHARTS = ["recent_return_mean", "recent_detection_rate", "critic_loss", "actor_loss", "alpha",
+          "epistemic_mean", "aleatoric_mean", "updates_per_second"]
+EVAL_CHARTS = {"recent_return_mean", "recent_detection_rate"}
+
+
+def fail(what):
+    print(f"dashboard_browser_test: FAILED: {what}", file=sys.stderr)
+    sys.exit(1)
+
+
+def check(ok, what):
+    if not ok:
+        fail(what)
+
+
+def wait_for(ready, what, seconds=60):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        value = ready()
+        if value:
+            return value
+        time.sleep(0.1)
+    fail(f"timed out waiting for {what}")
+
+
+def get(port, path):
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=10) as r:
+        return r.read().decode()
+
+
+class Page(html.parser.HTMLParser):
+    """What the test reads off the rendered DOM."""
+
+    def __init__(self, text):
+        super().__init__()
+        self.charts, self.cells, self.options, self.maps, self.series = {}, {}, [], {}, {}
+        self.body, self.connection_class, self.connection_text, self.errors = {}, None, "", ""
+        self._in = None
+        self.feed(text)
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "body":
+            self.body = a
+        elif tag == "figure" and a.get("id") in ("paths", "epistemic", "aleatoric"):
+            self.maps[a["id"]] = int(a.get("data-paths", a.get("data-cells", -1)))
+        elif tag == "figure" and "data-key" in a:
+            self.charts[a["data-key"]] = (int(a.get("data-points", -1)), int(a.get("data-evals", -1)))
+            self.series[a["data-key"]] = int(a.get("data-series", -1))
+        elif tag == "td" and "data-field" in a:
+            self.cells.setdefault(a["data-field"], json.loads(a["data-value"]))
+        elif tag == "span" and a.get("id") == "connection":
+            self.connection_class, self._in = a.get("class", ""), "connection"
+        elif tag == "pre" and a.get("id") == "errors":
+            self._in = "errors"
+        elif tag == "option":
+            self.options.append(a.get("value"))
+
+    def handle_endtag(self, tag):
+        if tag in ("span", "pre"):
+            self._in = None
+
+    def handle_data(self, data):
+        if self._in == "connection":
+            self.connection_text += data
+        elif self._in == "errors":
+            self.errors += data
+
+
+def chromium(url, profile, extra):
+    """The DOM after the page ran for a few seconds of virtual time, and what Chromium logged."""
+    result = subprocess.run(["chromium", *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--virtual-time-budget=4000",
+                             "--enable-logging=stderr", "--v=0", *extra, url],
+                            capture_output=True, text=True, timeout=120)
+    check(result.returncode == 0, f"chromium exit {result.returncode}: {result.stderr[-2000:]}")
+    # Only the page's own console messages count, not Chromium's about its sandbox or D-Bus.
+    console = [l for l in result.stderr.splitlines() if "CONSOLE" in l and "ERR_CONNECTION_REFUSED" not in l]
+    return result.stdout, console
+
+
+def rows_of(metrics_jsonl, count):
+    with open(metrics_jsonl) as f:
+        rows = [json.loads(l) for l in f if l.strip().endswith("}")]
+    return rows[:count]
+
+
+def check_curves(page, rows, what):
+    training = [r for r in rows if r.get("kind") != "eval"]
+    evals = [r for r in rows if r.get("kind") == "eval"]
+    print(f"{what}: {len(training)} training rows, {len(evals)} evaluations; the page's curves: {page.charts}")
+    for key in CHARTS:
+        check(key in page.charts, f"{what}: no curve of {key}")
+        points, marks = page.charts[key]
+        check(points == len(training), f"{what}: {key} has {points} points, the API {len(training)} rows")
+        if key in EVAL_CHARTS:
+            check(marks == len(evals), f"{what}: {key} marks {marks} evaluations, the API {len(evals)}")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("desac")
+    p.add_argument("--screenshot", help="also write the live page's screenshot here (PNG)")
+    args = p.parse_args()
+    if shutil.which("chromium") is None:
+        fail("no chromium: scripts/install-deps.sh --test-tools installs Debian's")
+    work = tempfile.mkdtemp(prefix="desac-dashboard-")
+    runs = os.path.join(work, "runs")
+    out = os.path.join(runs, "live")
+    config = os.path.join(work, "config.json")
+    with open(config, "w") as f:
+        json.dump({"log_every": 25, "eval_every": 100, "eval_episodes_periodic": 10, "eval_episodes": 10,
+                   "warmup_steps": 1000, "min_replay_size": 1000, "checkpoint_every": 100}, f)
+    log = open(os.path.join(work, "train.log"), "w")
+    train = subprocess.Popen([args.desac, "train", "--config", config, "--updates", "1000000", "--seed", "1",
+                              "--out", out, "--dashboard-listen", "127.0.0.1:0"], stdout=log, stderr=subprocess.STDOUT)
+    try:
+        def port_in_log():
+            with open(os.path.join(work, "train.log")) as f:
+                m = re.search(r"dashboard on http://127\.0\.0\.1:(\d+)/", f.read())
+            return int(m.group(1)) if m else None
+        port = wait_for(port_in_log, "the dashboard's address in the train log")
+        metrics = os.path.join(out, "metrics.jsonl")
+        wait_for(lambda: os.path.exists(metrics) and '"kind":"eval"' in open(metrics).read() and
+                 len(open(metrics).readlines()) >= 6, "an evaluation and five rows", 120)
+
+        before = json.loads(get(port, "/api/status"))
+        dom, console = chromium(f"http://127.0.0.1:{port}/", os.path.join(work, "profile"), ["--dump-dom"])
+        after = json.loads(get(port, "/api/status"))
+        page = Page(dom)
+        check(not page.errors.strip(), f"the page recorded errors: {page.errors.strip()}")
+        check(not console, f"console messages: {console}")
+        check(page.connection_class == "" and page.connection_text == "live",
+              f"live run shows '{page.connection_text}' ({page.connection_class})")
+        shown_rows = int(page.body.get("data-rows", -1))
+        check(shown_rows >= 6, f"the page shows {shown_rows} rows")
+        api = json.loads(get(port, "/api/metrics?after=0"))
+        check(api["total"] >= shown_rows and api["stride"] == 1, f"API total {api['total']} stride {api['stride']}")
+        check_curves(page, api["rows"][:shown_rows], "live run")
+        # The status as shown: every field of the list; fixed ones as the API
+        # says, counters between the API's answers before and after the page.
+        check(list(page.cells)[:len(before["learner"])] == list(before["learner"]),
+              "the status table's fields are not the API's, in its order")
+        for name in ("algo", "total_updates", "replay_capacity", "actors_connected", "skipped_updates"):
+            check(page.cells[name] == before["learner"][name], f"{name}: shown {page.cells[name]}, "
+                                                                f"the API {before['learner'][name]}")
+        for name in ("updates", "env_steps", "uptime_seconds"):
+            check(before["learner"][name] <= page.cells[name] <= after["learner"][name],
+                  f"{name}: shown {page.cells[name]}, the API {before['learner'][name]}..{after['learner'][name]}")
+        # Figure 1's paths and Figure 2's maps of the newest checkpoint, as the API has them.
+        paths = json.loads(get(port, "/api/figures/trajectories"))
+        grid = json.loads(get(port, "/api/figures/uncertainty"))
+        check(page.maps.get("paths") == len(paths["paths"]) == 12,
+              f"the page draws {page.maps.get('paths')} flight paths, the API has {len(paths['paths'])}")
+        for key in ("epistemic", "aleatoric"):
+            check(page.maps.get(key) == len(grid[key]) == len(grid["xs"]) * len(grid["ys"]),
+                  f"the {key} map has {page.maps.get(key)} cells, the API {len(grid[key])}")
+        if args.screenshot:
+            chromium(f"http://127.0.0.1:{port}/", os.path.join(work, "profile"), [f"--screenshot={args.screenshot}"])
+            with open(args.screenshot, "rb") as f:
+                png = f.read()
+            check(png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000, f"screenshot {args.screenshot}")
+        saved_page = os.path.join(work, "page.html")
+        with open(saved_page, "w") as f:
+            f.write(get(port, "/"))
+    finally:
+        train.send_signal(signal.SIGTERM)
+        code = train.wait(timeout=120)
+    check(code == 0, f"desac train exited {code} on SIGTERM")
+
+    # The finished run among others: the selector lists them, the curves are the whole file's.
+    os.makedirs(os.path.join(runs, "empty-folder"))
+    shutil.copytree(out, os.path.join(runs, "another-seed"))
+    served = subprocess.Popen([args.desac, "dashboard", "--runs", runs, "--listen", "127.0.0.1:0"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = wait_for(lambda: served.stdout.readline(), "desac dashboard's address")
+        m = re.search(r"dashboard on http://127\.0\.0\.1:(\d+)/", line)
+        check(m, f"desac dashboard printed '{line.strip()}'")
+        port = int(m.group(1))
+        dom, console = chromium(f"http://127.0.0.1:{port}/", os.path.join(work, "profile"), ["--dump-dom"])
+        page = Page(dom)
+        check(not page.errors.strip() and not console, f"finished run: errors {page.errors} {console}")
+        check(page.options == ["another-seed", "live", "*"], f"run selector offers {page.options}")
+        check(page.connection_text == "finished run", f"finished run shows '{page.connection_text}'")
+        rows = rows_of(metrics, 10**9)
+        check(int(page.body.get("data-rows", -1)) == len(rows), "finished run: not every row shown")
+        check_curves(page, rows, "finished run")
+        # Both finished runs overlaid: two series a curve, the first one's points as its file.
+        dom, console = chromium(f"http://127.0.0.1:{port}/?run=*", os.path.join(work, "profile"), ["--dump-dom"])
+        page = Page(dom)
+        check(not page.errors.strip() and not console, f"overlay: errors {page.errors} {console}")
+        check(all(page.series.get(key) == 2 for key in CHARTS), f"overlay draws {page.series} series")
+        check_curves(page, rows, "overlay")
+    finally:
+        served.send_signal(signal.SIGTERM)
+        code = served.wait(timeout=30)
+    check(code == 0, f"desac dashboard exited {code} on SIGTERM")
+
+    # The saved page, its server gone: it says so instead of showing numbers.
+    dom, _ = chromium(f"file://{saved_page}?server=http://127.0.0.1:{port}", os.path.join(work, "profile"),
+                      ["--dump-dom"])
+    page = Page(dom)
+    check(page.connection_class == "down" and "cannot reach the server" in page.connection_text,
+          f"a page without its server shows '{page.connection_text}' ({page.connection_class})")
+    shutil.rmtree(work)
+    print("dashboard_browser_test: passed")
+
+
+if __name__ == "__main__":
+    main()
