@@ -8,8 +8,8 @@
 
 #include "CLI/CLI.hpp"
 #include "absl/status/statusor.h"
+#include "cli/metrics_flag.h"
 #include "rpc/dashboard.h"
-#include "spdlog/spdlog.h"
 
 namespace desac::cli {
 
@@ -19,17 +19,12 @@ inline void AddDashboardFlag(CLI::App* app, std::string* listen) {
                   "loopback only with the token; port 0 picks a free one; default: none)");
 }
 
-// Null when `listen` is empty; prints the address to open.
 inline absl::StatusOr<std::unique_ptr<rpc::Dashboard>> StartDashboard(const std::string& command,
-                                                                      rpc::DashboardOptions options,
+                                                                      const rpc::DashboardOptions& options,
                                                                       std::optional<rpc::LiveRun> live) {
-  if (options.listen.empty()) return std::unique_ptr<rpc::Dashboard>();
-  absl::StatusOr<std::unique_ptr<rpc::Dashboard>> dashboard = rpc::Dashboard::Start(options, std::move(live));
-  if (dashboard.ok()) {
-    spdlog::info("desac {}: dashboard on http://{}:{}/{}", command, options.listen.substr(0, options.listen.rfind(':')),
-                 (*dashboard)->port(), options.security.token.empty() ? "" : "?token=...");
-  }
-  return dashboard;
+  return StartServing<rpc::Dashboard>(command, "dashboard", options.listen,
+                                      options.security.token.empty() ? "" : "?token=...",
+                                      [&] { return rpc::Dashboard::Start(options, std::move(live)); });
 }
 
 }  // namespace desac::cli

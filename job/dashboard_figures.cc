@@ -28,10 +28,11 @@ absl::StatusOr<std::string> Compute(const std::string& checkpoint, const std::st
     absl::StatusOr<std::vector<std::vector<std::pair<float, float>>>> paths =
         eval::PolicyPaths(checkpoint, kHeadings, flying);
     if (!paths.ok()) return paths.status();
-    nlohmann::json j = {{"radar", {{"x", radar->radar_x}, {"y", radar->radar_y}, {"detection_scale", radar->detection_scale}}},
-                        {"start", {{"x", radar->start_x}, {"y", radar->start_y}}},
-                        {"headings", kHeadings},
-                        {"paths", nlohmann::json::array()}};
+    nlohmann::json j = {
+        {"radar", {{"x", radar->radar_x}, {"y", radar->radar_y}, {"detection_scale", radar->detection_scale}}},
+        {"start", {{"x", radar->start_x}, {"y", radar->start_y}}},
+        {"headings", kHeadings},
+        {"paths", nlohmann::json::array()}};
     for (const auto& path : *paths) {
       std::vector<float> flat;
       for (const auto& [x, y] : path) {
@@ -42,14 +43,15 @@ absl::StatusOr<std::string> Compute(const std::string& checkpoint, const std::st
     }
     return j.dump();
   }
-  absl::StatusOr<eval::UncertaintyGrid> grid = eval::UncertaintyMap(
-      checkpoint, 0.0f, 45.0f, kGridX, -20.0f, 20.0f, kGridY, static_cast<float>(-M_PI / 2), *radar);
+  absl::StatusOr<eval::UncertaintyGrid> grid = eval::UncertaintyMap(checkpoint, 0.0f, 45.0f, kGridX, -20.0f, 20.0f,
+                                                                    kGridY, static_cast<float>(-M_PI / 2), *radar);
   if (!grid.ok()) return grid.status();
-  return nlohmann::json({{"radar", {{"x", radar->radar_x}, {"y", radar->radar_y}, {"detection_scale", radar->detection_scale}}},
-                         {"xs", grid->xs},
-                         {"ys", grid->ys},
-                         {"epistemic", grid->epistemic},
-                         {"aleatoric", grid->aleatoric}})
+  return nlohmann::json(
+             {{"radar", {{"x", radar->radar_x}, {"y", radar->radar_y}, {"detection_scale", radar->detection_scale}}},
+              {"xs", grid->xs},
+              {"ys", grid->ys},
+              {"epistemic", grid->epistemic},
+              {"aleatoric", grid->aleatoric}})
       .dump();
 }
 

@@ -1,11 +1,14 @@
 #!/usr/bin/env python3
 """The learner's update rate with and without a browser watching the dashboard.
 
-    scripts/bench-dashboard.py [--desac build/bin/desac] [--updates 10000] [--pairs 3] [--skip-seconds 10]
+    scripts/bench-dashboard.py [--desac build/bin/desac] [--updates 10000] [--pairs 3] [--skip-seconds 10] [--poller]
 
-Runs `desac train --updates U --dashboard-listen` in pairs, one with headless
-Chromium holding the page open (it polls once a second) and one without, in
-alternating order; the rate of a run is the updates between its first metrics
+Runs `desac train --updates U --dashboard-listen` in pairs, one watched and one
+not, in alternating order. Watched by headless Chromium holding the page open
+on the same machine (its own CPU time competes with the trainer's), or, with
+--poller, by a small client making the page's requests (status and new rows
+every second, the two figures every 10 s): the learner's cost of serving a
+browser that runs elsewhere. the rate of a run is the updates between its first metrics
 row after --skip-seconds of training (the browser is up and has drawn the page
 by then) and its last, over the seconds between them. Prints each run, the mean ratio (watched /
 unwatched) with a 95% t interval over the pairs, and a Markdown row for
@@ -28,6 +31,7 @@ import shutil
 import statistics
 import subprocess
 import tempfile
+import threading
 import time
 
 CHROMIUM = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -36,27 +40,54 @@ CHROMIUM = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disabl
 T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
 
-def run(desac, updates, watched, work, index, skip_seconds):
+def poll_like_the_page(port, stop):
+    """The page's requests: status and new rows every second, the figures every 10 s."""
+    import urllib.request
+    after, figures_at = 0, 0.0
+    while not stop.wait(1.0):
+        try:
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/api/status").read()
+            after = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/api/metrics?after={after}").read())["total"]
+            if time.monotonic() - figures_at >= 10:
+                figures_at = time.monotonic()
+                for figure in ("trajectories", "uncertainty"):
+                    try:
+                        urllib.request.urlopen(f"http://127.0.0.1:{port}/api/figures/{figure}").read()
+                    except OSError:
+                        pass  # none before the first checkpoint
+        except OSError:
+            return  # the run ended
+
+
+def run(desac, updates, watched, work, index, skip_seconds, use_poller):
     out = os.path.join(work, f"run{index}")
     log_path = os.path.join(work, f"run{index}.log")
     with open(log_path, "w") as log:
         train = subprocess.Popen([desac, "train", "--seed", "1", "--updates", str(updates), "--eval-every", "0", "--eval-episodes", "10",
                                   "--out", out, "--dashboard-listen", "127.0.0.1:0"], stdout=log,
                                  stderr=subprocess.STDOUT)
-        browser = None
+        browser = poller = None
         if watched:
             port = None
             while port is None and train.poll() is None:
                 m = re.search(r"dashboard on http://127\.0\.0\.1:(\d+)/", open(log_path).read())
                 port = int(m.group(1)) if m else None
                 time.sleep(0.05)
-            browser = subprocess.Popen([*CHROMIUM, f"--user-data-dir={work}/profile{index}",
-                                        f"http://127.0.0.1:{port}/"], stdout=subprocess.DEVNULL,
-                                       stderr=subprocess.DEVNULL)
+            if use_poller:
+                stop = threading.Event()
+                poller = threading.Thread(target=poll_like_the_page, args=(port, stop))
+                poller.start()
+            else:
+                browser = subprocess.Popen([*CHROMIUM, f"--user-data-dir={work}/profile{index}",
+                                            f"http://127.0.0.1:{port}/"], stdout=subprocess.DEVNULL,
+                                           stderr=subprocess.DEVNULL)
         code = train.wait()
         if browser is not None:
             browser.terminate()
             browser.wait()
+        if poller is not None:
+            stop.set()
+            poller.join()
     if code != 0:
         raise SystemExit(f"bench-dashboard: desac train exited {code}; see {log_path}")
     with open(os.path.join(out, "metrics.jsonl")) as f:
@@ -70,7 +101,8 @@ def history(desac, work):
     import random
     import urllib.request
     rng = random.Random(1)
-    for every in (1000, 100):
+    baseline = None
+    for every in (100_000, 1000, 100):  # the first, 10 rows, is the baseline: Chromium's own start
         runs = os.path.join(work, f"every{every}")
         run_dir = os.path.join(runs, f"paper-1M-every{every}")
         os.makedirs(run_dir)
@@ -92,15 +124,23 @@ def history(desac, work):
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         port = int(re.search(r":(\d+)/", served.stdout.readline()).group(1))
         started = time.monotonic()
-        body = urllib.request.urlopen(f"http://127.0.0.1:{port}/api/metrics?after=0").read()
+        body = urllib.request.urlopen(f"http://127.0.0.1:{port}/api/metrics?run=paper-1M-every{every}").read()
         answer_ms = 1000 * (time.monotonic() - started)
-        dom = subprocess.run([*CHROMIUM, f"--user-data-dir={work}/profile-history{every}", "--virtual-time-budget=10000",
+        started = time.monotonic()
+        dom = subprocess.run([*CHROMIUM, f"--user-data-dir={work}/profile-history{every}", "--virtual-time-budget=1500",
                               "--dump-dom", f"http://127.0.0.1:{port}/"], capture_output=True, text=True).stdout
+        wall_ms = 1000 * (time.monotonic() - started)
         served.terminate()
         served.wait()
         drawn = re.search(r'data-first-draw-ms="(\d+)"', dom)
-        print(f"| 1M updates, a row every {every} ({rows} rows) | /api/metrics {answer_ms:.0f} ms, {len(body) // 1024} KiB "
-              f"| page drawn {drawn.group(1) if drawn else '?'} ms after it began loading |")
+        check = "drawn" if drawn and 'data-points="' in dom else "NOT drawn"
+        if baseline is None:
+            baseline = wall_ms
+            print(f"baseline: Chromium loads a 10-row run's page in {wall_ms:.0f} ms (its own start included)")
+            continue
+        print(f"| 1M updates, a row every {every} ({rows} rows) | /api/metrics {answer_ms:.0f} ms, "
+              f"{len(body) // 1024} KiB | page {check}, Chromium {wall_ms:.0f} ms, {wall_ms - baseline:+.0f} ms "
+              f"against the 10-row page |")
 
 
 def main():
@@ -110,6 +150,7 @@ def main():
     p.add_argument("--updates", type=int, default=10000)
     p.add_argument("--pairs", type=int, default=3)
     p.add_argument("--skip-seconds", type=float, default=10.0)
+    p.add_argument("--poller", action="store_true", help="watch with the page's requests instead of a browser")
     args = p.parse_args()
     work = tempfile.mkdtemp(prefix="desac-bench-dashboard-")
     if args.history:
@@ -122,7 +163,7 @@ def main():
         order = [True, False] if pair % 2 == 0 else [False, True]
         rates = {}
         for k, watched in enumerate(order):
-            rates[watched] = run(args.desac, args.updates, watched, work, 2 * pair + k, args.skip_seconds)
+            rates[watched] = run(args.desac, args.updates, watched, work, 2 * pair + k, args.skip_seconds, args.poller)
         ratios.append(rates[True] / rates[False])
         print(f"pair {pair + 1}: watched {rates[True]:.1f} upd/s, unwatched {rates[False]:.1f} upd/s, "
               f"ratio {ratios[-1]:.4f}")
@@ -130,7 +171,8 @@ def main():
     half = T95[len(ratios) - 1] * statistics.stdev(ratios) / math.sqrt(len(ratios)) if len(ratios) > 1 else math.nan
     print(f"watched / unwatched update rate: {mean:.4f} (95% t interval {mean - half:.4f} .. {mean + half:.4f}, "
           f"{len(ratios)} pairs of {args.updates} updates, {time.monotonic() - started:.0f} s)")
-    print(f"| learner update rate, a browser on the dashboard / none | {mean:.3f} "
+    watcher = "the page's requests" if args.poller else "headless Chromium on the same 2 cores"
+    print(f"| learner update rate, watched by {watcher} / not watched | {mean:.3f} "
           f"[{mean - half:.3f}, {mean + half:.3f}] | {len(ratios)} pairs x {args.updates} updates |")
     shutil.rmtree(work)
 

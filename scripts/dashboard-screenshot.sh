@@ -15,6 +15,6 @@ train=$!
 sleep "$seconds"
 port=$(grep -o 'dashboard on http://127.0.0.1:[0-9]*' "$work/train.log" | grep -o '[0-9]*$')
 chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking \
-  --disable-component-update --disable-sync --user-data-dir="$work/profile" --window-size=1400,1000 \
+  --disable-component-update --disable-sync --user-data-dir="$work/profile" --window-size=1400,1250 \
   --hide-scrollbars --virtual-time-budget=4000 --screenshot="$png" "http://127.0.0.1:$port/" 2>/dev/null
 echo "dashboard-screenshot: $png after ${seconds} s of training ($(grep -c . "$work/fast-seed1/metrics.jsonl") metrics rows)"
