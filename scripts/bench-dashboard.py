@@ -14,6 +14,16 @@ by then) and its last, over the seconds between them. Prints each run, the mean 
 unwatched) with a 95% t interval over the pairs, and a Markdown row for
 docs/BENCHMARKS.md.
 
+    scripts/bench-dashboard.py --serve-cost RUN_DIR [--seconds 60]
+
+measures what serving a watching page costs in CPU time, which the paired
+runs above cannot resolve below their run-to-run noise: `desac dashboard`
+serves a copy of a finished run, the page's requests come for --seconds, and
+the run's checkpoint is touched every 25 s (a fast-preset run writes one every
+5,000 updates, about that often), so its figures are recomputed as a live
+run's are; the answer is the dashboard process's CPU seconds per second
+watched, and that over the 2 cores as the most the learner can lose.
+
     scripts/bench-dashboard.py --history
 
 instead times the load of a long run's whole history: synthetic metrics.jsonl
@@ -40,19 +50,21 @@ CHROMIUM = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disabl
 T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
 
-def poll_like_the_page(port, stop):
+def poll_like_the_page(port, stop, run=""):
     """The page's requests: status and new rows every second, the figures every 10 s."""
     import urllib.request
     after, figures_at = 0, 0.0
+    query = f"run={run}&" if run else ""
     while not stop.wait(1.0):
         try:
-            urllib.request.urlopen(f"http://127.0.0.1:{port}/api/status").read()
-            after = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/api/metrics?after={after}").read())["total"]
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/api/status?{query}").read()
+            after = json.loads(urllib.request.urlopen(
+                f"http://127.0.0.1:{port}/api/metrics?{query}after={after}").read())["total"]
             if time.monotonic() - figures_at >= 10:
                 figures_at = time.monotonic()
                 for figure in ("trajectories", "uncertainty"):
                     try:
-                        urllib.request.urlopen(f"http://127.0.0.1:{port}/api/figures/{figure}").read()
+                        urllib.request.urlopen(f"http://127.0.0.1:{port}/api/figures/{figure}?{query}").read()
                     except OSError:
                         pass  # none before the first checkpoint
         except OSError:
@@ -95,6 +107,40 @@ def run(desac, updates, watched, work, index, skip_seconds, use_poller):
     first = next(r for r in rows if r["seconds"] >= skip_seconds)
     last = rows[-1]
     return (last["update"] - first["update"]) / (last["seconds"] - first["seconds"])
+
+
+def cpu_seconds(pid):
+    """User and system CPU time of a process, all its threads."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def serve_cost(desac, work, run_dir, seconds):
+    runs = os.path.join(work, "served")
+    shutil.copytree(run_dir, os.path.join(runs, "run"))
+    checkpoint = os.path.join(runs, "run", "checkpoint.pt")
+    served = subprocess.Popen([desac, "dashboard", "--runs", runs, "--listen", "127.0.0.1:0"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    port = int(re.search(r":(\d+)/", served.stdout.readline()).group(1))
+    stop = threading.Event()
+    start_cpu, started = cpu_seconds(served.pid), time.monotonic()
+    poller = threading.Thread(target=poll_like_the_page, args=(port, stop, "run"))
+    poller.start()
+    touched = 0
+    while time.monotonic() - started < seconds:
+        time.sleep(0.5)
+        if time.monotonic() - started >= 25 * (touched + 1):
+            touched += 1
+            os.utime(checkpoint)  # a new checkpoint: the figures are drawn again
+    stop.set()
+    poller.join()
+    used = cpu_seconds(served.pid) - start_cpu
+    elapsed = time.monotonic() - started
+    served.terminate()
+    served.wait()
+    cores = os.cpu_count()
+    print(f"serving a watching page: {used:.2f} CPU s in {elapsed:.0f} s ({1000 * used / elapsed:.1f} ms a second, "
+          f"{touched + 1} figure recomputations), {100 * used / elapsed / cores:.2f}% of the {cores} cores")
 
 
 def history(desac, work):
@@ -146,6 +192,8 @@ def history(desac, work):
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--history", action="store_true", help="time the load of a 1M-update run's history instead")
+    p.add_argument("--serve-cost", metavar="RUN_DIR", help="measure the CPU time of serving a watching page instead")
+    p.add_argument("--seconds", type=float, default=60.0, help="how long --serve-cost watches")
     p.add_argument("--desac", default="build/bin/desac")
     p.add_argument("--updates", type=int, default=10000)
     p.add_argument("--pairs", type=int, default=3)
@@ -153,6 +201,10 @@ def main():
     p.add_argument("--poller", action="store_true", help="watch with the page's requests instead of a browser")
     args = p.parse_args()
     work = tempfile.mkdtemp(prefix="desac-bench-dashboard-")
+    if args.serve_cost:
+        serve_cost(args.desac, work, args.serve_cost, args.seconds)
+        shutil.rmtree(work)
+        return
     if args.history:
         history(args.desac, work)
         shutil.rmtree(work)
