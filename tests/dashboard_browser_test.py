@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """The dashboard page in a real browser: headless Chromium against a short
 real `desac train`, then against `desac dashboard --runs` with the finished run,
-then as a saved page whose server is gone.
+then as a saved page whose server is gone, then against a `desac learner` fed by
+a replay server and an actor, whose status it shows as `desac status --json` says.
 
     tests/dashboard_browser_test.py DESAC_BINARY [--screenshot OUT.png]
 
@@ -231,8 +232,70 @@ def main():
     page = Page(dom)
     check(page.connection_class == "down" and "cannot reach the server" in page.connection_text,
           f"a page without its server shows '{page.connection_text}' ({page.connection_class})")
+    learner_run(args.desac, work)
     shutil.rmtree(work)
     print("dashboard_browser_test: passed")
+
+
+def address_in(log_path, pattern, what):
+    def found():
+        with open(log_path) as f:
+            m = re.search(pattern, f.read())
+        return m.group(1) if m else None
+    return wait_for(found, what)
+
+
+def learner_run(desac, work):
+    """The distributed service: the page's status equals `desac status --json`'s."""
+    config = os.path.join(work, "learner-config.json")
+    with open(config, "w") as f:
+        json.dump({"warmup_steps": 256, "log_every": 50, "push_every": 20, "eval_every": 0, "eval_episodes": 0,
+                   "learner": {"batch_size": 32, "quantiles": 8, "target_quantiles": 8, "hidden": 16}}, f)
+    processes = []
+
+    def start(name, argv):
+        log = open(os.path.join(work, f"{name}.log"), "w")
+        processes.append(subprocess.Popen([desac, *argv], stdout=log, stderr=subprocess.STDOUT))
+        return os.path.join(work, f"{name}.log")
+
+    try:
+        replay_log = start("replay", ["replay", "--listen", "127.0.0.1:0", "--min-size", "256",
+                                      "--samples-per-insert", "32", "--error-buffer", "2048"])
+        replay = address_in(replay_log, r"desac replay: listening on (127\.0\.0\.1:\d+)", "the replay's address")
+        out = os.path.join(work, "learner-run")
+        learner_log = start("learner", ["learner", "--listen", "127.0.0.1:0", "--replay", replay, "--config", config,
+                                        "--updates", "1000000", "--out", out, "--dashboard-listen", "127.0.0.1:0"])
+        learner = address_in(learner_log, r"desac learner: listening on (127\.0\.0\.1:\d+);", "the learner's address")
+        port = int(address_in(learner_log, r"dashboard on http://127\.0\.0\.1:(\d+)/", "the learner's dashboard"))
+        start("actor", ["actor", "--replay", replay, "--learner", learner, "--envs", "8"])
+        metrics = os.path.join(out, "metrics.jsonl")
+        wait_for(lambda: os.path.exists(metrics) and len(open(metrics).readlines()) >= 2, "two learner rows", 120)
+
+        def status():
+            answer = subprocess.run([desac, "status", "--learner", learner, "--json"], capture_output=True, text=True,
+                                    timeout=30)
+            check(answer.returncode == 0, f"desac status: {answer.stderr}")
+            return json.loads(answer.stdout)
+        before = status()
+        dom, console = chromium(f"http://127.0.0.1:{port}/", os.path.join(work, "profile"), ["--dump-dom"])
+        after = status()
+        page = Page(dom)
+        check(not page.errors.strip() and not console, f"learner: errors {page.errors} {console}")
+        check(set(before) <= set(page.cells), f"learner: fields missing from the page: {set(before) - set(page.cells)}")
+        moving = {"updates", "env_steps", "policy_version", "episodes", "uptime_seconds"}
+        for name, value in before.items():
+            shown = page.cells[name]
+            if name in moving:
+                check(value <= shown <= after[name], f"learner: {name} shown {shown}, desac status {value}..{after[name]}")
+            elif name in ("algo", "total_updates", "replay_capacity", "done", "skipped_updates"):
+                check(shown == value, f"learner: {name} shown {shown}, desac status {value}")
+        check(page.cells["actors_connected"] == 1, f"learner: {page.cells['actors_connected']} actors shown")
+        print(f"learner: the page's {len(before)} status fields agree with desac status --json")
+    finally:
+        for p in reversed(processes):
+            p.send_signal(signal.SIGTERM)
+        codes = [p.wait(timeout=60) for p in processes]
+    check(codes == [0, 0, 0], f"replay, learner and actor exited {codes} on SIGTERM")
 
 
 if __name__ == "__main__":
