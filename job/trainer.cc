@@ -154,7 +154,8 @@ void Trainer::Impl::Publish(bool finished) {
 }
 
 void Trainer::Impl::SettleActors() const {
-  if (local_replay == nullptr) return;
+  // Without the ratio (samples_per_insert 0) actors are never held back, and runs not reproducible anyway.
+  if (local_replay == nullptr || options.samples_per_insert <= 0) return;
   local_replay->AwaitWaitingInserts(options.actor_threads, Clock::now() + kSettleWait);
 }
 
