@@ -100,7 +100,8 @@ int Run(LearnerFlags& f) {
   job::Trainer* t = trainer->get();
   absl::StatusOr<std::unique_ptr<rpc::Dashboard>> dashboard =
       StartDashboard("learner", dashboard_options,
-                     rpc::LiveRun{out, [s = server.get()] { return s->Status(); }, [t] { return t->ReplayInfo(); }});
+                     rpc::LiveRun{out, [s = server.get()] { return s->Status(); }, [t] { return t->ReplayInfo(); },
+                                  [t] { return t->Actors(); }});
   if (!dashboard.ok()) return ReportError("learner", dashboard.status());
   const int port = server->port();
   const job::TrainOptions& o = (*trainer)->options();

@@ -59,7 +59,8 @@ int Run(const TrainFlags& f) {
   }
   job::Trainer* t = trainer->get();
   absl::StatusOr<std::unique_ptr<rpc::Dashboard>> dashboard = StartDashboard(
-      "train", dashboard_options, rpc::LiveRun{out, [t] { return t->Status(); }, [t] { return t->ReplayInfo(); }});
+      "train", dashboard_options,
+      rpc::LiveRun{out, [t] { return t->Status(); }, [t] { return t->ReplayInfo(); }, [t] { return t->Actors(); }});
   if (!dashboard.ok()) return ReportError("train", dashboard.status());
   const job::TrainOptions& o = (*trainer)->options();
   spdlog::info("desac train: {}, {} actor thread(s) x {} envs, writing {}{}", RunSummary(o), o.actor_threads,

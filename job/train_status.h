@@ -53,6 +53,23 @@ void ForEachMetricsField(Progress& p, F&& f) {
 nlohmann::json MetricsRow(const TrainProgress& p);
 TrainProgress ProgressFromMetricsRow(const nlohmann::json& row);
 
+// One actor as the learner sees it: its reports' env steps, and their rate.
+struct ActorActivity {
+  int actor_id = 0;
+  int64_t env_steps = 0;
+  double env_steps_per_second = 0;  // over its reports of the last ~10 s
+  double seconds_since_report = 0;
+};
+
+// Every ActorActivity field once: f(name, field).
+template <typename Activity, typename F>
+void ForEachActorActivityField(Activity& a, F&& f) {
+  f("actor_id", a.actor_id);
+  f("env_steps", a.env_steps);
+  f("env_steps_per_second", a.env_steps_per_second);
+  f("seconds_since_report", a.seconds_since_report);
+}
+
 // ARCHITECTURE.md's status fields.
 struct TrainStatus {
   std::string algo;

@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <chrono>
+#include <deque>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <optional>
 #include <thread>
 
@@ -67,6 +69,9 @@ double PolicyLag(const replay::Transitions& batch, int64_t version) {
   return lag / static_cast<double>(batch.size());
 }
 
+// An actor's rate: over its reports of the last 10 s, sampled at most every 0.5 s.
+constexpr auto kActorRateWindow = std::chrono::seconds(10);
+constexpr auto kActorSampleEvery = std::chrono::milliseconds(500);
 // How long SettleActors waits for the actor threads.
 constexpr auto kSettleWait = std::chrono::seconds(5);
 
@@ -100,7 +105,15 @@ struct Trainer::Impl {
   int LastStage() const { return static_cast<int>(curriculum.stages().size()) - 1; }
   bool InWarmup() const { return env_steps.load() < options.warmup_steps; }
   void Publish(bool finished);
-  void CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended);
+  void CountSteps(int actor_id, int64_t steps, const std::vector<env::EpisodeRecord>& ended);
+  // Per actor: its steps, and (time, steps) at most every kActorSampleEvery over the last kActorRateWindow.
+  struct ActorCounts {
+    int64_t steps = 0;
+    Clock::time_point last;
+    std::deque<std::pair<Clock::time_point, int64_t>> recent;
+  };
+  mutable absl::Mutex actors_mu;
+  std::map<int, ActorCounts> actor_counts ABSL_GUARDED_BY(actors_mu);
   void ActorThread(int actor_id);
   // With in-process actors, waits until each is held back by the limiter
   // with its next chunk, so that their step and episode counts are those the
@@ -159,7 +172,16 @@ void Trainer::Impl::SettleActors() const {
   local_replay->AwaitWaitingInserts(options.actor_threads, Clock::now() + kSettleWait);
 }
 
-void Trainer::Impl::CountSteps(int64_t steps, const std::vector<env::EpisodeRecord>& ended) {
+void Trainer::Impl::CountSteps(int actor_id, int64_t steps, const std::vector<env::EpisodeRecord>& ended) {
+  {
+    const Clock::time_point now = Clock::now();
+    absl::MutexLock lock(&actors_mu);
+    ActorCounts& a = actor_counts[actor_id];
+    a.steps += steps;
+    a.last = now;
+    if (a.recent.empty() || now - a.recent.back().first >= kActorSampleEvery) a.recent.emplace_back(now, a.steps);
+    while (a.recent.size() > 1 && now - a.recent.front().first > kActorRateWindow) a.recent.pop_front();
+  }
   const int64_t before = env_steps.fetch_add(steps);
   // Remote actors learn that the warm-up is over from a publication.
   if (before < options.warmup_steps && before + steps >= options.warmup_steps) board.EndWarmup();
@@ -173,7 +195,7 @@ void Trainer::Impl::ActorThread(int actor_id) {
   BoardPolicySource policies(
       board, sink, options.learner.batch_size, first_version, [this] { return InWarmup(); }, stop);
   CallbackReporter reporter(
-      [this](int64_t steps, const auto& ended) { CountSteps(steps, ended); },
+      [this, actor_id](int64_t steps, const auto& ended) { CountSteps(actor_id, steps, ended); },
       [this, actor_id](int64_t id, const auto& episodes) { (void)Evaluated(actor_id, id, episodes); });
   // Ends when the buffer closes; an error of its own ends the run with it.
   absl::Status s = actor::Run(*core, policies, sink, reporter, core->envs());
@@ -493,8 +515,8 @@ void Trainer::Stop() {
   impl_->board.Close();
 }
 
-void Trainer::ReportEpisodes(int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes) {
-  impl_->CountSteps(env_steps, episodes);
+void Trainer::ReportEpisodes(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes) {
+  impl_->CountSteps(actor_id, env_steps, episodes);
 }
 
 absl::Status Trainer::ReportEvaluation(int actor_id, int64_t id, const std::vector<env::EpisodeRecord>& episodes) {
@@ -502,6 +524,24 @@ absl::Status Trainer::ReportEvaluation(int actor_id, int64_t id, const std::vect
 }
 
 replay::ReplayInfo Trainer::ReplayInfo() const { return impl_->source->Info(); }
+
+std::vector<ActorActivity> Trainer::Actors() const {
+  const Clock::time_point now = Clock::now();
+  std::vector<ActorActivity> out;
+  absl::MutexLock lock(&impl_->actors_mu);
+  for (const auto& [id, a] : impl_->actor_counts) {
+    ActorActivity activity;
+    activity.actor_id = id;
+    activity.env_steps = a.steps;
+    activity.seconds_since_report = Seconds(now - a.last);
+    // From the oldest sample in the window to now, the steps since.
+    const auto& [since, steps_then] = a.recent.front();
+    const double span = Seconds(now - since);
+    activity.env_steps_per_second = span > 0 ? (a.steps - steps_then) / span : 0;
+    out.push_back(activity);
+  }
+  return out;
+}
 
 TrainStatus Trainer::Status() const {
   Impl& m = *impl_;

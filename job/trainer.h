@@ -60,12 +60,14 @@ class Trainer {
   // Env steps taken by actors since their last report, and the episodes that
   // ended in them. The report that ends the warm-up republishes the policy
   // with random_actions cleared.
-  void ReportEpisodes(int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes);
+  void ReportEpisodes(int actor_id, int64_t env_steps, const std::vector<env::EpisodeRecord>& episodes);
   // An actor's answer to the evaluation request of update `id` (an
   // environment only actors step): the first answer of the asked count is
   // taken, a late or second one ignored (OK); InvalidArgument for another count.
   absl::Status ReportEvaluation(int actor_id, int64_t id, const std::vector<env::EpisodeRecord>& episodes);
   TrainStatus Status() const;
+  // Every actor that reported, by id: its env steps and their recent rate.
+  std::vector<ActorActivity> Actors() const;
   // The replay it samples from, as last seen (the rate limiter's state among it).
   replay::ReplayInfo ReplayInfo() const;
   // The policy for the actors: published every push_every updates (again,

@@ -160,6 +160,14 @@ struct Dashboard::Impl {
       }
       nlohmann::ordered_json body = {{"run", live_name}, {"live", true}, {"learner", StatusJson(live->status())}};
       if (live->replay) body["replay"] = ReplayJson(live->replay());
+      if (live->actors) {
+        body["actors"] = nlohmann::ordered_json::array();
+        for (const job::ActorActivity& a : live->actors()) {
+          nlohmann::ordered_json j = nlohmann::ordered_json::object();
+          job::ForEachActorActivityField(a, [&](const char* name, const auto& field) { j[name] = field; });
+          body["actors"].push_back(j);
+        }
+      }
       Reply(response, 200, body);
     });
     s.Get("/api/metrics", [this](const httplib::Request& request, httplib::Response& response) {

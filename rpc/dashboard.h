@@ -3,7 +3,7 @@
 // docs/METRICS.md documents the endpoints:
 //   GET /                                the page
 //   GET /api/runs                        the live run (if any) and the finished ones
-//   GET /api/status?run=NAME             the live run's status fields (desac status --json's)
+//   GET /api/status?run=NAME             the live run's status fields (desac status --json's), its replay's and actors'
 //   GET /api/metrics?run=NAME&after=N&max_points=M
 //                                        metrics.jsonl rows N.. (downsampled to about M)
 //   GET /api/figures/eval?run=NAME       the run's eval.json
@@ -17,6 +17,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "job/train_status.h"
@@ -29,7 +30,8 @@ namespace desac::rpc {
 struct LiveRun {
   std::string dir;  // its output folder (metrics.jsonl, eval.json); its name is the folder's
   std::function<job::TrainStatus()> status;
-  std::function<replay::ReplayInfo()> replay;  // the replay it samples from; null: none to show
+  std::function<replay::ReplayInfo()> replay;               // the replay it samples from; null: none to show
+  std::function<std::vector<job::ActorActivity>()> actors;  // the actors feeding it; null: none to show
 };
 
 struct DashboardOptions {

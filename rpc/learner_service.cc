@@ -66,7 +66,7 @@ class LearnerServiceImpl final
     if (report->evaluation_id() != 0) {
       return ToGrpc(trainer_->ReportEvaluation(report->actor_id(), report->evaluation_id(), *episodes));
     }
-    trainer_->ReportEpisodes(report->env_steps(), *episodes);
+    trainer_->ReportEpisodes(report->actor_id(), report->env_steps(), *episodes);
     return grpc::Status::OK;
   }
 

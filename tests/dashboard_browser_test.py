@@ -173,6 +173,7 @@ def main():
         for name in ("algo", "total_updates", "replay_capacity", "actors_connected", "skipped_updates"):
             check(page.cells[name] == before["learner"][name], f"{name}: shown {page.cells[name]}, "
                                                                 f"the API {before['learner'][name]}")
+        check("actor 0" in page.cells, f"the actors table shows {[c for c in page.cells if c.startswith('actor ')]}")
         for name in ("updates", "env_steps", "uptime_seconds"):
             check(before["learner"][name] <= page.cells[name] <= after["learner"][name],
                   f"{name}: shown {page.cells[name]}, the API {before['learner'][name]}..{after['learner'][name]}")
@@ -290,6 +291,8 @@ def learner_run(desac, work):
             elif name in ("algo", "total_updates", "replay_capacity", "done", "skipped_updates"):
                 check(shown == value, f"learner: {name} shown {shown}, desac status {value}")
         check(page.cells["actors_connected"] == 1, f"learner: {page.cells['actors_connected']} actors shown")
+        shown = [c for c in page.cells if c.startswith("actor ")]
+        check(len(shown) == 1, f"learner: the actors table has {shown}")
         print(f"learner: the page's {len(before)} status fields agree with desac status --json")
     finally:
         for p in reversed(processes):

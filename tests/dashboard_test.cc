@@ -97,14 +97,15 @@ class DashboardTest : public ::testing::Test {
     status_.done = false;
     info_.capacity = 150'000;
     info_.limiter_diff = 17.5;
+    actors_ = {{0, 1200, 640.5, 0.25}, {3, 16, 0, 12.0}};
   }
 
   std::unique_ptr<Dashboard> Start(const std::string& token = "") {
     DashboardOptions o;
     o.runs_dir = runs_dir_;
     o.security.token = token;
-    absl::StatusOr<std::unique_ptr<Dashboard>> d =
-        Dashboard::Start(o, LiveRun{live_dir_ + "/", [this] { return status_; }, [this] { return info_; }});
+    absl::StatusOr<std::unique_ptr<Dashboard>> d = Dashboard::Start(
+        o, LiveRun{live_dir_ + "/", [this] { return status_; }, [this] { return info_; }, [this] { return actors_; }});
     EXPECT_TRUE(d.ok()) << d.status();
     return d.ok() ? std::move(*d) : nullptr;
   }
@@ -127,6 +128,7 @@ class DashboardTest : public ::testing::Test {
   std::vector<std::string> rows_;
   job::TrainStatus status_;
   replay::ReplayInfo info_;
+  std::vector<job::ActorActivity> actors_;
 };
 
 TEST_F(DashboardTest, ServesThePageTheStatusFieldsAndTheRunsRows) {
@@ -162,6 +164,9 @@ TEST_F(DashboardTest, ServesThePageTheStatusFieldsAndTheRunsRows) {
   EXPECT_EQ(status["learner"]["updates"], 1234);
   EXPECT_EQ(status["replay"]["limiter_diff"], 17.5);
   EXPECT_EQ(status["replay"]["capacity"], 150'000);
+  EXPECT_EQ(in_order["actors"].dump(),
+            R"([{"actor_id":0,"env_steps":1200,"env_steps_per_second":640.5,"seconds_since_report":0.25},)"
+            R"({"actor_id":3,"env_steps":16,"env_steps_per_second":0.0,"seconds_since_report":12.0}])");
 
   const nlohmann::json metrics = Json(d->port(), "/api/metrics?after=0");
   EXPECT_EQ(metrics["total"], 12);

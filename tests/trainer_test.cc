@@ -779,5 +779,30 @@ TEST(DashboardFigures, DrawTheNewestCheckpointsPathsAndMaps) {
   EXPECT_EQ(figures.Get(sac_dir, "uncertainty").status().code(), absl::StatusCode::kFailedPrecondition);
 }
 
+// Each actor's steps as it reported them: the embedded job's one thread has
+// every step of the run; a remote actor's reports add up by its id.
+TEST(Trainer, CountsEachActorsStepsByItsId) {
+  const std::string dir = ::testing::TempDir() + "trainer_test_actors";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.eval_every = 0;
+  o.eval_episodes = 0;
+  std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, /*resume=*/false);
+  ASSERT_TRUE(t->Run(nullptr).ok());
+  std::vector<ActorActivity> actors = t->Actors();
+  ASSERT_EQ(actors.size(), 1u);
+  EXPECT_EQ(actors[0].actor_id, 0);
+  EXPECT_EQ(actors[0].env_steps, t->Status().env_steps);
+  EXPECT_GT(actors[0].env_steps_per_second, 0);
+  t->ReportEpisodes(7, 100, {});
+  t->ReportEpisodes(7, 28, {});
+  actors = t->Actors();
+  ASSERT_EQ(actors.size(), 2u);
+  EXPECT_EQ(actors[1].actor_id, 7);
+  EXPECT_EQ(actors[1].env_steps, 128);
+  EXPECT_GE(actors[1].seconds_since_report, 0);
+  EXPECT_EQ(t->Status().env_steps, actors[0].env_steps + 128);
+}
+
 }  // namespace
 }  // namespace desac::job
