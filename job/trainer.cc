@@ -112,7 +112,7 @@ struct Trainer::Impl {
     Clock::time_point last;
     std::deque<std::pair<Clock::time_point, int64_t>> recent;
   };
-  mutable absl::Mutex actors_mu;
+  absl::Mutex actors_mu;
   std::map<int, ActorCounts> actor_counts ABSL_GUARDED_BY(actors_mu);
   void ActorThread(int actor_id);
   // With in-process actors, waits until each is held back by the limiter

@@ -34,16 +34,12 @@ void LowerThisThreadsPriority() {
   setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), kServingNice);  // best effort
 }
 
-// In the field lists' order, as `desac status` prints them.
-nlohmann::ordered_json StatusJson(const job::TrainStatus& s) {
+// A field list's fields as a JSON object, in the list's order (as `desac
+// status` prints them): `fields(f)` calls f(name, field) for each.
+template <typename Fields>
+nlohmann::ordered_json FieldsJson(Fields&& fields) {
   nlohmann::ordered_json j = nlohmann::ordered_json::object();
-  job::ForEachStatusField(s, [&](const char* name, const auto& field) { j[name] = field; });
-  return j;
-}
-
-nlohmann::ordered_json ReplayJson(const replay::ReplayInfo& info) {
-  nlohmann::ordered_json j = nlohmann::ordered_json::object();
-  replay::ForEachReplayInfoField(info, [&](const char* name, const auto& field) { j[name] = field; });
+  fields([&](const char* name, const auto& field) { j[name] = field; });
   return j;
 }
 
@@ -158,14 +154,18 @@ struct Dashboard::Impl {
         if (RunDir(name).empty()) return Refuse(response, 404, fmt::format("no run '{}' here", name));
         return Reply(response, 200, nlohmann::json{{"run", name}, {"live", false}});
       }
-      nlohmann::ordered_json body = {{"run", live_name}, {"live", true}, {"learner", StatusJson(live->status())}};
-      if (live->replay) body["replay"] = ReplayJson(live->replay());
+      const job::TrainStatus status = live->status();
+      nlohmann::ordered_json body = {{"run", live_name},
+                                     {"live", true},
+                                     {"learner", FieldsJson([&](auto&& f) { job::ForEachStatusField(status, f); })}};
+      if (live->replay) {
+        const replay::ReplayInfo info = live->replay();
+        body["replay"] = FieldsJson([&](auto&& f) { replay::ForEachReplayInfoField(info, f); });
+      }
       if (live->actors) {
         body["actors"] = nlohmann::ordered_json::array();
         for (const job::ActorActivity& a : live->actors()) {
-          nlohmann::ordered_json j = nlohmann::ordered_json::object();
-          job::ForEachActorActivityField(a, [&](const char* name, const auto& field) { j[name] = field; });
-          body["actors"].push_back(j);
+          body["actors"].push_back(FieldsJson([&](auto&& f) { job::ForEachActorActivityField(a, f); }));
         }
       }
       Reply(response, 200, body);

@@ -8,10 +8,7 @@
 #include <prometheus/registry.h>
 #include <prometheus/text_serializer.h>
 
-#include <atomic>
 #include <chrono>
-#include <exception>
-#include <thread>
 #include <type_traits>
 #include <utility>
 #include <vector>
