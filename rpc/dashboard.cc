@@ -1,9 +1,6 @@
 #include "rpc/dashboard.h"
 
 #include <httplib.h>
-#include <sys/resource.h>
-#include <sys/syscall.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -22,17 +19,6 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr int64_t kDefaultMaxPoints = 2000;
-// The nice value of the threads that answer the page: on a machine the
-// actors and the learner keep busy, its work (a figure takes a few hundred
-// milliseconds once per checkpoint) waits for theirs.
-constexpr int kServingNice = 10;
-
-void LowerThisThreadsPriority() {
-  thread_local bool lowered = false;
-  if (lowered) return;
-  lowered = true;
-  setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), kServingNice);  // best effort
-}
 
 // A field list's fields as a JSON object, in the list's order (as `desac
 // status` prints them): `fields(f)` calls f(name, field) for each.
@@ -139,7 +125,6 @@ struct Dashboard::Impl {
 
   void Routes(httplib::Server& s) {
     s.set_pre_routing_handler([this](const httplib::Request& request, httplib::Response& response) {
-      LowerThisThreadsPriority();
       if (Admitted(request)) return httplib::Server::HandlerResponse::Unhandled;
       Refuse(response, 401, "missing or wrong token: send Authorization: Bearer TOKEN, or open /?token=TOKEN");
       return httplib::Server::HandlerResponse::Handled;

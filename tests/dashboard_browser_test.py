@@ -97,8 +97,10 @@ class Page(html.parser.HTMLParser):
             self.errors += data
 
 
-def chromium(url, profile, extra):
+def chromium(url, work, extra):
     """The DOM after the page ran for a few seconds of virtual time, and what Chromium logged."""
+    # A fresh profile each time: a second Chromium on the profile of one still exiting can wait on its lock.
+    profile = tempfile.mkdtemp(prefix="profile-", dir=work)
     result = subprocess.run(["chromium", *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--virtual-time-budget=4000",
                              "--enable-logging=stderr", "--v=0", *extra, url],
                             capture_output=True, text=True, timeout=120)
@@ -154,7 +156,7 @@ def main():
                  len(open(metrics).readlines()) >= 6, "an evaluation and five rows", 120)
 
         before = json.loads(get(port, "/api/status"))
-        dom, console = chromium(f"http://127.0.0.1:{port}/", os.path.join(work, "profile"), ["--dump-dom"])
+        dom, console = chromium(f"http://127.0.0.1:{port}/", work, ["--dump-dom"])
         after = json.loads(get(port, "/api/status"))
         page = Page(dom)
         check(not page.errors.strip(), f"the page recorded errors: {page.errors.strip()}")
@@ -186,7 +188,7 @@ def main():
             check(page.maps.get(key) == len(grid[key]) == len(grid["xs"]) * len(grid["ys"]),
                   f"the {key} map has {page.maps.get(key)} cells, the API {len(grid[key])}")
         if args.screenshot:
-            chromium(f"http://127.0.0.1:{port}/", os.path.join(work, "profile"), [f"--screenshot={args.screenshot}"])
+            chromium(f"http://127.0.0.1:{port}/", work, [f"--screenshot={args.screenshot}"])
             with open(args.screenshot, "rb") as f:
                 png = f.read()
             check(png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000, f"screenshot {args.screenshot}")
@@ -208,7 +210,7 @@ def main():
         m = re.search(r"dashboard on http://127\.0\.0\.1:(\d+)/", line)
         check(m, f"desac dashboard printed '{line.strip()}'")
         port = int(m.group(1))
-        dom, console = chromium(f"http://127.0.0.1:{port}/", os.path.join(work, "profile"), ["--dump-dom"])
+        dom, console = chromium(f"http://127.0.0.1:{port}/", work, ["--dump-dom"])
         page = Page(dom)
         check(not page.errors.strip() and not console, f"finished run: errors {page.errors} {console}")
         check(page.options == ["another-seed", "live", "*"], f"run selector offers {page.options}")
@@ -217,7 +219,7 @@ def main():
         check(int(page.body.get("data-rows", -1)) == len(rows), "finished run: not every row shown")
         check_curves(page, rows, "finished run")
         # Both finished runs overlaid: two series a curve, the first one's points as its file.
-        dom, console = chromium(f"http://127.0.0.1:{port}/?run=*", os.path.join(work, "profile"), ["--dump-dom"])
+        dom, console = chromium(f"http://127.0.0.1:{port}/?run=*", work, ["--dump-dom"])
         page = Page(dom)
         check(not page.errors.strip() and not console, f"overlay: errors {page.errors} {console}")
         check(all(page.series.get(key) == 2 for key in CHARTS), f"overlay draws {page.series} series")
@@ -228,7 +230,7 @@ def main():
     check(code == 0, f"desac dashboard exited {code} on SIGTERM")
 
     # The saved page, its server gone: it says so instead of showing numbers.
-    dom, _ = chromium(f"file://{saved_page}?server=http://127.0.0.1:{port}", os.path.join(work, "profile"),
+    dom, _ = chromium(f"file://{saved_page}?server=http://127.0.0.1:{port}", work,
                       ["--dump-dom"])
     page = Page(dom)
     check(page.connection_class == "down" and "cannot reach the server" in page.connection_text,
@@ -278,7 +280,7 @@ def learner_run(desac, work):
             check(answer.returncode == 0, f"desac status: {answer.stderr}")
             return json.loads(answer.stdout)
         before = status()
-        dom, console = chromium(f"http://127.0.0.1:{port}/", os.path.join(work, "profile"), ["--dump-dom"])
+        dom, console = chromium(f"http://127.0.0.1:{port}/", work, ["--dump-dom"])
         after = status()
         page = Page(dom)
         check(not page.errors.strip() and not console, f"learner: errors {page.errors} {console}")
