@@ -113,6 +113,11 @@ class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
   int actor_id() const { return actor_id_; }
   uint64_t instance() const { return instance_; }
   const std::string& peer() const { return peer_; }
+  // Cancelled or finished: its actor is gone even if OnDone has not run yet.
+  bool ended() {
+    absl::MutexLock lock(&mu_);
+    return finished_ || !why_.empty();
+  }
 
   // Sends the newest publication if it is news and no write is in flight.
   void Wake() {
@@ -170,8 +175,9 @@ class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
   }
 
   void OnDone() override {
-    spdlog::info("actor {} left the weights stream ({})", actor_id_, Why());
+    // Out of the subscribers first: the actor may already be reconnecting.
     service_->Left(this);
+    spdlog::info("actor {} left the weights stream ({})", actor_id_, Why());
     delete this;
   }
 
@@ -218,9 +224,9 @@ grpc::ServerWriteReactor<v1::Weights>* LearnerServiceImpl::SubscribeWeights(grpc
     absl::MutexLock lock(&mu_);
     // Another live process with this id: its twin would feed the replay the
     // same transitions (their streams come from seed and id alone).
-    for (const WeightsWriter* w : writers_) {
+    for (WeightsWriter* w : writers_) {
       if (w->actor_id() == request->actor_id() && w->instance() != request->instance() && w->instance() != 0 &&
-          request->instance() != 0) {
+          request->instance() != 0 && !w->ended()) {
         s = grpc::Status(grpc::StatusCode::ALREADY_EXISTS,
                          fmt::format("actor id {} is already connected from {}; give each actor its own --id (or "
                                      "--id-from-hostname on distinct hosts)",

@@ -370,6 +370,7 @@ TEST_F(LearnerServiceTest, ARemoteActorStreamsWhatItCountsAndAReplayRefusingItsT
   EXPECT_EQ(actor.counters().policy_version.load(), trainer_->Status().policy_version);
 
   o.security.token = "wrong";
+  o.core.id = 1;  // the first actor's stream may still be closing on the learner
   RemoteActor refused(o);
   const absl::Status s = refused.Run();
   EXPECT_EQ(s.code(), absl::StatusCode::kUnauthenticated) << s;
