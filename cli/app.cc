@@ -1,9 +1,12 @@
 #include "cli/app.h"
 
+#include <cstdlib>
+#include <exception>
 #include <iostream>
 #include <string>
 
 #include "cli/logging.h"
+#include "common/error_text.h"
 
 namespace desac::cli {
 
@@ -15,7 +18,35 @@ int ReportError(std::string_view command, const absl::Status& status) {
   return usage ? kExitUsage : kExitFailure;
 }
 
+namespace {
+
+// The command's name for error lines; set once the command line is parsed.
+std::string& CommandName() {
+  static std::string name = "desac";
+  return name;
+}
+
+// An exception that no code caught, on any thread: its first line (never
+// LibTorch's stack frames) under the command's name, and a failure exit
+// without the core dump of std::abort.
+[[noreturn]] void ReportUncaught() {
+  std::string what = "an unknown exception";
+  if (const std::exception_ptr e = std::current_exception()) {
+    try {
+      std::rethrow_exception(e);
+    } catch (const std::exception& x) {
+      what = common::FirstLine(x.what());
+    } catch (...) {
+    }
+  }
+  std::cerr << CommandName() << ": error: uncaught exception: " << what << "\n";
+  std::_Exit(kExitFailure);
+}
+
+}  // namespace
+
 int RunApp(int argc, char** argv, const std::vector<std::function<Subcommand(CLI::App&)>>& adders) {
+  std::set_terminate(ReportUncaught);
   CLI::App app{"DESAC: distributional ensemble soft actor-critic for the radar-avoidance task", "desac"};
   app.set_version_flag("--version", "desac 0.1.0");
   LogFlags log;
@@ -39,8 +70,16 @@ int RunApp(int argc, char** argv, const std::vector<std::function<Subcommand(CLI
     return kExitUsage;
   }
   ConfigureLogging(log);
+  for (const CLI::App* sub : app.get_subcommands()) CommandName() += " " + sub->get_name();
   for (const Subcommand& command : commands) {
-    if (command.app->parsed()) return command.run();
+    if (!command.app->parsed()) continue;
+    try {
+      return command.run();
+    } catch (const std::exception& e) {
+      // What reached here was not turned into a status where it happened.
+      std::cerr << CommandName() << ": error: " << common::FirstLine(e.what()) << "\n";
+      return kExitFailure;
+    }
   }
   return kExitUsage;  // unreachable: require_subcommand(1)
 }

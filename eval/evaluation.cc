@@ -21,8 +21,14 @@ constexpr int64_t kGroup = 64;
 constexpr uint64_t kStochasticActions = 0x5ac7;
 // The stream of a group's random throttling: DeriveSeed({seed, this, first episode}).
 constexpr uint64_t kRandomTrigger = 0x7417;
-// The least-uncertain fallback's candidate actions: -1, -0.75, ..., 1.
-constexpr int kCandidates = 9;
+// The least-uncertain fallback's candidates: the grid of 9 levels (-1, -0.75,
+// ..., 1) on every action axis while it has at most kMaxCandidates points
+// (A <= 3), else the origin and uniform draws from [-1, 1]^A, the same for
+// every step of an evaluation of one seed.
+constexpr int kLevels = 9;
+constexpr int kMaxCandidates = 729;
+// The stream of the drawn candidates: DeriveSeed({seed, this}).
+constexpr uint64_t kCandidateDraws = 0xca4d;
 
 // Whether throttling needs u_e at (s, pi(s)) or at candidate actions.
 bool ThrottleNeedsUncertainty(const EvalOptions& o) {
@@ -30,16 +36,41 @@ bool ThrottleNeedsUncertainty(const EvalOptions& o) {
          (o.throttle->trigger == Trigger::kUncertainty || o.throttle->fallback == Fallback::kLeastUncertain);
 }
 
-// The least-uncertain fallback's action at one observation (one action component).
-absl::StatusOr<float> LeastUncertainAction(model::Agent& agent, const float* observation, int observation_size) {
-  std::vector<float> obs(kCandidates * observation_size), actions(kCandidates), ue(kCandidates), ua(kCandidates);
-  for (int c = 0; c < kCandidates; ++c) {
-    std::copy(observation, observation + observation_size, &obs[c * observation_size]);
-    actions[c] = -1.0f + 2.0f * c / (kCandidates - 1);
+}  // namespace
+
+std::vector<float> LeastUncertainCandidates(int action_size, uint64_t seed) {
+  int64_t grid = 1;
+  for (int d = 0; d < action_size && grid <= kMaxCandidates; ++d) grid *= kLevels;
+  std::vector<float> c;
+  if (grid <= kMaxCandidates) {
+    c.resize(grid * action_size);
+    for (int64_t m = 0; m < grid; ++m) {
+      int64_t digits = m;  // m in base 9, the last axis fastest
+      for (int d = action_size - 1; d >= 0; --d, digits /= kLevels) {
+        c[m * action_size + d] = -1.0f + 2.0f * static_cast<float>(digits % kLevels) / (kLevels - 1);
+      }
+    }
+    return c;
   }
-  if (auto s = agent.Uncertainty(obs.data(), actions.data(), kCandidates, ue.data(), ua.data()); !s.ok()) return s;
-  return actions[std::min_element(ue.begin(), ue.end()) - ue.begin()];
+  common::Random random(common::DeriveSeed({seed, kCandidateDraws}));
+  c.assign(static_cast<size_t>(action_size), 0.0f);
+  for (int64_t k = action_size; k < int64_t{kMaxCandidates} * action_size; ++k) c.push_back(random.Uniform(-1, 1));
+  return c;
 }
+
+absl::Status LeastUncertainAction(model::Agent& agent, const std::vector<float>& candidates, const float* observation,
+                                  float* action) {
+  const int d = agent.options().observation_size, a = agent.options().action_size;
+  const int64_t m = static_cast<int64_t>(candidates.size()) / a;
+  std::vector<float> obs(m * d), ue(m), ua(m);
+  for (int64_t c = 0; c < m; ++c) std::copy(observation, observation + d, &obs[c * d]);
+  if (auto s = agent.Uncertainty(obs.data(), candidates.data(), m, ue.data(), ua.data()); !s.ok()) return s;
+  const int64_t best = std::min_element(ue.begin(), ue.end()) - ue.begin();
+  std::copy_n(&candidates[best * a], a, action);
+  return absl::OkStatus();
+}
+
+namespace {
 
 // Whether the trigger fires at a step whose u_e is `ue` (the random trigger
 // draws from `random`; radar_distance is read by the distance trigger only).
@@ -55,17 +86,27 @@ bool Fires(const ThrottleOptions& t, float ue, common::Random& random, double ra
   return false;
 }
 
-// The fallback's action (one action component) at `observation`.
-absl::StatusOr<float> FallbackAction(model::Agent& agent, const EvalOptions& o, const float* observation) {
+// The fallback's action (every component) at `observation`; `candidates` are
+// the least-uncertain fallback's.
+absl::Status FallbackAction(model::Agent& agent, const EvalOptions& o, const std::vector<float>& candidates,
+                            const float* observation, float* action) {
   switch (o.throttle->fallback) {
     case Fallback::kHold:
-      return 0.0f;
-    case Fallback::kTurnAway:
-      return env::TurnAwayFromRadar(o.env.radar, observation);
+      std::fill_n(action, agent.options().action_size, 0.0f);
+      return absl::OkStatus();
+    case Fallback::kTurnAway:  // the radar's: one action
+      *action = env::TurnAwayFromRadar(o.env.radar, observation);
+      return absl::OkStatus();
     case Fallback::kLeastUncertain:
-      return LeastUncertainAction(agent, observation, agent.options().observation_size);
+      return LeastUncertainAction(agent, candidates, observation, action);
   }
-  return 0.0f;
+  return absl::OkStatus();
+}
+
+// The least-uncertain fallback's candidates if it is the fallback, else none.
+std::vector<float> Candidates(const model::Agent& agent, const EvalOptions& o) {
+  if (!o.throttle || o.throttle->fallback != Fallback::kLeastUncertain) return {};
+  return LeastUncertainCandidates(agent.options().action_size, o.seed);
 }
 
 struct BlockResult {
@@ -91,6 +132,7 @@ absl::Status ForEachGroup(model::Agent& agent, const EvalOptions& o, int64_t beg
 // one batch (the closest approach needs the radar's distance).
 absl::Status RunRadarGroup(model::Agent& agent, const EvalOptions& o, bool uncertainty, int64_t g, int64_t n,
                            common::Random& trigger_random, std::vector<env::EpisodeRecord>& records, BlockResult* out) {
+  const std::vector<float> candidates = Candidates(agent, o);
   std::vector<env::RadarEnv> envs;
   std::vector<float> obs(n * env::kRadarObservationSize), actions(n), ue(n), ua(n);
   std::vector<int64_t> live(n);
@@ -120,9 +162,7 @@ absl::Status RunRadarGroup(model::Agent& agent, const EvalOptions& o, bool uncer
       const int64_t i = live[j];
       float a = actions[j];
       if (o.throttle && Fires(*o.throttle, ue[j], trigger_random, envs[i].radar_distance())) {
-        absl::StatusOr<float> fallback = FallbackAction(agent, o, &obs[j * env::kRadarObservationSize]);
-        if (!fallback.ok()) return fallback.status();
-        a = *fallback;
+        if (auto s = FallbackAction(agent, o, candidates, &obs[j * env::kRadarObservationSize], &a); !s.ok()) return s;
         ++out->throttled;
       }
       const env::StepResult r = envs[i].Step(a);
@@ -148,6 +188,7 @@ absl::Status RunBatchGroup(model::Agent& agent, const EvalOptions& o, bool uncer
       env::MakeBatchEnv(o.env, n, o.seed, /*actor_id=*/0, static_cast<uint64_t>(g));
   if (!made.ok()) return made.status();
   env::BatchEnv& envs = **made;
+  const std::vector<float> candidates = Candidates(agent, o);
   const int obs_size = envs.spec().observation_size, act_size = envs.spec().action_size;
   std::vector<float> actions(n * act_size), ue(n), ua(n);
   std::vector<uint8_t> ended(n, 0);
@@ -164,9 +205,9 @@ absl::Status RunBatchGroup(model::Agent& agent, const EvalOptions& o, bool uncer
         out->aleatoric_sum += ua[i];
       }
       if (o.throttle && Fires(*o.throttle, ue[i], trigger_random, /*radar_distance=*/0)) {
-        absl::StatusOr<float> fallback = FallbackAction(agent, o, obs + i * obs_size);
-        if (!fallback.ok()) return fallback.status();
-        std::fill_n(&actions[i * act_size], act_size, *fallback);
+        if (auto s = FallbackAction(agent, o, candidates, obs + i * obs_size, &actions[i * act_size]); !s.ok()) {
+          return s;
+        }
         ++out->throttled;
       }
       ++out->steps;
@@ -221,10 +262,6 @@ absl::Status EvalOptions::Validate() const {
       return absl::InvalidArgumentError(
           fmt::format("the {} needs the radar; env {} has none",
                       throttle->trigger == Trigger::kDistance ? "distance trigger" : "turn-away fallback", env.name));
-    }
-    if (throttle->fallback == Fallback::kLeastUncertain && env::SpecOf(env)->action_size != 1) {
-      return absl::InvalidArgumentError(
-          fmt::format("the least-uncertain fallback needs one action component; env {} has more", env.name));
     }
   }
   if (episodes < 1) return absl::InvalidArgumentError(fmt::format("episodes must be >= 1, got {}", episodes));

@@ -17,14 +17,18 @@
 #include "env/rollout.h"
 #include "nlohmann/json_fwd.hpp"
 
+namespace desac::model {
+class Agent;
+}
+
 namespace desac::eval {
 
 // What a throttled step does instead of the policy's action.
 enum class Fallback {
   kHold,            // action 0: hold the heading (the radar), no torque (the pendulum)
   kTurnAway,        // env::TurnAwayFromRadar: an oracle, it steers by where the radar is (radar only)
-  kLeastUncertain,  // of nine actions evenly spaced in [-1, 1], the one of lowest u_e(s, a):
-                    // only what the agent observes and its own critics (one action component)
+  kLeastUncertain,  // of LeastUncertainCandidates, the one of lowest u_e(s, a): only what the
+                    // agent observes and its own critics
 };
 // "hold", "turn-away", "least-uncertain": the names of the Fallback values, in their order.
 const std::vector<std::string>& FallbackNames();
@@ -39,6 +43,16 @@ enum class Trigger {
 // "uncertainty", "random", "distance", in their order.
 const std::vector<std::string>& TriggerNames();
 absl::StatusOr<Trigger> ParseTrigger(std::string_view name);
+
+// The least-uncertain fallback's candidate actions, [M, action_size] row-major:
+// the grid of nine levels -1, -0.75, ..., 1 on every axis while it has at most
+// 729 points (1 to 3 actions: 9, 81, 729 candidates), else the origin and 728
+// draws uniform in [-1, 1]^A from a stream of `seed` (the evaluation's).
+std::vector<float> LeastUncertainCandidates(int action_size, uint64_t seed);
+// Writes the candidate of lowest u_e at `observation` (the first on ties) to
+// action[0, A); FailedPrecondition for an agent without quantile critics.
+absl::Status LeastUncertainAction(model::Agent& agent, const std::vector<float>& candidates, const float* observation,
+                                  float* action);
 
 struct ThrottleOptions {
   Trigger trigger = Trigger::kUncertainty;

@@ -100,4 +100,20 @@ void LoopStats::Fill(Clock::time_point now, int64_t updates, int64_t env_steps, 
   s->done = done_;
 }
 
+void StepRate::Report(Clock::time_point now, int64_t total_steps) {
+  steps_ = total_steps;
+  last_ = now;
+  if (samples_.empty() || now - samples_.back().first >= sample_every_) samples_.emplace_back(now, total_steps);
+  // One sample at least a window old stays: the rate's start.
+  while (samples_.size() > 1 && now - samples_[1].first >= window_) samples_.pop_front();
+}
+
+double StepRate::PerSecond(Clock::time_point now) const {
+  if (!last_ || now - *last_ > window_) return 0;
+  auto start = samples_.begin();
+  for (auto s = samples_.begin(); s != samples_.end() && now - s->first >= window_; ++s) start = s;
+  const double span = Seconds(now - start->first);
+  return span > 0 ? (steps_ - start->second) / span : 0;
+}
+
 }  // namespace desac::job

@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <deque>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -44,6 +45,24 @@ class EpisodeWindow {
   mutable absl::Mutex mu_;
   std::deque<env::EpisodeRecord> recent_ ABSL_GUARDED_BY(mu_);
   int64_t episodes_ ABSL_GUARDED_BY(mu_) = 0;
+};
+
+// One actor's env steps per second over about the last `window`, from its
+// reports of cumulative steps: from the newest sample at least a window old
+// (else the oldest) to now; 0 once its last report is more than a window
+// old. Samples are kept at most every `sample_every`. Not thread-safe.
+class StepRate {
+ public:
+  StepRate(Clock::duration window, Clock::duration sample_every) : window_(window), sample_every_(sample_every) {}
+
+  void Report(Clock::time_point now, int64_t total_steps);
+  double PerSecond(Clock::time_point now) const;
+
+ private:
+  Clock::duration window_, sample_every_;
+  int64_t steps_ = 0;
+  std::optional<Clock::time_point> last_;
+  std::deque<std::pair<Clock::time_point, int64_t>> samples_;  // oldest first
 };
 
 // The learner loop's time: waiting for batches and updating, sampled once a

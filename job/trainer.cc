@@ -106,11 +106,11 @@ struct Trainer::Impl {
   bool InWarmup() const { return env_steps.load() < options.warmup_steps; }
   void Publish(bool finished);
   void CountSteps(int actor_id, int64_t steps, const std::vector<env::EpisodeRecord>& ended);
-  // Per actor: its steps, and (time, steps) at most every kActorSampleEvery over the last kActorRateWindow.
+  // Per actor: its steps, when it last reported, and its rate.
   struct ActorCounts {
     int64_t steps = 0;
     Clock::time_point last;
-    std::deque<std::pair<Clock::time_point, int64_t>> recent;
+    StepRate rate{kActorRateWindow, kActorSampleEvery};
   };
   absl::Mutex actors_mu;
   std::map<int, ActorCounts> actor_counts ABSL_GUARDED_BY(actors_mu);
@@ -179,8 +179,7 @@ void Trainer::Impl::CountSteps(int actor_id, int64_t steps, const std::vector<en
     ActorCounts& a = actor_counts[actor_id];
     a.steps += steps;
     a.last = now;
-    if (a.recent.empty() || now - a.recent.back().first >= kActorSampleEvery) a.recent.emplace_back(now, a.steps);
-    while (a.recent.size() > 1 && now - a.recent.front().first > kActorRateWindow) a.recent.pop_front();
+    a.rate.Report(now, a.steps);
   }
   const int64_t before = env_steps.fetch_add(steps);
   // Remote actors learn that the warm-up is over from a publication.
@@ -534,10 +533,7 @@ std::vector<ActorActivity> Trainer::Actors() const {
     activity.actor_id = id;
     activity.env_steps = a.steps;
     activity.seconds_since_report = Seconds(now - a.last);
-    // From the oldest sample in the window to now, the steps since.
-    const auto& [since, steps_then] = a.recent.front();
-    const double span = Seconds(now - since);
-    activity.env_steps_per_second = span > 0 ? (a.steps - steps_then) / span : 0;
+    activity.env_steps_per_second = a.rate.PerSecond(now);
     out.push_back(activity);
   }
   return out;

@@ -33,7 +33,7 @@ struct CriticTargets {
   double epistemic_mean = 0, aleatoric_mean = 0;
 };
 
-// The critics' term of the actor's loss at a^: Q(s, a^) [B] and dQ/da^ [B, 1].
+// The critics' term of the actor's loss at a^: Q(s, a^) [B] and dQ/da^ [B, A].
 struct ActorTerm {
   torch::Tensor q, dq_da;
 };

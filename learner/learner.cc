@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "common/durable_file.h"
+#include "common/error_text.h"
 #include "fmt/format.h"
 #include "learner/critic_ensemble.h"
 #include "learner/losses.h"
@@ -241,7 +242,7 @@ absl::StatusOr<UpdateReport> Learner::Update(const replay::Transitions& batch, U
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return report;
   } catch (const std::exception& e) {
-    return absl::InternalError(fmt::format("learner update {}: {}", impl_->updates + 1, e.what()));
+    return absl::InternalError(fmt::format("learner update {}: {}", impl_->updates + 1, common::FirstLine(e.what())));
   }
 }
 
@@ -297,7 +298,7 @@ absl::Status Learner::Save(const std::string& path, const std::string& extra_jso
     // disk fills up; this file's writer reports it.
     root.save_to(bytes);
   } catch (const std::exception& e) {
-    return absl::InternalError(fmt::format("cannot serialise checkpoint '{}': {}", path, e.what()));
+    return absl::InternalError(fmt::format("cannot serialise checkpoint '{}': {}", path, common::FirstLine(e.what())));
   }
   return common::WriteFileDurably(path, bytes.str());
 }
@@ -366,12 +367,20 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path, 
       torch::NoGradGuard no_grad;
       m.log_alpha.copy_(log_alpha);
     }
-    ReadInto(*archive, checkpoint::kActor, *m.actor);
+    std::vector<std::pair<std::string, torch::nn::Module*>> modules = {{checkpoint::kActor, m.actor.get()}};
+    for (int i = 0; i < m.critics->size(); ++i) {
+      modules.emplace_back(checkpoint::CriticKey(i), &m.critics->critic(i, false));
+      modules.emplace_back(checkpoint::TargetKey(i), &m.critics->critic(i, true));
+    }
+    for (const auto& [key, module] : modules) {
+      if (auto s = model::internal::ReadModule(*archive, key, *module); !s.ok()) {
+        return absl::InvalidArgumentError(
+            fmt::format("cannot load checkpoint '{}': {}", path, std::string(s.message())));
+      }
+    }
     ReadInto(*archive, checkpoint::kActorOptimizer, *m.actor_optimizer);
     ReadInto(*archive, checkpoint::kAlphaOptimizer, *m.alpha_optimizer);
     for (int i = 0; i < m.critics->size(); ++i) {
-      ReadInto(*archive, checkpoint::CriticKey(i), m.critics->critic(i, false));
-      ReadInto(*archive, checkpoint::TargetKey(i), m.critics->critic(i, true));
       ReadInto(*archive, checkpoint::CriticOptimizerKey(i), m.critics->optimizer(i));
     }
     if (const std::string bad = m.FirstNonFiniteModule(); !bad.empty()) {
@@ -379,7 +388,8 @@ absl::StatusOr<std::unique_ptr<Learner>> Learner::Load(const std::string& path, 
     }
     return learner;
   } catch (const std::exception& e) {
-    return absl::InvalidArgumentError(fmt::format("cannot load checkpoint '{}': {}", path, e.what()));
+    return absl::InvalidArgumentError(
+        fmt::format("cannot load checkpoint '{}': {}", path, common::FirstLine(e.what())));
   }
 }
 

@@ -31,10 +31,10 @@ struct UpdateReport {
 // Row-major copies; DESAC's taus and targets are [B, K] / [B, K'], SAC's target [B].
 struct UpdateProbe {
   double alpha = 0;                              // the alpha the update used
-  std::vector<float> next_actions, next_log_pi;  // a', log pi' [B] (steps 1, full updates)
+  std::vector<float> next_actions, next_log_pi;  // a' [B, A], log pi' [B] (steps 1, full updates)
   std::vector<float> target_taus;                // tau' [B, K'] (DESAC)
   std::vector<float> target;                     // y
-  std::vector<float> actor_noise;                // eps of a^ = tanh(mu + std eps) [B]
+  std::vector<float> actor_noise;                // eps of a^ = tanh(mu + std eps) [B, A]
   std::vector<float> actor_taus;                 // the taus the critics saw in step 6, beta tau^ (DESAC)
   std::vector<float> actor_gradient;             // dL_actor / d(actor parameters), flattened
 };

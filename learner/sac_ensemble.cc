@@ -48,10 +48,11 @@ class SacEnsemble : public CriticEnsemble {
     const auto [q, dq] =
         GradientsAt(action, [&](int i, const Tensor& leaf) { return critics_[i]->forward(b.obs, leaf).squeeze(1); });
     // The gradient of min_i Q_i is the gradient of the critic that is lowest
-    // (the first on ties) for each sample.
+    // (the first on ties) for each sample: row b of dQ_i/da [B, A] for that i.
     const auto [min_q, argmin] = torch::stack(q).min(0);  // [B]
-    const Tensor dq_min = torch::stack(dq).squeeze(2).gather(0, argmin.unsqueeze(0)).squeeze(0);
-    return {min_q, dq_min.unsqueeze(1)};
+    const Tensor stacked = torch::stack(dq);              // [N, B, A]
+    const Tensor rows = argmin.view({1, -1, 1}).expand({1, stacked.size(1), stacked.size(2)});
+    return {min_q, stacked.gather(0, rows).squeeze(0)};
   }
 
  private:

@@ -54,9 +54,9 @@ absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint
     absl::StatusOr<std::unique_ptr<Agent>> agent = Create(*options, seed);
     if (!agent.ok()) return agent.status();
     Impl& impl = *(*agent)->impl_;
-    torch::serialize::InputArchive actor_archive;
-    archive.read(checkpoint::kActor, actor_archive);
-    impl.actor->load(actor_archive);
+    if (auto s = internal::ReadModule(archive, checkpoint::kActor, *impl.actor); !s.ok()) {
+      return absl::InvalidArgumentError(fmt::format("cannot use checkpoint '{}': {}", path, std::string(s.message())));
+    }
     c10::IValue version;
     if (archive.try_read(checkpoint::kPolicyVersion, version)) impl.version = version.toInt();
     if (Info(options->algo).quantile_critics) {
@@ -73,9 +73,10 @@ absl::StatusOr<std::unique_ptr<Agent>> Agent::Load(const std::string& path, uint
       impl.quantiles = static_cast<int>(learner[checkpoint::kLearnerQuantiles].get<int64_t>());
       for (int i = 0; i < options->critics; ++i) {
         QuantileCritic critic(*options);
-        torch::serialize::InputArchive critic_archive;
-        archive.read(checkpoint::CriticKey(i), critic_archive);
-        critic->load(critic_archive);
+        if (auto s = internal::ReadModule(archive, checkpoint::CriticKey(i), *critic); !s.ok()) {
+          return absl::InvalidArgumentError(
+              fmt::format("cannot use checkpoint '{}': {}", path, std::string(s.message())));
+        }
         critic->eval();
         impl.critics.push_back(critic);
       }

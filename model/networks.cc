@@ -206,6 +206,23 @@ void SoftUpdate(const torch::nn::Module& from, torch::nn::Module& to, double tau
   for (size_t i = 0; i < source.size(); ++i) target[i].mul_(1.0 - tau).add_(source[i], tau);
 }
 
+absl::Status ReadModule(torch::serialize::InputArchive& archive, const std::string& key, torch::nn::Module& module) {
+  std::vector<std::vector<int64_t>> built;
+  for (const torch::Tensor& p : module.parameters()) built.push_back(p.sizes().vec());
+  torch::serialize::InputArchive sub;
+  archive.read(key, sub);
+  module.load(sub);
+  const auto named = module.named_parameters();
+  for (size_t i = 0; i < named.size(); ++i) {
+    if (named[i].value().sizes().vec() != built[i]) {
+      return absl::InvalidArgumentError(fmt::format("tensor {}.{} has shape [{}], its network options give [{}]", key,
+                                                    named[i].key(), fmt::join(named[i].value().sizes(), ", "),
+                                                    fmt::join(built[i], ", ")));
+    }
+  }
+  return absl::OkStatus();
+}
+
 std::vector<NamedTensor> ToNamedTensors(const torch::nn::Module& module) {
   std::vector<NamedTensor> out;
   for (const auto& item : module.named_parameters()) {

@@ -39,9 +39,9 @@ TORCH_MODULE(Actor);
 torch::Tensor TanhGaussianLogProb(const torch::Tensor& u, const torch::Tensor& mu, const torch::Tensor& log_std);
 
 struct PolicySample {
-  torch::Tensor action;    // tanh(u), [B, 1]
-  torch::Tensor log_prob;  // [B, 1]
-  torch::Tensor noise;     // eps of u = mu + std * eps, [B, 1]
+  torch::Tensor action;    // tanh(u), [B, A]
+  torch::Tensor log_prob;  // summed over the A components, [B, 1]
+  torch::Tensor noise;     // eps of u = mu + std * eps, [B, A]
 };
 // A reparameterised sample (gradients flow to the actor) with noise from `generator`.
 PolicySample SamplePolicy(Actor& actor, const torch::Tensor& observations, at::Generator& generator);
@@ -97,6 +97,11 @@ torch::Tensor AleatoricUncertainty(const torch::Tensor& quantiles);
 void CopyParameters(const torch::nn::Module& from, torch::nn::Module& to);
 // to <- (1 - tau) to + tau from, parameter by parameter.
 void SoftUpdate(const torch::nn::Module& from, torch::nn::Module& to, double tau);
+
+// Reads module `key` of a checkpoint into `module`. InvalidArgument naming the
+// tensor whose shape differs from the one `module` was built with: LibTorch's
+// reader would take the file's shape, and the first update would fail on it.
+absl::Status ReadModule(torch::serialize::InputArchive& archive, const std::string& key, torch::nn::Module& module);
 
 // The module's parameters as named arrays, and back (names and shapes must
 // match, values finite).

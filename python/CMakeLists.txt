@@ -34,6 +34,6 @@ install(DIRECTORY ${package_dir} DESTINATION ${DESAC_PYTHON_INSTALL_DIR} COMPONE
 
 if(DESAC_BUILD_TESTS)
   add_test(NAME Python.desac COMMAND ${Python3_EXECUTABLE} -m unittest discover -v -s ${CMAKE_CURRENT_SOURCE_DIR}/tests)
-  set_tests_properties(Python.desac PROPERTIES LABELS unit TIMEOUT 300 ENVIRONMENT
+  set_tests_properties(Python.desac PROPERTIES LABELS unit TIMEOUT 600 ENVIRONMENT
       "PYTHONPATH=${CMAKE_BINARY_DIR}/python;DESAC_BIN=$<TARGET_FILE:desac>;DESAC_SOURCE=${PROJECT_SOURCE_DIR}")
 endif()

@@ -14,6 +14,7 @@
 #include <utility>
 #include <vector>
 
+#include "common/error_text.h"
 #include "env/batch_env.h"
 #include "env/radar_env.h"
 #include "env/vec_env.h"
@@ -218,9 +219,6 @@ rpc::ClientSecurity Security(const std::string& token_file, const std::string& c
   return rpc::ClientSecurity{ValueOr(rpc::LoadToken(token_file)), ValueOr(rpc::LoadTls({cert, key, ca, false}))};
 }
 
-// The first line of a Python exception's text ("ValueError: boom").
-std::string FirstLine(const std::string& text) { return text.substr(0, text.find('\n')); }
-
 // A Python object with Gymnasium's vector API as the C++ actor's BatchEnv:
 // num_envs; reset(seed=) -> (observations, info); step(actions) ->
 // (observations, rewards, terminated, truncated, info), an ended episode reset
@@ -249,7 +247,8 @@ class PythonVecEnv final : public env::BatchEnv {
       const py::tuple first = env_.attr("reset")(py::arg("seed") = seed);
       if (auto s = TakeObservations(first[0]); !s.ok()) return status_ = s;
     } catch (const std::exception& ex) {
-      return status_ = absl::InternalError(fmt::format("the environment's reset raised {}", FirstLine(ex.what())));
+      return status_ =
+                 absl::InternalError(fmt::format("the environment's reset raised {}", common::FirstLine(ex.what())));
     }
     std::fill(returns_.begin(), returns_.end(), 0.0);
     std::fill(lengths_.begin(), lengths_.end(), 0);
@@ -312,7 +311,7 @@ class PythonVecEnv final : public env::BatchEnv {
         lengths_[i] = 0;
       }
     } catch (const std::exception& ex) {
-      status_ = absl::InternalError(fmt::format("the environment's step raised {}", FirstLine(ex.what())));
+      status_ = absl::InternalError(fmt::format("the environment's step raised {}", common::FirstLine(ex.what())));
     }
   }
 
@@ -330,7 +329,7 @@ class PythonVecEnv final : public env::BatchEnv {
     try {
       env_.attr("set_parameters")(py::cast(parameters));
     } catch (const std::exception& ex) {
-      return absl::InvalidArgumentError(fmt::format("set_parameters raised {}", FirstLine(ex.what())));
+      return absl::InvalidArgumentError(fmt::format("set_parameters raised {}", common::FirstLine(ex.what())));
     }
     return absl::OkStatus();
   }

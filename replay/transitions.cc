@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "fmt/format.h"
+#include "fmt/ranges.h"
 
 namespace desac::replay {
 namespace {
@@ -88,8 +89,15 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
                     n, n * d, n * a, n * d, n, n, t.observations.size(), t.actions.size(), t.next_observations.size(),
                     t.terminated.size(), t.versions.size()));
   }
+  // The first value of `x` [m] whose magnitude is above `bound`, or -1.
+  const auto first_beyond = [](const float* x, int m, float bound) {
+    for (int k = 0; k < m; ++k) {
+      if (std::fabs(x[k]) > bound) return k;
+    }
+    return -1;
+  };
   for (size_t i = 0; i < n; ++i) {
-    const char* problem = nullptr;
+    std::string problem;
     const float* observation = &t.observations[i * d];
     const float* next_observation = &t.next_observations[i * d];
     const float* action = &t.actions[i * a];
@@ -100,11 +108,15 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
     } else if (!std::isfinite(t.rewards[i])) {
       problem = "reward is not finite";
     } else if (t.rewards[i] < bounds.min_reward || t.rewards[i] > bounds.max_reward) {
-      problem = "reward is outside what the environment can give";
-    } else if (!WithinBound(observation, d, bounds.max_abs_observation)) {
-      problem = "observation is outside what the environment can give";
-    } else if (!WithinBound(next_observation, d, bounds.max_abs_observation)) {
-      problem = "next observation is outside what the environment can give";
+      problem = fmt::format("reward {} is outside what the environment can give, [{}, {}] (min_reward, max_reward)",
+                            t.rewards[i], bounds.min_reward, bounds.max_reward);
+    } else if (!WithinBound(observation, d, bounds.max_abs_observation) ||
+               !WithinBound(next_observation, d, bounds.max_abs_observation)) {
+      const bool current = !WithinBound(observation, d, bounds.max_abs_observation);
+      const float* o = current ? observation : next_observation;
+      const int k = first_beyond(o, d, bounds.max_abs_observation);
+      problem = fmt::format("{} value {} at index {} is beyond what the environment can give, {} (max_abs_observation)",
+                            current ? "observation" : "next observation", o[k], k, bounds.max_abs_observation);
     } else if (!WithinActionRange(action, a)) {
       problem = "action is outside [-1, 1]";
     } else if (t.terminated[i] > 1) {
@@ -115,9 +127,9 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
       return absl::InvalidArgumentError(fmt::format("transition {}: weights version {} is newer than the learner's {}",
                                                     i, t.versions[i], bounds.max_version));
     }
-    if (problem != nullptr) {
-      return absl::InvalidArgumentError(
-          fmt::format("transition {}: {} (action {}, reward {})", i, problem, action[0], t.rewards[i]));
+    if (!problem.empty()) {
+      return absl::InvalidArgumentError(fmt::format("transition {}: {} (action [{}], reward {})", i, problem,
+                                                    fmt::join(action, action + a, ", "), t.rewards[i]));
     }
   }
   return absl::OkStatus();

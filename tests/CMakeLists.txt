@@ -12,8 +12,9 @@ desac_test(desac_env_test unit
 
 desac_test(desac_cli_test unit
   SOURCES cli_test.cc signals_test.cc ${PROJECT_SOURCE_DIR}/cli/signals.cc
-  DEPS desac_env nlohmann_json::nlohmann_json)
-target_compile_definitions(desac_cli_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>")
+  DEPS desac_env nlohmann_json::nlohmann_json ZLIB::ZLIB)
+target_compile_definitions(desac_cli_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>"
+                                                  DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(desac_cli_test desac)
 
 desac_test(desac_replay_test unit
@@ -25,7 +26,7 @@ desac_test(desac_actor_test unit
   DEPS desac_actor)
 
 desac_test(desac_learner_math_test unit
-  SOURCES learner_math_test.cc iqn_head_test.cc eigen_policy_test.cc
+  SOURCES learner_math_test.cc iqn_head_test.cc eigen_policy_test.cc shapes_test.cc
   DEPS desac_learner desac_eigen_policy ${TORCH_LIBRARIES})
 
 desac_test(desac_learner_test unit

@@ -274,6 +274,7 @@ TEST(RemotePolicySource, ARefusedWeightsStreamEndsTheFirstWaitWithOneLine) {
   EXPECT_NE(network.status().message().find("learner fake-learner:2 refused the weights stream"), std::string::npos)
       << network.status();
   EXPECT_NE(network.status().message().find("not this token"), std::string::npos) << network.status();
+  EXPECT_EQ(network.status().message().find('\n'), std::string::npos) << network.status();
 }
 
 }  // namespace

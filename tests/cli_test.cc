@@ -22,6 +22,7 @@
 #include "tests/exact_detection.h"
 #include "tests/support/child_process.h"
 #include "tests/support/read_file.h"
+#include "tests/support/zip_entries.h"
 
 namespace desac {
 namespace {
@@ -188,6 +189,50 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
   const Result fraction = RunDesac("train --updates 1.5 --print-config");
   EXPECT_EQ(fraction.exit_code, 2) << fraction.err;
   EXPECT_NE(fraction.err.find("--updates"), std::string::npos) << fraction.err;
+}
+
+// A checkpoint whose options disagree with its tensors (the committed DESAC
+// model with "hidden":64 made "hidden":32, CRCs fixed): every command that
+// reads it says so in one line naming the tensor, never with LibTorch's stack
+// frames, and exits 2.
+TEST(DesacCli, ACheckpointWhoseSizesDisagreeWithItsTensorsIsOneLineAndExitTwo) {
+  std::string bytes = testing::ReadFile(std::string(DESAC_SOURCE_DIR) + "/models/desac-fast-seed1.pt");
+  ASSERT_EQ(testing::ReplaceInEntries(bytes, "\"hidden\":64", "\"hidden\":32"), 3);  // network, learner, extra
+  const std::string forged = ::testing::TempDir() + "cli_forged_sizes.pt";
+  std::ofstream(forged, std::ios::binary | std::ios::trunc) << bytes;
+  for (const std::string& args :
+       {"eval --episodes 5 --checkpoint " + forged,
+        "export --checkpoint " + forged + " --out " + ::testing::TempDir() + "cli_forged.ts",
+        "plot uncertainty --checkpoint " + forged + " --out " + ::testing::TempDir() + "u.png"}) {
+    const Result r = RunDesac(args);
+    EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
+    EXPECT_EQ(CountLines(r.err), 1) << args << ": " << r.err;
+    EXPECT_NE(r.err.find("tensor actor.trunk.0.weight has shape [64, 5], its network options give [32, 5]"),
+              std::string::npos)
+        << args << ": " << r.err;
+    EXPECT_EQ(r.err.find("Exception raised from"), std::string::npos) << r.err;
+  }
+}
+
+// One flipped byte inside a stored weight of the committed model, its CRC
+// left stale (LibTorch's reader checks none): eval and export refuse it in one
+// line naming the file and the CRC.
+TEST(DesacCli, ACheckpointWithAFlippedWeightByteIsRefusedNamingTheFile) {
+  std::string bytes = testing::ReadFile(std::string(DESAC_SOURCE_DIR) + "/models/desac-fast-seed1.pt");
+  const testing::ZipEntry weights = testing::ZipEntries(bytes)[3];  // checkpoint.pt/data/3, a [64, 64] weight
+  ASSERT_TRUE(weights.stored);
+  ASSERT_EQ(weights.size, 64u * 64 * sizeof(float));
+  bytes[weights.data + 101] = static_cast<char>(bytes[weights.data + 101] ^ 0x01);
+  const std::string flipped = ::testing::TempDir() + "cli_flipped.pt";
+  std::ofstream(flipped, std::ios::binary | std::ios::trunc) << bytes;
+  for (const std::string& args : {"eval --episodes 5 --checkpoint " + flipped,
+                                  "export --checkpoint " + flipped + " --out " + ::testing::TempDir() + "f.ts"}) {
+    const Result r = RunDesac(args);
+    EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
+    EXPECT_EQ(CountLines(r.err), 1) << args << ": " << r.err;
+    EXPECT_NE(r.err.find(flipped), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("CRC-32"), std::string::npos) << r.err;
+  }
 }
 
 // A child `desac` process with its output in a log file.

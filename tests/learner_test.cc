@@ -1,7 +1,6 @@
 #include "learner/learner.h"
 
 #include <ATen/Parallel.h>
-#include <zlib.h>
 
 #include <cmath>
 #include <cstring>
@@ -22,6 +21,7 @@
 #include "tests/support/random_transitions.h"
 #include "tests/support/read_file.h"
 #include "tests/support/sized_options.h"
+#include "tests/support/zip_entries.h"
 
 namespace desac::learner {
 namespace {
@@ -297,37 +297,17 @@ TEST(Learner, LoadSaysWhatIsWrong) {
   EXPECT_NE(s.message().find(junk), std::string::npos) << s;
 }
 
-// Little-endian fields of a zip archive, for the tests' own reading of one.
-uint64_t Le(const std::string& b, size_t at, int n) {
-  uint64_t v = 0;
-  for (int i = n - 1; i >= 0; --i) v = v << 8 | static_cast<uint8_t>(b[at + i]);
-  return v;
-}
-void PutLe32(std::string& b, size_t at, uint32_t v) {
-  for (int i = 0; i < 4; ++i) b[at + i] = static_cast<char>(v >> (8 * i));
-}
-
 // A checkpoint as an older build could have saved it: every stored entry of
 // `bytes` long gets a NaN as its first float, with its CRC-32 set to match,
 // so only the values are wrong. Returns how many entries it changed.
 int PutNanInEntriesOfSize(std::string& zip, uint64_t bytes) {
-  const size_t end = zip.size() - 22;
-  size_t cd = Le(zip, end + 16, 4);
   int changed = 0;
-  for (uint64_t i = 0, n = Le(zip, end + 10, 2); i < n; ++i) {
-    const uint64_t method = Le(zip, cd + 10, 2), size = Le(zip, cd + 20, 4), local = Le(zip, cd + 42, 4);
-    const size_t header = 46 + Le(zip, cd + 28, 2) + Le(zip, cd + 30, 2) + Le(zip, cd + 32, 2);
-    if (method == 0 && size == bytes) {
-      const size_t data = local + 30 + Le(zip, local + 26, 2) + Le(zip, local + 28, 2);
-      const float nan = std::nanf("");
-      std::memcpy(&zip[data], &nan, sizeof(nan));
-      const uint32_t crc = crc32(0, reinterpret_cast<const Bytef*>(&zip[data]), static_cast<uInt>(size));
-      PutLe32(zip, cd + 16, crc);
-      const size_t descriptor = data + size + (Le(zip, data + size, 4) == 0x08074b50 ? 4 : 0);
-      PutLe32(zip, descriptor, crc);
-      ++changed;
-    }
-    cd += header;
+  for (const testing::ZipEntry& e : testing::ZipEntries(zip)) {
+    if (!e.stored || e.size != bytes) continue;
+    const float nan = std::nanf("");
+    std::memcpy(&zip[e.data], &nan, sizeof(nan));
+    testing::FixCrc(zip, e);
+    ++changed;
   }
   return changed;
 }
@@ -362,11 +342,26 @@ TEST(CheckpointFile, ChangedBytesAndNonFiniteWeightsAreRefused) {
   }
   EXPECT_GE(tried, 1000);
   EXPECT_EQ(refused, tried);
-  // A cut file, and every loader refuses a changed one.
-  std::ofstream(changed, std::ios::binary | std::ios::trunc) << bytes.substr(0, bytes.size() / 2);
-  EXPECT_EQ(model::Agent::Load(changed, 1).status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(Learner::Load(changed, {}).status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(Learner::ReadExtra(changed).status().code(), absl::StatusCode::kInvalidArgument);
+  // One flipped byte inside a stored weight, its CRC left stale: LibTorch's
+  // reader checks no CRC and would load it, so only the byte check can refuse
+  // it; every loader does, naming the file.
+  std::string flipped = bytes;
+  const int hidden_size = l->options().network.hidden, obs_size = l->options().network.observation_size;
+  bool flipped_one = false;
+  for (const testing::ZipEntry& e : testing::ZipEntries(flipped)) {
+    if (e.stored && e.size == sizeof(float) * hidden_size * obs_size && !flipped_one) {
+      flipped[e.data + 5] = static_cast<char>(flipped[e.data + 5] ^ 0x01);  // a low mantissa bit: still finite
+      flipped_one = true;
+    }
+  }
+  ASSERT_TRUE(flipped_one);
+  std::ofstream(changed, std::ios::binary | std::ios::trunc) << flipped;
+  for (const absl::Status& s : {model::Agent::Load(changed, 1).status(), Learner::Load(changed, {}).status(),
+                                Learner::ReadExtra(changed).status()}) {
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+    EXPECT_NE(s.message().find(changed), std::string::npos) << s;
+    EXPECT_NE(s.message().find("CRC"), std::string::npos) << s;
+  }
 
   std::string nan = bytes;
   const int hidden = l->options().network.hidden, obs = l->options().network.observation_size;
@@ -388,6 +383,28 @@ TEST(CheckpointFile, ChangedBytesAndNonFiniteWeightsAreRefused) {
   EXPECT_NE(pushed.message().find("tensor " + weights.tensors[1].name + " holds a non-finite value (inf at index 2)"),
             std::string::npos)
       << pushed;
+}
+
+// A checkpoint whose options say one size and whose tensors have another
+// (whole bytes, CRCs matching): LibTorch's reader would take the tensors'
+// shapes and the first update would fail inside torch; every loader refuses
+// it in one line naming the file and the tensor.
+TEST(CheckpointFile, TensorsOfOtherShapesThanItsOptionsAreRefusedInOneLine) {
+  LearnerOptions o = Small(model::Algo::kDesac, 2);
+  o.network.hidden = 64;
+  const std::string path = TempPath("sizes.pt"), forged = TempPath("forged_sizes.pt");
+  ASSERT_TRUE(Make(o)->Save(path, "{}").ok());
+  std::string bytes = testing::ReadFile(path);
+  ASSERT_GE(testing::ReplaceInEntries(bytes, "\"hidden\":64", "\"hidden\":32"), 2);  // network and learner options
+  std::ofstream(forged, std::ios::binary | std::ios::trunc) << bytes;
+  ASSERT_TRUE(model::VerifyCheckpointFile(forged).ok());
+  const std::string tensor = "tensor actor.trunk.0.weight has shape [64, 5], its network options give [32, 5]";
+  for (const absl::Status& s : {model::Agent::Load(forged, 1).status(), Learner::Load(forged, {}).status()}) {
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(s.message().find(forged), std::string::npos) << s;
+    EXPECT_NE(s.message().find(tensor), std::string::npos) << s;
+    EXPECT_EQ(s.message().find('\n'), std::string::npos) << s;
+  }
 }
 
 TEST(Agent, ActsLikeTheLearnersPolicyAndMeasuresUncertainty) {
@@ -595,6 +612,55 @@ TEST(Throttle, RandomTriggerRateAndLeastUncertainFallback) {
                        EXPECT_TRUE(agent->Uncertainty(many.data(), actions.data(), 9, ue.data(), ua.data()).ok());
                        return actions[std::min_element(ue.begin(), ue.end()) - ue.begin()];
                      }));
+}
+
+// The least-uncertain fallback with several actions: the 9-level grid on each
+// axis up to 3 actions (81 candidates for 2, in base-9 order), 729 seeded
+// draws with the origin first beyond; of them, the candidate whose u_e, asked
+// of the agent one candidate at a time, is lowest.
+TEST(Throttle, LeastUncertainCandidatesCoverEveryActionAxis) {
+  const std::vector<float> two = eval::LeastUncertainCandidates(2, 7);
+  ASSERT_EQ(two.size(), 81u * 2);
+  EXPECT_EQ(std::vector<float>(two.begin(), two.begin() + 6), (std::vector<float>{-1, -1, -1, -0.75f, -1, -0.5f}));
+  EXPECT_EQ(std::vector<float>(two.begin() + 2 * 9, two.begin() + 2 * 9 + 2), (std::vector<float>{-0.75f, -1}));
+  EXPECT_EQ(std::vector<float>(two.end() - 2, two.end()), (std::vector<float>{1, 1}));
+  EXPECT_EQ(eval::LeastUncertainCandidates(3, 7).size(), 729u * 3);
+  EXPECT_EQ(eval::LeastUncertainCandidates(1, 7),
+            (std::vector<float>{-1, -0.75f, -0.5f, -0.25f, 0, 0.25f, 0.5f, 0.75f, 1}));
+  const std::vector<float> six = eval::LeastUncertainCandidates(6, 7);
+  ASSERT_EQ(six.size(), 729u * 6);
+  EXPECT_EQ(std::vector<float>(six.begin(), six.begin() + 6), std::vector<float>(6, 0.0f));
+  double sum = 0;
+  for (float v : six) {
+    EXPECT_LE(std::fabs(v), 1.0f);
+    sum += v;
+  }
+  EXPECT_NEAR(sum / six.size(), 0.0, 5 * std::sqrt(1.0 / 3 / six.size()));  // uniform on [-1, 1]: variance 1/3
+  EXPECT_EQ(eval::LeastUncertainCandidates(6, 7), six);
+  EXPECT_NE(eval::LeastUncertainCandidates(6, 8), six);
+
+  LearnerOptions o = Small(model::Algo::kDesac, 2);
+  o.network.action_size = 2;
+  const std::string path = TempPath("least_uncertain_two_actions.pt");
+  ASSERT_TRUE(Make(o)->Save(path, "{}").ok());
+  std::unique_ptr<model::Agent> agent = *model::Agent::Load(path, 1);
+  const replay::Transitions states = testing::RandomTransitions(5, 4, {"two", 5, 2});
+  for (int s = 0; s < 5; ++s) {
+    const float* obs = &states.observations[s * 5];
+    float best_ue = std::numeric_limits<float>::infinity();
+    std::vector<float> expected(2);
+    for (size_t c = 0; c < 81; ++c) {
+      float ue, ua;
+      ASSERT_TRUE(agent->Uncertainty(obs, &two[2 * c], 1, &ue, &ua).ok());
+      if (ue < best_ue) {
+        best_ue = ue;
+        expected.assign(&two[2 * c], &two[2 * c] + 2);
+      }
+    }
+    std::vector<float> action(2);
+    ASSERT_TRUE(eval::LeastUncertainAction(*agent, two, obs, action.data()).ok());
+    EXPECT_EQ(action, expected) << "state " << s;
+  }
 }
 
 // A Pendulum-v1 checkpoint is flown in the pendulum: every episode's return

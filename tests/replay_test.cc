@@ -172,10 +172,15 @@ TEST(ReplayBuffer, RefusesRewardsAndObservationsOutsideTheBounds) {
     const char* what;
     std::function<void(Transitions&)> spoil;
   } cases[] = {
-      {"transition 1: reward is outside", [](Transitions& t) { t.rewards[1] = 3e38f; }},
-      {"transition 0: reward is outside", [](Transitions& t) { t.rewards[0] = -1.0f; }},
-      {"transition 2: observation is outside", [](Transitions& t) { t.observations[2 * kObs] = 1e30f; }},
-      {"transition 0: next observation is outside", [](Transitions& t) { t.next_observations[4] = -6.0f; }},
+      {"transition 1: reward 3e+38 is outside what the environment can give, [0, 100.1] (min_reward, max_reward)",
+       [](Transitions& t) { t.rewards[1] = 3e38f; }},
+      {"transition 0: reward -1 is outside what the environment can give, [0, 100.1]",
+       [](Transitions& t) { t.rewards[0] = -1.0f; }},
+      {"transition 2: observation value 1e+30 at index 0 is beyond what the environment can give, 5.2 "
+       "(max_abs_observation)",
+       [](Transitions& t) { t.observations[2 * kObs] = 1e30f; }},
+      {"transition 0: next observation value -6 at index 4 is beyond",
+       [](Transitions& t) { t.next_observations[4] = -6.0f; }},
   };
   for (const Case& c : cases) {
     Transitions bad = Numbered(0, 3);

@@ -327,10 +327,13 @@ TEST(ReplayServerHostileInput, EveryFieldOutOfRangeIsRefusedNamingItAndChangesNo
     const char* named;
   } hostile[] = {
       {[](auto& c) { c.set_observations(6, NAN); }, "transition 1: observation is not finite"},
-      {[&](auto& c) { c.set_observations(6, huge); }, "transition 1: observation is outside what the environment"},
-      {[&](auto& c) { c.set_next_observations(11, -huge); }, "transition 2: next observation is outside"},
-      {[](auto& c) { c.set_rewards(3, 3e38f); }, "transition 3: reward is outside what the environment can give"},
-      {[](auto& c) { c.set_rewards(0, -1.0f); }, "transition 0: reward is outside"},
+      {[&](auto& c) { c.set_observations(6, huge); },
+       "transition 1: observation value 1e+30 at index 1 is beyond what the environment can give"},
+      {[&](auto& c) { c.set_next_observations(11, -huge); },
+       "transition 2: next observation value -1e+30 at index 1 is beyond"},
+      {[](auto& c) { c.set_rewards(3, 3e38f); },
+       "transition 3: reward 3e+38 is outside what the environment can give, ["},
+      {[](auto& c) { c.set_rewards(0, -1.0f); }, "transition 0: reward -1 is outside"},
       {[](auto& c) { c.set_rewards(0, INFINITY); }, "transition 0: reward is not finite"},
       {[](auto& c) { c.set_actions(2, 1.5f); }, "transition 2: action is outside [-1, 1]"},
       {[](auto& c) { c.set_actions(2, NAN); }, "transition 2: action is outside [-1, 1]"},

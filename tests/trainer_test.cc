@@ -14,6 +14,7 @@
 #include "fmt/format.h"
 #include "gtest/gtest.h"
 #include "job/dashboard_figures.h"
+#include "job/run_counters.h"
 #include "job/run_state.h"
 #include "nlohmann/json.hpp"
 #include "tests/support/read_file.h"
@@ -777,6 +778,31 @@ TEST(DashboardFigures, DrawTheNewestCheckpointsPathsAndMaps) {
   ASSERT_TRUE((*Trainer::Create(o, sac_dir, /*resume=*/false))->Run(nullptr).ok());
   EXPECT_TRUE(figures.Get(sac_dir, "trajectories").ok());
   EXPECT_EQ(figures.Get(sac_dir, "uncertainty").status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+// An actor's rate on a clock of the test's own: reports of 100, 600 and 1,300
+// cumulative steps at 0, 5 and 12 s (a 10 s window, samples at most every
+// 0.5 s). The rate runs from the newest sample at least 10 s old, and is 0
+// once the last report is more than 10 s old.
+TEST(StepRate, RatesOverTheWindowAndZeroAfterSilence) {
+  const Clock::time_point t0{};
+  const auto at = [&](double s) {
+    return t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
+  };
+  StepRate rate(std::chrono::seconds(10), std::chrono::milliseconds(500));
+  EXPECT_EQ(rate.PerSecond(at(0)), 0);  // nothing reported
+  rate.Report(at(0), 100);
+  rate.Report(at(0.2), 150);  // within 0.5 s of the last sample: counted, not sampled
+  rate.Report(at(5), 600);
+  EXPECT_DOUBLE_EQ(rate.PerSecond(at(5)), (600 - 100) / 5.0);
+  rate.Report(at(12), 1300);
+  EXPECT_DOUBLE_EQ(rate.PerSecond(at(12)), (1300 - 100) / 12.0);    // from 0 s, the newest sample >= 10 s old
+  EXPECT_DOUBLE_EQ(rate.PerSecond(at(15)), (1300 - 600) / 10.0);    // from 5 s
+  EXPECT_DOUBLE_EQ(rate.PerSecond(at(21.5)), (1300 - 600) / 16.5);  // 9.5 s after the last report: still counted
+  EXPECT_EQ(rate.PerSecond(at(22.5)), 0);
+  EXPECT_EQ(rate.PerSecond(at(32)), 0);  // 20 s of silence
+  rate.Report(at(33), 1400);             // back: from the 12 s sample
+  EXPECT_DOUBLE_EQ(rate.PerSecond(at(33)), (1400 - 1300) / 21.0);
 }
 
 // Each actor's steps as it reported them: the embedded job's one thread has

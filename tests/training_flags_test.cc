@@ -2,6 +2,8 @@
 #include "cli/training_flags.h"
 
 #include <algorithm>
+#include <cmath>
+#include <set>
 #include <string>
 #include <string_view>
 #include <type_traits>
@@ -46,71 +48,68 @@ TEST(ProgressLine, ShowsADashBeforeAnyEpisodeHasEnded) {
   EXPECT_EQ(line.size(), ProgressLine(Progress(12)).size()) << "the columns stay where they were";
 }
 
-// Every flag of the option tables gives what its key gives in a --config
-// file: one command line with each flag at a value other than the preset's,
-// and one JSON with the same values under the keys, build the same options.
-TEST(TrainingFlags, EveryFlagEqualsItsConfigKey) {
-  CLI::App app;
-  TrainingFlags flags;
-  AddTrainingFlags(&app, &flags, /*embedded=*/true);
-  std::vector<std::string> args = {"train"};
-  nlohmann::json config = nlohmann::json::object(), learner = nlohmann::json::object();
-  job::TrainOptions fast = *job::PresetOptions("fast");
-  int flagged = 0;
-  const auto visit = [&](bool is_learner) {
-    return [&, is_learner](const common::OptionInfo& info, auto&& field) {
-      // --env chooses the preset too (tested below), so it cannot go with fast's.
-      if (info.flag == nullptr || std::string_view(info.key) == "env") return;
-      ++flagged;
-      using F = std::decay_t<decltype(field)>;
-      nlohmann::json value;
-      if constexpr (std::is_same_v<F, bool>) {
-        args.push_back(info.flag);
-        value = !field;
-      } else if constexpr (common::IsChoice<F>::value) {
-        value = field.names.back().first == common::OptionToJson(field) ? field.names.front().first
-                                                                        : field.names.back().first;
-        args.insert(args.end(), {info.flag, value.get<std::string>()});
-      } else if constexpr (std::is_same_v<F, std::string>) {
-        value = "1@0,9@7";
-        args.insert(args.end(), {info.flag, value.get<std::string>()});
-      } else {
-        const double flag_value = std::min(info.max, std::max(info.min + 1, 3.0));  // in range, not a default
-        args.insert(args.end(), {info.flag, fmt::format("{}", flag_value)});
-        value = flag_value * info.flag_scale;
-        if (std::is_integral_v<F>) value = static_cast<int64_t>(flag_value);
-      }
-      (is_learner ? learner : config)[info.key] = value;
-    };
+// Every flag of `desac train` but --env (which picks a preset; tested below)
+// sets the field a user expects, at the scale the help says: a literal table
+// of flag, value and the JSON field it must give (not derived from the option
+// tables), and exactly these flags exist.
+TEST(TrainingFlags, EveryFlagSetsItsFieldAtItsScale) {
+  struct Row {
+    std::vector<std::string> args;
+    std::string pointer;  // JSON pointer into the resolved options
+    nlohmann::json expected;
   };
-  job::ForEachTrainOption(fast, visit(false));
-  learner::ForEachLearnerOption(fast.learner, visit(true));
-  config["learner"] = learner;
-  EXPECT_GE(flagged, 18);
-  std::vector<const char*> argv;
-  for (const std::string& a : args) argv.push_back(a.c_str());
-  ASSERT_NO_THROW(app.parse(static_cast<int>(argv.size()), argv.data()));
-  const absl::StatusOr<job::TrainOptions> from_flags = BuildTrainOptions(flags);
-  ASSERT_TRUE(from_flags.ok()) << from_flags.status();
-  job::TrainOptions from_config = *job::PresetOptions("fast");
-  // The tables' ranges are wide; only Validate's cross-field checks could object.
-  for (const auto& [key, value] : config.items()) {
-    if (key == "learner") {
-      for (const auto& [k, v] : value.items()) {
-        ASSERT_TRUE(common::AssignJsonOption([&](auto&& f) { learner::ForEachLearnerOption(from_config.learner, f); },
-                                             k, v, "learner")
-                        .ok())
-            << k;
-      }
-    } else {
-      ASSERT_TRUE(
-          common::AssignJsonOption([&](auto&& f) { job::ForEachTrainOption(from_config, f); }, key, value, "train")
-              .ok())
-          << key;
+  const std::vector<Row> rows = {
+      {{"--curriculum", "1@0,9@7"}, "/curriculum", "1@0,9@7"},
+      {{"--updates", "1234"}, "/updates", 1234},
+      {{"--actors", "3"}, "/actor_threads", 3},
+      {{"--envs", "5"}, "/envs_per_actor", 5},
+      {{"--push-every", "7"}, "/push_every", 7},
+      {{"--eval-episodes", "11"}, "/eval_episodes", 11},
+      {{"--eval-every", "13"}, "/eval_every", 13},
+      {{"--time-limit", "17"}, "/time_limit", 17},
+      {{"--turn-rate-deg", "3"}, "/max_turn", 3 * M_PI / 180},
+      {{"--hide-radar-distance"}, "/observe_radar_distance", false},
+      {{"--algo", "sac"}, "/learner/algo", "sac"},
+      {{"--critics", "5"}, "/learner/critics", 5},
+      {{"--beta", "0.25"}, "/learner/beta", 0.25},
+      {{"--epistemic-weight", "0.5"}, "/learner/epistemic_weight", 0.5},
+      {{"--aleatoric-weight", "-0.125"}, "/learner/aleatoric_weight", -0.125},
+      {{"--intrinsic-at", "current"}, "/learner/intrinsic_at", "current"},
+      {{"--mask-intrinsic-on-terminal"}, "/learner/mask_intrinsic_on_terminal", true},
+      {{"--seed", "19"}, "/learner/seed", 19},
+      {{"--threads", "2"}, "/learner/workers", 2},
+  };
+  const nlohmann::json fast = *job::PresetOptions("fast");
+  for (const Row& row : rows) {
+    CLI::App app;
+    TrainingFlags flags;
+    AddTrainingFlags(&app, &flags, /*embedded=*/true);
+    std::vector<const char*> argv = {"train"};
+    for (const std::string& a : row.args) argv.push_back(a.c_str());
+    ASSERT_NO_THROW(app.parse(static_cast<int>(argv.size()), argv.data())) << row.args[0];
+    const absl::StatusOr<job::TrainOptions> built = BuildTrainOptions(flags);
+    ASSERT_TRUE(built.ok()) << row.args[0] << ": " << built.status();
+    nlohmann::json got = *built, expected = fast;
+    const nlohmann::json::json_pointer at(row.pointer);
+    ASSERT_NE(fast.at(at), row.expected) << row.args[0] << " must be tried at a value other than the preset's";
+    if (row.expected.is_number_float()) {
+      EXPECT_NEAR(got.at(at).get<double>(), row.expected.get<double>(), 1e-7) << row.args[0];
+      got[at] = row.expected;  // the float check is done; the rest must be untouched
     }
+    expected[at] = row.expected;
+    EXPECT_EQ(got, expected) << row.args[0] << " set something else too, or not " << row.pointer;
   }
-  EXPECT_EQ(nlohmann::json(*from_flags), nlohmann::json(from_config)) << fmt::format("{}", fmt::join(args, " "));
-  EXPECT_NE(nlohmann::json(*from_flags), nlohmann::json(fast));
+  // The option tables' flags are exactly the table's (and --env).
+  std::set<std::string> table_flags, tested;
+  const auto collect = [&](const common::OptionInfo& info, auto&&) {
+    if (info.flag != nullptr && std::string_view(info.key) != "env") table_flags.insert(info.flag);
+  };
+  job::TrainOptions options = *job::PresetOptions("fast");
+  job::ForEachTrainOption(options, collect);
+  learner::ForEachLearnerOption(options.learner, collect);
+  for (const Row& row : rows) tested.insert(row.args[0]);
+  EXPECT_EQ(table_flags, tested);
+  EXPECT_EQ(tested.size(), 19u);
 }
 
 TEST(ProgressLine, ShowsNoDetectionForAnEnvironmentWithoutARadar) {

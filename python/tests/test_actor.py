@@ -195,25 +195,54 @@ class ActorTest(unittest.TestCase):
                       "without it", log)
         self.assertFalse([r for r in map(json.loads, open(self.dir + "/run/metrics.jsonl")) if r.get("kind") == "eval"])
 
-    def test_the_example_of_docs_environments_md_runs_as_written(self):
-        # The docs' own text, on free ports; its point mass learns to hold the
-        # origin: above -60, where a mass left at its start (E x^2 = 4/3) costs about -133.
+    def _run_docs_example(self, name, **env_vars):
+        """The docs/ENVIRONMENTS.md example `name` as written, on free ports; its stdout."""
         docs = open(os.path.join(os.environ.get("DESAC_SOURCE", "."), "docs/ENVIRONMENTS.md")).read()
-        example = re.search(r"<!-- example: point-mass -->\n```python\n(.*?)```", docs, re.S).group(1)
+        example = re.search(rf"<!-- example: {name} -->\n```python\n(.*?)```", docs, re.S).group(1)
         ports = []
         for _ in range(2):
             with socket.socket() as s:
                 s.bind(("127.0.0.1", 0))
                 ports.append(s.getsockname()[1])
-        env = dict(os.environ, REPLAY=f"127.0.0.1:{ports[0]}", LEARNER=f"127.0.0.1:{ports[1]}",
+        env = dict(os.environ, REPLAY=f"127.0.0.1:{ports[0]}", LEARNER=f"127.0.0.1:{ports[1]}", **env_vars,
                    PATH=os.path.dirname(os.path.abspath(DESAC_BIN)) + os.pathsep + os.environ["PATH"])
         open(self.dir + "/example.py", "w").write(example)
         out = subprocess.run([sys.executable, "example.py"], cwd=self.dir, env=env, capture_output=True, text=True,
                              timeout=240)
         self.assertEqual(out.returncode, 0, out.stderr[-3000:])
-        mean = float(re.search(r"^mean return (\S+)$", out.stdout, re.M).group(1))
-        self.assertGreater(mean, -60, out.stdout)
+        return out.stdout
+
+    def test_the_example_of_docs_environments_md_runs_as_written(self):
+        # The point mass learns to hold the origin: above -60, where a mass
+        # left at its start (E x^2 = 4/3) costs about -133.
+        stdout = self._run_docs_example("point-mass")
+        mean = float(re.search(r"^mean return (\S+)$", stdout, re.M).group(1))
+        self.assertGreater(mean, -60, stdout)
         self.assertEqual(json.load(open(self.dir + "/runs/point-mass/eval.json"))["episodes"], 100)
+
+    def test_the_two_action_example_trains_with_sac_and_desac_and_its_policies_act_in_two(self):
+        # Measured at 3,000 updates (docs/ENVIRONMENTS.md), three runs each:
+        # SAC -11.0 to -1.4 (mean lengths 49 to 26), DESAC -4.9 to -0.5 (33 to
+        # 23); random forces -188 (length 95), no force -104. Both bounds fail
+        # for a policy that does not reach its goal.
+        for algo in ("sac", "desac"):
+            with self.subTest(algo=algo):
+                stdout = self._run_docs_example("reach", ALGO=algo)
+                m = re.search(r"^mean return (\S+) mean length (\S+)$", stdout, re.M)
+                self.assertGreater(float(m.group(1)), -40, stdout)
+                self.assertLess(float(m.group(2)), 70, stdout)
+                policy = desac.Policy.load(f"{self.dir}/runs/reach-{algo}/checkpoint.pt")
+                obs = np.random.default_rng(0).uniform(-1, 1, (5, 6)).astype(np.float32)
+                actions = policy.act(obs)
+                self.assertEqual(actions.shape, (5, 2))
+                self.assertTrue(np.all(np.abs(actions) <= 1))
+                self.assertEqual(policy.act(obs[0]).shape, (1, 2))
+                self.assertEqual(policy.has_uncertainty, algo == "desac")
+                if algo == "desac":
+                    ue, ua = policy.uncertainty(obs, actions)
+                    self.assertEqual((ue.shape, ua.shape), ((5,), (5,)))
+                    with self.assertRaisesRegex(ValueError, "actions must hold 10 values"):
+                        policy.uncertainty(obs, actions[:, :1])
 
     def test_an_environment_of_another_shape_is_refused_in_one_line(self):
         service = Service(self.dir, ["--algo", "sac", "--updates", "100000"])

@@ -8,8 +8,10 @@ import os
 import re
 import select
 import subprocess
+import tempfile
 import time
 import unittest
+import zipfile
 
 import numpy as np
 
@@ -208,6 +210,23 @@ class PolicyTest(unittest.TestCase):
             sac.uncertainty(obs, sac.act(obs))
         with self.assertRaisesRegex(FileNotFoundError, "no_such.pt"):
             desac.Policy.load("no_such.pt")
+
+    def test_a_checkpoint_with_a_flipped_weight_byte_is_refused_naming_the_file(self):
+        # A low bit of one stored weight, its CRC left stale: LibTorch's reader
+        # checks no CRC, so only the checkpoint's byte check can refuse it.
+        with zipfile.ZipFile(MODEL) as z:
+            entry = z.getinfo("checkpoint.pt/data/3")  # a [64, 64] weight, stored
+        self.assertEqual((entry.compress_type, entry.file_size), (zipfile.ZIP_STORED, 64 * 64 * 4))
+        data = bytearray(open(MODEL, "rb").read())
+        start = entry.header_offset + 30 + int.from_bytes(data[entry.header_offset + 26:entry.header_offset + 28],
+                                                          "little") + \
+            int.from_bytes(data[entry.header_offset + 28:entry.header_offset + 30], "little")
+        data[start + 101] ^= 0x01
+        with tempfile.TemporaryDirectory() as d:
+            flipped = os.path.join(d, "flipped.pt")
+            open(flipped, "wb").write(data)
+            with self.assertRaisesRegex(ValueError, re.escape(flipped) + ".*CRC-32"):
+                desac.Policy.load(flipped)
 
 
 class StatusTest(unittest.TestCase):
