@@ -242,7 +242,8 @@ TEST_P(Shapes, CheckpointsRoundTripAndEveryForwardPassActsAlike) {
 
 std::vector<ShapeCase> AllCases() {
   std::vector<ShapeCase> cases;
-  for (const auto& [algo, critics] : {std::pair{model::Algo::kSac, 2}, {model::Algo::kSac, 1}, {model::Algo::kDesac, 2}}) {
+  for (const auto& [algo, critics] :
+       {std::pair{model::Algo::kSac, 2}, {model::Algo::kSac, 1}, {model::Algo::kDesac, 2}}) {
     for (const auto& [d, a] : {std::pair{1, 1}, {3, 1}, {6, 2}, {11, 3}, {17, 6}, {64, 16}}) {
       cases.push_back({algo, critics, d, a});
     }
