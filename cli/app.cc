@@ -20,10 +20,16 @@ int ReportError(std::string_view command, const absl::Status& status) {
 
 namespace {
 
-// The command's name for error lines; set once the command line is parsed.
+// The command's name for error lines ("desac learner"); set once the command line is parsed.
 std::string& CommandName() {
   static std::string name = "desac";
   return name;
+}
+
+std::string CommandPath(const CLI::App& app) {
+  std::string path = "desac";
+  for (const CLI::App* sub : app.get_subcommands()) path += " " + sub->get_name();
+  return path;
 }
 
 // An exception that no code caught, on any thread: its first line (never
@@ -64,13 +70,12 @@ int RunApp(int argc, char** argv, const std::vector<std::function<Subcommand(CLI
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    std::string where = "desac";
-    for (const CLI::App* sub : app.get_subcommands()) where += " " + sub->get_name();
+    const std::string where = CommandPath(app);
     std::cerr << where << ": error: " << e.what() << " (see " << where << " --help)\n";
     return kExitUsage;
   }
   ConfigureLogging(log);
-  for (const CLI::App* sub : app.get_subcommands()) CommandName() += " " + sub->get_name();
+  CommandName() = CommandPath(app);
   for (const Subcommand& command : commands) {
     if (!command.app->parsed()) continue;
     try {

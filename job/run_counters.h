@@ -47,16 +47,20 @@ class EpisodeWindow {
   int64_t episodes_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
-// One actor's env steps per second over about the last `window`, from its
-// reports of cumulative steps: from the newest sample at least a window old
-// (else the oldest) to now; 0 once its last report is more than a window
-// old. Samples are kept at most every `sample_every`. Not thread-safe.
+// One actor's reports of env steps: their sum, the last one's time, and the
+// steps per second over about the last `window`, from the newest sample at
+// least a window old (else the oldest) to now; 0 once the last report is more
+// than a window old. Samples are kept at most every `sample_every`. Not thread-safe.
 class StepRate {
  public:
   StepRate(Clock::duration window, Clock::duration sample_every) : window_(window), sample_every_(sample_every) {}
 
+  // A report that brings the sum to `total_steps`.
   void Report(Clock::time_point now, int64_t total_steps);
   double PerSecond(Clock::time_point now) const;
+  int64_t steps() const { return steps_; }
+  // Since the last report; 0 before any.
+  double SecondsSinceReport(Clock::time_point now) const { return last_ ? Seconds(now - *last_) : 0; }
 
  private:
   Clock::duration window_, sample_every_;

@@ -106,14 +106,8 @@ struct Trainer::Impl {
   bool InWarmup() const { return env_steps.load() < options.warmup_steps; }
   void Publish(bool finished);
   void CountSteps(int actor_id, int64_t steps, const std::vector<env::EpisodeRecord>& ended);
-  // Per actor: its steps, when it last reported, and its rate.
-  struct ActorCounts {
-    int64_t steps = 0;
-    Clock::time_point last;
-    StepRate rate{kActorRateWindow, kActorSampleEvery};
-  };
   absl::Mutex actors_mu;
-  std::map<int, ActorCounts> actor_counts ABSL_GUARDED_BY(actors_mu);
+  std::map<int, StepRate> actor_counts ABSL_GUARDED_BY(actors_mu);  // by actor id
   void ActorThread(int actor_id);
   // With in-process actors, waits until each is held back by the limiter
   // with its next chunk, so that their step and episode counts are those the
@@ -176,10 +170,8 @@ void Trainer::Impl::CountSteps(int actor_id, int64_t steps, const std::vector<en
   {
     const Clock::time_point now = Clock::now();
     absl::MutexLock lock(&actors_mu);
-    ActorCounts& a = actor_counts[actor_id];
-    a.steps += steps;
-    a.last = now;
-    a.rate.Report(now, a.steps);
+    StepRate& a = actor_counts.try_emplace(actor_id, kActorRateWindow, kActorSampleEvery).first->second;
+    a.Report(now, a.steps() + steps);
   }
   const int64_t before = env_steps.fetch_add(steps);
   // Remote actors learn that the warm-up is over from a publication.
@@ -531,9 +523,9 @@ std::vector<ActorActivity> Trainer::Actors() const {
   for (const auto& [id, a] : impl_->actor_counts) {
     ActorActivity activity;
     activity.actor_id = id;
-    activity.env_steps = a.steps;
-    activity.seconds_since_report = Seconds(now - a.last);
-    activity.env_steps_per_second = a.rate.PerSecond(now);
+    activity.env_steps = a.steps();
+    activity.seconds_since_report = a.SecondsSinceReport(now);
+    activity.env_steps_per_second = a.PerSecond(now);
     out.push_back(activity);
   }
   return out;

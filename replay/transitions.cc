@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "fmt/format.h"
 #include "fmt/ranges.h"
@@ -16,11 +17,17 @@ bool AllFinite(const float* v, int n) {
   return true;
 }
 
-bool WithinBound(const float* values, int n, float bound) {
+// The index of the first of `values` [n] whose magnitude is above `bound`, or -1.
+int FirstBeyond(const float* values, int n, float bound) {
   for (int k = 0; k < n; ++k) {
-    if (std::fabs(values[k]) > bound) return false;
+    if (std::fabs(values[k]) > bound) return k;
   }
-  return true;
+  return -1;
+}
+
+std::string BeyondBound(const char* what, float value, int index, float bound) {
+  return fmt::format("{} value {} at index {} is beyond what the environment can give, {} (max_abs_observation)", what,
+                     value, index, bound);
 }
 
 bool WithinActionRange(const float* action, int n) {
@@ -89,13 +96,6 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
                     n, n * d, n * a, n * d, n, n, t.observations.size(), t.actions.size(), t.next_observations.size(),
                     t.terminated.size(), t.versions.size()));
   }
-  // The first value of `x` [m] whose magnitude is above `bound`, or -1.
-  const auto first_beyond = [](const float* x, int m, float bound) {
-    for (int k = 0; k < m; ++k) {
-      if (std::fabs(x[k]) > bound) return k;
-    }
-    return -1;
-  };
   for (size_t i = 0; i < n; ++i) {
     std::string problem;
     const float* observation = &t.observations[i * d];
@@ -110,13 +110,10 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
     } else if (t.rewards[i] < bounds.min_reward || t.rewards[i] > bounds.max_reward) {
       problem = fmt::format("reward {} is outside what the environment can give, [{}, {}] (min_reward, max_reward)",
                             t.rewards[i], bounds.min_reward, bounds.max_reward);
-    } else if (!WithinBound(observation, d, bounds.max_abs_observation) ||
-               !WithinBound(next_observation, d, bounds.max_abs_observation)) {
-      const bool current = !WithinBound(observation, d, bounds.max_abs_observation);
-      const float* o = current ? observation : next_observation;
-      const int k = first_beyond(o, d, bounds.max_abs_observation);
-      problem = fmt::format("{} value {} at index {} is beyond what the environment can give, {} (max_abs_observation)",
-                            current ? "observation" : "next observation", o[k], k, bounds.max_abs_observation);
+    } else if (const int k = FirstBeyond(observation, d, bounds.max_abs_observation); k >= 0) {
+      problem = BeyondBound("observation", observation[k], k, bounds.max_abs_observation);
+    } else if (const int next_k = FirstBeyond(next_observation, d, bounds.max_abs_observation); next_k >= 0) {
+      problem = BeyondBound("next observation", next_observation[next_k], next_k, bounds.max_abs_observation);
     } else if (!WithinActionRange(action, a)) {
       problem = "action is outside [-1, 1]";
     } else if (t.terminated[i] > 1) {
