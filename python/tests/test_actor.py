@@ -195,10 +195,15 @@ class ActorTest(unittest.TestCase):
                       "without it", log)
         self.assertFalse([r for r in map(json.loads, open(self.dir + "/run/metrics.jsonl")) if r.get("kind") == "eval"])
 
+    @staticmethod
+    def _docs_example(name):
+        """The text of the docs/ENVIRONMENTS.md example `name`."""
+        with open(os.path.join(os.environ.get("DESAC_SOURCE", "."), "docs/ENVIRONMENTS.md")) as f:
+            return re.search(rf"<!-- example: {name} -->\n```python\n(.*?)```", f.read(), re.S).group(1)
+
     def _run_docs_example(self, name, **env_vars):
         """The docs/ENVIRONMENTS.md example `name` as written, on free ports; its stdout."""
-        docs = open(os.path.join(os.environ.get("DESAC_SOURCE", "."), "docs/ENVIRONMENTS.md")).read()
-        example = re.search(rf"<!-- example: {name} -->\n```python\n(.*?)```", docs, re.S).group(1)
+        example = self._docs_example(name)
         ports = []
         for _ in range(2):
             with socket.socket() as s:
@@ -219,6 +224,34 @@ class ActorTest(unittest.TestCase):
         mean = float(re.search(r"^mean return (\S+)$", stdout, re.M).group(1))
         self.assertGreater(mean, -60, stdout)
         self.assertEqual(json.load(open(self.dir + "/runs/point-mass/eval.json"))["episodes"], 100)
+
+    def test_the_two_action_examples_baselines_are_those_docs_environments_md_quotes(self):
+        # The example's own Reach class (its text up to the spec), 1,000 copies
+        # seeded 5, one episode each: random forces (uniform, seeded 0) and no
+        # force, far below the trained bounds of the next test (-40, 70 steps).
+        example = self._docs_example("reach")
+        scope = {}
+        exec(example[:example.index("spec = {")], scope)
+
+        def fly(actions_of):
+            env, n = scope["Reach"](1000, seed=5), 1000
+            returns, lengths, ended = np.zeros(n), np.zeros(n), np.zeros(n, bool)
+            for t in range(1, 101):
+                _, reward, terminated, truncated, _ = env.step(actions_of(n))
+                returns += np.where(ended, 0, reward)
+                now = (terminated | truncated) & ~ended
+                lengths[now], ended = t, ended | now
+            self.assertTrue(ended.all())
+            return returns.mean(), lengths.mean(), (lengths < 100).mean()
+
+        rng = np.random.default_rng(0)
+        random_return, random_length, random_reached = fly(lambda n: rng.uniform(-1, 1, (n, 2)))
+        still_return, _, still_reached = fly(lambda n: np.zeros((n, 2)))
+        self.assertAlmostEqual(random_return, -188.5, delta=0.5)
+        self.assertAlmostEqual(random_length, 94.9, delta=0.05)
+        self.assertAlmostEqual(random_reached, 0.067, delta=0.0005)
+        self.assertAlmostEqual(still_return, -103.8, delta=0.5)
+        self.assertAlmostEqual(still_reached, 0.006, delta=0.0005)
 
     def test_the_two_action_example_trains_with_sac_and_desac_and_its_policies_act_in_two(self):
         # Measured at 3,000 updates (docs/ENVIRONMENTS.md), three runs each:
