@@ -173,8 +173,10 @@ TEST_P(Shapes, UpdatesAreFiniteAndTheActorGradientIsTheFiniteDifference) {
     worst = std::max(worst, std::fabs(fd - probe.actor_gradient[k]));
     scale = std::max(scale, std::fabs(fd));
   }
-  // Float gradients against double differences: measured within 3.5e-7 of the
-  // largest; a gradient of the wrong critic or action component is off by O(1).
+  // Float gradients against double differences: within 3.5e-7 of the largest
+  // here (the property in --gtest_output=xml); a gradient of the wrong critic
+  // or action component is off by O(1).
+  RecordProperty("relative_error", fmt::format("{:.3g}", worst / scale));
   EXPECT_LE(worst / scale, 1e-4) << "largest |dL/dtheta| " << scale;
 }
 
