@@ -31,8 +31,9 @@ absl::StatusOr<ExternalEnv> ExternalEnvFromJson(const nlohmann::json& j) {
                       key));
     }
   }
-  const auto missing = [](const char* key, const char* type) {
-    return absl::InvalidArgumentError(fmt::format("env spec: '{}' must be {}", key, type));
+  const auto missing = [&j](const char* key, const char* type) {
+    if (!j.contains(key)) return absl::InvalidArgumentError(fmt::format("env spec: '{}' is missing ({})", key, type));
+    return absl::InvalidArgumentError(fmt::format("env spec: '{}' must be {}, got {}", key, type, j[key].dump()));
   };
   ExternalEnv e;
   if (!j.contains("name") || !j["name"].is_string()) return missing("name", "a string");

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <utility>
 
 #include "common/option_table.h"
@@ -189,11 +190,14 @@ actor::ActorCoreOptions TrainOptions::ActorOptions(int id) const {
 }
 
 replay::TransitionBounds TransitionBoundsFor(const env::OutputBounds& b) {
-  const auto widen = [](double x, double sign) { return static_cast<float>(x + sign * (0.001 * std::abs(x) + 1e-6)); };
+  const auto to_float = [](double x) {
+    return static_cast<float>(
+        std::clamp<double>(x, -std::numeric_limits<float>::infinity(), std::numeric_limits<float>::infinity()));
+  };
   replay::TransitionBounds t;
-  t.min_reward = widen(b.min_reward, -1);
-  t.max_reward = widen(b.max_reward, 1);
-  t.max_abs_observation = widen(b.max_abs_observation, 1);
+  t.min_reward = to_float(b.min_reward);
+  t.max_reward = to_float(b.max_reward);
+  t.max_abs_observation = to_float(b.max_abs_observation);
   return t;
 }
 

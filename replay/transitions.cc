@@ -30,6 +30,14 @@ std::string BeyondBound(const char* what, float value, int index, float bound) {
                      value, index, bound);
 }
 
+// `bound` moved outward by 0.1% and 1e-6: a float environment's rounding of
+// a bound computed in double must not refuse its own extreme steps.
+float Widened(float bound, float outward) {
+  const double w = bound + outward * (0.001 * std::fabs(static_cast<double>(bound)) + 1e-6);
+  return std::fabs(w) > std::numeric_limits<float>::max() ? outward * std::numeric_limits<float>::infinity()
+                                                          : static_cast<float>(w);
+}
+
 bool WithinActionRange(const float* action, int n) {
   for (int k = 0; k < n; ++k) {
     if (!(action[k] >= -1.0f && action[k] <= 1.0f)) return false;
@@ -96,6 +104,8 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
                     n, n * d, n * a, n * d, n, n, t.observations.size(), t.actions.size(), t.next_observations.size(),
                     t.terminated.size(), t.versions.size()));
   }
+  const float min_reward = Widened(bounds.min_reward, -1), max_reward = Widened(bounds.max_reward, 1);
+  const float max_abs_observation = Widened(bounds.max_abs_observation, 1);
   for (size_t i = 0; i < n; ++i) {
     std::string problem;
     const float* observation = &t.observations[i * d];
@@ -107,12 +117,12 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
       problem = "next observation is not finite";
     } else if (!std::isfinite(t.rewards[i])) {
       problem = "reward is not finite";
-    } else if (t.rewards[i] < bounds.min_reward || t.rewards[i] > bounds.max_reward) {
+    } else if (t.rewards[i] < min_reward || t.rewards[i] > max_reward) {
       problem = fmt::format("reward {} is outside what the environment can give, [{}, {}] (min_reward, max_reward)",
                             t.rewards[i], bounds.min_reward, bounds.max_reward);
-    } else if (const int k = FirstBeyond(observation, d, bounds.max_abs_observation); k >= 0) {
+    } else if (const int k = FirstBeyond(observation, d, max_abs_observation); k >= 0) {
       problem = BeyondBound("observation", observation[k], k, bounds.max_abs_observation);
-    } else if (const int next_k = FirstBeyond(next_observation, d, bounds.max_abs_observation); next_k >= 0) {
+    } else if (const int next_k = FirstBeyond(next_observation, d, max_abs_observation); next_k >= 0) {
       problem = BeyondBound("next observation", next_observation[next_k], next_k, bounds.max_abs_observation);
     } else if (!WithinActionRange(action, a)) {
       problem = "action is outside [-1, 1]";

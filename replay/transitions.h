@@ -44,8 +44,8 @@ struct Transitions {
               bool terminated, int64_t version);
 };
 
-// The values an environment can produce (its OutputBounds plus a margin);
-// the defaults admit any finite value.
+// The values an environment can produce, as its spec gives them (the validator
+// admits a margin for rounding); the defaults admit any finite value.
 struct TransitionBounds {
   float min_reward = -std::numeric_limits<float>::max(), max_reward = std::numeric_limits<float>::max();
   float max_abs_observation = std::numeric_limits<float>::max();

@@ -11,8 +11,8 @@ desac_test(desac_env_test unit
   DEPS desac_env)
 
 desac_test(desac_cli_test unit
-  SOURCES cli_test.cc signals_test.cc ${PROJECT_SOURCE_DIR}/cli/signals.cc
-  DEPS desac_env nlohmann_json::nlohmann_json ZLIB::ZLIB)
+  SOURCES cli_test.cc signals_test.cc app_test.cc
+  DEPS desac_cli_app desac_env nlohmann_json::nlohmann_json ZLIB::ZLIB)
 target_compile_definitions(desac_cli_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>"
                                                   DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(desac_cli_test desac)
@@ -92,6 +92,7 @@ if(DESAC_PYTHON3)
   add_test(NAME Browser.DashboardShowsALiveRunAndSaysWhenItsServerIsGone
            COMMAND ${DESAC_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_browser_test.py $<TARGET_FILE:desac>
                    --screenshot ${CMAKE_BINARY_DIR}/dashboard.png)
+  # Seven renders of 3-10 s each when well; the cap is for a hung Chromium (its own cap is 300 s a render).
   set_tests_properties(Browser.DashboardShowsALiveRunAndSaysWhenItsServerIsGone
-                       PROPERTIES LABELS integration TIMEOUT 300)
+                       PROPERTIES LABELS integration TIMEOUT 900)
 endif()

@@ -15,6 +15,8 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <tuple>
+#include <utility>
 #include <vector>
 
 #include "gtest/gtest.h"
@@ -457,12 +459,16 @@ TEST(DesacCli, APendulumRunIsEvaluatedAndComparedWithoutTheRadarsMeasures) {
   EXPECT_EQ(report["episodes"], 4);
   EXPECT_FALSE(report.contains("detection_probability"));
 
-  const Result e = RunDesac("eval --checkpoint " + a + "/checkpoint.pt --episodes 6 --json");
+  // The run's own evaluation is desac eval's of its checkpoint on its seed.
+  const Result e =
+      RunDesac("eval --checkpoint " + a + "/checkpoint.pt --episodes 4 --seed " + report["seed"].dump() + " --json");
   ASSERT_EQ(e.exit_code, 0) << e.err;
   const nlohmann::json j = nlohmann::json::parse(e.out);
+  for (const char* field : {"return_mean", "return_min", "return_max", "return_variance", "length_mean"}) {
+    EXPECT_EQ(j[field], report[field]) << field;
+  }
   EXPECT_EQ(j["length_mean"], 200.0);
   EXPECT_EQ(j["timeout_rate"], 1.0);
-  EXPECT_LT(j["return_mean"].get<double>(), 0.0);
   EXPECT_FALSE(j.contains("closest_approach"));
 
   // Random torques: the baseline a learning pendulum leaves far behind (about -1,200).
@@ -487,6 +493,57 @@ TEST(DesacCli, APendulumRunIsEvaluatedAndComparedWithoutTheRadarsMeasures) {
     EXPECT_EQ(CountLines(r.err), 1) << refused << "\n" << r.err;
     EXPECT_NE(r.err.find("radar"), std::string::npos) << refused << "\n" << r.err;
   }
+}
+
+// Four different checkpoints, two per arm: each arm's per-seed values are
+// desac eval's of its checkpoints, the estimate is B's mean minus A's, and p
+// is the share of the six 2-against-2 splits of the four values whose
+// difference is at least as large, counted here.
+TEST(DesacCli, CompareOfFourCheckpointsIsTheirEvalsAndTheHandCountOfSplits) {
+  const std::string m = std::string(DESAC_SOURCE_DIR) + "/models/";
+  const std::vector<std::string> a = {m + "sac-paper-seed1.pt", m + "sac-paper-seed2.pt"};
+  const std::vector<std::string> b = {m + "desac-paper-seed1.pt", m + "desac-fast-seed1.pt"};
+  const Result c =
+      RunDesac("compare --arm A " + a[0] + " " + a[1] + " --arm B " + b[0] + " " + b[1] + " --episodes 20 --json");
+  ASSERT_EQ(c.exit_code, 0) << c.err;
+  const nlohmann::json cj = nlohmann::json::parse(c.out);
+  std::vector<double> returns, closest;  // A's two, then B's two
+  for (const std::string& checkpoint : {a[0], a[1], b[0], b[1]}) {
+    const Result e = RunDesac("eval --checkpoint " + checkpoint + " --episodes 20 --json");
+    ASSERT_EQ(e.exit_code, 0) << e.err;
+    const nlohmann::json j = nlohmann::json::parse(e.out);
+    returns.push_back(j["return_mean"].get<double>());
+    closest.push_back(j["closest_approach"]["mean"].get<double>());
+  }
+  const auto split_p = [](const std::vector<double>& v) {
+    const double observed = std::fabs((v[2] + v[3]) / 2 - (v[0] + v[1]) / 2);
+    int as_large = 0;
+    for (int i = 0; i < 4; ++i) {
+      for (int j = i + 1; j < 4; ++j) {
+        double in = 0, out = 0;
+        for (int k = 0; k < 4; ++k) (k == i || k == j ? in : out) += v[k] / 2;
+        as_large += std::fabs(in - out) >= observed - 1e-12;
+      }
+    }
+    return as_large / 6.0;
+  };
+  ASSERT_EQ(cj["pairs"].size(), 1u);
+  EXPECT_EQ((std::pair{cj["pairs"][0]["first"], cj["pairs"][0]["second"]}),
+            (std::pair{nlohmann::json("B"), nlohmann::json("A")}));
+  for (const auto& [measure, per_seed_key, values] :
+       {std::tuple{"mean_return", "mean_return_per_seed", returns},
+        std::tuple{"closest_approach_mean", "closest_approach_mean_per_seed", closest}}) {
+    SCOPED_TRACE(measure);
+    EXPECT_EQ(cj["arms"][0][per_seed_key], nlohmann::json({values[0], values[1]}));
+    EXPECT_EQ(cj["arms"][1][per_seed_key], nlohmann::json({values[2], values[3]}));
+    const nlohmann::json& d = cj["pairs"][0][measure];
+    EXPECT_NEAR(d["estimate"].get<double>(), (values[2] + values[3]) / 2 - (values[0] + values[1]) / 2, 1e-12);
+    EXPECT_EQ(d["permutation_splits"], 6);
+    EXPECT_NEAR(d["permutation_p"].get<double>(), split_p(values), 1e-12);
+  }
+  // Not the trivial case of equal arms: here the observed split and its mirror
+  // are the two most extreme, p = 2/6.
+  EXPECT_NEAR(cj["pairs"][0]["closest_approach_mean"]["permutation_p"].get<double>(), 1.0 / 3, 1e-12);
 }
 
 TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {

@@ -12,6 +12,7 @@ status field list), and that a page that cannot reach its server says so.
 Exits 1 on the first failed check, naming it.
 """
 import argparse
+import decimal
 import html.parser
 import json
 import os
@@ -31,6 +32,9 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
 CHARTS = ["recent_return_mean", "recent_detection_rate", "critic_loss", "actor_loss", "alpha",
           "epistemic_mean", "aleatoric_mean", "updates_per_second"]
 EVAL_CHARTS = {"recent_return_mean", "recent_detection_rate"}
+# A hung Chromium's limit, not its time: a render takes 3-10 s, 4 s of it
+# virtual; a loaded 2-core machine has taken over 100 s to start one.
+CHROMIUM_CAP_S = 300
 
 
 def fail(what):
@@ -65,7 +69,9 @@ class Page(html.parser.HTMLParser):
         super().__init__()
         self.charts, self.cells, self.options, self.maps, self.series = {}, {}, [], {}, {}
         self.body, self.connection_class, self.connection_text, self.errors = {}, None, "", ""
-        self._in = None
+        # Per table id, its fields' values; per curve, its caption's value and each series' point count.
+        self.tables, self.captions, self.lines = {}, {}, {}
+        self._in, self._table, self._figure = None, None, None
         self.feed(text)
 
     def handle_starttag(self, tag, attrs):
@@ -75,10 +81,19 @@ class Page(html.parser.HTMLParser):
         elif tag == "figure" and a.get("id") in ("paths", "epistemic", "aleatoric"):
             self.maps[a["id"]] = int(a.get("data-paths", a.get("data-cells", -1)))
         elif tag == "figure" and "data-key" in a:
+            self._figure = a["data-key"]
             self.charts[a["data-key"]] = (int(a.get("data-points", -1)), int(a.get("data-evals", -1)))
             self.series[a["data-key"]] = int(a.get("data-series", -1))
+            self.captions[self._figure], self.lines[self._figure] = "", []
+        elif tag == "span" and self._figure is not None:
+            self._in = "caption"
+        elif tag == "polyline" and self._figure is not None:
+            self.lines[self._figure].append(len(a.get("points", "").split()))
+        elif tag == "table":
+            self._table = a.get("id")
         elif tag == "td" and "data-field" in a:
             self.cells.setdefault(a["data-field"], json.loads(a["data-value"]))
+            self.tables.setdefault(self._table, {})[a["data-field"]] = json.loads(a["data-value"])
         elif tag == "span" and a.get("id") == "connection":
             self.connection_class, self._in = a.get("class", ""), "connection"
         elif tag == "pre" and a.get("id") == "errors":
@@ -89,9 +104,15 @@ class Page(html.parser.HTMLParser):
     def handle_endtag(self, tag):
         if tag in ("span", "pre"):
             self._in = None
+        elif tag == "figure":
+            self._figure = None
+        elif tag == "table":
+            self._table = None
 
     def handle_data(self, data):
-        if self._in == "connection":
+        if self._in == "caption":
+            self.captions[self._figure] += data
+        elif self._in == "connection":
             self.connection_text += data
         elif self._in == "errors":
             self.errors += data
@@ -103,7 +124,7 @@ def chromium(url, work, extra):
     profile = tempfile.mkdtemp(prefix="profile-", dir=work)
     result = subprocess.run(["chromium", *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--virtual-time-budget=4000",
                              "--enable-logging=stderr", "--v=0", *extra, url],
-                            capture_output=True, text=True, timeout=120)
+                            capture_output=True, text=True, timeout=CHROMIUM_CAP_S)
     check(result.returncode == 0, f"chromium exit {result.returncode}: {result.stderr[-2000:]}")
     # Only the page's own console messages count, not Chromium's about its sandbox or D-Bus.
     console = [l for l in result.stderr.splitlines() if "CONSOLE" in l and "ERR_CONNECTION_REFUSED" not in l]
@@ -116,6 +137,18 @@ def rows_of(metrics_jsonl, count):
     return rows[:count]
 
 
+def js_text(value):
+    """A number as the page's show() writes it: six significant digits, then JavaScript's shortest form."""
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if float(value).is_integer():
+        return str(int(value))
+    rounded = float(f"{value:.6g}")
+    if 1e-7 <= abs(rounded) < 1e21:  # where JavaScript writes no exponent
+        return format(decimal.Decimal(repr(rounded)), "f")
+    return repr(rounded).replace("e-0", "e-").replace("e+0", "e+")
+
+
 def check_curves(page, rows, what):
     training = [r for r in rows if r.get("kind") != "eval"]
     evals = [r for r in rows if r.get("kind") == "eval"]
@@ -124,6 +157,10 @@ def check_curves(page, rows, what):
         check(key in page.charts, f"{what}: no curve of {key}")
         points, marks = page.charts[key]
         check(points == len(training), f"{what}: {key} has {points} points, the API {len(training)} rows")
+        check(page.lines[key] == [len(training)], f"{what}: {key} draws lines of {page.lines[key]} points")
+        # The caption's value is the newest row's, the field the curve is named for.
+        newest = js_text(training[-1][key])
+        check(page.captions[key] == newest, f"{what}: {key}'s caption says {page.captions[key]}, its last row {newest}")
         if key in EVAL_CHARTS:
             check(marks == len(evals), f"{what}: {key} marks {marks} evaluations, the API {len(evals)}")
 
@@ -175,7 +212,20 @@ def main():
         for name in ("algo", "total_updates", "replay_capacity", "actors_connected", "skipped_updates"):
             check(page.cells[name] == before["learner"][name], f"{name}: shown {page.cells[name]}, "
                                                                 f"the API {before['learner'][name]}")
-        check("actor 0" in page.cells, f"the actors table shows {[c for c in page.cells if c.startswith('actor ')]}")
+        check(list(page.tables.get("actors", {})) == ["actor 0"], f"the actors table shows {page.tables.get('actors')}")
+        steps = int(re.search(r", (\d+) steps, ", page.tables["actors"]["actor 0"]).group(1))
+        check(before["actors"][0]["env_steps"] <= steps <= after["actors"][0]["env_steps"],
+              f"actor 0 shows {steps} steps, the API {before['actors'][0]['env_steps']}..{after['actors'][0]['env_steps']}")
+        # The replay table: the API's fields in its order, fixed ones equal, counts between before and after.
+        replay_shown = page.tables.get("replay", {})
+        check(list(replay_shown) == list(before["replay"]), f"the replay table shows {list(replay_shown)}, the API "
+                                                             f"{list(before['replay'])}")
+        for name, value in before["replay"].items():
+            if name in ("capacity", "min_size_to_sample", "samples_per_insert"):
+                check(replay_shown[name] == value, f"replay {name}: shown {replay_shown[name]}, the API {value}")
+        for name in ("size", "inserted"):
+            check(before["replay"][name] <= replay_shown[name] <= after["replay"][name],
+                  f"replay {name}: shown {replay_shown[name]}, the API {before['replay'][name]}..{after['replay'][name]}")
         for name in ("updates", "env_steps", "uptime_seconds"):
             check(before["learner"][name] <= page.cells[name] <= after["learner"][name],
                   f"{name}: shown {page.cells[name]}, the API {before['learner'][name]}..{after['learner'][name]}")
@@ -203,6 +253,10 @@ def main():
     # The finished run among others: the selector lists them, the curves are the whole file's.
     os.makedirs(os.path.join(runs, "empty-folder"))
     shutil.copytree(out, os.path.join(runs, "another-seed"))
+    rows = rows_of(metrics, 10**9)
+    shorter = rows[:len(rows) // 2]  # another run, with counts of its own
+    with open(os.path.join(runs, "another-seed", "metrics.jsonl"), "w") as f:
+        f.writelines(json.dumps(r) + "\n" for r in shorter)
     served = subprocess.Popen([args.desac, "dashboard", "--runs", runs, "--listen", "127.0.0.1:0"],
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -210,20 +264,25 @@ def main():
         m = re.search(r"dashboard on http://127\.0\.0\.1:(\d+)/", line)
         check(m, f"desac dashboard printed '{line.strip()}'")
         port = int(m.group(1))
-        dom, console = chromium(f"http://127.0.0.1:{port}/", work, ["--dump-dom"])
-        page = Page(dom)
-        check(not page.errors.strip() and not console, f"finished run: errors {page.errors} {console}")
-        check(page.options == ["another-seed", "live", "*"], f"run selector offers {page.options}")
-        check(page.connection_text == "finished run", f"finished run shows '{page.connection_text}'")
-        rows = rows_of(metrics, 10**9)
-        check(int(page.body.get("data-rows", -1)) == len(rows), "finished run: not every row shown")
-        check_curves(page, rows, "finished run")
-        # Both finished runs overlaid: two series a curve, the first one's points as its file.
+        for name, its_rows in (("live", rows), ("another-seed", shorter)):
+            dom, console = chromium(f"http://127.0.0.1:{port}/?run={name}", work, ["--dump-dom"])
+            page = Page(dom)
+            check(not page.errors.strip() and not console, f"finished run {name}: errors {page.errors} {console}")
+            check(page.options == ["another-seed", "live", "*"], f"run selector offers {page.options}")
+            check(page.connection_text == "finished run", f"finished run shows '{page.connection_text}'")
+            check(int(page.body.get("data-rows", -1)) == len(its_rows), f"finished run {name}: not every row shown")
+            check_curves(page, its_rows, f"finished run {name}")
+        # Both finished runs overlaid: a line a run in each curve, with its own
+        # run's points (the selector's order), and no single newest value.
         dom, console = chromium(f"http://127.0.0.1:{port}/?run=*", work, ["--dump-dom"])
         page = Page(dom)
         check(not page.errors.strip() and not console, f"overlay: errors {page.errors} {console}")
         check(all(page.series.get(key) == 2 for key in CHARTS), f"overlay draws {page.series} series")
-        check_curves(page, rows, "overlay")
+        counts = [len([r for r in rs if r.get("kind") != "eval"]) for rs in (shorter, rows)]
+        for key in CHARTS:
+            check(page.lines[key] == counts, f"overlay: {key} draws lines of {page.lines[key]} points, the runs "
+                                             f"have {counts} rows")
+            check(page.captions[key] == "", f"overlay: {key}'s caption says '{page.captions[key]}'")
     finally:
         served.send_signal(signal.SIGTERM)
         code = served.wait(timeout=30)

@@ -90,11 +90,33 @@ class DashboardTest : public ::testing::Test {
       std::ofstream(fs::path(runs_dir_) / seed / "metrics.jsonl") << TrainingRow(7) << "\n";
     }
     fs::create_directories(fs::path(runs_dir_) / "not-a-run");
+    // Each field its own value, exact in binary, so a field served from another reads wrong.
     status_.algo = "desac";
     status_.updates = 1234;
     status_.total_updates = 50'000;
+    status_.env_steps = 98'765;
+    status_.policy_version = 41;
+    status_.updates_per_second = 55.5;
+    status_.env_steps_per_second = 1280.25;
+    status_.actors_connected = 2;
+    status_.replay_size = 45'000;
+    status_.replay_capacity = 150'000;
+    status_.detection_scale = 0.75f;
+    status_.curriculum_stage = 3;
+    status_.alpha = 0.0625;
+    status_.critic_loss = 1.5;
+    status_.actor_loss = -2.25;
+    status_.epistemic_mean = 0.375;
+    status_.aleatoric_mean = 0.875;
+    status_.episodes = 321;
+    status_.recent_return_mean = 88.5;
     status_.recent_detection_rate = 0.125;
-    status_.done = false;
+    status_.uptime_seconds = 360.5;
+    status_.data_wait_share = 0.03125;
+    status_.policy_lag = 4.5;
+    status_.skipped_updates = 6;
+    status_.refused_batches = 7;
+    status_.done = true;
     info_.capacity = 150'000;
     info_.limiter_diff = 17.5;
     actors_ = {{0, 1200, 640.5, 0.25}, {3, 16, 0, 12.0}};
@@ -150,18 +172,15 @@ TEST_F(DashboardTest, ServesThePageTheStatusFieldsAndTheRunsRows) {
   const nlohmann::json status = Json(d->port(), "/api/status");
   EXPECT_EQ(status["run"], "dashboard_test_live");
   EXPECT_EQ(status["live"], true);
-  // Every status field, by the field list, with the status's values.
-  std::vector<std::string> names;
-  job::ForEachStatusField(status_, [&](const char* name, const auto& value) {
-    names.push_back(name);
-    EXPECT_EQ(status["learner"][name], nlohmann::json(value)) << name;
-  });
-  EXPECT_EQ(status["learner"].size(), names.size());
+  // Every status field with the fixture's value, in docs/ARCHITECTURE.md's order (as `desac status` prints them).
   const nlohmann::ordered_json in_order = nlohmann::ordered_json::parse(Get(d->port(), "/api/status").second);
-  std::vector<std::string> order;
-  for (const auto& [name, value] : in_order["learner"].items()) order.push_back(name);
-  EXPECT_EQ(order, names);  // as `desac status` prints them
-  EXPECT_EQ(status["learner"]["updates"], 1234);
+  EXPECT_EQ(in_order["learner"].dump(),
+            R"({"algo":"desac","updates":1234,"total_updates":50000,"env_steps":98765,"policy_version":41,)"
+            R"("updates_per_second":55.5,"env_steps_per_second":1280.25,"actors_connected":2,"replay_size":45000,)"
+            R"("replay_capacity":150000,"detection_scale":0.75,"curriculum_stage":3,"alpha":0.0625,"critic_loss":1.5,)"
+            R"("actor_loss":-2.25,"epistemic_mean":0.375,"aleatoric_mean":0.875,"episodes":321,)"
+            R"("recent_return_mean":88.5,"recent_detection_rate":0.125,"uptime_seconds":360.5,)"
+            R"("data_wait_share":0.03125,"policy_lag":4.5,"skipped_updates":6,"refused_batches":7,"done":true})");
   EXPECT_EQ(status["replay"]["limiter_diff"], 17.5);
   EXPECT_EQ(status["replay"]["capacity"], 150'000);
   EXPECT_EQ(in_order["actors"].dump(),
@@ -191,8 +210,13 @@ TEST_F(DashboardTest, RefusesUnknownRunsBadCountsAndCallsWithoutTheToken) {
     EXPECT_EQ(got, code) << path;
     EXPECT_NE(body.find(says), std::string::npos) << path << ": " << body;
   };
-  refused("/api/status", 401, "missing or wrong token", {});
-  refused("/", 401, "missing or wrong token", {{"Authorization", "Bearer wrong"}});
+  for (const char* path : {"/", "/api/status", "/api/metrics", "/api/metrics?run=seed1", "/api/figures/eval",
+                           "/api/figures/trajectories", "/api/runs"}) {
+    refused(path, 401, "missing or wrong token", {});
+    refused(path, 401, "missing or wrong token", {{"Authorization", "Bearer wrong"}});
+    refused(std::string(path) + (std::string(path).find('?') == std::string::npos ? "?" : "&") + "token=wrong", 401,
+            "missing or wrong token", {});
+  }
   refused("/api/metrics?run=not-a-run", 404, "no run 'not-a-run' here");
   refused("/api/metrics?run=../live", 404, "no run '../live' here");
   refused("/api/metrics?after=-1", 400, "after must be a whole number >= 0, got '-1'");

@@ -629,7 +629,12 @@ TEST(EnvSpecFile, GivesItsSizesAndBoundsAndRefusesBadFilesNamingTheKey) {
   EXPECT_EQ(open.Bounds().max_return, 200.0);
 
   const std::pair<const char*, const char*> bad[] = {
-      {R"({"name": "mass", "observation_size": 2})", "'action_size' must be an integer in [0, 2^30]"},
+      {R"({"name": "mass", "observation_size": 2})", "env spec: 'action_size' is missing (an integer in [0, 2^30])"},
+      {R"({"name": "mass", "observation_size": 2.5})",
+       "env spec: 'observation_size' must be an integer in [0, 2^30], got 2.5"},
+      {R"({"name": "mass", "observation_size": 2, "action_size": 1, "time_limit": 9})",
+       "env spec: 'max_abs_observation' is missing (a number)"},
+      {R"({"name": 7})", "env spec: 'name' must be a string, got 7"},
       {R"({"name": "mass", "observation_size": 2, "action_size": 1, "max_abs_observation": 5, "time_limit": 0})",
        "env spec 'mass': time_limit must be >= 1, got 0"},
       {R"({"name": "pendulum", "observation_size": 3, "action_size": 1, "max_abs_observation": 8, "time_limit": 1})",

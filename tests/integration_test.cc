@@ -297,7 +297,16 @@ TEST(Distributed, APendulumRunGoesThroughTheServiceAndARadarActorIsRefused) {
   const nlohmann::json report = nlohmann::json::parse(ReadFile(dir + "/run/eval.json"));
   EXPECT_EQ(report["env"], "pendulum");
   EXPECT_EQ(report["length_mean"], 200.0);
-  EXPECT_LT(report["return_mean"].get<double>(), 0.0);
+  // The learner's evaluation is desac eval's of the run's checkpoint on its seed.
+  ChildProcess eval("/bin/sh",
+                    {"-c", std::string(DESAC_BINARY) + " eval --json --episodes 20 --checkpoint " + dir +
+                               "/run/checkpoint.pt --seed " + report["seed"].dump() + " > " + dir + "/eval_again.json"},
+                    dir + "/eval_again.log");
+  ASSERT_EQ(eval.Wait(seconds(60)), 0) << ReadFile(dir + "/eval_again.log");
+  const nlohmann::json again = nlohmann::json::parse(ReadFile(dir + "/eval_again.json"));
+  for (const char* field : {"episodes", "return_mean", "return_min", "return_max", "return_variance"}) {
+    EXPECT_EQ(again[field], report[field]) << field;
+  }
   replay.Signal(SIGTERM);
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
 }

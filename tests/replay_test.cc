@@ -190,6 +190,15 @@ TEST(ReplayBuffer, RefusesRewardsAndObservationsOutsideTheBounds) {
     EXPECT_NE(s.message().find(c.what), std::string::npos) << s;
   }
   EXPECT_EQ(b->Info().size, 3);
+  // The margin for rounding: 0.1% and 1e-6 beyond the bounds, -1e-6 and 100.200101.
+  Transitions edge = Numbered(0, 2);
+  edge.rewards = {100.2f, -0.9e-6f};
+  EXPECT_TRUE(b->Insert(edge, Soon()).ok());
+  edge.rewards = {100.2002f, 0.0f};
+  EXPECT_EQ(b->Insert(edge, Soon()).code(), absl::StatusCode::kInvalidArgument);
+  edge.rewards = {0.0f, -1.1e-6f};
+  EXPECT_EQ(b->Insert(edge, Soon()).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(b->Info().size, 5);
 }
 
 TEST(ReplayBuffer, SamplingWaitsForTheMinimumSizeUntilItsDeadline) {

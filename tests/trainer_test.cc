@@ -153,9 +153,10 @@ TEST(TrainOptions, PendulumPresetTrainsThePendulumAndRefusesTheRadarsOptions) {
   EXPECT_EQ(b.max_abs_observation, 8.0);
   EXPECT_EQ(b.time_limit, 200);
   const replay::TransitionBounds t = TransitionBoundsFor(b);
-  EXPECT_FLOAT_EQ(t.min_reward, static_cast<float>(worst * 1.001 - 1e-6));
-  EXPECT_FLOAT_EQ(t.max_reward, 1e-6f);
-  EXPECT_FLOAT_EQ(t.max_abs_observation, static_cast<float>(8 * 1.001 + 1e-6));
+  // The bounds themselves: the validator adds its margin (ReplayBuffer.RefusesRewardsAndObservationsOutsideTheBounds).
+  EXPECT_EQ(t.min_reward, static_cast<float>(worst));
+  EXPECT_EQ(t.max_reward, 0.0f);
+  EXPECT_EQ(t.max_abs_observation, 8.0f);
   EXPECT_EQ(EnvJson(p.env), (nlohmann::json{{"env", "pendulum"}}));
 
   TrainOptions o = p;
@@ -201,7 +202,7 @@ TEST(TrainOptions, AnEnvironmentFromASpecFileTrainsWithTheSb3PresetAndKeepsItsSp
             (std::tuple{3e-4, 3e-4, 0.99, 0.005}));
   EXPECT_EQ(o.curriculum, "none");
   EXPECT_EQ(o.Bounds().min_return, -50.0);
-  EXPECT_FLOAT_EQ(o.ReplayOptions().bounds.max_abs_observation, static_cast<float>(10 * 1.001 + 1e-6));
+  EXPECT_EQ(o.ReplayOptions().bounds.max_abs_observation, 10.0f);
 
   const nlohmann::json j = o;
   EXPECT_EQ(j["env"], "arm");

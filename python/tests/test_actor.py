@@ -73,27 +73,36 @@ class Service:
     def __init__(self, directory, learner_flags, env_flags=("--env", "pendulum")):
         self.dir = directory
         self.replay = self._start("replay", ["replay", *env_flags, "--listen", "127.0.0.1:0"])
-        self.replay_address = self._address("replay")
+        self.replay_address = self._address("replay", self.replay)
         self.learner = self._start("learner", ["learner", *env_flags, "--listen", "127.0.0.1:0",
                                                "--replay", self.replay_address, "--out", directory + "/run",
                                                *learner_flags])
-        self.learner_address = self._address("learner")
+        self.learner_address = self._address("learner", self.learner)
 
     def _start(self, name, args):
         return subprocess.Popen([DESAC_BIN, *args], stdout=open(f"{self.dir}/{name}.log", "w"),
                                 stderr=subprocess.STDOUT)
 
-    def _address(self, name, timeout=60):
+    def _address(self, name, process, timeout=60):
+        """The address `process` prints once it listens; an error as soon as it exits without."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            m = re.search(r"listening on (127\.0\.0\.1:\d+)", open(f"{self.dir}/{name}.log").read())
+            exited = process.poll() is not None
+            with open(f"{self.dir}/{name}.log") as log:
+                m = re.search(r"listening on (127\.0\.0\.1:\d+)", log.read())
             if m:
                 return m.group(1)
+            if exited:
+                break
             time.sleep(0.05)
-        raise AssertionError(f"{name} did not start: " + open(f"{self.dir}/{name}.log").read())
+        self.stop()
+        with open(f"{self.dir}/{name}.log") as log:
+            raise AssertionError(f"{name} did not start: " + log.read())
 
     def stop(self):
-        for p in (self.learner, self.replay):
+        for p in (getattr(self, "learner", None), self.replay):
+            if p is None:
+                continue
             if p.poll() is None:
                 p.terminate()
             p.wait(timeout=30)
@@ -110,7 +119,8 @@ class ActorTest(unittest.TestCase):
     def test_a_numpy_pendulum_trains_through_the_service_as_the_built_in_one(self):
         # SAC at 6,000 updates of the pendulum preset; the learner's final
         # evaluation flies the built-in C++ pendulum, so the policy learnt from
-        # the NumPy one must hold there: far above random torques' -1,200.
+        # the NumPy one must hold there: above -300 (the repo's pendulum runs:
+        # -139 to -225 at 5,000 updates), where random torques get -1,200.
         service = Service(self.dir, ["--algo", "sac", "--updates", "6000", "--eval-every", "0"])
         try:
             actor = desac.Actor(NumpyPendulum(16, seed=3), replay=service.replay_address,
@@ -122,14 +132,15 @@ class ActorTest(unittest.TestCase):
         finally:
             service.stop()
         self.assertEqual(report["env"], "pendulum")
-        self.assertGreater(report["return_mean"], -500, report)
+        self.assertGreater(report["return_mean"], -300, report)
         self.assertGreaterEqual(counters["env_steps"], 6000)
         self.assertGreaterEqual(counters["policy_version"], 1)
 
     def test_an_environment_from_a_spec_file_trains_and_its_actors_fly_the_evaluations(self):
         # No C++ twin: replay and learner know it from its spec file alone, the
         # learner asks the actor for every evaluation (20 episodes at 2,000,
-        # 4,000 and 6,000 updates; 100 at the end) and picks best.pt from them.
+        # 4,000 and 6,000 updates; 100 at the end) and picks best.pt from them;
+        # the final return above -300, as the built-in pendulum's (measured -158).
         spec = {"name": "numpy-pendulum", "observation_size": 3, "action_size": 1, "max_abs_observation": 8,
                 "time_limit": 200, "min_reward": -16.3, "max_reward": 0}
         json.dump(spec, open(self.dir + "/spec.json", "w"))
@@ -156,7 +167,7 @@ class ActorTest(unittest.TestCase):
         self.assertTrue(os.path.exists(run + "/best.pt"))
         report = json.load(open(run + "/eval.json"))
         self.assertEqual((report["env"], report["episodes"]), ("numpy-pendulum", 100))
-        self.assertGreater(report["return_mean"], -500, report)
+        self.assertGreater(report["return_mean"], -300, report)
         self.assertIn("periodic_eval", report["best"])
         log = open(self.dir + "/learner.log").read()
         self.assertEqual(log.count("evaluation episodes"), 4, log)
@@ -202,18 +213,26 @@ class ActorTest(unittest.TestCase):
             return re.search(rf"<!-- example: {name} -->\n```python\n(.*?)```", f.read(), re.S).group(1)
 
     def _run_docs_example(self, name, **env_vars):
-        """The docs/ENVIRONMENTS.md example `name` as written, on free ports; its stdout."""
-        example = self._docs_example(name)
-        ports = []
-        for _ in range(2):
-            with socket.socket() as s:
-                s.bind(("127.0.0.1", 0))
-                ports.append(s.getsockname()[1])
-        env = dict(os.environ, REPLAY=f"127.0.0.1:{ports[0]}", LEARNER=f"127.0.0.1:{ports[1]}", **env_vars,
-                   PATH=os.path.dirname(os.path.abspath(DESAC_BIN)) + os.pathsep + os.environ["PATH"])
-        open(self.dir + "/example.py", "w").write(example)
-        out = subprocess.run([sys.executable, "example.py"], cwd=self.dir, env=env, capture_output=True, text=True,
-                             timeout=240)
+        """The docs/ENVIRONMENTS.md example `name` as written, on free ports; its stdout.
+
+        The example listens where REPLAY and LEARNER say, as a user's would, so
+        its ports are picked here; one taken by another process between the
+        pick and the bind ("cannot listen on") is picked again, up to 3 times."""
+        with open(self.dir + "/example.py", "w") as f:
+            f.write(self._docs_example(name))
+        for _ in range(3):
+            ports = []
+            for _ in range(2):
+                with socket.socket() as s:
+                    s.bind(("127.0.0.1", 0))
+                    ports.append(s.getsockname()[1])
+            env = dict(os.environ, REPLAY=f"127.0.0.1:{ports[0]}", LEARNER=f"127.0.0.1:{ports[1]}", **env_vars,
+                       PATH=os.path.dirname(os.path.abspath(DESAC_BIN)) + os.pathsep + os.environ["PATH"])
+            # The cap is for a hung run only: the examples take 15-70 s, the whole file's limit is 600 s.
+            out = subprocess.run([sys.executable, "example.py"], cwd=self.dir, env=env, capture_output=True,
+                                 text=True, timeout=500)
+            if out.returncode == 0 or "cannot listen on" not in out.stderr:
+                break
         self.assertEqual(out.returncode, 0, out.stderr[-3000:])
         return out.stdout
 
@@ -276,6 +295,56 @@ class ActorTest(unittest.TestCase):
                     self.assertEqual((ue.shape, ua.shape), ((5,), (5,)))
                     with self.assertRaisesRegex(ValueError, "actions must hold 10 values"):
                         policy.uncertainty(obs, actions[:, :1])
+
+    def test_every_shape_of_the_matrix_loads_in_python_and_acts_in_its_sizes(self):
+        # The shapes of tests/shapes_test.cc and an observation of 256: a
+        # learner stopped before its first update still writes its checkpoint,
+        # whose policy must take (n, observation) and give (n, action) in [-1, 1].
+        rng = np.random.default_rng(4)
+        for obs_size, action_size in ((1, 1), (3, 1), (6, 2), (11, 3), (17, 6), (64, 16), (256, 16)):
+            for algo in ("sac", "desac"):
+                with self.subTest(observation=obs_size, action=action_size, algo=algo):
+                    directory = f"{self.dir}/{algo}-{obs_size}x{action_size}"
+                    os.mkdir(directory)
+                    with open(directory + "/spec.json", "w") as f:
+                        json.dump({"name": "shape", "observation_size": obs_size, "action_size": action_size,
+                                   "time_limit": 100, "max_abs_observation": 10}, f)
+                    Service(directory, ["--algo", algo], env_flags=("--env-spec", directory + "/spec.json")).stop()
+                    policy = desac.Policy.load(directory + "/run/checkpoint.pt")
+                    obs = rng.uniform(-1, 1, (7, obs_size)).astype(np.float32)
+                    actions = policy.act(obs)
+                    self.assertEqual(actions.shape, (7, action_size))
+                    self.assertTrue(np.all(np.abs(actions) <= 1))
+                    self.assertEqual(policy.act(obs, deterministic=False).shape, (7, action_size))
+                    self.assertEqual(policy.has_uncertainty, algo == "desac")
+                    if algo == "desac":
+                        ue, ua = policy.uncertainty(obs, actions)
+                        self.assertEqual((ue.shape, ua.shape), ((7,), (7,)))
+                    with self.assertRaisesRegex(ValueError, rf"observations must have shape \(n, {obs_size}\)"):
+                        policy.act(np.zeros((2, obs_size + 1), np.float32))
+
+    def test_a_reward_beyond_the_specs_bound_is_refused_on_the_first_chunk_naming_the_field(self):
+        class RewardOfFive(NumpyPendulum):
+            def step(self, actions):
+                obs, reward, terminated, truncated, info = super().step(actions)
+                return obs, np.full_like(reward, 5.0), terminated, truncated, info
+
+        spec = {"name": "numpy-pendulum", "observation_size": 3, "action_size": 1, "max_abs_observation": 8,
+                "time_limit": 200, "min_reward": -16.3, "max_reward": 0}
+        json.dump(spec, open(self.dir + "/spec.json", "w"))
+        service = Service(self.dir, ["--algo", "sac"], env_flags=("--env-spec", self.dir + "/spec.json"))
+        try:
+            actor = desac.Actor(RewardOfFive(8), replay=service.replay_address, learner=service.learner_address,
+                                chunk=64)
+            with self.assertRaisesRegex(ValueError, r"chunk 0 refused, nothing of it inserted: transition 0: "
+                                                    r"reward 5 is outside what the environment can give, "
+                                                    r"\[-16.3, 0\] \(min_reward, max_reward\)"):
+                actor.run()
+            counters, inserted = actor.counters, desac.replay_info(service.replay_address)["inserted"]
+        finally:
+            service.stop()
+        # The first chunk of 64 (8 steps of 8 copies) is refused whole: nothing acknowledged, nothing kept.
+        self.assertEqual((counters["transitions_sent"], inserted), (0, 0))
 
     def test_an_environment_of_another_shape_is_refused_in_one_line(self):
         service = Service(self.dir, ["--algo", "sac", "--updates", "100000"])
