@@ -797,9 +797,12 @@ TEST(StepRate, RatesOverTheWindowAndZeroAfterSilence) {
   rate.Report(at(5), 600);
   EXPECT_DOUBLE_EQ(rate.PerSecond(at(5)), (600 - 100) / 5.0);
   rate.Report(at(12), 1300);
-  EXPECT_DOUBLE_EQ(rate.PerSecond(at(12)), (1300 - 100) / 12.0);    // from 0 s, the newest sample >= 10 s old
-  EXPECT_DOUBLE_EQ(rate.PerSecond(at(15)), (1300 - 600) / 10.0);    // from 5 s
-  EXPECT_DOUBLE_EQ(rate.PerSecond(at(21.5)), (1300 - 600) / 16.5);  // 9.5 s after the last report: still counted
+  EXPECT_DOUBLE_EQ(rate.PerSecond(at(12)), (1300 - 100) / 12.0);  // from 0 s, the newest sample >= 10 s old
+  rate.Report(at(12.2), 1350);                                     // counted, not sampled
+  EXPECT_DOUBLE_EQ(rate.PerSecond(at(15)), (1350 - 600) / 10.0);    // from 5 s
+  EXPECT_DOUBLE_EQ(rate.PerSecond(at(21.5)), (1350 - 600) / 16.5);  // 9.3 s after the last report: still counted
+  // 10.3 s after the last report: 0, though the 12 s sample and the unsampled
+  // report at 12.2 s would still give (1350 - 1300) / 10.5.
   EXPECT_EQ(rate.PerSecond(at(22.5)), 0);
   EXPECT_EQ(rate.PerSecond(at(32)), 0);  // 20 s of silence
   rate.Report(at(33), 1400);             // back: from the 12 s sample
@@ -828,6 +831,7 @@ TEST(Trainer, CountsEachActorsStepsByItsId) {
   EXPECT_EQ(actors[1].actor_id, 7);
   EXPECT_EQ(actors[1].env_steps, 128);
   EXPECT_GE(actors[1].seconds_since_report, 0);
+  EXPECT_LT(actors[1].seconds_since_report, 60);  // reported just now, on a clock that moves forward
   EXPECT_EQ(t->Status().env_steps, actors[0].env_steps + 128);
 }
 
