@@ -130,6 +130,13 @@ absl::Status AssignOption(const nlohmann::json& value, const std::string& what, 
   return absl::OkStatus();
 }
 
+// The info's range in words (">= 1 and <= 1e+06", "> 0"), "" when it has none.
+inline std::string RangeText(const OptionInfo& info) {
+  const std::string low = std::isinf(info.min) ? "" : fmt::format("{} {:g}", info.min_open ? ">" : ">=", info.min);
+  const std::string high = std::isinf(info.max) ? "" : fmt::format("<= {:g}", info.max);
+  return low + (!low.empty() && !high.empty() ? " and " : "") + high;
+}
+
 // Sets the field whose key is `key` among those for_each(f) visits.
 // NotFound if there is none; InvalidArgument naming "`what` option KEY".
 template <typename ForEach>
@@ -140,7 +147,16 @@ absl::Status AssignJsonOption(ForEach&& for_each, const std::string& key, const 
   for_each([&](const OptionInfo& info, auto&& field) {
     if (known || key != info.key) return;
     known = true;
-    status = AssignOption(value, fmt::format("{} option {}", what, key), field);
+    const std::string name = fmt::format("{} option {}", what, key);
+    status = AssignOption(value, name, field);
+    using F = std::decay_t<decltype(field)>;
+    if constexpr (std::is_integral_v<F> && !std::is_same_v<F, bool>) {
+      // A whole number that does not fit is out of the option's range, not a fraction.
+      const double v = value.is_number() ? value.get<double>() : 0.5;
+      if (!status.ok() && std::isfinite(v) && v == std::floor(v) && !RangeText(info).empty()) {
+        status = absl::InvalidArgumentError(fmt::format("{} must be {}, got {}", name, RangeText(info), value.dump()));
+      }
+    }
   });
   if (!known) return absl::NotFoundError(fmt::format("unknown {} option '{}'", what, key));
   return status;
@@ -155,10 +171,8 @@ absl::Status CheckOptionRange(const OptionInfo& info, const Field& field, std::s
     const double v = static_cast<double>(field);
     const bool above = info.min_open ? v > info.min : v >= info.min;
     if (!std::isfinite(v) || !above || v > info.max) {
-      const std::string low = std::isinf(info.min) ? "" : fmt::format("{} {:g}", info.min_open ? ">" : ">=", info.min);
-      const std::string high = std::isinf(info.max) ? "" : fmt::format("<= {:g}", info.max);
-      return absl::InvalidArgumentError(fmt::format("{} option {} must be {}{}{}, got {}", what, info.key, low,
-                                                    !low.empty() && !high.empty() ? " and " : "", high, v));
+      return absl::InvalidArgumentError(
+          fmt::format("{} option {} must be {}, got {}", what, info.key, RangeText(info), v));
     }
   }
   return absl::OkStatus();

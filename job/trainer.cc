@@ -352,8 +352,11 @@ absl::Status Trainer::Impl::FinalEvaluation(const eval::EvalResult* by_actors) {
 }
 
 // A batch, waiting as long as the source needs; Cancelled once closed;
-// DataLoss for one whose values the environment cannot produce or whose
-// versions are newer than any policy the learner published.
+// DataLoss for one whose values the environment cannot produce. A version
+// newer than the learner's is another run's (a replay shared with an earlier
+// learner) or this run's before a restart from an older checkpoint: the
+// learner's versions go on above it and are published at once, so actors
+// that hold it follow this learner.
 absl::Status Trainer::Impl::NextBatch(replay::Transitions* batch) {
   const Clock::time_point start = Clock::now();
   loop->WaitStarted(start);
@@ -367,10 +370,17 @@ absl::Status Trainer::Impl::NextBatch(replay::Transitions* batch) {
   }
   loop->WaitEnded(Clock::now());
   if (!sampled.ok()) return sampled;
-  replay::TransitionBounds b = bounds;
-  b.max_version = learner->policy_version();
-  if (auto valid = replay::ValidateTransitions(*batch, b); !valid.ok()) {
+  if (auto valid = replay::ValidateTransitions(*batch, bounds); !valid.ok()) {
     return absl::DataLossError(fmt::format("batch from the replay refused: {}", std::string(valid.message())));
+  }
+  const int64_t newest = *std::max_element(batch->versions.begin(), batch->versions.end());
+  if (newest > learner->policy_version()) {
+    spdlog::warn(
+        "learner: the replay holds transitions of weights version {}, newer than this learner's {} (another run's, "
+        "or this one's before a restart from an older checkpoint); versions go on above it",
+        newest, learner->policy_version());
+    learner->RaiseVersionsAbove(newest);
+    Publish(/*finished=*/false);
   }
   return absl::OkStatus();
 }
@@ -656,7 +666,12 @@ absl::Status Trainer::Run(const std::function<void(const TrainProgress&)>& on_pr
     absl::MutexLock lock(&m.actor_error_mu);
     if (status.ok() && !m.actor_error.ok()) status = m.actor_error;
   }
-  if (auto s = m.SaveCheckpoint(elapsed()); !s.ok() && status.ok()) status = s;
+  // A fresh run stopped by an error before its first update has learned
+  // nothing: no checkpoint that a --resume would take for a run.
+  const bool nothing_learned = !status.ok() && m.learner->updates() == 0;
+  if (!nothing_learned) {
+    if (auto s = m.SaveCheckpoint(elapsed()); !s.ok() && status.ok()) status = s;
+  }
   if (!status.ok()) return status;
   if (finished) return m.FinalEvaluation(final_by_actors ? &*final_by_actors : nullptr);
   return absl::OkStatus();

@@ -130,9 +130,8 @@ absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& b
       problem = "terminated is neither 0 nor 1";
     } else if (t.versions[i] < 0) {
       problem = "weights version is negative";
-    } else if (t.versions[i] > bounds.max_version) {
-      return absl::InvalidArgumentError(fmt::format("transition {}: weights version {} is newer than the learner's {}",
-                                                    i, t.versions[i], bounds.max_version));
+    } else if (t.versions[i] > kMaxWeightsVersion) {
+      problem = fmt::format("weights version {} is above 2^53", t.versions[i]);
     }
     if (!problem.empty()) {
       return absl::InvalidArgumentError(fmt::format("transition {}: {} (action [{}], reward {})", i, problem,

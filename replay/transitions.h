@@ -49,13 +49,15 @@ struct Transitions {
 struct TransitionBounds {
   float min_reward = -std::numeric_limits<float>::max(), max_reward = std::numeric_limits<float>::max();
   float max_abs_observation = std::numeric_limits<float>::max();
-  // The newest policy version a transition may carry (the learner's).
-  int64_t max_version = std::numeric_limits<int64_t>::max();
 };
+
+// The largest weights version a transition may carry: 2^53, far above any
+// run's and exact in a double, so a forged one cannot wrap the learner's.
+inline constexpr int64_t kMaxWeightsVersion = int64_t{1} << 53;
 
 // OK, or InvalidArgument saying which transition is wrong and how: sizes
 // outside [1, kMaxSpaceSize], field sizes that disagree, a NaN or Inf, a reward or observation outside `bounds`, an
-// action outside [-1, 1], a terminated flag other than 0/1, or a version outside [0, bounds.max_version].
+// action outside [-1, 1], a terminated flag other than 0/1, or a version outside [0, kMaxWeightsVersion].
 absl::Status ValidateTransitions(const Transitions& t, const TransitionBounds& bounds = {});
 
 }  // namespace desac::replay

@@ -96,8 +96,12 @@ class TokenGate {
 // TLS credentials when the server has a certificate, else plaintext ones.
 std::shared_ptr<grpc::ServerCredentials> ServerCredentialsOf(const ServerSecurity& security);
 
+// Every client's waits between tries to reach a server: 100 ms doubling to
+// 1 s (the channel's reconnects and the callers' retries alike).
+inline constexpr int kReconnectFirstMs = 100, kReconnectMaxMs = 1'000;
+
 // A channel whose every call carries the token (none if it is ""), over TLS
-// when the client has a CA.
+// when the client has a CA, reconnecting kReconnectFirstMs doubling to kReconnectMaxMs apart.
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const ClientSecurity& security,
                                            const grpc::ChannelArguments& args);
 

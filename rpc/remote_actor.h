@@ -44,7 +44,7 @@ struct RemoteActorOptions {
   int chunk = 256;
   int report_every_ms = 250;  // episode reports to the learner
   int log_every_ms = 10'000;  // progress lines
-  int first_backoff_ms = 100, max_backoff_ms = 5'000;
+  int first_backoff_ms = kReconnectFirstMs, max_backoff_ms = kReconnectMaxMs;
   int max_message_bytes = kDefaultMaxMessageBytes;
   // Chunks kept for the replay to acknowledge (with a checkpoint folder it
   // acknowledges at each checkpoint); beyond it the actor waits.

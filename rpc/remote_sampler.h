@@ -33,7 +33,7 @@ struct RemoteSamplerOptions {
   // How often the replay's Info is fetched for Info().
   int info_every_ms = 500;
   // Reconnect waits double from the first to the last.
-  int first_backoff_ms = 100, max_backoff_ms = 5'000;
+  int first_backoff_ms = kReconnectFirstMs, max_backoff_ms = kReconnectMaxMs;
   int max_message_bytes = kDefaultMaxMessageBytes;
 
   absl::Status Validate() const;

@@ -137,6 +137,59 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
 
 // What an operator's Prometheus sees: every process's /metrics, the status
 // fields under their metric names, moving while training runs.
+// A second experiment on a running replay and its actors: learner A trains
+// and is stopped, learner B starts fresh at the same address and trains on
+// the replay that holds A's transitions, refusing none, and the actors, which
+// ignore versions older than theirs, come to act with B's policy.
+TEST(Distributed, ASecondLearnerOnAReplayOfAnEarlierRunTrainsAndItsActorsFollowIt) {
+  const std::string dir = Dir("shared_replay");
+  ChildProcess replay_process(DESAC_BINARY,
+                              {"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert", "32",
+                               "--error-buffer", "2048"},
+                              dir + "/replay.log");
+  const std::string replay = ListeningAddress(dir + "/replay.log");
+  const std::string learner_address = fmt::format("127.0.0.1:{}", FreePort());
+  const auto learner = [&](const std::string& name) {
+    std::filesystem::create_directories(dir + "/" + name);
+    return std::make_unique<ChildProcess>(
+        DESAC_BINARY,
+        std::vector<std::string>{"learner", "--listen", learner_address, "--replay", replay, "--config",
+                                 TinyConfig(dir + "/" + name), "--out", dir + "/" + name + "/run"},
+        dir + "/" + name + ".log");
+  };
+  const auto trained = [&](int64_t updates, int64_t above_version) {
+    nlohmann::json s;
+    const bool reached = WaitUntil(
+        [&] {
+          s = Status(learner_address);
+          return s.is_object() && s["updates"] >= updates && s["policy_version"] > above_version &&
+                 LoggedVersion(dir + "/actor.log") > above_version;
+        },
+        seconds(120));
+    EXPECT_TRUE(reached) << s.dump() << ReadFile(dir + "/actor.log");
+    return reached;
+  };
+  std::unique_ptr<ChildProcess> a = learner("a");
+  ChildProcess actor(
+      DESAC_BINARY, {"actor", "--replay", replay, "--learner", learner_address, "--envs", "8", "--log-every-ms", "300"},
+      dir + "/actor.log");
+  ASSERT_TRUE(trained(100, 0));
+  a->Signal(SIGTERM);
+  ASSERT_EQ(a->Wait(seconds(60)), 0) << ReadFile(dir + "/a.log");
+  const int64_t a_version = std::stoll(ReadFile(dir + "/a/run/published_version"));
+  ASSERT_GE(a_version, 100);
+
+  std::unique_ptr<ChildProcess> b = learner("b");
+  ASSERT_TRUE(trained(100, a_version)) << ReadFile(dir + "/b.log");
+  const std::string b_log = ReadFile(dir + "/b.log");
+  EXPECT_EQ(b_log.find("refused"), std::string::npos) << b_log;
+  EXPECT_EQ(Status(learner_address)["refused_batches"], 0);
+  for (ChildProcess* p : {b.get(), &actor, &replay_process}) {
+    p->Signal(SIGTERM);
+    EXPECT_EQ(p->Wait(seconds(60)), 0);
+  }
+}
+
 TEST(Distributed, EveryProcessServesPrometheusMetricsThatMove) {
   const std::string dir = Dir("metrics");
   const std::vector<std::string> metrics = {"--metrics-listen", "127.0.0.1:0"};

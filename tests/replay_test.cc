@@ -181,6 +181,8 @@ TEST(ReplayBuffer, RefusesRewardsAndObservationsOutsideTheBounds) {
        [](Transitions& t) { t.observations[2 * kObs] = 1e30f; }},
       {"transition 0: next observation value -6 at index 4 is beyond",
        [](Transitions& t) { t.next_observations[4] = -6.0f; }},
+      {"transition 1: weights version 9007199254740993 is above 2^53",
+       [](Transitions& t) { t.versions[1] = (int64_t{1} << 53) + 1; }},
   };
   for (const Case& c : cases) {
     Transitions bad = Numbered(0, 3);

@@ -123,6 +123,18 @@ TEST(TrainOptions, EnvironmentKnobsAndWholeNumbersInJson) {
   }
   // Out-of-range knobs are refused by the environment's own check.
   EXPECT_NE(FromJson(nlohmann::json{{"max_turn", 4.0}}, &o).message().find("max_turn"), std::string::npos);
+  // A whole number beyond what the field holds is out of the option's range
+  // (its own, not the int32 that holds it); a fraction is a fraction.
+  for (const auto& [j, message] :
+       {std::pair{nlohmann::json{{"time_limit", -3.0e30}},
+                  "train option time_limit must be >= 1 and <= 1e+06, got -3e+30"},
+        {nlohmann::json{{"time_limit", 3000000000LL}},
+         "train option time_limit must be >= 1 and <= 1e+06, got 3000000000"},
+        {nlohmann::json{{"updates", 1e20}}, "train option updates must be >= 1 and <= 1e+09, got 1e+20"},
+        {nlohmann::json{{"updates", 1.5}}, "train option updates must be a whole number, got 1.5"}}) {
+    TrainOptions t = *PresetOptions("fast");
+    EXPECT_EQ(FromJson(j, &t).message(), message) << j;
+  }
 }
 
 // The run state round-trips, and every malformed one is an InvalidArgument
@@ -653,10 +665,10 @@ class ScriptedSource final : public replay::BatchSource {
   size_t next_ = 0;
 };
 
-// A batch whose versions are newer than any the learner published is
+// A batch the environment cannot have produced (here a negative version) is
 // refused, counted and skipped; the run stops with an error once
 // max_skipped_in_a_row come one after the other, with a checkpoint of what it
-// learned.
+// learned; a run stopped so before its first update writes none.
 TEST(Trainer, RefusedBatchesAreSkippedAndTooManyInARowStopTheRun) {
   const std::string dir = ::testing::TempDir() + "trainer_refused_batches";
   std::filesystem::remove_all(dir);
@@ -664,18 +676,49 @@ TEST(Trainer, RefusedBatchesAreSkippedAndTooManyInARowStopTheRun) {
   o.actor_threads = 0;
   o.eval_every = 0;
   o.max_skipped_in_a_row = 4;
-  const int64_t future = 1'000'000;  // good, good, good, refused, good, good, then refused for ever
-  auto source = std::make_unique<ScriptedSource>(o.Spec(), std::vector<int64_t>{0, 0, 0, future, 1, 2, future});
+  const int64_t bad = -1;  // good, good, good, refused, good, good, then refused for ever
+  auto source = std::make_unique<ScriptedSource>(o.Spec(), std::vector<int64_t>{0, 0, 0, bad, 1, 2, bad});
   std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false, std::move(source));
   const absl::Status s = t->Run(nullptr);
   EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
   EXPECT_NE(s.message().find("stopping after 4 updates in a row skipped"), std::string::npos) << s;
-  EXPECT_NE(s.message().find("weights version 1000000 is newer than the learner's 5"), std::string::npos) << s;
+  EXPECT_NE(s.message().find("transition 0: weights version is negative"), std::string::npos) << s;
   const TrainStatus status = t->Status();
   EXPECT_EQ(status.updates, 5);
   EXPECT_EQ(status.refused_batches, 5);
   EXPECT_EQ(status.skipped_updates, 0);
   EXPECT_TRUE(Learner::Load(dir + "/checkpoint.pt", {}).ok());
+
+  const std::string never = ::testing::TempDir() + "trainer_refused_from_the_start";
+  std::filesystem::remove_all(never);
+  std::unique_ptr<Trainer> stopped =
+      *Trainer::Create(o, never, false, std::make_unique<ScriptedSource>(o.Spec(), std::vector<int64_t>{bad}));
+  EXPECT_EQ(stopped->Run(nullptr).code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(stopped->Status().updates, 0);
+  EXPECT_FALSE(std::filesystem::exists(never + "/checkpoint.pt"));
+}
+
+// A replay shared with an earlier run holds transitions of its versions: the
+// first batch that carries one newer than the learner's (400 against 2)
+// raises the learner's versions above it, publishing at once, and nothing is
+// refused; versions only grow from there.
+TEST(Trainer, AReplaysNewerVersionsRaiseTheLearnersAboveThem) {
+  const std::string dir = ::testing::TempDir() + "trainer_newer_versions";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.actor_threads = 0;
+  o.eval_every = 0;
+  o.updates = 6;
+  o.push_every = 1000;  // only the raise and the end publish
+  auto source = std::make_unique<ScriptedSource>(o.Spec(), std::vector<int64_t>{0, 0, 400, 3});
+  std::unique_ptr<Trainer> t = *Trainer::Create(o, dir, false, std::move(source));
+  ASSERT_TRUE(t->Run(nullptr).ok());
+  const TrainStatus status = t->Status();
+  EXPECT_EQ(status.updates, 6);
+  EXPECT_EQ(status.refused_batches, 0);
+  // Raised to 401 before the third update (updates 2, base 399), 6 updates: 405.
+  EXPECT_EQ(status.policy_version, 405);
+  EXPECT_EQ((*Learner::Load(dir + "/checkpoint.pt", {}))->policy_version(), 405);
 }
 
 // Updates that meet a non-finite value are skipped without a weight becoming
@@ -695,10 +738,9 @@ TEST(Trainer, NonFiniteUpdatesAreSkippedAndTooManyInARowStopTheRun) {
   const TrainStatus status = t->Status();
   EXPECT_GE(status.skipped_updates, 3);
   EXPECT_EQ(status.refused_batches, 0);
-  EXPECT_LT(status.updates, 3);
-  absl::StatusOr<std::unique_ptr<Learner>> saved = Learner::Load(dir + "/checkpoint.pt", {});
-  ASSERT_TRUE(saved.ok()) << saved.status();
-  for (float w : (*saved)->ActorParameters()) ASSERT_TRUE(std::isfinite(w));
+  EXPECT_EQ(status.updates, 0);  // the first update's second pass already overflows
+  // Nothing learned: no checkpoint, which a --resume would take for a run.
+  EXPECT_FALSE(std::filesystem::exists(dir + "/checkpoint.pt"));
 }
 
 TEST(Trainer, RemovesTheTemporariesACrashLeft) {
@@ -797,8 +839,8 @@ TEST(StepRate, RatesOverTheWindowAndZeroAfterSilence) {
   rate.Report(at(5), 600);
   EXPECT_DOUBLE_EQ(rate.PerSecond(at(5)), (600 - 100) / 5.0);
   rate.Report(at(12), 1300);
-  EXPECT_DOUBLE_EQ(rate.PerSecond(at(12)), (1300 - 100) / 12.0);  // from 0 s, the newest sample >= 10 s old
-  rate.Report(at(12.2), 1350);                                     // counted, not sampled
+  EXPECT_DOUBLE_EQ(rate.PerSecond(at(12)), (1300 - 100) / 12.0);    // from 0 s, the newest sample >= 10 s old
+  rate.Report(at(12.2), 1350);                                      // counted, not sampled
   EXPECT_DOUBLE_EQ(rate.PerSecond(at(15)), (1350 - 600) / 10.0);    // from 5 s
   EXPECT_DOUBLE_EQ(rate.PerSecond(at(21.5)), (1350 - 600) / 16.5);  // 9.3 s after the last report: still counted
   // 10.3 s after the last report: 0, though the 12 s sample and the unsampled
