@@ -138,9 +138,10 @@ TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanl
 // What an operator's Prometheus sees: every process's /metrics, the status
 // fields under their metric names, moving while training runs.
 // A second experiment on a running replay and its actors: learner A trains
-// and is stopped, learner B starts fresh at the same address and trains on
-// the replay that holds A's transitions, refusing none, and the actors, which
-// ignore versions older than theirs, come to act with B's policy.
+// and is stopped, learner B starts fresh at the same address; the replay's
+// transitions carry A's versions (thousands), B's go on above them, B trains
+// refusing none, and the actors, which ignore versions older than theirs,
+// act with B's policy. Before, B refused 100 batches in a row and died.
 TEST(Distributed, ASecondLearnerOnAReplayOfAnEarlierRunTrainsAndItsActorsFollowIt) {
   const std::string dir = Dir("shared_replay");
   ChildProcess replay_process(DESAC_BINARY,
@@ -174,6 +175,16 @@ TEST(Distributed, ASecondLearnerOnAReplayOfAnEarlierRunTrainsAndItsActorsFollowI
       DESAC_BINARY, {"actor", "--replay", replay, "--learner", learner_address, "--envs", "8", "--log-every-ms", "300"},
       dir + "/actor.log");
   ASSERT_TRUE(trained(100, 0));
+  // Until A's batches come mostly from its own policies, not from the
+  // warm-up's version 0: a mean version above 2,000 (updates - policy_lag).
+  nlohmann::json s;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        s = Status(learner_address);
+        return s.is_object() && s["updates"].get<double>() - s["policy_lag"].get<double>() > 2000;
+      },
+      seconds(180)))
+      << s.dump();
   a->Signal(SIGTERM);
   ASSERT_EQ(a->Wait(seconds(60)), 0) << ReadFile(dir + "/a.log");
   const int64_t a_version = std::stoll(ReadFile(dir + "/a/run/published_version"));
@@ -182,6 +193,7 @@ TEST(Distributed, ASecondLearnerOnAReplayOfAnEarlierRunTrainsAndItsActorsFollowI
   std::unique_ptr<ChildProcess> b = learner("b");
   ASSERT_TRUE(trained(100, a_version)) << ReadFile(dir + "/b.log");
   const std::string b_log = ReadFile(dir + "/b.log");
+  EXPECT_NE(b_log.find("newer than this learner's 0"), std::string::npos) << b_log;
   EXPECT_EQ(b_log.find("refused"), std::string::npos) << b_log;
   EXPECT_EQ(Status(learner_address)["refused_batches"], 0);
   for (ChildProcess* p : {b.get(), &actor, &replay_process}) {
