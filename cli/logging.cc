@@ -1,5 +1,8 @@
 #include "cli/logging.h"
 
+#include <grpc/support/log.h>
+
+#include <cstring>
 #include <memory>
 #include <vector>
 
@@ -19,6 +22,15 @@ class JsonMessage final : public spdlog::custom_flag_formatter {
   }
   std::unique_ptr<custom_flag_formatter> clone() const override { return std::make_unique<JsonMessage>(); }
 };
+
+// gRPC's own lines, through spdlog at debug: a refusal the command reports in
+// one line (a port in use) came with gRPC's multi-kilobyte error line on
+// stderr beside it. A failed internal assertion, before gRPC aborts, stays an error.
+void GrpcToSpdlog(gpr_log_func_args* args) {
+  const bool assertion = std::strncmp(args->message, "assertion failed", 16) == 0;
+  spdlog::log(assertion ? spdlog::level::err : spdlog::level::debug, "grpc {}:{}: {}", args->file, args->line,
+              args->message);
+}
 
 }  // namespace
 
@@ -40,6 +52,7 @@ void ConfigureLogging(const LogFlags& f) {
     spdlog::set_pattern("[%Y-%m-%d %H:%M:%S.%e] [%l] %v");
   }
   spdlog::set_level(spdlog::level::from_str(f.level));
+  gpr_set_log_function(GrpcToSpdlog);
   // Logs usually go to files that someone tails: every line at once.
   spdlog::flush_on(spdlog::level::trace);
 }

@@ -16,7 +16,8 @@ struct LogFlags {
 // On the root app; given before or after the subcommand.
 void AddLogFlags(CLI::App* app, LogFlags* flags);
 // text: "[2026-12-15 17:00:00.000] [info] message"; json: one object per
-// line, {"time": "...Z", "level": "info", "message": "..."}.
+// line, {"time": "...Z", "level": "info", "message": "..."}. gRPC's own log
+// lines go there too, at debug.
 void ConfigureLogging(const LogFlags& flags);
 
 }  // namespace desac::cli

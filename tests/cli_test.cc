@@ -1,5 +1,7 @@
 // The `desac` binary as a user runs it: exit codes, one-line errors, JSON keys.
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -493,6 +495,29 @@ TEST(DesacCli, APendulumRunIsEvaluatedAndComparedWithoutTheRadarsMeasures) {
     EXPECT_EQ(CountLines(r.err), 1) << refused << "\n" << r.err;
     EXPECT_NE(r.err.find("radar"), std::string::npos) << refused << "\n" << r.err;
   }
+}
+
+// A server whose port is taken says so in one line; gRPC's own error line
+// about it is a debug line, on stdout with the other logs.
+TEST(DesacCli, AServerOnATakenPortSaysSoInOneLine) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t size = sizeof(a);
+  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&a), size), 0);
+  ASSERT_EQ(listen(fd, 1), 0);
+  ASSERT_EQ(getsockname(fd, reinterpret_cast<sockaddr*>(&a), &size), 0);
+  const std::string address = "127.0.0.1:" + std::to_string(ntohs(a.sin_port));
+  const Result r = RunDesac("replay --listen " + address);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.err, "desac replay: error: replay server: cannot listen on " + address + "\n");
+  EXPECT_EQ(r.out.find("grpc "), std::string::npos) << r.out;
+  const Result debug = RunDesac("replay --listen " + address + " --log-level debug");
+  EXPECT_EQ(debug.err, r.err);
+  EXPECT_NE(debug.out.find("[debug] grpc "), std::string::npos) << debug.out;
+  EXPECT_NE(debug.out.find("Address already in use"), std::string::npos) << debug.out;
+  close(fd);
 }
 
 // Four different checkpoints, two per arm: each arm's per-seed values are
