@@ -152,9 +152,10 @@ absl::Status AssignJsonOption(ForEach&& for_each, const std::string& key, const 
     using F = std::decay_t<decltype(field)>;
     if constexpr (std::is_integral_v<F> && !std::is_same_v<F, bool>) {
       // A whole number that does not fit is out of the option's range, not a fraction.
-      const double v = value.is_number() ? value.get<double>() : 0.5;
-      if (!status.ok() && std::isfinite(v) && v == std::floor(v) && !RangeText(info).empty()) {
-        status = absl::InvalidArgumentError(fmt::format("{} must be {}, got {}", name, RangeText(info), value.dump()));
+      const std::string range = RangeText(info);
+      if (!status.ok() && !range.empty() && value.is_number() && std::isfinite(value.get<double>()) &&
+          value.get<double>() == std::floor(value.get<double>())) {
+        status = absl::InvalidArgumentError(fmt::format("{} must be {}, got {}", name, range, value.dump()));
       }
     }
   });

@@ -31,12 +31,12 @@ absl::StatusOr<ExternalEnv> ExternalEnvFromJson(const nlohmann::json& j) {
                       key));
     }
   }
-  const auto missing = [&j](const char* key, const char* type) {
+  const auto refuse = [&j](const char* key, const char* type) {
     if (!j.contains(key)) return absl::InvalidArgumentError(fmt::format("env spec: '{}' is missing ({})", key, type));
     return absl::InvalidArgumentError(fmt::format("env spec: '{}' must be {}, got {}", key, type, j[key].dump()));
   };
   ExternalEnv e;
-  if (!j.contains("name") || !j["name"].is_string()) return missing("name", "a string");
+  if (!j.contains("name") || !j["name"].is_string()) return refuse("name", "a string");
   e.spec.name = j["name"].get<std::string>();
   const std::pair<const char*, int*> ints[] = {{"observation_size", &e.spec.observation_size},
                                                {"action_size", &e.spec.action_size},
@@ -44,17 +44,17 @@ absl::StatusOr<ExternalEnv> ExternalEnvFromJson(const nlohmann::json& j) {
   for (const auto& [key, field] : ints) {
     if (!j.contains(key) || !j[key].is_number_integer() || j[key].get<int64_t>() < 0 ||
         j[key].get<int64_t>() > (int64_t{1} << 30)) {
-      return missing(key, "an integer in [0, 2^30]");
+      return refuse(key, "an integer in [0, 2^30]");
     }
     *field = j[key].get<int>();
   }
   if (!j.contains("max_abs_observation") || !j["max_abs_observation"].is_number()) {
-    return missing("max_abs_observation", "a number");
+    return refuse("max_abs_observation", "a number");
   }
   e.max_abs_observation = j["max_abs_observation"].get<double>();
   for (const auto& [key, field] : {std::pair{"min_reward", &e.min_reward}, std::pair{"max_reward", &e.max_reward}}) {
     if (!j.contains(key)) continue;
-    if (!j[key].is_number()) return missing(key, "a number");
+    if (!j[key].is_number()) return refuse(key, "a number");
     *field = j[key].get<double>();
   }
   if (auto s = e.Validate(); !s.ok()) return s;

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <utility>
 
 #include "common/option_table.h"
@@ -190,14 +189,10 @@ actor::ActorCoreOptions TrainOptions::ActorOptions(int id) const {
 }
 
 replay::TransitionBounds TransitionBoundsFor(const env::OutputBounds& b) {
-  const auto to_float = [](double x) {
-    return static_cast<float>(
-        std::clamp<double>(x, -std::numeric_limits<float>::infinity(), std::numeric_limits<float>::infinity()));
-  };
   replay::TransitionBounds t;
-  t.min_reward = to_float(b.min_reward);
-  t.max_reward = to_float(b.max_reward);
-  t.max_abs_observation = to_float(b.max_abs_observation);
+  t.min_reward = replay::FloatBound(b.min_reward);
+  t.max_reward = replay::FloatBound(b.max_reward);
+  t.max_abs_observation = replay::FloatBound(b.max_abs_observation);
   return t;
 }
 

@@ -33,9 +33,7 @@ std::string BeyondBound(const char* what, float value, int index, float bound) {
 // `bound` moved outward by 0.1% and 1e-6: a float environment's rounding of
 // a bound computed in double must not refuse its own extreme steps.
 float Widened(float bound, float outward) {
-  const double w = bound + outward * (0.001 * std::fabs(static_cast<double>(bound)) + 1e-6);
-  return std::fabs(w) > std::numeric_limits<float>::max() ? outward * std::numeric_limits<float>::infinity()
-                                                          : static_cast<float>(w);
+  return FloatBound(bound + outward * (0.001 * std::fabs(static_cast<double>(bound)) + 1e-6));
 }
 
 bool WithinActionRange(const float* action, int n) {

@@ -51,6 +51,14 @@ struct TransitionBounds {
   float max_abs_observation = std::numeric_limits<float>::max();
 };
 
+// `bound` as a float: beyond float's range, the infinity of its sign (a plain
+// conversion of such a double is undefined).
+inline float FloatBound(double bound) {
+  if (bound > std::numeric_limits<float>::max()) return std::numeric_limits<float>::infinity();
+  if (bound < -std::numeric_limits<float>::max()) return -std::numeric_limits<float>::infinity();
+  return static_cast<float>(bound);
+}
+
 // The largest weights version a transition may carry: 2^53, far above any
 // run's and exact in a double, so a forged one cannot wrap the learner's.
 inline constexpr int64_t kMaxWeightsVersion = int64_t{1} << 53;
