@@ -201,9 +201,10 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const Cli
                                            const grpc::ChannelArguments& given) {
   const std::shared_ptr<grpc::ChannelCredentials> credentials = ChannelCredentialsOf(security.tls);
   grpc::ChannelArguments args = given;
-  // gRPC's own reconnect backoff (1 s growing 1.6x to 120 s) kept an actor
-  // started 20 s before its servers waiting 11.7 s after they were up (5-6 s
-  // with these); the callers' retries are 100 ms doubling to 1 s, and so are the channel's.
+  // gRPC's own reconnect backoff (1 s growing 1.6x to 120 s, a 20 s minimum
+  // connect timeout) can keep a client started before its server waiting many
+  // seconds after the server is up (scripts/reconnect-delay.py measures it); the
+  // callers' retries are 100 ms doubling to 1 s, and so are the channel's.
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, kReconnectFirstMs);
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, kReconnectFirstMs);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, kReconnectMaxMs);
