@@ -2,7 +2,7 @@
 # actor subcommand (also the whole of desac-actor).
 add_library(desac_cli_app STATIC app.cc logging.cc signals.cc actor_command.cc)
 target_include_directories(desac_cli_app PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(desac_cli_app PUBLIC desac_rpc_actor spdlog::spdlog CLI11::CLI11 fmt::fmt PRIVATE desac_warnings)
+target_link_libraries(desac_cli_app PUBLIC desac_rpc_actor desac_build_info spdlog::spdlog CLI11::CLI11 fmt::fmt PRIVATE desac_warnings)
 
 # The flags, options and progress lines of `desac train` and `desac learner`.
 desac_library(desac_training_flags

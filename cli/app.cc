@@ -6,7 +6,9 @@
 #include <string>
 
 #include "cli/logging.h"
+#include "common/build_info.h"
 #include "common/error_text.h"
+#include "fmt/format.h"
 
 namespace desac::cli {
 
@@ -54,7 +56,9 @@ std::string CommandPath(const CLI::App& app) {
 int RunApp(int argc, char** argv, const std::vector<std::function<Subcommand(CLI::App&)>>& adders) {
   std::set_terminate(ReportUncaught);
   CLI::App app{"DESAC: distributional ensemble soft actor-critic for the radar-avoidance task", "desac"};
-  app.set_version_flag("--version", "desac 0.1.0");
+  const common::BuildInfo& build = common::Build();
+  app.set_version_flag("--version", fmt::format("desac 0.1.0 (commit {}{}, {})", build.commit,
+                                                build.dirty == 1 ? ", tracked files changed" : "", build.compiler));
   LogFlags log;
   AddLogFlags(&app, &log);
   app.fallthrough();  // --log-* after the subcommand too

@@ -1,13 +1,18 @@
 #include "job/run_files.h"
 
+#include <ctime>
 #include <filesystem>
+#include <thread>
 #include <utility>
 #include <vector>
 
+#include "common/build_info.h"
 #include "common/durable_file.h"
 #include "fmt/format.h"
 #include "learner/learner.h"
+#include "model/agent.h"
 #include "model/checkpoint_format.h"
+#include "model/iqn_head.h"
 #include "nlohmann/json.hpp"
 #include "replay/checkpoint.h"
 
@@ -91,8 +96,59 @@ absl::StatusOr<std::ofstream> RunFiles::OpenMetrics() const {
   return metrics;
 }
 
-absl::Status RunFiles::WriteConfig(const TrainOptions& options) const {
-  return common::WriteFileDurably(Config(), nlohmann::json(options).dump(2) + "\n");
+namespace {
+
+std::string CpuModel() {
+  std::ifstream cpuinfo("/proc/cpuinfo");
+  for (std::string line; std::getline(cpuinfo, line);) {
+    if (line.rfind("model name", 0) == 0 && line.find(':') != std::string::npos) {
+      return line.substr(line.find(':') + 2);
+    }
+  }
+  return "unknown";
+}
+
+std::string UtcNow() {
+  const std::time_t now = std::time(nullptr);
+  std::tm utc{};
+  gmtime_r(&now, &utc);
+  char text[32];
+  std::strftime(text, sizeof text, "%Y-%m-%dT%H:%M:%SZ", &utc);
+  return text;
+}
+
+}  // namespace
+
+absl::Status RunFiles::WriteConfig(const TrainOptions& options, int64_t from_update) const {
+  nlohmann::json provenance = nlohmann::json::array();
+  if (absl::StatusOr<std::string> old = common::ReadWholeFile(Config()); old.ok()) {
+    const nlohmann::json j = nlohmann::json::parse(*old, nullptr, /*allow_exceptions=*/false);
+    if (j.is_object() && j.contains("provenance") && j["provenance"].is_array()) provenance = j["provenance"];
+  }
+  const common::BuildInfo& build = common::Build();
+  provenance.push_back({{"commit", build.commit},
+                        {"dirty", build.dirty < 0 ? nlohmann::json(nullptr) : nlohmann::json(build.dirty == 1)},
+                        {"compiler", build.compiler},
+                        {"isa", model::KernelIsaName(model::BestKernelIsa())},
+                        {"cpu", CpuModel()},
+                        {"hardware_threads", std::thread::hardware_concurrency()},
+                        {"torch_threads", model::TorchThreads()},
+                        {"from_update", from_update},
+                        {"started", UtcNow()}});
+  nlohmann::json j = options;
+  j["provenance"] = std::move(provenance);
+  return common::WriteFileDurably(Config(), j.dump(2) + "\n");
+}
+
+std::string RunFiles::KeptCheckpoint(int64_t update) const {
+  return fmt::format("{}/checkpoints/update-{:09}.pt", dir_, update);
+}
+
+absl::Status RunFiles::KeepCheckpoint(int64_t update) const {
+  std::error_code error;
+  std::filesystem::create_directories(dir_ + "/checkpoints", error);
+  if (error) return absl::UnavailableError(fmt::format("cannot create '{}/checkpoints': {}", dir_, error.message()));
+  return common::CopyFileDurably(Checkpoint(), KeptCheckpoint(update));
 }
 
 absl::Status RunFiles::CopyCheckpointToBest() const { return common::CopyFileDurably(Checkpoint(), Best()); }

@@ -57,8 +57,16 @@ class RunFiles {
   std::optional<int64_t> PublishedVersion() const;
   // What a crash left half-written here (*.tmp), removed; how many.
   int RemoveStaleTemporaries() const;
-  // config.json := `options` (with `desac train --config`, it trains the same run).
-  absl::Status WriteConfig(const TrainOptions& options) const;
+  // config.json := `options` (with `desac train --config`, it trains the same
+  // run) and "provenance": the earlier file's list (a resumed run's) with this
+  // session's entry appended: the binary's commit, dirty flag and compiler, the
+  // kernels' ISA, the CPU, torch's threads and the update it started from.
+  // `desac train --config` ignores "provenance".
+  absl::Status WriteConfig(const TrainOptions& options, int64_t from_update) const;
+  // The checkpoint kept for update `update` (TrainOptions::keep_checkpoints).
+  std::string KeptCheckpoint(int64_t update) const;
+  // KeptCheckpoint(update) := checkpoint.pt, durably.
+  absl::Status KeepCheckpoint(int64_t update) const;
   // replay.snapshot := `buffer`'s Snapshot, durably.
   absl::Status SaveReplay(const replay::ReplayBuffer& buffer) const;
   // Restores `buffer` from replay.snapshot: false if there is none (a run of

@@ -284,7 +284,7 @@ absl::Status FromJson(const nlohmann::json& j, TrainOptions* o) {
     o->env.external = std::move(*e);
   }
   for (const auto& [key, value] : j.items()) {
-    if (key == "env_spec") continue;
+    if (key == "env_spec" || key == "provenance") continue;  // provenance: what wrote a run's config.json
     if (key == "learner") {
       if (auto s = FromJson(value, &o->learner); !s.ok()) return s;
       continue;

@@ -48,6 +48,9 @@ struct TrainOptions {
   int64_t push_every = 100;
   int64_t log_every = 1'000;
   int64_t checkpoint_every = 10'000;
+  // Every checkpoint written at a multiple of checkpoint_every is also kept
+  // as checkpoints/update-NNNNNNNNN.pt (learning curves from checkpoints).
+  bool keep_checkpoints = false;
   // Updates skipped one after the other (a batch with values the environment
   // cannot produce, or a non-finite loss) before the run stops with an error.
   int64_t max_skipped_in_a_row = 100;
@@ -103,7 +106,12 @@ void ForEachTrainOption(TrainOptions& o, F&& f) {
   f(OptionInfo{"envs_per_actor", "--envs", "Environments per actor thread (desac train)", 1, 65536}, o.envs_per_actor);
   f(OptionInfo{"push_every", "--push-every", "Publish the policy to the actors every P updates", 1, 1e9}, o.push_every);
   f(OptionInfo{"log_every", nullptr, nullptr, 1}, o.log_every);
-  f(OptionInfo{"checkpoint_every", nullptr, nullptr, 1}, o.checkpoint_every);
+  f(OptionInfo{"checkpoint_every", "--checkpoint-every", "Write checkpoint.pt every C updates (default: the preset's)",
+               1, 1e9},
+    o.checkpoint_every);
+  f(OptionInfo{"keep_checkpoints", "--keep-checkpoints",
+               "Keep every checkpoint as checkpoints/update-NNNNNNNNN.pt beside checkpoint.pt"},
+    o.keep_checkpoints);
   f(OptionInfo{"max_skipped_in_a_row", nullptr, nullptr, 1}, o.max_skipped_in_a_row);
   f(OptionInfo{"eval_episodes", "--eval-episodes", "Episodes of the final evaluation", 0, 1e8}, o.eval_episodes);
   f(OptionInfo{"eval_threads", nullptr, nullptr, 0, 1024}, o.eval_threads);

@@ -210,6 +210,9 @@ absl::Status Trainer::Impl::SaveCheckpoint(double seconds, bool with_replay) {
   state.seconds = seconds;
   state.best_eval = best;
   if (auto s = learner->Save(files.Checkpoint(), RunStateToJson(state)); !s.ok()) return s;
+  if (options.keep_checkpoints && learner->updates() % options.checkpoint_every == 0) {
+    if (auto s = files.KeepCheckpoint(learner->updates()); !s.ok()) return s;
+  }
   // Only beside a checkpoint that was written: the pair stays of one update.
   return local_replay && with_replay ? files.SaveReplay(*local_replay) : absl::OkStatus();
 }
@@ -475,7 +478,7 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& req
     if (!learner.ok()) return learner.status();
     impl->learner = std::move(*learner);
   }
-  if (auto s = impl->files.WriteConfig(impl->options); !s.ok()) return s;
+  if (auto s = impl->files.WriteConfig(impl->options, impl->learner->updates()); !s.ok()) return s;
   impl->updates = impl->learner->updates();
   impl->first_version = impl->learner->policy_version();
   impl->loop = std::make_unique<LoopStats>(impl->learner->alpha());

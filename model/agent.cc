@@ -18,6 +18,8 @@ using internal::QuantileCritic;
 
 void SetTorchThreads(int threads) { at::set_num_threads(threads); }
 
+int TorchThreads() { return at::get_num_threads(); }
+
 struct Agent::Impl {
   NetworkOptions options;
   Actor actor{nullptr};

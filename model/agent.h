@@ -18,6 +18,8 @@ namespace desac::model {
 // Sets torch's intra-op threads for the calling thread (call it where a
 // thread that runs agents is created).
 void SetTorchThreads(int threads);
+// Torch's intra-op threads of the calling thread.
+int TorchThreads();
 
 class Agent {
  public:

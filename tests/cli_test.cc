@@ -393,9 +393,12 @@ TEST(DesacCli, PrintConfigIsAConfigThatTrainsTheSameRun) {
   ASSERT_EQ(by_flags.exit_code, 0) << by_flags.err;
   const Result by_config = RunDesac("train --config " + dir + "/config.json --threads 1 --out " + dir + "/config");
   ASSERT_EQ(by_config.exit_code, 0) << by_config.err;
-  for (const char* run : {"flags", "config"}) {  // each run says what it trained with
+  for (const char* run : {"flags", "config"}) {  // each run says what it trained with, and what built it
     std::ifstream in(dir + "/" + run + "/config.json");
-    EXPECT_EQ(nlohmann::json::parse(in), config) << run;
+    nlohmann::json written = nlohmann::json::parse(in);
+    EXPECT_EQ(written["provenance"].size(), 1u) << run;
+    written.erase("provenance");
+    EXPECT_EQ(written, config) << run;
   }
   const std::vector<nlohmann::json> rows = ComparableRows(dir + "/flags/metrics.jsonl");
   EXPECT_GE(rows.size(), 2u);

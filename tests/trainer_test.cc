@@ -381,6 +381,47 @@ TEST(Trainer, WritesMetricsCheckpointAndEvaluationThenResumes) {
   EXPECT_EQ(ReadLines(dir + "/metrics.jsonl").size(), 3u);
 }
 
+TEST(Trainer, KeepsEveryCheckpointAndRecordsWhatBuiltEachSession) {
+  const std::string dir = ::testing::TempDir() + "trainer_test_kept";
+  std::filesystem::remove_all(dir);
+  TrainOptions o = Tiny();
+  o.checkpoint_every = 40;
+  o.eval_every = 0;
+  o.keep_checkpoints = true;
+  ASSERT_TRUE((*Trainer::Create(o, dir, /*resume=*/false))->Run(nullptr).ok());
+  std::set<std::string> kept;
+  for (const auto& entry : std::filesystem::directory_iterator(dir + "/checkpoints")) {
+    kept.insert(entry.path().filename().string());
+  }
+  EXPECT_EQ(kept, (std::set<std::string>{"update-000000040.pt", "update-000000080.pt", "update-000000120.pt"}));
+  for (int64_t u : {40, 80, 120}) {
+    absl::StatusOr<std::unique_ptr<Learner>> l =
+        Learner::Load(fmt::format("{}/checkpoints/update-{:09}.pt", dir, u), o.learner);
+    ASSERT_TRUE(l.ok()) << l.status();
+    EXPECT_EQ((*l)->updates(), u);
+  }
+
+  // A second session (a resume) appends its own entry; --config reads the file back as the same options.
+  ASSERT_TRUE((*Trainer::Create(o, dir, /*resume=*/true))->Run(nullptr).ok());
+  const nlohmann::json config = nlohmann::json::parse(desac::testing::ReadFile(dir + "/config.json"));
+  ASSERT_EQ(config["provenance"].size(), 2u);
+  EXPECT_EQ(config["provenance"][0]["from_update"], 0);
+  EXPECT_EQ(config["provenance"][1]["from_update"], 120);
+  for (const nlohmann::json& session : config["provenance"]) {
+    const std::string commit = session["commit"];
+    EXPECT_TRUE(commit == "unknown" ||
+                (commit.size() == 40 && commit.find_first_not_of("0123456789abcdef") == std::string::npos))
+        << commit;
+    EXPECT_TRUE(session["dirty"].is_boolean() || session["dirty"].is_null());
+    EXPECT_TRUE(std::set<std::string>({"avx512", "avx2", "baseline"}).count(session["isa"]));
+    EXPECT_GE(session["torch_threads"].get<int>(), 1);
+    EXPECT_FALSE(session["compiler"].get<std::string>().empty());
+  }
+  TrainOptions read;
+  ASSERT_TRUE(FromJson(config, &read).ok());
+  EXPECT_EQ(nlohmann::json(read), nlohmann::json(o));
+}
+
 TEST(Trainer, BestEvaluationIsTheLowestUpperBoundOfTheLastStageThenTheHigherReturn) {
   PeriodicEval best;
   best.curriculum_stage = 2;

@@ -66,6 +66,8 @@ TEST(TrainingFlags, EveryFlagSetsItsFieldAtItsScale) {
       {{"--push-every", "7"}, "/push_every", 7},
       {{"--eval-episodes", "11"}, "/eval_episodes", 11},
       {{"--eval-every", "13"}, "/eval_every", 13},
+      {{"--checkpoint-every", "23"}, "/checkpoint_every", 23},
+      {{"--keep-checkpoints"}, "/keep_checkpoints", true},
       {{"--time-limit", "17"}, "/time_limit", 17},
       {{"--turn-rate-deg", "3"}, "/max_turn", 3 * M_PI / 180},
       {{"--hide-radar-distance"}, "/observe_radar_distance", false},
@@ -109,7 +111,7 @@ TEST(TrainingFlags, EveryFlagSetsItsFieldAtItsScale) {
   learner::ForEachLearnerOption(options.learner, collect);
   for (const Row& row : rows) tested.insert(row.args[0]);
   EXPECT_EQ(table_flags, tested);
-  EXPECT_EQ(tested.size(), 19u);
+  EXPECT_EQ(tested.size(), 21u);
 }
 
 TEST(ProgressLine, ShowsNoDetectionForAnEnvironmentWithoutARadar) {
