@@ -9,6 +9,7 @@
 #include "common/build_info.h"
 #include "common/error_text.h"
 #include "fmt/format.h"
+#include "rpc/auth.h"
 
 namespace desac::cli {
 
@@ -55,6 +56,7 @@ std::string CommandPath(const CLI::App& app) {
 
 int RunApp(int argc, char** argv, const std::vector<std::function<Subcommand(CLI::App&)>>& adders) {
   std::set_terminate(ReportUncaught);
+  rpc::PollReconnectsPromptly();
   CLI::App app{"DESAC: distributional ensemble soft actor-critic for the radar-avoidance task", "desac"};
   const common::BuildInfo& build = common::Build();
   app.set_version_flag("--version", fmt::format("desac 0.1.0 (commit {}{}, {})", build.commit,

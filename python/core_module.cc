@@ -445,6 +445,7 @@ PYBIND11_MODULE(_core, m) {
   using namespace desac;
   using namespace desac::python;
   m.doc() = "DESAC's C++ core: the radar environment, trained agents, status clients";
+  rpc::PollReconnectsPromptly();
 
   py::class_<RadarVecEnvCore> env_class(m, "RadarVecEnvCore");
   env_class

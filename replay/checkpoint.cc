@@ -69,6 +69,41 @@ absl::StatusOr<std::unique_ptr<ReplayCheckpointer>> ReplayCheckpointer::Start(Re
 
 ReplayCheckpointer::~ReplayCheckpointer() { Stop(); }
 
+namespace {
+
+// "1.1 MB", "20.4 kB".
+std::string Megabytes(double bytes) {
+  return bytes >= 1e6 ? fmt::format("{:.1f} MB", bytes / 1e6) : fmt::format("{:.1f} kB", bytes / 1e3);
+}
+
+}  // namespace
+
+// Why a checkpoint may not fit: each is written beside the one it replaces.
+std::string ReplayCheckpointer::SpaceNeeded(const ReplayInfo& taken, size_t snapshot_bytes) const {
+  std::error_code ec;
+  const uintmax_t old_bytes = std::filesystem::file_size(path_, ec);
+  const std::filesystem::space_info space = std::filesystem::space(options_.dir, ec);
+  const std::string free_text = ec ? std::string("unknown") : Megabytes(static_cast<double>(space.available));
+  // A snapshot grows with the rows it holds: a full buffer's, from this one's bytes per row.
+  const std::string full =
+      taken.size > 0 && taken.capacity > taken.size
+          ? fmt::format(" (a full buffer's, {} transitions: about {})", taken.capacity,
+                        Megabytes(static_cast<double>(snapshot_bytes) * taken.capacity / taken.size))
+          : "";
+  int64_t unacknowledged;
+  {
+    absl::MutexLock lock(&mu_);
+    unacknowledged = taken.inserted - state_.inserted;
+  }
+  return fmt::format(
+      "a checkpoint is written beside the one it replaces, so {} needs room for this one, {}{}, beside the "
+      "previous one, {}: {} free; the {} transitions inserted since the previous one are not acknowledged until "
+      "one is written (their actors keep them)",
+      options_.dir, Megabytes(static_cast<double>(snapshot_bytes)), full,
+      ec || old_bytes == static_cast<uintmax_t>(-1) ? std::string("none") : Megabytes(static_cast<double>(old_bytes)),
+      free_text, unacknowledged);
+}
+
 void ReplayCheckpointer::Loop() {
   const auto period = absl::Seconds(options_.every_seconds);
   while (true) {
@@ -77,7 +112,8 @@ void ReplayCheckpointer::Loop() {
       if (mu_.AwaitWithTimeout(absl::Condition(&stopping_), period)) return;
     }
     if (auto s = WriteNow(); !s.ok())
-      spdlog::warn("replay: checkpoint not written: {}; the previous one stays", std::string(s.message()));
+      spdlog::warn("replay: checkpoint not written: {}; the next try in {} s", std::string(s.message()),
+                   options_.every_seconds);
   }
 }
 
@@ -89,7 +125,7 @@ void ReplayCheckpointer::Stop() {
   }
   if (thread_.joinable()) thread_.join();
   if (auto s = WriteNow(); !s.ok()) {
-    spdlog::error("replay: final checkpoint not written: {}; the previous one stays", std::string(s.message()));
+    spdlog::error("replay: final checkpoint not written: {}", std::string(s.message()));
     return;
   }
   const ReplayCheckpointState s = state();
@@ -101,7 +137,9 @@ absl::Status ReplayCheckpointer::WriteNow() {
   ReplayInfo taken;
   const Clock::time_point taken_at = Clock::now();
   const std::string bytes = buffer_->Snapshot(&taken);
-  if (absl::Status s = common::WriteFileDurably(path_, bytes); !s.ok()) return s;
+  if (absl::Status s = common::WriteFileDurably(path_, bytes); !s.ok()) {
+    return absl::Status(s.code(), fmt::format("{}; {}", std::string(s.message()), SpaceNeeded(taken, bytes.size())));
+  }
   std::function<void(int64_t)> on_written;
   {
     absl::MutexLock lock(&mu_);

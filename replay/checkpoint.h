@@ -2,7 +2,9 @@
 // server restarted after a crash goes on with what it held: restored at start,
 // written every `every_seconds` on a thread of its own and once more at Stop,
 // each whole or not at all (common::WriteFileDurably). A failed write is
-// logged and retried at the next period; the previous checkpoint stays.
+// logged and retried at the next period; the previous checkpoint stays. Each
+// is written beside the one it replaces: the folder needs room for two
+// snapshots of a full buffer (a failed write says how much it needed).
 #pragma once
 
 #include <cstdint>
@@ -64,6 +66,9 @@ class ReplayCheckpointer {
  private:
   ReplayCheckpointer(ReplayBuffer* buffer, const ReplayCheckpointOptions& options);
   void Loop();
+  // What a failed write of a snapshot of `taken` (`snapshot_bytes`) needed,
+  // what the folder has, and what waits for it.
+  std::string SpaceNeeded(const ReplayInfo& taken, size_t snapshot_bytes) const;
 
   ReplayBuffer* const buffer_;
   const ReplayCheckpointOptions options_;

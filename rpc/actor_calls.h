@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -59,8 +60,46 @@ class Calls {
     return !mu_.AwaitWithTimeout(absl::Condition(&stopping_), absl::FromChrono(delay));
   }
 
+  // What the actor's thread is blocked on and since when, for the progress
+  // thread (ActorProgress) to say while it lasts: "replay HOST:PORT to ...".
+  struct BlockedOn {
+    std::string what;
+    std::chrono::steady_clock::time_point since;
+  };
+  // Marks the actor's thread blocked on `what` (since `since`: the retries
+  // of one outage are one wait) until it goes out of scope. Not nested.
+  class Blocked {
+   public:
+    Blocked(Calls& calls, std::string what,
+            std::chrono::steady_clock::time_point since = std::chrono::steady_clock::now())
+        : calls_(calls), serial_(calls.Block({std::move(what), since})) {}
+    ~Blocked() { calls_.Unblock(serial_); }
+    Blocked(const Blocked&) = delete;
+    Blocked& operator=(const Blocked&) = delete;
+
+   private:
+    Calls& calls_;
+    const int64_t serial_;
+  };
+  std::optional<BlockedOn> blocked_on() const {
+    absl::MutexLock lock(&mu_);
+    return blocked_on_;
+  }
+
  private:
+  int64_t Block(BlockedOn on) {
+    absl::MutexLock lock(&mu_);
+    blocked_on_ = std::move(on);
+    return ++block_serial_;
+  }
+  void Unblock(int64_t serial) {
+    absl::MutexLock lock(&mu_);
+    if (serial == block_serial_) blocked_on_.reset();
+  }
+
   mutable absl::Mutex mu_;
+  std::optional<BlockedOn> blocked_on_ ABSL_GUARDED_BY(mu_);
+  int64_t block_serial_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   bool finishing_ ABSL_GUARDED_BY(mu_) = false;
   std::vector<grpc::ClientContext*> open_ ABSL_GUARDED_BY(mu_);

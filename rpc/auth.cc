@@ -197,6 +197,10 @@ std::shared_ptr<grpc::ServerCredentials> ServerCredentialsOf(const ServerSecurit
   return grpc::SslServerCredentials(options);
 }
 
+void PollReconnectsPromptly() {
+  setenv("GRPC_CLIENT_CHANNEL_BACKUP_POLL_INTERVAL_MS", std::to_string(kReconnectFirstMs).c_str(), /*overwrite=*/0);
+}
+
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const ClientSecurity& security,
                                            const grpc::ChannelArguments& given) {
   const std::shared_ptr<grpc::ChannelCredentials> credentials = ChannelCredentialsOf(security.tls);
@@ -208,6 +212,10 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const Cli
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, kReconnectFirstMs);
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, kReconnectFirstMs);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, kReconnectMaxMs);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, kClientKeepaliveMs);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, kClientKeepaliveMs);
+  // Pings go on while a blocked write sends no data (gRPC stops after 2 by default).
+  args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
   if (security.token.empty()) return grpc::CreateCustomChannel(address, credentials, args);
   std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(std::make_unique<TokenInterceptorFactory>(security.token));

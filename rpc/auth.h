@@ -99,6 +99,19 @@ std::shared_ptr<grpc::ServerCredentials> ServerCredentialsOf(const ServerSecurit
 // Every client's waits between tries to reach a server: 100 ms doubling to
 // 1 s (the channel's reconnects and the callers' retries alike).
 inline constexpr int kReconnectFirstMs = 100, kReconnectMaxMs = 1'000;
+// Every client channel pings its server after kClientKeepaliveMs without
+// traffic from it and drops the connection if no answer comes as long again:
+// a partition or a frozen server fails the calls (and is logged) within
+// about 2 x this, instead of when it heals. Servers accept pings this often.
+inline constexpr int kClientKeepaliveMs = 5'000;
+
+// gRPC's client channels make progress on a connection attempt that no call
+// is polling only from a backup poller, every 5 s by default: a client
+// started before its server reached it up to 5 s after the server listened.
+// Sets it to kReconnectFirstMs for this process (unless the environment's
+// GRPC_CLIENT_CHANNEL_BACKUP_POLL_INTERVAL_MS says otherwise); call it before
+// anything of gRPC is made.
+void PollReconnectsPromptly();
 
 // A channel whose every call carries the token (none if it is ""), over TLS
 // when the client has a CA, reconnecting kReconnectFirstMs doubling to kReconnectMaxMs apart.

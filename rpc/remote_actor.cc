@@ -13,6 +13,7 @@
 #include "env/registry.h"
 #include "fmt/format.h"
 #include "rpc/actor_calls.h"
+#include "rpc/actor_progress.h"
 #include "rpc/convert.h"
 #include "rpc/remote_policy_source.h"
 #include "rpc/remote_reporter.h"
@@ -98,7 +99,7 @@ struct RemoteActor::Impl {
       : learner(ActorChannel(o.learner, o)),
         policies(o, calls, counters, v1::LearnerService::NewStub(learner)),
         sink(o, calls, counters, v1::ReplayService::NewStub(ActorChannel(o.replay, o))),
-        reporter(o, counters, policies, v1::LearnerService::NewStub(learner)) {}
+        reporter(o, counters, v1::LearnerService::NewStub(learner)) {}
 };
 
 RemoteActor::RemoteActor(const RemoteActorOptions& options)
@@ -113,6 +114,7 @@ void RemoteActor::Stop() {
 
 absl::Status RemoteActor::Run() {
   if (auto s = options_.Validate(); !s.ok()) return s;
+  const ActorProgress progress(options_, counters_, impl_->policies, impl_->calls);
   std::thread subscriber([this] {
     impl_->policies.Subscribe();
     impl_->policies.Halted();

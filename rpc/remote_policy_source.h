@@ -85,6 +85,7 @@ class RemotePolicySource final : public actor::PolicySource {
   // Cancelled if stopped first; FailedPrecondition for unusable weights.
   absl::StatusOr<model::NetworkOptions> WaitFirst() {
     spdlog::info("actor {}: waiting for weights from learner {}", o_.core.id, o_.learner);
+    const Calls::Blocked blocked(calls_, fmt::format("the first weights from learner {}", o_.learner));
     absl::MutexLock lock(&mu_);
     const auto arrived = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
       return !fatal_.ok() || latest_.serial > 0 || halted_;

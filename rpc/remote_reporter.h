@@ -1,6 +1,6 @@
 // The episodes of a remote actor: ReportEpisodes to the learner every
-// report_every_ms (best effort; what does not get through goes with the next),
-// evaluation answers at once, and a progress line every log_every_ms.
+// report_every_ms (best effort; what does not get through goes with the next)
+// and evaluation answers at once. (The progress line: rpc/actor_progress.h.)
 #pragma once
 
 #include <grpcpp/grpcpp.h>
@@ -17,7 +17,6 @@
 #include "rpc/limits.h"
 #include "rpc/reconnect.h"
 #include "rpc/remote_actor.h"
-#include "rpc/remote_policy_source.h"
 #include "spdlog/spdlog.h"
 
 namespace desac::rpc {
@@ -25,17 +24,15 @@ namespace desac::rpc {
 // Episodes kept for the learner while it is unreachable; older ones are dropped.
 inline constexpr size_t kMaxUnreportedEpisodes = 100'000;
 
-// Episode reports every report_every_ms and a progress line every
-// log_every_ms. Not thread-safe.
+// Episode reports every report_every_ms. Not thread-safe.
 class RemoteReporter final : public actor::EpisodeReporter {
  public:
   using Clock = std::chrono::steady_clock;
 
-  RemoteReporter(const RemoteActorOptions& o, RemoteActorCounters& counters, const RemotePolicySource& policies,
+  RemoteReporter(const RemoteActorOptions& o, RemoteActorCounters& counters,
                  std::unique_ptr<v1::LearnerService::StubInterface> learner)
       : o_(o),
         counters_(counters),
-        policies_(policies),
         stub_(std::move(learner)),
         outage_(fmt::format("actor {}", o.core.id), "learner " + o.learner + " (episode reports)") {}
 
@@ -49,7 +46,6 @@ class RemoteReporter final : public actor::EpisodeReporter {
       Report();
       next_report_ = now + std::chrono::milliseconds(o_.report_every_ms);
     }
-    if (now >= next_log_) Log(now);
   }
   void Finish() override { Report(); }
 
@@ -104,29 +100,13 @@ class RemoteReporter final : public actor::EpisodeReporter {
     }
   }
 
-  void Log(Clock::time_point now) {
-    const int64_t steps = counters_.env_steps.load();
-    spdlog::info(
-        "actor {}: {} env steps ({:.0f}/s), {} transitions stored by the replay ({} awaiting its "
-        "acknowledgement), {} episodes, weights version {}, environment {}",
-        o_.core.id, steps, (steps - logged_steps_) / std::chrono::duration<double>(now - logged_at_).count(),
-        counters_.transitions_sent.load(), counters_.transitions_unacknowledged.load(), counters_.episodes.load(),
-        counters_.policy_version.load(), policies_.applied_parameters());
-    logged_steps_ = steps;
-    logged_at_ = now;
-    next_log_ = now + std::chrono::milliseconds(o_.log_every_ms);
-  }
-
   const RemoteActorOptions& o_;
   RemoteActorCounters& counters_;
-  const RemotePolicySource& policies_;
   const std::unique_ptr<v1::LearnerService::StubInterface> stub_;
   OutageLog outage_;
   int64_t unreported_steps_ = 0;
   std::vector<env::EpisodeRecord> unreported_;
-  Clock::time_point next_report_ = Clock::now(), logged_at_ = Clock::now();
-  Clock::time_point next_log_ = logged_at_ + std::chrono::milliseconds(o_.log_every_ms);
-  int64_t logged_steps_ = 0;
+  Clock::time_point next_report_ = Clock::now();
 };
 
 }  // namespace desac::rpc

@@ -8,6 +8,8 @@
 #include <chrono>
 #include <deque>
 #include <memory>
+#include <optional>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -23,9 +25,6 @@
 #include "spdlog/spdlog.h"
 
 namespace desac::rpc {
-
-// How often an actor waiting for acknowledgements says so.
-inline constexpr auto kWaitLogEvery = std::chrono::seconds(5);
 
 // One long-lived Insert call, reopened with backoff. Chunks stay here until
 // the replay acknowledges them stored and are resent, in order, on each new
@@ -63,9 +62,22 @@ class RemoteTransitionSink final : public actor::TransitionSink {
       counters_.transitions_unacknowledged.fetch_add(chunk.size());
     }
     Backoff backoff(o_.first_backoff_ms, o_.max_backoff_ms);
+    // From the first failed try of this chunk: the retries are one wait.
+    std::optional<Clock::time_point> outage_since;
+    std::string outage;
     while (true) {
-      // A new call resends everything unacknowledged, this chunk included.
-      const bool written = call_ == nullptr ? Open() : call_->stream->Write(message_);
+      bool written;
+      {
+        Calls::Blocked blocked(
+            calls_,
+            outage_since ? outage
+                         : fmt::format("replay {} to take a chunk (the stream's flow control holds the write: the "
+                                       "replay is slow, frozen or out of reach)",
+                                       o_.replay),
+            outage_since.value_or(Clock::now()));
+        // A new call resends everything unacknowledged, this chunk included.
+        written = call_ == nullptr ? Open() : call_->stream->Write(message_);
+      }
       if (written && WaitForRoom()) {
         outage_.Succeeded();
         return absl::OkStatus();
@@ -82,6 +94,12 @@ class RemoteTransitionSink final : public actor::TransitionSink {
             fmt::format("{}; lower --chunk below the replay's --max-message-bytes", std::string(stop.message())));
       }
       outage_.Failed(status, o_.max_backoff_ms);
+      if (!outage_since) {
+        outage_since = Clock::now();
+        outage = fmt::format("replay {} to come back ({}: {})", o_.replay, static_cast<int>(status.error_code()),
+                             status.error_message());
+      }
+      Calls::Blocked blocked(calls_, outage, *outage_since);
       if (!calls_.Wait(backoff.Next())) return absl::CancelledError("stopping");
     }
   }
@@ -159,15 +177,13 @@ class RemoteTransitionSink final : public actor::TransitionSink {
     const auto room = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
       return call_->ended || unacknowledged_bytes_ <= o_.max_unacknowledged_bytes;
     };
-    // A wait of more than a few seconds is logged, so a frozen replay shows.
-    const Clock::time_point start = Clock::now();
-    while (!mu_.AwaitWithTimeout(absl::Condition(&room), absl::FromChrono(kWaitLogEvery))) {
-      spdlog::warn(
-          "actor {}: waiting {:.0f} s for replay {} to acknowledge {} chunks ({} bytes, over "
-          "--max-unacknowledged-bytes {})",
-          o_.core.id, std::chrono::duration<double>(Clock::now() - start).count(), o_.replay, unacknowledged_.size(),
-          unacknowledged_bytes_, o_.max_unacknowledged_bytes);
-    }
+    if (room()) return !call_->ended;
+    // Said every kWaitLogEvery by the progress thread, so a frozen replay shows.
+    Calls::Blocked blocked(
+        calls_, fmt::format("replay {} to acknowledge {} chunks ({} bytes, over "
+                            "--max-unacknowledged-bytes {})",
+                            o_.replay, unacknowledged_.size(), unacknowledged_bytes_, o_.max_unacknowledged_bytes));
+    mu_.Await(absl::Condition(&room));
     return !call_->ended;
   }
 

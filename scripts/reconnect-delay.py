@@ -10,36 +10,17 @@ seconds from both "listening" lines to the replay's first inserted transition.
 Every process is stopped at the end.
 """
 import argparse
-import json
 import os
-import socket
 import subprocess
-import sys
 import tempfile
 import time
 
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(ready, what, seconds=120):
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if ready():
-            return
-        time.sleep(0.02)
-    sys.exit(f"reconnect-delay: timed out waiting for {what}")
+from local_processes import free_port, status, stop_all, tiny_config, wait_for
 
 
 def one_run(desac, outage, work):
     replay, learner = f"127.0.0.1:{free_port()}", f"127.0.0.1:{free_port()}"
-    config = os.path.join(work, "config.json")
-    with open(config, "w") as f:
-        json.dump({"warmup_steps": 256, "log_every": 50, "push_every": 20,
-                   "learner": {"batch_size": 32, "quantiles": 8, "target_quantiles": 8, "hidden": 16}}, f)
+    config = tiny_config(work)
     logs = {name: os.path.join(work, name + ".log") for name in ("actor", "replay", "learner")}
 
     def start(name, args):
@@ -53,18 +34,16 @@ def one_run(desac, outage, work):
         processes.append(start("learner", ["learner", "--listen", learner, "--replay", replay, "--config", config,
                                            "--out", os.path.join(work, "run")]))
         wait_for(lambda: all("listening on" in open(logs[n]).read() for n in ("replay", "learner")),
-                 "the servers to listen")
+                 "the servers to listen", script="reconnect-delay")
         listening = time.monotonic()
 
         def stored():
-            answer = subprocess.run([desac, "status", "--replay", replay, "--json"], capture_output=True, text=True)
-            return answer.returncode == 0 and json.loads(answer.stdout)["inserted"] > 0
-        wait_for(stored, "the first stored chunk")
+            s = status(desac, "--replay", replay)
+            return s is not None and s["inserted"] > 0
+        wait_for(stored, "the first stored chunk", script="reconnect-delay")
         return time.monotonic() - listening
     finally:
-        for p in reversed(processes):
-            p.terminate()
-            p.wait(timeout=60)
+        stop_all(processes)
 
 
 def main():

@@ -60,9 +60,17 @@ target_compile_definitions(desac_integration_test PRIVATE DESAC_BINARY="$<TARGET
                                                          DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(desac_integration_test desac desac-actor)
 
+# A TCP proxy that injects delay, bandwidth caps, resets and blackholes (no netem here).
+add_library(desac_fault_proxy STATIC support/fault_proxy.cc)
+target_include_directories(desac_fault_proxy PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(desac_fault_proxy PUBLIC Threads::Threads PRIVATE desac_warnings)
+add_executable(desac-fault-proxy support/fault_proxy_main.cc)
+target_link_libraries(desac-fault-proxy PRIVATE desac_fault_proxy desac_warnings)
+set_target_properties(desac-fault-proxy PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
 desac_test(desac_reliability_test reliability
-  SOURCES reliability_test.cc
-  DEPS desac_common desac_proto nlohmann_json::nlohmann_json fmt::fmt
+  SOURCES reliability_test.cc fault_proxy_test.cc
+  DEPS desac_common desac_proto desac_fault_proxy nlohmann_json::nlohmann_json fmt::fmt
   TIMEOUT 400)
 target_compile_definitions(desac_reliability_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>")
 add_dependencies(desac_reliability_test desac)

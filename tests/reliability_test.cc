@@ -3,6 +3,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <regex>
@@ -14,6 +15,7 @@
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
+#include "tests/support/fault_proxy.h"
 #include "tests/support/services.h"
 
 namespace desac {
@@ -36,6 +38,33 @@ v1::ReplayInfo Info(v1::ReplayService::Stub& stub) {
 int64_t Captured(const std::string& text, const std::string& pattern) {
   std::smatch m;
   return std::regex_search(text, m, std::regex(pattern)) ? std::stoll(m[1]) : -1;
+}
+
+// Waits for each actor to exit 0 after the learner's budget and returns the
+// transitions they count as stored, checking each stored some and left
+// none unacknowledged.
+int64_t StoredByStoppedActors(const std::vector<std::unique_ptr<ChildProcess>>& actors, const std::string& dir) {
+  int64_t stored_by_actors = 0;
+  for (size_t id = 0; id < actors.size(); ++id) {
+    EXPECT_EQ(actors[id]->Wait(seconds(30)), 0);
+    const std::string log = ReadFile(fmt::format("{}/actor{}.log", dir, id));
+    const int64_t stored = Captured(log, "stopped; [0-9]+ env steps, ([0-9]+) transitions stored by the replay");
+    EXPECT_GT(stored, 0) << log;
+    EXPECT_EQ(Captured(log, "([0-9]+) not acknowledged, "), 0) << log;
+    stored_by_actors += stored;
+  }
+  return stored_by_actors;
+}
+
+// The count of the newest progress line in an actor's log; -1 before the first.
+int64_t NewestStoredCount(const std::string& log_path) {
+  const std::string log = ReadFile(log_path);
+  static const std::regex line("([0-9]+) transitions stored by the replay");
+  int64_t last = -1;
+  for (auto it = std::sregex_iterator(log.begin(), log.end(), line); it != std::sregex_iterator(); ++it) {
+    last = std::stoll((*it)[1]);
+  }
+  return last;
 }
 
 // The replay, checkpointing every 0.2 s, is killed (SIGKILL) mid-run and
@@ -98,15 +127,7 @@ TEST(Reliability, AKilledReplayComesBackFromItsCheckpointAndTheActorsLoseNothing
 
   // The actors reconnect and the run goes on to the learner's budget.
   EXPECT_EQ(learner.Wait(seconds(180)), 0) << ReadFile(dir + "/learner.log");
-  int64_t stored_by_actors = 0;
-  for (size_t id = 0; id < actors.size(); ++id) {
-    EXPECT_EQ(actors[id]->Wait(seconds(30)), 0);
-    const std::string log = ReadFile(fmt::format("{}/actor{}.log", dir, id));
-    const int64_t stored = Captured(log, "stopped; [0-9]+ env steps, ([0-9]+) transitions stored by the replay");
-    EXPECT_GT(stored, 0) << log;
-    EXPECT_EQ(Captured(log, "([0-9]+) not acknowledged, "), 0) << log;
-    stored_by_actors += stored;
-  }
+  const int64_t stored_by_actors = StoredByStoppedActors(actors, dir);
   const v1::ReplayInfo end = Info(*stub);
   EXPECT_GT(end.inserted(), restored);  // it went on after the restart
   EXPECT_EQ(end.inserted(), stored_by_actors);
@@ -203,6 +224,221 @@ TEST(Reliability, AKilledLearnerResumesWithNewerVersionsAndNoDuplicateRows) {
   EXPECT_EQ(rows, *updates.rbegin() / 50);
   replay.Signal(SIGTERM);
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
+}
+
+// How many times `needle` occurs in `text`.
+int64_t Occurrences(const std::string& text, const std::string& needle) {
+  int64_t n = 0;
+  for (size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + needle.size())) ++n;
+  return n;
+}
+
+// Actors and the learner reach the replay through fault proxies, each way
+// delayed 50 ms, and every connection through them is reset three times
+// while the run trains: in the end what the actors count as stored is
+// exactly what the replay inserted (nothing lost, nothing twice), and each
+// process logs each reset once as an outage and once as over.
+TEST(Reliability, UnderDelayAndResetsNothingIsLostOrStoredTwiceAndEachOutageIsOneLine) {
+  const std::string dir = testing::Dir("reliability_proxy");
+  // No rate limiter: every chunk goes in as it comes, so the last ones are
+  // acknowledged too when the learner is done.
+  ChildProcess replay(
+      DESAC_BINARY,
+      {"replay", "--listen", "127.0.0.1:0", "--min-size", "256", "--capacity", "50000", "--samples-per-insert", "0"},
+      dir + "/replay.log");
+  const std::string replay_address = testing::ListeningAddress(dir + "/replay.log");
+  testing::FaultProxy for_actors(replay_address), for_learner(replay_address);
+  for (testing::FaultProxy* p : {&for_actors, &for_learner}) p->SetDelay(std::chrono::milliseconds(50));
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", for_learner.address(), "--config",
+                        testing::TinyConfig(dir, 2000), "--out", dir + "/run"},
+                       dir + "/learner.log");
+  const std::string learner_address = testing::ListeningAddress(dir + "/learner.log");
+  std::vector<std::unique_ptr<ChildProcess>> actors;
+  for (int id = 0; id < 2; ++id) {
+    actors.push_back(std::make_unique<ChildProcess>(
+        DESAC_BINARY,
+        std::vector<std::string>{"actor", "--replay", for_actors.address(), "--learner", learner_address, "--id",
+                                 std::to_string(id), "--envs", "8", "--chunk", "64", "--env-step-cost-us", "200",
+                                 "--env-step-cost-mode", "sleep"},
+        fmt::format("{}/actor{}.log", dir, id)));
+  }
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(replay_address, grpc::InsecureChannelCredentials()));
+  const auto updates = [&] {
+    const nlohmann::json s = testing::Status(learner_address);
+    return s.is_object() ? s["updates"].get<int64_t>() : -1;
+  };
+  constexpr int kResets = 3;
+  for (int reset = 0; reset < kResets; ++reset) {
+    // Each reset comes once both the actors' inserts and the learner's batches flow again.
+    const int64_t inserted = Info(*stub).inserted(), done = updates();
+    ASSERT_TRUE(
+        WaitUntil([&] { return Info(*stub).inserted() >= inserted + 512 && updates() >= done + 50; }, seconds(90)))
+        << "reset " << reset << "\n"
+        << ReadFile(dir + "/learner.log") << ReadFile(dir + "/actor0.log");
+    for (testing::FaultProxy* p : {&for_actors, &for_learner}) p->ResetAll();
+  }
+  EXPECT_EQ(learner.Wait(seconds(240)), 0) << ReadFile(dir + "/learner.log");
+  const int64_t stored_by_actors = StoredByStoppedActors(actors, dir);
+  for (size_t id = 0; id < actors.size(); ++id) {
+    const std::string log = ReadFile(fmt::format("{}/actor{}.log", dir, id));
+    const std::string replay_name = "replay " + for_actors.address();
+    EXPECT_EQ(Occurrences(log, replay_name + " unavailable"), kResets) << log;
+    EXPECT_EQ(Occurrences(log, replay_name + " reachable again"), kResets) << log;
+  }
+  EXPECT_EQ(Info(*stub).inserted(), stored_by_actors);
+  const std::string learner_log = ReadFile(dir + "/learner.log");
+  const std::string sampling = "replay " + for_learner.address() + " (sampling)";
+  EXPECT_EQ(Occurrences(learner_log, sampling + " unavailable"), kResets) << learner_log;
+  EXPECT_EQ(Occurrences(learner_log, sampling + " reachable again"), kResets) << learner_log;
+  replay.Signal(SIGTERM);
+  EXPECT_EQ(replay.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
+}
+
+// A partition between an actor and its replay (the proxy holds every byte,
+// both connections stay open): the actor keeps its progress line, says every
+// 5 s what it waits for and on whom, and logs the outage when its keepalive
+// finds the replay silent, while the partition lasts; when it heals the
+// actor goes on. The same for a replay frozen by SIGSTOP with the default
+// unacknowledged cap (a write held by flow control, not by the cap).
+TEST(Reliability, AnActorBehindAPartitionOrBeforeAFrozenReplaySaysWhatItWaitsFor) {
+  const std::string dir = testing::Dir("reliability_partition");
+  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", "127.0.0.1:0", "--samples-per-insert", "0"},
+                      dir + "/replay.log");
+  const std::string replay_address = testing::ListeningAddress(dir + "/replay.log");
+  testing::FaultProxy proxy(replay_address);
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
+                        testing::TinyConfig(dir), "--out", dir + "/run"},
+                       dir + "/learner.log");
+  const std::string learner_address = testing::ListeningAddress(dir + "/learner.log");
+  ChildProcess actor(
+      DESAC_BINARY,
+      {"actor", "--replay", proxy.address(), "--learner", learner_address, "--envs", "8", "--log-every-ms", "1000"},
+      dir + "/actor.log");
+  const std::string log_path = dir + "/actor.log";
+  const auto stored = [&] { return NewestStoredCount(log_path); };
+  const auto progress_lines = [&] { return Occurrences(ReadFile(log_path), "transitions stored by the replay"); };
+  ASSERT_TRUE(WaitUntil([&] { return stored() > 0; }, seconds(60))) << ReadFile(log_path);
+
+  proxy.SetBlackhole(true);
+  const int64_t lines_before = progress_lines();
+  const std::string who = "replay " + proxy.address();
+  // Keepalive: a ping after 5 s without an answer and as long again for it.
+  EXPECT_TRUE(
+      WaitUntil([&] { return ReadFile(log_path).find(who + " unavailable") != std::string::npos; }, seconds(40)))
+      << ReadFile(log_path);
+  std::string log = ReadFile(log_path);
+  EXPECT_TRUE(std::regex_search(
+      log, std::regex("actor 0: waiting [0-9]+ s for " + std::regex_replace(who, std::regex("\\."), "\\.") + " to ")))
+      << log;
+  EXPECT_GE(progress_lines(), lines_before + 5) << log;  // a line a second went on
+  proxy.SetBlackhole(false);
+  const int64_t before_heal = stored();
+  EXPECT_TRUE(WaitUntil([&] { return stored() > before_heal; }, seconds(60))) << ReadFile(log_path);
+
+  // A frozen replay with the default --max-unacknowledged-bytes: the actor's
+  // write is held by flow control; its progress line and its wait go on.
+  replay.Signal(SIGSTOP);
+  const int64_t lines_frozen = progress_lines();
+  EXPECT_TRUE(WaitUntil([&] { return progress_lines() >= lines_frozen + 8; }, seconds(30))) << ReadFile(log_path);
+  log = ReadFile(log_path);
+  const size_t frozen_at = log.find(who + " reachable again");
+  EXPECT_NE(log.find("actor 0: waiting", frozen_at), std::string::npos) << log;
+  replay.Signal(SIGCONT);
+  const int64_t before_thaw = stored();
+  EXPECT_TRUE(WaitUntil([&] { return stored() > before_thaw; }, seconds(60))) << ReadFile(log_path);
+  for (ChildProcess* p : {&actor, &learner, &replay}) {
+    p->Signal(SIGTERM);
+    EXPECT_EQ(p->Wait(seconds(30)), 0) << p->pid();
+  }
+}
+
+// The replay's checkpoints fail (a directory where the temporary goes: what a
+// full disk does to the write, without needing one): the warning says how much
+// room a checkpoint needs and what waits; acknowledgements stop, since they
+// promise a checkpoint holds the rows. Once the obstacle goes, the next
+// checkpoint is written and acknowledgements resume; a final checkpoint that
+// fails says how many transitions it leaves unacknowledged.
+TEST(Reliability, AReplayWhoseCheckpointsFailRecoversWhenOneCanBeWrittenAgain) {
+  const std::string dir = testing::Dir("reliability_full_disk");
+  ChildProcess replay(DESAC_BINARY,
+                      {"replay", "--listen", "127.0.0.1:0", "--samples-per-insert", "0", "--min-size", "256",
+                       "--checkpoint-dir", dir + "/ck", "--checkpoint-every-s", "0.2"},
+                      dir + "/replay.log");
+  const std::string replay_address = testing::ListeningAddress(dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config",
+                        testing::TinyConfig(dir), "--out", dir + "/run"},
+                       dir + "/learner.log");
+  const std::string learner_address = testing::ListeningAddress(dir + "/learner.log");
+  ChildProcess actor(DESAC_BINARY,
+                     {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "8",
+                      "--log-every-ms", "300", "--env-step-cost-us", "200", "--env-step-cost-mode", "sleep"},
+                     dir + "/actor.log");
+  const auto stored = [&] { return NewestStoredCount(dir + "/actor.log"); };
+  ASSERT_TRUE(WaitUntil([&] { return stored() > 0; }, seconds(60))) << ReadFile(dir + "/actor.log");
+
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(replay_address, grpc::InsecureChannelCredentials()));
+  const std::string blocker = dir + "/ck/replay.snapshot.tmp";
+  std::filesystem::create_directories(blocker + "/x");
+  EXPECT_TRUE(WaitUntil(
+      [&] {
+        return ReadFile(dir + "/replay.log").find("needs room for this one") != std::string::npos &&
+               Info(*stub).checkpoint_age_seconds() > 1.0;
+      },
+      seconds(30)))
+      << ReadFile(dir + "/replay.log");
+  const int64_t stored_while_blocked = stored();
+  std::filesystem::remove_all(blocker);
+  EXPECT_TRUE(WaitUntil([&] { return Info(*stub).checkpoint_age_seconds() < 0.5; }, seconds(30)));
+  EXPECT_TRUE(WaitUntil([&] { return stored() > stored_while_blocked; }, seconds(30))) << ReadFile(dir + "/actor.log");
+
+  std::filesystem::create_directories(blocker + "/x");
+  replay.Signal(SIGTERM);
+  EXPECT_EQ(replay.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
+  const std::string log = ReadFile(dir + "/replay.log");
+  EXPECT_TRUE(std::regex_search(log, std::regex("final checkpoint not written: .*; the [1-9][0-9]* transitions "
+                                                "inserted since the previous one are not acknowledged")))
+      << log;
+  for (ChildProcess* p : {&actor, &learner}) {
+    p->Signal(SIGTERM);
+    EXPECT_EQ(p->Wait(seconds(30)), 0) << p->pid();
+  }
+}
+
+// An actor started before its servers, once it has retried for 5 s (its
+// backoff at its largest): from the moment both servers listen to its first
+// chunk stored takes about a second (1.4-1.6 s measured; 5.6-6.6 s while gRPC's
+// backup poller drove the connection attempts, every 5 s). The bound leaves
+// room for a loaded machine and stays below what the old channels needed.
+TEST(Reliability, AnActorStartedBeforeItsServersStoresItsFirstChunkSoonAfterTheyListen) {
+  const std::string dir = testing::Dir("reliability_early_actor");
+  const std::string replay_address = fmt::format("127.0.0.1:{}", testing::FreePort());
+  const std::string learner_address = fmt::format("127.0.0.1:{}", testing::FreePort());
+  ChildProcess actor(DESAC_BINARY, {"actor", "--replay", replay_address, "--learner", learner_address, "--envs", "4"},
+                     dir + "/actor.log");
+  ASSERT_TRUE(
+      WaitUntil([&] { return ReadFile(dir + "/actor.log").find("unavailable") != std::string::npos; }, seconds(30)))
+      << ReadFile(dir + "/actor.log");
+  std::this_thread::sleep_for(seconds(5));  // the outage itself, not a wait for something
+  ChildProcess replay(DESAC_BINARY, {"replay", "--listen", replay_address}, dir + "/replay.log");
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", learner_address, "--replay", replay_address, "--config",
+                        testing::TinyConfig(dir), "--out", dir + "/run"},
+                       dir + "/learner.log");
+  testing::ListeningAddress(dir + "/replay.log");
+  testing::ListeningAddress(dir + "/learner.log");
+  const auto listening = std::chrono::steady_clock::now();
+  auto stub = v1::ReplayService::NewStub(grpc::CreateChannel(replay_address, grpc::InsecureChannelCredentials()));
+  ASSERT_TRUE(WaitUntil([&] { return Info(*stub).inserted() > 0; }, seconds(60))) << ReadFile(dir + "/actor.log");
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - listening).count();
+  RecordProperty("seconds_to_first_chunk", std::to_string(waited));
+  EXPECT_LT(waited, 3.5) << ReadFile(dir + "/actor.log");
+  for (ChildProcess* p : {&actor, &learner, &replay}) {
+    p->Signal(SIGTERM);
+    EXPECT_EQ(p->Wait(seconds(30)), 0) << p->pid();
+  }
 }
 
 // An actor that goes silent (SIGSTOP: its connection stays open, nothing

@@ -3,6 +3,8 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <regex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -571,6 +573,42 @@ TEST_F(ReplayCheckpointerTest, RestoresAtStartWritesPeriodicallyAndAtStop) {
   EXPECT_EQ(restored->state().inserted, 15);
   EXPECT_EQ(b->Snapshot(), a->Snapshot());
   EXPECT_FALSE(std::filesystem::exists(common::TemporaryOf(ReplayCheckpointPath(dir_))));
+}
+
+// A write that fails (here a directory where its temporary goes; a full disk
+// alike) says what it needed and what waits for it; once the obstacle is
+// gone the next write succeeds.
+TEST_F(ReplayCheckpointerTest, AFailedWriteSaysTheRoomItNeededAndWhatWaitsAndTheNextOneSucceeds) {
+  auto a = Make(64, 0.0, 1, 0.0);
+  auto c = *ReplayCheckpointer::Start(a.get(), ReplayCheckpointOptions{dir_, 3600.0});
+  int64_t done = 0;
+  ASSERT_TRUE(a->TryInsert(Numbered(0, 10), &done).ok());
+  ASSERT_TRUE(c->WriteNow().ok());
+  const double previous_kb = static_cast<double>(std::filesystem::file_size(ReplayCheckpointPath(dir_))) / 1e3;
+  done = 0;
+  ASSERT_TRUE(a->TryInsert(Numbered(10, 6), &done).ok());
+  const double snapshot_kb = static_cast<double>(a->Snapshot().size()) / 1e3;
+  const std::string blocker = common::TemporaryOf(ReplayCheckpointPath(dir_));
+  std::filesystem::create_directories(blocker + "/x");
+  const absl::Status failed = c->WriteNow();
+  ASSERT_FALSE(failed.ok());
+  const std::string m(failed.message());
+  std::smatch match;
+  ASSERT_TRUE(std::regex_search(m, match,
+                                std::regex("room for this one, ([0-9.]+) kB \\(a full buffer's, 64 transitions: about "
+                                           "([0-9.]+) kB\\), beside the previous one, ([0-9.]+) kB: [0-9.]+ [kM]B "
+                                           "free; the 6 transitions inserted since the previous one are not "
+                                           "acknowledged")))
+      << m;
+  EXPECT_NEAR(std::stod(match[1]), snapshot_kb, 0.051) << m;
+  EXPECT_NEAR(std::stod(match[2]), snapshot_kb * 64 / 16, 0.051) << m;
+  EXPECT_NEAR(std::stod(match[3]), previous_kb, 0.051) << m;
+  EXPECT_EQ(c->state().inserted, 10);  // the previous checkpoint stays the newest
+
+  std::filesystem::remove_all(blocker);
+  ASSERT_TRUE(c->WriteNow().ok());
+  EXPECT_EQ(c->state().inserted, 16);
+  EXPECT_EQ(testing::ReadFile(ReplayCheckpointPath(dir_)), a->Snapshot());
 }
 
 TEST_F(ReplayCheckpointerTest, RestoreFromFileSaysWhetherThereWasASnapshot) {
