@@ -11,7 +11,7 @@
 #include "cli/signals.h"
 #include "env/env_file.h"
 #include "fmt/format.h"
-#include "job/trainer.h"
+#include "job/train_options.h"
 #include "rpc/replay_service.h"
 #include "spdlog/spdlog.h"
 

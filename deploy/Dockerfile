@@ -14,7 +14,7 @@ COPY . .
 # (libblas.so.3 is the OpenMP OpenBLAS install-deps.sh selects).
 RUN scripts/build.sh -DDESAC_BUILD_TESTS=OFF -DDESAC_BUILD_BENCHMARKS=OFF \
  && mkdir -p /opt/desac/bin /opt/desac/lib \
- && cp build/bin/desac build/bin/desac-actor /opt/desac/bin/ \
+ && cp build/bin/desac build/bin/desac-actor build/bin/desac-replay build/bin/desac-status /opt/desac/bin/ \
  && ldd build/bin/desac | awk '$2 == "=>" && $3 ~ /^\// {print $1, $3}' \
     | grep -v -E '^(libc|libm|libpthread|libdl|librt|libresolv)\.so' \
     | while read -r name path; do cp -L "$path" "/opt/desac/lib/$name"; done
@@ -23,7 +23,7 @@ FROM debian:12
 COPY --from=build /opt/desac /opt/desac
 ENV LD_LIBRARY_PATH=/opt/desac/lib PATH=/opt/desac/bin:$PATH
 # Fails the build if a library is missing.
-RUN desac --version && desac-actor --version
+RUN desac --version && desac-actor --version && desac-replay --version && desac-status --version
 # The servers run as an unprivileged user (uid 10001): a volume for /runs or
 # /replay must be writable by it (k8s: the pods' fsGroup 10001).
 RUN useradd --system --uid 10001 --user-group --no-create-home --shell /usr/sbin/nologin desac

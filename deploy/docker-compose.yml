@@ -20,7 +20,8 @@ services:
     build: {context: .., dockerfile: deploy/Dockerfile}  # `up --build` builds it with docker
     # Checkpointed beside the learner's run, so a restarted replay (or a
     # restarted stack) goes on with its contents.
-    command: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast",
+    entrypoint: ["/opt/desac/bin/desac-replay"]  # `desac replay` without LibTorch: 28 MB instead of 178 MB
+    command: ["--listen", "0.0.0.0:50051", "--preset", "fast",
               "--checkpoint-dir", "/runs/replay", "--checkpoint-every-s", "30",
               "--token-file", "/run/secrets/desac_token", "--tls-ca", "/run/secrets/desac_tls_ca", "--tls-cert", "/run/secrets/desac_tls_cert",
               "--tls-key", "/run/secrets/desac_tls_key", "--mtls", "--metrics-listen", "0.0.0.0:9100"]

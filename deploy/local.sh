@@ -22,7 +22,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 desac=${DESAC:-build/bin/desac}
-actor_binary=$(dirname "$desac")/desac-actor  # `desac actor` without LibTorch
+actor_binary=$(dirname "$desac")/desac-actor    # `desac actor` without LibTorch
+replay_binary=$(dirname "$desac")/desac-replay  # `desac replay` without LibTorch
 command=${1:-}
 [ $# -gt 0 ] && shift
 actors=2 algo=desac preset=fast seed=1 envs=16 run_dir=runs/local json= tls=0
@@ -117,7 +118,7 @@ case "$command" in
     fi
     security_flags server; server_flags=("${flags[@]}")
     security_flags client; client_flags=("${flags[@]}")
-    start replay "$desac" replay --listen 127.0.0.1:0 --preset "$preset" --seed "$seed" "${server_flags[@]}" \
+    start replay "$replay_binary" --listen 127.0.0.1:0 --preset "$preset" --seed "$seed" "${server_flags[@]}" \
       "${replay_extra[@]}"
     replay=$(address_of "$run_dir/logs/replay.log" "$(cat "$run_dir/pids/replay.pid")")
     start learner "$desac" learner --listen 127.0.0.1:0 --replay "$replay" --algo "$algo" --preset "$preset" \

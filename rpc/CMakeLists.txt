@@ -11,9 +11,13 @@ desac_library(desac_rpc_actor
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_page.html DESAC_DASHBOARD_PAGE)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS dashboard_page.html)
 configure_file(dashboard_page.cc.in ${CMAKE_CURRENT_BINARY_DIR}/dashboard_page.cc @ONLY)
+# The replay server and the status clients, without LibTorch (desac-replay, desac-status).
+desac_library(desac_rpc_replay
+  SOURCES server_start.cc replay_service.cc clients.cc
+  DEPS desac_rpc_actor desac_proto desac_job_options desac_replay gRPC::grpc++ gRPC::grpc++_reflection
+       absl::synchronization absl::status absl::statusor fmt::fmt spdlog::spdlog prometheus-cpp::core)
 desac_library(desac_rpc
-  SOURCES server_start.cc replay_service.cc learner_service.cc remote_sampler.cc clients.cc dashboard.cc
-          ${CMAKE_CURRENT_BINARY_DIR}/dashboard_page.cc
-  DEPS desac_rpc_actor desac_proto desac_job desac_actor desac_replay gRPC::grpc++ gRPC::grpc++_reflection
+  SOURCES learner_service.cc remote_sampler.cc dashboard.cc ${CMAKE_CURRENT_BINARY_DIR}/dashboard_page.cc
+  DEPS desac_rpc_replay desac_rpc_actor desac_proto desac_job desac_actor desac_replay gRPC::grpc++ gRPC::grpc++_reflection
        absl::synchronization absl::flat_hash_set absl::status absl::statusor fmt::fmt spdlog::spdlog
        prometheus-cpp::core PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)

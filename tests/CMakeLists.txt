@@ -57,8 +57,10 @@ desac_test(desac_integration_test integration
   TIMEOUT 400)
 target_compile_definitions(desac_integration_test PRIVATE DESAC_BINARY="$<TARGET_FILE:desac>"
                                                          DESAC_ACTOR_BINARY="$<TARGET_FILE:desac-actor>"
+                                                         DESAC_REPLAY_BINARY="$<TARGET_FILE:desac-replay>"
+                                                         DESAC_STATUS_BINARY="$<TARGET_FILE:desac-status>"
                                                          DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(desac_integration_test desac desac-actor)
+add_dependencies(desac_integration_test desac desac-actor desac-replay desac-status)
 
 # A TCP proxy that injects delay, bandwidth caps, resets and blackholes (no netem here).
 add_library(desac_fault_proxy STATIC support/fault_proxy.cc)

@@ -49,6 +49,16 @@ using testing::TinyConfig;
 using testing::Value;
 using testing::WaitUntil;
 
+// What a shell command prints on stdout, and its exit code.
+std::pair<int, std::string> Shell(const std::string& command) {
+  FILE* pipe = popen(command.c_str(), "r");
+  std::string out;
+  char buffer[4096];
+  for (size_t n; (n = fread(buffer, 1, sizeof(buffer), pipe)) > 0;) out.append(buffer, n);
+  const int status = pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
 TEST(Distributed, ReplayLearnerAndTwoActorsTrainSurviveAKilledActorAndStopCleanly) {
   const std::string dir = Dir("service");
   const std::string replay = fmt::format("127.0.0.1:{}", FreePort());
@@ -388,6 +398,49 @@ TEST(Distributed, TheTorchFreeActorBinaryServesTheLearnerAndLoadsNoLibTorch) {
   });
 }
 
+// The replay and the status command without LibTorch: desac-replay serves a
+// learner and an actor as `desac replay` does, maps no LibTorch library, and
+// desac-status reads both servers; neither binary needs LibTorch to load.
+TEST(Distributed, TheTorchFreeReplayAndStatusBinariesServeAndLoadNoLibTorch) {
+  const std::string dir = Dir("torch_free_replay");
+  for (const char* binary : {DESAC_REPLAY_BINARY, DESAC_STATUS_BINARY}) {
+    const auto [rc, loaded] = Shell(fmt::format("LD_TRACE_LOADED_OBJECTS=1 {}", binary));
+    EXPECT_EQ(rc, 0) << loaded;
+    EXPECT_NE(loaded.find("libgrpc"), std::string::npos) << loaded;
+    EXPECT_EQ(loaded.find("libtorch"), std::string::npos) << binary;
+    EXPECT_EQ(loaded.find("libc10"), std::string::npos) << binary;
+  }
+  ChildProcess replay(DESAC_REPLAY_BINARY,
+                      {"--listen", "127.0.0.1:0", "--min-size", "256", "--samples-per-insert", "32"},
+                      dir + "/replay.log");
+  const std::string replay_address = ListeningAddress(dir + "/replay.log");
+  const std::string maps = ReadFile(fmt::format("/proc/{}/maps", replay.pid()));
+  EXPECT_NE(maps.find("libgrpc"), std::string::npos) << "the map was not read";
+  EXPECT_EQ(maps.find("libtorch"), std::string::npos);
+  ChildProcess learner(DESAC_BINARY,
+                       {"learner", "--listen", "127.0.0.1:0", "--replay", replay_address, "--config", TinyConfig(dir),
+                        "--out", dir + "/run"},
+                       dir + "/learner.log");
+  const std::string learner_address = ListeningAddress(dir + "/learner.log");
+  ChildProcess actor(DESAC_ACTOR_BINARY, {"--replay", replay_address, "--learner", learner_address, "--envs", "8"},
+                     dir + "/actor.log");
+  nlohmann::json s;
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        const auto [rc, out] = Shell(
+            fmt::format("{} --learner {} --replay {} --json", DESAC_STATUS_BINARY, learner_address, replay_address));
+        s = nlohmann::json::parse(out, nullptr, false);
+        return rc == 0 && s.is_object() && s["learner"]["updates"] > 50 && s["replay"]["inserted"] > 256;
+      },
+      seconds(120)))
+      << s.dump() << ReadFile(dir + "/learner.log");
+  EXPECT_EQ(s["learner"]["algo"], "desac");
+  for (ChildProcess* p : {&actor, &learner, &replay}) {
+    p->Signal(SIGTERM);
+    EXPECT_EQ(p->Wait(seconds(30)), 0) << p->pid();
+  }
+}
+
 // A refusal that no retry can change ends the actor at once, saying what to
 // change; only a server that is away or slow is retried.
 // A replay server and a tiny learner (TinyConfig) on free loopback ports,
@@ -577,16 +630,6 @@ TEST(Distributed, TheReplayRefusesMalformedChunksAndKeepsItsSize) {
   EXPECT_EQ(replay.Wait(seconds(30)), 0);
 }
 
-// What a shell command prints on stdout, and its exit code.
-std::pair<int, std::string> Shell(const std::string& command) {
-  FILE* pipe = popen(command.c_str(), "r");
-  std::string out;
-  char buffer[4096];
-  for (size_t n; (n = fread(buffer, 1, sizeof(buffer), pipe)) > 0;) out.append(buffer, n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
-
 // `up --tls` (a throwaway CA; every process shows a certificate) to `down`:
 // the run trains and reports, and a call without the token, without a
 // certificate or in plaintext is refused.
@@ -691,11 +734,21 @@ TEST(Deploy, ImageAndManifestsRunUnprivilegedAuthenticatedAndEncrypted) {
   const std::string dockerfile = ReadFile(deploy + "/Dockerfile");
   EXPECT_NE(dockerfile.find("\nUSER 10001"), std::string::npos);
   EXPECT_EQ(dockerfile.find("sudo"), std::string::npos);
-  // Actors run the binary without LibTorch, in the image and in both manifests.
-  EXPECT_NE(dockerfile.find("cp build/bin/desac build/bin/desac-actor /opt/desac/bin/"), std::string::npos);
-  EXPECT_NE(ReadFile(deploy + "/k8s/actor.yaml").find(R"(command: ["/opt/desac/bin/desac-actor"])"), std::string::npos);
-  EXPECT_NE(ReadFile(deploy + "/docker-compose.yml").find(R"(entrypoint: ["/opt/desac/bin/desac-actor"])"),
+  // Actors and the replay run the binaries without LibTorch, in the image and in both manifests.
+  EXPECT_NE(dockerfile.find("cp build/bin/desac build/bin/desac-actor build/bin/desac-replay build/bin/desac-status "
+                            "/opt/desac/bin/"),
             std::string::npos);
+  for (const char* binary : {"desac-actor", "desac-replay"}) {
+    const std::string role = std::string(binary).substr(6);
+    EXPECT_NE(
+        ReadFile(deploy + "/k8s/" + role + ".yaml").find(fmt::format(R"(command: ["/opt/desac/bin/{}"])", binary)),
+        std::string::npos)
+        << binary;
+    EXPECT_NE(
+        ReadFile(deploy + "/docker-compose.yml").find(fmt::format(R"(entrypoint: ["/opt/desac/bin/{}"])", binary)),
+        std::string::npos)
+        << binary;
+  }
   for (const char* file : {"replay.yaml", "learner.yaml", "actor.yaml"}) {
     const std::string text = ReadFile(deploy + "/k8s/" + file);
     for (const char* must : {"runAsNonRoot: true", "readOnlyRootFilesystem: true", "allowPrivilegeEscalation: false",

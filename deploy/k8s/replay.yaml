@@ -37,7 +37,8 @@ spec:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
             capabilities: {drop: [ALL]}
-          args: ["replay", "--listen", "0.0.0.0:50051", "--preset", "fast",
+          command: ["/opt/desac/bin/desac-replay"]  # `desac replay` without LibTorch: 28 MB instead of 178 MB
+          args: ["--listen", "0.0.0.0:50051", "--preset", "fast",
                  "--checkpoint-dir", "/replay", "--checkpoint-every-s", "30",
                  "--token-file", "/etc/desac/token", "--tls-ca", "/etc/desac-tls/ca.pem",
                  "--tls-cert", "/etc/desac-tls/cert.pem", "--tls-key", "/etc/desac-tls/key.pem", "--mtls",
