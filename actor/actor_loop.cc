@@ -34,14 +34,20 @@ absl::Status Run(ActorCore& core, PolicySource& policies, TransitionSink& sink, 
         status = s;
         break;
       }
-      reporter.RecordEvaluation(evaluated, episodes);
+      if (auto s = reporter.RecordEvaluation(evaluated, episodes); !s.ok()) {
+        if (!absl::IsCancelled(s)) status = s;
+        break;
+      }
     }
     ended.clear();
     if (auto s = core.Step(policies.RandomActions(applied), &pending, &ended); !s.ok()) {
       status = s;
       break;
     }
-    reporter.Record(core.envs(), ended);
+    if (auto s = reporter.Record(core.envs(), ended); !s.ok()) {
+      if (!absl::IsCancelled(s)) status = s;
+      break;
+    }
     if (pending.size() < chunk_transitions) continue;
     if (auto s = sink.Put(pending); !s.ok()) {
       if (!absl::IsCancelled(s)) status = s;

@@ -61,14 +61,15 @@ class EpisodeReporter {
  public:
   virtual ~EpisodeReporter() = default;
   // After every step: the env steps it took and the episodes that ended.
-  virtual void Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) = 0;
-  // The episodes of evaluation request `id`, in episode order.
-  virtual void RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) = 0;
+  // Cancelled once the actor is to stop; another error ends its run.
+  virtual absl::Status Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) = 0;
+  // The episodes of evaluation request `id`, in episode order; errors as Record's.
+  virtual absl::Status RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) = 0;
   virtual void Finish() {}
 };
 
-// Acts until the source or the sink says Cancelled (OK) or fails (that
-// error; FailedPrecondition for weights that do not fit the core). Hands the
+// Acts until the source, the sink or the reporter says Cancelled (OK) or
+// fails (that error; FailedPrecondition for weights that do not fit the core). Hands the
 // sink a chunk once it holds at least `chunk_transitions` (a step's K at least).
 // A policy with an evaluation request not yet answered is evaluated first
 // (ActorCore::Evaluate; its error ends the run) and the episodes go to the

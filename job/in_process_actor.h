@@ -67,9 +67,13 @@ class CallbackReporter final : public actor::EpisodeReporter {
   using Callback = std::function<void(int64_t, const std::vector<env::EpisodeRecord>&)>;
   CallbackReporter(Callback steps, Callback evaluation)
       : steps_(std::move(steps)), evaluation_(std::move(evaluation)) {}
-  void Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) override { steps_(env_steps, ended); }
-  void RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) override {
+  absl::Status Record(int64_t env_steps, const std::vector<env::EpisodeRecord>& ended) override {
+    steps_(env_steps, ended);
+    return absl::OkStatus();
+  }
+  absl::Status RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) override {
     evaluation_(id, episodes);
+    return absl::OkStatus();
   }
 
  private:

@@ -99,7 +99,7 @@ struct RemoteActor::Impl {
       : learner(ActorChannel(o.learner, o)),
         policies(o, calls, counters, v1::LearnerService::NewStub(learner)),
         sink(o, calls, counters, v1::ReplayService::NewStub(ActorChannel(o.replay, o))),
-        reporter(o, counters, v1::LearnerService::NewStub(learner)) {}
+        reporter(o, calls, counters, v1::LearnerService::NewStub(learner)) {}
 };
 
 RemoteActor::RemoteActor(const RemoteActorOptions& options)

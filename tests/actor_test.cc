@@ -430,9 +430,13 @@ TEST(ActorLoop, AnswersAnEvaluationRequestOnceAndKeepsItsStepsOutOfTraining) {
   };
   class Recorder final : public EpisodeReporter {
    public:
-    void Record(int64_t steps, const std::vector<env::EpisodeRecord>&) override { env_steps += steps; }
-    void RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) override {
+    absl::Status Record(int64_t steps, const std::vector<env::EpisodeRecord>&) override {
+      env_steps += steps;
+      return absl::OkStatus();
+    }
+    absl::Status RecordEvaluation(int64_t id, const std::vector<env::EpisodeRecord>& episodes) override {
       evaluations.emplace_back(id, episodes.size());
+      return absl::OkStatus();
     }
     int64_t env_steps = 0;
     std::vector<std::pair<int64_t, size_t>> evaluations;

@@ -1,11 +1,12 @@
 // The remote actor's transport, one part at a time, against scripted fake
 // servers reached through in-process channels (the parts take any stub): a
 // replay that loses an acknowledgement and drops the call, one that refuses
-// the token, and a learner whose weights stream reconnects and publishes
-// versions out of order.
+// the token, a learner whose weights stream reconnects and publishes
+// versions out of order, and one that answers episode reports as scripted.
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
+#include <future>
 #include <memory>
 #include <thread>
 #include <vector>
@@ -18,6 +19,7 @@
 #include "rpc/actor_calls.h"
 #include "rpc/convert.h"
 #include "rpc/remote_policy_source.h"
+#include "rpc/remote_reporter.h"
 #include "rpc/remote_transition_sink.h"
 #include "tests/support/random_transitions.h"
 
@@ -275,6 +277,102 @@ TEST(RemotePolicySource, ARefusedWeightsStreamEndsTheFirstWaitWithOneLine) {
       << network.status();
   EXPECT_NE(network.status().message().find("not this token"), std::string::npos) << network.status();
   EXPECT_EQ(network.status().message().find('\n'), std::string::npos) << network.status();
+}
+
+// A learner whose ReportEpisodes answers the scripted codes in turn (OK once
+// they are used up) and keeps every report it was sent.
+class ScriptedReports final : public v1::LearnerService::Service {
+ public:
+  explicit ScriptedReports(std::vector<grpc::Status> answers) : answers_(std::move(answers)) {}
+  grpc::Status ReportEpisodes(grpc::ServerContext*, const v1::EpisodeReport* report, v1::ReportSummary*) override {
+    absl::MutexLock lock(&mu_);
+    reports_.push_back(*report);
+    if (answers_.empty()) return grpc::Status::OK;
+    const grpc::Status answer = answers_.front();
+    if (answers_.size() > 1 || answer.ok()) answers_.erase(answers_.begin());  // the last error repeats
+    return answer;
+  }
+  std::vector<v1::EpisodeReport> reports() const {
+    absl::MutexLock lock(&mu_);
+    return reports_;
+  }
+
+ private:
+  mutable absl::Mutex mu_;
+  std::vector<grpc::Status> answers_ ABSL_GUARDED_BY(mu_);
+  std::vector<v1::EpisodeReport> reports_ ABSL_GUARDED_BY(mu_);
+};
+
+std::vector<env::EpisodeRecord> Episodes(int n, double first_return) {
+  std::vector<env::EpisodeRecord> episodes(n);
+  for (int i = 0; i < n; ++i) episodes[i].episode_return = first_return + i;
+  return episodes;
+}
+
+// A report the learner cannot take (a refused token; a report it refuses)
+// ends the actor's run with one line naming the learner and what it refused;
+// it was dropped (INVALID_ARGUMENT) or retried for ever (UNAUTHENTICATED) before.
+TEST(RemoteReporter, ARefusedReportEndsTheRunWithOneLine) {
+  for (const grpc::Status& refusal : {grpc::Status(grpc::StatusCode::UNAUTHENTICATED, "bad token"),
+                                      grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "episode 0 has length -1")}) {
+    ScriptedReports learner({refusal});
+    FakeServer server(&learner);
+    const RemoteActorOptions o = QuickOptions();
+    Calls calls;
+    RemoteActorCounters counters;
+    RemoteReporter reporter(o, calls, counters, v1::LearnerService::NewStub(server.channel()));
+    const absl::Status s = reporter.Record(8, Episodes(1, 10.0));
+    EXPECT_EQ(static_cast<int>(s.code()), static_cast<int>(refusal.error_code())) << s;
+    EXPECT_NE(s.message().find("learner fake-learner:2 refused an episode report (8 env steps, 1 episodes)"),
+              std::string::npos)
+        << s;
+    EXPECT_NE(s.message().find(refusal.error_message()), std::string::npos) << s;
+    EXPECT_EQ(s.message().find('\n'), std::string::npos) << s;
+    EXPECT_EQ(learner.reports().size(), 1u);  // no retry
+  }
+}
+
+// A learner away: the report is retried with the next, which carries every
+// step and episode of both.
+TEST(RemoteReporter, WhatAnUnavailableLearnerMissedGoesWithTheNextReport) {
+  ScriptedReports learner({grpc::Status(grpc::StatusCode::UNAVAILABLE, "restarting")});
+  FakeServer server(&learner);
+  RemoteActorOptions o = QuickOptions();
+  o.report_every_ms = 1;
+  Calls calls;
+  RemoteActorCounters counters;
+  RemoteReporter reporter(o, calls, counters, v1::LearnerService::NewStub(server.channel()));
+  ASSERT_TRUE(reporter.Record(8, Episodes(2, 10.0)).ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(5));  // past report_every_ms
+  ASSERT_TRUE(reporter.Record(8, Episodes(1, 20.0)).ok());
+  const std::vector<v1::EpisodeReport> reports = learner.reports();
+  ASSERT_EQ(reports.size(), 2u);
+  EXPECT_EQ(reports[1].env_steps(), 16);
+  ASSERT_EQ(reports[1].episodes_size(), 3);
+  EXPECT_EQ(reports[1].episodes(0).episode_return(), 10.0);
+  EXPECT_EQ(reports[1].episodes(2).episode_return(), 20.0);
+  EXPECT_EQ(counters.env_steps.load(), 16);
+  EXPECT_EQ(counters.episodes.load(), 3);
+}
+
+// An evaluation's answer is retried while the learner is away, for up to a
+// minute; stopping the actor ends the wait at once (it slept through it before).
+TEST(RemoteReporter, AnEvaluationAnswerRetriedWhileTheLearnerIsAwayEndsWhenTheActorStops) {
+  ScriptedReports learner({grpc::Status(grpc::StatusCode::UNAVAILABLE, "away")});
+  FakeServer server(&learner);
+  const RemoteActorOptions o = QuickOptions();
+  Calls calls;
+  RemoteActorCounters counters;
+  RemoteReporter reporter(o, calls, counters, v1::LearnerService::NewStub(server.channel()));
+  std::future<absl::Status> answered =
+      std::async(std::launch::async, [&] { return reporter.RecordEvaluation(7, Episodes(3, 0.0)); });
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (learner.reports().size() < 3 && std::chrono::steady_clock::now() < deadline) std::this_thread::yield();
+  ASSERT_GE(learner.reports().size(), 3u);  // retried
+  EXPECT_EQ(learner.reports()[0].evaluation_id(), 7);
+  calls.Halt();
+  ASSERT_EQ(answered.wait_for(std::chrono::seconds(10)), std::future_status::ready);
+  EXPECT_TRUE(absl::IsCancelled(answered.get()));
 }
 
 }  // namespace
