@@ -1,7 +1,6 @@
 // `desac actor`: one actor process of the distributed service.
 #include <unistd.h>
 
-#include <atomic>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -52,10 +51,8 @@ int Run(ActorFlags& f) {
   if (f.id_from_hostname) f.actor.core.id = IdFromHostname();
   f.actor.core.env_step_cost_sleeps = f.cost_mode == "sleep";
   const rpc::RemoteActorOptions& options = f.actor;
-  std::atomic<rpc::RemoteActor*> running{nullptr};
-  StopOnSignal stop_on_signal([&] {
-    if (rpc::RemoteActor* a = running.load()) a->Stop();
-  });
+  StopTarget<rpc::RemoteActor> running;
+  StopOnSignal stop_on_signal([&] { running.With([](rpc::RemoteActor& a) { a.Stop(); }); });
   if (auto s = options.Validate(); !s.ok()) return ReportError("actor", s);
   rpc::RemoteActor actor(options);
   absl::StatusOr<std::unique_ptr<rpc::Metrics>> metrics = StartMetrics("actor", f.metrics_listen);
@@ -66,10 +63,10 @@ int Run(ActorFlags& f) {
                options.core.env_step_cost_us > 0
                    ? fmt::format(", {} us {} per env step", options.core.env_step_cost_us, f.cost_mode)
                    : std::string());
-  running.store(&actor);
+  running.Set(&actor);
   if (stop_on_signal.signal() != 0) actor.Stop();
   const absl::Status status = actor.Run();
-  running.store(nullptr);
+  running.Clear();
   const rpc::RemoteActorCounters& c = actor.counters();
   if (!status.ok()) {
     std::cerr << "desac actor " << options.core.id << ": error: " << status.message() << "\n";

@@ -1,6 +1,5 @@
 // `desac learner`: the learner of the distributed service. Batches come from a
 // replay server; policy publications go to subscribed actors.
-#include <atomic>
 #include <chrono>
 #include <iostream>
 #include <memory>
@@ -38,11 +37,11 @@ int Run(LearnerFlags& f) {
   absl::StatusOr<rpc::ServerSecurity> security = ServerSecurityOf(f.security);
   if (!security.ok()) return ReportError("learner", security.status());
   f.server.security = *security;
-  std::atomic<job::Trainer*> running{nullptr};
-  std::atomic<rpc::RemoteSampler*> contacting{nullptr};
+  StopTarget<job::Trainer> running;
+  StopTarget<rpc::RemoteSampler> contacting;
   StopOnSignal stop_on_signal([&] {
-    if (job::Trainer* t = running.load()) t->Stop();
-    if (rpc::RemoteSampler* s = contacting.load()) s->Close();
+    running.With([](job::Trainer& t) { t.Stop(); });
+    contacting.With([](rpc::RemoteSampler& s) { s.Close(); });
   });
   const TrainingFlags training = ResolveResume(f.training);
   const bool resume = !training.resume.empty();
@@ -68,10 +67,10 @@ int Run(LearnerFlags& f) {
   if (!sampler.ok()) return ReportError("learner", sampler.status());
   // Nothing is written before the replay has answered: a refused token leaves
   // no run directory that would block the rerun with the right one.
-  contacting.store(sampler->get());
+  contacting.Set(sampler->get());
   if (stop_on_signal.signal() != 0) (*sampler)->Close();
   const absl::Status contact = (*sampler)->AwaitContact();
-  contacting.store(nullptr);
+  contacting.Clear();
   if (absl::IsCancelled(contact)) {
     spdlog::info("desac learner: stopped by signal before the replay answered; nothing written");
     return f.stopped_exit_code;
@@ -108,10 +107,10 @@ int Run(LearnerFlags& f) {
   spdlog::info("desac learner: listening on {}:{}; {}, batches from replay {}, writing {}{}",
                f.server.listen.substr(0, f.server.listen.rfind(':')), port, RunSummary(o), f.replay, out,
                resume ? " (resumed)" : "");
-  running.store(trainer->get());
+  running.Set(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();
   const absl::Status status = (*trainer)->Run(PrintProgress, PrintEvaluation);
-  running.store(nullptr);
+  running.Clear();
   // Let subscribed actors read the final publication before the server goes.
   if (stop_on_signal.signal() == 0) {
     (void)server->WaitUntilNoSubscribers(std::chrono::steady_clock::now() + rpc::kFinalPublicationWait);

@@ -1,5 +1,4 @@
 // `desac train`: the embedded training job, everything in one process.
-#include <atomic>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -25,10 +24,8 @@ struct TrainFlags {
 
 int Run(const TrainFlags& f) {
   // First, before any thread exists, so that every thread blocks the signals.
-  std::atomic<job::Trainer*> running{nullptr};
-  StopOnSignal stop_on_signal([&] {
-    if (job::Trainer* t = running.load()) t->Stop();
-  });
+  StopTarget<job::Trainer> running;
+  StopOnSignal stop_on_signal([&] { running.With([](job::Trainer& t) { t.Stop(); }); });
   const TrainingFlags training = ResolveResume(f.training);
   const bool resume = !training.resume.empty();
   absl::StatusOr<job::TrainOptions> options = RunOptions(training, [](job::TrainOptions*) {});
@@ -65,10 +62,10 @@ int Run(const TrainFlags& f) {
   const job::TrainOptions& o = (*trainer)->options();
   spdlog::info("desac train: {}, {} actor thread(s) x {} envs, writing {}{}", RunSummary(o), o.actor_threads,
                o.envs_per_actor, out, resume ? " (resumed)" : "");
-  running.store(trainer->get());
+  running.Set(trainer->get());
   if (stop_on_signal.signal() != 0) (*trainer)->Stop();  // arrived while setting up
   const absl::Status status = (*trainer)->Run(PrintProgress, PrintEvaluation);
-  running.store(nullptr);
+  running.Clear();
   if (!status.ok()) return ReportError("train", status);
   if (stop_on_signal.signal() != 0) {
     spdlog::info(

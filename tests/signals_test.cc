@@ -2,9 +2,11 @@
 // the process at once even while the callback hangs.
 #include "cli/signals.h"
 
+#include <atomic>
 #include <csignal>
 #include <thread>
 
+#include "absl/synchronization/notification.h"
 #include "gtest/gtest.h"
 
 namespace desac::cli {
@@ -41,6 +43,40 @@ TEST(StopOnSignal, OneSignalRunsTheCallbackOnce) {
     EXPECT_EQ(stop.signal(), SIGINT);
   }  // joins the callback's thread
   EXPECT_EQ(calls.load(), 1);
+}
+
+// The signal's stop and main's Clear exclude each other: a Clear while a stop
+// runs returns only after it, and after Clear no stop reaches the target.
+TEST(StopTarget, ClearWaitsForAStopInProgressAndNoStopComesAfterIt) {
+  struct Target {
+    std::atomic<int> stops{0};
+    absl::Notification entered, release;
+  } target;
+  StopTarget<Target> slot;
+  slot.Set(&target);
+  std::thread signal([&] {
+    slot.With([](Target& t) {
+      t.entered.Notify();
+      t.release.WaitForNotification();
+      ++t.stops;
+    });
+  });
+  target.entered.WaitForNotification();
+  std::atomic<bool> cleared{false};
+  std::thread main_thread([&] {
+    slot.Clear();
+    cleared = true;
+  });
+  // A Clear that did not wait would be done well within this.
+  EXPECT_FALSE(absl::Notification().WaitForNotificationWithTimeout(absl::Milliseconds(200)));
+  EXPECT_FALSE(cleared.load());
+  target.release.Notify();
+  main_thread.join();
+  signal.join();
+  EXPECT_TRUE(cleared.load());
+  EXPECT_EQ(target.stops.load(), 1);
+  slot.With([](Target& t) { ++t.stops; });  // after Clear: nothing
+  EXPECT_EQ(target.stops.load(), 1);
 }
 
 }  // namespace
