@@ -17,15 +17,20 @@ if [ -z "$clang" ]; then
   exit 1
 fi
 pattern='ABSL_(GUARDED_BY|EXCLUSIVE_LOCKS_REQUIRED|LOCKS_EXCLUDED)'
+# A header is checked through its .cc, or by itself where it has none (a
+# header-only class: skipping those left rpc/remote_transition_sink.h unchecked).
 mapfile -t files < <({
   grep -lE "$pattern" -- */*.cc
-  grep -lE "$pattern" -- */*.h | sed 's/\.h$/.cc/'
+  for h in $(grep -lE "$pattern" -- */*.h); do
+    if [ -f "${h%.h}.cc" ]; then echo "${h%.h}.cc"; else echo "$h"; fi
+  done
 } | grep -v '^build\|^tests/' | sort -u)
 status=0
 for f in "${files[@]}"; do
-  [ -f "$f" ] || continue
+  language=()
+  [ "${f##*.}" = h ] && language=(-x c++)
   if ! "$clang" -std=c++17 -fsyntax-only -Wthread-safety -Werror=thread-safety -Wno-unknown-warning-option \
-      -I. -I"$build/proto" -isystem /usr/include/eigen3 "$f"; then
+      -Wno-pragma-once-outside-header -I. -I"$build/proto" -isystem /usr/include/eigen3 "${language[@]}" "$f"; then
     status=1
   fi
 done
