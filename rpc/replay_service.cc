@@ -492,12 +492,11 @@ absl::StatusOr<std::unique_ptr<ReplayServer>> ReplayServer::BuildAndStart(const 
 }
 
 void ReplayServer::Stop() {
-  absl::MutexLock lock(&mu_);
-  if (stopped_) return;
-  stopped_ = true;
-  buffer_->Close();  // waiting calls end at once (CANCELLED)
-  server_->Shutdown(std::chrono::system_clock::now() + kShutdownGrace);
-  if (checkpointer_ != nullptr) checkpointer_->Stop();
+  absl::call_once(stopped_, [this] {
+    buffer_->Close();  // waiting calls end at once (CANCELLED)
+    server_->Shutdown(std::chrono::system_clock::now() + kShutdownGrace);
+    if (checkpointer_ != nullptr) checkpointer_->Stop();
+  });
 }
 
 void ReplayServer::Wait() { server_->Wait(); }

@@ -10,9 +10,8 @@
 #include <memory>
 #include <string>
 
-#include "absl/base/thread_annotations.h"
+#include "absl/base/call_once.h"
 #include "absl/status/statusor.h"
-#include "absl/synchronization/mutex.h"
 #include "replay/checkpoint.h"
 #include "replay/replay_buffer.h"
 #include "rpc/auth.h"
@@ -89,8 +88,10 @@ class ReplayServer {
   std::unique_ptr<ReplayServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;  // after service_: goes first
   int port_ = 0;
-  absl::Mutex mu_;
-  bool stopped_ ABSL_GUARDED_BY(mu_) = false;
+  // Stop's work runs once; a concurrent Stop waits for it to finish (so the
+  // caller may destroy the server after), without a lock held across the
+  // buffer's completion callbacks, gRPC's shutdown and the checkpoint write.
+  absl::once_flag stopped_;
 };
 
 }  // namespace desac::rpc
