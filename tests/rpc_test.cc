@@ -773,6 +773,10 @@ TEST_F(ReplayServerTls, AWatchingClientStillChecksTheServersName) {
     auto stub = v1::ReplayService::NewStub(MakeChannel(address, watching, args));
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    // The watcher loads its files on a thread of its own: a handshake before
+    // its first load fails (UNAVAILABLE, as seen once in CI under load), and
+    // the callers retry that; a name it accepts must get through by the deadline.
+    context.set_wait_for_ready(expected == grpc::StatusCode::OK);
     v1::ReplayInfo info;
     EXPECT_EQ(stub->Info(&context, v1::InfoRequest{}, &info).error_code(), expected) << name;
   }
