@@ -19,14 +19,25 @@
 
 namespace desac::rpc {
 
+// A message over a size limit: gRPC's own check of --max-message-bytes
+// ("Received message larger than max (N vs. M)", "Sent message larger than
+// max"). The one RESOURCE_EXHAUSTED no retry can change.
+inline bool TooLarge(const grpc::Status& s) {
+  return s.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED &&
+         s.error_message().find("larger than max") != std::string::npos;
+}
+
 // Whether a failed call can succeed if tried again: the server is away or
-// slow (UNAVAILABLE, DEADLINE_EXCEEDED, a reset stream), not refusing what it
-// was sent or who sent it (INVALID_ARGUMENT, RESOURCE_EXHAUSTED,
-// UNAUTHENTICATED, PERMISSION_DENIED, UNIMPLEMENTED, FAILED_PRECONDITION, ...).
+// slow (UNAVAILABLE, DEADLINE_EXCEEDED, a reset stream) or over a quota that
+// frees up (RESOURCE_EXHAUSTED: --max-calls, --max-in-flight-bytes; gRPC's
+// status guide: retry with backoff), not refusing what it was sent or who
+// sent it (a message TooLarge, INVALID_ARGUMENT, UNAUTHENTICATED,
+// PERMISSION_DENIED, UNIMPLEMENTED, FAILED_PRECONDITION, ...).
 inline bool Retryable(const grpc::Status& s) {
   switch (s.error_code()) {
-    case grpc::StatusCode::INVALID_ARGUMENT:
     case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return !TooLarge(s);
+    case grpc::StatusCode::INVALID_ARGUMENT:
     case grpc::StatusCode::UNAUTHENTICATED:
     case grpc::StatusCode::PERMISSION_DENIED:
     case grpc::StatusCode::UNIMPLEMENTED:

@@ -89,7 +89,7 @@ class RemoteTransitionSink final : public actor::TransitionSink {
             CallError("replay " + o_.replay,
                       fmt::format("a chunk of {} transitions ({} bytes)", chunk.size(), message_.ByteSizeLong()),
                       status, o_.security.tls.ClientOn());
-        if (status.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) return stop;
+        if (!TooLarge(status)) return stop;
         return absl::FailedPreconditionError(
             fmt::format("{}; lower --chunk below the replay's --max-message-bytes", std::string(stop.message())));
       }

@@ -222,6 +222,37 @@ TEST(RemoteTransitionSink, ARefusedTokenEndsThePutWithOneLineAndNoRetry) {
   EXPECT_EQ(counters.transitions_sent.load(), 0);
 }
 
+// RESOURCE_EXHAUSTED has two meanings: a quota that frees up (the replay's
+// --max-calls or --max-in-flight-bytes) is retried like an outage and the
+// chunk goes in; a message over the size limit is final, with what to change.
+TEST(RemoteTransitionSink, AQuotaIsRetriedAndAMessageTooLargeIsFinal) {
+  {
+    ScriptedReplay replay({{0, grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                                            "replay: 256 calls open, its limit (--max-calls); try again later")}});
+    FakeServer server(&replay);
+    const RemoteActorOptions o = QuickOptions();
+    Calls calls;
+    RemoteActorCounters counters;
+    RemoteTransitionSink sink(o, calls, counters, v1::ReplayService::NewStub(server.channel()));
+    const absl::Status s = sink.Put(testing::RandomTransitions(8, 1));
+    EXPECT_TRUE(s.ok()) << s;
+    sink.Finish();
+    EXPECT_EQ(replay.sequences(), (std::vector<std::vector<int64_t>>{{1}, {1}}));  // refused, then resent
+    EXPECT_EQ(counters.transitions_sent.load(), 8);
+  }
+  ScriptedReplay replay(
+      {{0, grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "Received message larger than max (20000 vs. 4096)")}});
+  FakeServer server(&replay);
+  const RemoteActorOptions o = QuickOptions();
+  Calls calls;
+  RemoteActorCounters counters;
+  RemoteTransitionSink sink(o, calls, counters, v1::ReplayService::NewStub(server.channel()));
+  const absl::Status s = sink.Put(testing::RandomTransitions(8, 1));
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
+  EXPECT_NE(s.message().find("lower --chunk below the replay's --max-message-bytes"), std::string::npos) << s;
+  EXPECT_EQ(replay.sequences().size(), 1u);  // no retry
+}
+
 // The weights stream: the first publication gives the network; after a
 // dropped call the source asks for what is newer than the version it acts
 // with, keeps its instance id, and ignores a version older than it holds.
