@@ -226,31 +226,38 @@ TEST(RemoteTransitionSink, ARefusedTokenEndsThePutWithOneLineAndNoRetry) {
 // --max-calls or --max-in-flight-bytes) is retried like an outage and the
 // chunk goes in; a message over the size limit is final, with what to change.
 TEST(RemoteTransitionSink, AQuotaIsRetriedAndAMessageTooLargeIsFinal) {
-  {
-    ScriptedReplay replay({{0, grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                                            "replay: 256 calls open, its limit (--max-calls); try again later")}});
+  struct Outcome {
+    absl::Status put;
+    std::vector<std::vector<int64_t>> sequences;
+    int64_t sent = 0;
+  };
+  // One chunk put to a replay whose first Insert call ends with `refusal`.
+  const auto put_through = [](const std::string& refusal) {
+    ScriptedReplay replay({{0, grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, refusal)}});
     FakeServer server(&replay);
     const RemoteActorOptions o = QuickOptions();
     Calls calls;
     RemoteActorCounters counters;
-    RemoteTransitionSink sink(o, calls, counters, v1::ReplayService::NewStub(server.channel()));
-    const absl::Status s = sink.Put(testing::RandomTransitions(8, 1));
-    EXPECT_TRUE(s.ok()) << s;
-    sink.Finish();
-    EXPECT_EQ(replay.sequences(), (std::vector<std::vector<int64_t>>{{1}, {1}}));  // refused, then resent
-    EXPECT_EQ(counters.transitions_sent.load(), 8);
-  }
-  ScriptedReplay replay(
-      {{0, grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "Received message larger than max (20000 vs. 4096)")}});
-  FakeServer server(&replay);
-  const RemoteActorOptions o = QuickOptions();
-  Calls calls;
-  RemoteActorCounters counters;
-  RemoteTransitionSink sink(o, calls, counters, v1::ReplayService::NewStub(server.channel()));
-  const absl::Status s = sink.Put(testing::RandomTransitions(8, 1));
-  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
-  EXPECT_NE(s.message().find("lower --chunk below the replay's --max-message-bytes"), std::string::npos) << s;
-  EXPECT_EQ(replay.sequences().size(), 1u);  // no retry
+    Outcome out;
+    {
+      RemoteTransitionSink sink(o, calls, counters, v1::ReplayService::NewStub(server.channel()));
+      out.put = sink.Put(testing::RandomTransitions(8, 1));
+      if (out.put.ok()) sink.Finish();
+    }
+    out.sequences = replay.sequences();
+    out.sent = counters.transitions_sent.load();
+    return out;
+  };
+  const Outcome quota = put_through("replay: 256 calls open, its limit (--max-calls); try again later");
+  EXPECT_TRUE(quota.put.ok()) << quota.put;
+  EXPECT_EQ(quota.sequences, (std::vector<std::vector<int64_t>>{{1}, {1}}));  // refused, then resent
+  EXPECT_EQ(quota.sent, 8);
+  const Outcome too_large = put_through("Received message larger than max (20000 vs. 4096)");
+  EXPECT_EQ(too_large.put.code(), absl::StatusCode::kFailedPrecondition) << too_large.put;
+  EXPECT_NE(too_large.put.message().find("lower --chunk below the replay's --max-message-bytes"), std::string::npos)
+      << too_large.put;
+  EXPECT_EQ(too_large.sequences.size(), 1u);  // no retry
+  EXPECT_EQ(too_large.sent, 0);
 }
 
 // The weights stream: the first publication gives the network; after a
