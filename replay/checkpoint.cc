@@ -72,7 +72,7 @@ ReplayCheckpointer::~ReplayCheckpointer() { Stop(); }
 namespace {
 
 // "1.1 MB", "20.4 kB".
-std::string Megabytes(double bytes) {
+std::string SizeText(double bytes) {
   return bytes >= 1e6 ? fmt::format("{:.1f} MB", bytes / 1e6) : fmt::format("{:.1f} kB", bytes / 1e3);
 }
 
@@ -80,15 +80,14 @@ std::string Megabytes(double bytes) {
 
 // Why a checkpoint may not fit: each is written beside the one it replaces.
 std::string ReplayCheckpointer::SpaceNeeded(const ReplayInfo& taken, size_t snapshot_bytes) const {
-  std::error_code ec;
-  const uintmax_t old_bytes = std::filesystem::file_size(path_, ec);
-  const std::filesystem::space_info space = std::filesystem::space(options_.dir, ec);
-  const std::string free_text = ec ? std::string("unknown") : Megabytes(static_cast<double>(space.available));
+  std::error_code no_previous, no_space_info;
+  const uintmax_t old_bytes = std::filesystem::file_size(path_, no_previous);
+  const std::filesystem::space_info space = std::filesystem::space(options_.dir, no_space_info);
   // A snapshot grows with the rows it holds: a full buffer's, from this one's bytes per row.
   const std::string full =
       taken.size > 0 && taken.capacity > taken.size
           ? fmt::format(" (a full buffer's, {} transitions: about {})", taken.capacity,
-                        Megabytes(static_cast<double>(snapshot_bytes) * taken.capacity / taken.size))
+                        SizeText(static_cast<double>(snapshot_bytes) * taken.capacity / taken.size))
           : "";
   int64_t unacknowledged;
   {
@@ -99,9 +98,9 @@ std::string ReplayCheckpointer::SpaceNeeded(const ReplayInfo& taken, size_t snap
       "a checkpoint is written beside the one it replaces, so {} needs room for this one, {}{}, beside the "
       "previous one, {}: {} free; the {} transitions inserted since the previous one are not acknowledged until "
       "one is written (their actors keep them)",
-      options_.dir, Megabytes(static_cast<double>(snapshot_bytes)), full,
-      ec || old_bytes == static_cast<uintmax_t>(-1) ? std::string("none") : Megabytes(static_cast<double>(old_bytes)),
-      free_text, unacknowledged);
+      options_.dir, SizeText(static_cast<double>(snapshot_bytes)), full,
+      no_previous ? std::string("none") : SizeText(static_cast<double>(old_bytes)),
+      no_space_info ? std::string("unknown") : SizeText(static_cast<double>(space.available)), unacknowledged);
 }
 
 void ReplayCheckpointer::Loop() {

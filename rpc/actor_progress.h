@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <optional>
 #include <thread>
 
 #include "absl/synchronization/mutex.h"
@@ -43,7 +44,7 @@ class ActorProgress {
     Clock::time_point logged_at = Clock::now(), next_log = logged_at + log_every;
     int64_t logged_steps = counters_.env_steps.load();
     Clock::time_point next_wait_line = Clock::time_point::max();
-    int64_t block_seen = -1;  // the `since` of the block last seen, as ticks
+    std::optional<Clock::time_point> seen_since;  // of the block last seen
     while (true) {
       const Clock::time_point wake = std::min(next_log, std::min(next_wait_line, Clock::now() + kPoll));
       {
@@ -54,9 +55,9 @@ class ActorProgress {
       const std::optional<Calls::BlockedOn> blocked = calls_.blocked_on();
       if (!blocked) {
         next_wait_line = Clock::time_point::max();
-        block_seen = -1;
-      } else if (blocked->since.time_since_epoch().count() != block_seen) {
-        block_seen = blocked->since.time_since_epoch().count();
+        seen_since.reset();
+      } else if (seen_since != blocked->since) {
+        seen_since = blocked->since;
         next_wait_line = blocked->since + kWaitLogEvery;
       }
       if (blocked && now >= next_wait_line) {

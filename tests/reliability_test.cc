@@ -394,7 +394,13 @@ TEST(Reliability, AReplayWhoseCheckpointsFailRecoversWhenOneCanBeWrittenAgain) {
   EXPECT_TRUE(WaitUntil([&] { return Info(*stub).checkpoint_age_seconds() < 0.5; }, seconds(30)));
   EXPECT_TRUE(WaitUntil([&] { return stored() > stored_while_blocked; }, seconds(30))) << ReadFile(dir + "/actor.log");
 
+  const int64_t failures = Occurrences(ReadFile(dir + "/replay.log"), "checkpoint not written");
   std::filesystem::create_directories(blocker + "/x");
+  // A periodic checkpoint fails again and rows come in after it, so the final one has some to leave unacknowledged.
+  ASSERT_TRUE(WaitUntil([&] { return Occurrences(ReadFile(dir + "/replay.log"), "checkpoint not written") > failures; },
+                        seconds(30)));
+  const int64_t inserted_after_failure = Info(*stub).inserted();
+  ASSERT_TRUE(WaitUntil([&] { return Info(*stub).inserted() > inserted_after_failure; }, seconds(30)));
   replay.Signal(SIGTERM);
   EXPECT_EQ(replay.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
   const std::string log = ReadFile(dir + "/replay.log");
