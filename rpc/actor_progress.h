@@ -44,7 +44,7 @@ class ActorProgress {
     Clock::time_point logged_at = Clock::now(), next_log = logged_at + log_every;
     int64_t logged_steps = counters_.env_steps.load();
     Clock::time_point next_wait_line = Clock::time_point::max();
-    std::optional<Clock::time_point> seen_since;  // of the block last seen
+    Clock::time_point seen_since = Clock::time_point::min();  // of the block last seen; min: none
     while (true) {
       const Clock::time_point wake = std::min(next_log, std::min(next_wait_line, Clock::now() + kPoll));
       {
@@ -55,7 +55,7 @@ class ActorProgress {
       const std::optional<Calls::BlockedOn> blocked = calls_.blocked_on();
       if (!blocked) {
         next_wait_line = Clock::time_point::max();
-        seen_since.reset();
+        seen_since = Clock::time_point::min();
       } else if (seen_since != blocked->since) {
         seen_since = blocked->since;
         next_wait_line = blocked->since + kWaitLogEvery;

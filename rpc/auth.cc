@@ -209,8 +209,9 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const Cli
   // connect timeout) can keep a client started before its server waiting many
   // seconds after the server is up (scripts/reconnect-delay.py measures it); the
   // callers' retries are 100 ms doubling to 1 s, and so are the channel's.
+  // gRPC's "min reconnect backoff" is the connect timeout, not a backoff.
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, kReconnectFirstMs);
-  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, kReconnectFirstMs);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, kConnectTimeoutMs);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, kReconnectMaxMs);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, kClientKeepaliveMs);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, kClientKeepaliveMs);

@@ -104,6 +104,12 @@ inline constexpr int kReconnectFirstMs = 100, kReconnectMaxMs = 1'000;
 // a partition or a frozen server fails the calls (and is logged) within
 // about 2 x this, instead of when it heals. Servers accept pings this often.
 inline constexpr int kClientKeepaliveMs = 5'000;
+// Every connection attempt (TCP, TLS and HTTP/2 handshakes) is given at least
+// this long before the channel gives up on it and backs off. gRPC reads this
+// from its "min reconnect backoff"; at the 100 ms we once set there, every
+// attempt over a link with a round trip longer than its backoff timed out
+// (each one an outage in the logs): six of them over a 2 s round trip.
+inline constexpr int kConnectTimeoutMs = 5'000;
 
 // gRPC's client channels make progress on a connection attempt that no call
 // is polling only from a backup poller, every 5 s by default: a client

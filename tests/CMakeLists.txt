@@ -44,7 +44,7 @@ desac_test(desac_learning_test learning
 
 desac_test(desac_rpc_test unit
   SOURCES rpc_test.cc learner_service_test.cc dashboard_test.cc
-  DEPS desac_rpc nlohmann_json::nlohmann_json)
+  DEPS desac_rpc desac_fault_proxy nlohmann_json::nlohmann_json)
 target_compile_definitions(desac_rpc_test PRIVATE DESAC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 desac_test(desac_actor_transport_test unit

@@ -5,7 +5,10 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
+#include <signal.h>
+#include <spawn.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -177,6 +180,30 @@ TEST(FaultProxy, ResetAllResetsEveryOpenConnectionAndNewOnesWork) {
   EXPECT_EQ(ReadBytes(again, 1, milliseconds(10'000)), "b");
   EXPECT_EQ(proxy.connections_accepted(), 2);
   close(again);
+}
+
+// A process started while a connection is open (plainly, inheriting what it
+// may) holds none of the proxy's sockets, so the reset still reaches the
+// client. The proxy's sockets were once inheritable: the reliability test's
+// actors, started after the learner connected, kept its connection open
+// through every reset and the learner saw nothing until its keepalive.
+TEST(FaultProxy, AResetReachesTheClientThoughAProcessWasStartedMeanwhile) {
+  EchoServer echo;
+  FaultProxy proxy(echo.address());
+  const int fd = Connect(proxy.address());
+  SendAll(fd, "a");
+  ASSERT_EQ(ReadBytes(fd, 1, milliseconds(10'000)), "a");
+  pid_t child = -1;
+  char sleep_binary[] = "/bin/sleep", seconds[] = "30";
+  char* argv[] = {sleep_binary, seconds, nullptr};
+  ASSERT_EQ(posix_spawn(&child, sleep_binary, nullptr, nullptr, argv, environ), 0);
+  proxy.ResetAll();
+  int error = -1;
+  EXPECT_EQ(ReadBytes(fd, 1, milliseconds(5'000), &error), "");
+  EXPECT_EQ(error, ECONNRESET);
+  kill(child, SIGKILL);
+  waitpid(child, nullptr, 0);
+  close(fd);
 }
 
 }  // namespace

@@ -291,6 +291,8 @@ TEST(Reliability, UnderDelayAndResetsNothingIsLostOrStoredTwiceAndEachOutageIsOn
   const std::string sampling = "replay " + for_learner.address() + " (sampling)";
   EXPECT_EQ(Occurrences(learner_log, sampling + " unavailable"), kResets) << learner_log;
   EXPECT_EQ(Occurrences(learner_log, sampling + " reachable again"), kResets) << learner_log;
+  // Each outage was the reset itself, not a silent connection its keepalive found later.
+  EXPECT_EQ(Occurrences(learner_log, "keepalive watchdog timeout"), 0) << learner_log;
   replay.Signal(SIGTERM);
   EXPECT_EQ(replay.Wait(seconds(30)), 0) << ReadFile(dir + "/replay.log");
 }

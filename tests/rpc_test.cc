@@ -25,6 +25,7 @@
 #include "rpc/replay_service.h"
 #include "rpc/step_budget.h"
 #include "tests/support/child_process.h"
+#include "tests/support/fault_proxy.h"
 #include "tests/support/health.h"
 #include "tests/support/insert_all.h"
 #include "tests/support/random_transitions.h"
@@ -433,6 +434,23 @@ TEST_F(ReplayServerTest, ServesTheStandardHealthService) {
   bool serving = false;
   ASSERT_TRUE(testing::HealthCheck(channel_, &serving).ok());
   EXPECT_TRUE(serving);
+}
+
+// A link with a 2 s round trip (the proxy delays each way 1 s): a channel of
+// ours connects on its first attempt and its call is answered. With the
+// connect timeout at the first reconnect backoff (100 ms), attempts timed out
+// until the backoff outgrew the handshake: six connections here.
+TEST_F(ReplayServerTest, AChannelConnectsAcrossALinkWithASecondsLongRoundTrip) {
+  testing::FaultProxy proxy(fmt::format("127.0.0.1:{}", server_->port()));
+  proxy.SetDelay(std::chrono::milliseconds(1000));
+  auto stub = v1::ReplayService::NewStub(MakeChannel(proxy.address(), {}, grpc::ChannelArguments()));
+  grpc::ClientContext context;
+  context.set_wait_for_ready(true);
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(12));
+  v1::ReplayInfo info;
+  const grpc::Status status = stub->Info(&context, v1::InfoRequest{}, &info);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(proxy.connections_accepted(), 1);
 }
 
 // With a token, every ReplayService call without it or with another is

@@ -1,5 +1,6 @@
-// Real child processes for tests: output to a log file, killed (SIGKILL) and
-// reaped by the destructor if still running, so no test leaves one behind.
+// Real child processes for tests: output to a log file, no other descriptor
+// of the test's, killed (SIGKILL) and reaped by the destructor if still
+// running, so no test leaves one behind.
 #pragma once
 
 #include <fcntl.h>
@@ -30,6 +31,9 @@ class ChildProcess {
     posix_spawn_file_actions_init(&actions);
     posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     posix_spawn_file_actions_adddup2(&actions, 1, 2);
+    // The child gets none of the test's other descriptors: a socket it held
+    // open would outlive the test's close (no reset, no end of stream).
+    posix_spawn_file_actions_addclosefrom_np(&actions, 3);
     EXPECT_EQ(posix_spawn(&pid_, binary.c_str(), &actions, nullptr, argv.data(), environ), 0);
     posix_spawn_file_actions_destroy(&actions);
   }

@@ -64,7 +64,9 @@ FaultProxy::FaultProxy(const std::string& target) {
   if (colon == std::string::npos) Die("FaultProxy: target is not HOST:PORT");
   target_host_ = target.substr(0, colon);
   target_port_ = std::atoi(target.c_str() + colon + 1);
-  listen_fd_ = socket(AF_INET, SOCK_STREAM, 0);
+  // Close-on-exec, like every socket here: a process the test starts must not
+  // hold a copy, or closing ours sends no reset.
+  listen_fd_ = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (listen_fd_ < 0) Die("FaultProxy: socket");
   sockaddr_in a{};
   a.sin_family = AF_INET;
@@ -152,9 +154,9 @@ void FaultProxy::Accept() {
     Reap(/*all=*/false);
     pollfd p{listen_fd_, POLLIN, 0};
     if (poll(&p, 1, kPollMs) <= 0) continue;
-    const int client = accept(listen_fd_, nullptr, nullptr);
+    const int client = accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
     if (client < 0) continue;
-    const int server = socket(AF_INET, SOCK_STREAM, 0);
+    const int server = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
     sockaddr_in a{};
     a.sin_family = AF_INET;
     a.sin_port = htons(static_cast<uint16_t>(target_port_));
