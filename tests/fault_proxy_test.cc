@@ -164,30 +164,11 @@ TEST(FaultProxy, ABlackholeHoldsEverythingUntilItEndsThenDeliversIt) {
   close(late);
 }
 
+// Also when a process was started (plainly, inheriting what it may) while
+// the connection was open: it holds none of the proxy's sockets. They were
+// once inheritable: the reliability test's actors, started after the learner
+// connected, kept its connection open through every reset.
 TEST(FaultProxy, ResetAllResetsEveryOpenConnectionAndNewOnesWork) {
-  EchoServer echo;
-  FaultProxy proxy(echo.address());
-  const int fd = Connect(proxy.address());
-  SendAll(fd, "a");
-  ASSERT_EQ(ReadBytes(fd, 1, milliseconds(10'000)), "a");
-  proxy.ResetAll();
-  int error = -1;
-  EXPECT_EQ(ReadBytes(fd, 1, milliseconds(10'000), &error), "");
-  EXPECT_EQ(error, ECONNRESET);
-  close(fd);
-  const int again = Connect(proxy.address());
-  SendAll(again, "b");
-  EXPECT_EQ(ReadBytes(again, 1, milliseconds(10'000)), "b");
-  EXPECT_EQ(proxy.connections_accepted(), 2);
-  close(again);
-}
-
-// A process started while a connection is open (plainly, inheriting what it
-// may) holds none of the proxy's sockets, so the reset still reaches the
-// client. The proxy's sockets were once inheritable: the reliability test's
-// actors, started after the learner connected, kept its connection open
-// through every reset and the learner saw nothing until its keepalive.
-TEST(FaultProxy, AResetReachesTheClientThoughAProcessWasStartedMeanwhile) {
   EchoServer echo;
   FaultProxy proxy(echo.address());
   const int fd = Connect(proxy.address());
@@ -199,11 +180,16 @@ TEST(FaultProxy, AResetReachesTheClientThoughAProcessWasStartedMeanwhile) {
   ASSERT_EQ(posix_spawn(&child, sleep_binary, nullptr, nullptr, argv, environ), 0);
   proxy.ResetAll();
   int error = -1;
-  EXPECT_EQ(ReadBytes(fd, 1, milliseconds(5'000), &error), "");
+  EXPECT_EQ(ReadBytes(fd, 1, milliseconds(10'000), &error), "");
   EXPECT_EQ(error, ECONNRESET);
   kill(child, SIGKILL);
   waitpid(child, nullptr, 0);
   close(fd);
+  const int again = Connect(proxy.address());
+  SendAll(again, "b");
+  EXPECT_EQ(ReadBytes(again, 1, milliseconds(10'000)), "b");
+  EXPECT_EQ(proxy.connections_accepted(), 2);
+  close(again);
 }
 
 }  // namespace
