@@ -5,5 +5,6 @@ int main(int argc, char** argv) {
   using namespace desac::cli;
   return RunApp(argc, argv,
                 {AddTrainCommand, AddEvalCommand, AddEnvCommand, AddPlotCommand, AddExportCommand, AddReplayCommand,
-                 AddLearnerCommand, AddActorCommand, AddStatusCommand, AddCompareCommand, AddDashboardCommand});
+                 AddLearnerCommand, AddActorCommand, AddStatusCommand, AddCompareCommand, AddEndpointCommand,
+                 AddDashboardCommand});
 }

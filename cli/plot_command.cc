@@ -1,8 +1,5 @@
 // `desac plot`: the paper's figures and training curves as PNG files, drawn by
 // gnuplot from data files written beside them (so a figure can be redrawn).
-#include <spawn.h>
-#include <sys/wait.h>
-
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -15,6 +12,7 @@
 #include <vector>
 
 #include "cli/command.h"
+#include "cli/gnuplot.h"
 #include "eval/figures.h"
 #include "fmt/format.h"
 #include "job/periodic_eval.h"
@@ -22,8 +20,6 @@
 #include "job/train_status.h"
 #include "model/agent.h"
 #include "nlohmann/json.hpp"
-
-extern char** environ;
 
 namespace desac::cli {
 namespace {
@@ -56,33 +52,6 @@ void WritePaths(const std::vector<std::vector<std::pair<float, float>>>& paths, 
     for (const auto& [x, y] : path) data << x << " " << y << "\n";
     data << "\n\n";
   }
-}
-
-// Runs gnuplot on `script`; Unavailable if it cannot.
-absl::Status RunGnuplot(const std::string& script) {
-  std::string gnuplot = "gnuplot", path = script;
-  char* argv[] = {gnuplot.data(), path.data(), nullptr};
-  pid_t pid;
-  if (posix_spawnp(&pid, "gnuplot", nullptr, nullptr, argv, environ) != 0) {
-    return absl::UnavailableError("gnuplot not found: install the Debian package gnuplot-nox");
-  }
-  int status = 0;
-  waitpid(pid, &status, 0);
-  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-    return absl::InternalError(fmt::format("gnuplot failed on '{}'", script));
-  }
-  return absl::OkStatus();
-}
-
-// Writes the script beside the figure and draws it.
-absl::Status Draw(const std::string& out, const std::string& body, int width = 1200, int height = 900) {
-  const std::string script = out + ".gp";
-  std::ofstream(script) << fmt::format("set terminal pngcairo size {},{} font 'Sans,11'\nset output '{}'\n", width,
-                                       height, out)
-                        << body;
-  if (auto s = RunGnuplot(script); !s.ok()) return s;
-  std::cout << "wrote " << out << " (data and script beside it)\n";
-  return absl::OkStatus();
 }
 
 int Trajectories(const PlotFlags& f) {

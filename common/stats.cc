@@ -178,16 +178,36 @@ double StudentTCdf(double t, double df) {
   return t >= 0 ? 1.0 - tail : tail;
 }
 
-double StudentTQuantile(double p, double df) {
+namespace {
+
+// The p-quantile of a distribution symmetric about 0 with this cdf, by bisection.
+template <typename Cdf>
+double SymmetricQuantile(const Cdf& cdf, double p) {
   if (p == 0.5) return 0.0;
-  if (p < 0.5) return -StudentTQuantile(1.0 - p, df);
+  if (p < 0.5) return -SymmetricQuantile(cdf, 1.0 - p);
   double lo = 0.0, hi = 1.0;
-  while (StudentTCdf(hi, df) < p) hi *= 2.0;
+  while (cdf(hi) < p) hi *= 2.0;
   for (int i = 0; i < 200 && hi - lo > 1e-13 * hi; ++i) {
     const double mid = 0.5 * (lo + hi);
-    (StudentTCdf(mid, df) < p ? lo : hi) = mid;
+    (cdf(mid) < p ? lo : hi) = mid;
   }
   return 0.5 * (lo + hi);
+}
+
+}  // namespace
+
+double StudentTQuantile(double p, double df) {
+  return SymmetricQuantile([df](double t) { return StudentTCdf(t, df); }, p);
+}
+
+double NormalQuantile(double p) {
+  if (!(p > 0.0 && p < 1.0)) throw std::invalid_argument("normal quantile: p must be in (0, 1)");
+  return SymmetricQuantile([](double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); }, p);
+}
+
+double MinimumDetectableDifference(double sd_a, int64_t n_a, double sd_b, int64_t n_b, double alpha, double power) {
+  return (NormalQuantile(1.0 - alpha / 2.0) + NormalQuantile(power)) *
+         std::sqrt(sd_a * sd_a / static_cast<double>(n_a) + sd_b * sd_b / static_cast<double>(n_b));
 }
 
 WelchInterval WelchMeanDifference(const std::vector<double>& a, const std::vector<double>& b, double confidence) {

@@ -67,6 +67,15 @@ WelchInterval WelchMeanDifference(const std::vector<double>& a, const std::vecto
 double StudentTCdf(double t, double df);
 double StudentTQuantile(double p, double df);  // p in (0, 1)
 
+// The standard normal distribution's p-quantile, p in (0, 1).
+double NormalQuantile(double p);
+
+// The smallest true difference of means that a two-sided test at level
+// `alpha` detects with probability `power`, for samples of n_a and n_b values
+// with standard deviations sd_a and sd_b: the normal approximation
+// (z(1 - alpha/2) + z(power)) * sqrt(sd_a^2/n_a + sd_b^2/n_b).
+double MinimumDetectableDifference(double sd_a, int64_t n_a, double sd_b, int64_t n_b, double alpha, double power);
+
 // The interquartile mean (rliable): the mean of the values left after a
 // quarter of them, rounded down, is cut from each end (scipy's trim_mean(x, 0.25)).
 double InterquartileMean(std::vector<double> values);

@@ -6,6 +6,8 @@
 #
 #   scripts/curves.sh run [--jobs 1] [--only "default turn1.5"]  # train, then fly every kept checkpoint
 #   scripts/curves.sh collect   # docs/results/curves/SETTING.json: every run's per-checkpoint values
+#   scripts/curves.sh report    # the plan's endpoints of each collected setting (desac endpoint):
+#                               # SETTING.endpoints.{md,json} and SETTING.png beside it
 #
 # Runs go to runs/curves/SETTING/ARM-seedS, in seed order with the three arms
 # of a seed one after the other (a stop leaves balanced arms); a run whose
@@ -92,8 +94,39 @@ case "$mode" in
       echo "curves: wrote docs/results/curves/$setting.json (${#files[@]} runs)"
     done <<< "$settings"
     ;;
+  report)
+    # The plan's endpoints: detection over updates 25,000-50,000 deterministic
+    # (primary in the default setting) and stochastic, the return over the same
+    # window, the last checkpoint's detection.
+    endpoints="deterministic detection|--policy deterministic --measure detection_probability
+stochastic detection|--policy stochastic --measure detection_probability
+deterministic return|--policy deterministic --measure return_mean
+last checkpoint's deterministic detection|--policy deterministic --measure detection_probability --from 50000"
+    for file in docs/results/curves/*.json; do
+      case "$file" in *.endpoints.json) continue ;; esac
+      setting=$(basename "$file" .json) out=docs/results/curves/$setting
+      "$desac" endpoint "$file" --figure "$out.png" > /dev/null
+      {
+        echo "# Learning-curve endpoints: $setting setting"
+        echo
+        echo "Written by \`scripts/curves.sh report\` from \`$file\` (docs/results/PLAN.md, Plan 2)."
+        while IFS='|' read -r name flags; do
+          echo
+          echo "## $name"
+          echo
+          # shellcheck disable=SC2086
+          "$desac" endpoint "$file" $flags | tail -n +3
+        done <<< "$endpoints"
+      } > "$out.endpoints.md"
+      while IFS='|' read -r name flags; do
+        # shellcheck disable=SC2086
+        "$desac" endpoint "$file" $flags --json | jq -c --arg name "$name" '{endpoint: $name} + .'
+      done <<< "$endpoints" | jq -s . > "$out.endpoints.json"
+      echo "curves: wrote $out.endpoints.md, $out.endpoints.json and $out.png"
+    done
+    ;;
   *)
-    sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//' >&2
+    sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//' >&2
     exit 2
     ;;
 esac

@@ -6,6 +6,10 @@ desac_test(desac_common_test unit
   SOURCES common_test.cc
   DEPS desac_common)
 
+desac_test(desac_learning_curves_test unit
+  SOURCES learning_curves_test.cc
+  DEPS desac_learning_curves)
+
 desac_test(desac_env_test unit
   SOURCES env_test.cc fast_math_test.cc curriculum_test.cc
   DEPS desac_env)

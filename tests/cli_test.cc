@@ -195,6 +195,45 @@ TEST(DesacCli, TrainAndEvalRefuseBadInputWithOneLine) {
   EXPECT_NE(fraction.err.find("--updates"), std::string::npos) << fraction.err;
 }
 
+// `desac endpoint` on a collected file of two arms, three seeds each, two
+// checkpoints: the JSON carries the per-seed window means and the exact test
+// (3 against 3: 20 splits, every a seed above every b seed: p = 2/20); a
+// missing file, a malformed one and an unknown arm are one line, exit 2.
+TEST(DesacCli, EndpointComparesTheArmsOfACollectedFile) {
+  nlohmann::json runs = nlohmann::json::array();
+  for (int seed = 1; seed <= 3; ++seed) {
+    for (const auto& [arm, level] : {std::pair<std::string, double>{"a", 0.5}, {"b", 0.1}}) {
+      nlohmann::json checkpoints = nlohmann::json::array();
+      for (int k = 1; k <= 2; ++k) {
+        const double detection = level + 0.01 * seed + (k == 2 ? 0.02 : 0.0);
+        checkpoints.push_back({{"update", 1000 * k},
+                               {"deterministic", {{"detection_probability", detection}}},
+                               {"stochastic", {{"detection_probability", detection}}}});
+      }
+      runs.push_back({{"arm", arm}, {"seed", seed}, {"checkpoints", checkpoints}});
+    }
+  }
+  const std::string file = ::testing::TempDir() + "cli_curves.json";
+  std::ofstream(file) << runs.dump();
+  const Result r = RunDesac("endpoint " + file + " --from 0 --to 2000 --against a --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["window_updates"], nlohmann::json({1000, 2000}));
+  EXPECT_NEAR(j["arms"][0]["values"][0].get<double>(), 0.52, 1e-12);  // (0.51 + 0.53) / 2
+  EXPECT_NEAR(j["comparisons"][0]["estimate"].get<double>(), 0.4, 1e-12);
+  EXPECT_EQ(j["comparisons"][0]["splits"], 20);
+  EXPECT_NEAR(j["comparisons"][0]["permutation_p"].get<double>(), 0.1, 1e-12);
+  std::ofstream(::testing::TempDir() + "cli_curves_bad.json") << R"([{"arm": "a"}])";
+  for (const std::string& args :
+       {std::string("endpoint /no/such/curves.json"), "endpoint " + ::testing::TempDir() + "cli_curves_bad.json",
+        "endpoint " + file, "endpoint " + file + " --policy greedy"}) {
+    const Result bad = RunDesac(args);
+    EXPECT_EQ(bad.exit_code, 2) << args << ": " << bad.err;
+    EXPECT_EQ(CountLines(bad.err), 1) << args << ": " << bad.err;
+  }
+  EXPECT_NE(RunDesac("endpoint " + file).err.find("no arm 'desac' to compare with"), std::string::npos);
+}
+
 // A checkpoint whose options disagree with its tensors (the committed DESAC
 // model with "hidden":64 made "hidden":32, CRCs fixed): every command that
 // reads it says so in one line naming the tensor, never with LibTorch's stack

@@ -202,6 +202,21 @@ TEST(StudentT, QuantilesMatchTheTables) {
   EXPECT_NEAR(StudentTCdf(2.0, 1), 0.5 + std::atan(2.0) / M_PI, 1e-12);
 }
 
+TEST(Normal, QuantilesAndTheMinimumDetectableDifference) {
+  // Any normal table.
+  EXPECT_NEAR(NormalQuantile(0.975), 1.959964, 1e-6);
+  EXPECT_NEAR(NormalQuantile(0.8), 0.841621, 1e-6);
+  EXPECT_NEAR(NormalQuantile(0.9875), 2.241403, 1e-6);
+  EXPECT_NEAR(NormalQuantile(0.05), -1.644854, 1e-6);
+  EXPECT_EQ(NormalQuantile(0.5), 0.0);
+  EXPECT_THROW(NormalQuantile(1.0), std::invalid_argument);
+  // 10 against 10 seeds, sd 0.036 and 0.034, 80% power at alpha 0.025:
+  // (2.241403 + 0.841621) * sqrt((0.036^2 + 0.034^2) / 10) = 3.083024 * 0.015659 = 0.048277.
+  EXPECT_NEAR(MinimumDetectableDifference(0.036, 10, 0.034, 10, 0.025, 0.8), 0.048277, 2e-6);
+  // One side without spread: sd 0.1 over 4 values at alpha 0.05, 50% power: 1.959964 * 0.05.
+  EXPECT_NEAR(MinimumDetectableDifference(0.1, 4, 0.0, 9, 0.05, 0.5), 0.0979982, 1e-6);
+}
+
 TEST(WelchMeanDifference, HandComputedInterval) {
   // {1, 2, 3} against {4, 5, 6}: variances 1 and 1, se^2 = 1/3 + 1/3, and
   // Welch-Satterthwaite df = (2/3)^2 / (2 (1/3)^2 / 2) = 4: -3 +- 2.776445 sqrt(2/3).
