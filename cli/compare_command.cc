@@ -50,6 +50,7 @@ const Measure kMeasures[] = {
      [](const eval::EvalResult& r) { return r.stats.closest.mean; }},
 };
 constexpr size_t kMeasureCount = std::size(kMeasures);
+constexpr double kPower = 0.8;  // of the detectable differences
 
 // The measures an environment has: all for the radar, the return otherwise.
 std::vector<size_t> MeasuresOf(const env::EnvOptions& environment) {
@@ -110,6 +111,9 @@ struct Difference {
   std::optional<common::WelchInterval> welch;  // two seeds or more on each side
   double iqm_first = 0, iqm_second = 0;
   double p_improvement = 0.5;  // P(first's seed better than second's)
+  // The difference detected with 80% power at Holm's first-step level
+  // (alpha over the pairs), from both arms' spreads; two seeds or more a side.
+  std::optional<double> detectable;
 };
 
 struct Pair {
@@ -163,6 +167,7 @@ nlohmann::json DifferenceJson(const Difference& d) {
                       {"probability_of_improvement", d.p_improvement}};
   j["welch_ci95"] = d.welch ? nlohmann::json{d.welch->low, d.welch->high} : nlohmann::json(nullptr);
   j["welch_df"] = d.welch ? nlohmann::json(d.welch->df) : nlohmann::json(nullptr);
+  j["detectable_80"] = d.detectable ? nlohmann::json(*d.detectable) : nlohmann::json(nullptr);
   return j;
 }
 
@@ -228,7 +233,17 @@ int Run(const CompareFlags& f) {
     std::vector<double> raw;
     for (const Pair& p : pairs) raw.push_back(p.measures[m].permutation.p_value);
     const std::vector<double> holm = common::HolmAdjust(raw);
-    for (size_t k = 0; k < pairs.size(); ++k) pairs[k].measures[m].holm_p = holm[k];
+    for (size_t k = 0; k < pairs.size(); ++k) {
+      Difference& d = pairs[k].measures[m];
+      d.holm_p = holm[k];
+      const std::vector<double>&first = pairs[k].first->values[m], &second = pairs[k].second->values[m];
+      if (first.size() < 2 || second.size() < 2) continue;
+      const auto sd = [](const std::vector<double>& v) {
+        return std::sqrt(common::Summarize(v).variance * v.size() / (v.size() - 1.0));
+      };
+      d.detectable = common::MinimumDetectableDifference(sd(first), first.size(), sd(second), second.size(),
+                                                         f.alpha / pairs.size(), kPower);
+    }
   }
 
   if (f.json) {
@@ -310,23 +325,26 @@ int Run(const CompareFlags& f) {
       "(two-sided; every split up to 10,000, else 100,000 random ones), Holm-adjusted over the {} pair{} of this "
       "call at alpha {:g}; Welch's 95% interval; the 95% percentile bootstrap over seeds ({} resamples) with how often "
       "it contains 0 in simulated null cases at the same seed counts (normal data; nominal 0.95); P(better) is the "
-      "probability that a seed of the first arm does better than one of the second (ties count half).\n",
-      pairs.size(), pairs.size() == 1 ? "" : "s", f.alpha, f.resamples);
+      "probability that a seed of the first arm does better than one of the second (ties count half); detectable is "
+      "the difference this design finds with 80% power at Holm's first-step level {:g} (normal approximation, both "
+      "arms' spreads over seeds).\n",
+      pairs.size(), pairs.size() == 1 ? "" : "s", f.alpha, f.resamples, f.alpha / pairs.size());
   for (size_t m : measures) {
     const Measure& ms = kMeasures[m];
     out += fmt::format(
         "\n{}:\n\n| first - second | difference | permutation p | Holm p | Welch 95% | bootstrap 95% (null coverage) "
-        "| P(better) | verdict |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| P(better) | detectable | verdict |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
         ms.name);
     for (const Pair& p : pairs) {
       const Difference& d = p.measures[m];
       const std::string welch =
           d.welch ? fmt::format("[{:+.{}f}, {:+.{}f}]", d.welch->low, ms.digits, d.welch->high, ms.digits) : "-";
-      out +=
-          fmt::format("| {} - {} | {:+.{}f} | {:.4f}{} | {:.4f} | {} | [{:+.{}f}, {:+.{}f}] ({:.2f}) | {:.2f} | {} |\n",
-                      p.first->label, p.second->label, d.permutation.estimate, ms.digits, d.permutation.p_value,
-                      d.permutation.exact ? "" : " (random splits)", d.holm_p, welch, d.bootstrap.low, ms.digits,
-                      d.bootstrap.high, ms.digits, p.bootstrap_null_coverage, d.p_improvement, Verdict(p, m, f.alpha));
+      out += fmt::format(
+          "| {} - {} | {:+.{}f} | {:.4f}{} | {:.4f} | {} | [{:+.{}f}, {:+.{}f}] ({:.2f}) | {:.2f} | {} | {} |\n",
+          p.first->label, p.second->label, d.permutation.estimate, ms.digits, d.permutation.p_value,
+          d.permutation.exact ? "" : " (random splits)", d.holm_p, welch, d.bootstrap.low, ms.digits, d.bootstrap.high,
+          ms.digits, p.bootstrap_null_coverage, d.p_improvement,
+          d.detectable ? fmt::format("{:.{}f}", *d.detectable, ms.digits) : "-", Verdict(p, m, f.alpha));
     }
   }
   std::cout << out;

@@ -685,6 +685,7 @@ TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
   EXPECT_EQ(d["permutation_splits"], 6);
   EXPECT_EQ(d["holm_p"], 1.0);
   EXPECT_EQ(d["probability_of_improvement"], 0.5);
+  EXPECT_EQ(d["detectable_80"], 0.0);  // no spread on either side
   EXPECT_NE(d["verdict"].get<std::string>().find("no difference"), std::string::npos);
   EXPECT_EQ(cj["environment"]["time_limit"], 500);
 
