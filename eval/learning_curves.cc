@@ -38,8 +38,8 @@ std::string Verdict(const EndpointReport& r, const EndpointComparison& c, const 
     return fmt::format("{} {} than {} (Holm p < {:g})", o.against, c.permutation.estimate > 0 ? "higher" : "lower",
                        c.arm, o.alpha);
   }
-  return fmt::format("inconclusive at {} against {} seeds (detectable at {:.0f}% power: {:.3g})", r.arms[0].seeds.size(),
-                     other.seeds.size(), 100 * o.power, c.mdd_first_step);
+  return fmt::format("inconclusive at {} against {} seeds (detectable at {:.0f}% power: {:.3g})",
+                     r.arms[0].seeds.size(), other.seeds.size(), 100 * o.power, c.mdd_first_step);
 }
 
 }  // namespace
@@ -135,8 +135,8 @@ absl::StatusOr<EndpointReport> Endpoint(const std::vector<CurveRun>& runs, const
   }
   for (auto& [name, arm] : arms) {
     if (arm.seeds.size() < 2) {
-      return absl::InvalidArgumentError(fmt::format("arm '{}' has {} seed: a spread needs two", name,
-                                                    arm.seeds.size()));
+      return absl::InvalidArgumentError(
+          fmt::format("arm '{}' has {} seed: a spread needs two", name, arm.seeds.size()));
     }
     // By seed, the values alongside.
     std::vector<size_t> order(arm.seeds.size());
@@ -181,14 +181,14 @@ absl::StatusOr<EndpointReport> Endpoint(const std::vector<CurveRun>& runs, const
 std::string EndpointMarkdown(const EndpointReport& r) {
   const EndpointOptions& o = r.options;
   std::string out = fmt::format(
-      "A seed's value: the mean {} {} over its {} checkpoints of updates {}-{}.\n\n| arm | seeds | mean | sd | min | max "
-      "|\n| --- | --- | --- | --- | --- | --- |\n",
+      "A seed's value: the mean {} {} over its {} checkpoints of updates {}-{}.\n\n"
+      "| arm | seeds | mean | sd | min | max |\n| --- | --- | --- | --- | --- | --- |\n",
       o.policy, o.measure, r.window_updates.size(), r.window_updates.front(), r.window_updates.back());
   std::set<int64_t> seeds;
   for (const ArmEndpoint& a : r.arms) {
     const auto [lo, hi] = std::minmax_element(a.values.begin(), a.values.end());
-    out += fmt::format("| {} | {} | {:.4f} | {:.4f} | {:.4f} | {:.4f} |\n", a.arm, a.seeds.size(), a.mean, a.sd, *lo,
-                       *hi);
+    out +=
+        fmt::format("| {} | {} | {:.4f} | {:.4f} | {:.4f} | {:.4f} |\n", a.arm, a.seeds.size(), a.mean, a.sd, *lo, *hi);
     seeds.insert(a.seeds.begin(), a.seeds.end());
   }
   out += "\nPer seed:\n\n| seed |";
@@ -240,9 +240,15 @@ nlohmann::json EndpointJson(const EndpointReport& r) {
                            {"detectable_alpha", c.mdd_alpha},
                            {"verdict", c.verdict}});
   }
-  return {{"policy", o.policy},         {"measure", o.measure},       {"from", o.from},
-          {"to", o.to},                 {"window_updates", r.window_updates}, {"alpha", o.alpha},
-          {"power", o.power},           {"arms", arms},               {"comparisons", comparisons}};
+  return {{"policy", o.policy},
+          {"measure", o.measure},
+          {"from", o.from},
+          {"to", o.to},
+          {"window_updates", r.window_updates},
+          {"alpha", o.alpha},
+          {"power", o.power},
+          {"arms", arms},
+          {"comparisons", comparisons}};
 }
 
 absl::StatusOr<CurveMeans> MeanCurves(const std::vector<CurveRun>& runs, const std::string& policy,

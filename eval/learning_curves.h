@@ -45,13 +45,13 @@ struct EndpointOptions {
 
 struct ArmEndpoint {
   std::string arm;
-  std::vector<int64_t> seeds;  // ascending
-  std::vector<double> values;  // per seed: the measure's mean over the window's checkpoints
+  std::vector<int64_t> seeds;   // ascending
+  std::vector<double> values;   // per seed: the measure's mean over the window's checkpoints
   double mean = 0.0, sd = 0.0;  // over seeds; sd divides by n - 1
 };
 
 struct EndpointComparison {
-  std::string arm;                    // the difference is `against` minus this arm
+  std::string arm;                      // the difference is `against` minus this arm
   common::PermutationTest permutation;  // exact up to kMaxExactSplits splits
   double holm_p = 1.0;
   // At Holm's first-step level (alpha over the comparisons) and at alpha.

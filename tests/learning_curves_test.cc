@@ -106,7 +106,8 @@ TEST(LearningCurves, WhatCannotBeComparedIsRefusedNamingTheRun) {
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("desac seed 2 has 1 checkpoints"), std::string::npos) << r.status();
   // One seed cannot have a spread.
-  r = Endpoint(Parse({RunJson("desac", 1, {0.1, 0.2}), RunJson("desac", 2, {0.1, 0.2}), RunJson("sac", 1, {0.1, 0.2})}), o);
+  r = Endpoint(Parse({RunJson("desac", 1, {0.1, 0.2}), RunJson("desac", 2, {0.1, 0.2}), RunJson("sac", 1, {0.1, 0.2})}),
+               o);
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("arm 'sac' has 1 seed"), std::string::npos) << r.status();
   // No such arm.
@@ -128,13 +129,13 @@ TEST(LearningCurves, MalformedFilesAreOneLineNamingTheRunAndKey) {
     return runs.ok() ? std::string("accepted") : std::string(runs.status().message());
   };
   EXPECT_EQ(error(nlohmann::json::object()), "curves.json: top level: not a list of runs");
-  EXPECT_EQ(error(nlohmann::json::array(
-                {{{"arm", "desac"}, {"seed", 1.5}, {"checkpoints", nlohmann::json::array()}}})),
+  EXPECT_EQ(error(nlohmann::json::array({{{"arm", "desac"}, {"seed", 1.5}, {"checkpoints", nlohmann::json::array()}}})),
             "curves.json: run 0: needs a string \"arm\", a whole \"seed\" and a list \"checkpoints\"");
   EXPECT_EQ(error({RunJson("desac", 1, {0.1}), RunJson("desac", 1, {0.2})}), "curves.json: desac seed 1: listed twice");
   nlohmann::json bad = RunJson("sac", 3, {0.1});
   bad["checkpoints"][0]["stochastic"]["return_mean"] = "high";
-  EXPECT_EQ(error(nlohmann::json::array({bad})), "curves.json: sac seed 3 update 1000: stochastic return_mean is not a number");
+  EXPECT_EQ(error(nlohmann::json::array({bad})),
+            "curves.json: sac seed 3 update 1000: stochastic return_mean is not a number");
   nlohmann::json twice = RunJson("sac", 3, {0.1, 0.2});
   twice["checkpoints"][1]["update"] = 1000;
   EXPECT_EQ(error(nlohmann::json::array({twice})), "curves.json: sac seed 3: update 1000 listed twice");
@@ -143,8 +144,8 @@ TEST(LearningCurves, MalformedFilesAreOneLineNamingTheRunAndKey) {
 
 TEST(LearningCurves, MeanCurvesAverageEachArmsSeedsAtEachUpdate) {
   absl::StatusOr<CurveMeans> m = MeanCurves(
-      Parse({RunJson("desac", 1, {0.1, 0.3}), RunJson("desac", 2, {0.3, 0.5}), RunJson("sac", 1, {0.0, 1.0})}), "deterministic",
-      "detection_probability");
+      Parse({RunJson("desac", 1, {0.1, 0.3}), RunJson("desac", 2, {0.3, 0.5}), RunJson("sac", 1, {0.0, 1.0})}),
+      "deterministic", "detection_probability");
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->arms, (std::vector<std::string>{"desac", "sac"}));
   EXPECT_EQ(m->updates, (std::vector<int64_t>{1000, 2000}));
