@@ -19,7 +19,7 @@ desac_library(desac_cli_status
   DEPS desac_cli_app desac_rpc_replay desac_job_options CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 
 add_executable(desac main.cc env_command.cc train_command.cc eval_command.cc
-                     plot_command.cc export_command.cc compare_command.cc endpoint_command.cc gnuplot.cc
+                     plot_command.cc export_command.cc compare_command.cc endpoint_command.cc permutation_command.cc gnuplot.cc
                      learner_command.cc dashboard_command.cc)
 target_link_libraries(desac PRIVATE desac_cli_app desac_cli_replay desac_cli_status desac_training_flags desac_job
                                     desac_eval desac_learning_curves desac_learner desac_rpc desac_env desac_proto spdlog::spdlog CLI11::CLI11

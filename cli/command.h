@@ -32,6 +32,7 @@ Subcommand AddActorCommand(CLI::App& parent);
 Subcommand AddStatusCommand(CLI::App& parent);
 Subcommand AddCompareCommand(CLI::App& parent);
 Subcommand AddEndpointCommand(CLI::App& parent);
+Subcommand AddPermutationCommand(CLI::App& parent);
 Subcommand AddDashboardCommand(CLI::App& parent);
 
 // Prints "desac COMMAND: error: MESSAGE" as one line on stderr and returns the

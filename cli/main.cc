@@ -6,5 +6,5 @@ int main(int argc, char** argv) {
   return RunApp(argc, argv,
                 {AddTrainCommand, AddEvalCommand, AddEnvCommand, AddPlotCommand, AddExportCommand, AddReplayCommand,
                  AddLearnerCommand, AddActorCommand, AddStatusCommand, AddCompareCommand, AddEndpointCommand,
-                 AddDashboardCommand});
+                 AddPermutationCommand, AddDashboardCommand});
 }

@@ -32,14 +32,14 @@ absl::StatusOr<double> ValueAt(const CurveRun& run, const CurveCheckpoint& c, co
   return p->second.at(measure);
 }
 
-std::string Verdict(const EndpointReport& r, const EndpointComparison& c, const ArmEndpoint& other) {
-  const EndpointOptions& o = r.options;
-  if (c.holm_p < o.alpha) {
-    return fmt::format("{} {} than {} (Holm p < {:g})", o.against, c.permutation.estimate > 0 ? "higher" : "lower",
-                       c.arm, o.alpha);
+std::string Verdict(const SeedComparison& c, const ArmValues& first, const ArmValues& other, double alpha,
+                    double power) {
+  if (c.holm_p < alpha) {
+    return fmt::format("{} {} than {} (Holm p < {:g})", first.arm, c.permutation.estimate > 0 ? "higher" : "lower",
+                       c.arm, alpha);
   }
-  return fmt::format("inconclusive at {} against {} seeds (detectable at {:.0f}% power: {:.3g})",
-                     r.arms[0].seeds.size(), other.seeds.size(), 100 * o.power, c.mdd_first_step);
+  return fmt::format("inconclusive at {} against {} seeds (detectable at {:.0f}% power: {:.3g})", first.seeds.size(),
+                     other.seeds.size(), 100 * power, c.mdd_first_step);
 }
 
 }  // namespace
@@ -107,7 +107,7 @@ absl::StatusOr<EndpointReport> Endpoint(const std::vector<CurveRun>& runs, const
   }
   EndpointReport report;
   report.options = options;
-  std::map<std::string, ArmEndpoint> arms;
+  std::map<std::string, ArmValues> arms;
   for (const CurveRun& run : runs) {
     std::vector<int64_t> window;
     double sum = 0.0;
@@ -128,7 +128,7 @@ absl::StatusOr<EndpointReport> Endpoint(const std::vector<CurveRun>& runs, const
                                                     RunName(run), window.size(), options.from, options.to,
                                                     report.window_updates.size()));
     }
-    ArmEndpoint& arm = arms[run.arm];
+    ArmValues& arm = arms[run.arm];
     arm.arm = run.arm;
     arm.seeds.push_back(run.seed);
     arm.values.push_back(sum / static_cast<double>(window.size()));
@@ -142,40 +142,89 @@ absl::StatusOr<EndpointReport> Endpoint(const std::vector<CurveRun>& runs, const
     std::vector<size_t> order(arm.seeds.size());
     for (size_t k = 0; k < order.size(); ++k) order[k] = k;
     std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return arm.seeds[a] < arm.seeds[b]; });
-    ArmEndpoint sorted{arm.arm, {}, {}, 0.0, 0.0};
+    std::vector<int64_t> seeds;
+    std::vector<double> values;
     for (size_t k : order) {
-      sorted.seeds.push_back(arm.seeds[k]);
-      sorted.values.push_back(arm.values[k]);
+      seeds.push_back(arm.seeds[k]);
+      values.push_back(arm.values[k]);
     }
-    sorted.mean = common::Summarize(sorted.values).mean;
-    sorted.sd = SampleSd(sorted.values);
-    arm = std::move(sorted);
+    arm = MakeArmValues(name, std::move(seeds), std::move(values));
   }
   report.arms.push_back(arms.at(options.against));
   for (const auto& [name, arm] : arms) {
     if (name != options.against) report.arms.push_back(arm);
   }
-  const ArmEndpoint& first = report.arms[0];
-  const double comparisons = static_cast<double>(report.arms.size() - 1);
+  report.comparisons = CompareSeeds(report.arms, options.alpha, options.power);
+  return report;
+}
+
+ArmValues MakeArmValues(const std::string& arm, std::vector<int64_t> seeds, std::vector<double> values) {
+  ArmValues a{arm, std::move(seeds), std::move(values), 0.0, 0.0};
+  a.mean = common::Summarize(a.values).mean;
+  a.sd = SampleSd(a.values);
+  return a;
+}
+
+std::vector<SeedComparison> CompareSeeds(const std::vector<ArmValues>& arms, double alpha, double power) {
+  const ArmValues& first = arms[0];
+  const double comparisons = static_cast<double>(arms.size() - 1);
+  std::vector<SeedComparison> out;
   std::vector<double> raw;
-  for (size_t k = 1; k < report.arms.size(); ++k) {
-    const ArmEndpoint& other = report.arms[k];
-    EndpointComparison c;
+  for (size_t k = 1; k < arms.size(); ++k) {
+    const ArmValues& other = arms[k];
+    SeedComparison c;
     c.arm = other.arm;
     c.permutation = common::PermutationTestMeanDifference(first.values, other.values, kMaxExactSplits);
     const int64_t n_a = static_cast<int64_t>(first.values.size()), n_b = static_cast<int64_t>(other.values.size());
-    c.mdd_first_step =
-        common::MinimumDetectableDifference(first.sd, n_a, other.sd, n_b, options.alpha / comparisons, options.power);
-    c.mdd_alpha = common::MinimumDetectableDifference(first.sd, n_a, other.sd, n_b, options.alpha, options.power);
+    c.mdd_first_step = common::MinimumDetectableDifference(first.sd, n_a, other.sd, n_b, alpha / comparisons, power);
+    c.mdd_alpha = common::MinimumDetectableDifference(first.sd, n_a, other.sd, n_b, alpha, power);
     raw.push_back(c.permutation.p_value);
-    report.comparisons.push_back(c);
+    out.push_back(c);
   }
   const std::vector<double> holm = common::HolmAdjust(raw);
-  for (size_t k = 0; k < report.comparisons.size(); ++k) {
-    report.comparisons[k].holm_p = holm[k];
-    report.comparisons[k].verdict = Verdict(report, report.comparisons[k], report.arms[k + 1]);
+  for (size_t k = 0; k < out.size(); ++k) {
+    out[k].holm_p = holm[k];
+    out[k].verdict = Verdict(out[k], first, arms[k + 1], alpha, power);
   }
-  return report;
+  return out;
+}
+
+std::string ComparisonsMarkdown(const std::vector<ArmValues>& arms, const std::vector<SeedComparison>& comparisons,
+                                double alpha, double power) {
+  const size_t m = comparisons.size();
+  std::string out = fmt::format(
+      "Differences of the mean over seeds, {} minus each other arm: the exact two-sided permutation test (every "
+      "split of the pooled seeds), Holm-adjusted over the {} comparison{} at alpha {:g}; the minimum detectable "
+      "difference at {:.0f}% power (normal approximation, these arms' spreads) at Holm's first-step level {:g} and "
+      "at {:g}.\n\n| difference | estimate | permutation p (splits) | Holm p | detectable at {:g} | at {:g} | verdict "
+      "|\n| --- | --- | --- | --- | --- | --- | --- |\n",
+      arms[0].arm, m, m == 1 ? "" : "s", alpha, 100 * power, alpha / static_cast<double>(m), alpha,
+      alpha / static_cast<double>(m), alpha);
+  for (const SeedComparison& c : comparisons) {
+    out += fmt::format("| {} - {} | {:+.4f} | {:.4g} ({}{}) | {:.4g} | {:.4f} | {:.4f} | {} |\n", arms[0].arm, c.arm,
+                       c.permutation.estimate, c.permutation.p_value, c.permutation.splits,
+                       c.permutation.exact ? "" : " random", c.holm_p, c.mdd_first_step, c.mdd_alpha, c.verdict);
+  }
+  return out;
+}
+
+nlohmann::json ComparisonsJson(const std::vector<ArmValues>& arms, const std::vector<SeedComparison>& comparisons) {
+  nlohmann::json arms_json = nlohmann::json::array(), comparisons_json = nlohmann::json::array();
+  for (const ArmValues& a : arms) {
+    arms_json.push_back({{"arm", a.arm}, {"seeds", a.seeds}, {"values", a.values}, {"mean", a.mean}, {"sd", a.sd}});
+  }
+  for (const SeedComparison& c : comparisons) {
+    comparisons_json.push_back({{"difference", arms[0].arm + " - " + c.arm},
+                                {"estimate", c.permutation.estimate},
+                                {"permutation_p", c.permutation.p_value},
+                                {"splits", c.permutation.splits},
+                                {"exact", c.permutation.exact},
+                                {"holm_p", c.holm_p},
+                                {"detectable_first_step", c.mdd_first_step},
+                                {"detectable_alpha", c.mdd_alpha},
+                                {"verdict", c.verdict}});
+  }
+  return {{"arms", arms_json}, {"comparisons", comparisons_json}};
 }
 
 std::string EndpointMarkdown(const EndpointReport& r) {
@@ -185,7 +234,7 @@ std::string EndpointMarkdown(const EndpointReport& r) {
       "| arm | seeds | mean | sd | min | max |\n| --- | --- | --- | --- | --- | --- |\n",
       o.policy, o.measure, r.window_updates.size(), r.window_updates.front(), r.window_updates.back());
   std::set<int64_t> seeds;
-  for (const ArmEndpoint& a : r.arms) {
+  for (const ArmValues& a : r.arms) {
     const auto [lo, hi] = std::minmax_element(a.values.begin(), a.values.end());
     out +=
         fmt::format("| {} | {} | {:.4f} | {:.4f} | {:.4f} | {:.4f} |\n", a.arm, a.seeds.size(), a.mean, a.sd, *lo, *hi);
@@ -193,62 +242,33 @@ std::string EndpointMarkdown(const EndpointReport& r) {
   }
   out += "\nPer seed:\n\n| seed |";
   std::string rule = "| --- |";
-  for (const ArmEndpoint& a : r.arms) {
+  for (const ArmValues& a : r.arms) {
     out += fmt::format(" {} |", a.arm);
     rule += " --- |";
   }
   out += "\n" + rule + "\n";
   for (int64_t seed : seeds) {
     out += fmt::format("| {} |", seed);
-    for (const ArmEndpoint& a : r.arms) {
+    for (const ArmValues& a : r.arms) {
       const auto at = std::find(a.seeds.begin(), a.seeds.end(), seed);
       out += at == a.seeds.end() ? " |" : fmt::format(" {:.4f} |", a.values[at - a.seeds.begin()]);
     }
     out += "\n";
   }
-  const size_t m = r.comparisons.size();
-  out += fmt::format(
-      "\nDifferences of the mean over seeds, {} minus each other arm: the exact two-sided permutation test (every "
-      "split of the pooled seeds), Holm-adjusted over the {} comparison{} at alpha {:g}; the minimum detectable "
-      "difference at {:.0f}% power (normal approximation, these arms' spreads) at Holm's first-step level {:g} and "
-      "at {:g}.\n\n| difference | estimate | permutation p (splits) | Holm p | detectable at {:g} | at {:g} | verdict "
-      "|\n| --- | --- | --- | --- | --- | --- | --- |\n",
-      o.against, m, m == 1 ? "" : "s", o.alpha, 100 * o.power, o.alpha / static_cast<double>(m), o.alpha,
-      o.alpha / static_cast<double>(m), o.alpha);
-  for (const EndpointComparison& c : r.comparisons) {
-    out += fmt::format("| {} - {} | {:+.4f} | {:.4g} ({}{}) | {:.4g} | {:.4f} | {:.4f} | {} |\n", o.against, c.arm,
-                       c.permutation.estimate, c.permutation.p_value, c.permutation.splits,
-                       c.permutation.exact ? "" : " random", c.holm_p, c.mdd_first_step, c.mdd_alpha, c.verdict);
-  }
-  return out;
+  return out + "\n" + ComparisonsMarkdown(r.arms, r.comparisons, o.alpha, o.power);
 }
 
 nlohmann::json EndpointJson(const EndpointReport& r) {
   const EndpointOptions& o = r.options;
-  nlohmann::json arms = nlohmann::json::array(), comparisons = nlohmann::json::array();
-  for (const ArmEndpoint& a : r.arms) {
-    arms.push_back({{"arm", a.arm}, {"seeds", a.seeds}, {"values", a.values}, {"mean", a.mean}, {"sd", a.sd}});
-  }
-  for (const EndpointComparison& c : r.comparisons) {
-    comparisons.push_back({{"difference", o.against + " - " + c.arm},
-                           {"estimate", c.permutation.estimate},
-                           {"permutation_p", c.permutation.p_value},
-                           {"splits", c.permutation.splits},
-                           {"exact", c.permutation.exact},
-                           {"holm_p", c.holm_p},
-                           {"detectable_first_step", c.mdd_first_step},
-                           {"detectable_alpha", c.mdd_alpha},
-                           {"verdict", c.verdict}});
-  }
-  return {{"policy", o.policy},
-          {"measure", o.measure},
-          {"from", o.from},
-          {"to", o.to},
-          {"window_updates", r.window_updates},
-          {"alpha", o.alpha},
-          {"power", o.power},
-          {"arms", arms},
-          {"comparisons", comparisons}};
+  nlohmann::json j = ComparisonsJson(r.arms, r.comparisons);
+  j.update({{"policy", o.policy},
+            {"measure", o.measure},
+            {"from", o.from},
+            {"to", o.to},
+            {"window_updates", r.window_updates},
+            {"alpha", o.alpha},
+            {"power", o.power}});
+  return j;
 }
 
 absl::StatusOr<CurveMeans> MeanCurves(const std::vector<CurveRun>& runs, const std::string& policy,

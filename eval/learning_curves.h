@@ -43,14 +43,14 @@ struct EndpointOptions {
   double power = 0.8;             // of the minimum detectable differences
 };
 
-struct ArmEndpoint {
+struct ArmValues {
   std::string arm;
   std::vector<int64_t> seeds;   // ascending
   std::vector<double> values;   // per seed: the measure's mean over the window's checkpoints
   double mean = 0.0, sd = 0.0;  // over seeds; sd divides by n - 1
 };
 
-struct EndpointComparison {
+struct SeedComparison {
   std::string arm;                      // the difference is `against` minus this arm
   common::PermutationTest permutation;  // exact up to kMaxExactSplits splits
   double holm_p = 1.0;
@@ -62,9 +62,19 @@ struct EndpointComparison {
 struct EndpointReport {
   EndpointOptions options;
   std::vector<int64_t> window_updates;  // the checkpoints every run has in the window
-  std::vector<ArmEndpoint> arms;        // `against` first, then the others by name
-  std::vector<EndpointComparison> comparisons;
+  std::vector<ArmValues> arms;          // `against` first, then the others by name
+  std::vector<SeedComparison> comparisons;
 };
+
+// Seed-level comparisons of arms[0] against each other arm from their per-seed
+// values (two seeds or more each): arms[0] minus the other, the exact
+// permutation test, Holm over the comparisons, and the minimum detectable
+// differences at Holm's first-step level and at alpha, at `power`.
+ArmValues MakeArmValues(const std::string& arm, std::vector<int64_t> seeds, std::vector<double> values);
+std::vector<SeedComparison> CompareSeeds(const std::vector<ArmValues>& arms, double alpha, double power);
+std::string ComparisonsMarkdown(const std::vector<ArmValues>& arms, const std::vector<SeedComparison>& comparisons,
+                                double alpha, double power);
+nlohmann::json ComparisonsJson(const std::vector<ArmValues>& arms, const std::vector<SeedComparison>& comparisons);
 
 // Every split is counted up to this many (10 against 10 seeds: 184,756).
 inline constexpr int64_t kMaxExactSplits = 2'000'000;

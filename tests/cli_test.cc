@@ -234,6 +234,34 @@ TEST(DesacCli, EndpointComparesTheArmsOfACollectedFile) {
   EXPECT_NE(RunDesac("endpoint " + file).err.find("no arm 'desac' to compare with"), std::string::npos);
 }
 
+// `desac permutation` on known values: 3 against 3 with every A above every
+// B has 20 splits, two as extreme (the observed and its mirror): p = 0.1.
+// Against a third arm equal to A the difference is 0 and p = 1; Holm over the
+// two keeps 0.2 and 1. Wrong values are one line, exit 2.
+TEST(DesacCli, PermutationTestsKnownPerSeedValues) {
+  const Result r = RunDesac("permutation --arm A 3 4 5 --arm B 0 1 2 --arm C 5 4 3 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["comparisons"].size(), 2u);
+  EXPECT_EQ(j["comparisons"][0]["difference"], "A - B");
+  EXPECT_NEAR(j["comparisons"][0]["estimate"].get<double>(), 3.0, 1e-12);
+  EXPECT_EQ(j["comparisons"][0]["splits"], 20);
+  EXPECT_NEAR(j["comparisons"][0]["permutation_p"].get<double>(), 0.1, 1e-12);
+  EXPECT_NEAR(j["comparisons"][0]["holm_p"].get<double>(), 0.2, 1e-12);
+  EXPECT_NEAR(j["comparisons"][1]["permutation_p"].get<double>(), 1.0, 1e-12);
+  EXPECT_NEAR(j["arms"][0]["sd"].get<double>(), 1.0, 1e-12);
+  const Result against = RunDesac("permutation --arm A 3 4 5 --arm B 0 1 2 --against B --json");
+  ASSERT_EQ(against.exit_code, 0) << against.err;
+  EXPECT_NEAR(nlohmann::json::parse(against.out)["comparisons"][0]["estimate"].get<double>(), -3.0, 1e-12);
+  for (const std::string& args :
+       {"permutation --arm A 1 2", "permutation --arm A 1 x --arm B 1 2", "permutation --arm A 1 2 --arm A 3 4",
+        "permutation --arm A 1 2 --arm B 3 4 --against C"}) {
+    const Result bad = RunDesac(args);
+    EXPECT_EQ(bad.exit_code, 2) << args << ": " << bad.err;
+    EXPECT_EQ(CountLines(bad.err), 1) << args << ": " << bad.err;
+  }
+}
+
 // A checkpoint whose options disagree with its tensors (the committed DESAC
 // model with "hidden":64 made "hidden":32, CRCs fixed): every command that
 // reads it says so in one line naming the tensor, never with LibTorch's stack

@@ -78,14 +78,14 @@ TEST(LearningCurves, TenAgainstTenCountEverySplitAndHolmAdjustsTwo) {
   absl::StatusOr<EndpointReport> r = Endpoint(Parse(file), o);
   ASSERT_TRUE(r.ok()) << r.status();
   ASSERT_EQ(r->comparisons.size(), 2u);
-  const EndpointComparison& sac = r->comparisons[0];
+  const SeedComparison& sac = r->comparisons[0];
   EXPECT_EQ(sac.arm, "sac");
   EXPECT_TRUE(sac.permutation.exact);
   EXPECT_EQ(sac.permutation.splits, 184'756);
   EXPECT_NEAR(sac.permutation.p_value, 2.0 / 184'756, 1e-15);
   EXPECT_NEAR(sac.holm_p, 2 * 2.0 / 184'756, 1e-15);  // the smaller of two, times two
   EXPECT_NE(sac.verdict.find("desac higher than sac"), std::string::npos) << sac.verdict;
-  const EndpointComparison& sac1 = r->comparisons[1];
+  const SeedComparison& sac1 = r->comparisons[1];
   EXPECT_GT(sac1.permutation.p_value, 0.9);
   EXPECT_GE(sac1.holm_p, sac1.permutation.p_value);
   // Both arms' sd is that of 0.5, 0.51, ..., 0.59: sqrt(sum (k - 4.5)^2 / 9) / 100 = 0.0302765.
