@@ -30,6 +30,7 @@ struct CompareFlags {
   EpisodeFlags episodes;
   int resamples = 10'000;
   double alpha = 0.05;
+  bool stochastic = false;
   bool json = false;
 };
 
@@ -204,6 +205,7 @@ int Run(const CompareFlags& f) {
   eval::EvalOptions options;
   ApplyEpisodeFlags(f.episodes, &options);
   options.uncertainty = false;
+  options.stochastic = f.stochastic;
   std::optional<env::EnvOptions> environment;
   for (Arm& arm : arms) {
     if (auto s = EvaluateArm(options, &environment, &arm); !s.ok()) return ReportError("compare", s);
@@ -270,17 +272,18 @@ int Run(const CompareFlags& f) {
       pairs_json.push_back(j);
     }
     nlohmann::json all = {
-        {"arms", arms_json},       {"pairs", pairs_json}, {"episodes", f.episodes.episodes},
-        {"seed", f.episodes.seed}, {"alpha", f.alpha},    {"environment", job::EnvJson(*environment)}};
+        {"arms", arms_json},         {"pairs", pairs_json}, {"episodes", f.episodes.episodes},
+        {"seed", f.episodes.seed},   {"alpha", f.alpha},    {"environment", job::EnvJson(*environment)},
+        {"stochastic", f.stochastic}};
     if (radar) all["detection_scale"] = f.episodes.detection_scale;
     std::cout << all.dump() << "\n";
     return kExitOk;
   }
 
-  std::string out =
-      fmt::format("{} episodes per checkpoint, {}evaluation seed {}; environment {}\n\n", f.episodes.episodes,
-                  radar ? fmt::format("detection scale {}, ", f.episodes.detection_scale) : std::string(),
-                  f.episodes.seed, job::EnvJson(*environment).dump());
+  std::string out = fmt::format("{} episodes per checkpoint, {} policy, {}evaluation seed {}; environment {}\n\n",
+                                f.episodes.episodes, f.stochastic ? "stochastic" : "deterministic",
+                                radar ? fmt::format("detection scale {}, ", f.episodes.detection_scale) : std::string(),
+                                f.episodes.seed, job::EnvJson(*environment).dump());
   out += "| |";
   std::string rule = "| --- |";
   for (const Arm& arm : arms) {
@@ -370,6 +373,7 @@ Subcommand AddCompareCommand(CLI::App& parent) {
   app->add_option("--alpha", f->alpha, "Family-wise level of the Holm-adjusted verdicts")
       ->check(CLI::Range(1e-6, 0.5))
       ->capture_default_str();
+  app->add_flag("--stochastic", f->stochastic, "Fly the sampled policy the actors train with, not tanh(mu)");
   app->add_flag("--json", f->json, "Print JSON instead of Markdown");
   return {app, [f] { return Run(*f); }};
 }

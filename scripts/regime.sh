@@ -6,7 +6,7 @@
 #   scripts/regime.sh sweep   [--jobs 2] [--only "hidden t160 ..."]  # train the sweep's runs
 #   scripts/regime.sh sweep-report                                    # docs/results/regime-sweep.md
 #   scripts/regime.sh primary SETTING [--jobs 2] [--only "desac sac1 sac"]
-#   scripts/regime.sh primary-report SETTING                          # docs/results/regime-primary.md
+#   scripts/regime.sh primary-report SETTING                          # docs/results/regime-primary.{md,json}
 #   scripts/regime.sh select        # the setting PLAN.md's rule picks from regime-sweep.json
 #   scripts/regime.sh then-primary  # sweep-report, select, then primary there
 #
@@ -152,22 +152,35 @@ case "$mode" in
     ;;
   primary-report)
     setting=${1:?"regime.sh primary-report SETTING"}
-    out=docs/results/regime-primary.md
+    out=docs/results/regime-primary.md json=docs/results/regime-primary.json
+    rm -f "$json.part"
     {
       echo "# The primary comparison in setting $setting: DESAC against both SACs, ten seeds each"
       echo
       echo "Made by \`scripts/regime.sh primary-report $setting\` on $(nproc) cores ($(lscpu | sed -n 's/^Model name: *//p')), $(date -u +%F)."
       echo "The plan it answers: docs/results/PLAN.md. Seeds $primary_seeds; $episodes episodes per checkpoint at"
       echo "detection scale $scale, evaluation seed $primary_eval_seed (unseen by training)."
-      for file in checkpoint.pt best.pt; do
-        echo
-        echo "## $file of each seed$( [ $file = checkpoint.pt ] && echo ' (the primary endpoint)' || echo ' (exploratory)')"
-        echo
+      # The per-seed values of each table also as JSON, beside the Markdown.
+      three_arms() {  # file, then compare's extra flags
+        local file=$1
+        shift
         # shellcheck disable=SC2046
-        "$desac" compare --arm DESAC $(checkpoints "$setting" desac "$primary_seeds" $file) \
-          --arm "one-critic SAC" $(checkpoints "$setting" sac1 "$primary_seeds" $file) \
-          --arm "twin SAC" $(checkpoints "$setting" sac "$primary_seeds" $file) \
-          --against DESAC --episodes "$episodes" --seed "$primary_eval_seed" --detection-scale "$scale" --threads "$(nproc)"
+        "$desac" compare --arm DESAC $(checkpoints "$setting" desac "$primary_seeds" "$file") \
+          --arm "one-critic SAC" $(checkpoints "$setting" sac1 "$primary_seeds" "$file") \
+          --arm "twin SAC" $(checkpoints "$setting" sac "$primary_seeds" "$file") \
+          --against DESAC --episodes "$episodes" --seed "$primary_eval_seed" --detection-scale "$scale" \
+          --threads "$(nproc)" "$@"
+      }
+      for table in "checkpoint.pt|the primary endpoint|" "best.pt|exploratory|" \
+                   "checkpoint.pt|exploratory: the stochastic policy|--stochastic"; do
+        IFS='|' read -r file what flags <<< "$table"
+        echo
+        echo "## $file of each seed ($what)"
+        echo
+        # shellcheck disable=SC2086
+        three_arms "$file" $flags
+        # shellcheck disable=SC2086
+        three_arms "$file" $flags --json | jq -c --arg table "$file ($what)" '{table: $table} + .' >> "$json.part"
       done
       echo
       echo "## Twin against one-critic SAC, last checkpoints (exploratory)"
@@ -188,7 +201,8 @@ case "$mode" in
       done
       echo
     } > "$out"
-    echo "regime: wrote $out"
+    jq -s . "$json.part" > "$json" && rm "$json.part"
+    echo "regime: wrote $out and $json"
     ;;
   *)
     echo "regime.sh: expected sweep, sweep-report, primary SETTING or primary-report SETTING (see the comment at the top)" >&2

@@ -253,7 +253,7 @@ TEST(DesacCli, PermutationTestsKnownPerSeedValues) {
   const Result against = RunDesac("permutation --arm A 3 4 5 --arm B 0 1 2 --against B --json");
   ASSERT_EQ(against.exit_code, 0) << against.err;
   EXPECT_NEAR(nlohmann::json::parse(against.out)["comparisons"][0]["estimate"].get<double>(), -3.0, 1e-12);
-  for (const std::string& args :
+  for (const char* args :
        {"permutation --arm A 1 2", "permutation --arm A 1 x --arm B 1 2", "permutation --arm A 1 2 --arm A 3 4",
         "permutation --arm A 1 2 --arm B 3 4 --against C"}) {
     const Result bad = RunDesac(args);
@@ -639,6 +639,18 @@ TEST(DesacCli, CompareOfFourCheckpointsIsTheirEvalsAndTheHandCountOfSplits) {
   // Not the trivial case of equal arms: here the observed split and its mirror
   // are the two most extreme, p = 2/6.
   EXPECT_NEAR(cj["pairs"][0]["closest_approach_mean"]["permutation_p"].get<double>(), 1.0 / 3, 1e-12);
+
+  // --stochastic flies each checkpoint as `eval --stochastic` does (same episodes, same draws).
+  const Result sc = RunDesac("compare --arm A " + a[0] + " " + a[1] + " --arm B " + b[0] + " " + b[1] +
+                             " --episodes 20 --stochastic --json");
+  ASSERT_EQ(sc.exit_code, 0) << sc.err;
+  const nlohmann::json sj = nlohmann::json::parse(sc.out);
+  EXPECT_EQ(sj["stochastic"], true);
+  const Result se = RunDesac("eval --checkpoint " + b[1] + " --episodes 20 --stochastic --json");
+  ASSERT_EQ(se.exit_code, 0) << se.err;
+  const double stochastic_return = nlohmann::json::parse(se.out)["return_mean"].get<double>();
+  EXPECT_EQ(sj["arms"][1]["mean_return_per_seed"][1].get<double>(), stochastic_return);
+  EXPECT_NE(stochastic_return, returns[3]);  // not the deterministic policy's
 }
 
 TEST(DesacCli, TrainStopsCleanlyOnSignalsResumesAndEvaluates) {
