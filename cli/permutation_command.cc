@@ -37,8 +37,8 @@ int Run(const PermutationFlags& f) {
       char* end = nullptr;
       const double v = std::strtod(a[k].c_str(), &end);
       if (end == a[k].c_str() || *end != '\0') {
-        return ReportError("permutation", absl::InvalidArgumentError(
-                                              fmt::format("--arm {}: '{}' is not a number", a[0], a[k])));
+        return ReportError("permutation",
+                           absl::InvalidArgumentError(fmt::format("--arm {}: '{}' is not a number", a[0], a[k])));
       }
       seeds.push_back(static_cast<int64_t>(k));
       values.push_back(v);
