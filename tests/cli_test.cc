@@ -253,9 +253,8 @@ TEST(DesacCli, PermutationTestsKnownPerSeedValues) {
   const Result against = RunDesac("permutation --arm A 3 4 5 --arm B 0 1 2 --against B --json");
   ASSERT_EQ(against.exit_code, 0) << against.err;
   EXPECT_NEAR(nlohmann::json::parse(against.out)["comparisons"][0]["estimate"].get<double>(), -3.0, 1e-12);
-  for (const char* args :
-       {"permutation --arm A 1 2", "permutation --arm A 1 x --arm B 1 2", "permutation --arm A 1 2 --arm A 3 4",
-        "permutation --arm A 1 2 --arm B 3 4 --against C"}) {
+  for (const char* args : {"permutation --arm A 1 2", "permutation --arm A 1 x --arm B 1 2",
+                           "permutation --arm A 1 2 --arm A 3 4", "permutation --arm A 1 2 --arm B 3 4 --against C"}) {
     const Result bad = RunDesac(args);
     EXPECT_EQ(bad.exit_code, 2) << args << ": " << bad.err;
     EXPECT_EQ(CountLines(bad.err), 1) << args << ": " << bad.err;
