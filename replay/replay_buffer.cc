@@ -1,7 +1,5 @@
 #include "replay/replay_buffer.h"
 
-#include <zlib.h>
-
 #include <algorithm>
 #include <cstring>
 #include <utility>
@@ -10,65 +8,13 @@
 #include "absl/synchronization/notification.h"
 #include "common/deadline.h"
 #include "fmt/format.h"
+#include "replay/snapshot_format.h"
 
 namespace desac::replay {
 namespace {
 
-static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "snapshots are little-endian byte images");
-
 // Writers remembered for resends; beyond it the one idle longest is forgotten.
 constexpr size_t kMaxWriters = 4096;
-constexpr char kSnapshotMagic[8] = {'D', 'E', 'S', 'A', 'C', 'R', 'P', 'L'};
-constexpr uint32_t kSnapshotFormat = 1;
-// Magic, format, checksum of the payload, payload length.
-constexpr size_t kSnapshotHeaderBytes = sizeof kSnapshotMagic + 4 + 4 + 8;
-
-class ByteWriter {
- public:
-  template <typename T>
-  void Put(const T& value) {
-    Append(&value, 1);
-  }
-  template <typename T>
-  void Append(const T* values, size_t n) {
-    out_.append(reinterpret_cast<const char*>(values), n * sizeof(T));
-  }
-  std::string& bytes() { return out_; }
-
- private:
-  std::string out_;
-};
-
-// Reads what ByteWriter wrote; every read fails once the bytes run out.
-class ByteReader {
- public:
-  explicit ByteReader(std::string_view in) : in_(in) {}
-  template <typename T>
-  bool Get(T* value) {
-    return Take(value, 1);
-  }
-  template <typename T>
-  bool Take(T* values, size_t n) {
-    if (n > in_.size() / sizeof(T)) return false;
-    std::memcpy(values, in_.data(), n * sizeof(T));
-    in_.remove_prefix(n * sizeof(T));
-    return true;
-  }
-  size_t left() const { return in_.size(); }
-
- private:
-  std::string_view in_;
-};
-
-uint32_t Checksum(std::string_view bytes) {
-  uLong crc = crc32(0L, Z_NULL, 0);
-  while (!bytes.empty()) {  // crc32 takes uInt lengths
-    const uInt n = static_cast<uInt>(std::min<size_t>(bytes.size(), 1u << 30));
-    crc = crc32(crc, reinterpret_cast<const Bytef*>(bytes.data()), n);
-    bytes.remove_prefix(n);
-  }
-  return static_cast<uint32_t>(crc);
-}
 
 absl::Status NotASnapshot(const std::string& why) {
   return absl::InvalidArgumentError("not a usable replay snapshot: " + why);
@@ -388,132 +334,67 @@ ReplayInfo ReplayBuffer::InfoLocked() const {
 }
 
 std::string ReplayBuffer::Snapshot(ReplayInfo* info) const {
-  ByteWriter w;
-  w.bytes().resize(kSnapshotHeaderBytes);
+  std::string bytes;
   {
     absl::MutexLock lock(&mu_);
-    const EnvSpec& spec = options_.spec;
-    w.Put(static_cast<uint32_t>(spec.name.size()));
-    w.Append(spec.name.data(), spec.name.size());
-    w.Put(static_cast<int32_t>(spec.observation_size));
-    w.Put(static_cast<int32_t>(spec.action_size));
-    w.Put(options_.capacity);
-    w.Put(size_);
-    w.Put(next_);
-    w.Put(limiter_.inserted());
-    w.Put(limiter_.sampled());
-    w.Put(rejected_chunks_);
-    w.Put(random_.state());
-    std::vector<std::pair<uint64_t, WriterPosition>> writers(writers_.begin(), writers_.end());
-    std::sort(writers.begin(), writers.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-    w.Put(static_cast<uint64_t>(writers.size()));
-    for (const auto& [writer, p] : writers) {
-      w.Put(writer);
-      w.Put(p.sequence);
-      w.Put(p.rows);
-      w.Put(p.touched);
-    }
-    // Rows [0, size) are the filled ones, full or not.
-    w.Append(storage_.observations.data(), size_ * spec.observation_size);
-    w.Append(storage_.actions.data(), size_ * spec.action_size);
-    w.Append(storage_.rewards.data(), size_);
-    w.Append(storage_.next_observations.data(), size_ * spec.observation_size);
-    w.Append(storage_.terminated.data(), size_);
-    w.Append(storage_.versions.data(), size_);
-    if (info != nullptr) *info = InfoLocked();
+    bytes = EncodeSnapshotLocked(info);
   }
-  std::string& bytes = w.bytes();
-  const std::string_view payload = std::string_view(bytes).substr(kSnapshotHeaderBytes);
-  const uint32_t checksum = Checksum(payload);
-  const uint64_t length = payload.size();
-  char* header = bytes.data();
-  std::memcpy(header, kSnapshotMagic, sizeof kSnapshotMagic);
-  std::memcpy(header + 8, &kSnapshotFormat, 4);
-  std::memcpy(header + 12, &checksum, 4);
-  std::memcpy(header + 16, &length, 8);
-  return std::move(bytes);
+  SealSnapshot(&bytes);
+  return bytes;
+}
+
+std::string ReplayBuffer::EncodeSnapshotLocked(ReplayInfo* info) const {
+  SnapshotHeader h;
+  h.env_name = options_.spec.name;
+  h.observation_size = options_.spec.observation_size;
+  h.action_size = options_.spec.action_size;
+  h.capacity = options_.capacity;
+  h.size = size_;
+  h.next = next_;
+  h.inserted = limiter_.inserted();
+  h.sampled = limiter_.sampled();
+  h.rejected_chunks = rejected_chunks_;
+  h.random = random_.state();
+  for (const auto& [writer, p] : writers_) h.writers.push_back({writer, p.sequence, p.rows, p.touched});
+  std::sort(h.writers.begin(), h.writers.end(),
+            [](const SnapshotWriter& a, const SnapshotWriter& b) { return a.writer < b.writer; });
+  if (info != nullptr) *info = InfoLocked();
+  return EncodeSnapshot(h, storage_);
 }
 
 absl::Status ReplayBuffer::Restore(std::string_view bytes) {
-  if (bytes.size() < kSnapshotHeaderBytes || std::memcmp(bytes.data(), kSnapshotMagic, 8) != 0) {
-    return NotASnapshot("no snapshot header");
-  }
-  uint32_t format, checksum;
-  uint64_t length;
-  std::memcpy(&format, bytes.data() + 8, 4);
-  std::memcpy(&checksum, bytes.data() + 12, 4);
-  std::memcpy(&length, bytes.data() + 16, 8);
-  if (format != kSnapshotFormat) {
-    return NotASnapshot(fmt::format("format {}, this build reads {}", format, kSnapshotFormat));
-  }
-  const std::string_view payload = bytes.substr(kSnapshotHeaderBytes);
-  if (payload.size() != length) {
-    return NotASnapshot(
-        fmt::format("{} bytes after the header, the header says {} (cut short?)", payload.size(), length));
-  }
-  if (Checksum(payload) != checksum) return NotASnapshot("checksum mismatch (corrupt)");
-
-  ByteReader r(payload);
-  uint32_t name_size = 0;
-  int32_t observation_size = 0, action_size = 0;
-  int64_t capacity = 0, size = 0, next = 0, inserted = 0, sampled = 0, rejected = 0;
-  common::Xoshiro128State random{};
-  uint64_t writer_count = 0;
-  std::string name;
-  if (!r.Get(&name_size) || name_size > r.left()) return NotASnapshot("cut short");
-  name.resize(name_size);
-  if (!r.Take(name.data(), name_size) || !r.Get(&observation_size) || !r.Get(&action_size) || !r.Get(&capacity) ||
-      !r.Get(&size) || !r.Get(&next) || !r.Get(&inserted) || !r.Get(&sampled) || !r.Get(&rejected) || !r.Get(&random) ||
-      !r.Get(&writer_count)) {
-    return NotASnapshot("cut short");
-  }
+  absl::StatusOr<DecodedSnapshot> decoded = DecodeSnapshot(bytes);
+  if (!decoded.ok()) return decoded.status();
+  const SnapshotHeader& h = decoded->header;
   const EnvSpec& spec = options_.spec;
-  if (name != spec.name || observation_size != spec.observation_size || action_size != spec.action_size) {
+  if (h.env_name != spec.name || h.observation_size != spec.observation_size || h.action_size != spec.action_size) {
     return absl::InvalidArgumentError(
-        fmt::format("the replay snapshot holds '{}' ({} and {} values), this replay stores '{}' ({} and {})", name,
-                    observation_size, action_size, spec.name, spec.observation_size, spec.action_size));
+        fmt::format("the replay snapshot holds '{}' ({} and {} values), this replay stores '{}' ({} and {})",
+                    h.env_name, h.observation_size, h.action_size, spec.name, spec.observation_size, spec.action_size));
   }
-  if (capacity != options_.capacity) {
+  if (h.capacity != options_.capacity) {
     return absl::InvalidArgumentError(
-        fmt::format("the replay snapshot has a capacity of {}, this replay {}: start it with the snapshot's", capacity,
-                    options_.capacity));
+        fmt::format("the replay snapshot has a capacity of {}, this replay {}: start it with the snapshot's",
+                    h.capacity, options_.capacity));
   }
-  if (size < 0 || size > capacity || next < 0 || next >= capacity || (size < capacity && next != size) ||
-      inserted < size || sampled < 0 || rejected < 0 || writer_count > kMaxWriters) {
-    return NotASnapshot(fmt::format("inconsistent counts (size {}, next {}, inserted {}, sampled {}, writers {})", size,
-                                    next, inserted, sampled, writer_count));
+  if (h.writers.size() > kMaxWriters) {
+    return NotASnapshot(fmt::format("{} writers, a replay remembers at most {}", h.writers.size(), kMaxWriters));
   }
-  std::unordered_map<uint64_t, WriterPosition> writers;
-  for (uint64_t k = 0; k < writer_count; ++k) {
-    uint64_t writer;
-    WriterPosition p;
-    if (!r.Get(&writer) || !r.Get(&p.sequence) || !r.Get(&p.rows) || !r.Get(&p.touched)) {
-      return NotASnapshot("cut short");
-    }
-    writers[writer] = p;
-  }
-  Transitions rows(spec);
-  rows.Resize(size);
-  if (!r.Take(rows.observations.data(), rows.observations.size()) ||
-      !r.Take(rows.actions.data(), rows.actions.size()) || !r.Take(rows.rewards.data(), rows.rewards.size()) ||
-      !r.Take(rows.next_observations.data(), rows.next_observations.size()) ||
-      !r.Take(rows.terminated.data(), rows.terminated.size()) || !r.Take(rows.versions.data(), rows.versions.size())) {
-    return NotASnapshot("cut short");
-  }
-  if (r.left() != 0) return NotASnapshot(fmt::format("{} bytes left over", r.left()));
-  if (size > 0) {
-    if (auto s = ValidateTransitions(rows, options_.bounds); !s.ok()) {
+  if (h.size > 0) {
+    if (auto s = ValidateTransitions(decoded->rows, options_.bounds); !s.ok()) {
       return NotASnapshot(std::string(s.message()));
     }
   }
+  std::unordered_map<uint64_t, WriterPosition> writers;
+  for (const SnapshotWriter& p : h.writers) writers[p.writer] = {p.sequence, p.rows, p.touched};
 
   absl::MutexLock lock(&mu_);
-  for (int64_t i = 0; i < size; ++i) storage_.Set(i, rows, i);
-  size_ = size;
-  next_ = next;
-  limiter_.Restore(inserted, sampled);
-  rejected_chunks_ = rejected;
-  random_.set_state(random);
+  for (int64_t i = 0; i < h.size; ++i) storage_.Set(i, decoded->rows, i);
+  size_ = h.size;
+  next_ = h.next;
+  limiter_.Restore(h.inserted, h.sampled);
+  rejected_chunks_ = h.rejected_chunks;
+  random_.set_state(h.random);
   writers_ = std::move(writers);
   return absl::OkStatus();
 }

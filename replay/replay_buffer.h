@@ -181,6 +181,8 @@ class ReplayBuffer final : public BatchSource {
   ReplayInfo InfoLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // The writer's position, new if unknown.
   WriterPosition& Writer(uint64_t writer) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The snapshot's bytes, not yet sealed (replay/snapshot_format.h).
+  std::string EncodeSnapshotLocked(ReplayInfo* info) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   bool MaySample(int64_t n) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // n rows drawn uniformly with replacement into *out, charged to the limiter.
   void Draw(int64_t n, Transitions* out) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

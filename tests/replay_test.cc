@@ -1,5 +1,6 @@
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -13,6 +14,7 @@
 #include "replay/checkpoint.h"
 #include "replay/rate_limiter.h"
 #include "replay/replay_buffer.h"
+#include "replay/snapshot_format.h"
 #include "tests/support/read_file.h"
 
 namespace desac::replay {
@@ -494,6 +496,60 @@ TEST(ReplayBuffer, RestoreRefusesOtherBuffersAndDamagedBytesAndKeepsItsState) {
   EXPECT_NE(t.message().find("holds 'radar' (5 and 1 values), this replay stores 'wide' (3 and 2)"), std::string::npos)
       << t.message();
   EXPECT_EQ(other->Info().size, 0);
+}
+
+// The format alone: a header and two rows round-trip field by field; counts
+// that contradict each other, and a size the payload cannot hold (however
+// large, nothing is allocated for it), are refused even under a valid checksum.
+TEST(SnapshotFormat, RoundTripsAndRefusesContradictionsUnderAValidChecksum) {
+  SnapshotHeader h;
+  h.env_name = "radar";
+  h.observation_size = 5;
+  h.action_size = 1;
+  h.capacity = 8;
+  h.size = 2;
+  h.next = 2;
+  h.inserted = 2;
+  h.sampled = 7;
+  h.rejected_chunks = 3;
+  h.random = {1, 2, 3, 4};
+  h.writers = {{11, 4, 64, 2}, {12, 1, 3, 1}};
+  const Transitions rows = Numbered(40, 2);
+  std::string bytes = EncodeSnapshot(h, rows);
+  SealSnapshot(&bytes);
+  absl::StatusOr<DecodedSnapshot> d = DecodeSnapshot(bytes);
+  ASSERT_TRUE(d.ok()) << d.status();
+  EXPECT_EQ(d->header.env_name, "radar");
+  EXPECT_EQ(d->header.capacity, 8);
+  EXPECT_EQ(d->header.sampled, 7);
+  EXPECT_EQ(d->header.rejected_chunks, 3);
+  EXPECT_EQ(d->header.random.s3, 4u);
+  ASSERT_EQ(d->header.writers.size(), 2u);
+  EXPECT_EQ(d->header.writers[1].writer, 12u);
+  EXPECT_EQ(d->header.writers[0].rows, 64);
+  EXPECT_EQ(d->rows.observations, rows.observations);
+  EXPECT_EQ(d->rows.versions, rows.versions);
+
+  // The size field follows the header (24 bytes), the name (4 + 5), the two sizes (8) and the capacity (8).
+  const size_t capacity_at = 24 + 4 + 5 + 8, size_at = capacity_at + 8, next_at = size_at + 8;
+  const auto with = [&](size_t at, int64_t value) {
+    std::string changed = bytes;
+    std::memcpy(changed.data() + at, &value, sizeof value);
+    SealSnapshot(&changed);
+    const absl::StatusOr<DecodedSnapshot> r = DecodeSnapshot(changed);
+    return r.ok() ? std::string("decoded") : std::string(r.status().message());
+  };
+  EXPECT_NE(with(next_at, 8).find("inconsistent counts"), std::string::npos);  // next beyond the capacity
+  EXPECT_NE(with(size_at, 9).find("inconsistent counts"), std::string::npos);  // more rows than capacity
+  std::string huge = bytes;
+  const int64_t big = int64_t{1} << 50;
+  std::memcpy(huge.data() + capacity_at, &big, sizeof big);
+  std::memcpy(huge.data() + size_at, &big, sizeof big);
+  std::memcpy(huge.data() + size_at + 16, &big, sizeof big);  // inserted >= size
+  SealSnapshot(&huge);
+  const absl::StatusOr<DecodedSnapshot> r = DecodeSnapshot(huge);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("cut short"), std::string::npos) << r.status();
 }
 
 // An actor resends what was not acknowledged; whatever of it the buffer holds
