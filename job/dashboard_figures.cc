@@ -19,7 +19,7 @@ const std::vector<double> kHeadings = {-170, -140, -110, -80, -50, -20, 10, 40, 
 constexpr float kRadarOff = 1e-6f;
 constexpr int kGridX = 46, kGridY = 41;
 
-absl::StatusOr<std::string> Compute(const std::string& checkpoint, const std::string& figure) {
+absl::StatusOr<std::string> FromCheckpoint(const std::string& checkpoint, const std::string& figure) {
   absl::StatusOr<env::RadarEnvOptions> radar = TrainedRadar(checkpoint);
   if (!radar.ok()) return radar.status();
   if (figure == "trajectories") {
@@ -57,6 +57,17 @@ absl::StatusOr<std::string> Compute(const std::string& checkpoint, const std::st
 
 }  // namespace
 
+DashboardFigures::DashboardFigures() : DashboardFigures(FromCheckpoint) {}
+
+DashboardFigures::DashboardFigures(Compute compute) : compute_(std::move(compute)) {}
+
+std::optional<std::string> DashboardFigures::Cached(const Key& key, fs::file_time_type written) {
+  absl::MutexLock lock(&mu_);
+  auto it = computed_.find(key);
+  if (it == computed_.end() || it->second.checkpoint_written != written) return std::nullopt;
+  return it->second.json;
+}
+
 absl::StatusOr<std::string> DashboardFigures::Get(const std::string& run_dir, const std::string& figure) {
   if (figure != "trajectories" && figure != "uncertainty") {
     return absl::InvalidArgumentError(fmt::format("no figure '{}': trajectories or uncertainty", figure));
@@ -65,12 +76,14 @@ absl::StatusOr<std::string> DashboardFigures::Get(const std::string& run_dir, co
   std::error_code error;
   const fs::file_time_type written = fs::last_write_time(checkpoint, error);
   if (error) return absl::NotFoundError(fmt::format("no checkpoint in {} yet", run_dir));
-  absl::MutexLock lock(&mu_);
-  auto it = computed_.find({run_dir, figure});
-  if (it != computed_.end() && it->second.checkpoint_written == written) return it->second.json;
-  absl::StatusOr<std::string> json = Compute(checkpoint, figure);
+  const Key key{run_dir, figure};
+  if (std::optional<std::string> cached = Cached(key, written)) return *cached;
+  absl::MutexLock one_at_a_time(&computing_);
+  if (std::optional<std::string> cached = Cached(key, written)) return *cached;  // computed while this one waited
+  absl::StatusOr<std::string> json = compute_(checkpoint, figure);
   if (!json.ok()) return json.status();
-  computed_[{run_dir, figure}] = {written, *json};
+  absl::MutexLock lock(&mu_);
+  computed_[key] = {written, *json};
   return *json;
 }
 

@@ -5,11 +5,13 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <set>
 #include <string>
 #include <thread>
 #include <tuple>
 
+#include "absl/synchronization/notification.h"
 #include "common/stats.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
@@ -862,6 +864,42 @@ TEST(DashboardFigures, DrawTheNewestCheckpointsPathsAndMaps) {
   ASSERT_TRUE((*Trainer::Create(o, sac_dir, /*resume=*/false))->Run(nullptr).ok());
   EXPECT_TRUE(figures.Get(sac_dir, "trajectories").ok());
   EXPECT_EQ(figures.Get(sac_dir, "uncertainty").status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+// While one figure computes (held here until the test lets it go), a figure
+// already computed for its checkpoint is answered at once, and a second
+// uncomputed one waits its turn: computations never overlap. The cache was
+// once read under the computation's lock, so every answer waited.
+TEST(DashboardFigures, ACachedFigureIsAnsweredWhileAnotherComputes) {
+  const std::string dir = ::testing::TempDir() + "trainer_test_figures_lock";
+  for (const char* run : {"/a", "/b", "/c"}) {
+    std::filesystem::create_directories(dir + run);
+    std::ofstream(dir + run + "/checkpoint.pt") << "weights";
+  }
+  absl::Notification release_a, a_started;
+  std::atomic<int> running{0}, most{0}, computed{0};
+  DashboardFigures figures([&](const std::string& checkpoint, const std::string&) -> absl::StatusOr<std::string> {
+    most = std::max(most.load(), ++running);
+    ++computed;
+    if (checkpoint.find("/a/") != std::string::npos) {
+      a_started.Notify();
+      release_a.WaitForNotification();
+    }
+    --running;
+    return checkpoint;
+  });
+  ASSERT_TRUE(figures.Get(dir + "/b", "trajectories").ok());  // b is cached
+  auto a = std::async(std::launch::async, [&] { return figures.Get(dir + "/a", "trajectories"); });
+  a_started.WaitForNotification();
+  auto b = std::async(std::launch::async, [&] { return figures.Get(dir + "/b", "trajectories"); });
+  EXPECT_EQ(b.wait_for(std::chrono::seconds(30)), std::future_status::ready) << "a cached figure waited";
+  auto c = std::async(std::launch::async, [&] { return figures.Get(dir + "/c", "trajectories"); });
+  release_a.Notify();
+  EXPECT_EQ(*b.get(), dir + "/b/checkpoint.pt");
+  EXPECT_EQ(*a.get(), dir + "/a/checkpoint.pt");
+  EXPECT_EQ(*c.get(), dir + "/c/checkpoint.pt");
+  EXPECT_EQ(most.load(), 1);
+  EXPECT_EQ(computed.load(), 3);  // b once, a, c
 }
 
 // An actor's rate on a clock of the test's own: reports of 100, 600 and 1,300
