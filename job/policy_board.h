@@ -55,7 +55,9 @@ class PolicyBoard {
   bool warmup_over_ ABSL_GUARDED_BY(mu_) = false;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
   std::atomic<int64_t> serial_{0};
-  mutable absl::Mutex listeners_mu_;  // held while listeners run; they may take mu_
+  // Held while listeners run, so RemoveListener returns only once its listener
+  // is done; a listener may take mu_ and call into gRPC (whose reactions never take this).
+  mutable absl::Mutex listeners_mu_;
   mutable std::map<int64_t, std::function<void()>> listeners_ ABSL_GUARDED_BY(listeners_mu_);
   mutable int64_t next_listener_ ABSL_GUARDED_BY(listeners_mu_) = 0;
 };

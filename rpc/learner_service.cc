@@ -7,6 +7,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
@@ -113,13 +114,22 @@ class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
   int actor_id() const { return actor_id_; }
   uint64_t instance() const { return instance_; }
   const std::string& peer() const { return peer_; }
+  // A writer lives until gRPC is done with it (OnDone) and no WakeWriters
+  // holds it: WakeWriters wakes writers outside the service's lock, so a
+  // writer may leave (OnDone) while it is being woken.
+  void Ref() { refs_.fetch_add(1); }
+  void Unref() {
+    if (refs_.fetch_sub(1) == 1) delete this;
+  }
+
   // Cancelled or finished: its actor is gone even if OnDone has not run yet.
   bool ended() {
     absl::MutexLock lock(&mu_);
     return finished_ || !why_.empty();
   }
 
-  // Sends the newest publication if it is news and no write is in flight.
+  // Sends the newest publication if it is news and no write is in flight;
+  // nothing once the stream is finished (so also after OnDone).
   void Wake() {
     std::optional<grpc::Status> finish;
     {
@@ -178,7 +188,7 @@ class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
     // Out of the subscribers first: the actor may already be reconnecting.
     service_->Left(this);
     spdlog::info("actor {} left the weights stream ({})", actor_id_, Why());
-    delete this;
+    Unref();
   }
 
  private:
@@ -192,6 +202,7 @@ class WeightsWriter final : public grpc::ServerWriteReactor<v1::Weights> {
   const int actor_id_;
   const uint64_t instance_;
   const std::string peer_;
+  std::atomic<int> refs_{1};  // gRPC's, until OnDone
   absl::Mutex mu_;
   v1::Weights message_;  // the write in flight; touched only while no write is
   int64_t sent_ ABSL_GUARDED_BY(mu_) = 0;
@@ -256,9 +267,20 @@ void LearnerServiceImpl::Left(WeightsWriter* writer) {
 }
 
 void LearnerServiceImpl::WakeWriters() {
-  // Under mu_: a writer leaves (OnDone) only after this loop.
-  absl::MutexLock lock(&mu_);
-  for (WeightsWriter* w : writers_) w->Wake();
+  // Held, then woken outside mu_: Wake calls into gRPC, which may run a
+  // reaction (OnDone takes mu_) on this thread.
+  std::vector<WeightsWriter*> writers;
+  {
+    absl::MutexLock lock(&mu_);
+    for (WeightsWriter* w : writers_) {
+      w->Ref();
+      writers.push_back(w);
+    }
+  }
+  for (WeightsWriter* w : writers) {
+    w->Wake();
+    w->Unref();
+  }
 }
 
 void LearnerServiceImpl::Stop() {
