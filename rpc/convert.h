@@ -9,7 +9,7 @@
 #include "actor/actor_loop.h"
 #include "desac.pb.h"
 #include "env/rollout.h"
-#include "job/trainer.h"
+#include "job/train_status.h"
 #include "model/model_options.h"
 #include "model/weights.h"
 #include "replay/batch_source.h"

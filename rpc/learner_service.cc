@@ -14,6 +14,7 @@
 #include "common/deadline.h"
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
+#include "job/trainer.h"
 #include "rpc/call_limit.h"
 #include "rpc/convert.h"
 #include "rpc/limits.h"

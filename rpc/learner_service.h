@@ -12,12 +12,16 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
-#include "job/trainer.h"
+#include "job/train_status.h"
 #include "rpc/auth.h"
 #include "rpc/limits.h"
 
 namespace grpc {
 class Server;
+}
+
+namespace desac::job {
+class Trainer;
 }
 
 namespace desac::rpc {

@@ -11,6 +11,7 @@
 #include "desac.grpc.pb.h"
 #include "fmt/format.h"
 #include "gtest/gtest.h"
+#include "job/trainer.h"
 #include "replay/replay_buffer.h"
 #include "rpc/auth.h"
 #include "rpc/convert.h"
