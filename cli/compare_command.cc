@@ -172,45 +172,37 @@ nlohmann::json DifferenceJson(const Difference& d) {
   return j;
 }
 
-int Run(const CompareFlags& f) {
-  std::vector<Arm> arms;
+// The arms of the flags, checked: labels once each, files that exist, at
+// most 31 seeds an arm (the permutation test enumerates a pair's splits as
+// 64-bit masks); *against the --against arm (null: every pair).
+absl::Status ArmsOf(const CompareFlags& f, std::vector<Arm>* arms, const Arm** against) {
   for (const std::vector<std::string>& a : f.arms) {
-    for (const Arm& other : arms) {
-      if (other.label == a[0]) return ReportError("compare", Usage(fmt::format("--arm {} is given twice", a[0])));
+    for (const Arm& other : *arms) {
+      if (other.label == a[0]) return Usage(fmt::format("--arm {} is given twice", a[0]));
     }
-    arms.push_back({a[0], {a.begin() + 1, a.end()}, {}, {}, {}});
-    for (const std::string& path : arms.back().paths) {
-      if (!std::filesystem::is_regular_file(path)) {
-        return ReportError("compare", Usage(fmt::format("--arm {}: '{}' is not a file", a[0], path)));
-      }
+    arms->push_back({a[0], {a.begin() + 1, a.end()}, {}, {}, {}});
+    for (const std::string& path : arms->back().paths) {
+      if (!std::filesystem::is_regular_file(path))
+        return Usage(fmt::format("--arm {}: '{}' is not a file", a[0], path));
     }
   }
-  if (arms.size() < 2) return ReportError("compare", Usage("needs two --arm or more"));
-  for (const Arm& arm : arms) {
-    // The permutation test enumerates splits of a pair's seeds as 64-bit masks.
+  if (arms->size() < 2) return Usage("needs two --arm or more");
+  for (const Arm& arm : *arms) {
     if (arm.paths.size() > 31) {
-      return ReportError("compare", Usage(fmt::format("--arm {}: at most 31 checkpoints (seeds) an arm, got {}",
-                                                      arm.label, arm.paths.size())));
+      return Usage(fmt::format("--arm {}: at most 31 checkpoints (seeds) an arm, got {}", arm.label, arm.paths.size()));
     }
   }
-  const Arm* against = nullptr;
-  if (!f.against.empty()) {
-    for (const Arm& arm : arms) {
-      if (arm.label == f.against) against = &arm;
-    }
-    if (against == nullptr) {
-      return ReportError("compare", Usage(fmt::format("--against {}: no --arm has that label", f.against)));
-    }
+  *against = nullptr;
+  if (f.against.empty()) return absl::OkStatus();
+  for (const Arm& arm : *arms) {
+    if (arm.label == f.against) *against = &arm;
   }
-  eval::EvalOptions options;
-  ApplyEpisodeFlags(f.episodes, &options);
-  options.uncertainty = false;
-  options.stochastic = f.stochastic;
-  std::optional<env::EnvOptions> environment;
-  for (Arm& arm : arms) {
-    if (auto s = EvaluateArm(options, &environment, &arm); !s.ok()) return ReportError("compare", s);
-  }
-  // The pairs: each arm against --against, or every pair (the later arm first).
+  if (*against == nullptr) return Usage(fmt::format("--against {}: no --arm has that label", f.against));
+  return absl::OkStatus();
+}
+
+// Each arm against `against`, or every pair (the later arm first).
+std::vector<Pair> PairsOf(const std::vector<Arm>& arms, const Arm* against) {
   std::vector<Pair> pairs;
   for (size_t i = 0; i < arms.size(); ++i) {
     for (size_t j = i + 1; j < arms.size(); ++j) {
@@ -221,9 +213,13 @@ int Run(const CompareFlags& f) {
       }
     }
   }
-  const std::vector<size_t> measures = MeasuresOf(*environment);
-  const bool radar = env::IsRadar(*environment);
-  for (Pair& p : pairs) {
+  return pairs;
+}
+
+// Every pair's tests of every measure: the differences, Holm over the pairs
+// of each measure, the detectable differences.
+void TestPairs(const CompareFlags& f, const std::vector<size_t>& measures, std::vector<Pair>* pairs) {
+  for (Pair& p : *pairs) {
     for (size_t m : measures) {
       p.measures[m] = Compare(kMeasures[m], p.first->values[m], p.second->values[m], f.resamples);
     }
@@ -233,57 +229,60 @@ int Run(const CompareFlags& f) {
   }
   for (size_t m : measures) {
     std::vector<double> raw;
-    for (const Pair& p : pairs) raw.push_back(p.measures[m].permutation.p_value);
+    for (const Pair& p : *pairs) raw.push_back(p.measures[m].permutation.p_value);
     const std::vector<double> holm = common::HolmAdjust(raw);
-    for (size_t k = 0; k < pairs.size(); ++k) {
-      Difference& d = pairs[k].measures[m];
+    for (size_t k = 0; k < pairs->size(); ++k) {
+      Difference& d = (*pairs)[k].measures[m];
       d.holm_p = holm[k];
-      const std::vector<double>&first = pairs[k].first->values[m], &second = pairs[k].second->values[m];
+      const std::vector<double>&first = (*pairs)[k].first->values[m], &second = (*pairs)[k].second->values[m];
       if (first.size() < 2 || second.size() < 2) continue;
       const auto sd = [](const std::vector<double>& v) {
         return std::sqrt(common::Summarize(v).variance * v.size() / (v.size() - 1.0));
       };
       d.detectable = common::MinimumDetectableDifference(sd(first), first.size(), sd(second), second.size(),
-                                                         f.alpha / pairs.size(), kPower);
+                                                         f.alpha / pairs->size(), kPower);
     }
   }
+}
 
-  if (f.json) {
-    nlohmann::json arms_json = nlohmann::json::array();
-    for (const Arm& arm : arms) {
-      nlohmann::json j = {{"label", arm.label}, {"checkpoints", arm.paths}};
-      for (size_t m : measures) {
-        j[std::string(kMeasures[m].key) + "_per_seed"] = arm.values[m];
-        j[std::string(kMeasures[m].key) + "_iqm"] = common::InterquartileMean(arm.values[m]);
-      }
-      j["pooled"] = eval::EvalResultToJson(arm.pooled);
-      arms_json.push_back(j);
+std::string JsonReport(const CompareFlags& f, const std::vector<Arm>& arms, const std::vector<Pair>& pairs,
+                       const std::vector<size_t>& measures, const env::EnvOptions& environment) {
+  const bool radar = env::IsRadar(environment);
+  nlohmann::json arms_json = nlohmann::json::array();
+  for (const Arm& arm : arms) {
+    nlohmann::json j = {{"label", arm.label}, {"checkpoints", arm.paths}};
+    for (size_t m : measures) {
+      j[std::string(kMeasures[m].key) + "_per_seed"] = arm.values[m];
+      j[std::string(kMeasures[m].key) + "_iqm"] = common::InterquartileMean(arm.values[m]);
     }
-    nlohmann::json pairs_json = nlohmann::json::array();
-    for (const Pair& p : pairs) {
-      nlohmann::json j = {{"first", p.first->label},
-                          {"second", p.second->label},
-                          {"bootstrap_null_coverage", p.bootstrap_null_coverage}};
-      for (size_t m : measures) {
-        nlohmann::json d = DifferenceJson(p.measures[m]);
-        d["verdict"] = Verdict(p, m, f.alpha);
-        j[kMeasures[m].key] = d;
-      }
-      pairs_json.push_back(j);
-    }
-    nlohmann::json all = {
-        {"arms", arms_json},         {"pairs", pairs_json}, {"episodes", f.episodes.episodes},
-        {"seed", f.episodes.seed},   {"alpha", f.alpha},    {"environment", job::EnvJson(*environment)},
-        {"stochastic", f.stochastic}};
-    if (radar) all["detection_scale"] = f.episodes.detection_scale;
-    std::cout << all.dump() << "\n";
-    return kExitOk;
+    j["pooled"] = eval::EvalResultToJson(arm.pooled);
+    arms_json.push_back(j);
   }
+  nlohmann::json pairs_json = nlohmann::json::array();
+  for (const Pair& p : pairs) {
+    nlohmann::json j = {
+        {"first", p.first->label}, {"second", p.second->label}, {"bootstrap_null_coverage", p.bootstrap_null_coverage}};
+    for (size_t m : measures) {
+      nlohmann::json d = DifferenceJson(p.measures[m]);
+      d["verdict"] = Verdict(p, m, f.alpha);
+      j[kMeasures[m].key] = d;
+    }
+    pairs_json.push_back(j);
+  }
+  nlohmann::json all = {{"arms", arms_json},         {"pairs", pairs_json}, {"episodes", f.episodes.episodes},
+                        {"seed", f.episodes.seed},   {"alpha", f.alpha},    {"environment", job::EnvJson(environment)},
+                        {"stochastic", f.stochastic}};
+  if (radar) all["detection_scale"] = f.episodes.detection_scale;
+  return all.dump();
+}
 
+std::string MarkdownReport(const CompareFlags& f, const std::vector<Arm>& arms, const std::vector<Pair>& pairs,
+                           const std::vector<size_t>& measures, const env::EnvOptions& environment) {
+  const bool radar = env::IsRadar(environment);
   std::string out = fmt::format("{} episodes per checkpoint, {} policy, {}evaluation seed {}; environment {}\n\n",
                                 f.episodes.episodes, f.stochastic ? "stochastic" : "deterministic",
                                 radar ? fmt::format("detection scale {}, ", f.episodes.detection_scale) : std::string(),
-                                f.episodes.seed, job::EnvJson(*environment).dump());
+                                f.episodes.seed, job::EnvJson(environment).dump());
   out += "| |";
   std::string rule = "| --- |";
   for (const Arm& arm : arms) {
@@ -350,7 +349,26 @@ int Run(const CompareFlags& f) {
           d.detectable ? fmt::format("{:.{}f}", *d.detectable, ms.digits) : "-", Verdict(p, m, f.alpha));
     }
   }
-  std::cout << out;
+  return out;
+}
+
+int Run(const CompareFlags& f) {
+  std::vector<Arm> arms;
+  const Arm* against = nullptr;
+  if (auto s = ArmsOf(f, &arms, &against); !s.ok()) return ReportError("compare", s);
+  eval::EvalOptions options;
+  ApplyEpisodeFlags(f.episodes, &options);
+  options.uncertainty = false;
+  options.stochastic = f.stochastic;
+  std::optional<env::EnvOptions> environment;
+  for (Arm& arm : arms) {
+    if (auto s = EvaluateArm(options, &environment, &arm); !s.ok()) return ReportError("compare", s);
+  }
+  std::vector<Pair> pairs = PairsOf(arms, against);
+  const std::vector<size_t> measures = MeasuresOf(*environment);
+  TestPairs(f, measures, &pairs);
+  std::cout << (f.json ? JsonReport(f, arms, pairs, measures, *environment) + "\n"
+                       : MarkdownReport(f, arms, pairs, measures, *environment));
   return kExitOk;
 }
 
