@@ -13,7 +13,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS dashboard_page.ht
 configure_file(dashboard_page.cc.in ${CMAKE_CURRENT_BINARY_DIR}/dashboard_page.cc @ONLY)
 # The replay server and the status clients, without LibTorch (desac-replay, desac-status).
 desac_library(desac_rpc_replay
-  SOURCES server_start.cc replay_service.cc clients.cc
+  SOURCES server_start.cc replay_service.cc insert_stream.cc clients.cc
   DEPS desac_rpc_actor desac_proto desac_job_options desac_replay gRPC::grpc++ gRPC::grpc++_reflection
        absl::synchronization absl::status absl::statusor fmt::fmt spdlog::spdlog prometheus-cpp::core)
 desac_library(desac_rpc
