@@ -236,10 +236,8 @@ void TestPairs(const CompareFlags& f, const std::vector<size_t>& measures, std::
       d.holm_p = holm[k];
       const std::vector<double>&first = (*pairs)[k].first->values[m], &second = (*pairs)[k].second->values[m];
       if (first.size() < 2 || second.size() < 2) continue;
-      const auto sd = [](const std::vector<double>& v) {
-        return std::sqrt(common::Summarize(v).variance * v.size() / (v.size() - 1.0));
-      };
-      d.detectable = common::MinimumDetectableDifference(sd(first), first.size(), sd(second), second.size(),
+      d.detectable = common::MinimumDetectableDifference(common::SampleStandardDeviation(first), first.size(),
+                                                         common::SampleStandardDeviation(second), second.size(),
                                                          f.alpha / pairs->size(), kPower);
     }
   }

@@ -200,6 +200,10 @@ double StudentTQuantile(double p, double df) {
   return SymmetricQuantile([df](double t) { return StudentTCdf(t, df); }, p);
 }
 
+double SampleStandardDeviation(const std::vector<double>& values) {
+  return values.size() < 2 ? 0.0 : std::sqrt(SampleVariance(values));
+}
+
 double NormalQuantile(double p) {
   if (!(p > 0.0 && p < 1.0)) throw std::invalid_argument("normal quantile: p must be in (0, 1)");
   return SymmetricQuantile([](double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); }, p);

@@ -67,6 +67,9 @@ WelchInterval WelchMeanDifference(const std::vector<double>& a, const std::vecto
 double StudentTCdf(double t, double df);
 double StudentTQuantile(double p, double df);  // p in (0, 1)
 
+// The sample standard deviation (divisor n - 1); 0 for fewer than two values.
+double SampleStandardDeviation(const std::vector<double>& values);
+
 // The standard normal distribution's p-quantile, p in (0, 1).
 double NormalQuantile(double p);
 

@@ -16,11 +16,6 @@ absl::Status Malformed(const std::string& source, const std::string& where, cons
   return absl::InvalidArgumentError(fmt::format("{}: {}: {}", source, where, what));
 }
 
-double SampleSd(const std::vector<double>& v) {
-  const common::SampleSummary s = common::Summarize(v);
-  return v.size() < 2 ? 0.0 : std::sqrt(s.variance * static_cast<double>(v.size()) / (v.size() - 1.0));
-}
-
 // The value of `policy`/`measure` at a checkpoint, or an error naming the run and update.
 absl::StatusOr<double> ValueAt(const CurveRun& run, const CurveCheckpoint& c, const std::string& policy,
                                const std::string& measure) {
@@ -161,7 +156,7 @@ absl::StatusOr<EndpointReport> Endpoint(const std::vector<CurveRun>& runs, const
 ArmValues MakeArmValues(const std::string& arm, std::vector<int64_t> seeds, std::vector<double> values) {
   ArmValues a{arm, std::move(seeds), std::move(values), 0.0, 0.0};
   a.mean = common::Summarize(a.values).mean;
-  a.sd = SampleSd(a.values);
+  a.sd = common::SampleStandardDeviation(a.values);
   return a;
 }
 

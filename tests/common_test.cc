@@ -210,6 +210,8 @@ TEST(Normal, QuantilesAndTheMinimumDetectableDifference) {
   EXPECT_NEAR(NormalQuantile(0.05), -1.644854, 1e-6);
   EXPECT_EQ(NormalQuantile(0.5), 0.0);
   EXPECT_THROW(NormalQuantile(1.0), std::invalid_argument);
+  EXPECT_NEAR(SampleStandardDeviation({1, 2, 3, 4}), std::sqrt(5.0 / 3.0), 1e-15);  // squares 5, divisor 3
+  EXPECT_EQ(SampleStandardDeviation({7}), 0.0);
   // 10 against 10 seeds, sd 0.036 and 0.034, 80% power at alpha 0.025:
   // (2.241403 + 0.841621) * sqrt((0.036^2 + 0.034^2) / 10) = 3.083024 * 0.015659 = 0.048277.
   EXPECT_NEAR(MinimumDetectableDifference(0.036, 10, 0.034, 10, 0.025, 0.8), 0.048277, 2e-6);
